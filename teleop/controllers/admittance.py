@@ -1,0 +1,65 @@
+"""Master admittance law: M x'' + D x' = h_ext - h_r at the handle, 6-DoF, with a stiff workspace wall.
+
+Translation and rotation are stepped with the exact ZOH discretisation (second_order.py), so the law is
+stable at any sample time for every M, D > 0. Orientation is a unit quaternion integrated on the group
+with the exact rotation increment of each sample. Where the reference position leaves the workspace box an
+axis switches to the wall dynamics M x'' + (D + D_w) x' + K_w (x - bound) = f, also exact ZOH: a stiff
+spring that the operator feels, never a clamp that would make the reference jump.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from teleop.controllers import quaternion as quat
+from teleop.controllers.master_params import AdmittanceParams, WorkspaceParams
+from teleop.controllers.second_order import SecondOrderZOH
+
+
+class Admittance:
+    """Reference pose and twist of the handle, world frame, driven by the net wrench [f (N), tau (N m)].
+
+    State: p_ref [m] (3,), v_ref [m/s] (3,), quat_ref [w, x, y, z], omega_ref [rad/s] (3,) world frame.
+    `lo`, `hi` [m] (3,): the workspace box; outside it the wall acts per axis.
+    """
+
+    def __init__(self, params: AdmittanceParams, workspace: WorkspaceParams, lo, hi, dt: float):
+        self.lo = np.array(lo, dtype=float)
+        self.hi = np.array(hi, dtype=float)
+        if self.lo.shape != (3,) or self.hi.shape != (3,) or not np.all(self.lo < self.hi):
+            raise ValueError(f"workspace box needs lo < hi, shape (3,); got lo={lo}, hi={hi}")
+        mass = np.array(params.mass_kg)
+        damping = np.array(params.damping_n_s_per_m)
+        self._free = SecondOrderZOH(mass, damping, 0.0, dt)
+        self._wall = SecondOrderZOH(
+            mass, damping + workspace.wall_damping_n_s_per_m, workspace.wall_stiffness_n_per_m, dt
+        )
+        self._rot = SecondOrderZOH(np.array(params.inertia_kg_m2), np.array(params.damping_n_m_s_per_rad), 0.0, dt)
+        self._zero3 = np.zeros(3)
+        self.reset(0.5 * (self.lo + self.hi), quat.IDENTITY)
+
+    def reset(self, p_ref, quat_ref) -> None:
+        """Start at rest at the given pose (e.g. the handle's measured pose at start-up)."""
+        self.p_ref = np.array(p_ref, dtype=float)
+        self.v_ref = np.zeros(3)
+        self.quat_ref = quat.normalize(np.array(quat_ref, dtype=float))
+        self.omega_ref = np.zeros(3)
+
+    def in_wall(self) -> np.ndarray:
+        """Per-axis bool (3,): the reference is beyond the workspace box on that axis."""
+        return (self.p_ref > self.hi) | (self.p_ref < self.lo)
+
+    def step(self, wrench_net: np.ndarray) -> None:
+        """Advance one sample with the net wrench h_ext - h_r [N, N m] (6,) held over it. Real-time safe."""
+        force = wrench_net[:3]
+        p = self.p_ref
+        bound = np.where(p > self.hi, self.hi, np.where(p < self.lo, self.lo, 0.0))
+        y = p - bound  # free axes (k = 0) step identically in any offset coordinate
+        y_free, v_free = self._free.step(y, self.v_ref, force)
+        y_wall, v_wall = self._wall.step(y, self.v_ref, force)
+        walled = bound != 0.0
+        self.p_ref = np.where(walled, y_wall, y_free) + bound
+        self.v_ref = np.where(walled, v_wall, v_free)
+        # rotation: exact increment of the angle over the sample, applied on the group
+        dtheta, self.omega_ref = self._rot.step(self._zero3, self.omega_ref, wrench_net[3:])
+        self.quat_ref = quat.normalize(quat.multiply(quat.from_rotation_vector(dtheta), self.quat_ref))

@@ -1,0 +1,28 @@
+"""Joint position control of the master by computed torque on the Pinocchio model.
+
+  tau = M(q) (q_r'' + K_d (q_r' - q') + K_p (q_r - q)) + C(q, q') q' + g(q),  K_p = w^2, K_d = 2 zeta w
+
+One RNEA call evaluates the whole law (RNEA(q, q', a) = M(q) a + C(q, q') q' + g(q)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from teleop.controllers.master_params import JointControlParams
+from teleop.controllers.robot_model import RobotModel
+
+
+class ComputedTorque:
+    """Joint torques [N m] (n,) that make every joint error decay as a critically damped 2nd-order system."""
+
+    def __init__(self, params: JointControlParams, model: RobotModel):
+        self.model = model
+        w = params.natural_frequency_rad_s
+        self.kp = w * w
+        self.kd = 2.0 * params.damping_ratio * w
+
+    def torque(self, q, dq, q_r, dq_r, ddq_r) -> np.ndarray:
+        a = ddq_r + self.kd * (dq_r - dq) + self.kp * (q_r - q)
+        return pin.rnea(self.model.model, self.model.data, q, dq, a)

@@ -1,0 +1,79 @@
+"""Quaternion-based position-based impedance (8)-(15) of the slave.
+
+The desired frame (p_d, Q_d) from the master is made compliant by the measured wrench h = [f, mu], the wrench
+the tool applies to the environment, world frame, at the tool point:
+  (8)  M_p p_dc'' + D_p p_dc' + K_p p_dc = f
+  (9)  M_o w_dc'  + D_o w_dc  + K_o eps_dc = mu,  K_o = 2 E^T(eta_dc, eps_dc) K'_o  (10)-(11)
+  (14) p_c = p_d - p_dc,  (15) Q_c = Q_dc^-1 * Q_d
+The displacement Q_dc propagates by (12)-(13) with w_dc in the world frame, so the compliant frame gives way
+by the inverse of the displacement, applied on the world side (the orientation analogue of (14)).
+
+Discretisation: each axis is stepped with the exact ZOH of its linear part (second_order.py): for the rotation
+the linear spring K'_o phi on the rotation vector phi = log(Q_dc), plus the difference between the true
+spring 2 E^T K'_o eps and K'_o phi as an input held over the sample (it vanishes to third order in the angle).
+The increment of phi is applied on the group, Q_dc <- exp(dphi) * Q_dc, so Q_dc stays a unit quaternion.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from teleop.controllers import quaternion as quat
+from teleop.controllers.second_order import SecondOrderZOH
+from teleop.controllers.slave_params import ImpedanceParams
+
+
+class PositionBasedImpedance:
+    """Compliant frame from the desired frame and the measured wrench; explicit state, dt fixed at build."""
+
+    def __init__(self, params: ImpedanceParams, dt: float):
+        self._k_rot = tuple(float(k) for k in params.stiffness_n_m_per_rad)
+        # one 6-axis system: [p_dc (3), phi (3)] with velocities [p_dc', w_dc]
+        self._zoh = SecondOrderZOH(
+            np.array(params.mass_kg + params.inertia_kg_m2),
+            np.array(params.damping_n_s_per_m + params.damping_n_m_s_per_rad),
+            np.array(params.stiffness_n_per_m + params.stiffness_n_m_per_rad),
+            dt,
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        """No displacement, at rest: the compliant frame equals the desired frame."""
+        self.p_dc = np.zeros(3)
+        self.v_dc = np.zeros(3)
+        self.quat_dc = quat.IDENTITY.copy()
+        self.omega_dc = np.zeros(3)
+
+    def rotational_spring_torque(self) -> np.ndarray:
+        """K_o eps_dc = 2 E^T(eta, eps) K'_o eps [N m] (3,), the spring term of (9) with (10)-(11)."""
+        return np.array(self._spring_torque(self.quat_dc.tolist()))
+
+    def _spring_torque(self, q: list) -> tuple[float, float, float]:
+        # E^T = eta I + S(eps), so 2 E^T k = 2 (eta k + eps x k) with k = K'_o eps
+        w, x, y, z = q
+        kx, ky, kz = self._k_rot[0] * x, self._k_rot[1] * y, self._k_rot[2] * z
+        return (
+            2.0 * (w * kx + y * kz - z * ky),
+            2.0 * (w * ky + z * kx - x * kz),
+            2.0 * (w * kz + x * ky - y * kx),
+        )
+
+    def step(self, p_d: np.ndarray, quat_d: np.ndarray, wrench: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Advance one sample; returns the compliant frame (p_c [m] (3,), Q_c (4,)). Real-time safe.
+
+        wrench: [f (N), mu (N m)] (6,), applied by the tool to the environment, world frame, tool point.
+        """
+        phi = quat.to_rotation_vector(self.quat_dc)
+        px, py, pz = phi.tolist()
+        sx, sy, sz = self._spring_torque(self.quat_dc.tolist())
+        k = self._k_rot
+        correction = np.array((0.0, 0.0, 0.0, k[0] * px - sx, k[1] * py - sy, k[2] * pz - sz))
+        x = np.concatenate((self.p_dc, phi))
+        v = np.concatenate((self.v_dc, self.omega_dc))
+        x_next, v_next = self._zoh.step(x, v, wrench + correction)
+        self.p_dc, phi_next = x_next[:3], x_next[3:]
+        self.v_dc, self.omega_dc = v_next[:3], v_next[3:]
+        self.quat_dc = quat.normalize(quat.multiply(quat.from_rotation_vector(phi_next - phi), self.quat_dc))
+        p_c = p_d - self.p_dc
+        quat_c = quat.multiply(quat.conjugate(self.quat_dc), quat_d)
+        return p_c, quat_c

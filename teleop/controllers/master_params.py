@@ -1,0 +1,70 @@
+"""Parameters of the master (ViSHaRD10) control laws, as loaded from the master's TOML config."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from teleop.controllers.robot_spec import JointSpec
+from teleop.schema import spec
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, kw_only=True)
+class MasterRobot:
+    urdf: str = spec(doc="URDF path, relative to the config file, or package://teleop/models/<file>")
+    joints: tuple[JointSpec, ...] = spec(length=10, doc="the ten joints q1..q10, base to handle")
+    handle_frame: str = spec("handle", doc="frame at the handle centre P")
+    sensor_frame: str = spec("jr3", doc="frame of the handle's JR3 sensor")
+
+
+@dataclass(frozen=True, kw_only=True)
+class AdmittanceParams:
+    """Desired dynamics M x'' + D x' = h_ext - h_r, per axis, world frame."""
+
+    mass_kg: Vec3 = spec((4.0, 4.0, 4.0), gt=0)
+    inertia_kg_m2: Vec3 = spec((0.04, 0.04, 0.04), gt=0)
+    damping_n_s_per_m: Vec3 = spec((25.0, 25.0, 25.0), gt=0)
+    damping_n_m_s_per_rad: Vec3 = spec((0.3, 0.3, 0.3), gt=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class WorkspaceParams:
+    """The translational workspace: the inverse function's square |x|,|y| < 2 l, cut to a height, with walls."""
+
+    margin_m: float = spec(0.05, gt=0, lt=0.2, doc="distance of the wall from the singular edge")
+    height_m: float = spec(0.6, gt=0, doc="usable height, centred on z = 0 of the inverse function")
+    wall_stiffness_n_per_m: float = spec(2.0e4, gt=0)
+    wall_damping_n_s_per_m: float = spec(200.0, ge=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class MasterIKParams:
+    """Pseudoinverse control (7) of the rotational joints q5*, q8*, q9, q10."""
+
+    orientation_gain_per_s: float = spec(30.0, ge=0, doc="closed-loop correction of the orientation drift")
+    nullspace_gain: float = spec(2.0, ge=0, doc="alpha of (7): step along the manipulability gradient")
+    manipulability_damping: float = spec(1e-3, gt=0, doc="damping of J_rot^# where m is small")
+
+
+@dataclass(frozen=True, kw_only=True)
+class JointControlParams:
+    """Computed torque: tau = M(q) (q_r'' + Kd e' + Kp e) + h(q, q'), Kp = w^2, Kd = 2 zeta w."""
+
+    natural_frequency_rad_s: float = spec(60.0, gt=0)
+    damping_ratio: float = spec(1.0, gt=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LoopParams:
+    period_ns: int = spec(1_000_000, ge=100_000, le=10_000_000, doc="control period")
+
+
+@dataclass(frozen=True, kw_only=True)
+class MasterConfig:
+    robot: MasterRobot
+    admittance: AdmittanceParams = field(default_factory=AdmittanceParams)
+    workspace: WorkspaceParams = field(default_factory=WorkspaceParams)
+    inverse_kinematics: MasterIKParams = field(default_factory=MasterIKParams)
+    joint_control: JointControlParams = field(default_factory=JointControlParams)
+    loop: LoopParams = field(default_factory=LoopParams)

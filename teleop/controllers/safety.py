@@ -1,0 +1,83 @@
+"""Safety shaping: pure functions applied after every law, before anything reaches a driver.
+
+A value outside its limit is clipped (and the clipped joints are reported as a bit mask for telemetry);
+a value that cannot be made safe by clipping -- non-finite, or a measured state outside its hard limits --
+is refused with UnsafeCommand naming the signal, the joint, the value and the limit. The caller then
+commands its safe state instead. All functions are real-time safe (small fixed-size arrays, no I/O).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from teleop.controllers.robot_model import LimitVectors
+from teleop.errors import UnsafeCommand
+
+
+def _mask(flags: np.ndarray) -> int:
+    """Bit i set where flags[i] is true."""
+    m = 0
+    for i, f in enumerate(flags.tolist()):
+        if f:
+            m |= 1 << i
+    return m
+
+
+def require_finite(name: str, values: np.ndarray) -> np.ndarray:
+    """values unchanged if every element is finite; otherwise UnsafeCommand naming the first bad index."""
+    if not math.isfinite(float(np.sum(values))):  # one reduction; inf - inf and nan both give nan
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size == 0:  # the sum overflowed, every element is finite
+            return values
+        i = int(bad[0])
+        raise UnsafeCommand(f"{name}[{i}] = {values.flat[i]!r} is not finite")
+    return values
+
+
+def require_within(name: str, values: np.ndarray, lo: np.ndarray, hi: np.ndarray, tolerance: float,
+                   joint_names: tuple[str, ...] | None = None) -> np.ndarray:
+    """values unchanged if lo - tolerance <= values <= hi + tolerance, else UnsafeCommand (for measured state)."""
+    require_finite(name, values)
+    outside = (values < lo - tolerance) | (values > hi + tolerance)
+    if outside.any():
+        i = int(np.flatnonzero(outside)[0])
+        who = joint_names[i] if joint_names else str(i)
+        raise UnsafeCommand(f"{name} of joint {who} = {values[i]:.6g} outside [{lo[i]:.6g}, {hi[i]:.6g}]")
+    return values
+
+
+def limit_joint_reference(q_ref: np.ndarray, q_ref_prev: np.ndarray, dt: float,
+                          limits: LimitVectors) -> tuple[np.ndarray, int]:
+    """Joint position reference [rad] clipped into the position limits and rate limited by the velocity limit.
+
+    Returns (q_ref_shaped, clipped_mask). A non-finite reference is refused.
+    """
+    require_finite("joint reference", q_ref)
+    step = limits.velocity_rad_s * dt
+    lo = np.maximum(limits.position_min_rad, q_ref_prev - step)
+    hi = np.minimum(limits.position_max_rad, q_ref_prev + step)
+    # where the previous reference itself lies outside the limits, let it come back at the rate limit
+    lo = np.minimum(lo, hi)
+    shaped = np.minimum(np.maximum(q_ref, lo), hi)
+    return shaped, _mask(shaped != q_ref)
+
+
+def limit_torque(tau: np.ndarray, tau_prev: np.ndarray, dt: float, limits: LimitVectors) -> tuple[np.ndarray, int]:
+    """Joint torque [N m] clipped to +-torque limit and slew limited; returns (tau_shaped, clipped_mask)."""
+    require_finite("joint torque", tau)
+    step = limits.torque_rate_nm_per_s * dt
+    lo = np.maximum(-limits.torque_nm, tau_prev - step)
+    hi = np.minimum(limits.torque_nm, tau_prev + step)
+    lo = np.minimum(lo, hi)
+    shaped = np.minimum(np.maximum(tau, lo), hi)
+    return shaped, _mask(shaped != tau)
+
+
+def torque_to_current(tau: np.ndarray, limits: LimitVectors) -> tuple[np.ndarray, int]:
+    """Motor current setpoints [A] for joint torques [N m] (i = tau / (N eta kt)), clipped to the current limit."""
+    require_finite("joint torque", tau)
+    current = tau / limits.torque_per_amp_nm
+    shaped = np.minimum(np.maximum(current, -limits.current_a), limits.current_a)
+    return shaped, _mask(shaped != current)

@@ -1,0 +1,84 @@
+"""Parameters of the slave (7-DoF arm) control laws, as loaded from the slave's TOML config."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from teleop.controllers.master_params import LoopParams
+from teleop.controllers.robot_spec import JointSpec
+from teleop.schema import spec
+
+Vec3 = tuple[float, float, float]
+Vec7 = tuple[float, float, float, float, float, float, float]
+
+
+@dataclass(frozen=True, kw_only=True)
+class SlaveRobot:
+    urdf: str = spec(doc="URDF path, relative to the config file, or package://teleop/models/<file>")
+    joints: tuple[JointSpec, ...] = spec(length=7, doc="the seven joints, base to flange")
+    shoulder_frame: str = spec(doc="frame at the shoulder centre S")
+    elbow_frame: str = spec(doc="frame at the elbow E")
+    wrist_frame: str = spec(doc="frame at the wrist centre W")
+    sensor_frame: str = spec(doc="frame of the JR3 sensor (the measured wrench's point)")
+    tool_frame: str = spec(doc="frame of the tool tip (the controlled pose)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SwivelParams:
+    reference_vector: Vec3 = spec((0.0, 0.0, 1.0), doc="psi = 0 where the elbow lies in the plane of S-W and this")
+    singular_distance_m: float = spec(0.02, gt=0, doc="elbow offset from S-W below which psi is damped")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ImpedanceParams:
+    """Position-based impedance (8)-(15) at the tool, world frame, per axis."""
+
+    mass_kg: Vec3 = spec((2.0, 2.0, 2.0), gt=0)
+    inertia_kg_m2: Vec3 = spec((0.02, 0.02, 0.02), gt=0)
+    damping_n_s_per_m: Vec3 = spec((250.0, 250.0, 250.0), gt=0)
+    damping_n_m_s_per_rad: Vec3 = spec((2.0, 2.0, 2.0), gt=0)
+    stiffness_n_per_m: Vec3 = spec((2000.0, 2000.0, 2000.0), ge=0)
+    stiffness_n_m_per_rad: Vec3 = spec((50.0, 50.0, 50.0), ge=0, doc="K'_o of (10)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class StiffnessControlParams:
+    """Salisbury's K_j = J^T K_k J, D_j = J^T D_k J (16)-(17) over x_E = [p, orientation, psi]."""
+
+    stiffness: Vec7 = spec(
+        (4000.0, 4000.0, 4000.0, 150.0, 150.0, 150.0, 20.0), ge=0,
+        doc="K_k diagonal: [N/m]x3, [N m/rad]x3, psi [N m/rad]",
+    )
+    damping: Vec7 = spec(
+        (80.0, 80.0, 80.0, 3.0, 3.0, 3.0, 1.0), ge=0,
+        doc="D_k diagonal: [N s/m]x3, [N m s/rad]x3, psi [N m s/rad]",
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConfigurationControlParams:
+    """Newton on x_E = [y, psi] with the 7x7 augmented Jacobian, damped near algorithmic singularities."""
+
+    iterations_per_cycle: int = spec(2, ge=1, le=20)
+    tolerance_m: float = spec(1e-7, gt=0)
+    tolerance_rad: float = spec(1e-7, gt=0)
+    max_step_rad: float = spec(0.2, gt=0, doc="largest joint change of one Newton step")
+    damping_max: float = spec(0.05, ge=0, doc="largest damping lambda of the least-squares step")
+    singular_value_threshold: float = spec(0.02, gt=0, doc="sigma_min below which damping grows")
+
+
+@dataclass(frozen=True, kw_only=True)
+class EngagementParams:
+    position_scale: float = spec(1.0, gt=0, le=10, doc="slave displacement per master displacement")
+    rotation_slave_master: Vec3 = spec((0.0, 0.0, 0.0), doc="rotation vector [rad] of the master base in the slave base")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SlaveConfig:
+    robot: SlaveRobot
+    swivel: SwivelParams = field(default_factory=SwivelParams)
+    impedance: ImpedanceParams = field(default_factory=ImpedanceParams)
+    stiffness_control: StiffnessControlParams = field(default_factory=StiffnessControlParams)
+    configuration_control: ConfigurationControlParams = field(default_factory=ConfigurationControlParams)
+    engagement: EngagementParams = field(default_factory=EngagementParams)
+    loop: LoopParams = field(default_factory=LoopParams)

@@ -1,0 +1,23 @@
+"""The project's exception tree: one root, a few children, each raised where its docstring says."""
+
+
+class TeleopError(Exception):
+    """Root of every error this project raises on purpose."""
+
+
+class ConfigError(TeleopError):
+    """A configuration file or value is invalid: raised at load, before anything starts.
+
+    The message names the file, the key, the value and what would have been allowed.
+    """
+
+
+class ModelError(TeleopError):
+    """A robot model (URDF) does not match its configuration: missing joint or frame, wrong joint count."""
+
+
+class UnsafeCommand(TeleopError):
+    """A control output was refused by safety shaping (non-finite value, state outside its limits).
+
+    The command is never passed on; the caller moves to its safe state.
+    """

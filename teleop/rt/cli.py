@@ -1,0 +1,40 @@
+"""`teleop`: one command line with a subcommand per job. Human-readable by default, `--json` for machines.
+
+Each subcommand lives in `teleop/rt/commands/<name>.py` and exposes `register(subparsers)`, which adds its
+parser and sets `func(args) -> int` (the exit code). Modules are imported only when the command line is
+built, so a slow import (Pinocchio, matplotlib) costs only the commands that use it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from teleop.errors import TeleopError
+
+COMMANDS = ("analyze", "bench", "config", "demo")
+
+EXIT_USAGE = 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="teleop", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMANDS:
+        importlib.import_module(f"teleop.rt.commands.{name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except TeleopError as exc:
+        # a bad config, model or input: one clear line, no traceback
+        print(f"teleop {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())
