@@ -8,8 +8,6 @@ commands its safe state instead. All functions are real-time safe (small fixed-s
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from teleop.controllers.robot_model import LimitVectors
@@ -27,11 +25,9 @@ def _mask(flags: np.ndarray) -> int:
 
 def require_finite(name: str, values: np.ndarray) -> np.ndarray:
     """values unchanged if every element is finite; otherwise UnsafeCommand naming the first bad index."""
-    if not math.isfinite(float(np.sum(values))):  # one reduction; inf - inf and nan both give nan
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size == 0:  # the sum overflowed, every element is finite
-            return values
-        i = int(bad[0])
+    finite = np.isfinite(values)
+    if not finite.all():
+        i = int(np.flatnonzero(~finite)[0])
         raise UnsafeCommand(f"{name}[{i}] = {values.flat[i]!r} is not finite")
     return values
 
@@ -48,6 +44,14 @@ def require_within(name: str, values: np.ndarray, lo: np.ndarray, hi: np.ndarray
     return values
 
 
+def _clip_then_slew(value, previous, lo, hi, max_step) -> tuple[np.ndarray, int]:
+    """Clip into [lo, hi], then to previous +- max_step: inside the limits the result stays inside; a
+    previous value outside them comes back at the slew rate instead of jumping."""
+    clipped = np.minimum(np.maximum(value, lo), hi)
+    shaped = np.minimum(np.maximum(clipped, previous - max_step), previous + max_step)
+    return shaped, _mask(shaped != value)
+
+
 def limit_joint_reference(q_ref: np.ndarray, q_ref_prev: np.ndarray, dt: float,
                           limits: LimitVectors) -> tuple[np.ndarray, int]:
     """Joint position reference [rad] clipped into the position limits and rate limited by the velocity limit.
@@ -55,24 +59,14 @@ def limit_joint_reference(q_ref: np.ndarray, q_ref_prev: np.ndarray, dt: float,
     Returns (q_ref_shaped, clipped_mask). A non-finite reference is refused.
     """
     require_finite("joint reference", q_ref)
-    step = limits.velocity_rad_s * dt
-    lo = np.maximum(limits.position_min_rad, q_ref_prev - step)
-    hi = np.minimum(limits.position_max_rad, q_ref_prev + step)
-    # where the previous reference itself lies outside the limits, let it come back at the rate limit
-    lo = np.minimum(lo, hi)
-    shaped = np.minimum(np.maximum(q_ref, lo), hi)
-    return shaped, _mask(shaped != q_ref)
+    return _clip_then_slew(q_ref, q_ref_prev, limits.position_min_rad, limits.position_max_rad,
+                           limits.velocity_rad_s * dt)
 
 
 def limit_torque(tau: np.ndarray, tau_prev: np.ndarray, dt: float, limits: LimitVectors) -> tuple[np.ndarray, int]:
     """Joint torque [N m] clipped to +-torque limit and slew limited; returns (tau_shaped, clipped_mask)."""
     require_finite("joint torque", tau)
-    step = limits.torque_rate_nm_per_s * dt
-    lo = np.maximum(-limits.torque_nm, tau_prev - step)
-    hi = np.minimum(limits.torque_nm, tau_prev + step)
-    lo = np.minimum(lo, hi)
-    shaped = np.minimum(np.maximum(tau, lo), hi)
-    return shaped, _mask(shaped != tau)
+    return _clip_then_slew(tau, tau_prev, -limits.torque_nm, limits.torque_nm, limits.torque_rate_nm_per_s * dt)
 
 
 def torque_to_current(tau: np.ndarray, limits: LimitVectors) -> tuple[np.ndarray, int]:

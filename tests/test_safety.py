@@ -1,0 +1,86 @@
+"""Safety shaping: NaN, inf and out-of-limit values never pass."""
+
+import numpy as np
+import pytest
+
+from teleop.controllers.robot_model import LimitVectors
+from teleop.controllers.robot_spec import JointSpec
+from teleop.controllers.safety import (
+    limit_joint_reference,
+    limit_torque,
+    require_finite,
+    require_within,
+    torque_to_current,
+)
+from teleop.errors import UnsafeCommand
+
+DT = 1e-3
+JOINTS = tuple(
+    JointSpec(name=f"j{i}", gear_ratio=100.0, torque_constant_nm_per_a=0.05, efficiency=0.8, current_limit_a=5.0,
+              torque_limit_nm=10.0, torque_rate_limit_nm_per_s=1000.0, velocity_limit_rad_s=2.0,
+              position_min_rad=-1.0, position_max_rad=1.5)
+    for i in range(3)
+)
+LIMITS = LimitVectors.from_joints(JOINTS)
+BAD = [np.nan, np.inf, -np.inf]
+
+
+@pytest.mark.parametrize("bad", BAD)
+@pytest.mark.parametrize("index", [0, 2])
+def test_non_finite_values_are_refused_by_every_shaper(bad, index):
+    v = np.zeros(3)
+    v[index] = bad
+    for call in (
+        lambda: require_finite("x", v),
+        lambda: limit_joint_reference(v, np.zeros(3), DT, LIMITS),
+        lambda: limit_torque(v, np.zeros(3), DT, LIMITS),
+        lambda: torque_to_current(v, LIMITS),
+        lambda: require_within("q", v, LIMITS.position_min_rad, LIMITS.position_max_rad, 0.0),
+    ):
+        with pytest.raises(UnsafeCommand, match=rf"\[{index}\] = .* is not finite"):
+            call()
+
+
+def test_huge_finite_values_are_clipped_not_refused():
+    tau, mask = limit_torque(np.array([1e308, 1e308, -1e308]), np.array([10.0, 10.0, -10.0]), DT, LIMITS)
+    np.testing.assert_array_equal(tau, [10.0, 10.0, -10.0])
+    assert mask == 0b111
+
+
+def test_reference_is_clipped_into_position_limits_and_rate_limited():
+    rng = np.random.default_rng(0)
+    prev = np.zeros(3)
+    for _ in range(2000):
+        target = rng.uniform(-5, 5, size=3)
+        q, mask = limit_joint_reference(target, prev, DT, LIMITS)
+        assert np.all(q >= LIMITS.position_min_rad) and np.all(q <= LIMITS.position_max_rad)
+        assert np.all(np.abs(q - prev) <= LIMITS.velocity_rad_s * DT + 1e-15)
+        assert mask == sum(1 << i for i in range(3) if q[i] != target[i])
+        prev = q
+
+
+def test_reference_outside_limits_returns_at_the_rate_limit():
+    prev = np.array([2.0, 0.0, 0.0])  # beyond position_max 1.5
+    q, _ = limit_joint_reference(np.array([2.0, 0.0, 0.0]), prev, DT, LIMITS)
+    assert q[0] == pytest.approx(2.0 - 2.0 * DT)
+
+
+def test_torque_magnitude_and_slew_are_limited():
+    tau, mask = limit_torque(np.array([50.0, 0.5, -0.2]), np.array([9.9, 0.0, 0.0]), DT, LIMITS)
+    np.testing.assert_allclose(tau, [10.0, 0.5, -0.2])
+    assert mask == 0b001
+    tau, mask = limit_torque(np.array([5.0, 0.0, 0.0]), np.zeros(3), DT, LIMITS)
+    assert tau[0] == pytest.approx(1.0) and mask == 0b001
+
+
+def test_current_is_torque_over_n_eta_kt_and_clipped():
+    i, mask = torque_to_current(np.array([2.0, -100.0, 0.0]), LIMITS)
+    assert i[0] == pytest.approx(2.0 / (100 * 0.8 * 0.05))
+    assert i[1] == -5.0 and mask == 0b010
+
+
+def test_measured_state_outside_limits_is_refused_naming_the_joint():
+    with pytest.raises(UnsafeCommand, match=r"q of joint j1 = 1\.6 outside \[-1, 1\.5\]"):
+        require_within("q", np.array([0.0, 1.6, 0.0]), LIMITS.position_min_rad, LIMITS.position_max_rad, 0.05,
+                       tuple(j.name for j in JOINTS))
+    require_within("q", np.array([0.0, 1.52, 0.0]), LIMITS.position_min_rad, LIMITS.position_max_rad, 0.05)
