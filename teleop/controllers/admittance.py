@@ -16,6 +16,11 @@ from teleop.controllers.master_params import AdmittanceParams, WorkspaceParams
 from teleop.controllers.second_order import SecondOrderZOH
 
 
+def _coefficients(zoh: SecondOrderZOH) -> list[tuple[float, ...]]:
+    """Per axis (a11, a12, a21, a22, b1, b2) as Python floats."""
+    return [tuple(float(a[i]) for a in (zoh.a11, zoh.a12, zoh.a21, zoh.a22, zoh.b1, zoh.b2)) for i in range(3)]
+
+
 class Admittance:
     """Reference pose and twist of the handle, world frame, driven by the net wrench [f (N), tau (N m)].
 
@@ -35,7 +40,8 @@ class Admittance:
             mass, damping + workspace.wall_damping_n_s_per_m, workspace.wall_stiffness_n_per_m, dt
         )
         self._rot = SecondOrderZOH(np.array(params.inertia_kg_m2), np.array(params.damping_n_m_s_per_rad), 0.0, dt)
-        self._zero3 = np.zeros(3)
+        self._lo, self._hi = self.lo.tolist(), self.hi.tolist()
+        self._free_c, self._wall_c, self._rot_c = (_coefficients(z) for z in (self._free, self._wall, self._rot))
         self.reset(0.5 * (self.lo + self.hi), quat.IDENTITY)
 
     def reset(self, p_ref, quat_ref) -> None:
@@ -50,16 +56,30 @@ class Admittance:
         return (self.p_ref > self.hi) | (self.p_ref < self.lo)
 
     def step(self, wrench_net: np.ndarray) -> None:
-        """Advance one sample with the net wrench h_ext - h_r [N, N m] (6,) held over it. Real-time safe."""
-        force = wrench_net[:3]
-        p = self.p_ref
-        bound = np.where(p > self.hi, self.hi, np.where(p < self.lo, self.lo, 0.0))
-        y = p - bound  # free axes (k = 0) step identically in any offset coordinate
-        y_free, v_free = self._free.step(y, self.v_ref, force)
-        y_wall, v_wall = self._wall.step(y, self.v_ref, force)
-        walled = bound != 0.0
-        self.p_ref = np.where(walled, y_wall, y_free) + bound
-        self.v_ref = np.where(walled, v_wall, v_free)
-        # rotation: exact increment of the angle over the sample, applied on the group
-        dtheta, self.omega_ref = self._rot.step(self._zero3, self.omega_ref, wrench_net[3:])
-        self.quat_ref = quat.normalize(quat.multiply(quat.from_rotation_vector(dtheta), self.quat_ref))
+        """Advance one sample with the net wrench h_ext - h_r [N, N m] (6,) held over it. Real-time safe.
+
+        Per-axis scalar arithmetic: for three axes it is several times cheaper than numpy on (3,) arrays.
+        """
+        fx, fy, fz, tx, ty, tz = wrench_net.tolist()
+        p_next, v_next = [], []
+        for i, (p, v, f) in enumerate(zip(self.p_ref.tolist(), self.v_ref.tolist(), (fx, fy, fz))):
+            hi, lo = self._hi[i], self._lo[i]
+            if p > hi or p < lo:
+                bound = hi if p > hi else lo
+                c = self._wall_c[i]
+                y = p - bound  # spring coordinate: deflection beyond the wall
+                p_next.append(c[0] * y + c[1] * v + c[4] * f + bound)
+                v_next.append(c[2] * y + c[3] * v + c[5] * f)
+            else:
+                c = self._free_c[i]  # k = 0: a11 = 1, a21 = 0
+                p_next.append(p + c[1] * v + c[4] * f)
+                v_next.append(c[3] * v + c[5] * f)
+        self.p_ref = np.array(p_next)
+        self.v_ref = np.array(v_next)
+        # rotation: exact increment of the angle over the sample (zero start), applied on the group
+        dtheta, omega = [], []
+        for c, w, t in zip(self._rot_c, self.omega_ref.tolist(), (tx, ty, tz)):
+            dtheta.append(c[1] * w + c[4] * t)
+            omega.append(c[3] * w + c[5] * t)
+        self.omega_ref = np.array(omega)
+        self.quat_ref = quat.normalize(quat.multiply(quat.from_rotation_vector(np.array(dtheta)), self.quat_ref))

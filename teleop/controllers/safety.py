@@ -14,13 +14,14 @@ from teleop.controllers.robot_model import LimitVectors
 from teleop.errors import UnsafeCommand
 
 
+_POWERS_OF_TWO = 1 << np.arange(62, dtype=np.int64)
+
+
 def _mask(flags: np.ndarray) -> int:
     """Bit i set where flags[i] is true."""
-    m = 0
-    for i, f in enumerate(flags.tolist()):
-        if f:
-            m |= 1 << i
-    return m
+    if not flags.any():
+        return 0
+    return int(flags @ _POWERS_OF_TWO[: flags.shape[0]])
 
 
 def require_finite(name: str, values: np.ndarray) -> np.ndarray:

@@ -1,0 +1,153 @@
+"""The master's whole per-cycle control, one object: what the real-time node and the lockstep simulation wrap.
+
+One cycle (DESIGN.md section 3, step 4):
+  operator wrench (JR3, sensor frame) -> world frame at the handle centre
+  admittance  M x'' + D x' = h_ext - g h_r (+ workspace wall)           -> x_r, x_r'
+  partitioned IK: inverse function (4)-(6) for translation, (7) for rotation -> q_r, q_r', q_r''
+  safety: reference clipped to the joint limits and rate limited; measured q checked against its limits
+  computed torque on the Pinocchio model -> tau; torque limits and slew; currents with their limits
+g in [0, 1] fades the displayed force (the link layer lowers it on link loss). The pose sent to the slave is
+the admittance reference x_r, which is the handle pose under perfect position tracking (the paper's x_m = x_r).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from teleop.controllers import quaternion as quat
+from teleop.controllers.admittance import Admittance
+from teleop.controllers.computed_torque import ComputedTorque
+from teleop.controllers.master_params import MasterConfig
+from teleop.controllers.robot_model import RobotModel
+from teleop.controllers.rotational_ik import RotationalIK
+from teleop.controllers.safety import limit_joint_reference, limit_torque, require_finite, require_within, torque_to_current
+from teleop.controllers.vishard10_kinematics import ViSHaRD10Kinematics
+
+# measured joint positions may exceed the configured limits by this much before the state is refused [rad]
+POSITION_TOLERANCE_RAD = 0.05
+# the IK input stays this fraction of the wall margin inside the inverse function's singular edges
+IK_DOMAIN_FRACTION = 0.8
+
+
+@dataclass(slots=True)
+class MasterOutput:
+    """Everything one master cycle produces. Arrays are fresh each cycle (safe to keep)."""
+
+    current_a: np.ndarray  # (10,) motor current setpoints
+    torque_nm: np.ndarray  # (10,) joint torques after shaping
+    q_ref_rad: np.ndarray  # (10,) joint reference
+    p_ref_m: np.ndarray  # (3,) handle reference position, master base frame: sent to the slave
+    quat_ref: np.ndarray  # (4,) handle reference orientation [w, x, y, z]
+    v_ref_m_s: np.ndarray  # (3,) reference linear velocity
+    omega_ref_rad_s: np.ndarray  # (3,) reference angular velocity, world frame
+    wrench_operator: np.ndarray  # (6,) operator wrench on the handle, world frame, handle centre
+    in_wall: int  # bit i: the reference is beyond the workspace wall on axis i
+    clipped: int  # bits 0-9 reference clipped, 10-19 torque clipped, 20-29 current clipped
+
+
+def sensor_wrench_to_world(R_world_sensor: np.ndarray, r_point_sensor: np.ndarray, wrench_sensor: np.ndarray) -> np.ndarray:
+    """[f, m] (6,) measured in a sensor frame -> world frame, moment about a point at r_point_sensor from it.
+
+    R_world_sensor (3, 3); r_point_sensor (3,) [m], world frame: sensor origin minus the point.
+    m_point = R m_s + r x (R f_s). Scalar arithmetic: cheaper than numpy for 3-vectors.
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_world_sensor.tolist()
+    fsx, fsy, fsz, msx, msy, msz = wrench_sensor.tolist()
+    rx, ry, rz = r_point_sensor.tolist()
+    fx = r00 * fsx + r01 * fsy + r02 * fsz
+    fy = r10 * fsx + r11 * fsy + r12 * fsz
+    fz = r20 * fsx + r21 * fsy + r22 * fsz
+    return np.array((
+        fx, fy, fz,
+        r00 * msx + r01 * msy + r02 * msz + ry * fz - rz * fy,
+        r10 * msx + r11 * msy + r12 * msz + rz * fx - rx * fz,
+        r20 * msx + r21 * msy + r22 * msz + rx * fy - ry * fx,
+    ))
+
+
+class MasterPipeline:
+    """Admittance + partitioned IK + computed torque + safety for ViSHaRD10. Not thread-safe; real-time safe."""
+
+    def __init__(self, cfg: MasterConfig, model: RobotModel):
+        self.cfg = cfg
+        self.model = model
+        self.dt = cfg.loop.period_ns * 1e-9
+        self.kinematics = ViSHaRD10Kinematics(model)
+        self.lo, self.hi = self.kinematics.workspace_bounds(cfg.workspace)
+        inset = (1.0 - IK_DOMAIN_FRACTION) * cfg.workspace.margin_m
+        g = self.kinematics.geometry
+        edge = np.array((2 * g.l3, 2 * g.l1, 2 * g.l6))
+        centre = self.kinematics.workspace_centre()
+        self._ik_lo, self._ik_hi = centre - edge + inset, centre + edge - inset
+        self.admittance = Admittance(cfg.admittance, cfg.workspace, self.lo, self.hi, self.dt)
+        self.rotational_ik = RotationalIK(cfg.inverse_kinematics)
+        self.joint_control = ComputedTorque(cfg.joint_control, model)
+        self._sensor_id = model.frame_id("sensor")
+        self._handle_id = model.frame_id("handle")
+        self._names = tuple(j.name for j in model.joints)
+        self.reset(self.kinematics.home_q())
+
+    def reset(self, q_measured: np.ndarray) -> None:
+        """Start holding the handle where it is: admittance at rest at the measured pose."""
+        q = np.array(q_measured, dtype=float)
+        p, self.q_rot_star = self.kinematics.split(q)
+        self.admittance.reset(p, self.kinematics.handle_quaternion(self.q_rot_star))
+        self.q_ref = q.copy()
+        self.dq_ref = np.zeros(self.model.n)
+        self.tau = np.zeros(self.model.n)
+
+    def sensor_wrench_to_world(self, q: np.ndarray, wrench_sensor: np.ndarray) -> np.ndarray:
+        """Operator wrench [N, N m] (6,) from the JR3 frame to the world frame, moments about the handle centre."""
+        data = self.model.data
+        pin.framesForwardKinematics(self.model.model, data, q)
+        oMs = data.oMf[self._sensor_id]
+        return sensor_wrench_to_world(oMs.rotation, oMs.translation - data.oMf[self._handle_id].translation,
+                                      wrench_sensor)
+
+    def step(self, q: np.ndarray, dq: np.ndarray, wrench_sensor: np.ndarray, wrench_feedback: np.ndarray,
+             feedback_gain: float = 1.0) -> MasterOutput:
+        """One control period.
+
+        q [rad], dq [rad/s] (10,): measured joints. wrench_sensor (6,): the operator's wrench on the handle in
+        the JR3 frame. wrench_feedback (6,): h_r, the wrench the slave's tool applies to its environment,
+        master base frame. Raises UnsafeCommand on non-finite input or a measured q outside its limits.
+        """
+        require_within("q", q, self.model.limits.position_min_rad, self.model.limits.position_max_rad,
+                       POSITION_TOLERANCE_RAD, self._names)
+        require_finite("dq", dq)
+        require_finite("operator wrench", wrench_sensor)
+        require_finite("feedback wrench", wrench_feedback)
+        h_ext = self.sensor_wrench_to_world(q, wrench_sensor)
+        adm = self.admittance
+        adm.step(h_ext - feedback_gain * wrench_feedback)
+
+        p_ik = np.minimum(np.maximum(adm.p_ref, self._ik_lo), self._ik_hi)
+        q_trans, jac = self.kinematics.inverse_function_and_jacobian(p_ik)
+        dq_trans = jac @ adm.v_ref
+        self.q_rot_star, dq_rot_star = self.rotational_ik.step(self.q_rot_star, adm.quat_ref, adm.omega_ref, self.dt)
+        q_ref = self.kinematics.assemble(q_trans, self.q_rot_star)
+        dq_ref = self.kinematics.assemble_velocity(dq_trans, dq_rot_star)
+        q_ref, clipped_ref = limit_joint_reference(q_ref, self.q_ref, self.dt, self.model.limits)
+        ddq_ref = (dq_ref - self.dq_ref) * (1.0 / self.dt)
+        self.q_ref, self.dq_ref = q_ref, dq_ref
+
+        tau = self.joint_control.torque(q, dq, q_ref, dq_ref, ddq_ref)
+        tau, clipped_tau = limit_torque(tau, self.tau, self.dt, self.model.limits)
+        current, clipped_cur = torque_to_current(tau, self.model.limits)
+        self.tau = tau
+        walls = adm.in_wall().tolist()
+        return MasterOutput(
+            current_a=current,
+            torque_nm=tau,
+            q_ref_rad=q_ref,
+            p_ref_m=adm.p_ref,
+            quat_ref=adm.quat_ref,
+            v_ref_m_s=adm.v_ref,
+            omega_ref_rad_s=adm.omega_ref,
+            wrench_operator=h_ext,
+            in_wall=walls[0] | (walls[1] << 1) | (walls[2] << 2),
+            clipped=clipped_ref | (clipped_tau << 10) | (clipped_cur << 20),
+        )

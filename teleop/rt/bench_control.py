@@ -1,0 +1,151 @@
+"""Benchmark of both sides' control steps at realistic states (the budgets of DESIGN.md section 11).
+
+Each pipeline is stepped >= 10000 times along a moving, contact-making trajectory with perfect joint
+tracking (the measured joints are the previous reference), exactly as the real-time node calls it: gc
+frozen and disabled during the timed loop, as the node does after start-up. The floor is the Pinocchio
+calls one step makes, timed alone with the same arguments: what no Python-side work can go below.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from teleop.controllers.master_params import MasterConfig
+from teleop.controllers.master_pipeline import MasterPipeline
+from teleop.controllers.models import master_model, slave_model
+from teleop.controllers.slave_params import SlaveConfig
+from teleop.controllers.slave_pipeline import SlaveCommand, SlavePipeline
+
+BUDGET_P50_US = 100.0
+BUDGET_P99_US = 250.0
+
+
+@dataclass(frozen=True)
+class StepTimes:
+    p50_us: float
+    p99_us: float
+    max_us: float
+    mean_us: float
+
+    @classmethod
+    def of(cls, ns: np.ndarray) -> "StepTimes":
+        us = ns / 1000.0
+        return cls(*(float(v) for v in (np.percentile(us, 50), np.percentile(us, 99), us.max(), us.mean())))
+
+
+def _timed(fn, steps: int) -> np.ndarray:
+    """fn(k) for k in range(steps), each call timed with perf_counter_ns, gc frozen and off."""
+    out = np.empty(steps, dtype=np.int64)
+    clock = time.perf_counter_ns
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        for k in range(steps):
+            t0 = clock()
+            fn(k)
+            out[k] = clock() - t0
+    finally:
+        gc.enable()
+        gc.unfreeze()
+    return out
+
+
+def operator_wrench(k: int, dt: float) -> np.ndarray:
+    """A hand pushing the handle around a slow figure-eight with twisting, in the JR3 frame [N, N m]."""
+    t = k * dt
+    return np.array((
+        6.0 * math.sin(0.7 * t), 5.0 * math.sin(1.4 * t), 3.0 * math.cos(0.5 * t),
+        0.15 * math.sin(0.9 * t), 0.1 * math.cos(0.6 * t), 0.2 * math.sin(0.4 * t),
+    ))
+
+
+def contact_wrench(k: int, dt: float) -> np.ndarray:
+    """Intermittent contact at the slave's tool, world frame [N, N m]: pressing phases every 2 s."""
+    t = k * dt
+    press = max(0.0, math.sin(math.pi * t / 2.0))
+    return np.array((1.0 * press, -0.5 * press, 15.0 * press, 0.05 * press, 0.02, 0.3 * press))
+
+
+def bench_master(cfg: MasterConfig, steps: int) -> tuple[StepTimes, StepTimes, MasterPipeline]:
+    model = master_model(cfg)
+    pipe = MasterPipeline(cfg, model)
+    dt = pipe.dt
+    wrenches = [operator_wrench(k, dt) for k in range(steps)]
+    feedback = [contact_wrench(k, dt) for k in range(steps)]
+    state = {"q": pipe.q_ref.copy(), "dq": np.zeros(model.n)}
+
+    def one(k):
+        out = pipe.step(state["q"], state["dq"], wrenches[k], feedback[k])
+        state["q"], state["dq"] = out.q_ref_rad, pipe.dq_ref
+
+    times = StepTimes.of(_timed(one, steps))
+    q, dq, a = state["q"], state["dq"], np.zeros(model.n)
+    m, d = model.model, model.data
+
+    def floor(_k):
+        pin.framesForwardKinematics(m, d, q)
+        pin.rnea(m, d, q, dq, a)
+
+    return times, StepTimes.of(_timed(floor, steps)), pipe
+
+
+def bench_slave(cfg: SlaveConfig, steps: int, master_poses) -> tuple[StepTimes, StepTimes, SlavePipeline]:
+    model = slave_model(cfg)
+    pipe = SlavePipeline(cfg, model)
+    dt = pipe.dt
+    commands = [SlaveCommand(p_master_m=p, quat_master=qm, psi_rad=None, engage=True) for p, qm in master_poses]
+    wrenches = [contact_wrench(k, dt) for k in range(steps)]
+    state = {"q": pipe.q_d.copy(), "dq": np.zeros(model.n)}
+
+    def one(k):
+        pipe.step(state["q"], state["dq"], wrenches[k], commands[k % len(commands)])
+        state["q"], state["dq"] = pipe.q_d, pipe.dq_d
+
+    times = StepTimes.of(_timed(one, steps))
+    floor = pipe.pinocchio_floor_call(state["q"], state["dq"])
+    return times, StepTimes.of(_timed(lambda _k: floor(), steps)), pipe
+
+
+def master_reference_path(cfg: MasterConfig, steps: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The master's reference poses under the benchmark's operator: the slave follows the same motion."""
+    pipe = MasterPipeline(cfg, master_model(cfg))
+    q, dq, zero = pipe.q_ref.copy(), np.zeros(10), np.zeros(6)
+    poses = []
+    for k in range(steps):
+        out = pipe.step(q, dq, operator_wrench(k, pipe.dt), zero)
+        q, dq = out.q_ref_rad, pipe.dq_ref
+        poses.append((out.p_ref_m.copy(), out.quat_ref.copy()))
+    return poses
+
+
+def run(master_cfg: MasterConfig, slave_cfg: SlaveConfig, steps: int = 10000) -> dict:
+    """The benchmark's JSON object (see README)."""
+    master_times, master_floor, _ = bench_master(master_cfg, steps)
+    poses = master_reference_path(master_cfg, steps)
+    slave_times, slave_floor, _ = bench_slave(slave_cfg, steps, poses)
+    result = {
+        "steps": steps,
+        "slave_step_us_p50": round(slave_times.p50_us, 2),
+        "slave_step_us_p99": round(slave_times.p99_us, 2),
+        "slave_step_us_max": round(slave_times.max_us, 2),
+        "master_step_us_p50": round(master_times.p50_us, 2),
+        "master_step_us_p99": round(master_times.p99_us, 2),
+        "master_step_us_max": round(master_times.max_us, 2),
+        "slave_pinocchio_floor_us": round(slave_floor.p50_us, 2),
+        "master_pinocchio_floor_us": round(master_floor.p50_us, 2),
+        "slave_ik_iterations_per_cycle": slave_cfg.configuration_control.iterations_per_cycle,
+        "budget_p50_us": BUDGET_P50_US,
+        "budget_p99_us": BUDGET_P99_US,
+    }
+    result["within_budget"] = all(
+        result[f"{side}_step_us_p50"] <= BUDGET_P50_US and result[f"{side}_step_us_p99"] <= BUDGET_P99_US
+        for side in ("slave", "master")
+    )
+    return result

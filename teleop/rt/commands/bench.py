@@ -1,0 +1,51 @@
+"""`teleop bench control [--json]`: time both sides' control steps against the budgets of DESIGN.md section 11."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from teleop.rt.config import load_master_config, load_slave_config
+
+DEFAULT_MASTER = Path("config/master.toml")
+DEFAULT_SLAVE = Path("config/slave.toml")
+MIN_STEPS = 10000
+
+
+def _steps(text: str) -> int:
+    import argparse
+
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--steps = {text!r}: expected an integer >= {MIN_STEPS}") from None
+    if n < MIN_STEPS:
+        raise argparse.ArgumentTypeError(f"--steps = {n}: allowed >= {MIN_STEPS} (percentiles need the samples)")
+    return n
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bench", help="benchmarks (not timed tests): control")
+    which = p.add_subparsers(dest="bench", required=True)
+    c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
+    c.add_argument("--master", type=Path, default=DEFAULT_MASTER)
+    c.add_argument("--slave", type=Path, default=DEFAULT_SLAVE)
+    c.add_argument("--steps", type=_steps, default=MIN_STEPS, help=f"steps per side (>= {MIN_STEPS})")
+    c.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from teleop.rt import bench_control
+
+    result = bench_control.run(load_master_config(args.master), load_slave_config(args.slave), args.steps)
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"control step over {result['steps']} steps at realistic states (budget p50 <= "
+          f"{result['budget_p50_us']:.0f} us, p99 <= {result['budget_p99_us']:.0f} us):")
+    for side in ("master", "slave"):
+        print(f"  {side:6s}  p50 {result[f'{side}_step_us_p50']:7.1f} us   p99 {result[f'{side}_step_us_p99']:7.1f} us"
+              f"   max {result[f'{side}_step_us_max']:7.1f} us   Pinocchio floor {result[f'{side}_pinocchio_floor_us']:5.1f} us")
+    print("  within budget" if result["within_budget"] else "  OVER BUDGET")
+    return 0

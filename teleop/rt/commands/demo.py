@@ -1,0 +1,41 @@
+"""`teleop demo`: the most end-to-end job there is, run from a fresh clone by `make demo`.
+
+Until the lockstep simulation exists it runs, in order and saying so: the config check of both sides
+(configs, URDFs, Pinocchio models), the Sec. 4 stability analysis for the configured gains (summary and
+plot), and the control-step benchmark of both sides' full pipelines.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from teleop.rt import cli
+
+CONFIG_DIR = Path("config")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("demo", help="run the end-to-end demo (config check, analysis, control benchmark)")
+    p.add_argument("--config-dir", type=Path, default=CONFIG_DIR, help="folder with master.toml and slave.toml")
+    p.add_argument("--out", type=Path, default=Path("runs"), help="folder for the plots")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    master, slave = args.config_dir / "master.toml", args.config_dir / "slave.toml"
+    jobs = [
+        ("config check of the master", ["config", "check", "master", str(master)]),
+        ("config check of the slave", ["config", "check", "slave", str(slave)]),
+        ("Sec. 4 stability analysis", ["analyze", "--master", str(master), "--slave", str(slave),
+                                       "--out", str(args.out / "analysis.png")]),
+        ("control-step benchmark", ["bench", "control", "--master", str(master), "--slave", str(slave)]),
+    ]
+    for i, (title, argv) in enumerate(jobs, 1):
+        print(f"\n== demo {i}/{len(jobs)}: {title}: teleop {' '.join(argv)}", flush=True)
+        code = cli.main(argv)
+        if code != 0:
+            print(f"demo: step {i} ({title}) failed with exit code {code}")
+            return code
+    print("\ndemo: done. The lockstep simulation of the paper's experiments is not built yet; "
+          "this demo ran the configs, the analysis and the control benchmark.")
+    return 0
