@@ -69,3 +69,10 @@ def test_normalize_refuses_zero_and_nan():
         quat.normalize(np.zeros(4))
     with pytest.raises(ValueError):
         quat.normalize(np.array([np.nan, 0, 0, 1.0]))
+
+
+def test_fused_products_equal_their_definitions():
+    rng = np.random.default_rng(8)
+    for a, b in random_quats(rng, 200).reshape(100, 2, 4):
+        np.testing.assert_allclose(quat.multiply_conjugate(a, b), quat.multiply(a, quat.conjugate(b)), atol=1e-15)
+        np.testing.assert_allclose(quat.multiply_conjugate_left(a, b), quat.multiply(quat.conjugate(a), b), atol=1e-15)

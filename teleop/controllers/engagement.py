@@ -23,6 +23,7 @@ class Clutch:
         self.scale = params.position_scale
         self.quat_sm = quat.from_rotation_vector(np.array(params.rotation_slave_master))
         self.R_sm = quat.to_matrix(self.quat_sm)
+        self._rotated = bool(np.any(np.array(params.rotation_slave_master) != 0.0))
         self.engaged = False
         self.p_hold = np.zeros(3)
         self.quat_hold = quat.IDENTITY.copy()
@@ -30,6 +31,7 @@ class Clutch:
         self._quat_m0 = quat.IDENTITY.copy()
         self._p_s0 = np.zeros(3)
         self._quat_s0 = quat.IDENTITY.copy()
+        self._anchor(self._p_m0, self._quat_m0)
 
     def hold(self, p_slave, quat_slave) -> None:
         """Disengage (if engaged) and hold this desired pose (e.g. the measured pose at start-up)."""
@@ -42,6 +44,11 @@ class Clutch:
         self._quat_m0 = np.array(quat_master, dtype=float)
         self._p_s0 = self.p_hold.copy()
         self._quat_s0 = self.quat_hold.copy()
+        # p_d = offset + (s R_sm) p_m and Q_d = Q_sm Q_m C, with the constant parts folded at the anchor
+        self._sR = self.scale * self.R_sm
+        self._offset = self._p_s0 - self._sR @ self._p_m0
+        c = quat.multiply(quat.conjugate(self._quat_m0), quat.multiply(quat.conjugate(self.quat_sm), self._quat_s0))
+        self._quat_right = c
 
     def set_scale(self, scale: float, p_master, quat_master) -> None:
         """Change the position scale without a jump: re-anchor at the current target."""
@@ -58,9 +65,9 @@ class Clutch:
         self.engaged = bool(engage)
         if not engage:
             return self.p_hold, self.quat_hold
-        p_d = self._p_s0 + self.scale * (self.R_sm @ (p_master - self._p_m0))
-        delta_m = quat.multiply(quat_master, quat.conjugate(self._quat_m0))
-        delta_s = quat.multiply(quat.multiply(self.quat_sm, delta_m), quat.conjugate(self.quat_sm))
-        quat_d = quat.multiply(delta_s, self._quat_s0)
+        p_d = self._offset + self._sR @ p_master
+        quat_d = quat.multiply(quat_master, self._quat_right)
+        if self._rotated:
+            quat_d = quat.multiply(self.quat_sm, quat_d)
         self.p_hold, self.quat_hold = p_d, quat_d
         return p_d, quat_d

@@ -35,6 +35,8 @@ class PositionBasedImpedance:
             np.array(params.stiffness_n_per_m + params.stiffness_n_m_per_rad),
             dt,
         )
+        z = self._zoh
+        self._coeffs = [tuple(float(a[i]) for a in (z.a11, z.a12, z.a21, z.a22, z.b1, z.b2)) for i in range(6)]
         self.reset()
 
     def reset(self) -> None:
@@ -62,18 +64,25 @@ class PositionBasedImpedance:
         """Advance one sample; returns the compliant frame (p_c [m] (3,), Q_c (4,)). Real-time safe.
 
         wrench: [f (N), mu (N m)] (6,), applied by the tool to the environment, world frame, tool point.
+        Scalar arithmetic over the six axes: several times cheaper than numpy on (6,) arrays.
         """
-        phi = quat.to_rotation_vector(self.quat_dc)
-        px, py, pz = phi.tolist()
-        sx, sy, sz = self._spring_torque(self.quat_dc.tolist())
-        k = self._k_rot
-        correction = np.array((0.0, 0.0, 0.0, k[0] * px - sx, k[1] * py - sy, k[2] * pz - sz))
-        x = np.concatenate((self.p_dc, phi))
-        v = np.concatenate((self.v_dc, self.omega_dc))
-        x_next, v_next = self._zoh.step(x, v, wrench + correction)
-        self.p_dc, phi_next = x_next[:3], x_next[3:]
-        self.v_dc, self.omega_dc = v_next[:3], v_next[3:]
-        self.quat_dc = quat.normalize(quat.multiply(quat.from_rotation_vector(phi_next - phi), self.quat_dc))
+        quat_dc = self.quat_dc.tolist()
+        phi = quat.to_rotation_vector(quat_dc).tolist()
+        spring = self._spring_torque(quat_dc)
+        u = wrench.tolist()
+        for i in range(3):  # the held correction: true spring minus the linear spring of the ZOH
+            u[3 + i] += self._k_rot[i] * phi[i] - spring[i]
+        x = self.p_dc.tolist() + phi
+        v = self.v_dc.tolist() + self.omega_dc.tolist()
+        x_next, v_next = [], []
+        for (a11, a12, a21, a22, b1, b2), xi, vi, ui in zip(self._coeffs, x, v, u):
+            x_next.append(a11 * xi + a12 * vi + b1 * ui)
+            v_next.append(a21 * xi + a22 * vi + b2 * ui)
+        self.p_dc = np.array(x_next[:3])
+        self.v_dc = np.array(v_next[:3])
+        self.omega_dc = np.array(v_next[3:])
+        dphi = np.array((x_next[3] - phi[0], x_next[4] - phi[1], x_next[5] - phi[2]))
+        self.quat_dc = quat.normalize(quat.multiply(quat.from_rotation_vector(dphi), quat_dc))
         p_c = p_d - self.p_dc
-        quat_c = quat.multiply(quat.conjugate(self.quat_dc), quat_d)
+        quat_c = quat.multiply_conjugate_left(self.quat_dc, quat_d)
         return p_c, quat_c

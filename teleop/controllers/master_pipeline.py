@@ -25,6 +25,7 @@ from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.rotational_ik import RotationalIK
 from teleop.controllers.safety import limit_joint_reference, limit_torque, require_finite, require_within, torque_to_current
 from teleop.controllers.vishard10_kinematics import ViSHaRD10Kinematics
+from teleop.controllers.wrench import sensor_wrench_to_world
 
 # measured joint positions may exceed the configured limits by this much before the state is refused [rad]
 POSITION_TOLERANCE_RAD = 0.05
@@ -46,26 +47,6 @@ class MasterOutput:
     wrench_operator: np.ndarray  # (6,) operator wrench on the handle, world frame, handle centre
     in_wall: int  # bit i: the reference is beyond the workspace wall on axis i
     clipped: int  # bits 0-9 reference clipped, 10-19 torque clipped, 20-29 current clipped
-
-
-def sensor_wrench_to_world(R_world_sensor: np.ndarray, r_point_sensor: np.ndarray, wrench_sensor: np.ndarray) -> np.ndarray:
-    """[f, m] (6,) measured in a sensor frame -> world frame, moment about a point at r_point_sensor from it.
-
-    R_world_sensor (3, 3); r_point_sensor (3,) [m], world frame: sensor origin minus the point.
-    m_point = R m_s + r x (R f_s). Scalar arithmetic: cheaper than numpy for 3-vectors.
-    """
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_world_sensor.tolist()
-    fsx, fsy, fsz, msx, msy, msz = wrench_sensor.tolist()
-    rx, ry, rz = r_point_sensor.tolist()
-    fx = r00 * fsx + r01 * fsy + r02 * fsz
-    fy = r10 * fsx + r11 * fsy + r12 * fsz
-    fz = r20 * fsx + r21 * fsy + r22 * fsz
-    return np.array((
-        fx, fy, fz,
-        r00 * msx + r01 * msy + r02 * msz + ry * fz - rz * fy,
-        r10 * msx + r11 * msy + r12 * msz + rz * fx - rx * fz,
-        r20 * msx + r21 * msy + r22 * msz + rx * fy - ry * fx,
-    ))
 
 
 class MasterPipeline:

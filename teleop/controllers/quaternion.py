@@ -59,6 +59,20 @@ def multiply_conjugate(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+def multiply_conjugate_left(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a^-1 * b for unit quaternions, in one product."""
+    aw, ax, ay, az = _floats(a)
+    bw, bx, by, bz = _floats(b)
+    return np.array(
+        (
+            aw * bw + ax * bx + ay * by + az * bz,
+            aw * bx - ax * bw - ay * bz + az * by,
+            aw * by + ax * bz - ay * bw - az * bx,
+            aw * bz - ax * by + ay * bx - az * bw,
+        )
+    )
+
+
 def normalize(q: np.ndarray) -> np.ndarray:
     """q / |q|; raises ValueError for a zero or non-finite quaternion."""
     w, x, y, z = _floats(q)

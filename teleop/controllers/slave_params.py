@@ -21,6 +21,7 @@ class SlaveRobot:
     wrist_frame: str = spec(doc="frame at the wrist centre W")
     sensor_frame: str = spec(doc="frame of the JR3 sensor (the measured wrench's point)")
     tool_frame: str = spec(doc="frame of the tool tip (the controlled pose)")
+    home_q_rad: tuple[float, ...] | None = spec(None, length=7, doc="a working pose away from singularities")
 
 
 @dataclass(frozen=True, kw_only=True)

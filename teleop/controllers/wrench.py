@@ -1,0 +1,31 @@
+"""Moving a measured wrench between frames and points."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def sensor_wrench_to_world(R_world_sensor: np.ndarray, r_sensor_from_point: np.ndarray,
+                           wrench_sensor: np.ndarray) -> np.ndarray:
+    """[f, m] (6,) measured in a sensor frame -> world frame, moment about a point.
+
+    R_world_sensor (3, 3); r_sensor_from_point (3,) [m], world frame: the sensor origin minus the point.
+    m_point = R m_s + r x (R f_s). Scalar arithmetic: several times cheaper than numpy for 3-vectors.
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_world_sensor.tolist()
+    fsx, fsy, fsz, msx, msy, msz = wrench_sensor.tolist()
+    rx, ry, rz = r_sensor_from_point.tolist()
+    fx = r00 * fsx + r01 * fsy + r02 * fsz
+    fy = r10 * fsx + r11 * fsy + r12 * fsz
+    fz = r20 * fsx + r21 * fsy + r22 * fsz
+    return np.array((
+        fx, fy, fz,
+        r00 * msx + r01 * msy + r02 * msz + ry * fz - rz * fy,
+        r10 * msx + r11 * msy + r12 * msz + rz * fx - rx * fz,
+        r20 * msx + r21 * msy + r22 * msz + rx * fy - ry * fx,
+    ))
+
+
+def rotate_wrench(R: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+    """[R f, R m] (6,): the same wrench about the same point, in a rotated frame."""
+    return np.concatenate((R @ wrench[:3], R @ wrench[3:]))
