@@ -42,7 +42,7 @@ def test_shipped_configs_load_into_frozen_objects():
         ("master", "period_ns = 1_000_000", "period_ns = 1.5e6", r"loop\.period_ns = 1500000\.0: expected an integer"),
         ("master", "period_ns = 1_000_000", "period_ns = 50", r"loop\.period_ns = 50: allowed >= 100000 and <= 1e\+07"),
         ("master", "margin_m = 0.05", "margin_m = nan", r"workspace\.margin_m = nan: expected a finite number"),
-        ("slave", "iterations_per_cycle = 2", "iterations_per_cycle = true", r"configuration_control\.iterations_per_cycle = True: expected an integer"),
+        ("slave", "iterations_per_cycle = 1", "iterations_per_cycle = true", r"configuration_control\.iterations_per_cycle = True: expected an integer"),
         ("slave", 'tool_frame = "tool"', "", r"missing key robot\.tool_frame"),
         ("slave", "position_max_rad = 2.9", "position_max_rad = -3.0", r"robot\.joints\[0\]\.position_min_rad = .* must be < position_max_rad = -3\.0 \(joint shoulder_1\)"),
         ("slave", 'urdf = "package://teleop/models/slave_srs7.urdf"', 'urdf = "nowhere.urdf"', r"robot\.urdf = 'nowhere\.urdf': URDF 'nowhere\.urdf' not found"),

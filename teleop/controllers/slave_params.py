@@ -29,6 +29,10 @@ class SwivelParams:
     reference_vector: Vec3 = spec((0.0, 0.0, 1.0), doc="psi = 0 where the elbow lies in the plane of S-W and this")
     singular_distance_m: float = spec(0.02, gt=0, doc="elbow offset from S-W below which psi is damped")
 
+    def __post_init__(self):
+        if sum(c * c for c in self.reference_vector) < 1e-18:
+            raise ValueError(f"reference_vector = {list(self.reference_vector)}: must be a non-zero vector")
+
 
 @dataclass(frozen=True, kw_only=True)
 class ImpedanceParams:
@@ -60,7 +64,7 @@ class StiffnessControlParams:
 class ConfigurationControlParams:
     """Newton on x_E = [y, psi] with the 7x7 augmented Jacobian, damped near algorithmic singularities."""
 
-    iterations_per_cycle: int = spec(2, ge=1, le=20)
+    iterations_per_cycle: int = spec(1, ge=1, le=20, doc="Newton iterations per control cycle")
     tolerance_m: float = spec(1e-7, gt=0)
     tolerance_rad: float = spec(1e-7, gt=0)
     max_step_rad: float = spec(0.2, gt=0, doc="largest joint change of one Newton step")

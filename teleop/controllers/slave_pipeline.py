@@ -1,0 +1,172 @@
+"""The slave's whole per-cycle control, one object: what the real-time node and the lockstep simulation wrap.
+
+One cycle (DESIGN.md section 3, step 4):
+  kinematics at the measured q: tool pose, psi, the 7x7 augmented Jacobian J(q)
+  measured wrench (JR3, sensor frame) -> world frame at the tool point
+  clutch: master pose -> desired tool pose (offsets captured at engage; held while disengaged)
+  impedance (8)-(15): desired -> compliant frame
+  configuration control: Newton on x_E = [compliant pose, psi_d], warm-started at the last q_d
+  safety: q_d clipped to the joint limits and rate limited
+  stiffness control (16)-(17) with gravity, Coriolis and inertia compensation -> tau; torque and current limits
+The feedback for the master is the measured wrench at the tool, rotated into the master's base frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from teleop.controllers.configuration_control import ConfigurationControl
+from teleop.controllers.engagement import Clutch
+from teleop.controllers.impedance import PositionBasedImpedance
+from teleop.controllers.robot_model import RobotModel
+from teleop.controllers.safety import limit_joint_reference, limit_torque, require_finite, require_within, torque_to_current
+from teleop.controllers.slave_kinematics import SlaveKinematics
+from teleop.controllers.slave_params import SlaveConfig
+from teleop.controllers.stiffness_control import StiffnessController
+from teleop.controllers.wrench import rotate_wrench, sensor_wrench_to_world
+
+POSITION_TOLERANCE_RAD = 0.05  # measured q may exceed its configured limits by this before it is refused
+
+
+@dataclass(frozen=True, slots=True)
+class SlaveCommand:
+    """What the slave needs from the master each cycle (decoded from the link's command packet)."""
+
+    p_master_m: np.ndarray  # (3,) handle position, master base frame
+    quat_master: np.ndarray  # (4,) handle orientation [w, x, y, z]
+    psi_rad: float | None  # elbow swivel command, or None: keep the swivel angle held since engaging
+    engage: bool
+
+
+@dataclass(slots=True)
+class SlaveOutput:
+    """Everything one slave cycle produces. Arrays are fresh each cycle (safe to keep)."""
+
+    current_a: np.ndarray  # (7,) motor current setpoints
+    torque_nm: np.ndarray  # (7,) joint torques after shaping
+    q_d_rad: np.ndarray  # (7,) joint reference from configuration control
+    p_tool_m: np.ndarray  # (3,) measured tool position, slave base frame
+    quat_tool: np.ndarray  # (4,) measured tool orientation
+    psi_rad: float  # measured swivel angle
+    p_desired_m: np.ndarray  # (3,) desired tool position (from the clutch)
+    quat_desired: np.ndarray  # (4,)
+    p_compliant_m: np.ndarray  # (3,) compliant tool position (impedance output)
+    quat_compliant: np.ndarray  # (4,)
+    psi_desired_rad: float
+    wrench_tool_world: np.ndarray  # (6,) tool on environment, slave base frame, tool point
+    wrench_feedback: np.ndarray  # (6,) the same in the master's base frame: h_r for the master
+    ik_converged: bool
+    clipped: int  # bits 0-6 reference clipped, 7-13 torque clipped, 14-20 current clipped
+
+
+class SlavePipeline:
+    """Clutch + impedance + configuration control + stiffness control + safety. Real-time safe, one owner."""
+
+    def __init__(self, cfg: SlaveConfig, model: RobotModel):
+        self.cfg = cfg
+        self.model = model
+        self.dt = cfg.loop.period_ns * 1e-9
+        self.kinematics = SlaveKinematics(model, cfg.swivel)
+        self.configuration_control = ConfigurationControl(self.kinematics, cfg.configuration_control)
+        self.impedance = PositionBasedImpedance(cfg.impedance, self.dt)
+        self.stiffness = StiffnessController(cfg.stiffness_control, model)
+        self.clutch = Clutch(cfg.engagement)
+        self.R_master_slave = self.clutch.R_sm.T.copy()
+        self._sensor_id = model.frame_id("sensor")
+        self._names = tuple(j.name for j in model.joints)
+        self.reset(self.home_q())
+
+    def home_q(self) -> np.ndarray:
+        """The configured working pose, or the middle of every joint range."""
+        if self.cfg.robot.home_q_rad is not None:
+            return np.array(self.cfg.robot.home_q_rad)
+        return 0.5 * (self.model.limits.position_min_rad + self.model.limits.position_max_rad)
+
+    def reset(self, q_measured: np.ndarray) -> None:
+        """Hold the measured pose: reference = measured q, clutch holding the measured tool pose and psi."""
+        q = np.array(q_measured, dtype=float)
+        p, quat_tool, psi = self.kinematics.forward(q)
+        self.clutch.hold(p, quat_tool)
+        self.impedance.reset()
+        self.psi_hold = psi
+        self.q_d = q.copy()
+        self.dq_d = np.zeros(self.model.n)
+        self.tau = np.zeros(self.model.n)
+
+    def step(self, q: np.ndarray, dq: np.ndarray, wrench_sensor: np.ndarray,
+             command: SlaveCommand | None) -> SlaveOutput:
+        """One control period.
+
+        q [rad], dq [rad/s] (7,): measured joints. wrench_sensor (6,): the wrench the tool applies to the
+        environment, JR3 frame (as the driver reports it, tool gravity removed). command: the newest valid
+        command from the master, or None (no valid command: hold the desired pose; the next engage flag
+        re-anchors the clutch). Raises UnsafeCommand on non-finite input or a measured q outside its limits.
+        """
+        limits = self.model.limits
+        require_within("q", q, limits.position_min_rad, limits.position_max_rad, POSITION_TOLERANCE_RAD, self._names)
+        require_finite("dq", dq)
+        require_finite("wrench", wrench_sensor)
+        p_tool, quat_tool, psi, jac, _, _ = self.kinematics.evaluate_raw(q)
+        oMs = self.model.data.oMf[self._sensor_id]
+        wrench = sensor_wrench_to_world(oMs.rotation, oMs.translation - p_tool, wrench_sensor)
+
+        if command is None:
+            p_des, quat_des = self.clutch.update(False, self.clutch.p_hold, self.clutch.quat_hold)
+        else:
+            if command.engage and not self.clutch.engaged:
+                self.psi_hold = psi if command.psi_rad is None else self.psi_hold
+            p_des, quat_des = self.clutch.update(command.engage, command.p_master_m, command.quat_master)
+            if command.psi_rad is not None and command.engage:
+                self.psi_hold = float(command.psi_rad)
+        p_c, quat_c = self.impedance.step(p_des, quat_des, wrench)
+
+        ik = self.configuration_control.step(self.q_d, p_c, quat_c, self.psi_hold)
+        q_d, clipped_ref = limit_joint_reference(ik.q, self.q_d, self.dt, limits)
+        dq_d = (q_d - self.q_d) * (1.0 / self.dt)
+        ddq_d = (dq_d - self.dq_d) * (1.0 / self.dt)
+        self.q_d, self.dq_d = q_d, dq_d
+
+        tau = self.stiffness.torque(jac, q, dq, q_d, dq_d, ddq_d)
+        tau, clipped_tau = limit_torque(tau, self.tau, self.dt, limits)
+        current, clipped_cur = torque_to_current(tau, limits)
+        self.tau = tau
+        return SlaveOutput(
+            current_a=current,
+            torque_nm=tau,
+            q_d_rad=q_d,
+            p_tool_m=p_tool,
+            quat_tool=quat_tool,
+            psi_rad=psi,
+            p_desired_m=p_des,
+            quat_desired=quat_des,
+            p_compliant_m=p_c,
+            quat_compliant=quat_c,
+            psi_desired_rad=self.psi_hold,
+            wrench_tool_world=wrench,
+            wrench_feedback=rotate_wrench(self.R_master_slave, wrench),
+            ik_converged=ik.converged,
+            clipped=clipped_ref | (clipped_tau << 7) | (clipped_cur << 14),
+        )
+
+    def pinocchio_floor_call(self, q: np.ndarray, dq: np.ndarray):
+        """A callable making the Pinocchio calls of one step (kinematics at q and per IK iteration, RNEA)."""
+        model, data = self.model.model, self.model.data
+        kin = self.kinematics
+        frames = (kin._tool, kin._elbow, kin._wrist)
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        passes = 1 + self.cfg.configuration_control.iterations_per_cycle
+        zero = np.zeros(self.model.n)
+
+        def call():
+            for _ in range(passes):
+                pin.computeJointJacobians(model, data, q)
+                pin.updateFramePlacements(model, data)
+                pin.SE3ToXYZQUAT(data.oMf[frames[0]])
+                for f in frames:
+                    pin.getFrameJacobian(model, data, f, lwa)
+            pin.rnea(model, data, q, dq, zero)
+
+        return call
