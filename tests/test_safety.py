@@ -10,6 +10,7 @@ from teleop.controllers.safety import (
     limit_torque,
     require_finite,
     require_within,
+    shape_torque,
     torque_to_current,
 )
 from teleop.errors import UnsafeCommand
@@ -84,3 +85,19 @@ def test_measured_state_outside_limits_is_refused_naming_the_joint():
         require_within("q", np.array([0.0, 1.6, 0.0]), LIMITS.position_min_rad, LIMITS.position_max_rad, 0.05,
                        tuple(j.name for j in JOINTS))
     require_within("q", np.array([0.0, 1.52, 0.0]), LIMITS.position_min_rad, LIMITS.position_max_rad, 0.05)
+
+
+def test_shape_torque_equals_limit_then_convert():
+    rng = np.random.default_rng(3)
+    prev = np.zeros(3)
+    for _ in range(500):
+        tau = rng.uniform(-30, 30, size=3)
+        t1, m1 = limit_torque(tau, prev, DT, LIMITS)
+        i1, n1 = torque_to_current(t1, LIMITS)
+        t2, i2, m2, n2 = shape_torque(tau, prev, DT, LIMITS)
+        np.testing.assert_allclose(t2, t1)
+        np.testing.assert_allclose(i2, i1, rtol=1e-15)
+        assert (m1, n1) == (m2, n2)
+        prev = t1
+    with pytest.raises(UnsafeCommand):
+        shape_torque(np.array([0.0, np.nan, 0.0]), prev, DT, LIMITS)

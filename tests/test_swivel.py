@@ -146,3 +146,12 @@ def test_psi_lies_in_minus_pi_exclusive_to_pi():
         assert -math.pi < psi_of(d, w, v) <= math.pi
     assert psi_of((0.0, -1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)) == math.pi  # atan2(+-0, -1) edge
     assert psi_of((0.0, -1.0, -0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)) == math.pi
+
+
+def test_psi_alone_equals_psi_of_the_full_terms():
+    from teleop.controllers.swivel import swivel_psi, swivel_terms
+
+    rng = np.random.default_rng(11)
+    for _ in range(500):
+        d, w, v = rng.normal(size=(3, 3))
+        assert swivel_psi(d, w, v) == pytest.approx(swivel_terms(d, w, v).psi, abs=1e-14)

@@ -58,6 +58,7 @@ class IKResult(NamedTuple):
     psi_error_rad: float  # wrap(psi_target - psi), signed
     damping: float  # lambda of the last step [1]; 0 when no step was taken or it was undamped
     joint_limited: bool  # the last step was clamped at a joint limit
+    jacobian: np.ndarray  # (7, 7) augmented Jacobian at the last configuration evaluated (unscaled copy)
 
 
 class ConfigurationControl:
@@ -163,9 +164,11 @@ class ConfigurationControl:
         converged = False
         lam = e_p = e_r = e_psi = 0.0
         iterations = 0
+        jac_evaluated = None
         while iterations < max_iterations:
             iterations += 1
             p, q_tool, psi, jac, elbow_offset, wrist_offset = evaluate(q)
+            jac_evaluated = jac.copy()  # newton_step may scale its psi row in place
             x, y, z = p.tolist()
             ex, ey, ez = px - x, py - y, pz - z
             rx, ry, rz = error_vector(q_t, q_tool).tolist()
@@ -184,4 +187,4 @@ class ConfigurationControl:
             q_free = q + dq
             q = np.minimum(np.maximum(q_free, q_min), q_max)
         limited = q_free is not q and bool((q != q_free).any())
-        return IKResult(q, converged, iterations, e_p, e_r, e_psi, lam, limited)
+        return IKResult(q, converged, iterations, e_p, e_r, e_psi, lam, limited, jac_evaluated)

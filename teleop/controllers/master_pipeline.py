@@ -23,7 +23,7 @@ from teleop.controllers.computed_torque import ComputedTorque
 from teleop.controllers.master_params import MasterConfig
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.rotational_ik import RotationalIK
-from teleop.controllers.safety import limit_joint_reference, limit_torque, require_finite, require_within, torque_to_current
+from teleop.controllers.safety import limit_joint_reference, require_finite, require_within, shape_torque
 from teleop.controllers.vishard10_kinematics import ViSHaRD10Kinematics
 from teleop.controllers.wrench import sensor_wrench_to_world
 
@@ -69,6 +69,7 @@ class MasterPipeline:
         self._sensor_id = model.frame_id("sensor")
         self._handle_id = model.frame_id("handle")
         self._names = tuple(j.name for j in model.joints)
+        self._q_min, self._q_max = model.limits.position_min_rad, model.limits.position_max_rad
         self.reset(self.kinematics.home_q())
 
     def reset(self, q_measured: np.ndarray) -> None:
@@ -96,8 +97,7 @@ class MasterPipeline:
         the JR3 frame. wrench_feedback (6,): h_r, the wrench the slave's tool applies to its environment,
         master base frame. Raises UnsafeCommand on non-finite input or a measured q outside its limits.
         """
-        require_within("q", q, self.model.limits.position_min_rad, self.model.limits.position_max_rad,
-                       POSITION_TOLERANCE_RAD, self._names)
+        require_within("q", q, self._q_min, self._q_max, POSITION_TOLERANCE_RAD, self._names)
         require_finite("dq", dq)
         require_finite("operator wrench", wrench_sensor)
         require_finite("feedback wrench", wrench_feedback)
@@ -116,8 +116,7 @@ class MasterPipeline:
         self.q_ref, self.dq_ref = q_ref, dq_ref
 
         tau = self.joint_control.torque(q, dq, q_ref, dq_ref, ddq_ref)
-        tau, clipped_tau = limit_torque(tau, self.tau, self.dt, self.model.limits)
-        current, clipped_cur = torque_to_current(tau, self.model.limits)
+        tau, current, clipped_tau, clipped_cur = shape_torque(tau, self.tau, self.dt, self.model.limits)
         self.tau = tau
         walls = adm.in_wall().tolist()
         return MasterOutput(

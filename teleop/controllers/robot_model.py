@@ -29,6 +29,11 @@ def resolve_urdf_path(urdf: str, base_dir: Path | None = None) -> Path:
     return path
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
 @dataclass(frozen=True)
 class LimitVectors:
     """Per-joint limits as read-only arrays, shape (n,), in joint order."""
@@ -40,6 +45,7 @@ class LimitVectors:
     torque_rate_nm_per_s: np.ndarray
     current_a: np.ndarray
     torque_per_amp_nm: np.ndarray
+    amp_per_torque_nm: np.ndarray  # 1 / torque_per_amp_nm [A/(N m)]
 
     @classmethod
     def from_joints(cls, joints: tuple[JointSpec, ...]) -> "LimitVectors":
@@ -56,6 +62,7 @@ class LimitVectors:
             vec("torque_rate_limit_nm_per_s"),
             vec("current_limit_a"),
             vec("torque_per_amp_nm"),
+            _read_only(1.0 / vec("torque_per_amp_nm")),
         )
 
 

@@ -33,15 +33,17 @@ def require_finite(name: str, values: np.ndarray) -> np.ndarray:
     return values
 
 
-def require_within(name: str, values: np.ndarray, lo: np.ndarray, hi: np.ndarray, tolerance: float,
+def require_within(name: str, values: np.ndarray, lo: np.ndarray, hi: np.ndarray, tolerance: float = 0.0,
                    joint_names: tuple[str, ...] | None = None) -> np.ndarray:
-    """values unchanged if lo - tolerance <= values <= hi + tolerance, else UnsafeCommand (for measured state)."""
-    require_finite(name, values)
-    outside = (values < lo - tolerance) | (values > hi + tolerance)
-    if outside.any():
-        i = int(np.flatnonzero(outside)[0])
+    """values unchanged if finite and lo - tolerance <= values <= hi + tolerance, else UnsafeCommand (for
+    measured state). NaN fails the comparison, so one pass checks both."""
+    inside = (values >= lo - tolerance) & (values <= hi + tolerance) if tolerance else (values >= lo) & (values <= hi)
+    if not inside.all():
+        require_finite(name, values)
+        i = int(np.flatnonzero(~inside)[0])
         who = joint_names[i] if joint_names else str(i)
-        raise UnsafeCommand(f"{name} of joint {who} = {values[i]:.6g} outside [{lo[i]:.6g}, {hi[i]:.6g}]")
+        slack = f" (tolerance {tolerance:g})" if tolerance else ""
+        raise UnsafeCommand(f"{name} of joint {who} = {values[i]:.6g} outside [{lo[i]:.6g}, {hi[i]:.6g}]{slack}")
     return values
 
 
@@ -68,6 +70,15 @@ def limit_torque(tau: np.ndarray, tau_prev: np.ndarray, dt: float, limits: Limit
     """Joint torque [N m] clipped to +-torque limit and slew limited; returns (tau_shaped, clipped_mask)."""
     require_finite("joint torque", tau)
     return _clip_then_slew(tau, tau_prev, -limits.torque_nm, limits.torque_nm, limits.torque_rate_nm_per_s * dt)
+
+
+def shape_torque(tau: np.ndarray, tau_prev: np.ndarray, dt: float,
+                 limits: LimitVectors) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """limit_torque then torque_to_current in one pass: (tau [N m], current [A], tau_mask, current_mask)."""
+    tau, tau_mask = limit_torque(tau, tau_prev, dt, limits)
+    current = tau * limits.amp_per_torque_nm
+    shaped = np.minimum(np.maximum(current, -limits.current_a), limits.current_a)
+    return tau, shaped, tau_mask, _mask(shaped != current)
 
 
 def torque_to_current(tau: np.ndarray, limits: LimitVectors) -> tuple[np.ndarray, int]:

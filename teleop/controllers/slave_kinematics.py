@@ -22,7 +22,7 @@ import pinocchio as pin
 from teleop.controllers.models import slave_model
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.slave_params import SlaveConfig, SwivelParams
-from teleop.controllers.swivel import swivel_terms
+from teleop.controllers.swivel import swivel_psi, swivel_terms
 from teleop.errors import ConfigError, ModelError
 
 TASK_DIM = 7  # x_E = [p (3), orientation (3), psi (1)]
@@ -139,7 +139,7 @@ class SlaveKinematics:
         d = (p_e[0] - p_s[0], p_e[1] - p_s[1], p_e[2] - p_s[2])
         w = (p_w[0] - p_s[0], p_w[1] - p_s[1], p_w[2] - p_s[2])
         p, q_tool = _pose(oMf[self._tool])
-        return p, q_tool, swivel_terms(d, w, self.reference_vector).psi
+        return p, q_tool, swivel_psi(d, w, self.reference_vector)
 
     def points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World positions [m] of the shoulder S, elbow E and wrist W at q, each shape (3,)."""

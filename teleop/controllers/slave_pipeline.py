@@ -1,7 +1,7 @@
 """The slave's whole per-cycle control, one object: what the real-time node and the lockstep simulation wrap.
 
 One cycle (DESIGN.md section 3, step 4):
-  kinematics at the measured q: tool pose, psi, the 7x7 augmented Jacobian J(q)
+  forward kinematics at the measured q: tool pose, psi, the sensor frame
   measured wrench (JR3, sensor frame) -> world frame at the tool point
   clutch: master pose -> desired tool pose (offsets captured at engage; held while disengaged)
   impedance (8)-(15): desired -> compliant frame
@@ -22,7 +22,7 @@ from teleop.controllers.configuration_control import ConfigurationControl
 from teleop.controllers.engagement import Clutch
 from teleop.controllers.impedance import PositionBasedImpedance
 from teleop.controllers.robot_model import RobotModel
-from teleop.controllers.safety import limit_joint_reference, limit_torque, require_finite, require_within, torque_to_current
+from teleop.controllers.safety import limit_joint_reference, require_finite, require_within, shape_torque
 from teleop.controllers.slave_kinematics import SlaveKinematics
 from teleop.controllers.slave_params import SlaveConfig
 from teleop.controllers.stiffness_control import StiffnessController
@@ -77,6 +77,7 @@ class SlavePipeline:
         self.R_master_slave = self.clutch.R_sm.T.copy()
         self._sensor_id = model.frame_id("sensor")
         self._names = tuple(j.name for j in model.joints)
+        self._q_min, self._q_max = model.limits.position_min_rad, model.limits.position_max_rad
         self.reset(self.home_q())
 
     def home_q(self) -> np.ndarray:
@@ -106,10 +107,10 @@ class SlavePipeline:
         re-anchors the clutch). Raises UnsafeCommand on non-finite input or a measured q outside its limits.
         """
         limits = self.model.limits
-        require_within("q", q, limits.position_min_rad, limits.position_max_rad, POSITION_TOLERANCE_RAD, self._names)
+        require_within("q", q, self._q_min, self._q_max, POSITION_TOLERANCE_RAD, self._names)
         require_finite("dq", dq)
         require_finite("wrench", wrench_sensor)
-        p_tool, quat_tool, psi, jac, _, _ = self.kinematics.evaluate_raw(q)
+        p_tool, quat_tool, psi = self.kinematics.forward(q)
         oMs = self.model.data.oMf[self._sensor_id]
         wrench = sensor_wrench_to_world(oMs.rotation, oMs.translation - p_tool, wrench_sensor)
 
@@ -129,9 +130,10 @@ class SlavePipeline:
         ddq_d = (dq_d - self.dq_d) * (1.0 / self.dt)
         self.q_d, self.dq_d = q_d, dq_d
 
-        tau = self.stiffness.torque(jac, q, dq, q_d, dq_d, ddq_d)
-        tau, clipped_tau = limit_torque(tau, self.tau, self.dt, limits)
-        current, clipped_cur = torque_to_current(tau, limits)
+        # K_j = J^T K_k J with J at the reference configuration, which the IK has just evaluated (q tracks
+        # q_d within a fraction of a milliradian, so J(q_d) is J(q) for the law, at a third of the cost)
+        tau = self.stiffness.torque(ik.jacobian, q, dq, q_d, dq_d, ddq_d)
+        tau, current, clipped_tau, clipped_cur = shape_torque(tau, self.tau, self.dt, limits)
         self.tau = tau
         return SlaveOutput(
             current_a=current,
@@ -152,15 +154,17 @@ class SlavePipeline:
         )
 
     def pinocchio_floor_call(self, q: np.ndarray, dq: np.ndarray):
-        """A callable making the Pinocchio calls of one step (kinematics at q and per IK iteration, RNEA)."""
+        """A callable making the Pinocchio calls of one step: FK at q, Jacobians per IK iteration, RNEA."""
         model, data = self.model.model, self.model.data
         kin = self.kinematics
         frames = (kin._tool, kin._elbow, kin._wrist)
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        passes = 1 + self.cfg.configuration_control.iterations_per_cycle
+        passes = self.cfg.configuration_control.iterations_per_cycle
         zero = np.zeros(self.model.n)
 
         def call():
+            pin.framesForwardKinematics(model, data, q)
+            pin.SE3ToXYZQUAT(data.oMf[frames[0]])
             for _ in range(passes):
                 pin.computeJointJacobians(model, data, q)
                 pin.updateFramePlacements(model, data)

@@ -58,7 +58,19 @@ def swivel_angle(p_shoulder: Vec3, p_elbow: Vec3, p_wrist: Vec3, v: Vec3) -> flo
     sx, sy, sz = p_shoulder
     ex, ey, ez = p_elbow
     qx, qy, qz = p_wrist
-    return swivel_terms((ex - sx, ey - sy, ez - sz), (qx - sx, qy - sy, qz - sz), v).psi
+    return swivel_psi((ex - sx, ey - sy, ez - sz), (qx - sx, qy - sy, qz - sz), v)
+
+
+def swivel_psi(d: Vec3, w: Vec3, v: Vec3) -> float:
+    """psi alone, as in swivel_terms (d = E - S, w = W - S), for callers that need no gradient."""
+    dx, dy, dz = d
+    wx, wy, wz = w
+    vx, vy, vz = v
+    n2 = wx * wx + wy * wy + wz * wz
+    t = wx * (vy * dz - vz * dy) + wy * (vz * dx - vx * dz) + wz * (vx * dy - vy * dx)  # w.(v x d)
+    x = n2 * (vx * dx + vy * dy + vz * dz) - (vx * wx + vy * wy + vz * wz) * (wx * dx + wy * dy + wz * dz)
+    psi = math.atan2(math.sqrt(n2) * t, x)
+    return math.pi if psi == -math.pi else psi
 
 
 def swivel_terms(d: Vec3, w: Vec3, v: Vec3) -> SwivelTerms:

@@ -28,4 +28,9 @@ def sensor_wrench_to_world(R_world_sensor: np.ndarray, r_sensor_from_point: np.n
 
 def rotate_wrench(R: np.ndarray, wrench: np.ndarray) -> np.ndarray:
     """[R f, R m] (6,): the same wrench about the same point, in a rotated frame."""
-    return np.concatenate((R @ wrench[:3], R @ wrench[3:]))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    fx, fy, fz, mx, my, mz = wrench.tolist()
+    return np.array((
+        r00 * fx + r01 * fy + r02 * fz, r10 * fx + r11 * fy + r12 * fz, r20 * fx + r21 * fy + r22 * fz,
+        r00 * mx + r01 * my + r02 * mz, r10 * mx + r11 * my + r12 * mz, r20 * mx + r21 * my + r22 * mz,
+    ))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import gc
 import math
+import os
 import time
 from dataclasses import dataclass
 
@@ -21,6 +22,7 @@ from teleop.controllers.master_pipeline import MasterPipeline
 from teleop.controllers.models import master_model, slave_model
 from teleop.controllers.slave_params import SlaveConfig
 from teleop.controllers.slave_pipeline import SlaveCommand, SlavePipeline
+from teleop.rt.realtime import RealtimeReport, apply_realtime, restore_normal_scheduling
 
 BUDGET_P50_US = 100.0
 BUDGET_P99_US = 250.0
@@ -39,17 +41,25 @@ class StepTimes:
         return cls(*(float(v) for v in (np.percentile(us, 50), np.percentile(us, 99), us.max(), us.mean())))
 
 
-def _timed(fn, steps: int) -> np.ndarray:
-    """fn(k) for k in range(steps), each call timed with perf_counter_ns, gc frozen and off."""
+WARMUP_STEPS = 1000
+
+
+def _timed(fn, steps: int, warmup: int = WARMUP_STEPS) -> np.ndarray:
+    """fn(k) for k in range(steps), each call timed with perf_counter_ns, gc frozen and off.
+
+    The first `warmup` calls run untimed (caches, branch predictors and the CPU clock settle, as they have in
+    a node that has been running): fn must accept k in range(warmup + steps)."""
     out = np.empty(steps, dtype=np.int64)
     clock = time.perf_counter_ns
     gc.collect()
     gc.freeze()
     gc.disable()
     try:
+        for k in range(warmup):
+            fn(k)
         for k in range(steps):
             t0 = clock()
-            fn(k)
+            fn(warmup + k)
             out[k] = clock() - t0
     finally:
         gc.enable()
@@ -58,11 +68,12 @@ def _timed(fn, steps: int) -> np.ndarray:
 
 
 def operator_wrench(k: int, dt: float) -> np.ndarray:
-    """A hand pushing the handle around a slow figure-eight with twisting, in the JR3 frame [N, N m]."""
+    """A hand moving the handle around a figure-eight of about +-0.1 m with twists of about +-0.2 rad,
+    in the JR3 frame [N, N m]: a working motion that keeps the slave inside its regular workspace."""
     t = k * dt
     return np.array((
-        6.0 * math.sin(0.7 * t), 5.0 * math.sin(1.4 * t), 3.0 * math.cos(0.5 * t),
-        0.15 * math.sin(0.9 * t), 0.1 * math.cos(0.6 * t), 0.2 * math.sin(0.4 * t),
+        2.0 * math.cos(0.7 * t), 2.0 * math.cos(1.4 * t), 1.0 * math.cos(0.9 * t),
+        0.04 * math.cos(0.9 * t), 0.03 * math.cos(0.6 * t), 0.05 * math.cos(0.4 * t),
     ))
 
 
@@ -77,8 +88,9 @@ def bench_master(cfg: MasterConfig, steps: int) -> tuple[StepTimes, StepTimes, M
     model = master_model(cfg)
     pipe = MasterPipeline(cfg, model)
     dt = pipe.dt
-    wrenches = [operator_wrench(k, dt) for k in range(steps)]
-    feedback = [contact_wrench(k, dt) for k in range(steps)]
+    n = WARMUP_STEPS + steps
+    wrenches = [operator_wrench(k, dt) for k in range(n)]
+    feedback = [contact_wrench(k, dt) for k in range(n)]
     state = {"q": pipe.q_ref.copy(), "dq": np.zeros(model.n)}
 
     def one(k):
@@ -101,7 +113,7 @@ def bench_slave(cfg: SlaveConfig, steps: int, master_poses) -> tuple[StepTimes, 
     pipe = SlavePipeline(cfg, model)
     dt = pipe.dt
     commands = [SlaveCommand(p_master_m=p, quat_master=qm, psi_rad=None, engage=True) for p, qm in master_poses]
-    wrenches = [contact_wrench(k, dt) for k in range(steps)]
+    wrenches = [contact_wrench(k, dt) for k in range(WARMUP_STEPS + steps)]
     state = {"q": pipe.q_d.copy(), "dq": np.zeros(model.n)}
 
     def one(k):
@@ -125,11 +137,17 @@ def master_reference_path(cfg: MasterConfig, steps: int) -> list[tuple[np.ndarra
     return poses
 
 
-def run(master_cfg: MasterConfig, slave_cfg: SlaveConfig, steps: int = 10000) -> dict:
-    """The benchmark's JSON object (see README)."""
-    master_times, master_floor, _ = bench_master(master_cfg, steps)
-    poses = master_reference_path(master_cfg, steps)
-    slave_times, slave_floor, _ = bench_slave(slave_cfg, steps, poses)
+def run(master_cfg: MasterConfig, slave_cfg: SlaveConfig, steps: int = 10000, realtime: bool = True) -> dict:
+    """The benchmark's JSON object (see README). With `realtime`, the timed loops run as the node's loop does:
+    SCHED_FIFO, memory locked, pinned to the last CPU (each where permitted; what was applied is reported)."""
+    poses = master_reference_path(master_cfg, WARMUP_STEPS + steps)
+    rt = apply_realtime(cpus=(max(os.sched_getaffinity(0)),)) if realtime else RealtimeReport()
+    try:
+        master_times, master_floor, _ = bench_master(master_cfg, steps)
+        slave_times, slave_floor, _ = bench_slave(slave_cfg, steps, poses)
+    finally:
+        if realtime:
+            restore_normal_scheduling()
     result = {
         "steps": steps,
         "slave_step_us_p50": round(slave_times.p50_us, 2),
@@ -141,6 +159,7 @@ def run(master_cfg: MasterConfig, slave_cfg: SlaveConfig, steps: int = 10000) ->
         "slave_pinocchio_floor_us": round(slave_floor.p50_us, 2),
         "master_pinocchio_floor_us": round(master_floor.p50_us, 2),
         "slave_ik_iterations_per_cycle": slave_cfg.configuration_control.iterations_per_cycle,
+        "realtime": rt.as_dict(),
         "budget_p50_us": BUDGET_P50_US,
         "budget_p99_us": BUDGET_P99_US,
     }

@@ -31,6 +31,7 @@ def register(sub) -> None:
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER)
     c.add_argument("--slave", type=Path, default=DEFAULT_SLAVE)
     c.add_argument("--steps", type=_steps, default=MIN_STEPS, help=f"steps per side (>= {MIN_STEPS})")
+    c.add_argument("--no-rt", action="store_true", help="time under normal scheduling (no SCHED_FIFO, mlockall)")
     c.add_argument("--json", action="store_true", help="print exactly one JSON object")
     p.set_defaults(func=run)
 
@@ -38,7 +39,8 @@ def register(sub) -> None:
 def run(args) -> int:
     from teleop.rt import bench_control
 
-    result = bench_control.run(load_master_config(args.master), load_slave_config(args.slave), args.steps)
+    result = bench_control.run(load_master_config(args.master), load_slave_config(args.slave), args.steps,
+                                 realtime=not args.no_rt)
     if args.json:
         print(json.dumps(result))
         return 0
@@ -47,5 +49,10 @@ def run(args) -> int:
     for side in ("master", "slave"):
         print(f"  {side:6s}  p50 {result[f'{side}_step_us_p50']:7.1f} us   p99 {result[f'{side}_step_us_p99']:7.1f} us"
               f"   max {result[f'{side}_step_us_max']:7.1f} us   Pinocchio floor {result[f'{side}_pinocchio_floor_us']:5.1f} us")
+    rt = result["realtime"]
+    print(f"  scheduling: SCHED_FIFO {rt['fifo_priority']}, memory locked {rt['memory_locked']}, CPUs {rt['cpus']}"
+          if rt["fifo_priority"] else "  scheduling: normal (no SCHED_FIFO)")
+    for warning in rt["warnings"]:
+        print(f"  warning: {warning}")
     print("  within budget" if result["within_budget"] else "  OVER BUDGET")
     return 0
