@@ -117,6 +117,8 @@ class SlavePipeline:
         if command is None:
             p_des, quat_des = self.clutch.update(False, self.clutch.p_hold, self.clutch.quat_hold)
         else:
+            require_finite("command position", command.p_master_m)
+            require_finite("command orientation", command.quat_master)
             if command.engage and not self.clutch.engaged:
                 self.psi_hold = psi if command.psi_rad is None else self.psi_hold
             p_des, quat_des = self.clutch.update(command.engage, command.p_master_m, command.quat_master)
