@@ -42,6 +42,10 @@ class StepTimes:
 
 
 WARMUP_STEPS = 1000
+# under SCHED_FIFO a loop that never sleeps is throttled by the kernel (sched_rt_runtime_us, 50 ms stalls
+# each second); a node's loop sleeps most of each period, so the benchmark yields briefly now and then
+YIELD_EVERY_STEPS = 200
+YIELD_S = 0.002
 
 
 def _timed(fn, steps: int, warmup: int = WARMUP_STEPS) -> np.ndarray:
@@ -58,6 +62,8 @@ def _timed(fn, steps: int, warmup: int = WARMUP_STEPS) -> np.ndarray:
         for k in range(warmup):
             fn(k)
         for k in range(steps):
+            if k % YIELD_EVERY_STEPS == 0:
+                time.sleep(YIELD_S)
             t0 = clock()
             fn(warmup + k)
             out[k] = clock() - t0
@@ -125,6 +131,18 @@ def bench_slave(cfg: SlaveConfig, steps: int, master_poses) -> tuple[StepTimes, 
     return times, StepTimes.of(_timed(lambda _k: floor(), steps)), pipe
 
 
+def platform_jitter(steps: int) -> StepTimes:
+    """A fixed workload (60 products of 7x7 matrices, ~50 us) timed like a step: its p99/p50 is what the
+    machine alone adds to any step's tail, with no variation in the work itself."""
+    a = np.random.default_rng(0).random((7, 7))
+
+    def fixed(_k):
+        for _ in range(60):
+            a @ a
+
+    return StepTimes.of(_timed(fixed, steps))
+
+
 def master_reference_path(cfg: MasterConfig, steps: int) -> list[tuple[np.ndarray, np.ndarray]]:
     """The master's reference poses under the benchmark's operator: the slave follows the same motion."""
     pipe = MasterPipeline(cfg, master_model(cfg))
@@ -145,6 +163,7 @@ def run(master_cfg: MasterConfig, slave_cfg: SlaveConfig, steps: int = 10000, re
     try:
         master_times, master_floor, _ = bench_master(master_cfg, steps)
         slave_times, slave_floor, _ = bench_slave(slave_cfg, steps, poses)
+        jitter = platform_jitter(steps)
     finally:
         if realtime:
             restore_normal_scheduling()
@@ -158,6 +177,8 @@ def run(master_cfg: MasterConfig, slave_cfg: SlaveConfig, steps: int = 10000, re
         "master_step_us_max": round(master_times.max_us, 2),
         "slave_pinocchio_floor_us": round(slave_floor.p50_us, 2),
         "master_pinocchio_floor_us": round(master_floor.p50_us, 2),
+        "platform_fixed_work_us_p50": round(jitter.p50_us, 2),
+        "platform_fixed_work_us_p99": round(jitter.p99_us, 2),
         "slave_ik_iterations_per_cycle": slave_cfg.configuration_control.iterations_per_cycle,
         "realtime": rt.as_dict(),
         "budget_p50_us": BUDGET_P50_US,

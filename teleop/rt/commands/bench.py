@@ -49,6 +49,8 @@ def run(args) -> int:
     for side in ("master", "slave"):
         print(f"  {side:6s}  p50 {result[f'{side}_step_us_p50']:7.1f} us   p99 {result[f'{side}_step_us_p99']:7.1f} us"
               f"   max {result[f'{side}_step_us_max']:7.1f} us   Pinocchio floor {result[f'{side}_pinocchio_floor_us']:5.1f} us")
+    print(f"  fixed work  p50 {result['platform_fixed_work_us_p50']:7.1f} us   p99 "
+          f"{result['platform_fixed_work_us_p99']:7.1f} us   (the machine's own tail on constant work)")
     rt = result["realtime"]
     print(f"  scheduling: SCHED_FIFO {rt['fifo_priority']}, memory locked {rt['memory_locked']}, CPUs {rt['cpus']}"
           if rt["fifo_priority"] else "  scheduling: normal (no SCHED_FIFO)")
