@@ -42,6 +42,7 @@ def test_non_finite_values_are_refused_by_every_shaper(bad, index):
             call()
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered")
 def test_huge_finite_values_are_clipped_not_refused():
     tau, mask = limit_torque(np.array([1e308, 1e308, -1e308]), np.array([10.0, 10.0, -10.0]), DT, LIMITS)
     np.testing.assert_array_equal(tau, [10.0, 10.0, -10.0])

@@ -186,5 +186,5 @@ class ConfigurationControl:
                 dq *= max_step / largest
             q_free = q + dq
             q = np.minimum(np.maximum(q_free, q_min), q_max)
-        limited = q_free is not q and bool((q != q_free).any())
+        limited = q_free is not q and np.count_nonzero(q != q_free) > 0
         return IKResult(q, converged, iterations, e_p, e_r, e_psi, lam, limited, jac_evaluated)

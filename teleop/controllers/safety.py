@@ -8,6 +8,8 @@ commands its safe state instead. All functions are real-time safe (small fixed-s
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from teleop.controllers.robot_model import LimitVectors
@@ -18,16 +20,18 @@ _POWERS_OF_TWO = 1 << np.arange(62, dtype=np.int64)
 
 
 def _mask(flags: np.ndarray) -> int:
-    """Bit i set where flags[i] is true."""
-    if not flags.any():
+    """Bit i set where flags[i] is true. (np.count_nonzero is a direct C call; ndarray.any() is not.)"""
+    if not np.count_nonzero(flags):
         return 0
     return int(flags @ _POWERS_OF_TWO[: flags.shape[0]])
 
 
 def require_finite(name: str, values: np.ndarray) -> np.ndarray:
-    """values unchanged if every element is finite; otherwise UnsafeCommand naming the first bad index."""
+    """values (n,) unchanged if every element is finite; otherwise UnsafeCommand naming the first bad index."""
+    if math.isfinite(values @ values):  # one C call; nan or inf anywhere makes the sum of squares non-finite
+        return values
     finite = np.isfinite(values)
-    if not finite.all():
+    if np.count_nonzero(finite) < finite.size:
         i = int(np.flatnonzero(~finite)[0])
         raise UnsafeCommand(f"{name}[{i}] = {values.flat[i]!r} is not finite")
     return values
@@ -38,7 +42,7 @@ def require_within(name: str, values: np.ndarray, lo: np.ndarray, hi: np.ndarray
     """values unchanged if finite and lo - tolerance <= values <= hi + tolerance, else UnsafeCommand (for
     measured state). NaN fails the comparison, so one pass checks both."""
     inside = (values >= lo - tolerance) & (values <= hi + tolerance) if tolerance else (values >= lo) & (values <= hi)
-    if not inside.all():
+    if np.count_nonzero(inside) < inside.size:  # NaN compares false: caught here too
         require_finite(name, values)
         i = int(np.flatnonzero(~inside)[0])
         who = joint_names[i] if joint_names else str(i)
