@@ -139,6 +139,27 @@ def build(cls: type, table: dict, where: str, prefix: str = ""):
         raise ConfigError(f"{where}: {dotted}{exc}") from None
 
 
+def field_bounds_text(cls: type, name: str) -> str:
+    """The allowed range of field `name` of a spec()-annotated dataclass, e.g. '>= 1 and <= 1000'."""
+    meta = next(f.metadata for f in dataclasses.fields(cls) if f.name == name)
+    return _bounds_text(dict(meta))
+
+
+def validate_instance(obj) -> None:
+    """Check an already built dataclass (e.g. one made in code, not from TOML) against its spec() bounds.
+
+    Raises ConfigError '<Class>: <field> = <value>: allowed ...'; call it from __post_init__.
+    """
+    hints = typing.get_type_hints(type(obj))
+    for f in dataclasses.fields(obj):
+        meta = dict(f.metadata)
+        doc = f" ({meta['doc']})" if meta.get("doc") else ""
+        try:
+            _convert(getattr(obj, f.name), hints[f.name], meta, f.name, type(obj).__name__)
+        except ConfigError as exc:
+            raise ConfigError(f"{exc}{doc}") from None
+
+
 def describe(cls: type, prefix: str = "") -> list[tuple[str, str, str]]:
     """(dotted key, type, constraints and doc) for every field, for help texts and --set checks."""
     rows = []

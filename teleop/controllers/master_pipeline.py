@@ -17,7 +17,6 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from teleop.controllers import quaternion as quat
 from teleop.controllers.admittance import Admittance
 from teleop.controllers.computed_torque import ComputedTorque
 from teleop.controllers.master_params import MasterConfig

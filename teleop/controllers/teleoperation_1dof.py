@@ -25,8 +25,6 @@ implemented discretisation. Pure: no I/O, no clocks.
 from __future__ import annotations
 
 import dataclasses
-import math
-import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,37 +33,10 @@ from teleop.controllers.master_params import MasterConfig
 from teleop.controllers.second_order import SecondOrderZOH
 from teleop.controllers.slave_params import SlaveConfig
 from teleop.errors import ConfigError
-from teleop.schema import spec
+from teleop.schema import spec, validate_instance
 
 INPUT_NAMES = ("x_intent_m", "v_intent_m_per_s")
 OUTPUT_NAMES = ("x_m_m", "f_h_n", "x_s_m", "f_e_n")
-
-
-def bounds_text(name: str, cls: type) -> str:
-    """The allowed range of field `name` of a spec()-annotated dataclass, e.g. '>= 1 and <= 1000'."""
-    meta = next(f.metadata for f in dataclasses.fields(cls) if f.name == name)
-    parts = [f"{sym} {meta[key]:g}" for key, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<="))
-             if meta.get(key) is not None]
-    return " and ".join(parts)
-
-
-def _in_bounds(value: float, meta) -> bool:
-    return ((meta.get("gt") is None or value > meta["gt"]) and (meta.get("ge") is None or value >= meta["ge"])
-            and (meta.get("lt") is None or value < meta["lt"]) and (meta.get("le") is None or value <= meta["le"]))
-
-
-def _check_fields(obj) -> None:
-    """ConfigError naming the first field that is not a finite number inside its spec() bounds."""
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        kind = int if f.type in (int, "int") else float
-        ok_type = isinstance(value, numbers.Integral if kind is int else numbers.Real) and not isinstance(value, bool)
-        if not ok_type or not math.isfinite(value) or not _in_bounds(value, f.metadata):
-            raise ConfigError(
-                f"{type(obj).__name__}.{f.name} = {value!r}: allowed "
-                f"{'an integer' if kind is int else 'a finite number'} {bounds_text(f.name, type(obj))}"
-                + (f" ({f.metadata['doc']})" if f.metadata.get("doc") else "")
-            )
 
 
 @dataclass(frozen=True)
@@ -80,7 +51,7 @@ class DeviceGains1DoF:
     period_s: float = spec(gt=0, le=0.01, doc="control period T of both loops")
 
     def __post_init__(self):
-        _check_fields(self)
+        validate_instance(self)
 
     @classmethod
     def from_configs(cls, master: MasterConfig, slave: SlaveConfig, axis: int = 0) -> "DeviceGains1DoF":
@@ -121,7 +92,7 @@ class Scenario1DoF:
     delay_slave_to_master_samples: int = spec(1, ge=1, le=1000, doc="force packet, whole samples")
 
     def __post_init__(self):
-        _check_fields(self)
+        validate_instance(self)
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,6 @@ import numpy as np
 from teleop.controllers.teleoperation_1dof import (
     DeviceGains1DoF,
     Scenario1DoF,
-    bounds_text,
     build_system,
     with_env_stiffness,
 )
@@ -37,6 +36,7 @@ from teleop.controllers.teleoperation_1dof_analysis import (
 from teleop.errors import ConfigError
 from teleop.rt.cli import EXIT_USAGE
 from teleop.rt.config import load_master_config, load_slave_config
+from teleop.schema import field_bounds_text
 
 AXES = {"x": 0, "y": 1, "z": 2}
 # the paper's materials (Sec. 5, DESIGN.md §9) among a few others, for the table and the plot
@@ -61,7 +61,7 @@ def _scenario_number(field: str):
             Scenario1DoF(**{field: value})
         except (ValueError, ConfigError):
             raise argparse.ArgumentTypeError(
-                f"{text!r} is not allowed: {field} must be a finite number {bounds_text(field, Scenario1DoF)}"
+                f"{text!r} is not allowed: {field} must be a finite number {field_bounds_text(Scenario1DoF, field)}"
             ) from None
         return value
 
@@ -103,7 +103,7 @@ def register(sub) -> None:
     defaults = Scenario1DoF()
     for flag, field in SCENARIO_FLAGS.items():
         p.add_argument(flag, type=_scenario_number(field), default=getattr(defaults, field),
-                       help=f"{field} ({bounds_text(field, Scenario1DoF)}; default {getattr(defaults, field):g})")
+                       help=f"{field} ({field_bounds_text(Scenario1DoF, field)}; default {getattr(defaults, field):g})")
     p.add_argument("--k-env", type=_k_env, nargs="+", default=list(DEFAULT_K_ENV), metavar="N_PER_M",
                    help="environment stiffnesses of the table [N/m] (default: "
                         + ", ".join(f"{k:g}" for k in DEFAULT_K_ENV) + ")")
@@ -123,7 +123,7 @@ def _delay_samples(delay_ms: float | None, period_s: float) -> int | None:
             raise ConfigError("not a whole number of periods")
         Scenario1DoF(delay_master_to_slave_samples=rounded, delay_slave_to_master_samples=rounded)
     except ConfigError:
-        allowed = bounds_text("delay_master_to_slave_samples", Scenario1DoF)
+        allowed = field_bounds_text(Scenario1DoF, "delay_master_to_slave_samples")
         print(f"teleop analyze: error: argument --delay-ms: {delay_ms:g} is not allowed: must be a whole number "
               f"of control periods of {period_s * 1e3:g} ms, {allowed} periods", file=sys.stderr)
         return None
