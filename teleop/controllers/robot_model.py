@@ -92,6 +92,8 @@ class RobotModel:
                 raise ModelError(f"{self.urdf_path}: joint {self.model.names[i]} is not a 1-DoF revolute joint")
         self.joints = tuple(joints)
         self.n = self.model.nv
+        # reflected rotor inertia N^2 J_rotor of each drive: part of M(q) for every law that compensates it
+        self.model.armature = np.array([j.gear_ratio**2 * j.rotor_inertia_kg_m2 for j in self.joints])
         self.data = self.model.createData()
         self.limits = LimitVectors.from_joints(self.joints)
         self._frame_ids: dict[str, int] = {}
