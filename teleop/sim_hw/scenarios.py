@@ -1,0 +1,113 @@
+"""The paper's three experiments (Sec. 5) as scripted scenarios for the lockstep simulation.
+
+A scenario says where the objects stand and what the operator intends, both relative to the slave tool's pose
+at the start (slave base frame): the runner maps the intent into the master's frame through the clutch, so
+the same script works whatever the robots' absolute poses. Waypoints are reached with minimum-jerk timing by
+the operator model; a `push_n` limits the force the operator builds up toward an unreachable (blocked) target,
+which is how contact stops the hand. `released` lists the intervals in which the operator releases the clutch
+(the slave holds; the master displays no force).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+Vec3 = tuple[float, float, float]
+ZERO: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    t_s: float  # time at which the intent reaches this pose [s]
+    offset_m: Vec3  # tool position relative to its start, slave base frame
+    rotation_rad: Vec3 = ZERO  # rotation vector applied (world side) to the start orientation
+    push_n: float | None = None  # the most the operator pushes toward this pose when blocked
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    duration_s: float
+    objects: tuple[str, ...]  # environment objects: 'sponge', 'cone', 'screw'
+    waypoints: tuple[Waypoint, ...]
+    released: tuple[tuple[float, float], ...] = ()  # clutch released in [t0, t1)
+
+    def engaged(self, t: float) -> bool:
+        return not any(t0 <= t < t1 for t0, t1 in self.released)
+
+
+def _free_space() -> Scenario:
+    deg = math.pi / 180.0
+    w = (
+        Waypoint(0.0, ZERO),
+        Waypoint(1.0, ZERO),
+        Waypoint(2.5, (0.08, 0.0, 0.0)),
+        Waypoint(4.0, (0.08, 0.08, 0.0)),
+        Waypoint(5.5, (0.0, 0.08, 0.06), (0.0, 0.0, 45 * deg)),
+        Waypoint(7.5, (-0.08, 0.0, 0.06), (30 * deg, 0.0, 0.0)),
+        Waypoint(9.5, (-0.08, -0.08, -0.04), (0.0, -30 * deg, 20 * deg)),
+        Waypoint(11.5, (0.05, -0.05, 0.03), (0.0, 0.0, -45 * deg)),
+        Waypoint(13.5, ZERO),
+        Waypoint(15.0, ZERO),
+    )
+    return Scenario("free-space", "free motion across the workspace, rotations up to 45 deg", 15.0, (), w)
+
+
+SPONGE_OFFSET_M: Vec3 = (0.07, 0.0, -0.04)  # centre of the sponge's top face from the tool start
+CONE_APEX_OFFSET_M: Vec3 = (-0.07, 0.0, -0.04)  # the cone's apex from the tool start
+SCREW_HEAD_OFFSET_M: Vec3 = (0.0, 0.0, -0.04)  # centre of the screw head's top from the tool start
+
+
+def _exploration() -> Scenario:
+    sx, sy, sz = SPONGE_OFFSET_M
+    cx, cy, cz = CONE_APEX_OFFSET_M
+    w = [Waypoint(0.0, ZERO), Waypoint(1.0, ZERO), Waypoint(2.5, (sx, sy, 0.0))]
+    t = 2.5
+    for _ in range(3):  # three presses into the sponge, up to 8 N
+        w += [Waypoint(t + 1.2, (sx, sy, sz - 0.04), push_n=8.0), Waypoint(t + 2.2, (sx, sy, sz - 0.04), push_n=8.0),
+              Waypoint(t + 3.2, (sx, sy, 0.0))]
+        t += 3.2
+    w.append(Waypoint(t + 1.5, (cx, cy, 0.0)))
+    t += 1.5
+    for _ in range(3):  # three touches of the aluminium cone's tip, up to 12 N
+        w += [Waypoint(t + 1.2, (cx, cy, cz - 0.02), push_n=12.0), Waypoint(t + 2.2, (cx, cy, cz - 0.02), push_n=12.0),
+              Waypoint(t + 3.2, (cx, cy, 0.0))]
+        t += 3.2
+    w += [Waypoint(t + 1.5, ZERO), Waypoint(t + 2.0, ZERO)]
+    return Scenario("exploration", "three presses on the soft sponge, then three on the stiff aluminium cone",
+                    t + 2.0, ("sponge", "cone"), tuple(w))
+
+
+def _screwing(strokes: int = 7, stroke_deg: float = 120.0) -> Scenario:
+    """Touch the head, slide into its socket (peg-in-hole), then turn while pressing. No arm joint turns
+    through two full turns, so the operator ratchets: turn a stroke, lift the tool out of the socket, turn
+    back, put it in again (a stroke that is a multiple of the socket's symmetry lets it back in)."""
+    hx, hy, hz = SCREW_HEAD_OFFSET_M
+    stroke = stroke_deg * math.pi / 180.0
+    press = (hx, hy, hz - 0.03)
+    above = (hx, hy, hz + 0.015)
+    w = [
+        Waypoint(0.0, ZERO),
+        Waypoint(1.0, ZERO),
+        Waypoint(2.5, (hx + 0.004, hy, hz + 0.01)),  # above the head, 4 mm off its axis
+        Waypoint(4.0, (hx + 0.004, hy, hz - 0.03), push_n=10.0),  # onto the head: contact with stiff material
+        Waypoint(5.0, press, push_n=10.0),  # slides into the socket: peg-in-hole
+        Waypoint(6.0, press, push_n=10.0),
+    ]
+    t = 6.0
+    for i in range(strokes):
+        w.append(Waypoint(t + 2.5, press, (0.0, 0.0, -stroke), push_n=10.0))  # turn clockwise, pressing
+        t += 2.5
+        if i < strokes - 1:  # out of the socket, turn back, in again
+            w += [Waypoint(t + 0.6, above, (0.0, 0.0, -stroke)), Waypoint(t + 1.6, above, ZERO),
+                  Waypoint(t + 2.3, press, ZERO, push_n=10.0)]
+            t += 2.3
+    w += [Waypoint(t + 0.6, above, (0.0, 0.0, -stroke)), Waypoint(t + 2.0, (hx, hy, 0.0)),
+          Waypoint(t + 2.5, (hx, hy, 0.0))]
+    return Scenario("screwing", f"head contact, peg-in-hole, then {strokes} strokes of {stroke_deg:g} deg "
+                    "while pressing, ratcheting out of the socket", t + 2.5, ("screw",), tuple(w))
+
+
+SCENARIOS = {s.name: s for s in (_free_space(), _exploration(), _screwing())}
