@@ -1,0 +1,161 @@
+"""Joint encoder counts <-> joint angle, and the joint velocity estimated from successive readings.
+
+One codec for the simulated encoder (which produces counts) and the driver (which decodes them), so both
+quantise and wrap alike.
+
+- Counts per joint revolution = encoder_counts_per_motor_rev * gear_ratio (4096 N for the MR encoders on the
+  motor shaft): one count is 2 pi / (4096 N) [rad] of joint angle.
+- A reading is the nearest count to the angle, plus a per-joint offset [counts] (the reading at q = 0), in a
+  signed 32-bit counter that wraps: raw = wrap_int32(floor(q / resolution + 1/2) + offset). Hence
+  encode(decode(c)) == c and |decode(encode(q)) - q| <= resolution / 2.
+- Multi-turn unwrapping: successive readings are joined by the shortest step modulo 2^32, which is right as long
+  as a joint moves less than 2^31 counts between two readings (for N = 160 that is 3276 joint revolutions).
+  The first reading is taken as the one within 2^31 counts of the offset, i.e. of the calibrated zero.
+
+Real-time safe after construction: a few numpy operations on arrays of shape (n,), no allocation but the
+results'.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from teleop.controllers.robot_spec import JointSpec
+
+_HALF_RANGE = 1 << 31
+_MASK_32 = (1 << 32) - 1
+
+# Default cut-off of the velocity estimate: above the 1 kHz loops' bandwidth of interest (<= 50 Hz), low enough
+# to damp the count quantisation (one slave count per 1 ms cycle is ~0.01 rad/s of raw difference).
+DEFAULT_VELOCITY_CUTOFF_HZ = 200.0
+
+
+def wrap_int32(counts):
+    """Counts modulo 2^32 as a signed 32-bit value in [-2^31, 2^31): Python int, or int64 ndarray for an array."""
+    if isinstance(counts, (int, np.integer)):
+        return ((int(counts) + _HALF_RANGE) & _MASK_32) - _HALF_RANGE
+    c = np.asarray(counts, dtype=np.int64)
+    return ((c + _HALF_RANGE) & _MASK_32) - _HALF_RANGE
+
+
+def counts_per_joint_rev(joint: JointSpec) -> float:
+    """Encoder counts per joint revolution, encoder_counts_per_motor_rev * gear_ratio (need not be an integer)."""
+    return float(joint.encoder_counts_per_motor_rev) * float(joint.gear_ratio)
+
+
+class EncoderCodec:
+    """Angles [rad] <-> 32-bit encoder readings [counts] of n joints.
+
+    counts_per_rev: counts per joint revolution, shape (n,), each > 0.
+    offset_counts: the reading at q = 0 for each joint, shape (n,), integers (default 0).
+    """
+
+    def __init__(self, counts_per_rev: Sequence[float], offset_counts: Sequence[int] | None = None):
+        cpr = np.array(counts_per_rev, dtype=float).reshape(-1)
+        if cpr.size == 0 or not np.all(np.isfinite(cpr)) or not np.all(cpr > 0):
+            raise ValueError(f"counts_per_rev must be finite and > 0 for every joint, got {cpr.tolist()}")
+        n = cpr.size
+        if offset_counts is None:
+            offset = np.zeros(n, dtype=np.int64)
+        else:
+            values = list(np.asarray(offset_counts).reshape(-1))
+            if len(values) != n or not all(isinstance(v, (int, np.integer)) for v in values):
+                raise ValueError(f"offset_counts must be {n} integers, got {list(offset_counts)!r}")
+            offset = np.array([int(v) for v in values], dtype=np.int64)
+        self.n = n
+        self.counts_per_rev = cpr
+        self.resolution_rad = 2.0 * math.pi / cpr  # one count of joint angle, (n,)
+        self.offset_counts = offset
+        self._counts_per_rad = cpr / (2.0 * math.pi)
+        for a in (self.counts_per_rev, self.resolution_rad, self.offset_counts, self._counts_per_rad):
+            a.setflags(write=False)
+
+    @classmethod
+    def from_joints(cls, joints: Sequence[JointSpec], offset_counts: Sequence[int] | None = None) -> EncoderCodec:
+        """Codec for the configured joints: 4096 N counts per joint revolution each (their encoder_counts_per_motor_rev)."""
+        return cls([counts_per_joint_rev(j) for j in joints], offset_counts)
+
+    def encode(self, q_rad: np.ndarray) -> np.ndarray:
+        """Raw readings of joint angles q [rad], shape (n,) -> int32 ndarray (n,), wrapped at 32 bits."""
+        x = np.floor(np.multiply(q_rad, self._counts_per_rad) + 0.5).astype(np.int64)
+        x += self.offset_counts
+        return x.astype(np.int32)  # an integer cast keeps the low 32 bits: the two's complement wrap
+
+    def first_unwrapped(self, raw_counts) -> np.ndarray:
+        """Unwrapped counts (int64, (n,)) of a first reading: the value within 2^31 counts of each joint's offset."""
+        raw = np.asarray(raw_counts, dtype=np.int64)
+        return self.offset_counts + wrap_int32(raw - self.offset_counts)
+
+    @staticmethod
+    def unwrap(previous_unwrapped: np.ndarray, raw_counts) -> np.ndarray:
+        """Unwrapped counts (int64, (n,)) after a new raw reading: the previous value plus the shortest step mod 2^32."""
+        prev = np.asarray(previous_unwrapped, dtype=np.int64)
+        return prev + wrap_int32(np.asarray(raw_counts, dtype=np.int64) - prev)
+
+    def decode(self, unwrapped_counts: np.ndarray) -> np.ndarray:
+        """Joint angles [rad], shape (n,), of unwrapped counts (the offset removed)."""
+        return (np.asarray(unwrapped_counts, dtype=np.int64) - self.offset_counts) * self.resolution_rad
+
+
+class MultiTurnDecoder:
+    """Successive raw readings of n encoders -> continuous joint angles [rad], with multi-turn unwrapping.
+
+    Explicit state: the unwrapped counts of the last reading. `reset(raw)` takes a first reading.
+    """
+
+    def __init__(self, codec: EncoderCodec, first_raw_counts):
+        self.codec = codec
+        self.unwrapped = codec.first_unwrapped(first_raw_counts)
+
+    def reset(self, first_raw_counts) -> np.ndarray:
+        """Start again from a first reading; returns its angles [rad] (n,)."""
+        self.unwrapped = self.codec.first_unwrapped(first_raw_counts)
+        return self.codec.decode(self.unwrapped)
+
+    def update(self, raw_counts) -> np.ndarray:
+        """Angles [rad] (n,) of the next reading (raw int32 counts, shape (n,))."""
+        self.unwrapped = self.codec.unwrap(self.unwrapped, raw_counts)
+        return self.codec.decode(self.unwrapped)
+
+
+def velocity_filter_coefficient(cutoff_hz: float, period_s: float) -> float:
+    """alpha = exp(-2 pi f_c T) of the first-order low-pass at cut-off f_c [Hz] sampled every T [s]."""
+    if not (cutoff_hz > 0 and period_s > 0 and math.isfinite(cutoff_hz) and math.isfinite(period_s)):
+        raise ValueError(f"need cutoff_hz > 0 and period_s > 0, got cutoff_hz={cutoff_hz}, period_s={period_s}")
+    return math.exp(-2.0 * math.pi * cutoff_hz * period_s)
+
+
+def filtered_velocity(v_prev: np.ndarray, q: np.ndarray, q_prev: np.ndarray, period_s: float, alpha: float) -> np.ndarray:
+    """Velocity [rad/s] (n,): the backward difference (q - q_prev) / T through a first-order low-pass.
+
+    v = alpha v_prev + (1 - alpha) (q - q_prev) / T, with alpha from velocity_filter_coefficient (exact
+    discretisation of the low-pass for a difference held over the period). Pure: arrays in, array out.
+    """
+    return alpha * v_prev + ((1.0 - alpha) / period_s) * (q - q_prev)
+
+
+class VelocityEstimator:
+    """filtered_velocity with its state: decoded angles [rad] (n,) in, every period T [s], velocity [rad/s] out.
+
+    cutoff_hz: the low-pass cut-off (DEFAULT_VELOCITY_CUTOFF_HZ = 200 Hz: at 1 kHz it lags ~0.8 ms).
+    """
+
+    def __init__(self, q0: np.ndarray, period_s: float, cutoff_hz: float = DEFAULT_VELOCITY_CUTOFF_HZ):
+        self.period_s = float(period_s)
+        self.cutoff_hz = float(cutoff_hz)
+        self.alpha = velocity_filter_coefficient(self.cutoff_hz, self.period_s)
+        self.reset(q0)
+
+    def reset(self, q: np.ndarray) -> None:
+        """Start from angles q [rad] at rest."""
+        self.q_prev = np.array(q, dtype=float)
+        self.v = np.zeros_like(self.q_prev)
+
+    def update(self, q: np.ndarray) -> np.ndarray:
+        """Velocity [rad/s] (n,) after the angles q [rad] of the next sample (a copy the caller may keep)."""
+        self.v = filtered_velocity(self.v, q, self.q_prev, self.period_s, self.alpha)
+        self.q_prev = np.array(q, dtype=float)
+        return self.v.copy()
