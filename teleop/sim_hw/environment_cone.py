@@ -1,0 +1,105 @@
+"""An aluminium cone, apex up: stiff, lightly damped, touched on its lateral surface.
+
+The cone's axis is vertical through apex_m; its lateral surface makes half_angle_rad with the axis and reaches
+height_m below the apex (its base rests on a support). In the half-plane through the axis and the tip, at radial
+distance r and height z_rel = z - z_apex, the signed distance to the lateral surface is
+
+    s = r cos(a) + z_rel sin(a)          (a = half angle; s < 0 inside)
+
+and the closest surface point lies along the outward normal n = (cos(a) e_r, sin(a)), e_r the radial unit
+vector: the depth is -s and the normal force (teleop.sim_hw.environment_contact) acts along n, with optional
+spring-slider Coulomb friction along the surface. On the axis itself e_r is undefined and +x is taken.
+The contact is a point: no moment about the tip.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from teleop.schema import spec, validate_instance
+from teleop.sim_hw.environment_base import Environment, floats
+from teleop.sim_hw.environment_contact import StickSlipFriction, normal_force
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConeParams:
+    apex_m: Vec3 = spec((0.63, 0.0, 0.44), doc="apex, world frame [m]")
+    half_angle_rad: float = spec(0.5236, gt=0.05, lt=1.5, doc="angle between axis and surface (30 deg)")
+    height_m: float = spec(0.10, gt=0, doc="apex to base")
+    stiffness_n_per_m: float = spec(5.0e4, gt=0, doc="effectively rigid aluminium: 1e4-1e5 N/m")
+    damping_n_s_per_m: float = spec(30.0, ge=0, doc="light Kelvin-Voigt damping")
+    hunt_crossley_damping_n_s_per_m2: float = spec(0.0, ge=0, doc="Hunt-Crossley damping, times the depth")
+    friction_coefficient: float = spec(0.0, ge=0, le=2, doc="Coulomb mu along the surface; 0 = frictionless")
+    tangential_stiffness_n_per_m: float = spec(5.0e4, gt=0, doc="stiffness of the sticking friction spring")
+    tangential_damping_n_s_per_m: float = spec(30.0, ge=0)
+
+    def __post_init__(self):
+        validate_instance(self)
+
+
+class Cone(Environment):
+    name = "cone"
+
+    def __init__(self, params: ConeParams | None = None):
+        super().__init__()
+        self.params = p = params or ConeParams()
+        self._ax, self._ay, self._az = p.apex_m
+        self._h = p.height_m
+        self._cos = math.cos(p.half_angle_rad)
+        self._sin = math.sin(p.half_angle_rad)
+        self._k = p.stiffness_n_per_m
+        self._c = p.damping_n_s_per_m
+        self._c_hc = p.hunt_crossley_damping_n_s_per_m2
+        self._friction = None
+        if p.friction_coefficient > 0.0:
+            self._friction = StickSlipFriction(
+                p.friction_coefficient, p.tangential_stiffness_n_per_m, p.tangential_damping_n_s_per_m
+            )
+
+    def reset(self) -> None:
+        super().reset()
+        if self._friction is not None:
+            self._friction.release()
+
+    def contact_normal(self, p: np.ndarray) -> tuple[float, np.ndarray] | None:
+        """(depth [m], outward unit normal (3,)) at a tip at p (3,), or None outside the cone."""
+        hit = self._surface(*floats(p))
+        return None if hit is None else (hit[0], np.array(hit[1:]))
+
+    def _surface(self, px, py, pz):
+        z_rel = pz - self._az
+        if z_rel >= 0.0 or z_rel <= -self._h:
+            return None
+        dx, dy = px - self._ax, py - self._ay
+        r = math.sqrt(dx * dx + dy * dy)
+        s = r * self._cos + z_rel * self._sin
+        if s >= 0.0:
+            return None
+        if r > 1e-12:
+            k = self._cos / r
+            return -s, k * dx, k * dy, self._sin
+        return -s, self._cos, 0.0, self._sin
+
+    def wrench_on_tool(self, p, R, v, w, dt):
+        px, py, pz = floats(p)
+        hit = self._surface(px, py, pz)
+        if hit is None:
+            if self.in_contact:
+                self.in_contact = False
+                if self._friction is not None:
+                    self._friction.release()
+            return np.zeros(6)
+        self.in_contact = True
+        depth, nx, ny, nz = hit
+        vx, vy, vz = floats(v)
+        fn = normal_force(depth, -(vx * nx + vy * ny + vz * nz), self._k, self._c, self._c_hc)
+        fx, fy, fz = fn * nx, fn * ny, fn * nz
+        if self._friction is not None:
+            tx, ty, tz = self._friction.force(px, py, pz, vx, vy, vz, nx, ny, nz, fn)
+            fx, fy, fz = fx + tx, fy + ty, fz + tz
+        return np.array((fx, fy, fz, 0.0, 0.0, 0.0))

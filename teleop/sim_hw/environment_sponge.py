@@ -1,0 +1,98 @@
+"""A soft sponge: a box-shaped block on a support, touched on its top and its four sides.
+
+The block spans top_center_m +- size/2 in x and y and size_z below the top. A tip inside the block is pushed out
+through the nearest of its top and side faces (its bottom rests on the support), with the normal force of
+teleop.sim_hw.environment_contact along that face's outward normal and, if friction_coefficient > 0,
+spring-slider Coulomb friction along the face. The contact is a point: no moment about the tip.
+The default block sits 4 cm below the slave's home tool tip (0.63, 0, 0.48) [m], slave base frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from teleop.schema import spec, validate_instance
+from teleop.sim_hw.environment_base import Environment, floats
+from teleop.sim_hw.environment_contact import StickSlipFriction, normal_force
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, kw_only=True)
+class SpongeParams:
+    top_center_m: Vec3 = spec((0.63, 0.0, 0.44), doc="centre of the top face, world frame [m]")
+    size_m: Vec3 = spec((0.20, 0.20, 0.10), gt=0, doc="extent in x, y and height [m]")
+    stiffness_n_per_m: float = spec(500.0, gt=0, doc="normal stiffness (soft foam: 1e2-1e3 N/m)")
+    damping_n_s_per_m: float = spec(5.0, ge=0, doc="Kelvin-Voigt damping")
+    hunt_crossley_damping_n_s_per_m2: float = spec(0.0, ge=0, doc="Hunt-Crossley damping, times the depth")
+    friction_coefficient: float = spec(0.0, ge=0, le=2, doc="Coulomb mu along the surface; 0 = frictionless")
+    tangential_stiffness_n_per_m: float = spec(500.0, gt=0, doc="stiffness of the sticking friction spring")
+    tangential_damping_n_s_per_m: float = spec(5.0, ge=0)
+
+    def __post_init__(self):
+        validate_instance(self)
+
+
+class Sponge(Environment):
+    name = "sponge"
+
+    def __init__(self, params: SpongeParams | None = None):
+        super().__init__()
+        self.params = p = params or SpongeParams()
+        self._cx, self._cy, self._top = p.top_center_m
+        self._hx, self._hy = 0.5 * p.size_m[0], 0.5 * p.size_m[1]
+        self._bottom = self._top - p.size_m[2]
+        self._k = p.stiffness_n_per_m
+        self._c = p.damping_n_s_per_m
+        self._c_hc = p.hunt_crossley_damping_n_s_per_m2
+        self._friction = None
+        if p.friction_coefficient > 0.0:
+            self._friction = StickSlipFriction(
+                p.friction_coefficient, p.tangential_stiffness_n_per_m, p.tangential_damping_n_s_per_m
+            )
+
+    def reset(self) -> None:
+        super().reset()
+        if self._friction is not None:
+            self._friction.release()
+
+    def contact_normal(self, p: np.ndarray) -> tuple[float, np.ndarray] | None:
+        """(depth [m], outward unit normal (3,)) of the face that pushes a tip at p (3,), or None outside."""
+        hit = self._face(*floats(p))
+        return None if hit is None else (hit[0], np.array(hit[1:]))
+
+    def _face(self, px, py, pz):
+        dx, dy = px - self._cx, py - self._cy
+        depth = self._top - pz
+        if depth <= 0.0 or pz <= self._bottom:
+            return None
+        side_x = self._hx - abs(dx)
+        side_y = self._hy - abs(dy)
+        if side_x <= 0.0 or side_y <= 0.0:
+            return None
+        if depth <= side_x and depth <= side_y:
+            return depth, 0.0, 0.0, 1.0
+        if side_x <= side_y:
+            return side_x, (1.0 if dx > 0.0 else -1.0), 0.0, 0.0
+        return side_y, 0.0, (1.0 if dy > 0.0 else -1.0), 0.0
+
+    def wrench_on_tool(self, p, R, v, w, dt):
+        px, py, pz = floats(p)
+        hit = self._face(px, py, pz)
+        if hit is None:
+            if self.in_contact:
+                self.in_contact = False
+                if self._friction is not None:
+                    self._friction.release()
+            return np.zeros(6)
+        self.in_contact = True
+        depth, nx, ny, nz = hit
+        vx, vy, vz = floats(v)
+        fn = normal_force(depth, -(vx * nx + vy * ny + vz * nz), self._k, self._c, self._c_hc)
+        fx, fy, fz = fn * nx, fn * ny, fn * nz
+        if self._friction is not None:
+            tx, ty, tz = self._friction.force(px, py, pz, vx, vy, vz, nx, ny, nz, fn)
+            fx, fy, fz = fx + tx, fy + ty, fz + tz
+        return np.array((fx, fy, fz, 0.0, 0.0, 0.0))

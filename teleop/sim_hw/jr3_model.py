@@ -1,0 +1,203 @@
+"""A JR3 six-axis force-torque sensor: its own sample clock, low-pass filter, noise, saturation and counts.
+
+The plant gives the true wrench in the sensor frame every sub-step (`step(wrench, dt)`, typically 10 kHz); the
+sensor samples it on its own clock (default 8 kHz, the JR3 DSP rate), asynchronous to the plant: a phase
+accumulator in exact integer arithmetic (ns x Hz) places sample k at k / sample_rate_hz, and a sample takes the
+wrench of the plant sub-step (t, t + dt] that contains its instant.
+
+Each sample: u = true wrench + bias + white noise (per-axis std, seeded numpy Generator), then the selected
+low-pass filter:
+- "none": the output is u.
+- "first_order": y' = wc (u - y), wc = 2 pi cutoff_hz.
+- "second_order": y'' + 2 zeta wc y' + wc^2 y = wc^2 u (zeta = damping_ratio, 0.7071 = Butterworth).
+The filters are the exact discretisation of those analog low-passes fed by the samples through a hold (each
+sample held until the next): the output at a sample instant equals the analog filter's response there, so a
+step that the sensor first sees at sample k gives y(t_n) = step response at t_n - t_k exactly. Noise enters
+before the filter, as in the real sensor, so a filter lowers it.
+
+`read()` returns the latest sample as the bridge reports it: saturated at full scale, quantised to int16 counts
+(+-16384 = full scale, conventions of teleop.drivers.jr3_codec), the u16 frame counter (samples taken, mod 2^16),
+the error word and the decoded wrench. Error word (jr3_codec layout): bit i (i = 0..5, fx..mz) set when that
+axis of the reported sample is beyond full scale (its counts clamped to +-16384); ERROR_SYSTEM_BUSY before the
+first sample. The bits describe the reported sample, they are not latched.
+
+`step` is the hot path (10 calls per 1 ms cycle per sensor): two numpy calls per sample, noise drawn in blocks.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import numpy as np
+
+from teleop.controllers.second_order import SecondOrderZOH
+from teleop.drivers import jr3_codec
+from teleop.schema import spec, validate_instance
+
+_NS_PER_S = 1_000_000_000
+_NOISE_BLOCK = 2048  # samples of noise drawn at once (a quarter second at 8 kHz)
+
+Vec6 = tuple[float, float, float, float, float, float]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Jr3Params:
+    """One JR3 sensor. Full scales are the sensor's own integers: forces [N], moments [dN m] (0.1 N m)."""
+
+    full_scale_force_n: tuple[int, int, int] = spec(
+        (200, 200, 400), ge=1, le=65535, doc="fx, fy, fz full scale [N] (a 200 N / 400 N sensor)"
+    )
+    full_scale_moment_dnm: tuple[int, int, int] = spec(
+        (200, 200, 200), ge=1, le=65535, doc="mx, my, mz full scale [dN m]: 200 = 20 N m"
+    )
+    sample_rate_hz: int = spec(8000, ge=100, le=1_000_000, doc="the sensor's internal sample rate")
+    filter: Literal["none", "first_order", "second_order"] = spec("first_order", doc="low-pass on the samples")
+    cutoff_hz: float = spec(500.0, gt=0, doc="filter cut-off, below half the sample rate (JR3 filter 1: 500 Hz)")
+    damping_ratio: float = spec(0.7071, gt=0, le=10, doc="second-order filter only; 0.7071 = Butterworth")
+    noise_std: Vec6 = spec(
+        (0.02, 0.02, 0.04, 0.002, 0.002, 0.002), ge=0, doc="white noise per sample before the filter [N, N m]"
+    )
+    bias: Vec6 = spec((0.0,) * 6, doc="reading of the unloaded sensor, removed by zero() [N, N m]")
+    seed: int = spec(0, ge=0, doc="seed of the noise generator")
+
+    def __post_init__(self):
+        validate_instance(self)
+        if not self.cutoff_hz < 0.5 * self.sample_rate_hz:
+            raise ValueError(
+                f"cutoff_hz = {self.cutoff_hz!r}: must be below half of sample_rate_hz = {self.sample_rate_hz}"
+            )
+
+
+class Jr3Reading(NamedTuple):
+    counts: np.ndarray  # (6,) int16, fx..mz, +-16384 = full scale
+    frame_counter: int  # u16: samples taken, mod 2^16
+    error_word: int  # jr3_codec.ERROR_* bits
+    wrench: np.ndarray  # (6,) decoded counts [N, N m], sensor frame
+
+
+def filter_matrix(kind: str, cutoff_hz: float, damping_ratio: float, sample_period_s: float) -> np.ndarray:
+    """M (n, n + 6) of one sample of the filter: state_next = M @ [state; held input], n = 0, 6 or 12.
+
+    The state is [y (6,)] (first order) or [y (6,), y' (6,)] (second order); exact zero-order-hold
+    discretisation of the analog filter over one sample period [s].
+    """
+    eye = np.eye(6)
+    wc = 2.0 * math.pi * cutoff_hz
+    if kind == "none":
+        return np.zeros((0, 6))
+    if kind == "first_order":
+        a = math.exp(-wc * sample_period_s)
+        return np.hstack((a * eye, (1.0 - a) * eye))
+    if kind == "second_order":
+        z = SecondOrderZOH(np.ones(1), 2.0 * damping_ratio * wc, wc * wc, sample_period_s)
+        b1, b2 = z.b1[0] * wc * wc, z.b2[0] * wc * wc  # the input u enters scaled by wc^2
+        return np.vstack((
+            np.hstack((z.a11[0] * eye, z.a12[0] * eye, b1 * eye)),
+            np.hstack((z.a21[0] * eye, z.a22[0] * eye, b2 * eye)),
+        ))
+    raise ValueError(f"JR3 filter {kind!r}: allowed 'none', 'first_order', 'second_order'")
+
+
+class Jr3Model:
+    """The sensor, stepped by the plant with the true wrench; read by the simulated bridge or board."""
+
+    def __init__(self, params: Jr3Params):
+        self.params = params
+        self.lsb = jr3_codec.lsb_per_count(params.full_scale_force_n, params.full_scale_moment_dnm)  # (6,)
+        self.lsb.setflags(write=False)
+        self._rate = params.sample_rate_hz
+        self._noise_std = np.array(params.noise_std)
+        self._bias = np.array(params.bias)
+        self._set_filter(params.cutoff_hz)
+        self.reset()
+
+    def _set_filter(self, cutoff_hz: float) -> None:
+        p = self.params
+        self._m = filter_matrix(p.filter, cutoff_hz, p.damping_ratio, 1.0 / self._rate)
+        self._ns = self._m.shape[0]
+        self.cutoff_hz = cutoff_hz
+
+    def reset(self, wrench_sensor: np.ndarray | None = None) -> None:
+        """Back to time zero, no sample taken, noise restarted from the seed; the filter at rest at the true
+        wrench `wrench_sensor` (6,) [N, N m] (default zero).
+
+        Starting at rest at the wrench the sensor carries (a tool's weight) avoids a start-up transient.
+        """
+        w = self._bias.copy()
+        if wrench_sensor is not None:
+            w += np.asarray(wrench_sensor, dtype=float)
+        ns = self._ns
+        self._za = np.zeros(ns + 6)  # [state; last input sample]
+        self._zb = np.zeros(ns + 6)
+        self._za[ns:] = w
+        if ns:
+            self._za[:6] = w
+        self._phase = 0  # ns x Hz since the last sample
+        self._dt_s = -1.0
+        self._dt_ticks = 0
+        self._count = 0
+        self._offset = np.zeros(6)
+        self._rng = np.random.default_rng(self.params.seed)
+        self._noise = self._draw_noise()
+        self._noise_i = 0
+
+    def _draw_noise(self) -> np.ndarray:
+        # bias folded in: one add per sample for both
+        return self._rng.standard_normal((_NOISE_BLOCK, 6)) * self._noise_std + self._bias
+
+    def set_cutoff(self, cutoff_hz: float) -> None:
+        """Change the filter's cut-off [Hz] at run time (SET_FILTER), keeping its state; no effect on "none"."""
+        if not 0.0 < cutoff_hz < 0.5 * self._rate:
+            raise ValueError(f"JR3 cut-off {cutoff_hz!r} Hz: allowed 0 < cutoff < {0.5 * self._rate:g} Hz")
+        self._set_filter(float(cutoff_hz))
+
+    @property
+    def samples_taken(self) -> int:
+        return self._count
+
+    def step(self, wrench_sensor: np.ndarray, dt: float) -> None:
+        """Advance the sensor's clock by dt [s] with the true wrench (6,) [N, N m] (sensor frame) held over it.
+
+        Real-time safe: no allocation except when a noise block is refilled (every 2048 samples).
+        """
+        if dt != self._dt_s:
+            dt_ns = round(dt * 1e9)
+            if not dt_ns > 0:
+                raise ValueError(f"JR3 step dt = {dt!r} s: must be > 0 (at least 1 ns)")
+            self._dt_s = dt
+            self._dt_ticks = dt_ns * self._rate
+        phase = self._phase + self._dt_ticks
+        while phase >= _NS_PER_S:
+            phase -= _NS_PER_S
+            i = self._noise_i
+            if i == _NOISE_BLOCK:
+                self._noise = self._draw_noise()
+                i = 0
+            self._noise_i = i + 1
+            ns = self._ns
+            if ns:
+                za, zb = self._za, self._zb
+                np.matmul(self._m, za, out=zb[:ns])
+                np.add(wrench_sensor, self._noise[i], out=zb[ns:])
+                self._za, self._zb = zb, za
+            else:
+                np.add(wrench_sensor, self._noise[i], out=self._za)
+            self._count += 1
+        self._phase = phase
+
+    def output(self) -> np.ndarray:
+        """The latest filtered sample before zeroing, saturation and quantisation, (6,) [N, N m] (a copy)."""
+        return self._za[:6].copy()
+
+    def zero(self) -> None:
+        """ZERO: the latest sample becomes the offset removed from every later reading."""
+        self._offset = self._za[:6].copy()
+
+    def read(self) -> Jr3Reading:
+        """The latest sample as the sensor reports it: counts, frame counter, error word, decoded wrench."""
+        if self._count == 0:
+            return Jr3Reading(np.zeros(6, dtype=np.int16), 0, jr3_codec.ERROR_SYSTEM_BUSY, np.zeros(6))
+        counts, error = jr3_codec.encode(self._za[:6] - self._offset, self.lsb)
+        return Jr3Reading(counts, self._count & 0xFFFF, error, jr3_codec.decode(counts, self.lsb))
