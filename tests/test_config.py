@@ -35,10 +35,10 @@ def test_shipped_configs_load_into_frozen_objects():
 @pytest.mark.parametrize(
     "side,old,new,expected",
     [
-        ("master", "[admittance]\nmass_kg", "[admittance]\nmass_kgs", r"unknown key admittance\.mass_kgs = .*allowed keys in \[admittance\]: .*mass_kg"),
-        ("master", "mass_kg = [4.0, 4.0, 4.0]", "mass_kg = [4.0, -1.0, 4.0]", r"admittance\.mass_kg\[1\] = -1\.0: allowed > 0"),
-        ("master", "mass_kg = [4.0, 4.0, 4.0]", "mass_kg = [4.0, 4.0]", r"admittance\.mass_kg = \[4\.0, 4\.0\]: expected an array of 3 elements, got 2"),
-        ("master", "mass_kg = [4.0, 4.0, 4.0]", 'mass_kg = "heavy"', r"admittance\.mass_kg = 'heavy': expected an array"),
+        ("master", "mass_kg = [3.0, 3.0, 3.0]", "mass_kgs = [3.0, 3.0, 3.0]", r"unknown key admittance\.mass_kgs = .*allowed keys in \[admittance\]: .*mass_kg"),
+        ("master", "mass_kg = [3.0, 3.0, 3.0]", "mass_kg = [4.0, -1.0, 4.0]", r"admittance\.mass_kg\[1\] = -1\.0: allowed > 0"),
+        ("master", "mass_kg = [3.0, 3.0, 3.0]", "mass_kg = [4.0, 4.0]", r"admittance\.mass_kg = \[4\.0, 4\.0\]: expected an array of 3 elements, got 2"),
+        ("master", "mass_kg = [3.0, 3.0, 3.0]", 'mass_kg = "heavy"', r"admittance\.mass_kg = 'heavy': expected an array"),
         ("master", "period_ns = 1_000_000", "period_ns = 1.5e6", r"loop\.period_ns = 1500000\.0: expected an integer"),
         ("master", "period_ns = 1_000_000", "period_ns = 50", r"loop\.period_ns = 50: allowed >= 100000 and <= 1e\+07"),
         ("master", "margin_m = 0.05", "margin_m = nan", r"workspace\.margin_m = nan: expected a finite number"),

@@ -275,18 +275,26 @@ def test_screw_bottoms_out_at_its_configured_turns():
     assert f[5] == pytest.approx(params.torsional_stiffness_nm_per_rad * excess, rel=1e-6)  # the rotational stop
 
 
-def test_lateral_constraint_pulls_the_tip_to_the_axis_only_while_inserted():
+def test_socket_wall_pushes_the_tip_toward_the_axis_only_beyond_its_clearance():
     params = ScrewParams()
     env = Screw(params)
     k = params.lateral_stiffness_n_per_m
     offset = np.array([1e-3, -0.6e-3])
-    inserted = pressed_in_slot(env, press=-1e-4, offset=offset)  # in the slot, not touching its bottom
+    rho = np.linalg.norm(offset)
+    inserted = pressed_in_slot(env, press=-1e-4, offset=offset)  # below the chamfer, not touching the bottom
     f = env.wrench_on_tool(inserted, R_DOWN, ZERO, ZERO, DT)
-    np.testing.assert_allclose(f[:3], [-k * offset[0], -k * offset[1], 0.0], rtol=1e-12)
+    expected = -k * (rho - params.clearance_m) * offset / rho
+    np.testing.assert_allclose(f[:3], [expected[0], expected[1], 0.0], rtol=1e-12)
     assert env.in_contact and env.engaged
+    # within the clearance the tool is free laterally
+    centred = pressed_in_slot(env, press=-1e-4, offset=np.array([0.5 * params.clearance_m, 0.0]))
+    np.testing.assert_array_equal(env.wrench_on_tool(centred, R_DOWN, ZERO, ZERO, DT)[:2], 0.0)
+    # half way down the chamfer the wall is still wider than the offset: entering at the rim has no force step
     half_lead_in = inserted.copy()
     half_lead_in[2] = env.head_top_z - 0.5 * params.lead_in_m
-    np.testing.assert_allclose(env.wrench_on_tool(half_lead_in, R_DOWN, ZERO, ZERO, DT)[:2], -0.5 * k * offset)
+    wall = params.slot_radius_m - 0.5 * (params.slot_radius_m - params.clearance_m)
+    assert rho < wall
+    np.testing.assert_array_equal(env.wrench_on_tool(half_lead_in, R_DOWN, ZERO, ZERO, DT)[:2], 0.0)
     above = inserted.copy()
     above[2] = env.head_top_z + 1e-5
     np.testing.assert_array_equal(env.wrench_on_tool(above, R_DOWN, ZERO, ZERO, DT), 0.0)

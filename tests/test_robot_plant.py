@@ -509,3 +509,20 @@ def test_plant_params_load_from_toml_with_errors_that_name_the_key():
         build(PlantParams, {"current_loop_bandwidth_hz": -1.0}, "sim.toml", "plant")
     with pytest.raises(ConfigError, match="unknown key plant.stiffness"):
         build(PlantParams, {"stiffness": 1.0}, "sim.toml", "plant")
+
+
+def test_payload_adds_its_mass_to_the_carrying_body():
+    """A hand of mass m gripping the handle: the plant's total mass grows by m, the controllers' model not."""
+    robot = master_model(load_master_config(ROOT / "config/master.toml"))
+    q0 = np.array(ViSHaRD10Kinematics(robot).home_q())
+    plain = RobotPlant(robot, q0, wrench_frame="handle")
+    held = RobotPlant(robot, q0, wrench_frame="handle", payload=("handle", 2.0, 0.005))
+    mass = lambda m: sum(i.mass for i in m.inertias)
+    assert mass(held.model) - mass(plain.model) == pytest.approx(2.0)
+    assert mass(robot.model) == pytest.approx(mass(plain.model))
+    # the payload sits at the handle: gravity on it pulls the handle down with 2 g
+    g_plain = pin.computeGeneralizedGravity(plain.model, plain.data, q0)
+    g_held = pin.computeGeneralizedGravity(held.model, held.data, q0)
+    pin.computeJointJacobians(plain.model, plain.data, q0)
+    J = pin.getFrameJacobian(plain.model, plain.data, robot.frame_id("handle"), pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    np.testing.assert_allclose(g_held - g_plain, J[:3].T @ np.array([0, 0, 2.0 * 9.81]), atol=1e-9)

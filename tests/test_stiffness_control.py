@@ -22,6 +22,8 @@ SLAVES = {"srs7": ROOT / "config/slave.toml", "iiwa_like7": ROOT / "tests/models
 @pytest.fixture(scope="module", params=sorted(SLAVES))
 def slave(request):
     cfg = load_slave_config(SLAVES[request.param])
+    # the law's structure without the friction feedforward (tested on its own below)
+    cfg = dataclasses.replace(cfg, stiffness_control=dataclasses.replace(cfg.stiffness_control, friction_compensation=0.0))
     model = slave_model(cfg)
     return cfg, model, SlaveKinematics(model, cfg.swivel)
 
@@ -106,11 +108,30 @@ def test_low_psi_stiffness_makes_the_self_motion_compliant(slave):
     assert np.linalg.norm(stiff) > 20 * np.linalg.norm(torques[20.0])
 
 
+def test_friction_feedforward_is_viscous_plus_smoothed_coulomb():
+    cfg = load_slave_config(SLAVES["srs7"])
+    model = slave_model(cfg)
+    ctrl = StiffnessController(cfg.stiffness_control, model)
+    q = np.array(cfg.robot.home_q_rad)
+    J = SlaveKinematics(model, cfg.swivel).evaluate(q).jacobian
+    zero = np.zeros(7)
+    dq_d = np.array([0.5, -0.5, 0.001, -0.001, 0.0, 2.0, -2.0])
+    fc = np.array([j.coulomb_friction_nm for j in cfg.robot.joints])
+    b = np.array([j.viscous_friction_nm_s_per_rad for j in cfg.robot.joints])
+    with_motion = ctrl.torque(J, q, zero, q, dq_d, zero)
+    # the same call with the damping and dynamics of that velocity error taken out
+    no_friction = dataclasses.replace(cfg.stiffness_control, friction_compensation=0.0)
+    base = StiffnessController(no_friction, model).torque(J, q, zero, q, dq_d, zero)
+    np.testing.assert_allclose(with_motion - base, b * dq_d + fc * np.tanh(dq_d / 0.01), rtol=1e-12)
+    assert abs((with_motion - base)[0] - (b[0] * 0.5 + fc[0])) < 1e-6 * fc[0]  # well past the smoothing
+
+
 def test_computed_torque_gives_critically_damped_joint_errors():
     """On the 10-DoF master, integrated with Pinocchio's ABA: each joint error follows e0 (1 + w t) exp(-w t)."""
     cfg = load_master_config(ROOT / "config/master.toml")
     model = master_model(cfg)
-    ct = ComputedTorque(cfg.joint_control, model)
+    # the rigid-body law (the plant here has no friction, so neither does the law)
+    ct = ComputedTorque(dataclasses.replace(cfg.joint_control, friction_compensation=0.0), model)
     from teleop.controllers.vishard10_kinematics import ViSHaRD10Kinematics
 
     q_r = ViSHaRD10Kinematics(model).home_q()

@@ -1,8 +1,10 @@
 """Joint position control of the master by computed torque on the Pinocchio model.
 
-  tau = M(q) (q_r'' + K_d (q_r' - q') + K_p (q_r - q)) + C(q, q') q' + g(q),  K_p = w^2, K_d = 2 zeta w
+  tau = M(q) (q_r'' + K_d (q_r' - q') + K_p (q_r - q)) + C(q, q') q' + g(q) + tau_f(q_r'),
+  K_p = w^2, K_d = 2 zeta w
 
-One RNEA call evaluates the whole law (RNEA(q, q', a) = M(q) a + C(q, q') q' + g(q)).
+One RNEA call evaluates the rigid-body part (RNEA(q, q', a) = M(q) a + C(q, q') q' + g(q)); tau_f is the
+friction feedforward of the configured drives (friction.py), scaled by friction_compensation.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from teleop.controllers.friction import FrictionFeedforward
 from teleop.controllers.master_params import JointControlParams
 from teleop.controllers.robot_model import RobotModel
 
@@ -22,7 +25,8 @@ class ComputedTorque:
         w = params.natural_frequency_rad_s
         self.kp = w * w
         self.kd = 2.0 * params.damping_ratio * w
+        self.friction = FrictionFeedforward(model.joints, params.friction_compensation)
 
     def torque(self, q, dq, q_r, dq_r, ddq_r) -> np.ndarray:
         a = ddq_r + self.kd * (dq_r - dq) + self.kp * (q_r - q)
-        return pin.rnea(self.model.model, self.model.data, q, dq, a)
+        return pin.rnea(self.model.model, self.model.data, q, dq, a) + self.friction.torque(dq_r)

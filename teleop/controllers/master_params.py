@@ -22,9 +22,9 @@ class MasterRobot:
 class AdmittanceParams:
     """Desired dynamics M x'' + D x' = h_ext - h_r, per axis, world frame."""
 
-    mass_kg: Vec3 = spec((4.0, 4.0, 4.0), gt=0)
+    mass_kg: Vec3 = spec((3.0, 3.0, 3.0), gt=0, doc="must exceed the operator's hand mass (Sec. 4)")
     inertia_kg_m2: Vec3 = spec((0.04, 0.04, 0.04), gt=0)
-    damping_n_s_per_m: Vec3 = spec((25.0, 25.0, 25.0), gt=0)
+    damping_n_s_per_m: Vec3 = spec((6.0, 6.0, 6.0), gt=0)
     damping_n_m_s_per_rad: Vec3 = spec((0.3, 0.3, 0.3), gt=0)
 
 
@@ -53,6 +53,7 @@ class JointControlParams:
 
     natural_frequency_rad_s: float = spec(60.0, gt=0)
     damping_ratio: float = spec(1.0, gt=0)
+    friction_compensation: float = spec(1.0, ge=0, le=1, doc="fraction of the configured friction fed forward")
 
 
 @dataclass(frozen=True, kw_only=True)

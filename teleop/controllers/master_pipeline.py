@@ -78,7 +78,7 @@ class MasterPipeline:
         self.admittance.reset(p, self.kinematics.handle_quaternion(self.q_rot_star))
         self.q_ref = q.copy()
         self.dq_ref = np.zeros(self.model.n)
-        self.tau = np.zeros(self.model.n)
+        self.tau = self.model.gravity_torque(q)  # the torque a held arm already carries: no slew at start
 
     def sensor_wrench_to_world(self, q: np.ndarray, wrench_sensor: np.ndarray) -> np.ndarray:
         """Operator wrench [N, N m] (6,) from the JR3 frame to the world frame, moments about the handle centre."""

@@ -58,6 +58,7 @@ class StiffnessControlParams:
         (80.0, 80.0, 80.0, 3.0, 3.0, 3.0, 1.0), ge=0,
         doc="D_k diagonal: [N s/m]x3, [N m s/rad]x3, psi [N m s/rad]",
     )
+    friction_compensation: float = spec(1.0, ge=0, le=1, doc="fraction of the configured friction fed forward")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -95,7 +95,7 @@ class SlavePipeline:
         self.psi_hold = psi
         self.q_d = q.copy()
         self.dq_d = np.zeros(self.model.n)
-        self.tau = np.zeros(self.model.n)
+        self.tau = self.model.gravity_torque(q)  # the torque a held arm already carries: no slew at start
 
     def step(self, q: np.ndarray, dq: np.ndarray, wrench_sensor: np.ndarray,
              command: SlaveCommand | None) -> SlaveOutput:

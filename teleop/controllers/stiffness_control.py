@@ -1,11 +1,12 @@
 """Salisbury's stiffness controller (16)-(17) with gravity, Coriolis and inertia compensation (Fig. 6).
 
-  tau = J^T K_k J (q_d - q) + J^T D_k J (q_d' - q') + M(q) q_d'' + C(q, q') q' + g(q)
+  tau = J^T K_k J (q_d - q) + J^T D_k J (q_d' - q') + M(q) q_d'' + C(q, q') q' + g(q) + tau_f(q_d')
 
 J is the 7x7 augmented Jacobian at the measured q (rows: tool linear, tool angular, psi), K_k and D_k the
 diagonal task-space stiffness and damping over x_E = [p, orientation, psi]. The products are evaluated as
 J^T (K_k * (J e)), never forming K_j, which is the same torque for a quarter of the work. For small
-displacements J (q_d - q) is the task-space displacement dx, so tau - (dynamics) = J^T K_k dx.
+displacements J (q_d - q) is the task-space displacement dx, so tau - (dynamics) = J^T K_k dx. tau_f is
+the friction feedforward (friction.py) of the configured drives, scaled by friction_compensation.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from teleop.controllers.friction import FrictionFeedforward
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.slave_params import StiffnessControlParams
 
@@ -31,10 +33,11 @@ class StiffnessController:
         self.damping_task = np.array(params.damping)
         if self.stiffness_task.shape != (model.n,):
             raise ValueError(f"stiffness_control needs {model.n} entries, got {self.stiffness_task.shape}")
+        self.friction = FrictionFeedforward(model.joints, params.friction_compensation)
 
     def torque(self, jacobian_aug, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
         """tau of the module docstring; jacobian_aug (n, n) at the measured q."""
         J = jacobian_aug
         elastic = J.T @ (self.stiffness_task * (J @ (q_d - q)) + self.damping_task * (J @ (dq_d - dq)))
         dynamics = pin.rnea(self.model.model, self.model.data, q, dq, ddq_d)
-        return elastic + dynamics
+        return elastic + dynamics + self.friction.torque(dq_d)

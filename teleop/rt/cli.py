@@ -13,7 +13,7 @@ import sys
 
 from teleop.errors import TeleopError
 
-COMMANDS = ("analyze", "bench", "config", "demo")
+COMMANDS = ("analyze", "bench", "config", "demo", "sim")
 
 EXIT_USAGE = 2
 

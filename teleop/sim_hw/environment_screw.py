@@ -10,9 +10,10 @@ turning clockwise seen from above, i.e. about -z. The work piece is a plate at t
 after max_turns (z_top - head_height_m at max_turns), so the head bottoms out on it.
 
 Contacts (normal forces never pull; teleop.sim_hw.environment_contact):
-- Inserted: the tip within the slot radius and below z_top. A stiff lateral spring-damper pulls the tip onto the
-  axis (the peg in the hole); it builds up linearly over the first lead_in_m of insertion so entering the slot
-  has no force step. Pressing on the slot bottom (z_top - slot_depth_m) is a stiff axial contact.
+- Inserted: the tip within the slot radius and below z_top. The socket's wall (the peg in the hole) is a stiff
+  lateral spring-damper that acts only beyond the wall radius: a chamfer narrows it from slot_radius_m at the
+  top to the clearance at lead_in_m deep, so entering at the rim has no force step and the chamfer guides the
+  tool onto the axis as it goes in. Pressing on the slot bottom (z_top - slot_depth_m) is a stiff axial contact.
 - On the head outside the slot: the nearest of the head's top face and its side pushes the tip out.
 - Elsewhere below the plate's surface: the plate pushes the tip up.
 
@@ -50,7 +51,8 @@ class ScrewParams:
     head_height_m: float = spec(0.0035, gt=0)
     slot_radius_m: float = spec(0.0025, gt=0, doc="the tip within this radius is inside the slot")
     slot_depth_m: float = spec(0.002, gt=0)
-    lead_in_m: float = spec(0.001, gt=0, doc="insertion over which the lateral constraint builds up")
+    lead_in_m: float = spec(0.001, gt=0, doc="depth of the socket's chamfer, from slot_radius_m to clearance_m")
+    clearance_m: float = spec(0.0002, ge=0, doc="play of the tool in the socket (tip point off the axis)")
     pitch_m: float = spec(0.0008, gt=0, doc="axial advance per turn (M5: 0.8 mm)")
     max_turns: float = spec(5.0, gt=0, doc="turns at which the head bottoms out on the plate")
     initial_turns: float = spec(0.0, ge=0, doc="turns already driven at the start")
@@ -73,6 +75,8 @@ class ScrewParams:
             raise ValueError(
                 f"slot_depth_m = {self.slot_depth_m!r}: must be below head_height_m = {self.head_height_m!r}"
             )
+        if not self.clearance_m < self.slot_radius_m:
+            raise ValueError(f"clearance_m = {self.clearance_m!r}: must be below slot_radius_m = {self.slot_radius_m!r}")
         if not self.lead_in_m <= self.slot_depth_m:
             raise ValueError(f"lead_in_m = {self.lead_in_m!r}: must be at most slot_depth_m = {self.slot_depth_m!r}")
         if not self.initial_turns <= self.max_turns:
@@ -92,6 +96,8 @@ class Screw(Environment):
         self._head_r2 = p.head_radius_m**2
         self._head_h = p.head_height_m
         self._slot_r2 = p.slot_radius_m**2
+        self._slot_r = p.slot_radius_m
+        self._clearance = p.clearance_m
         self._slot_d = p.slot_depth_m
         self._lead_in = p.lead_in_m
         self._max_turns = p.max_turns
@@ -138,9 +144,12 @@ class Screw(Environment):
             self.in_contact = True
             insertion = z_top - pz
             ramp = insertion / self._lead_in if insertion < self._lead_in else 1.0
-            k, c = ramp * self._k_lat, ramp * self._c_lat
-            fx = -(k * dx + c * vx)
-            fy = -(k * dy + c * vy)
+            wall = self._slot_r - ramp * (self._slot_r - self._clearance)
+            r = math.sqrt(r2)
+            if r > wall:  # against the socket's wall: pushed back toward the axis
+                nx, ny = dx / r, dy / r
+                fn = normal_force(r - wall, vx * nx + vy * ny, self._k_lat, self._c_lat, 0.0)
+                fx, fy = -fn * nx, -fn * ny
             depth = insertion - self._slot_d
             if depth > 0.0:
                 fz = normal_force(depth, -vz, self._k_ax, self._c_ax, 0.0)

@@ -75,7 +75,8 @@ class RobotPlant:
 
     robot: the RobotModel (read only: the plant copies its Pinocchio model); q0, dq0: initial state [rad],
     [rad/s] (n,); wrench_frame: the role of the frame the external wrench acts at ('tool', 'handle', ...),
-    None for none; encoder_offset_counts: each encoder's reading at q = 0 (n,) (default 0).
+    None for none; encoder_offset_counts: each encoder's reading at q = 0 (n,) (default 0); payload:
+    (frame role, mass [kg], isotropic inertia about the frame origin [kg m^2]) rigidly added to that body.
     """
 
     def __init__(
@@ -87,12 +88,20 @@ class RobotPlant:
         wrench_frame: str | None = None,
         params: PlantParams = PlantParams(),
         encoder_offset_counts: Sequence[int] | None = None,
+        payload: tuple[str, float, float] | None = None,
     ):
         self.params = params
         self.joints = tuple(robot.joints)
         self.n = n = len(self.joints)
         self.model = pin.Model(robot.model)
         self.model.armature = np.array([j.gear_ratio**2 * j.rotor_inertia_kg_m2 for j in self.joints])
+        if payload is not None:
+            # a rigid payload at a frame's origin (e.g. the operator's hand gripping the handle): its mass [kg]
+            # and isotropic rotational inertia [kg m^2] join the body that carries the frame
+            role, mass, inertia = payload
+            frame = self.model.frames[robot.frame_id(role)]
+            self.model.inertias[frame.parentJoint] = self.model.inertias[frame.parentJoint] + pin.Inertia(
+                mass, frame.placement.translation, np.eye(3) * inertia)
         self.data = self.model.createData()
         try:
             self.frame_id = robot.frame_id(wrench_frame) if wrench_frame is not None else None

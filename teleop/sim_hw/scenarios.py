@@ -38,7 +38,7 @@ class Scenario:
         return not any(t0 <= t < t1 for t0, t1 in self.released)
 
 
-def _free_space() -> Scenario:
+def free_space() -> Scenario:
     deg = math.pi / 180.0
     w = (
         Waypoint(0.0, ZERO),
@@ -60,27 +60,27 @@ CONE_APEX_OFFSET_M: Vec3 = (-0.07, 0.0, -0.04)  # the cone's apex from the tool 
 SCREW_HEAD_OFFSET_M: Vec3 = (0.0, 0.0, -0.04)  # centre of the screw head's top from the tool start
 
 
-def _exploration() -> Scenario:
+def exploration(presses: int = 3) -> Scenario:
+    """`presses` presses on the sponge, then as many touches of the cone: each approached to hover 1 cm above
+    the surface, then pressed gently (as an operator exploring a material does) and released."""
     sx, sy, sz = SPONGE_OFFSET_M
     cx, cy, cz = CONE_APEX_OFFSET_M
-    w = [Waypoint(0.0, ZERO), Waypoint(1.0, ZERO), Waypoint(2.5, (sx, sy, 0.0))]
-    t = 2.5
-    for _ in range(3):  # three presses into the sponge, up to 8 N
-        w += [Waypoint(t + 1.2, (sx, sy, sz - 0.04), push_n=8.0), Waypoint(t + 2.2, (sx, sy, sz - 0.04), push_n=8.0),
-              Waypoint(t + 3.2, (sx, sy, 0.0))]
-        t += 3.2
-    w.append(Waypoint(t + 1.5, (cx, cy, 0.0)))
-    t += 1.5
-    for _ in range(3):  # three touches of the aluminium cone's tip, up to 12 N
-        w += [Waypoint(t + 1.2, (cx, cy, cz - 0.02), push_n=12.0), Waypoint(t + 2.2, (cx, cy, cz - 0.02), push_n=12.0),
-              Waypoint(t + 3.2, (cx, cy, 0.0))]
-        t += 3.2
+    w = [Waypoint(0.0, ZERO), Waypoint(1.0, ZERO)]
+    t = 1.0
+    for (x, y, z), depth, push, name in (((sx, sy, sz), 0.04, 8.0, "sponge"), ((cx, cy, cz), 0.02, 12.0, "cone")):
+        hover = (x, y, z + 0.01)
+        w.append(Waypoint(t + 1.5, hover))
+        t += 1.5
+        for _ in range(presses):  # sponge up to 8 N, the aluminium cone's tip up to 12 N
+            w += [Waypoint(t + 1.5, (x, y, z - depth), push_n=push), Waypoint(t + 2.5, (x, y, z - depth), push_n=push),
+                  Waypoint(t + 4.0, hover)]
+            t += 4.0
     w += [Waypoint(t + 1.5, ZERO), Waypoint(t + 2.0, ZERO)]
-    return Scenario("exploration", "three presses on the soft sponge, then three on the stiff aluminium cone",
+    return Scenario("exploration", f"{presses} presses on the soft sponge, then {presses} on the stiff aluminium cone",
                     t + 2.0, ("sponge", "cone"), tuple(w))
 
 
-def _screwing(strokes: int = 7, stroke_deg: float = 120.0) -> Scenario:
+def screwing(strokes: int = 7, stroke_deg: float = 120.0) -> Scenario:
     """Touch the head, slide into its socket (peg-in-hole), then turn while pressing. No arm joint turns
     through two full turns, so the operator ratchets: turn a stroke, lift the tool out of the socket, turn
     back, put it in again (a stroke that is a multiple of the socket's symmetry lets it back in)."""
@@ -102,12 +102,13 @@ def _screwing(strokes: int = 7, stroke_deg: float = 120.0) -> Scenario:
         t += 2.5
         if i < strokes - 1:  # out of the socket, turn back, in again
             w += [Waypoint(t + 0.6, above, (0.0, 0.0, -stroke)), Waypoint(t + 1.6, above, ZERO),
-                  Waypoint(t + 2.3, press, ZERO, push_n=10.0)]
-            t += 2.3
+                  Waypoint(t + 2.4, (hx, hy, hz - 0.0015), ZERO),  # slowly into the socket's chamfer
+                  Waypoint(t + 2.9, press, ZERO, push_n=10.0)]
+            t += 2.9
     w += [Waypoint(t + 0.6, above, (0.0, 0.0, -stroke)), Waypoint(t + 2.0, (hx, hy, 0.0)),
           Waypoint(t + 2.5, (hx, hy, 0.0))]
     return Scenario("screwing", f"head contact, peg-in-hole, then {strokes} strokes of {stroke_deg:g} deg "
                     "while pressing, ratcheting out of the socket", t + 2.5, ("screw",), tuple(w))
 
 
-SCENARIOS = {s.name: s for s in (_free_space(), _exploration(), _screwing())}
+SCENARIOS = {s.name: s for s in (free_space(), exploration(), screwing())}

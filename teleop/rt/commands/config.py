@@ -24,17 +24,23 @@ def register(sub) -> None:
     check.add_argument("side", choices=sorted(SIDES))
     check.add_argument("path", type=Path)
     check.add_argument("--json", action="store_true")
-    desc = verbs.add_parser("describe", help="every key of a side's config with its type and range")
-    desc.add_argument("side", choices=sorted(SIDES))
+    desc = verbs.add_parser("describe", help="every key of a config (master, slave, sim) with its type and range")
+    desc.add_argument("side", choices=sorted(SIDES) + ["sim"])
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    cls, loader, model_of = SIDES[args.side]
     if args.verb == "describe":
+        if args.side == "sim":
+            from teleop.sim_hw.sim_config import SimConfig
+
+            cls = SimConfig
+        else:
+            cls = SIDES[args.side][0]
         for key, tp, text in describe(cls):
             print(f"{key:48s} {tp:10s} {text}")
         return 0
+    _, loader, model_of = SIDES[args.side]
     cfg = loader(args.path)
     model = model_of(cfg)
     summary = {

@@ -1,8 +1,8 @@
 """`teleop demo`: the most end-to-end job there is, run from a fresh clone by `make demo`.
 
-Until the lockstep simulation exists it runs, in order and saying so: the config check of both sides
-(configs, URDFs, Pinocchio models), the Sec. 4 stability analysis for the configured gains (summary and
-plot), and the control-step benchmark of both sides' full pipelines.
+It runs, in order and saying so: the config check of both sides (configs, URDFs, Pinocchio models), the
+Sec. 4 stability analysis for the configured gains (summary and plot), the control-step benchmark of both
+sides' full pipelines, and the lockstep simulation of the paper's exploration experiment.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ CONFIG_DIR = Path("config")
 
 
 def register(sub) -> None:
-    p = sub.add_parser("demo", help="run the end-to-end demo (config check, analysis, control benchmark)")
+    p = sub.add_parser("demo", help="run the end-to-end demo (config check, analysis, benchmark, simulation)")
     p.add_argument("--config-dir", type=Path, default=CONFIG_DIR, help="folder with master.toml and slave.toml")
     p.add_argument("--out", type=Path, default=Path("runs"), help="folder for the plots")
     p.set_defaults(func=run)
@@ -29,6 +29,9 @@ def run(args) -> int:
         ("Sec. 4 stability analysis", ["analyze", "--master", str(master), "--slave", str(slave),
                                        "--out", str(args.out / "analysis.png")]),
         ("control-step benchmark", ["bench", "control", "--master", str(master), "--slave", str(slave)]),
+        ("the paper's exploration experiment, simulated", ["sim", "exploration", "--master", str(master),
+                                                            "--slave", str(slave), "--sim", str(args.config_dir / "sim.toml"),
+                                                            "--out", str(args.out / "exploration")]),
     ]
     for i, (title, argv) in enumerate(jobs, 1):
         print(f"\n== demo {i}/{len(jobs)}: {title}: teleop {' '.join(argv)}", flush=True)
@@ -36,6 +39,6 @@ def run(args) -> int:
         if code != 0:
             print(f"demo: step {i} ({title}) failed with exit code {code}")
             return code
-    print("\ndemo: done. The lockstep simulation of the paper's experiments is not built yet; "
-          "this demo ran the configs, the analysis and the control benchmark.")
+    print(f"\ndemo: done: checked the configs, ran the analysis and the control benchmark, and simulated the "
+          f"paper's exploration experiment (recording, plots and report in {args.out / 'exploration'}).")
     return 0

@@ -1,0 +1,127 @@
+"""`teleop sim SCENARIO`: the paper's experiments on the simulated hardware, in lockstep on a virtual clock.
+
+Writes into DIR (default runs/<scenario>-<time>/): recording.mcap (every cycle, Foxglove-readable), PNG plots
+in the style of the paper's Figs. 11-14, report.json; prints a short summary or, with --json, one JSON object.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+from teleop.errors import ConfigError
+
+DEFAULT_MASTER = Path("config/master.toml")
+DEFAULT_SLAVE = Path("config/slave.toml")
+DEFAULT_SIM = Path("config/sim.toml")
+
+
+def register(sub) -> None:
+    from teleop.sim_hw.scenarios import SCENARIOS
+
+    p = sub.add_parser("sim", help="run one of the paper's experiments in the lockstep simulation")
+    p.add_argument("scenario", choices=sorted(SCENARIOS), help="free-space, exploration or screwing")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the whole script)")
+    p.add_argument("--seed", type=int, default=None, help="seed of every random source (default: sim.toml's)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a config value (master.*, slave.*, else the simulation's); repeatable")
+    p.add_argument("--master", type=Path, default=DEFAULT_MASTER)
+    p.add_argument("--slave", type=Path, default=DEFAULT_SLAVE)
+    p.add_argument("--sim", type=Path, default=DEFAULT_SIM)
+    p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<scenario>-<time>/)")
+    p.add_argument("--no-recording", action="store_true", help="skip the MCAP file (faster)")
+    p.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    p.set_defaults(func=run)
+
+
+def _finite_or_none(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def run(args) -> int:
+    from teleop.rt.config import load_master_config, load_slave_config, read_toml
+    from teleop.rt.overrides import apply_overrides
+    from teleop.schema import build
+    from teleop.sim_hw.lockstep import LockstepSimulation, cycles_for
+    from teleop.sim_hw.metrics import summarize
+    from teleop.sim_hw.scenarios import SCENARIOS
+    from teleop.sim_hw.sim_config import SimConfig
+
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ConfigError(f"--duration = {args.duration!r}: allowed a finite number of seconds > 0")
+    if args.seed is not None and args.seed < 0:
+        raise ConfigError(f"--seed = {args.seed}: allowed an integer >= 0")
+    tables = {"master": read_toml(args.master), "slave": read_toml(args.slave),
+              "sim": read_toml(args.sim) if args.sim.exists() else {}}
+    if args.seed is not None:
+        args.sets = [*args.sets, f"seed={args.seed}"]
+    tables = apply_overrides(tables, args.sets)
+    master = load_master_config(args.master, tables["master"])
+    slave = load_slave_config(args.slave, tables["slave"])
+    sim = build(SimConfig, tables["sim"], str(args.sim))
+    scenario = SCENARIOS[args.scenario]
+    duration = scenario.duration_s if args.duration is None else args.duration
+
+    out = args.out or Path("runs") / f"{scenario.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
+    out.mkdir(parents=True, exist_ok=True)
+    simulation = LockstepSimulation(master, slave, sim, scenario)
+    n = cycles_for(duration, simulation.period_s)
+    progress = None
+    if n * simulation.period_s > 3.0 and not args.json:
+        from teleop.rt.progress import ProgressBar
+
+        bar = ProgressBar(scenario.name, period_s=simulation.period_s)
+        progress = bar.update
+    t0 = time.perf_counter()
+    record = simulation.run(n, progress)
+    wall = time.perf_counter() - t0
+    if progress is not None:
+        bar.close()
+    record.metadata.update({"master_config": str(args.master), "slave_config": str(args.slave),
+                            "sim_config": str(args.sim), "overrides": " ".join(args.sets)})
+
+    report = {"scenario": scenario.name, "seed": sim.seed, "sim_time_s": round(n * simulation.period_s, 6),
+              "wall_time_s": round(wall, 3), "realtime_factor": round(n * simulation.period_s / wall, 3)}
+    report.update(summarize(record, simulation.R_slave_master, simulation.period_s,
+                            simulation.link_ms.lost + simulation.link_sm.lost))
+    report["out"] = str(out)
+    files = []
+    if not args.no_recording:
+        from teleop.rt.recording import write_recording
+
+        files.append(str(write_recording(record, out / "recording.mcap").path))
+    from teleop.rt.sim_plots import plot_run
+
+    files += [str(p) for p in plot_run(record, out, simulation.R_slave_master, screw=scenario.name == "screwing")]
+    report["files"] = files
+    report = {k: _finite_or_none(v) for k, v in report.items()}
+    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    _print_summary(report, sys.stdout)
+    return 0
+
+
+def _fmt(value, unit="", digits=2):
+    return "n/a" if value is None else f"{value:.{digits}f}{unit}"
+
+
+def _print_summary(r: dict, stream) -> None:
+    print(f"{r['scenario']}: {r['sim_time_s']:.1f} s simulated in {r['wall_time_s']:.1f} s "
+          f"({r['realtime_factor']:.2f}x real time), seed {r['seed']}", file=stream)
+    print(f"  free space {r['free_space_s']:.1f} s: position rms {_fmt(r['position_rms_mm'], ' mm')}, "
+          f"max {_fmt(r['position_max_mm'], ' mm')}; orientation rms {_fmt(r['orientation_rms_deg'], ' deg')}",
+          file=stream)
+    print(f"  contact {r['contact_s']:.1f} s: peak force {_fmt(r['peak_contact_force_n'], ' N')}, force tracking "
+          f"rms {_fmt(r['force_tracking_rms_n'], ' N')} ({_fmt(100 * r['force_tracking_relative'] if r['force_tracking_relative'] is not None else None, ' %', 1)} of peak), "
+          f"stable {r['contact_stable']}", file=stream)
+    print(f"  elbow psi rms {_fmt(r['elbow_rms_deg'], ' deg', 3)}; screw turns {r['screw_turns']:.2f}; "
+          f"link lost {r['link_lost']}", file=stream)
+    print(f"  wrote {r['out']}/ (report.json, {len(r['files'])} files)", file=stream)

@@ -1,0 +1,318 @@
+"""The whole telemanipulation system in one process on a virtual clock: both pipelines, both plants, the
+operator, the environment, both JR3s and the link, stepped in lockstep, bit-for-bit repeatable for a seed.
+
+One control cycle k (t = k T), as the two nodes run it (DESIGN.md section 3):
+  master: encoders -> q, q' (filtered difference); JR3 -> the hand's wrench; newest feedback from the link;
+          MasterPipeline.step -> currents; the reference pose goes to the link
+  slave:  encoders -> q, q'; JR3 -> the tool's wrench on the environment; newest command from the link (held
+          for hold_ms, then dropped: the clutch holds the pose); SlavePipeline.step -> currents; the measured
+          wrench goes to the link
+  plants: `substeps` sub-steps each with the currents held; the operator acts on the handle and the environment
+          on the tool at every sub-step, and each JR3 model is fed the true wrench at its own 8 kHz.
+Nothing sleeps; nothing reads a clock. The hand's mass rides on the handle body of the master plant; its
+inertia enters the master JR3's reading (the sensor sits between hand and handle).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from teleop.controllers import quaternion as quat
+from teleop.controllers.master_params import MasterConfig
+from teleop.controllers.master_pipeline import MasterPipeline
+from teleop.controllers.models import master_model, slave_model
+from teleop.controllers.slave_params import SlaveConfig
+from teleop.controllers.slave_pipeline import SlaveCommand, SlavePipeline
+from teleop.drivers.encoder_codec import VelocityEstimator
+from teleop.link.freshness import LOST, LinkFreshness
+from teleop.sim_hw.cycle_record import PHASE_CONTACT, PHASE_FREE_SPACE, CycleRecord
+from teleop.sim_hw.environment_base import Environment, FreeSpace
+from teleop.sim_hw.environment_composite import Composite
+from teleop.sim_hw.environment_cone import Cone
+from teleop.sim_hw.environment_screw import Screw
+from teleop.sim_hw.environment_sponge import Sponge
+from teleop.sim_hw.jr3_model import Jr3Model
+from teleop.sim_hw.memory_link import MemoryLink
+from teleop.sim_hw.operator import Operator, OperatorParams, Waypoint
+from teleop.sim_hw.robot_plant import RobotPlant
+from teleop.sim_hw.scenarios import CONE_APEX_OFFSET_M, SCREW_HEAD_OFFSET_M, SPONGE_OFFSET_M, Scenario
+from teleop.sim_hw.sim_config import SimConfig
+
+ZERO6 = np.zeros(6)
+ZERO6.setflags(write=False)
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@dataclass(frozen=True)
+class StartPoses:
+    p_handle_m: np.ndarray  # master base
+    quat_handle: np.ndarray
+    p_tool_m: np.ndarray  # slave base
+    quat_tool: np.ndarray
+
+
+def build_environment(scenario: Scenario, sim: SimConfig, p_tool0: np.ndarray) -> Environment:
+    """The scenario's objects, placed relative to the slave tool's start position."""
+    x, y, z = p_tool0.tolist()
+    parts: list[Environment] = []
+    for name in scenario.objects:
+        if name == "sponge":
+            dx, dy, dz = SPONGE_OFFSET_M
+            parts.append(Sponge(replace(sim.sponge, top_center_m=(x + dx, y + dy, z + dz))))
+        elif name == "cone":
+            dx, dy, dz = CONE_APEX_OFFSET_M
+            parts.append(Cone(replace(sim.cone, apex_m=(x + dx, y + dy, z + dz))))
+        elif name == "screw":
+            dx, dy, dz = SCREW_HEAD_OFFSET_M
+            parts.append(Screw(replace(sim.screw, axis_xy_m=(x + dx, y + dy), head_top_z0_m=z + dz)))
+        else:
+            raise ValueError(f"scenario {scenario.name!r} names an unknown object {name!r}")
+    if not parts:
+        return FreeSpace()
+    return parts[0] if len(parts) == 1 else Composite(parts)
+
+
+def operator_waypoints(scenario: Scenario, start: StartPoses, R_slave_master: np.ndarray, scale: float,
+                       quat_slave_master: np.ndarray) -> tuple[Waypoint, ...]:
+    """The scenario's intent (tool offsets in the slave frame) as handle waypoints in the master frame:
+    the inverse of the clutch's map, so that the slave would follow the script exactly."""
+    R_ms = R_slave_master.T
+    q_ms = quat.conjugate(quat_slave_master)
+    out = []
+    for w in scenario.waypoints:
+        p = start.p_handle_m + R_ms @ np.array(w.offset_m) / scale
+        rot_master = quat.multiply(quat.multiply(q_ms, quat.from_rotation_vector(np.array(w.rotation_rad))),
+                                   quat_slave_master)
+        q = quat.multiply(rot_master, start.quat_handle)
+        out.append(Waypoint(time_s=w.t_s, position_m=tuple(p.tolist()), orientation_wxyz=tuple(q.tolist()),
+                            max_push_force_n=w.push_n or 0.0))
+    return tuple(out)
+
+
+class LockstepSimulation:
+    """Both sides and their hardware stand-ins; `run(n_cycles)` fills and returns a CycleRecord."""
+
+    def __init__(self, master_cfg: MasterConfig, slave_cfg: SlaveConfig, sim: SimConfig, scenario: Scenario):
+        if master_cfg.loop.period_ns != slave_cfg.loop.period_ns:
+            raise ValueError(f"master and slave periods differ: {master_cfg.loop.period_ns} vs "
+                             f"{slave_cfg.loop.period_ns} ns; the lockstep runs one clock")
+        self.scenario = scenario
+        self.sim = sim
+        self.period_s = master_cfg.loop.period_ns * 1e-9
+        self.dt_sub = self.period_s / sim.substeps
+        rng = np.random.default_rng(sim.seed)
+
+        self.master = MasterPipeline(master_cfg, master_model(master_cfg))
+        self.slave = SlavePipeline(slave_cfg, slave_model(slave_cfg))
+        q_m0 = self.master.q_ref.copy()
+        q_s0 = self.slave.home_q()
+        self.master.reset(q_m0)
+        self.slave.reset(q_s0)
+        arm = sim.operator
+        self.master_plant = RobotPlant(self.master.model, q_m0, wrench_frame="handle", params=sim.plant,
+                                       payload=("handle", arm.mass_kg, arm.inertia_kg_m2))
+        self.slave_plant = RobotPlant(self.slave.model, q_s0, wrench_frame="tool", params=sim.plant)
+        # the drives start carrying gravity, as they do after the nodes' start-up
+        for plant, pipe, q0 in ((self.master_plant, self.master, q_m0), (self.slave_plant, self.slave, q_s0)):
+            plant.reset(q0, None, pipe.tau / pipe.model.limits.torque_per_amp_nm)
+        self.vel_master = VelocityEstimator(self.master_plant.q_measured, self.period_s, sim.velocity_cutoff_hz)
+        self.vel_slave = VelocityEstimator(self.slave_plant.q_measured, self.period_s, sim.velocity_cutoff_hz)
+
+        p_h0, q_rot0 = self.master.kinematics.split(q_m0)
+        p_t0, quat_t0, _ = self.slave.kinematics.forward(q_s0)
+        self.start = StartPoses(p_h0, self.master.kinematics.handle_quaternion(q_rot0), p_t0, quat_t0)
+        clutch = self.slave.clutch
+        self.R_slave_master = clutch.R_sm.copy()
+        waypoints = operator_waypoints(scenario, self.start, clutch.R_sm, clutch.scale, clutch.quat_sm)
+        self.operator = Operator(OperatorParams(arm=arm, waypoints=waypoints))
+        self.environment = build_environment(scenario, sim, p_t0)
+
+        seeds = rng.integers(0, 2**31, size=4)
+        self.jr3_master = Jr3Model(replace(sim.jr3_master, seed=int(seeds[0])))
+        self.jr3_slave = Jr3Model(replace(sim.jr3_slave, seed=int(seeds[1])))
+        link = sim.link
+        self.link_ms = MemoryLink(link.delay_cycles, link.loss_probability, np.random.default_rng(seeds[2]))
+        self.link_sm = MemoryLink(link.delay_cycles, link.loss_probability, np.random.default_rng(seeds[3]))
+        hold = max(1, round(link.hold_ms * 1e-3 / self.period_s))
+        fade = max(1, round(link.fade_ms * 1e-3 / self.period_s))
+        self.fresh_master = LinkFreshness(hold, fade)  # feedback at the master
+        self.fresh_slave = LinkFreshness(hold, fade)  # commands at the slave
+
+        self._sensor_in_handle = self._fixed_offset(self.master.model, "handle", "sensor", q_m0)
+        self._sensor_in_tool = self._fixed_offset(self.slave.model, "tool", "sensor", q_s0)
+        self.cycle = 0
+        self._t_sub = 0.0
+        self._hand_substep = 0
+        self._hand_wrench = ZERO6
+        self._v_handle_prev = (0.0, 0.0, 0.0)
+        self._w_handle_prev = (0.0, 0.0, 0.0)
+        self._last_command: SlaveCommand | None = None
+        self._last_feedback = ZERO6
+        self._true_tool_wrench = ZERO6
+
+    @staticmethod
+    def _fixed_offset(model, frame_role: str, sensor_role: str, q) -> tuple[np.ndarray, np.ndarray]:
+        """(R_frame_sensor (3, 3), r_frame_sensor (3,) in the frame): the sensor's pose on the same body."""
+        import pinocchio as pin
+
+        data = model.model.createData()
+        pin.framesForwardKinematics(model.model, data, q)
+        a, b = data.oMf[model.frame_id(frame_role)], data.oMf[model.frame_id(sensor_role)]
+        return a.rotation.T @ b.rotation, a.rotation.T @ (b.translation - a.translation)
+
+    # --- the two external-wrench callbacks, once per plant sub-step --------------------------------------
+
+    def _hand(self, p, R, v, w, dt):
+        """The operator on the handle (spring-damper part; the hand's mass rides on the plant), and the master
+        JR3 fed with the full hand wrench including the hand's inertia.
+
+        The human is evaluated once per control cycle and held over its sub-steps: an arm of 100-1000 N/m
+        and a few kg changes nothing within 1 ms, and the JR3 samples the held value at its own rate."""
+        if self._hand_substep:
+            self._hand_substep -= 1
+            return self._hand_wrench
+        self._hand_substep = self.sim.substeps - 1
+        t = self._t_sub
+        arm = self.sim.operator
+        wrench = self.operator.spring_damper_wrench(t, p, R, v, w)
+        vx, vy, vz = v.tolist()
+        wx, wy, wz = w.tolist()
+        pv, pw = self._v_handle_prev, self._w_handle_prev
+        m, inertia = arm.mass_kg / self.period_s, arm.inertia_kg_m2 / self.period_s
+        # what the sensor between hand and handle measures: the arm's pull minus the hand's inertia
+        inertial = np.array((m * (vx - pv[0]), m * (vy - pv[1]), m * (vz - pv[2]),
+                             inertia * (wx - pw[0]), inertia * (wy - pw[1]), inertia * (wz - pw[2])))
+        self._v_handle_prev, self._w_handle_prev = (vx, vy, vz), (wx, wy, wz)
+        measured = wrench - inertial
+        R_sw = (R @ self._sensor_in_handle[0]).T
+        self.jr3_master.step(np.concatenate((R_sw @ measured[:3], R_sw @ measured[3:])), self.period_s)
+        self._hand_wrench = wrench
+        return wrench
+
+    def _contact(self, p, R, v, w, dt):
+        """The environment on the tool; the slave JR3 fed with the tool's wrench on the environment."""
+        env = self.environment
+        wrench = env.wrench_on_tool(p, R, v, w, dt)
+        if env.in_contact:
+            f = (-wrench[:3]).tolist()
+            m_tool = (-wrench[3:]).tolist()
+            R_ts, r_ts = self._sensor_in_tool
+            r = (R @ r_ts).tolist()  # sensor origin - tool point, world frame
+            # moment about the sensor origin of the tool's wrench on the environment applied at the tool point
+            lever = _cross((-r[0], -r[1], -r[2]), f)
+            m = (m_tool[0] + lever[0], m_tool[1] + lever[1], m_tool[2] + lever[2])
+            R_ws = R @ R_ts
+            sensor = np.concatenate((R_ws.T @ np.array(f), R_ws.T @ np.array(m)))
+            self._true_tool_wrench = -wrench
+        else:
+            sensor = ZERO6
+            self._true_tool_wrench = ZERO6
+        self.jr3_slave.step(sensor, dt)
+        return wrench if env.in_contact else None
+
+    # --- one control cycle ---------------------------------------------------------------------------------
+
+    def step(self, record: CycleRecord | None = None, row: int = 0) -> None:
+        """One control cycle; with a record, its row `row` is filled."""
+        k = self.cycle
+        t = k * self.period_s
+        engaged = self.scenario.engaged(t)
+
+        # master node
+        q_m = self.master_plant.q_measured
+        dq_m = self.vel_master.update(q_m)
+        w_hand_sensor = self.jr3_master.read().wrench
+        feedback = self.link_sm.receive(k)
+        self.fresh_master.update(feedback is not None)
+        if feedback is not None:
+            self._last_feedback = feedback
+        gain = self.fresh_master.gain if engaged else 0.0
+        out_m = self.master.step(q_m, dq_m, w_hand_sensor, self._last_feedback, gain)
+        self.link_ms.send(k, SlaveCommand(p_master_m=out_m.p_ref_m.copy(), quat_master=out_m.quat_ref.copy(),
+                                          psi_rad=None, engage=engaged))
+
+        # slave node
+        q_s = self.slave_plant.q_measured
+        dq_s = self.vel_slave.update(q_s)
+        w_tool_sensor = self.jr3_slave.read().wrench
+        command = self.link_ms.receive(k)
+        self.fresh_slave.update(command is not None)
+        if command is not None:
+            self._last_command = command
+        use = self._last_command if self.fresh_slave.state != LOST else None
+        out_s = self.slave.step(q_s, dq_s, w_tool_sensor, use)
+        self.link_sm.send(k, out_s.wrench_feedback.copy())
+
+        # hardware
+        self._t_sub = t
+        self.master_plant.step(out_m.current_a, self.sim.substeps, self.dt_sub, external=self._hand)
+        self.slave_plant.step(out_s.current_a, self.sim.substeps, self.dt_sub, external=self._contact)
+
+        if record is not None:
+            self._record(record, row, t, engaged, q_m, q_s, out_m, out_s, w_hand_sensor, feedback, command)
+        self.cycle = k + 1
+
+    def _record(self, rec, k, t, engaged, q_m, q_s, out_m, out_s, w_hand_sensor, feedback, command):
+        # poses of the true plant state at the start of this cycle, as the controllers saw them (measured)
+        p_h, q_rot = self.master.kinematics.split(q_m)
+        quat_h = self.master.kinematics.handle_quaternion(q_rot)
+        R_wh = quat.to_matrix(quat_h) @ self._sensor_in_handle[0]
+        rec.t_s[k] = t
+        rec.engaged[k] = engaged
+        rec.master_q_rad[k] = q_m
+        rec.master_q_ref_rad[k] = out_m.q_ref_rad
+        rec.master_current_a[k] = out_m.current_a
+        rec.master_p_handle_m[k] = p_h
+        rec.master_quat_handle[k] = quat_h
+        rec.master_p_ref_m[k] = out_m.p_ref_m
+        rec.master_quat_ref[k] = out_m.quat_ref
+        rec.master_wrench_operator[k, :3] = R_wh @ w_hand_sensor[:3]
+        rec.master_wrench_operator[k, 3:] = R_wh @ w_hand_sensor[3:]
+        rec.master_wrench_displayed[k] = self._last_feedback * (self.fresh_master.gain if engaged else 0.0)
+        rec.slave_q_rad[k] = q_s
+        rec.slave_q_d_rad[k] = out_s.q_d_rad
+        rec.slave_current_a[k] = out_s.current_a
+        rec.slave_p_tool_m[k] = out_s.p_tool_m
+        rec.slave_quat_tool[k] = out_s.quat_tool
+        rec.slave_p_desired_m[k] = out_s.p_desired_m
+        rec.slave_quat_desired[k] = out_s.quat_desired
+        rec.slave_p_compliant_m[k] = out_s.p_compliant_m
+        rec.slave_quat_compliant[k] = out_s.quat_compliant
+        rec.slave_psi_rad[k] = out_s.psi_rad
+        rec.slave_psi_desired_rad[k] = out_s.psi_desired_rad
+        rec.slave_wrench_measured[k] = out_s.wrench_tool_world
+        rec.slave_wrench_true[k] = self._true_tool_wrench
+        rec.link_command_age_cycles[k] = self.fresh_slave.age_cycles
+        rec.link_feedback_age_cycles[k] = self.fresh_master.age_cycles
+        rec.link_lost_command[k] = command is None
+        rec.link_lost_feedback[k] = feedback is None
+        contact = self.environment.in_contact
+        rec.env_in_contact[k] = contact
+        rec.phase[k] = PHASE_CONTACT if contact else PHASE_FREE_SPACE
+        if isinstance(self.environment, Screw):
+            rec.env_screw_turns[k] = self.environment.turns
+        else:
+            rec.env_screw_turns[k] = 0.0
+
+    def run(self, n_cycles: int, progress=None) -> CycleRecord:
+        """Run n_cycles, recording every one; progress(done, total) is called every 100 cycles if given."""
+        rec = CycleRecord(n_cycles, n_master_joints=self.master.model.n, n_slave_joints=self.slave.model.n,
+                          metadata={"scenario": self.scenario.name, "seed": self.sim.seed,
+                                    "period_s": self.period_s, "substeps": self.sim.substeps})
+        for i in range(n_cycles):
+            self.step(rec, i)
+            if progress is not None and i % 100 == 0:
+                progress(i, n_cycles)
+        if progress is not None:
+            progress(n_cycles, n_cycles)
+        return rec
+
+
+def cycles_for(duration_s: float, period_s: float) -> int:
+    return max(1, int(math.floor(duration_s / period_s + 0.5)))

@@ -1,0 +1,130 @@
+"""What a run of the lockstep simulation achieved: the figures of `teleop sim --json` and report.json.
+
+Phases. Contact samples are those where the tool touches the environment and the contact force exceeds
+CONTACT_FORCE_N (a tool leaving a soft surface faster than it springs back still overlaps it, with no force).
+Free-space samples are engaged samples at least FREE_SPACE_GUARD_S away from any touching and from any change
+of the clutch, so the transients of making and breaking contact count as neither.
+
+Tracking is measured between what the master commands and what the slave does at the same instant (the
+slave's lag counts against it): the tool pose against the master's pose mapped by the clutch, and the
+operator's force at the master's JR3 (rotated into the slave's base frame) against the slave's JR3.
+
+Contact stability ("no sustained oscillation once contact settles"). Each contact phase longer than
+STABLE_MIN_PHASE_S is judged on its second half (at least STABLE_SETTLE_S after it began): a transient such
+as an impact or the tool dropping into a socket has died out there, a sustained oscillation has not. The
+contact force magnitude minus its 50 ms moving average is the oscillation; the phase is stable when the
+oscillation's RMS stays below STABLE_RELATIVE of the mean force (or STABLE_FLOOR_N, whichever is larger) and
+the tool never leaves the surface in that part (no bouncing).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from teleop.controllers import quaternion as quat
+from teleop.sim_hw.cycle_record import CycleRecord
+
+FREE_SPACE_GUARD_S = 0.3
+CONTACT_FORCE_N = 0.5
+STABLE_MIN_PHASE_S = 0.6
+STABLE_SETTLE_S = 0.3
+STABLE_RELATIVE = 0.05
+STABLE_FLOOR_N = 0.3
+OSCILLATION_WINDOW_S = 0.05
+
+
+def _dilate(mask: np.ndarray, n: int) -> np.ndarray:
+    """True within n samples of any true sample."""
+    if n <= 0 or not mask.any():
+        return mask.copy()
+    c = np.concatenate(([0], np.cumsum(mask.astype(np.int64))))
+    idx = np.arange(mask.size)
+    lo = np.clip(idx - n, 0, mask.size)
+    hi = np.clip(idx + n + 1, 0, mask.size)
+    return (c[hi] - c[lo]) > 0
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) of each run of true samples."""
+    edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
+
+
+def phase_masks(rec: CycleRecord, period_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(free-space mask, contact mask), each (n,) bool."""
+    guard = int(round(FREE_SPACE_GUARD_S / period_s))
+    touching = rec.env_in_contact.astype(bool)
+    contact = touching & (np.linalg.norm(rec.slave_wrench_true[:, :3], axis=1) > CONTACT_FORCE_N)
+    engaged = rec.engaged.astype(bool)
+    clutch_change = np.zeros_like(engaged)
+    clutch_change[1:] = engaged[1:] != engaged[:-1]
+    free = engaged & ~_dilate(touching, guard) & ~_dilate(clutch_change, guard)
+    free[: guard] = False  # the start-up second of both loops settling is not tracking
+    return free, contact & engaged
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
+
+
+def contact_stability(rec: CycleRecord, contact: np.ndarray, period_s: float) -> tuple[bool, list[dict]]:
+    """(all judged phases stable, one dict per judged phase with its figures)."""
+    force = np.linalg.norm(rec.slave_wrench_true[:, :3], axis=1)
+    window = max(1, int(round(OSCILLATION_WINDOW_S / period_s)))
+    settle = int(round(STABLE_SETTLE_S / period_s))
+    phases = []
+    for start, end in _runs(contact):
+        if (end - start) * period_s < STABLE_MIN_PHASE_S:
+            continue
+        start_judged = start + max(settle, (end - start) // 2)
+        f = force[start_judged: end]
+        kernel = np.ones(window) / window
+        smooth = np.convolve(f, kernel, mode="same")
+        inner = slice(window, max(window, f.size - window))  # the moving average is biased at the ends
+        oscillation = _rms((f - smooth)[inner])
+        mean = float(np.mean(f))
+        bounced = bool(np.any(~rec.env_in_contact[start_judged: end]))
+        stable = (oscillation <= max(STABLE_RELATIVE * mean, STABLE_FLOOR_N)) and not bounced
+        phases.append({"t_start_s": round(start * period_s, 3), "duration_s": round((end - start) * period_s, 3),
+                       "mean_force_n": round(mean, 3), "oscillation_rms_n": round(oscillation, 4),
+                       "stable": stable})
+    return all(p["stable"] for p in phases), phases
+
+
+def summarize(rec: CycleRecord, R_slave_master: np.ndarray, period_s: float, packets_lost: int = 0) -> dict:
+    """The run's figures (see the module docstring); NaN where a phase did not occur."""
+    free, contact = phase_masks(rec, period_s)
+    pos_err = np.linalg.norm(rec.slave_p_tool_m - rec.slave_p_desired_m, axis=1)
+    ang_err = np.array([np.linalg.norm(quat.error_vector(a, b))
+                        for a, b in zip(rec.slave_quat_tool[free], rec.slave_quat_desired[free])])
+    f_operator = rec.master_wrench_operator[:, :3] @ R_slave_master.T
+    f_slave = rec.slave_wrench_measured[:, :3]
+    force_err = np.linalg.norm(f_operator - f_slave, axis=1)
+    f_true = np.linalg.norm(rec.slave_wrench_true[:, :3], axis=1)
+    lateral = np.linalg.norm(rec.slave_wrench_true[:, :2], axis=1)
+    engaged = rec.engaged.astype(bool)
+    psi_err = np.array([math.remainder(a - b, 2 * math.pi) for a, b in
+                        zip(rec.slave_psi_rad[engaged], rec.slave_psi_desired_rad[engaged])])
+    stable, phases = contact_stability(rec, contact, period_s)
+    peak = float(f_true.max()) if f_true.size else 0.0
+    force_rms = _rms(force_err[contact])
+    return {
+        "sim_time_s": round(len(rec) * period_s, 6),
+        "free_space_s": round(float(free.sum()) * period_s, 3),
+        "contact_s": round(float(contact.sum()) * period_s, 3),
+        "position_rms_mm": _rms(pos_err[free]) * 1e3,
+        "position_max_mm": float(pos_err[free].max()) * 1e3 if free.any() else float("nan"),
+        "orientation_rms_deg": math.degrees(_rms(ang_err)),
+        "force_tracking_rms_n": force_rms,
+        "force_tracking_relative": force_rms / peak if peak > 0 else float("nan"),
+        "peak_contact_force_n": peak,
+        "peak_lateral_force_n": float(lateral[contact].max()) if contact.any() else 0.0,
+        "contact_stable": stable,
+        "contact_phases": phases,
+        "elbow_rms_deg": math.degrees(_rms(psi_err)),
+        "screw_turns": float(rec.env_screw_turns[-1]) if len(rec) else 0.0,
+        "link_lost": int(packets_lost),
+        "link_stale_cycles": int(np.count_nonzero(rec.link_command_age_cycles[1:] > 0)),
+    }

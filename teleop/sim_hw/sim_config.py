@@ -1,0 +1,39 @@
+"""Configuration of the lockstep simulation (config/sim.toml): plants, sensors, link, operator, objects."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from teleop.schema import spec
+from teleop.sim_hw.environment_cone import ConeParams
+from teleop.sim_hw.environment_screw import ScrewParams
+from teleop.sim_hw.environment_sponge import SpongeParams
+from teleop.sim_hw.jr3_model import Jr3Params
+from teleop.sim_hw.operator import ArmImpedance
+from teleop.sim_hw.robot_plant import PlantParams
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimLinkParams:
+    """The in-memory link between the two sides, and the graded reaction to its loss (DESIGN.md section 7)."""
+
+    delay_cycles: int = spec(1, ge=1, le=1000, doc="one-way delay, each direction [control cycles]")
+    loss_probability: float = spec(0.0, ge=0, lt=1, doc="independent loss of each packet")
+    hold_ms: float = spec(20.0, gt=0, doc="newest command used this long, then the slave holds (link lost)")
+    fade_ms: float = spec(50.0, gt=0, doc="the master fades the displayed force to zero over this")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimConfig:
+    substeps: int = spec(10, ge=1, le=100, doc="plant sub-steps per control cycle")
+    seed: int = spec(0, ge=0, doc="seed of every random source (noise, loss)")
+    velocity_cutoff_hz: float = spec(200.0, gt=0, doc="joint velocity estimate: filtered encoder difference")
+    plant: PlantParams = field(default_factory=PlantParams)
+    link: SimLinkParams = field(default_factory=SimLinkParams)
+    operator: ArmImpedance = field(default_factory=ArmImpedance)
+    jr3_master: Jr3Params = field(default_factory=Jr3Params)
+    jr3_slave: Jr3Params = field(default_factory=Jr3Params)
+    # object parameters; the scenario places them relative to the slave tool's start
+    sponge: SpongeParams = field(default_factory=SpongeParams)
+    cone: ConeParams = field(default_factory=ConeParams)
+    screw: ScrewParams = field(default_factory=ScrewParams)

@@ -1,0 +1,108 @@
+"""The lockstep simulation: repeatable for a seed, and the paper's experiments meet their targets (shortened)."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from teleop.rt import cli
+from teleop.rt.config import load_master_config, load_slave_config, read_toml
+from teleop.rt.recording import read_summary
+from teleop.schema import build
+from teleop.sim_hw.lockstep import LockstepSimulation, cycles_for
+from teleop.sim_hw.metrics import summarize
+from teleop.sim_hw.scenarios import exploration, free_space, screwing
+from teleop.sim_hw.sim_config import SimConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+MASTER = load_master_config(ROOT / "config/master.toml")
+SLAVE = load_slave_config(ROOT / "config/slave.toml")
+SIM = build(SimConfig, read_toml(ROOT / "config/sim.toml"), "config/sim.toml")
+
+
+def run(scenario, sim=SIM, duration=None):
+    simulation = LockstepSimulation(MASTER, SLAVE, sim, scenario)
+    n = cycles_for(scenario.duration_s if duration is None else duration, simulation.period_s)
+    rec = simulation.run(n)
+    lost = simulation.link_ms.lost + simulation.link_sm.lost
+    return rec, summarize(rec, simulation.R_slave_master, simulation.period_s, lost)
+
+
+def test_same_seed_gives_identical_records_and_another_seed_does_not():
+    scenario = exploration(presses=1)
+    a, _ = run(scenario, dataclasses.replace(SIM, seed=3), duration=0.4)
+    b, _ = run(scenario, dataclasses.replace(SIM, seed=3), duration=0.4)
+    c, _ = run(scenario, dataclasses.replace(SIM, seed=4), duration=0.4)
+    assert a.equal(b), a.first_difference(b)
+    assert not a.equal(c)  # the sensors' noise follows the seed
+
+
+def test_free_space_tracks_within_1_mm_and_half_a_degree():
+    _, r = run(free_space())
+    assert r["free_space_s"] > 10.0
+    assert r["position_rms_mm"] <= 1.0 and r["position_max_mm"] <= 3.0
+    assert r["orientation_rms_deg"] <= 0.5
+    assert r["elbow_rms_deg"] <= 0.5
+    assert r["peak_contact_force_n"] == 0.0 and r["link_lost"] == 0
+
+
+def test_exploration_contacts_are_stable_and_forces_track():
+    rec, r = run(exploration(presses=1))
+    assert r["contact_s"] > 2.0 and len(r["contact_phases"]) >= 2
+    assert r["contact_stable"], r["contact_phases"]
+    assert r["force_tracking_rms_n"] <= 0.05 * r["peak_contact_force_n"]
+    assert r["position_rms_mm"] <= 1.0 and r["elbow_rms_deg"] <= 0.5
+    # contact never pulls: the tool only ever pushes on the objects
+    pushes = -rec.slave_wrench_true[:, 2]
+    assert pushes.min() >= -1e-9
+
+
+def test_screwing_turns_the_screw_while_lateral_force_stays_low():
+    strokes = 2
+    _, r = run(screwing(strokes=strokes))
+    assert r["screw_turns"] >= strokes * 120.0 / 360.0 * 0.9
+    assert r["peak_lateral_force_n"] <= 30.0
+    assert r["contact_stable"], r["contact_phases"]
+
+
+def test_contact_with_a_1e5_n_per_m_wall_stays_stable():
+    """The sponge made as stiff as 1e5 N/m: a flat wall, pressed once and held."""
+    sim = dataclasses.replace(SIM, sponge=dataclasses.replace(SIM.sponge, stiffness_n_per_m=1e5, damping_n_s_per_m=30.0))
+    _, r = run(exploration(presses=1), sim, duration=6.5)
+    assert r["contact_s"] > 1.0
+    assert r["contact_stable"], r["contact_phases"]
+
+
+def test_sim_command_writes_recording_plots_and_report(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli.main(["sim", "free-space", "--duration", "1.0", "--seed", "2", "--out", str(out), "--json",
+                     "--master", str(ROOT / "config/master.toml"), "--slave", str(ROOT / "config/slave.toml"),
+                     "--sim", str(ROOT / "config/sim.toml")]) == 0
+    report = json.loads(capsys.readouterr().out)
+    for key in ("scenario", "sim_time_s", "wall_time_s", "realtime_factor", "position_rms_mm", "position_max_mm",
+                "orientation_rms_deg", "force_tracking_rms_n", "peak_contact_force_n", "contact_stable",
+                "elbow_rms_deg", "screw_turns", "link_lost"):
+        assert key in report
+    assert report["scenario"] == "free-space" and report["seed"] == 2 and report["sim_time_s"] == 1.0
+    summary = read_summary(out / "recording.mcap")
+    assert summary.n_cycles == 1000 and not summary.missing  # every cycle recorded on every channel
+    assert json.loads((out / "report.json").read_text())["sim_time_s"] == 1.0
+    assert (out / "position_tracking.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("args,expected", [
+    (["--set", "link.delay=3"], r"unknown key link\.delay = 3; allowed keys in \[link\]"),
+    (["--set", "link.loss_probability=1.5"], r"link\.loss_probability = 1\.5: allowed >= 0 and < 1"),
+    (["--set", "slave.impedance.mass_kg=[0, 1, 1]"], r"impedance\.mass_kg\[0\] = 0\.0: allowed > 0"),
+    (["--set", "nonsense"], r"--set 'nonsense': expected section\.key=value"),
+    (["--duration", "-1"], r"--duration = -1\.0: allowed a finite number of seconds > 0"),
+])
+def test_bad_settings_exit_2_naming_the_key_and_what_is_allowed(tmp_path, capsys, args, expected):
+    code = cli.main(["sim", "free-space", "--out", str(tmp_path), "--sim", str(ROOT / "config/sim.toml"),
+                     "--master", str(ROOT / "config/master.toml"), "--slave", str(ROOT / "config/slave.toml"), *args])
+    assert code == 2
+    import re
+
+    assert re.search(expected, capsys.readouterr().err)
