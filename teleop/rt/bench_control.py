@@ -73,14 +73,23 @@ def _timed(fn, steps: int, warmup: int = WARMUP_STEPS) -> np.ndarray:
     return out
 
 
-def operator_wrench(k: int, dt: float) -> np.ndarray:
-    """A hand moving the handle around a figure-eight of about +-0.1 m with twists of about +-0.2 rad,
-    in the JR3 frame [N, N m]: a working motion that keeps the slave inside its regular workspace."""
+# the benchmark's handle motion: x_i(t) = A_i sin(w_i t) per axis [m, rad], a figure-eight with twists that
+# keeps the slave inside its regular workspace
+MOTION_AMPLITUDE = (0.1, 0.1, 0.05, 0.15, 0.1, 0.2)
+MOTION_RATE_RAD_S = (0.7, 1.4, 0.9, 0.9, 0.6, 0.4)
+
+
+def operator_wrench(k: int, dt: float, mass: tuple, damping: tuple) -> np.ndarray:
+    """The hand's wrench that moves the admittance along the benchmark motion, whatever its gains:
+    f = M x'' + D x' of x(t) = A sin(w t), per axis [N, N m] (the handle frame starts aligned with the world)."""
     t = k * dt
-    return np.array((
-        2.0 * math.cos(0.7 * t), 2.0 * math.cos(1.4 * t), 1.0 * math.cos(0.9 * t),
-        0.04 * math.cos(0.9 * t), 0.03 * math.cos(0.6 * t), 0.05 * math.cos(0.4 * t),
-    ))
+    return np.array([m * (-a * w * w * math.sin(w * t)) + d * (a * w * math.cos(w * t))
+                     for m, d, a, w in zip(mass, damping, MOTION_AMPLITUDE, MOTION_RATE_RAD_S)])
+
+
+def _admittance_gains(cfg: MasterConfig) -> tuple[tuple, tuple]:
+    a = cfg.admittance
+    return a.mass_kg + a.inertia_kg_m2, a.damping_n_s_per_m + a.damping_n_m_s_per_rad
 
 
 def contact_wrench(k: int, dt: float) -> np.ndarray:
@@ -95,7 +104,8 @@ def bench_master(cfg: MasterConfig, steps: int) -> tuple[StepTimes, StepTimes, M
     pipe = MasterPipeline(cfg, model)
     dt = pipe.dt
     n = WARMUP_STEPS + steps
-    wrenches = [operator_wrench(k, dt) for k in range(n)]
+    mass, damping = _admittance_gains(cfg)
+    wrenches = [operator_wrench(k, dt, mass, damping) for k in range(n)]
     feedback = [contact_wrench(k, dt) for k in range(n)]
     state = {"q": pipe.q_ref.copy(), "dq": np.zeros(model.n)}
 
@@ -147,9 +157,10 @@ def master_reference_path(cfg: MasterConfig, steps: int) -> list[tuple[np.ndarra
     """The master's reference poses under the benchmark's operator: the slave follows the same motion."""
     pipe = MasterPipeline(cfg, master_model(cfg))
     q, dq, zero = pipe.q_ref.copy(), np.zeros(10), np.zeros(6)
+    mass, damping = _admittance_gains(cfg)
     poses = []
     for k in range(steps):
-        out = pipe.step(q, dq, operator_wrench(k, pipe.dt), zero)
+        out = pipe.step(q, dq, operator_wrench(k, pipe.dt, mass, damping), zero)
         q, dq = out.q_ref_rad, pipe.dq_ref
         poses.append((out.p_ref_m.copy(), out.quat_ref.copy()))
     return poses
