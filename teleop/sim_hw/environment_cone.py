@@ -17,11 +17,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 
 from teleop.schema import spec, validate_instance
-from teleop.sim_hw.environment_base import Environment, floats
-from teleop.sim_hw.environment_contact import StickSlipFriction, normal_force
+from teleop.sim_hw.environment_surface import SurfaceContact
 
 Vec3 = tuple[float, float, float]
 
@@ -42,34 +40,16 @@ class ConeParams:
         validate_instance(self)
 
 
-class Cone(Environment):
+class Cone(SurfaceContact):
     name = "cone"
 
     def __init__(self, params: ConeParams | None = None):
-        super().__init__()
         self.params = p = params or ConeParams()
+        super().__init__(p)
         self._ax, self._ay, self._az = p.apex_m
         self._h = p.height_m
         self._cos = math.cos(p.half_angle_rad)
         self._sin = math.sin(p.half_angle_rad)
-        self._k = p.stiffness_n_per_m
-        self._c = p.damping_n_s_per_m
-        self._c_hc = p.hunt_crossley_damping_n_s_per_m2
-        self._friction = None
-        if p.friction_coefficient > 0.0:
-            self._friction = StickSlipFriction(
-                p.friction_coefficient, p.tangential_stiffness_n_per_m, p.tangential_damping_n_s_per_m
-            )
-
-    def reset(self) -> None:
-        super().reset()
-        if self._friction is not None:
-            self._friction.release()
-
-    def contact_normal(self, p: np.ndarray) -> tuple[float, np.ndarray] | None:
-        """(depth [m], outward unit normal (3,)) at a tip at p (3,), or None outside the cone."""
-        hit = self._surface(*floats(p))
-        return None if hit is None else (hit[0], np.array(hit[1:]))
 
     def _surface(self, px, py, pz):
         z_rel = pz - self._az
@@ -84,22 +64,3 @@ class Cone(Environment):
             k = self._cos / r
             return -s, k * dx, k * dy, self._sin
         return -s, self._cos, 0.0, self._sin
-
-    def wrench_on_tool(self, p, R, v, w, dt):
-        px, py, pz = floats(p)
-        hit = self._surface(px, py, pz)
-        if hit is None:
-            if self.in_contact:
-                self.in_contact = False
-                if self._friction is not None:
-                    self._friction.release()
-            return np.zeros(6)
-        self.in_contact = True
-        depth, nx, ny, nz = hit
-        vx, vy, vz = floats(v)
-        fn = normal_force(depth, -(vx * nx + vy * ny + vz * nz), self._k, self._c, self._c_hc)
-        fx, fy, fz = fn * nx, fn * ny, fn * nz
-        if self._friction is not None:
-            tx, ty, tz = self._friction.force(px, py, pz, vx, vy, vz, nx, ny, nz, fn)
-            fx, fy, fz = fx + tx, fy + ty, fz + tz
-        return np.array((fx, fy, fz, 0.0, 0.0, 0.0))

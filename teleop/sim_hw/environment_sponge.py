@@ -11,11 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 
 from teleop.schema import spec, validate_instance
-from teleop.sim_hw.environment_base import Environment, floats
-from teleop.sim_hw.environment_contact import StickSlipFriction, normal_force
+from teleop.sim_hw.environment_surface import SurfaceContact
 
 Vec3 = tuple[float, float, float]
 
@@ -35,35 +33,17 @@ class SpongeParams:
         validate_instance(self)
 
 
-class Sponge(Environment):
+class Sponge(SurfaceContact):
     name = "sponge"
 
     def __init__(self, params: SpongeParams | None = None):
-        super().__init__()
         self.params = p = params or SpongeParams()
+        super().__init__(p)
         self._cx, self._cy, self._top = p.top_center_m
         self._hx, self._hy = 0.5 * p.size_m[0], 0.5 * p.size_m[1]
         self._bottom = self._top - p.size_m[2]
-        self._k = p.stiffness_n_per_m
-        self._c = p.damping_n_s_per_m
-        self._c_hc = p.hunt_crossley_damping_n_s_per_m2
-        self._friction = None
-        if p.friction_coefficient > 0.0:
-            self._friction = StickSlipFriction(
-                p.friction_coefficient, p.tangential_stiffness_n_per_m, p.tangential_damping_n_s_per_m
-            )
 
-    def reset(self) -> None:
-        super().reset()
-        if self._friction is not None:
-            self._friction.release()
-
-    def contact_normal(self, p: np.ndarray) -> tuple[float, np.ndarray] | None:
-        """(depth [m], outward unit normal (3,)) of the face that pushes a tip at p (3,), or None outside."""
-        hit = self._face(*floats(p))
-        return None if hit is None else (hit[0], np.array(hit[1:]))
-
-    def _face(self, px, py, pz):
+    def _surface(self, px, py, pz):
         dx, dy = px - self._cx, py - self._cy
         depth = self._top - pz
         if depth <= 0.0 or pz <= self._bottom:
@@ -77,22 +57,3 @@ class Sponge(Environment):
         if side_x <= side_y:
             return side_x, (1.0 if dx > 0.0 else -1.0), 0.0, 0.0
         return side_y, 0.0, (1.0 if dy > 0.0 else -1.0), 0.0
-
-    def wrench_on_tool(self, p, R, v, w, dt):
-        px, py, pz = floats(p)
-        hit = self._face(px, py, pz)
-        if hit is None:
-            if self.in_contact:
-                self.in_contact = False
-                if self._friction is not None:
-                    self._friction.release()
-            return np.zeros(6)
-        self.in_contact = True
-        depth, nx, ny, nz = hit
-        vx, vy, vz = floats(v)
-        fn = normal_force(depth, -(vx * nx + vy * ny + vz * nz), self._k, self._c, self._c_hc)
-        fx, fy, fz = fn * nx, fn * ny, fn * nz
-        if self._friction is not None:
-            tx, ty, tz = self._friction.force(px, py, pz, vx, vy, vz, nx, ny, nz, fn)
-            fx, fy, fz = fx + tx, fy + ty, fz + tz
-        return np.array((fx, fy, fz, 0.0, 0.0, 0.0))
