@@ -25,7 +25,7 @@ def _steps(text: str) -> int:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks (not timed tests): control")
+    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER)
@@ -33,10 +33,18 @@ def register(sub) -> None:
     c.add_argument("--steps", type=_steps, default=MIN_STEPS, help=f"steps per side (>= {MIN_STEPS})")
     c.add_argument("--no-rt", action="store_true", help="time under normal scheduling (no SCHED_FIFO, mlockall)")
     c.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    m = which.add_parser("sim", help="real-time factor of the lockstep simulation, per scenario")
+    m.add_argument("--master", type=Path, default=DEFAULT_MASTER)
+    m.add_argument("--slave", type=Path, default=DEFAULT_SLAVE)
+    m.add_argument("--sim", type=Path, default=Path("config/sim.toml"))
+    m.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per scenario (> 0)")
+    m.add_argument("--json", action="store_true", help="print exactly one JSON object")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    if args.bench == "sim":
+        return run_sim(args)
     from teleop.rt import bench_control
 
     result = bench_control.run(load_master_config(args.master), load_slave_config(args.slave), args.steps,
@@ -57,4 +65,41 @@ def run(args) -> int:
     for warning in rt["warnings"]:
         print(f"  warning: {warning}")
     print("  within budget" if result["within_budget"] else "  OVER BUDGET")
+    return 0
+
+
+def run_sim(args) -> int:
+    """Each scenario's first `--seconds`, no recording: wall time per simulated cycle and the real-time factor."""
+    import math
+    import time
+
+    from teleop.errors import ConfigError
+    from teleop.rt.config import read_toml
+    from teleop.schema import build
+    from teleop.sim_hw.lockstep import LockstepSimulation, cycles_for
+    from teleop.sim_hw.scenarios import SCENARIOS
+    from teleop.sim_hw.sim_config import SimConfig
+
+    if not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise ConfigError(f"--seconds = {args.seconds!r}: allowed a finite number > 0")
+    master, slave = load_master_config(args.master), load_slave_config(args.slave)
+    sim = build(SimConfig, read_toml(args.sim), str(args.sim))
+    result = {"seconds_per_scenario": args.seconds, "substeps": sim.substeps, "scenarios": {}}
+    for name, scenario in sorted(SCENARIOS.items()):
+        simulation = LockstepSimulation(master, slave, sim, scenario)
+        n = cycles_for(args.seconds, simulation.period_s)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            simulation.step()
+        wall = time.perf_counter() - t0
+        result["scenarios"][name] = {"cycles": n, "wall_time_s": round(wall, 3),
+                                     "us_per_cycle": round(wall / n * 1e6, 1),
+                                     "realtime_factor": round(n * simulation.period_s / wall, 3)}
+    result["realtime_factor_min"] = min(v["realtime_factor"] for v in result["scenarios"].values())
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"lockstep simulation, {args.seconds:g} s of each scenario, {sim.substeps} plant sub-steps per cycle:")
+    for name, v in result["scenarios"].items():
+        print(f"  {name:12s} {v['us_per_cycle']:7.1f} us per 1 ms cycle   {v['realtime_factor']:5.2f}x real time")
     return 0
