@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+import pinocchio as pin
 
 from teleop.controllers import quaternion as quat
 from teleop.controllers.master_params import MasterConfig
@@ -159,8 +160,6 @@ class LockstepSimulation:
     @staticmethod
     def _fixed_offset(model, frame_role: str, sensor_role: str, q) -> tuple[np.ndarray, np.ndarray]:
         """(R_frame_sensor (3, 3), r_frame_sensor (3,) in the frame): the sensor's pose on the same body."""
-        import pinocchio as pin
-
         data = model.model.createData()
         pin.framesForwardKinematics(model.model, data, q)
         a, b = data.oMf[model.frame_id(frame_role)], data.oMf[model.frame_id(sensor_role)]
