@@ -4,6 +4,7 @@ import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from teleop.rt import cli
@@ -105,3 +106,32 @@ def test_bad_settings_exit_2_naming_the_key_and_what_is_allowed(tmp_path, capsys
     import re
 
     assert re.search(expected, capsys.readouterr().err)
+
+
+def test_a_bouncing_contact_is_not_stable():
+    """Contact 150 ms on / 50 ms off for 3.5 s with a wobble: one phase with gaps, judged unstable."""
+    from teleop.sim_hw.cycle_record import CycleRecord
+    from teleop.sim_hw.metrics import contact_stability
+
+    n = 4000
+    rec = CycleRecord(n)
+    t = np.arange(n) * 1e-3
+    touching = (t > 0.2) & (t < 3.7) & (np.mod(t, 0.2) < 0.15)
+    rec.env_in_contact[:] = touching
+    rec.slave_wrench_true[:] = 0.0
+    rec.slave_wrench_true[:, 2] = np.where(touching, -(10 + 3 * np.sin(2 * np.pi * 30 * t)), 0.0)
+    stable, phases = contact_stability(rec, touching, 1e-3)
+    assert stable is False and len(phases) == 1 and not phases[0]["stable"]
+    # the same force held steadily is stable; no contact at all is not judged
+    steady = (t > 0.2) & (t < 3.7)
+    rec.env_in_contact[:] = steady
+    rec.slave_wrench_true[:, 2] = np.where(steady, -10.0, 0.0)
+    assert contact_stability(rec, steady, 1e-3)[0] is True
+    assert contact_stability(rec, np.zeros(n, dtype=bool), 1e-3) == (None, [])
+
+
+def test_the_hand_weighs_nothing_on_the_master_at_rest():
+    """The arm carries its own hand: holding still, the master neither drifts nor feels the hand's weight."""
+    rec, r = run(free_space(), duration=1.0)
+    assert np.abs(rec.master_p_ref_m - rec.master_p_ref_m[0]).max() < 5e-5
+    assert np.abs(rec.master_wrench_operator[:, :3]).max() < 0.5

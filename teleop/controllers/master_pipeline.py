@@ -111,6 +111,8 @@ class MasterPipeline:
         q_ref = self.kinematics.assemble(q_trans, self.q_rot_star)
         dq_ref = self.kinematics.assemble_velocity(dq_trans, dq_rot_star)
         q_ref, clipped_ref = limit_joint_reference(q_ref, self.q_ref, self.dt, self.model.limits)
+        if clipped_ref:  # the reference was held back: its velocity is what the shaping let through
+            dq_ref = (q_ref - self.q_ref) * (1.0 / self.dt)
         ddq_ref = (dq_ref - self.dq_ref) * (1.0 / self.dt)
         self.q_ref, self.dq_ref = q_ref, dq_ref
 

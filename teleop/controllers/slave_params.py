@@ -40,7 +40,7 @@ class ImpedanceParams:
 
     mass_kg: Vec3 = spec((2.0, 2.0, 2.0), gt=0)
     inertia_kg_m2: Vec3 = spec((0.02, 0.02, 0.02), gt=0)
-    damping_n_s_per_m: Vec3 = spec((250.0, 250.0, 250.0), gt=0)
+    damping_n_s_per_m: Vec3 = spec((500.0, 500.0, 500.0), gt=0)
     damping_n_m_s_per_rad: Vec3 = spec((2.0, 2.0, 2.0), gt=0)
     stiffness_n_per_m: Vec3 = spec((2000.0, 2000.0, 2000.0), ge=0)
     stiffness_n_m_per_rad: Vec3 = spec((50.0, 50.0, 50.0), ge=0, doc="K'_o of (10)")

@@ -31,7 +31,7 @@ class LinkFreshness:
             self.received_any = True
         else:
             self.age_cycles += 1
-            if not was_lost and self.state == LOST:
+            if self.received_any and not was_lost and self.state == LOST:
                 self.lost_events += 1
         return self.state
 

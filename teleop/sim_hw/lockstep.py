@@ -28,6 +28,7 @@ from teleop.controllers.models import master_model, slave_model
 from teleop.controllers.slave_params import SlaveConfig
 from teleop.controllers.slave_pipeline import SlaveCommand, SlavePipeline
 from teleop.drivers.encoder_codec import VelocityEstimator
+from teleop.errors import ConfigError
 from teleop.link.freshness import LOST, LinkFreshness
 from teleop.sim_hw.cycle_record import PHASE_CONTACT, PHASE_FREE_SPACE, CycleRecord
 from teleop.sim_hw.environment_base import Environment, FreeSpace
@@ -73,7 +74,8 @@ def build_environment(scenario: Scenario, sim: SimConfig, p_tool0: np.ndarray) -
             dx, dy, dz = SCREW_HEAD_OFFSET_M
             parts.append(Screw(replace(sim.screw, axis_xy_m=(x + dx, y + dy), head_top_z0_m=z + dz)))
         else:
-            raise ValueError(f"scenario {scenario.name!r} names an unknown object {name!r}")
+            raise ConfigError(f"scenario {scenario.name!r} names an unknown object {name!r}; "
+                              "allowed 'sponge', 'cone', 'screw'")
     if not parts:
         return FreeSpace()
     return parts[0] if len(parts) == 1 else Composite(parts)
@@ -101,8 +103,8 @@ class LockstepSimulation:
 
     def __init__(self, master_cfg: MasterConfig, slave_cfg: SlaveConfig, sim: SimConfig, scenario: Scenario):
         if master_cfg.loop.period_ns != slave_cfg.loop.period_ns:
-            raise ValueError(f"master and slave periods differ: {master_cfg.loop.period_ns} vs "
-                             f"{slave_cfg.loop.period_ns} ns; the lockstep runs one clock")
+            raise ConfigError(f"master loop.period_ns = {master_cfg.loop.period_ns} and slave loop.period_ns = "
+                              f"{slave_cfg.loop.period_ns} differ; the lockstep simulation runs both on one clock")
         self.scenario = scenario
         self.sim = sim
         self.period_s = master_cfg.loop.period_ns * 1e-9
@@ -150,6 +152,8 @@ class LockstepSimulation:
         self.cycle = 0
         self._t_sub = 0.0
         self._hand_substep = 0
+        gravity = np.array(self.master_plant.model.gravity.linear)
+        self._hand_support = np.concatenate((-arm.mass_kg * gravity, np.zeros(3)))
         self._hand_wrench = ZERO6
         self._v_handle_prev = (0.0, 0.0, 0.0)
         self._w_handle_prev = (0.0, 0.0, 0.0)
@@ -179,7 +183,7 @@ class LockstepSimulation:
         self._hand_substep = self.sim.substeps - 1
         t = self._t_sub
         arm = self.sim.operator
-        wrench = self.operator.spring_damper_wrench(t, p, R, v, w)
+        pull = self.operator.spring_damper_wrench(t, p, R, v, w)
         vx, vy, vz = v.tolist()
         wx, wy, wz = w.tolist()
         pv, pw = self._v_handle_prev, self._w_handle_prev
@@ -188,11 +192,13 @@ class LockstepSimulation:
         inertial = np.array((m * (vx - pv[0]), m * (vy - pv[1]), m * (vz - pv[2]),
                              inertia * (wx - pw[0]), inertia * (wy - pw[1]), inertia * (wz - pw[2])))
         self._v_handle_prev, self._w_handle_prev = (vx, vy, vz), (wx, wy, wz)
-        measured = wrench - inertial
+        measured = pull - inertial
         R_sw = (R @ self._sensor_in_handle[0]).T
         self.jr3_master.step(np.concatenate((R_sw @ measured[:3], R_sw @ measured[3:])), self.period_s)
-        self._hand_wrench = wrench
-        return wrench
+        # the hand's mass rides on the handle body, so the plant weighs it; the arm carries that weight itself
+        # (it is no force between hand and handle, and the sensor does not see it)
+        self._hand_wrench = pull + self._hand_support
+        return self._hand_wrench
 
     def _contact(self, p, R, v, w, dt):
         """The environment on the tool; the slave JR3 fed with the tool's wrench on the environment."""
@@ -261,7 +267,6 @@ class LockstepSimulation:
         # poses of the true plant state at the start of this cycle, as the controllers saw them (measured)
         p_h, q_rot = self.master.kinematics.split(q_m)
         quat_h = self.master.kinematics.handle_quaternion(q_rot)
-        R_wh = quat.to_matrix(quat_h) @ self._sensor_in_handle[0]
         rec.t_s[k] = t
         rec.engaged[k] = engaged
         rec.master_q_rad[k] = q_m
@@ -271,8 +276,7 @@ class LockstepSimulation:
         rec.master_quat_handle[k] = quat_h
         rec.master_p_ref_m[k] = out_m.p_ref_m
         rec.master_quat_ref[k] = out_m.quat_ref
-        rec.master_wrench_operator[k, :3] = R_wh @ w_hand_sensor[:3]
-        rec.master_wrench_operator[k, 3:] = R_wh @ w_hand_sensor[3:]
+        rec.master_wrench_operator[k] = out_m.wrench_operator
         rec.master_wrench_displayed[k] = self._last_feedback * (self.fresh_master.gain if engaged else 0.0)
         rec.slave_q_rad[k] = q_s
         rec.slave_q_d_rad[k] = out_s.q_d_rad

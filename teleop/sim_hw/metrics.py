@@ -5,16 +5,20 @@ CONTACT_FORCE_N (a tool leaving a soft surface faster than it springs back still
 Free-space samples are engaged samples at least FREE_SPACE_GUARD_S away from any touching and from any change
 of the clutch, so the transients of making and breaking contact count as neither.
 
-Tracking is measured between what the master commands and what the slave does at the same instant (the
-slave's lag counts against it): the tool pose against the master's pose mapped by the clutch, and the
-operator's force at the master's JR3 (rotated into the slave's base frame) against the slave's JR3.
+Tracking is measured between what the slave is commanded and what it does at the same instant (its lag counts
+against it): the tool pose against the master's pose as the slave received it (one link delay old) mapped by
+the clutch, and the operator's force at the master's JR3 (rotated into the slave's base frame) against the
+slave's JR3.
 
-Contact stability ("no sustained oscillation once contact settles"). Each contact phase longer than
-STABLE_MIN_PHASE_S is judged on its second half (at least STABLE_SETTLE_S after it began): a transient such
+Contact stability ("no sustained oscillation once contact settles"). Contact phases are the runs of contact
+samples (touching with more than CONTACT_FORCE_N) with gaps shorter than BOUNCE_GAP_S bridged, so that a bouncing tool makes one phase with gaps rather
+than many short phases. Each phase longer than STABLE_MIN_PHASE_S is judged on its second half (at least STABLE_SETTLE_S after it began): a transient such
 as an impact or the tool dropping into a socket has died out there, a sustained oscillation has not. The
 contact force magnitude minus its 50 ms moving average is the oscillation; the phase is stable when the
 oscillation's RMS stays below STABLE_RELATIVE of the mean force (or STABLE_FLOOR_N, whichever is larger) and
-the tool never leaves the surface in that part (no bouncing).
+the tool stays on the surface (gaps under STABLE_MAX_GAP_FRACTION of that part: a tool that bounces spends
+far more time off it; a single chatter as it lifts off does not count). With no phase long enough to judge,
+contact_stable is None.
 """
 
 from __future__ import annotations
@@ -33,6 +37,8 @@ STABLE_SETTLE_S = 0.3
 STABLE_RELATIVE = 0.05
 STABLE_FLOOR_N = 0.3
 OSCILLATION_WINDOW_S = 0.05
+BOUNCE_GAP_S = 0.1
+STABLE_MAX_GAP_FRACTION = 0.02
 
 
 def _dilate(mask: np.ndarray, n: int) -> np.ndarray:
@@ -61,7 +67,7 @@ def phase_masks(rec: CycleRecord, period_s: float) -> tuple[np.ndarray, np.ndarr
     clutch_change = np.zeros_like(engaged)
     clutch_change[1:] = engaged[1:] != engaged[:-1]
     free = engaged & ~_dilate(touching, guard) & ~_dilate(clutch_change, guard)
-    free[: guard] = False  # the start-up second of both loops settling is not tracking
+    free[: guard] = False  # both loops settling at start-up is not tracking
     return free, contact & engaged
 
 
@@ -69,13 +75,23 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
 
 
-def contact_stability(rec: CycleRecord, contact: np.ndarray, period_s: float) -> tuple[bool, list[dict]]:
-    """(all judged phases stable, one dict per judged phase with its figures)."""
+def _bridge(mask: np.ndarray, max_gap: int) -> np.ndarray:
+    """mask with its false gaps of at most max_gap samples between two true runs filled."""
+    out = mask.copy()
+    runs = _runs(mask)
+    for (_, end), (start, _) in zip(runs, runs[1:]):
+        if start - end <= max_gap:
+            out[end:start] = True
+    return out
+
+
+def contact_stability(rec: CycleRecord, touching: np.ndarray, period_s: float) -> tuple[bool | None, list[dict]]:
+    """(all judged phases stable, or None if none was judged; one dict per judged phase with its figures)."""
     force = np.linalg.norm(rec.slave_wrench_true[:, :3], axis=1)
     window = max(1, int(round(OSCILLATION_WINDOW_S / period_s)))
     settle = int(round(STABLE_SETTLE_S / period_s))
     phases = []
-    for start, end in _runs(contact):
+    for start, end in _runs(_bridge(touching, int(round(BOUNCE_GAP_S / period_s)))):
         if (end - start) * period_s < STABLE_MIN_PHASE_S:
             continue
         start_judged = start + max(settle, (end - start) // 2)
@@ -85,12 +101,19 @@ def contact_stability(rec: CycleRecord, contact: np.ndarray, period_s: float) ->
         inner = slice(window, max(window, f.size - window))  # the moving average is biased at the ends
         oscillation = _rms((f - smooth)[inner])
         mean = float(np.mean(f))
-        bounced = bool(np.any(~rec.env_in_contact[start_judged: end]))
+        gaps = float(np.mean(~touching[start_judged: end]))
+        bounced = gaps > STABLE_MAX_GAP_FRACTION
         stable = (oscillation <= max(STABLE_RELATIVE * mean, STABLE_FLOOR_N)) and not bounced
         phases.append({"t_start_s": round(start * period_s, 3), "duration_s": round((end - start) * period_s, 3),
                        "mean_force_n": round(mean, 3), "oscillation_rms_n": round(oscillation, 4),
-                       "stable": stable})
-    return all(p["stable"] for p in phases), phases
+                       "gap_fraction": round(gaps, 4), "stable": stable})
+    return (all(p["stable"] for p in phases) if phases else None), phases
+
+
+def _stale_cycles(rec: CycleRecord) -> int:
+    """Cycles without a new command at the slave, counted from the first command's arrival."""
+    fresh = np.flatnonzero(rec.link_command_age_cycles == 0)
+    return int(np.count_nonzero(rec.link_command_age_cycles[fresh[0]:] > 0)) if fresh.size else len(rec)
 
 
 def summarize(rec: CycleRecord, R_slave_master: np.ndarray, period_s: float, packets_lost: int = 0) -> dict:
@@ -126,5 +149,5 @@ def summarize(rec: CycleRecord, R_slave_master: np.ndarray, period_s: float, pac
         "elbow_rms_deg": math.degrees(_rms(psi_err)),
         "screw_turns": float(rec.env_screw_turns[-1]) if len(rec) else 0.0,
         "link_lost": int(packets_lost),
-        "link_stale_cycles": int(np.count_nonzero(rec.link_command_age_cycles[1:] > 0)),
+        "link_stale_cycles": _stale_cycles(rec),
     }

@@ -68,9 +68,9 @@ def run(args) -> int:
     scenario = SCENARIOS[args.scenario]
     duration = scenario.duration_s if args.duration is None else args.duration
 
+    simulation = LockstepSimulation(master, slave, sim, scenario)
     out = args.out or Path("runs") / f"{scenario.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
     out.mkdir(parents=True, exist_ok=True)
-    simulation = LockstepSimulation(master, slave, sim, scenario)
     n = cycles_for(duration, simulation.period_s)
     progress = None
     if n * simulation.period_s > 3.0 and not args.json:
