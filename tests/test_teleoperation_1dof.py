@@ -38,6 +38,12 @@ def gains() -> DeviceGains1DoF:
                                         load_slave_config(CONFIG / "slave.toml"))
 
 
+def reference_gains(gains: DeviceGains1DoF) -> DeviceGains1DoF:
+    """Fixed gains (not the shipped ones, which get tuned) for tests of the analysis's behaviour."""
+    return dataclasses.replace(gains, master_mass_kg=4.0, master_damping_n_s_per_m=25.0, slave_mass_kg=2.0,
+                               slave_damping_n_s_per_m=250.0, slave_stiffness_n_per_m=2000.0)
+
+
 def delays(d_ms: int, d_sm: int | None = None, **kw) -> Scenario1DoF:
     return Scenario1DoF(delay_master_to_slave_samples=d_ms,
                         delay_slave_to_master_samples=d_ms if d_sm is None else d_sm, **kw)
@@ -151,7 +157,8 @@ def test_stiff_enough_environment_destabilises_and_the_boundary_is_a_real_transi
 
 
 def test_a_stable_set_with_gaps_is_reported_interval_by_interval(gains):
-    # three samples each way: the loop's stability switches twice more above the first boundary
+    # three samples each way, for these gains: the loop's stability switches twice more above the first boundary
+    gains = reference_gains(gains)
     scenario = delays(3)
     found = stable_env_stiffness_range(gains, scenario, 10.0, 1e7, 20)
     assert not found.is_interval and len(found.intervals) >= 2
@@ -186,7 +193,7 @@ def test_more_delay_never_enlarges_the_stable_range_when_delay_limited(gains, se
 def test_short_delays_do_not_shrink_the_stable_range_monotonically(gains):
     # the analysis assumes no monotonicity: at a short round trip the phase at the slave's contact resonance
     # decides, and four samples each way tolerate a stiffer environment than two, for these gains
-    gains = dataclasses.replace(gains, master_mass_kg=4.0, master_damping_n_s_per_m=25.0)
+    gains = reference_gains(gains)
     two = stable_env_stiffness_range(gains, delays(2), 1e4, 1e7, 10).k_env_max_n_per_m
     four = stable_env_stiffness_range(gains, delays(4), 1e4, 1e7, 10).k_env_max_n_per_m
     assert four > 2 * two
