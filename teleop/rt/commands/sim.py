@@ -121,7 +121,8 @@ def _print_summary(r: dict, stream) -> None:
           file=stream)
     print(f"  contact {r['contact_s']:.1f} s: peak force {_fmt(r['peak_contact_force_n'], ' N')}, force tracking "
           f"rms {_fmt(r['force_tracking_rms_n'], ' N')} ({_fmt(100 * r['force_tracking_relative'] if r['force_tracking_relative'] is not None else None, ' %', 1)} of peak), "
-          f"stable {r['contact_stable']}", file=stream)
+          f"stable {'n/a (no contact phase to judge)' if r['contact_stable'] is None else r['contact_stable']}",
+          file=stream)
     print(f"  elbow psi rms {_fmt(r['elbow_rms_deg'], ' deg', 3)}; screw turns {r['screw_turns']:.2f}; "
           f"link lost {r['link_lost']}", file=stream)
     print(f"  wrote {r['out']}/ (report.json, {len(r['files'])} files)", file=stream)
