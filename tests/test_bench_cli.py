@@ -23,7 +23,8 @@ def test_bench_sim_reports_a_realtime_factor_per_scenario(capsys):
     assert cli.main(["bench", "sim", "--json", "--seconds", "0.2", "--sim", str(ROOT / "config/sim.toml"), *CONFIGS]) == 0
     result = json.loads(capsys.readouterr().out)
     assert set(result["scenarios"]) == {"free-space", "exploration", "screwing"}
-    assert all(v["cycles"] == 200 and v["realtime_factor"] > 0 for v in result["scenarios"].values())
+    assert all(v[p]["cycles"] == 200 and v[p]["realtime_factor"] > 0
+               for v in result["scenarios"].values() for p in ("1p", "2p"))
 
 
 def test_bench_refuses_too_few_steps(capsys):

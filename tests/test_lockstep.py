@@ -135,3 +135,18 @@ def test_the_hand_weighs_nothing_on_the_master_at_rest():
     rec, r = run(free_space(), duration=1.0)
     assert np.abs(rec.master_p_ref_m - rec.master_p_ref_m[0]).max() < 5e-5
     assert np.abs(rec.master_wrench_operator[:, :3]).max() < 0.5
+
+
+def test_two_processes_give_the_same_record_bit_for_bit():
+    """Master and slave halves on two cores, meeting through shared memory: the single-process result,
+    with packet loss and a two-cycle delay exercising the link."""
+    from teleop.sim_hw.lockstep_parallel import run_parallel
+
+    sim = dataclasses.replace(SIM, seed=5, link=dataclasses.replace(SIM.link, loss_probability=0.05, delay_cycles=2))
+    scenario = exploration(presses=1)
+    single = LockstepSimulation(MASTER, SLAVE, sim, scenario)
+    parallel = LockstepSimulation(MASTER, SLAVE, sim, scenario)
+    a = single.run(1500)
+    b = run_parallel(parallel, 1500)
+    assert a.equal(b), a.first_difference(b)
+    assert parallel.link_ms.lost == single.link_ms.lost > 0 and parallel.link_sm.lost == single.link_sm.lost > 0

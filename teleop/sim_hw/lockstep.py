@@ -224,12 +224,17 @@ class LockstepSimulation:
     # --- one control cycle ---------------------------------------------------------------------------------
 
     def step(self, record: CycleRecord | None = None, row: int = 0) -> None:
-        """One control cycle; with a record, its row `row` is filled."""
+        """One control cycle of both sides; with a record, its row `row` is filled."""
         k = self.cycle
+        self.master_half(k, record, row)
+        self.slave_half(k, record, row)
+        self.cycle = k + 1
+
+    def master_half(self, k: int, record: CycleRecord | None = None, row: int = 0) -> None:
+        """Cycle k of the master node and its hardware. It depends on the slave only through the link, whose
+        delay is at least one cycle, so the two halves of a cycle may run in either order, or at once."""
         t = k * self.period_s
         engaged = self.scenario.engaged(t)
-
-        # master node
         q_m = self.master_plant.q_measured
         dq_m = self.vel_master.update(q_m)
         w_hand_sensor = self.jr3_master.read().wrench
@@ -241,8 +246,13 @@ class LockstepSimulation:
         out_m = self.master.step(q_m, dq_m, w_hand_sensor, self._last_feedback, gain)
         self.link_ms.send(k, SlaveCommand(p_master_m=out_m.p_ref_m.copy(), quat_master=out_m.quat_ref.copy(),
                                           psi_rad=None, engage=engaged))
+        self._t_sub = t
+        self.master_plant.step(out_m.current_a, self.sim.substeps, self.dt_sub, external=self._hand)
+        if record is not None:
+            self._record_master(record, row, t, engaged, q_m, out_m, feedback, gain)
 
-        # slave node
+    def slave_half(self, k: int, record: CycleRecord | None = None, row: int = 0) -> None:
+        """Cycle k of the slave node and its hardware (see master_half)."""
         q_s = self.slave_plant.q_measured
         dq_s = self.vel_slave.update(q_s)
         w_tool_sensor = self.jr3_slave.read().wrench
@@ -253,31 +263,28 @@ class LockstepSimulation:
         use = self._last_command if self.fresh_slave.state != LOST else None
         out_s = self.slave.step(q_s, dq_s, w_tool_sensor, use)
         self.link_sm.send(k, out_s.wrench_feedback.copy())
-
-        # hardware
-        self._t_sub = t
-        self.master_plant.step(out_m.current_a, self.sim.substeps, self.dt_sub, external=self._hand)
         self.slave_plant.step(out_s.current_a, self.sim.substeps, self.dt_sub, external=self._contact)
-
         if record is not None:
-            self._record(record, row, t, engaged, q_m, q_s, out_m, out_s, w_hand_sensor, feedback, command)
-        self.cycle = k + 1
+            self._record_slave(record, row, q_s, out_s, command)
 
-    def _record(self, rec, k, t, engaged, q_m, q_s, out_m, out_s, w_hand_sensor, feedback, command):
-        # poses of the true plant state at the start of this cycle, as the controllers saw them (measured)
+    def _record_master(self, rec, k, t, engaged, q_m, out_m, feedback, gain):
+        # the pose the encoders gave at the start of this cycle
         p_h, q_rot = self.master.kinematics.split(q_m)
-        quat_h = self.master.kinematics.handle_quaternion(q_rot)
         rec.t_s[k] = t
         rec.engaged[k] = engaged
         rec.master_q_rad[k] = q_m
         rec.master_q_ref_rad[k] = out_m.q_ref_rad
         rec.master_current_a[k] = out_m.current_a
         rec.master_p_handle_m[k] = p_h
-        rec.master_quat_handle[k] = quat_h
+        rec.master_quat_handle[k] = self.master.kinematics.handle_quaternion(q_rot)
         rec.master_p_ref_m[k] = out_m.p_ref_m
         rec.master_quat_ref[k] = out_m.quat_ref
         rec.master_wrench_operator[k] = out_m.wrench_operator
-        rec.master_wrench_displayed[k] = self._last_feedback * (self.fresh_master.gain if engaged else 0.0)
+        rec.master_wrench_displayed[k] = self._last_feedback * gain
+        rec.link_feedback_age_cycles[k] = self.fresh_master.age_cycles
+        rec.link_lost_feedback[k] = feedback is None
+
+    def _record_slave(self, rec, k, q_s, out_s, command):
         rec.slave_q_rad[k] = q_s
         rec.slave_q_d_rad[k] = out_s.q_d_rad
         rec.slave_current_a[k] = out_s.current_a
@@ -292,22 +299,20 @@ class LockstepSimulation:
         rec.slave_wrench_measured[k] = out_s.wrench_tool_world
         rec.slave_wrench_true[k] = self._true_tool_wrench
         rec.link_command_age_cycles[k] = self.fresh_slave.age_cycles
-        rec.link_feedback_age_cycles[k] = self.fresh_master.age_cycles
         rec.link_lost_command[k] = command is None
-        rec.link_lost_feedback[k] = feedback is None
         contact = self.environment.in_contact
         rec.env_in_contact[k] = contact
         rec.phase[k] = PHASE_CONTACT if contact else PHASE_FREE_SPACE
-        if isinstance(self.environment, Screw):
-            rec.env_screw_turns[k] = self.environment.turns
-        else:
-            rec.env_screw_turns[k] = 0.0
+        rec.env_screw_turns[k] = self.environment.turns if isinstance(self.environment, Screw) else 0.0
+
+    def new_record(self, n_cycles: int) -> CycleRecord:
+        return CycleRecord(n_cycles, n_master_joints=self.master.model.n, n_slave_joints=self.slave.model.n,
+                           metadata={"scenario": self.scenario.name, "seed": self.sim.seed,
+                                     "period_s": self.period_s, "substeps": self.sim.substeps})
 
     def run(self, n_cycles: int, progress=None) -> CycleRecord:
         """Run n_cycles, recording every one; progress(done, total) is called every 100 cycles if given."""
-        rec = CycleRecord(n_cycles, n_master_joints=self.master.model.n, n_slave_joints=self.slave.model.n,
-                          metadata={"scenario": self.scenario.name, "seed": self.sim.seed,
-                                    "period_s": self.period_s, "substeps": self.sim.substeps})
+        rec = self.new_record(n_cycles)
         for i in range(n_cycles):
             self.step(rec, i)
             if progress is not None and i % 100 == 0:

@@ -85,21 +85,32 @@ def run_sim(args) -> int:
     master, slave = load_master_config(args.master), load_slave_config(args.slave)
     sim = build(SimConfig, read_toml(args.sim), str(args.sim))
     result = {"seconds_per_scenario": args.seconds, "substeps": sim.substeps, "scenarios": {}}
+    from teleop.sim_hw.lockstep_parallel import run_parallel
+
     for name, scenario in sorted(SCENARIOS.items()):
-        simulation = LockstepSimulation(master, slave, sim, scenario)
-        n = cycles_for(args.seconds, simulation.period_s)
-        t0 = time.perf_counter()
-        for _ in range(n):
-            simulation.step()
-        wall = time.perf_counter() - t0
-        result["scenarios"][name] = {"cycles": n, "wall_time_s": round(wall, 3),
-                                     "us_per_cycle": round(wall / n * 1e6, 1),
-                                     "realtime_factor": round(n * simulation.period_s / wall, 3)}
-    result["realtime_factor_min"] = min(v["realtime_factor"] for v in result["scenarios"].values())
+        entry = {}
+        for processes in (1, 2):
+            simulation = LockstepSimulation(master, slave, sim, scenario)
+            n = cycles_for(args.seconds, simulation.period_s)
+            t0 = time.perf_counter()
+            if processes == 1:
+                simulation.run(n)
+            else:
+                run_parallel(simulation, n)
+            wall = time.perf_counter() - t0
+            entry[f"{processes}p"] = {"cycles": n, "wall_time_s": round(wall, 3),
+                                      "us_per_cycle": round(wall / n * 1e6, 1),
+                                      "realtime_factor": round(n * simulation.period_s / wall, 3)}
+        result["scenarios"][name] = entry
+    for p in ("1p", "2p"):
+        result[f"realtime_factor_min_{p}"] = min(v[p]["realtime_factor"] for v in result["scenarios"].values())
     if args.json:
         print(json.dumps(result))
         return 0
-    print(f"lockstep simulation, {args.seconds:g} s of each scenario, {sim.substeps} plant sub-steps per cycle:")
+    print(f"lockstep simulation, {args.seconds:g} s of each scenario, {sim.substeps} plant sub-steps per cycle, "
+          "recording every cycle in memory:")
     for name, v in result["scenarios"].items():
-        print(f"  {name:12s} {v['us_per_cycle']:7.1f} us per 1 ms cycle   {v['realtime_factor']:5.2f}x real time")
+        one, two = v["1p"], v["2p"]
+        print(f"  {name:12s} one process {one['us_per_cycle']:7.1f} us/cycle ({one['realtime_factor']:5.2f}x)   "
+              f"two processes {two['us_per_cycle']:7.1f} us/cycle ({two['realtime_factor']:5.2f}x real time)")
     return 0

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import time
 from datetime import datetime
@@ -34,6 +35,9 @@ def register(sub) -> None:
     p.add_argument("--sim", type=Path, default=DEFAULT_SIM)
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<scenario>-<time>/)")
     p.add_argument("--no-recording", action="store_true", help="skip the MCAP file (faster)")
+    p.add_argument("--processes", type=int, choices=(1, 2), default=None,
+                   help="2: master and slave sides on two cores (the same record, bit for bit); "
+                        "default 2 where there are two CPUs")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
     p.set_defaults(func=run)
 
@@ -78,15 +82,22 @@ def run(args) -> int:
 
         bar = ProgressBar(scenario.name, period_s=simulation.period_s)
         progress = bar.update
+    processes = args.processes or (2 if len(os.sched_getaffinity(0)) >= 2 else 1)
     t0 = time.perf_counter()
-    record = simulation.run(n, progress)
+    if processes == 2:
+        from teleop.sim_hw.lockstep_parallel import run_parallel
+
+        record = run_parallel(simulation, n, progress)
+    else:
+        record = simulation.run(n, progress)
     wall = time.perf_counter() - t0
     if progress is not None:
         bar.close()
     record.metadata.update({"master_config": str(args.master), "slave_config": str(args.slave),
                             "sim_config": str(args.sim), "overrides": " ".join(args.sets)})
 
-    report = {"scenario": scenario.name, "seed": sim.seed, "sim_time_s": round(n * simulation.period_s, 6),
+    report = {"scenario": scenario.name, "seed": sim.seed, "processes": processes,
+              "sim_time_s": round(n * simulation.period_s, 6),
               "wall_time_s": round(wall, 3), "realtime_factor": round(n * simulation.period_s / wall, 3)}
     report.update(summarize(record, simulation.R_slave_master, simulation.period_s,
                             simulation.link_ms.lost + simulation.link_sm.lost))
@@ -115,7 +126,8 @@ def _fmt(value, unit="", digits=2):
 
 def _print_summary(r: dict, stream) -> None:
     print(f"{r['scenario']}: {r['sim_time_s']:.1f} s simulated in {r['wall_time_s']:.1f} s "
-          f"({r['realtime_factor']:.2f}x real time), seed {r['seed']}", file=stream)
+          f"({r['realtime_factor']:.2f}x real time, {r['processes']} process{'es' if r['processes'] > 1 else ''}), "
+          f"seed {r['seed']}", file=stream)
     print(f"  free space {r['free_space_s']:.1f} s: position rms {_fmt(r['position_rms_mm'], ' mm')}, "
           f"max {_fmt(r['position_max_mm'], ' mm')}; orientation rms {_fmt(r['orientation_rms_deg'], ' deg')}",
           file=stream)

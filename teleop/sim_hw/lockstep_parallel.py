@@ -1,0 +1,117 @@
+"""The lockstep simulation on two cores: the master node and its hardware in this process, the slave node and its
+hardware in a forked one, meeting once per cycle through shared memory.
+
+The link's delay is at least one cycle, so in cycle k each side needs only what the other sent in cycle k - d:
+both compute cycle k at once, each waiting (spinning) until the other has finished cycle k - d. The shared link
+keeps MemoryLink's semantics -- the same seeded loss drawn by the sender, the newest arrived packet -- so a
+parallel run gives the same record, bit for bit, as the single-process run of the same seed (tested).
+No threads; fork start method (Linux).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+
+import numpy as np
+
+from teleop.controllers.slave_pipeline import SlaveCommand
+from teleop.sim_hw.cycle_record import CycleRecord
+from teleop.sim_hw.lockstep import LockstepSimulation
+from teleop.sim_hw.memory_link import MemoryLink
+
+COMMAND_WIDTH = 8  # p (3), quat (4), engage
+FEEDBACK_WIDTH = 6  # wrench
+SLAVE_PREFIXES = ("slave_", "env_", "phase", "link_command_age_cycles", "link_lost_command")
+
+
+def _shared(shape: tuple[int, ...], dtype) -> np.ndarray:
+    """A numpy view of memory that a forked child shares with its parent."""
+    dtype = np.dtype(dtype)
+    raw = mp.get_context("fork").RawArray("b", int(np.prod(shape)) * dtype.itemsize)
+    return np.frombuffer(raw, dtype=dtype).reshape(shape)
+
+
+def encode_command(c: SlaveCommand) -> np.ndarray:
+    return np.concatenate((c.p_master_m, c.quat_master, (1.0 if c.engage else 0.0,)))
+
+
+def decode_command(row: np.ndarray) -> SlaveCommand:
+    return SlaveCommand(p_master_m=row[:3].copy(), quat_master=row[3:7].copy(), psi_rad=None, engage=bool(row[7]))
+
+
+class SharedLink:
+    """MemoryLink's send/receive over a shared buffer of one row per cycle (payload + a sent flag)."""
+
+    def __init__(self, link: MemoryLink, n_cycles: int, width: int, encode, decode, done: np.ndarray, sender: int):
+        self.delay_cycles = link.delay_cycles
+        self.loss_probability = link.loss_probability
+        self._rng = link._rng
+        self._rows = _shared((n_cycles, width + 1), np.float64)
+        self._encode, self._decode = encode, decode
+        self._done, self._sender = done, sender
+        self.sent = self.lost = self.delivered = 0
+
+    def send(self, cycle: int, packet) -> None:
+        self.sent += 1
+        if self.loss_probability and self._rng.random() < self.loss_probability:  # the draw MemoryLink makes
+            self.lost += 1
+            self._rows[cycle, -1] = 0.0
+            return
+        self._rows[cycle, :-1] = self._encode(packet)
+        self._rows[cycle, -1] = 1.0
+
+    def receive(self, cycle: int):
+        j = cycle - self.delay_cycles
+        if j < 0:
+            return None
+        done, sender = self._done, self._sender
+        while done[sender] <= j:  # the other side has not finished cycle j yet
+            os.sched_yield()
+        if self._rows[j, -1] == 0.0:
+            return None
+        self.delivered += 1
+        return self._decode(self._rows[j, :-1])
+
+
+def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> CycleRecord:
+    """Run n_cycles of `sim` on two processes; returns the merged record. `sim` is used up."""
+    done = _shared((2,), np.int64)  # cycles finished by [master, slave]
+    sim.link_ms = SharedLink(sim.link_ms, n_cycles, COMMAND_WIDTH, encode_command, decode_command, done, 0)
+    sim.link_sm = SharedLink(sim.link_sm, n_cycles, FEEDBACK_WIDTH, np.asarray, np.copy, done, 1)
+    ctx = mp.get_context("fork")
+    parent_end, child_end = ctx.Pipe(duplex=False)
+    slave = ctx.Process(target=_slave_side, args=(sim, n_cycles, done, child_end), daemon=True)
+    slave.start()
+    child_end.close()
+    rec = sim.new_record(n_cycles)
+    try:
+        for k in range(n_cycles):
+            sim.master_half(k, rec, k)
+            done[0] = k + 1
+            if progress is not None and k % 100 == 0:
+                progress(k, n_cycles)
+        columns, lost = parent_end.recv()
+    finally:
+        slave.join(timeout=10)
+        if slave.is_alive():
+            slave.kill()
+    if slave.exitcode not in (0, None):
+        raise RuntimeError(f"the slave side of the parallel simulation failed (exit code {slave.exitcode})")
+    for name, values in columns.items():
+        getattr(rec, name)[...] = values
+    sim.link_sm.lost = lost
+    sim.cycle = n_cycles
+    if progress is not None:
+        progress(n_cycles, n_cycles)
+    return rec
+
+
+def _slave_side(sim: LockstepSimulation, n_cycles: int, done: np.ndarray, pipe) -> None:
+    rec = sim.new_record(n_cycles)
+    for k in range(n_cycles):
+        sim.slave_half(k, rec, k)
+        done[1] = k + 1
+    columns = {f.name: array for f, array in rec.columns() if f.name.startswith(SLAVE_PREFIXES)}
+    pipe.send((columns, sim.link_sm.lost))
+    pipe.close()
