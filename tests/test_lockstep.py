@@ -150,3 +150,19 @@ def test_two_processes_give_the_same_record_bit_for_bit():
     b = run_parallel(parallel, 1500)
     assert a.equal(b), a.first_difference(b)
     assert parallel.link_ms.lost == single.link_ms.lost > 0 and parallel.link_sm.lost == single.link_sm.lost > 0
+
+
+def test_a_side_that_dies_ends_the_parallel_run_with_an_error_not_a_hang():
+    from teleop.sim_hw.lockstep_parallel import run_parallel
+
+    simulation = LockstepSimulation(MASTER, SLAVE, SIM, exploration(presses=1))
+    healthy = simulation.slave_half
+
+    def failing(k, rec=None, row=0):
+        if k == 200:
+            raise SystemExit(3)  # the slave process ends abruptly
+        return healthy(k, rec, row)
+
+    simulation.slave_half = failing
+    with pytest.raises(RuntimeError, match="stopped before cycle 200"):
+        run_parallel(simulation, 1000)

@@ -50,6 +50,7 @@ class SharedLink:
         self._rows = _shared((n_cycles, width + 1), np.float64)
         self._encode, self._decode = encode, decode
         self._done, self._sender = done, sender
+        self.peer_alive = lambda: True  # set by the runner: a dead peer must end the wait, not hang it
         self.sent = self.lost = self.delivered = 0
 
     def send(self, cycle: int, packet) -> None:
@@ -66,8 +67,12 @@ class SharedLink:
         if j < 0:
             return None
         done, sender = self._done, self._sender
+        spins = 0
         while done[sender] <= j:  # the other side has not finished cycle j yet
             os.sched_yield()
+            spins += 1
+            if spins % 20000 == 0 and not self.peer_alive():
+                raise RuntimeError(f"the other side of the parallel simulation stopped before cycle {j}")
         if self._rows[j, -1] == 0.0:
             return None
         self.delivered += 1
@@ -82,7 +87,10 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
     ctx = mp.get_context("fork")
     parent_end, child_end = ctx.Pipe(duplex=False)
     slave = ctx.Process(target=_slave_side, args=(sim, n_cycles, done, child_end), daemon=True)
+    parent_pid = os.getpid()
+    sim.link_ms.peer_alive = lambda: os.getppid() == parent_pid  # read by the slave (the child)
     slave.start()
+    sim.link_sm.peer_alive = slave.is_alive  # read by the master (this process)
     child_end.close()
     rec = sim.new_record(n_cycles)
     try:
