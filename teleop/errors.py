@@ -21,3 +21,7 @@ class UnsafeCommand(TeleopError):
 
     The command is never passed on; the caller moves to its safe state.
     """
+
+
+class SimulationError(TeleopError):
+    """The simulation cannot go on: a plant's state became non-finite, or one side of a parallel run stopped."""

@@ -153,6 +153,7 @@ def test_two_processes_give_the_same_record_bit_for_bit():
 
 
 def test_a_side_that_dies_ends_the_parallel_run_with_an_error_not_a_hang():
+    from teleop.errors import SimulationError
     from teleop.sim_hw.lockstep_parallel import run_parallel
 
     simulation = LockstepSimulation(MASTER, SLAVE, SIM, exploration(presses=1))
@@ -164,5 +165,5 @@ def test_a_side_that_dies_ends_the_parallel_run_with_an_error_not_a_hang():
         return healthy(k, rec, row)
 
     simulation.slave_half = failing
-    with pytest.raises(RuntimeError, match="stopped before cycle 200"):
+    with pytest.raises(SimulationError, match="stopped before cycle 200"):
         run_parallel(simulation, 1000)

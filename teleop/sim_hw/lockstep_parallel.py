@@ -16,6 +16,7 @@ import os
 import numpy as np
 
 from teleop.controllers.slave_pipeline import SlaveCommand
+from teleop.errors import SimulationError
 from teleop.sim_hw.cycle_record import CycleRecord
 from teleop.sim_hw.lockstep import LockstepSimulation
 from teleop.sim_hw.memory_link import MemoryLink
@@ -72,7 +73,7 @@ class SharedLink:
             os.sched_yield()
             spins += 1
             if spins % 20000 == 0 and not self.peer_alive():
-                raise RuntimeError(f"the other side of the parallel simulation stopped before cycle {j}")
+                raise SimulationError(f"the other side of the parallel simulation stopped before cycle {j}")
         if self._rows[j, -1] == 0.0:
             return None
         self.delivered += 1
@@ -105,7 +106,7 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
         if slave.is_alive():
             slave.kill()
     if slave.exitcode not in (0, None):
-        raise RuntimeError(f"the slave side of the parallel simulation failed (exit code {slave.exitcode})")
+        raise SimulationError(f"the slave side of the parallel simulation failed (exit code {slave.exitcode})")
     for name, values in columns.items():
         getattr(rec, name)[...] = values
     sim.link_sm.lost = lost

@@ -40,7 +40,7 @@ import pinocchio as pin
 
 from teleop.controllers.robot_model import RobotModel
 from teleop.drivers.encoder_codec import EncoderCodec, MultiTurnDecoder
-from teleop.errors import TeleopError, UnsafeCommand
+from teleop.errors import SimulationError, UnsafeCommand
 from teleop.schema import spec, validate_instance
 from teleop.sim_hw.drive_model import CURRENT_LOOP_BANDWIDTH_HZ, DriveModel
 
@@ -213,7 +213,7 @@ class RobotPlant:
         """Advance substeps x dt_substep [s] with the current command [A] (n,) held (saturated at the limits).
 
         external: None, a callable (p, R, v, w, dt) -> wrench (6,) or None, or an object with `wrench_on_tool`
-        of that signature; it needs a wrench_frame. Raises UnsafeCommand for a non-finite command and TeleopError if
+        of that signature; it needs a wrench_frame. Raises UnsafeCommand for a non-finite command and SimulationError if
         the state became non-finite (a diverging external model).
         """
         command = np.asarray(current_command_a, dtype=float)
@@ -266,7 +266,7 @@ class RobotPlant:
 
         self._last_wrench = np.zeros(6) if wrench is None else np.array(wrench, dtype=float).reshape(6)
         if not math.isfinite(float(self._state.dot(self._state))):
-            raise TeleopError(
+            raise SimulationError(
                 f"plant: the state became non-finite (last external wrench {self._last_wrench.tolist()}); "
                 "the external model or the command diverged"
             )
