@@ -177,7 +177,7 @@ def run(master_cfg: MasterConfig, slave_cfg: SlaveConfig, steps: int = 10000, re
         jitter = platform_jitter(steps)
     finally:
         if realtime:
-            restore_normal_scheduling()
+            restore_normal_scheduling(rt)
     result = {
         "steps": steps,
         "slave_step_us_p50": round(slave_times.p50_us, 2),

@@ -25,6 +25,7 @@ class RealtimeReport:
     fifo_priority: int | None = None  # the SCHED_FIFO priority in force, or None
     memory_locked: bool = False
     cpus: tuple[int, ...] = ()
+    cpus_before: tuple[int, ...] = ()  # the affinity before, for restore_normal_scheduling
     warnings: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
@@ -35,7 +36,7 @@ class RealtimeReport:
 def apply_realtime(priority: int | None = 80, lock_memory: bool = True, cpus: tuple[int, ...] | None = None,
                    require: bool = False) -> RealtimeReport:
     """Apply what is asked; with `require`, any failure raises RealtimeSetupError instead of warning."""
-    report = RealtimeReport()
+    report = RealtimeReport(cpus_before=tuple(sorted(os.sched_getaffinity(0))))
 
     def fail(message: str) -> None:
         if require:
@@ -63,9 +64,17 @@ def apply_realtime(priority: int | None = 80, lock_memory: bool = True, cpus: tu
     return report
 
 
-def restore_normal_scheduling() -> None:
-    """Back to SCHED_OTHER (for a benchmark that must not hog a core after it has finished)."""
+def restore_normal_scheduling(report: RealtimeReport | None = None) -> None:
+    """Back to SCHED_OTHER and, given apply_realtime's report, to the CPUs the process had before (for a
+    benchmark that must not hog or pin the process after it has finished)."""
     try:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except OSError:
         pass
+    if report is not None and report.cpus_before:
+        try:
+            os.sched_setaffinity(0, set(report.cpus_before))
+        except OSError:
+            pass
+    if report is not None and report.memory_locked:
+        ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True).munlockall()
