@@ -15,19 +15,16 @@ import math
 
 import numpy as np
 
+from teleop.controllers.scalars import floats
+
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 IDENTITY.setflags(write=False)
 
 
-def _floats(a):
-    """Python floats of an array or sequence: scalar arithmetic on them is ~5x cheaper than on numpy scalars."""
-    return a.tolist() if type(a) is np.ndarray else a
-
-
 def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a * b, shape (4,)."""
-    aw, ax, ay, az = _floats(a)
-    bw, bx, by, bz = _floats(b)
+    aw, ax, ay, az = floats(a)
+    bw, bx, by, bz = floats(b)
     return np.array(
         (
             aw * bw - ax * bx - ay * by - az * bz,
@@ -40,14 +37,14 @@ def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def conjugate(q: np.ndarray) -> np.ndarray:
     """Inverse of a unit quaternion."""
-    w, x, y, z = _floats(q)
+    w, x, y, z = floats(q)
     return np.array((w, -x, -y, -z))
 
 
 def multiply_conjugate(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a * b^-1 for unit quaternions, in one product."""
-    aw, ax, ay, az = _floats(a)
-    bw, bx, by, bz = _floats(b)
+    aw, ax, ay, az = floats(a)
+    bw, bx, by, bz = floats(b)
     bx, by, bz = -bx, -by, -bz
     return np.array(
         (
@@ -61,8 +58,8 @@ def multiply_conjugate(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def multiply_conjugate_left(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a^-1 * b for unit quaternions, in one product."""
-    aw, ax, ay, az = _floats(a)
-    bw, bx, by, bz = _floats(b)
+    aw, ax, ay, az = floats(a)
+    bw, bx, by, bz = floats(b)
     return np.array(
         (
             aw * bw + ax * bx + ay * by + az * bz,
@@ -75,7 +72,7 @@ def multiply_conjugate_left(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def normalize(q: np.ndarray) -> np.ndarray:
     """q / |q|; raises ValueError for a zero or non-finite quaternion."""
-    w, x, y, z = _floats(q)
+    w, x, y, z = floats(q)
     n = math.sqrt(w * w + x * x + y * y + z * z)
     if not (n > 1e-12 and math.isfinite(n)):
         raise ValueError(f"cannot normalise quaternion {q!r}: norm {n}")
@@ -89,7 +86,7 @@ def positive_scalar(q: np.ndarray) -> np.ndarray:
 
 def from_rotation_vector(rv: np.ndarray) -> np.ndarray:
     """exp: rotation vector [rad] (axis * angle) -> unit quaternion."""
-    x, y, z = _floats(rv)
+    x, y, z = floats(rv)
     angle = math.sqrt(x * x + y * y + z * z)
     half = 0.5 * angle
     # sin(h)/angle, with its series near zero so that tiny rotations stay exact
@@ -99,7 +96,7 @@ def from_rotation_vector(rv: np.ndarray) -> np.ndarray:
 
 def to_rotation_vector(q: np.ndarray) -> np.ndarray:
     """log: unit quaternion -> rotation vector [rad] of the shorter rotation, angle in [0, pi]."""
-    w, x, y, z = _floats(q)
+    w, x, y, z = floats(q)
     if w < 0.0:
         w, x, y, z = -w, -x, -y, -z
     s = math.sqrt(x * x + y * y + z * z)
@@ -120,13 +117,13 @@ def integrate_world(q: np.ndarray, omega_world: np.ndarray, dt: float) -> np.nda
 
 def e_matrix(q: np.ndarray) -> np.ndarray:
     """E(eta, eps) = eta I - S(eps) of (11), shape (3, 3); S(a) b = a x b."""
-    w, x, y, z = _floats(q)
+    w, x, y, z = floats(q)
     return np.array(((w, z, -y), (-z, w, x), (y, -x, w)))
 
 
 def to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix R_world_body of a unit quaternion, shape (3, 3)."""
-    w, x, y, z = _floats(q)
+    w, x, y, z = floats(q)
     return np.array(
         (
             (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
@@ -138,7 +135,7 @@ def to_matrix(q: np.ndarray) -> np.ndarray:
 
 def from_matrix(R: np.ndarray) -> np.ndarray:
     """Unit quaternion (eta >= 0) of a rotation matrix (Shepperd's method, stable for every rotation)."""
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = _floats(R)
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = floats(R)
     tr = m00 + m11 + m22
     if tr > 0.0:
         s = 2.0 * math.sqrt(1.0 + tr)

@@ -22,15 +22,12 @@ import numpy as np
 
 from teleop.controllers import quaternion
 from teleop.controllers.master_params import MasterIKParams
+from teleop.controllers.scalars import floats
 
 SQRT2 = math.sqrt(2.0)
 MAX_MANIPULABILITY = SQRT2
 # below this m, J^# is damped (m is sqrt(2) at best, so this is the last ~20 % of the range)
 DAMPING_ONSET = 0.3
-
-
-def _floats(a) -> list:
-    return a.tolist() if isinstance(a, np.ndarray) else [float(v) for v in a]
 
 
 def _half_angle_quaternion(q5, q8, q9, q10) -> tuple[float, float, float, float]:
@@ -53,7 +50,7 @@ def _half_angle_quaternion(q5, q8, q9, q10) -> tuple[float, float, float, float]
 
 def handle_quaternion(q_rot_star: np.ndarray) -> np.ndarray:
     """R_handle = Rz(q5*) Ry(q8*) Rx(q9) Rz(q10) as a unit quaternion [w, x, y, z], shape (4,)."""
-    return np.array(_half_angle_quaternion(*_floats(q_rot_star)))
+    return np.array(_half_angle_quaternion(*floats(q_rot_star)))
 
 
 def _axes(c5, s5, c8, s8, c9, s9):
@@ -66,7 +63,7 @@ def _axes(c5, s5, c8, s8, c9, s9):
 
 def rotational_jacobian(q_rot_star: np.ndarray) -> np.ndarray:
     """J_rot (3, 4): world-frame handle angular velocity [rad/s] per q_rot_star' [rad/s]."""
-    q5, q8, q9, _ = _floats(q_rot_star)
+    q5, q8, q9, _ = floats(q_rot_star)
     a8, a9, a10 = _axes(math.cos(q5), math.sin(q5), math.cos(q8), math.sin(q8), math.cos(q9), math.sin(q9))
     return np.array(
         (
@@ -88,13 +85,13 @@ def _manipulability(c8, s8, c9, s9) -> tuple[float, float, float]:
 
 def manipulability(q_rot_star: np.ndarray) -> float:
     """m = sqrt(det(J_rot J_rot^T)), in [0, sqrt(2)]."""
-    _, q8, q9, _ = _floats(q_rot_star)
+    _, q8, q9, _ = floats(q_rot_star)
     return _manipulability(math.cos(q8), math.sin(q8), math.cos(q9), math.sin(q9))[0]
 
 
 def manipulability_gradient(q_rot_star: np.ndarray) -> np.ndarray:
     """dm/d(q_rot_star) [1/rad], shape (4,): zero in q5* and q10, which do not change m."""
-    _, q8, q9, _ = _floats(q_rot_star)
+    _, q8, q9, _ = floats(q_rot_star)
     _, g8, g9 = _manipulability(math.cos(q8), math.sin(q8), math.cos(q9), math.sin(q9))
     return np.array((0.0, g8, g9, 0.0))
 
@@ -166,8 +163,8 @@ class RotationalIK:
 
     def rates(self, q_rot_star: np.ndarray, omega_world: np.ndarray) -> np.ndarray:
         """(7) open loop: q_rot_star' [rad/s], shape (4,), for the handle angular velocity [rad/s] (world, (3,))."""
-        q5, q8, q9, _ = _floats(q_rot_star)
-        wx, wy, wz = _floats(omega_world)
+        q5, q8, q9, _ = floats(q_rot_star)
+        wx, wy, wz = floats(omega_world)
         return np.array(self._rates(q5, q8, q9, wx, wy, wz))
 
     def step(
@@ -179,8 +176,8 @@ class RotationalIK:
         (world, (3,)); dt [s]. The rate is (7) for w = omega_ref + K_o error_vector(quat_ref, R_handle), so
         the integrated joints converge to the reference instead of drifting.
         """
-        q5, q8, q9, q10 = _floats(q_rot_star)
-        wx, wy, wz = _floats(omega_ref_world)
+        q5, q8, q9, q10 = floats(q_rot_star)
+        wx, wy, wz = floats(omega_ref_world)
         e = quaternion.error_vector(np.asarray(quat_ref), np.array(_half_angle_quaternion(q5, q8, q9, q10)))
         ex, ey, ez = e.tolist()
         k = self._k_o

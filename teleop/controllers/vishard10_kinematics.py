@@ -19,16 +19,13 @@ import numpy as np
 from teleop.controllers.master_params import WorkspaceParams
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.rotational_ik import handle_quaternion
+from teleop.controllers.scalars import floats
 from teleop.controllers.vishard10_structure import ViSHaRD10Geometry
 
 HALF_PI = 0.5 * math.pi
 
 # q_rot_star at home: q8* = q9 = 0 gives the largest manipulability of the gimbal, sqrt(2).
 HOME_Q_ROT_STAR = (0.0, 0.0, 0.0, 0.0)
-
-
-def _floats(a) -> list:
-    return a.tolist() if isinstance(a, np.ndarray) else [float(v) for v in a]
 
 
 class ViSHaRD10Kinematics:
@@ -50,7 +47,7 @@ class ViSHaRD10Kinematics:
 
     def _ratios(self, p_handle) -> tuple[float, float, float]:
         """(x / 2 l3, y / 2 l1, z / 2 l6); ValueError outside the open domain where each is in (-1, 1)."""
-        px, py, pz = _floats(p_handle)
+        px, py, pz = floats(p_handle)
         v = px * self._inv_2l3
         u = py * self._inv_2l1
         w = (pz + self._l5v) * self._inv_2l6
@@ -100,8 +97,8 @@ class ViSHaRD10Kinematics:
     @staticmethod
     def assemble(q_trans: np.ndarray, q_rot_star: np.ndarray) -> np.ndarray:
         """q (10,) [rad] from q_trans (6,) and q_rot_star (4,): q5 = q5* - (q1+..+q4), q8 = q8* - (q6+q7)."""
-        q1, q2, q3, q4, q6, q7 = _floats(q_trans)
-        q5s, q8s, q9, q10 = _floats(q_rot_star)
+        q1, q2, q3, q4, q6, q7 = floats(q_trans)
+        q5s, q8s, q9, q10 = floats(q_rot_star)
         return np.array((q1, q2, q3, q4, q5s - (q1 + q2 + q3 + q4), q6, q7, q8s - (q6 + q7), q9, q10))
 
     @staticmethod
@@ -112,7 +109,7 @@ class ViSHaRD10Kinematics:
     @staticmethod
     def rotational_part(q: np.ndarray) -> np.ndarray:
         """q_rot_star = [q5 + (q1+..+q4), q8 + (q6+q7), q9, q10] [rad], shape (4,), of any q (10,)."""
-        q1, q2, q3, q4, q5, q6, q7, q8, q9, q10 = _floats(q)
+        q1, q2, q3, q4, q5, q6, q7, q8, q9, q10 = floats(q)
         return np.array((q5 + q1 + q2 + q3 + q4, q8 + q6 + q7, q9, q10))
 
     def handle_position(self, q: np.ndarray) -> np.ndarray:
@@ -121,7 +118,7 @@ class ViSHaRD10Kinematics:
         The l5h and l8 offsets cancel (l5h = l8), so P is the SCARA end plus the vertical pair rotated by
         q1+..+q5, minus l5v.
         """
-        q1, q2, q3, q4, q5, q6, q7, _, _, _ = _floats(q)
+        q1, q2, q3, q4, q5, q6, q7, _, _, _ = floats(q)
         l1, l3, l6 = self._l1, self._l3, self._l6
         t2 = q1 + q2
         t3 = t2 + q3

@@ -22,10 +22,6 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 
-def floats(a) -> list:
-    """Python floats of a small array (or a sequence, passed through): scalar math on them is cheapest."""
-    return a.tolist() if type(a) is np.ndarray else a
-
 
 class Environment(ABC):
     """A contact model at the tool tip; see the module docstring for the frames and units."""

@@ -37,7 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from teleop.schema import spec, validate_instance
-from teleop.sim_hw.environment_base import Environment, floats
+from teleop.controllers.scalars import floats
+from teleop.sim_hw.environment_base import Environment
 from teleop.sim_hw.environment_contact import normal_force
 
 _TWO_PI = 2.0 * math.pi

@@ -12,7 +12,8 @@ from abc import abstractmethod
 
 import numpy as np
 
-from teleop.sim_hw.environment_base import Environment, floats
+from teleop.controllers.scalars import floats
+from teleop.sim_hw.environment_base import Environment
 from teleop.sim_hw.environment_contact import StickSlipFriction, normal_force
 
 

@@ -38,15 +38,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from teleop.controllers import quaternion
+from teleop.controllers.scalars import floats
 from teleop.errors import ConfigError
 from teleop.schema import spec, validate_instance
 
 Vec3 = tuple[float, float, float]
 Vec4 = tuple[float, float, float, float]
-
-
-def _floats(a):
-    return a.tolist() if type(a) is np.ndarray else a
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -181,7 +178,7 @@ class Operator:
         m/s^2, angular (3,) rad/s^2] world frame, or (3,) linear only (no rotational inertia term).
         """
         fx, fy, fz, mx, my, mz = self._spring_damper(t, p, R, v, w)
-        a = _floats(a)
+        a = floats(a)
         m = self._m
         fx -= m * a[0]
         fy -= m * a[1]
@@ -195,8 +192,8 @@ class Operator:
 
     def _spring_damper(self, t, p, R, v, w):
         (xi, yi, zi), (qw, qx, qy, qz), (vxi, vyi, vzi), (wxi, wyi, wzi), f_max = self._intent(t)
-        x, y, z = _floats(p)
-        vx, vy, vz = _floats(v)
+        x, y, z = floats(p)
+        vx, vy, vz = floats(v)
         k, d = self._k, self._d
         fx = k * (xi - x) + d * vxi
         fy = k * (yi - y) + d * vyi
@@ -206,7 +203,7 @@ class Operator:
             scale = f_max / math.sqrt(f2)
             fx, fy, fz = fx * scale, fy * scale, fz * scale
         # R_i of the intent quaternion, then e_R = log(R_i R^T) from the skew part and trace of R_i R^T
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _floats(R)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = floats(R)
         i00 = 1.0 - 2.0 * (qy * qy + qz * qz)
         i01 = 2.0 * (qx * qy - qw * qz)
         i02 = 2.0 * (qx * qz + qw * qy)
@@ -229,7 +226,7 @@ class Operator:
         if sin_angle < 1e-6 and trace < 0.0:
             g = 0.0
         kr, dr = self._kr, self._dr
-        wx, wy, wz = _floats(w)
+        wx, wy, wz = floats(w)
         mx = kr * g * sx + dr * wxi
         my = kr * g * sy + dr * wyi
         mz = kr * g * sz + dr * wzi
