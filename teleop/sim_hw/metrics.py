@@ -28,6 +28,7 @@ import math
 import numpy as np
 
 from teleop.controllers import quaternion as quat
+from teleop.controllers.swivel import wrap_angle
 from teleop.sim_hw.cycle_record import CycleRecord
 
 FREE_SPACE_GUARD_S = 0.3
@@ -128,8 +129,8 @@ def summarize(rec: CycleRecord, R_slave_master: np.ndarray, period_s: float, pac
     f_true = np.linalg.norm(rec.slave_wrench_true[:, :3], axis=1)
     lateral = np.linalg.norm(rec.slave_wrench_true[:, :2], axis=1)
     engaged = rec.engaged.astype(bool)
-    psi_err = np.array([math.remainder(a - b, 2 * math.pi) for a, b in
-                        zip(rec.slave_psi_rad[engaged], rec.slave_psi_desired_rad[engaged])])
+    psi_err = np.array([wrap_angle(a - b) for a, b in
+                        zip(rec.slave_psi_rad[engaged].tolist(), rec.slave_psi_desired_rad[engaged].tolist())])
     stable, phases = contact_stability(rec, contact, period_s)
     peak = float(f_true.max()) if f_true.size else 0.0
     force_rms = _rms(force_err[contact])
