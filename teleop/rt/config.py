@@ -13,6 +13,12 @@ from teleop.errors import ConfigError, ModelError
 from teleop.schema import build
 
 
+# the shipped configs, relative to the working directory (a clone's root), the default of every command
+DEFAULT_MASTER_CONFIG = Path("config/master.toml")
+DEFAULT_SLAVE_CONFIG = Path("config/slave.toml")
+DEFAULT_SIM_CONFIG = Path("config/sim.toml")
+
+
 def read_toml(path: Path) -> dict:
     """The TOML file as a dict; a missing file or a syntax error is a ConfigError naming the file."""
     path = Path(path)

@@ -35,7 +35,7 @@ from teleop.controllers.teleoperation_1dof_analysis import (
 )
 from teleop.errors import ConfigError
 from teleop.rt.cli import EXIT_USAGE
-from teleop.rt.config import load_master_config, load_slave_config
+from teleop.rt.config import DEFAULT_MASTER_CONFIG, DEFAULT_SLAVE_CONFIG, load_master_config, load_slave_config
 from teleop.schema import field_bounds_text
 
 AXES = {"x": 0, "y": 1, "z": 2}
@@ -94,8 +94,8 @@ def _delay_ms(text: str) -> float:
 def register(sub) -> None:
     p = sub.add_parser("analyze", help="1-DoF stability and displayed-stiffness analysis (Sec. 4, Fig. 8)",
                        description=__doc__.splitlines()[0])
-    p.add_argument("--master", type=Path, default=Path("config/master.toml"), help="master config")
-    p.add_argument("--slave", type=Path, default=Path("config/slave.toml"), help="slave config")
+    p.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG, help="master config")
+    p.add_argument("--slave", type=Path, default=DEFAULT_SLAVE_CONFIG, help="slave config")
     p.add_argument("--axis", choices=sorted(AXES), default="x", help="Cartesian axis of the gains (default x)")
     p.add_argument("--delay-ms", type=_delay_ms, default=None,
                    help="one-way link delay each direction [ms], a whole number of control periods >= 1 "

@@ -5,10 +5,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from teleop.rt.config import load_master_config, load_slave_config
+from teleop.rt.config import (
+    DEFAULT_MASTER_CONFIG,
+    DEFAULT_SIM_CONFIG,
+    DEFAULT_SLAVE_CONFIG,
+    load_master_config,
+    load_slave_config,
+)
 
-DEFAULT_MASTER = Path("config/master.toml")
-DEFAULT_SLAVE = Path("config/slave.toml")
 MIN_STEPS = 10000
 
 
@@ -28,15 +32,15 @@ def register(sub) -> None:
     p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
-    c.add_argument("--master", type=Path, default=DEFAULT_MASTER)
-    c.add_argument("--slave", type=Path, default=DEFAULT_SLAVE)
+    c.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG)
+    c.add_argument("--slave", type=Path, default=DEFAULT_SLAVE_CONFIG)
     c.add_argument("--steps", type=_steps, default=MIN_STEPS, help=f"steps per side (>= {MIN_STEPS})")
     c.add_argument("--no-rt", action="store_true", help="time under normal scheduling (no SCHED_FIFO, mlockall)")
     c.add_argument("--json", action="store_true", help="print exactly one JSON object")
     m = which.add_parser("sim", help="real-time factor of the lockstep simulation, per scenario")
-    m.add_argument("--master", type=Path, default=DEFAULT_MASTER)
-    m.add_argument("--slave", type=Path, default=DEFAULT_SLAVE)
-    m.add_argument("--sim", type=Path, default=Path("config/sim.toml"))
+    m.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG)
+    m.add_argument("--slave", type=Path, default=DEFAULT_SLAVE_CONFIG)
+    m.add_argument("--sim", type=Path, default=DEFAULT_SIM_CONFIG)
     m.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per scenario (> 0)")
     m.add_argument("--json", action="store_true", help="print exactly one JSON object")
     p.set_defaults(func=run)

@@ -11,7 +11,9 @@ from pathlib import Path
 
 from teleop.rt import cli
 
-CONFIG_DIR = Path("config")
+from teleop.rt.config import DEFAULT_MASTER_CONFIG
+
+CONFIG_DIR = DEFAULT_MASTER_CONFIG.parent
 
 
 def register(sub) -> None:

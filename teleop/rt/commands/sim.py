@@ -16,9 +16,7 @@ from pathlib import Path
 
 from teleop.errors import ConfigError
 
-DEFAULT_MASTER = Path("config/master.toml")
-DEFAULT_SLAVE = Path("config/slave.toml")
-DEFAULT_SIM = Path("config/sim.toml")
+from teleop.rt.config import DEFAULT_MASTER_CONFIG, DEFAULT_SIM_CONFIG, DEFAULT_SLAVE_CONFIG
 
 
 def register(sub) -> None:
@@ -30,9 +28,9 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=None, help="seed of every random source (default: sim.toml's)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a config value (master.*, slave.*, else the simulation's); repeatable")
-    p.add_argument("--master", type=Path, default=DEFAULT_MASTER)
-    p.add_argument("--slave", type=Path, default=DEFAULT_SLAVE)
-    p.add_argument("--sim", type=Path, default=DEFAULT_SIM)
+    p.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG)
+    p.add_argument("--slave", type=Path, default=DEFAULT_SLAVE_CONFIG)
+    p.add_argument("--sim", type=Path, default=DEFAULT_SIM_CONFIG)
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<scenario>-<time>/)")
     p.add_argument("--no-recording", action="store_true", help="skip the MCAP file (faster)")
     p.add_argument("--processes", type=int, choices=(1, 2), default=None,
