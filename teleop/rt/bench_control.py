@@ -48,11 +48,12 @@ YIELD_EVERY_STEPS = 200
 YIELD_S = 0.002
 
 
-def _timed(fn, steps: int, warmup: int = WARMUP_STEPS) -> np.ndarray:
+def _timed(fn, steps: int, warmup: int = WARMUP_STEPS, prepare=None) -> np.ndarray:
     """fn(k) for k in range(steps), each call timed with perf_counter_ns, gc frozen and off.
 
     The first `warmup` calls run untimed (caches, branch predictors and the CPU clock settle, as they have in
-    a node that has been running): fn must accept k in range(warmup + steps)."""
+    a node that has been running): fn must accept k in range(warmup + steps). prepare(k), if given, runs
+    before each fn(k) outside the timing (the stand-in for the hardware that produces the step's inputs)."""
     out = np.empty(steps, dtype=np.int64)
     clock = time.perf_counter_ns
     gc.collect()
@@ -60,10 +61,14 @@ def _timed(fn, steps: int, warmup: int = WARMUP_STEPS) -> np.ndarray:
     gc.disable()
     try:
         for k in range(warmup):
+            if prepare is not None:
+                prepare(k)
             fn(k)
         for k in range(steps):
             if k % YIELD_EVERY_STEPS == 0:
                 time.sleep(YIELD_S)
+            if prepare is not None:
+                prepare(warmup + k)
             t0 = clock()
             fn(warmup + k)
             out[k] = clock() - t0
@@ -99,21 +104,32 @@ def contact_wrench(k: int, dt: float) -> np.ndarray:
     return np.array((1.0 * press, -0.5 * press, 15.0 * press, 0.05 * press, 0.02, 0.3 * press))
 
 
-def bench_master(cfg: MasterConfig, steps: int) -> tuple[StepTimes, StepTimes, MasterPipeline]:
+def bench_master(cfg: MasterConfig, steps: int) -> tuple[StepTimes, StepTimes, list]:
+    """(step times, Pinocchio floor, the reference poses of every step: the slave's commands)."""
     model = master_model(cfg)
     pipe = MasterPipeline(cfg, model)
     dt = pipe.dt
     n = WARMUP_STEPS + steps
     mass, damping = _admittance_gains(cfg)
-    wrenches = [operator_wrench(k, dt, mass, damping) for k in range(n)]
     feedback = [contact_wrench(k, dt) for k in range(n)]
-    state = {"q": pipe.q_ref.copy(), "dq": np.zeros(model.n)}
+    state = {"q": pipe.q_ref.copy(), "dq": np.zeros(model.n), "wrench": np.zeros(6)}
+    poses = []
+    sensor = model.frame_id("sensor")
+
+    def hand(k):
+        # the hand pushes back on what it feels, so the handle keeps to the benchmark motion (h_ext - h_r);
+        # the JR3 reports it in its own frame, which turns with the handle
+        world = operator_wrench(k, dt, mass, damping) + feedback[k]
+        pin.framesForwardKinematics(model.model, model.data, state["q"])
+        R = model.data.oMf[sensor].rotation
+        state["wrench"] = np.concatenate((R.T @ world[:3], R.T @ world[3:]))
 
     def one(k):
-        out = pipe.step(state["q"], state["dq"], wrenches[k], feedback[k])
+        out = pipe.step(state["q"], state["dq"], state["wrench"], feedback[k])
         state["q"], state["dq"] = out.q_ref_rad, pipe.dq_ref
+        poses.append((out.p_ref_m, out.quat_ref))  # fresh arrays each step: kept without a copy
 
-    times = StepTimes.of(_timed(one, steps))
+    times = StepTimes.of(_timed(one, steps, prepare=hand))
     q, dq, a = state["q"], state["dq"], np.zeros(model.n)
     m, d = model.model, model.data
 
@@ -121,7 +137,7 @@ def bench_master(cfg: MasterConfig, steps: int) -> tuple[StepTimes, StepTimes, M
         pin.framesForwardKinematics(m, d, q)
         pin.rnea(m, d, q, dq, a)
 
-    return times, StepTimes.of(_timed(floor, steps)), pipe
+    return times, StepTimes.of(_timed(floor, steps)), poses
 
 
 def bench_slave(cfg: SlaveConfig, steps: int, master_poses) -> tuple[StepTimes, StepTimes, SlavePipeline]:
@@ -153,26 +169,12 @@ def platform_jitter(steps: int) -> StepTimes:
     return StepTimes.of(_timed(fixed, steps))
 
 
-def master_reference_path(cfg: MasterConfig, steps: int) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The master's reference poses under the benchmark's operator: the slave follows the same motion."""
-    pipe = MasterPipeline(cfg, master_model(cfg))
-    q, dq, zero = pipe.q_ref.copy(), np.zeros(10), np.zeros(6)
-    mass, damping = _admittance_gains(cfg)
-    poses = []
-    for k in range(steps):
-        out = pipe.step(q, dq, operator_wrench(k, pipe.dt, mass, damping), zero)
-        q, dq = out.q_ref_rad, pipe.dq_ref
-        poses.append((out.p_ref_m.copy(), out.quat_ref.copy()))
-    return poses
-
-
 def run(master_cfg: MasterConfig, slave_cfg: SlaveConfig, steps: int = 10000, realtime: bool = True) -> dict:
     """The benchmark's JSON object (see README). With `realtime`, the timed loops run as the node's loop does:
     SCHED_FIFO, memory locked, pinned to the last CPU (each where permitted; what was applied is reported)."""
-    poses = master_reference_path(master_cfg, WARMUP_STEPS + steps)
     rt = apply_realtime(cpus=(max(os.sched_getaffinity(0)),)) if realtime else RealtimeReport()
     try:
-        master_times, master_floor, _ = bench_master(master_cfg, steps)
+        master_times, master_floor, poses = bench_master(master_cfg, steps)
         slave_times, slave_floor, _ = bench_slave(slave_cfg, steps, poses)
         jitter = platform_jitter(steps)
     finally:
