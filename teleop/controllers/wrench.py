@@ -26,6 +26,25 @@ def sensor_wrench_to_world(R_world_sensor: np.ndarray, r_sensor_from_point: np.n
     ))
 
 
+def world_wrench_to_sensor(R_world_sensor: np.ndarray, r_sensor_from_point: np.ndarray,
+                           wrench_world: np.ndarray) -> np.ndarray:
+    """The inverse of sensor_wrench_to_world: [f, m] (6,) world frame, moment about a point -> what a sensor
+    at r_sensor_from_point from that point (world frame [m]) measures in its own frame.
+
+    m_sensor = R^T (m_point - r x f).
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_world_sensor.tolist()
+    fx, fy, fz, mx, my, mz = wrench_world.tolist()
+    rx, ry, rz = r_sensor_from_point.tolist()
+    mx -= ry * fz - rz * fy
+    my -= rz * fx - rx * fz
+    mz -= rx * fy - ry * fx
+    return np.array((
+        r00 * fx + r10 * fy + r20 * fz, r01 * fx + r11 * fy + r21 * fz, r02 * fx + r12 * fy + r22 * fz,
+        r00 * mx + r10 * my + r20 * mz, r01 * mx + r11 * my + r21 * mz, r02 * mx + r12 * my + r22 * mz,
+    ))
+
+
 def rotate_wrench(R: np.ndarray, wrench: np.ndarray) -> np.ndarray:
     """[R f, R m] (6,): the same wrench about the same point, in a rotated frame."""
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()

@@ -22,6 +22,7 @@ from teleop.controllers.master_pipeline import MasterPipeline
 from teleop.controllers.models import master_model, slave_model
 from teleop.controllers.slave_params import SlaveConfig
 from teleop.controllers.slave_pipeline import SlaveCommand, SlavePipeline
+from teleop.controllers.wrench import world_wrench_to_sensor
 from teleop.rt.realtime import RealtimeReport, apply_realtime, restore_normal_scheduling
 
 BUDGET_P50_US = 100.0
@@ -114,15 +115,15 @@ def bench_master(cfg: MasterConfig, steps: int) -> tuple[StepTimes, StepTimes, l
     feedback = [contact_wrench(k, dt) for k in range(n)]
     state = {"q": pipe.q_ref.copy(), "dq": np.zeros(model.n), "wrench": np.zeros(6)}
     poses = []
-    sensor = model.frame_id("sensor")
+    sensor, handle = model.frame_id("sensor"), model.frame_id("handle")
 
     def hand(k):
         # the hand pushes back on what it feels, so the handle keeps to the benchmark motion (h_ext - h_r);
         # the JR3 reports it in its own frame, which turns with the handle
         world = operator_wrench(k, dt, mass, damping) + feedback[k]
         pin.framesForwardKinematics(model.model, model.data, state["q"])
-        R = model.data.oMf[sensor].rotation
-        state["wrench"] = np.concatenate((R.T @ world[:3], R.T @ world[3:]))
+        oMs, oMh = model.data.oMf[sensor], model.data.oMf[handle]
+        state["wrench"] = world_wrench_to_sensor(oMs.rotation, oMs.translation - oMh.translation, world)
 
     def one(k):
         out = pipe.step(state["q"], state["dq"], state["wrench"], feedback[k])

@@ -27,6 +27,7 @@ from teleop.controllers.master_pipeline import MasterPipeline
 from teleop.controllers.models import master_model, slave_model
 from teleop.controllers.slave_params import SlaveConfig
 from teleop.controllers.slave_pipeline import SlaveCommand, SlavePipeline
+from teleop.controllers.wrench import world_wrench_to_sensor
 from teleop.drivers.encoder_codec import VelocityEstimator
 from teleop.errors import ConfigError
 from teleop.link.freshness import LOST, LinkFreshness
@@ -45,10 +46,6 @@ from teleop.sim_hw.sim_config import SimConfig
 
 ZERO6 = np.zeros(6)
 ZERO6.setflags(write=False)
-
-
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 @dataclass(frozen=True)
@@ -193,8 +190,8 @@ class LockstepSimulation:
                              inertia * (wx - pw[0]), inertia * (wy - pw[1]), inertia * (wz - pw[2])))
         self._v_handle_prev, self._w_handle_prev = (vx, vy, vz), (wx, wy, wz)
         measured = pull - inertial
-        R_sw = (R @ self._sensor_in_handle[0]).T
-        self.jr3_master.step(np.concatenate((R_sw @ measured[:3], R_sw @ measured[3:])), self.period_s)
+        R_hs, r_hs = self._sensor_in_handle
+        self.jr3_master.step(world_wrench_to_sensor(R @ R_hs, R @ r_hs, measured), self.period_s)
         # the hand's mass rides on the handle body, so the plant weighs it; the arm carries that weight itself
         # (it is no force between hand and handle, and the sensor does not see it)
         self._hand_wrench = pull + self._hand_support
@@ -205,15 +202,9 @@ class LockstepSimulation:
         env = self.environment
         wrench = env.wrench_on_tool(p, R, v, w, dt)
         if env.in_contact:
-            f = (-wrench[:3]).tolist()
-            m_tool = (-wrench[3:]).tolist()
             R_ts, r_ts = self._sensor_in_tool
-            r = (R @ r_ts).tolist()  # sensor origin - tool point, world frame
-            # moment about the sensor origin of the tool's wrench on the environment applied at the tool point
-            lever = _cross((-r[0], -r[1], -r[2]), f)
-            m = (m_tool[0] + lever[0], m_tool[1] + lever[1], m_tool[2] + lever[2])
-            R_ws = R @ R_ts
-            sensor = np.concatenate((R_ws.T @ np.array(f), R_ws.T @ np.array(m)))
+            # the tool's wrench on the environment, as the sensor behind the tool measures it
+            sensor = world_wrench_to_sensor(R @ R_ts, R @ r_ts, -wrench)
             self._true_tool_wrench = -wrench
         else:
             sensor = ZERO6
