@@ -350,3 +350,86 @@ def test_free_space_never_touches():
     env = FreeSpace()
     np.testing.assert_array_equal(env.wrench_on_tool(np.zeros(3), np.eye(3), np.ones(3), np.ones(3), DT), 0.0)
     assert not env.in_contact
+
+
+# --- the broad phase: clearance and prepare_step -------------------------------------------------------------
+
+def composite_scene():
+    from teleop.sim_hw.environment_composite import Composite
+
+    return Composite([Sponge(SpongeParams(top_center_m=(0.5, 0.0, 0.4))),
+                      Cone(ConeParams(apex_m=(0.8, 0.0, 0.42), friction_coefficient=0.5))])
+
+
+CLEARANCE_CASES = {  # a model and the centre and half-size [m] of the box where tips are drawn
+    "sponge": (lambda: Sponge(), (0.63, 0.0, 0.40), (0.16, 0.16, 0.10)),
+    "cone": (lambda: Cone(), (0.63, 0.0, 0.40), (0.08, 0.08, 0.08)),
+    "screw": (lambda: Screw(ScrewParams(initial_turns=1.0)), (0.63, 0.0, 0.436), (0.009, 0.009, 0.009)),
+    "sponge and cone": (composite_scene, (0.65, 0.0, 0.38), (0.25, 0.12, 0.08)),
+}
+
+
+@pytest.mark.parametrize("case", CLEARANCE_CASES)
+def test_no_tip_closer_than_the_clearance_touches(case):
+    """clearance_m(p) is a lower bound of the distance to contact: every tip within it of p is free, and
+    tips are found in contact at a distance just beyond it (the bound is not vacuous)."""
+    make, centre, half = CLEARANCE_CASES[case]
+    env = make()
+    rng = np.random.default_rng(3)
+    tight = 0
+    for _ in range(4000):
+        p = np.array(centre) + rng.uniform(-1.0, 1.0, 3) * np.array(half)
+        c = env.clearance_m(p)
+        assert c >= 0.0
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        q = p + 0.999 * c * rng.uniform() ** (1 / 3) * direction
+        env.reset()
+        env.wrench_on_tool(q, R_DOWN, ZERO, ZERO, DT)
+        assert not (c > 0.0 and env.in_contact), (p, c, q)
+        env.reset()
+        env.wrench_on_tool(p, R_DOWN, ZERO, ZERO, DT)
+        if env.in_contact:
+            assert c == 0.0
+            tight += 1
+    assert tight > 100  # the draw box reaches into the bodies
+
+
+@pytest.mark.parametrize("case", CLEARANCE_CASES)
+def test_a_skipped_step_leaves_the_model_as_a_call_outside_does(case):
+    make, centre, _ = CLEARANCE_CASES[case]
+    far = np.array(centre) + np.array([0.0, 0.0, 0.5])
+    env = make()
+    assert env.prepare_step(far, 0.01) is False
+    assert not env.in_contact
+    assert env.prepare_step(far, 1.0) is True  # within reach: evaluated
+
+
+def test_skipping_a_step_releases_friction_and_the_screw_coupling_like_leaving_does():
+    cone = Cone(ConeParams(friction_coefficient=0.5))
+    inside, _ = cone_surface_point(cone, 0.3, 0.03, inward=True)
+    point = inside - 1e-4 * cone_surface_point(cone, 0.3, 0.03)[1]
+    cone.wrench_on_tool(point, R_DOWN, ZERO, ZERO, DT)
+    assert cone.in_contact and cone._friction._anchor is not None
+    assert cone.prepare_step(point + np.array([0.0, 0.0, 0.3]), 0.01) is False
+    assert not cone.in_contact and cone._friction._anchor is None
+
+    screw = Screw()
+    screw.wrench_on_tool(pressed_in_slot(screw), R_DOWN, ZERO, ZERO, DT)
+    assert screw.in_contact and screw.engaged
+    assert screw.prepare_step(pressed_in_slot(screw) + np.array([0.0, 0.0, 0.1]), 0.01) is False
+    assert not screw.in_contact and not screw.engaged
+
+
+def test_a_composite_evaluates_only_the_parts_within_reach():
+    scene = composite_scene()
+    sponge, cone = scene.parts
+    over_sponge = np.array([0.5, 0.0, 0.41])
+    assert scene.prepare_step(over_sponge, 0.02) is True
+    assert scene._active == (sponge,)
+    inside = np.array([0.5, 0.0, 0.39])
+    f = scene.wrench_on_tool(inside, R_DOWN, ZERO, ZERO, DT)
+    np.testing.assert_allclose(f[:3], [0.0, 0.0, 500.0 * 0.01])
+    assert scene.in_contact
+    assert scene.prepare_step(np.array([0.5, 0.0, 0.9]), 0.02) is False
+    assert not scene.in_contact and not sponge.in_contact

@@ -247,3 +247,59 @@ def test_parameters_are_checked_with_the_key_named():
     with pytest.raises(ConfigError, match="full_scale_moment_dnm"):
         Jr3Params(full_scale_moment_dnm=(0, 10, 10))
     assert build(Jr3Params, {"filter": "none", "seed": 3}, "slave.toml").seed == 3
+
+
+def per_sample_reference(params, wrench_rows, dt, n_blocks):
+    """The sensor as a plain per-sample loop: phase accumulator, noise in sequence, z+ = A z + B u_prev."""
+    from teleop.sim_hw.jr3_model import filter_matrix
+
+    rate = params.sample_rate_hz
+    m = filter_matrix(params.filter, params.cutoff_hz, params.damping_ratio, 1.0 / rate)
+    ns = m.shape[0]
+    rng = np.random.default_rng(params.seed)
+    noise = np.concatenate([rng.standard_normal((2048, 6)) * np.array(params.noise_std) for _ in range(3)])
+    z, u_prev, y = np.zeros(ns), np.zeros(6), np.zeros(6)
+    phase, ticks, count, outputs = 0, round(dt * 1e9) * rate, 0, []
+    for _ in range(n_blocks):
+        for row in wrench_rows:
+            phase += ticks
+            while phase >= 1_000_000_000:
+                phase -= 1_000_000_000
+                u = row + noise[count]
+                count += 1
+                if ns:
+                    z = m @ np.concatenate((z, u_prev))
+                    y = z[:6]
+                else:
+                    y = u
+                u_prev = u
+        outputs.append(y.copy())
+    return np.array(outputs), count
+
+
+@pytest.mark.parametrize("kind", ["none", "first_order", "second_order"])
+@pytest.mark.parametrize("dt", [1e-4, 3.7e-5, 2e-3])  # 8 samples per 1 ms block, uneven blocks, 16 per row
+def test_a_block_of_sub_steps_gives_the_samples_of_a_per_sample_loop(kind, dt):
+    params = Jr3Params(filter=kind, cutoff_hz=450.0, damping_ratio=0.4, noise_std=(0.3,) * 6, seed=5)
+    rng = np.random.default_rng(1)
+    rows = rng.normal(0.0, 20.0, (10, 6))  # a different wrench in every sub-step
+    n_blocks = math.ceil(3000 / (len(rows) * dt * 8000))  # ~3000 samples: a noise refill on the way
+    expected, count = per_sample_reference(params, rows, dt, n_blocks)
+    m = Jr3Model(params)
+    got = []
+    for _ in range(n_blocks):
+        m.step_block(rows, dt)
+        got.append(m.output())
+    assert m.samples_taken == count > 2048
+    np.testing.assert_allclose(np.array(got), expected, rtol=1e-9, atol=1e-9)
+
+
+def test_one_long_step_is_filtered_in_bounded_blocks_like_many_short_ones():
+    params = quiet(filter="second_order", cutoff_hz=200.0)
+    w = np.array([10.0, -5.0, 30.0, 0.2, 0.1, -0.3])
+    long, short = Jr3Model(params), Jr3Model(params)
+    long.step(w, 0.05)  # 400 samples in one call
+    for _ in range(500):
+        short.step(w, 1e-4)
+    assert long.samples_taken == short.samples_taken == 400
+    np.testing.assert_allclose(long.output(), short.output(), rtol=1e-10, atol=1e-10)

@@ -425,6 +425,52 @@ def test_the_wrench_callback_sees_the_frame_kinematics_and_its_wrench_acts_throu
     np.testing.assert_array_equal(plant.external_wrench, np.zeros(6))
 
 
+def test_a_held_external_wrench_is_asked_once_per_step_and_acts_through_the_jacobian_at_its_start(robot_home):
+    robot, q0 = robot_home
+    role = "handle" if robot.n == 10 else "tool"
+    frame = robot.frame_id(role)
+    ref = Reference(robot)
+    rng = np.random.default_rng(8)
+    q, dq = q0 + rng.uniform(-0.2, 0.2, robot.n), rng.normal(size=robot.n) * 0.3
+    wrench = rng.normal(size=6) * [20, 20, 20, 2, 2, 2]
+    seen = []
+
+    def record(p, R, v, w, dt):
+        seen.append((p.copy(), v.copy(), dt))
+        return wrench
+
+    held = RobotPlant(robot, q, dq, wrench_frame=role, params=FREE)
+    held.step(np.zeros(robot.n), SUB, DT, record, hold_external=True)
+    assert len(seen) == 1 and seen[0][2] == pytest.approx(SUB * DT)
+    p_ref, _, v_ref, _ = ref.frame(q, dq, frame)
+    np.testing.assert_allclose(seen[0][0], p_ref, atol=1e-12)
+    np.testing.assert_allclose(seen[0][1], v_ref, atol=1e-12)
+    np.testing.assert_array_equal(held.external_wrench, wrench)
+    # the same as adding J(q_start)^T wrench to the joint torque over the step
+    tau_held = ref.jacobian(q, frame).T @ wrench
+    by_hand = RobotPlant(robot, q, dq, wrench_frame=role, params=FREE)
+    by_hand.step(np.zeros(robot.n), SUB, DT)
+    # ... whose effect, to first order, is M^-1 tau_held over the step
+    np.testing.assert_allclose((held.dq - by_hand.dq) / (SUB * DT), ref.acceleration(q, dq, tau_held)
+                               - ref.acceleration(q, dq, np.zeros(robot.n)), rtol=0.02, atol=0.02)
+    # and within a fraction of a per-sub-step evaluation of the same constant wrench
+    per_sub = RobotPlant(robot, q, dq, wrench_frame=role, params=FREE)
+    per_sub.step(np.zeros(robot.n), SUB, DT, lambda p, R, v, w, dt: wrench)
+    assert np.abs(per_sub.dq - held.dq).max() < 0.02 * np.abs(held.dq - by_hand.dq).max()
+
+
+def test_frame_motion_is_the_frame_kinematics_at_the_current_state(robot_home):
+    robot, q0 = robot_home
+    role = "handle" if robot.n == 10 else "tool"
+    rng = np.random.default_rng(9)
+    q, dq = q0 + rng.uniform(-0.2, 0.2, robot.n), rng.normal(size=robot.n)
+    plant = RobotPlant(robot, q, dq, wrench_frame=role, params=FREE)
+    for got, want in zip(plant.frame_motion(), Reference(robot).frame(q, dq, robot.frame_id(role))):
+        np.testing.assert_allclose(got, want, atol=1e-12)
+    with pytest.raises(ValueError, match="wrench_frame"):
+        RobotPlant(robot, q, dq, params=FREE).frame_motion()
+
+
 def test_the_plant_leaves_the_controllers_robot_model_untouched(robot_home):
     robot, q0 = robot_home
     armature, gravity = robot.model.armature.copy(), robot.model.gravity.linear.copy()

@@ -34,6 +34,13 @@ from teleop.controllers.robot_spec import JointSpec
 
 CURRENT_LOOP_BANDWIDTH_HZ = 2500.0
 
+try:  # the ufunc behind np.clip (np.clip's Python wrapper costs five times as much on 7 elements)
+    from numpy._core.umath import clip as _clip
+except ImportError:  # numpy < 2
+    from numpy.core.umath import clip as _clip
+
+_multiply, _add = np.multiply, np.add
+
 
 def _ro(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
@@ -82,10 +89,10 @@ class DriveModel:
         self.has_friction = bool(np.any(rubbing))
         self._dt = None
         # hot-loop gains and buffers: -(I/dt - b') dq (then clipped to +-F_c) and -b' dq
-        self._stick_gain = np.zeros(n)
-        self._viscous_gain = np.zeros(n)
-        self._stick = np.zeros(n)
-        self._viscous = np.zeros(n)
+        self._gains = np.zeros((2, n))  # rows: stick gain, viscous gain
+        self._stick_gain, self._viscous_gain = self._gains
+        self._terms = np.zeros((2, n))
+        self._stick, self._viscous = self._terms
         self._neg_coulomb = _ro(-coulomb)
 
     # --- current loop --------------------------------------------------------------------------------------
@@ -129,14 +136,14 @@ class DriveModel:
     def add_friction(self, dq: np.ndarray, tau: np.ndarray) -> None:
         """tau += friction torque [N m] at joint velocity dq [rad/s] (n,), for the dt of prepare_friction.
 
-        -b' dq - clip((I/dt - b') dq, +-F_c) with b' = min(b, I/dt): the law of the module docstring."""
-        stick, viscous = self._stick, self._viscous
-        np.multiply(self._stick_gain, dq, stick)
-        np.minimum(stick, self.coulomb_nm, out=stick)
-        np.maximum(stick, self._neg_coulomb, out=stick)
-        np.add(tau, stick, tau)
-        np.multiply(self._viscous_gain, dq, viscous)
-        np.add(tau, viscous, tau)
+        -b' dq - clip((I/dt - b') dq, +-F_c) with b' = min(b, I/dt): the law of the module docstring. Both
+        products in one ufunc call on a (2, n) buffer, the clip as numpy's clip ufunc: four calls in all, ten
+        times per control cycle."""
+        terms = self._terms
+        _multiply(self._gains, dq, terms)
+        _clip(self._stick, self._neg_coulomb, self.coulomb_nm, self._stick)
+        _add(tau, self._stick, tau)
+        _add(tau, self._viscous, tau)
 
     def friction_torque(self, dq: np.ndarray, dt: float) -> np.ndarray:
         """The friction torque [N m] (n,) at velocity dq [rad/s] for sub-steps of dt [s] (a new array)."""

@@ -11,16 +11,22 @@ tool, world frame, moment about the tool-tip point (the controllers' h is the op
 A call advances the model's own state (friction anchors, a screw's angle), so call it once per sub-step.
 `in_contact` tells whether the last call found the tip inside a body (geometric penetration, whatever the force).
 
+Broad phase: once per control step, before its sub-steps, `prepare_step(p, reach_m)` says whether the tip at p,
+moving at most reach_m [m] within the step, could touch anything. When it cannot, the caller may skip every
+call of the step: the model is left as after calls that found the tip outside (`leave()`), and its wrench and the
+sensor's are zero. `clearance_m(p)` is the lower bound of the distance to the bodies it uses (0 = unknown:
+always evaluate).
+
 Contacts never pull: every normal force is clamped >= 0 (teleop.sim_hw.environment_contact).
 Scalar arithmetic on Python floats throughout (numpy on 3-vectors costs ~1 us a call).
 """
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 
 import numpy as np
-
 
 
 class Environment(ABC):
@@ -39,11 +45,31 @@ class Environment(ABC):
         """Back to the initial state (no contact, no stored deflection)."""
         self.in_contact = False
 
+    def clearance_m(self, p) -> float:
+        """A lower bound [m] of the distance from a tip at p (3,) [m] to where this model exerts a wrench (0
+        inside it, and for a model that cannot tell)."""
+        return 0.0
+
+    def prepare_step(self, p, reach_m: float) -> bool:
+        """Before a control step: False when a tip at p (3,) [m] that moves at most reach_m [m] cannot touch
+        anything within the step; the model is then left as out of contact (see the module docstring)."""
+        if self.clearance_m(p) > reach_m:
+            self.leave()
+            return False
+        return True
+
+    def leave(self) -> None:
+        """The state a call that finds the tip outside every body leaves behind."""
+        self.in_contact = False
+
 
 class FreeSpace(Environment):
     """Nothing to touch."""
 
     name = "free"
+
+    def clearance_m(self, p) -> float:
+        return math.inf
 
     def wrench_on_tool(self, p, R, v, w, dt):
         return np.zeros(6)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-
+from teleop.controllers.scalars import floats
 from teleop.schema import spec, validate_instance
 from teleop.sim_hw.environment_surface import SurfaceContact
 
@@ -50,6 +50,15 @@ class Cone(SurfaceContact):
         self._h = p.height_m
         self._cos = math.cos(p.half_angle_rad)
         self._sin = math.sin(p.half_angle_rad)
+
+    def clearance_m(self, p) -> float:
+        """A lower bound [m] of the distance from p to the cone: the largest gap to the three planes that
+        support it (the tangent plane along the generator in p's half-plane, the apex's horizontal plane, the
+        base's), all of which have the whole (convex) cone on one side."""
+        px, py, pz = floats(p)
+        dx, dy, z_rel = px - self._ax, py - self._ay, pz - self._az
+        s = math.sqrt(dx * dx + dy * dy) * self._cos + z_rel * self._sin
+        return max(s, z_rel, -self._h - z_rel, 0.0)
 
     def _surface(self, px, py, pz):
         z_rel = pz - self._az

@@ -134,6 +134,19 @@ class Screw(Environment):
         """Deflection torque of the tool-slot spring, k_rot (phi - psi), about +z [N m] (0 unless engaged)."""
         return self._k_rot * (self._phi - self._psi) if self.engaged else 0.0
 
+    def clearance_m(self, p) -> float:
+        """A lower bound [m] of the distance from p to the screw and the plate: the distance to the head's
+        cylinder extended downwards (the slot and the head lie in it) or to the plate, the nearer."""
+        px, py, pz = floats(p)
+        dx, dy = px - self._axx, py - self._axy
+        e_r = max(math.sqrt(dx * dx + dy * dy) - self._head_r, 0.0)
+        e_z = max(pz - self.head_top_z, 0.0)
+        return min(math.sqrt(e_r * e_r + e_z * e_z), max(pz - self._plate_z, 0.0))
+
+    def leave(self) -> None:
+        self.in_contact = False
+        self.engaged = False
+
     def wrench_on_tool(self, p, R, v, w, dt):
         px, py, pz = floats(p)
         vx, vy, vz = floats(v)
@@ -172,7 +185,7 @@ class Screw(Environment):
             self.in_contact = True
             fz = normal_force(self._plate_z - pz, -vz, self._k_ax, self._c_ax, 0.0)
         else:
-            self.in_contact = False
+            self.leave()
             return np.zeros(6)
         return np.array((fx, fy, fz, 0.0, 0.0, 0.0))
 

@@ -9,9 +9,10 @@ The default block sits 4 cm below the slave's home tool tip (0.63, 0, 0.48) [m],
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-
+from teleop.controllers.scalars import floats
 from teleop.schema import spec, validate_instance
 from teleop.sim_hw.environment_surface import SurfaceContact
 
@@ -42,6 +43,15 @@ class Sponge(SurfaceContact):
         self._cx, self._cy, self._top = p.top_center_m
         self._hx, self._hy = 0.5 * p.size_m[0], 0.5 * p.size_m[1]
         self._bottom = self._top - p.size_m[2]
+
+    def clearance_m(self, p) -> float:
+        """Distance [m] from p to the block (0 inside)."""
+        px, py, pz = floats(p)
+        ex = abs(px - self._cx) - self._hx
+        ey = abs(py - self._cy) - self._hy
+        ez = max(pz - self._top, self._bottom - pz)
+        ex, ey, ez = max(ex, 0.0), max(ey, 0.0), max(ez, 0.0)
+        return math.sqrt(ex * ex + ey * ey + ez * ez)
 
     def _surface(self, px, py, pz):
         dx, dy = px - self._cx, py - self._cy

@@ -38,6 +38,11 @@ class SurfaceContact(Environment):
         if self._friction is not None:
             self._friction.release()
 
+    def leave(self) -> None:
+        self.in_contact = False
+        if self._friction is not None:
+            self._friction.release()
+
     def contact_normal(self, p: np.ndarray) -> tuple[float, np.ndarray] | None:
         """(depth [m], outward unit normal (3,)) of the surface that pushes a tip at p (3,), or None outside."""
         hit = self._surface(*floats(p))
@@ -48,9 +53,7 @@ class SurfaceContact(Environment):
         hit = self._surface(px, py, pz)
         if hit is None:
             if self.in_contact:
-                self.in_contact = False
-                if self._friction is not None:
-                    self._friction.release()
+                self.leave()
             return np.zeros(6)
         self.in_contact = True
         depth, nx, ny, nz = hit

@@ -21,7 +21,8 @@ the error word and the decoded wrench. Error word (jr3_codec layout): bit i (i =
 axis of the reported sample is beyond full scale (its counts clamped to +-16384); ERROR_SYSTEM_BUSY before the
 first sample. The bits describe the reported sample, they are not latched.
 
-`step` is the hot path (10 calls per 1 ms cycle per sensor): two numpy calls per sample, noise drawn in blocks.
+`step_block` is the hot path: the plant's sub-steps of one control cycle at once, the samples among them filtered
+in one matrix product; noise drawn in blocks.
 """
 
 from __future__ import annotations
@@ -38,6 +39,10 @@ from teleop.schema import spec, validate_instance
 
 _NS_PER_S = 1_000_000_000
 _NOISE_BLOCK = 2048  # samples of noise drawn at once (a quarter second at 8 kHz)
+# sample schedules kept per (phase, sub-steps, dt): a plant step that is a whole number of sample periods
+# (1 ms at 8 kHz) needs one; a step that is not cycles through a few, others are computed each time
+_MAX_SCHEDULES = 64
+_MAX_BLOCK = 64  # samples filtered in one product (8 per 1 ms control cycle at 8 kHz)
 
 Vec6 = tuple[float, float, float, float, float, float]
 
@@ -117,6 +122,8 @@ class Jr3Model:
         p = self.params
         self._m = filter_matrix(p.filter, cutoff_hz, p.damping_ratio, 1.0 / self._rate)
         self._ns = self._m.shape[0]
+        self._blocks: dict[int, np.ndarray] = {}  # K -> the map of a block of K samples (_block_matrix)
+        self._x = np.zeros(self._ns + 6 * _MAX_BLOCK)
         self.cutoff_hz = cutoff_hz
 
     def reset(self, wrench_sensor: np.ndarray | None = None) -> None:
@@ -128,16 +135,16 @@ class Jr3Model:
         w = self._bias.copy()
         if wrench_sensor is not None:
             w += np.asarray(wrench_sensor, dtype=float)
-        ns = self._ns
-        self._za = np.zeros(ns + 6)  # [state; last input sample]
-        self._zb = np.zeros(ns + 6)
-        self._za[ns:] = w
-        if ns:
-            self._za[:6] = w
+        self._z = np.zeros(self._ns)  # the filter's state: [y] or [y, y'] (empty without a filter)
+        if self._ns:
+            self._z[:6] = w
+        self._u_prev = w.copy()  # the last input sample, held until the next one
+        self._y = w.copy()  # the filter's output at the latest sample
         self._phase = 0  # ns x Hz since the last sample
         self._dt_s = -1.0
         self._dt_ticks = 0
         self._count = 0
+        self._schedules: dict[tuple[int, int, int], tuple[np.ndarray, int]] = {}
         self._offset = np.zeros(6)
         self._rng = np.random.default_rng(self.params.seed)
         self._noise = self._draw_noise()
@@ -158,9 +165,17 @@ class Jr3Model:
         return self._count
 
     def step(self, wrench_sensor: np.ndarray, dt: float) -> None:
-        """Advance the sensor's clock by dt [s] with the true wrench (6,) [N, N m] (sensor frame) held over it.
+        """Advance the sensor's clock by dt [s] with the true wrench (6,) [N, N m] (sensor frame) held over it."""
+        self.step_block(np.asarray(wrench_sensor, dtype=float).reshape(1, 6), dt)
 
-        Real-time safe: no allocation except when a noise block is refilled (every 2048 samples).
+    def step_block(self, wrenches_sensor: np.ndarray, dt: float) -> None:
+        """Advance S sub-steps of dt [s] at once: row s of wrenches_sensor (S, 6) [N, N m] (sensor frame) is the
+        true wrench held over sub-step s. The same samples as S calls of `step`, computed together.
+
+        The K samples that fall in the block are filtered in one product: with the filter's sample map
+        z+ = A z + B u (filter_matrix), z_K = A^K z_0 + sum_j A^(K-1-j) B u_j, whose matrix [A^K, A^(K-1) B, ...,
+        B] is built once per K. Real-time safe after the first block of each length: no allocation except when
+        a noise block is refilled (every 2048 samples).
         """
         if dt != self._dt_s:
             dt_ns = round(dt * 1e9)
@@ -168,36 +183,92 @@ class Jr3Model:
                 raise ValueError(f"JR3 step dt = {dt!r} s: must be > 0 (at least 1 ns)")
             self._dt_s = dt
             self._dt_ticks = dt_ns * self._rate
-        phase = self._phase + self._dt_ticks
-        while phase >= _NS_PER_S:
-            phase -= _NS_PER_S
-            i = self._noise_i
-            if i == _NOISE_BLOCK:
-                self._noise = self._draw_noise()
-                i = 0
-            self._noise_i = i + 1
+        n_sub = len(wrenches_sensor)
+        key = (self._phase, n_sub, self._dt_ticks)
+        schedule = self._schedules.get(key)
+        if schedule is None:
+            schedule = self._schedule(n_sub)
+            if len(self._schedules) < _MAX_SCHEDULES:
+                self._schedules[key] = schedule
+        rows, self._phase = schedule
+        k = len(rows)
+        if k == 0:
+            return
+        u = wrenches_sensor[rows]  # (K, 6): each sample takes the wrench of the sub-step containing its instant
+        u += self._noise_rows(k)
+        self._count += k
+        ns = self._ns
+        if ns == 0:
+            self._y = u[-1]
+            return
+        for start in range(0, k, _MAX_BLOCK):  # long steps (tests, start-up) in blocks of bounded size
+            self._filter(u[start:start + _MAX_BLOCK])
+        self._y = self._z[:6]
+
+    def _filter(self, u: np.ndarray) -> None:
+        """The filter over the samples u (K, 6), K <= _MAX_BLOCK."""
+        k, ns = len(u), self._ns
+        g = self._block_matrix(k)
+        # [z_0; u_prev; u_0 .. u_(K-2)]: the input over each sample interval is the sample at its start
+        x = self._x
+        x[:ns] = self._z
+        x[ns:ns + 6] = self._u_prev
+        x[ns + 6:ns + 6 * k] = u[:-1].reshape(-1)
+        self._z = g @ x[:ns + 6 * k]
+        self._u_prev = u[-1]
+
+    def _schedule(self, n_sub: int) -> tuple[np.ndarray, int]:
+        """(sub-step index of each sample in a block of n_sub sub-steps, the phase after it), from the phase
+        accumulator in exact integer arithmetic."""
+        phase, rows = self._phase, []
+        for s in range(n_sub):
+            phase += self._dt_ticks
+            while phase >= _NS_PER_S:
+                phase -= _NS_PER_S
+                rows.append(s)
+        return np.array(rows, dtype=np.intp), phase
+
+    def _noise_rows(self, k: int) -> np.ndarray:
+        """The next k rows of the noise sequence (bias included), (k, 6), drawing new blocks as needed."""
+        i = self._noise_i
+        if i + k <= _NOISE_BLOCK:
+            self._noise_i = i + k
+            return self._noise[i:i + k]
+        parts = [self._noise[i:]]
+        need = k - (_NOISE_BLOCK - i)
+        while True:
+            self._noise = self._draw_noise()
+            take = min(need, _NOISE_BLOCK)
+            parts.append(self._noise[:take])
+            need -= take
+            if need == 0:
+                self._noise_i = take
+                return np.concatenate(parts)
+
+    def _block_matrix(self, k: int) -> np.ndarray:
+        """[A^k, A^(k-1) B, ..., A B, B] (ns, ns + 6 k) of the filter's sample map z+ = A z + B u."""
+        g = self._blocks.get(k)  # at most _MAX_BLOCK of them
+        if g is None:
             ns = self._ns
-            if ns:
-                za, zb = self._za, self._zb
-                np.matmul(self._m, za, out=zb[:ns])
-                np.add(wrench_sensor, self._noise[i], out=zb[ns:])
-                self._za, self._zb = zb, za
-            else:
-                np.add(wrench_sensor, self._noise[i], out=self._za)
-            self._count += 1
-        self._phase = phase
+            a, b = self._m[:, :ns], self._m[:, ns:]
+            columns = [b]
+            for _ in range(k - 1):
+                columns.append(a @ columns[-1])
+            g = np.hstack([np.linalg.matrix_power(a, k)] + columns[::-1])
+            self._blocks[k] = g
+        return g
 
     def output(self) -> np.ndarray:
         """The latest filtered sample before zeroing, saturation and quantisation, (6,) [N, N m] (a copy)."""
-        return self._za[:6].copy()
+        return self._y.copy()
 
     def zero(self) -> None:
         """ZERO: the latest sample becomes the offset removed from every later reading."""
-        self._offset = self._za[:6].copy()
+        self._offset = self._y.copy()
 
     def read(self) -> Jr3Reading:
         """The latest sample as the sensor reports it: counts, frame counter, error word, decoded wrench."""
         if self._count == 0:
             return Jr3Reading(np.zeros(6, dtype=np.int16), 0, jr3_codec.ERROR_SYSTEM_BUSY, np.zeros(6))
-        counts, error = jr3_codec.encode(self._za[:6] - self._offset, self.lsb)
+        counts, error = jr3_codec.encode(self._y - self._offset, self.lsb)
         return Jr3Reading(counts, self._count & 0xFFFF, error, jr3_codec.decode(counts, self.lsb))

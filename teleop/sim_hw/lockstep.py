@@ -46,6 +46,9 @@ from teleop.sim_hw.sim_config import SimConfig
 
 ZERO6 = np.zeros(6)
 ZERO6.setflags(write=False)
+# the environment is evaluated in a step when the tool is within |v| T + this of an object (see
+# Environment.prepare_step): covering a further 5 mm within 1 ms would take 1e4 m/s^2, far beyond the slave's drives
+CONTACT_ARMING_DISTANCE_M = 0.005
 
 
 @dataclass(frozen=True)
@@ -148,10 +151,15 @@ class LockstepSimulation:
         self._sensor_in_tool = self._fixed_offset(self.slave.model, "tool", "sensor", q_s0)
         self.cycle = 0
         self._t_sub = 0.0
-        self._hand_substep = 0
+        self._substep = 0
+        # the slave JR3's input over a step: the environment's wrench (world, about the tip) and the tool's
+        # rotation at each sub-step, and the fixed map of a tool-frame wrench into the sensor frame (transposed)
+        self._sub_wrench = np.zeros((sim.substeps, 6))
+        self._sub_rotation = np.tile(np.eye(3), (sim.substeps, 1, 1))
+        R_ts, r_ts = self._sensor_in_tool
+        self._tool_to_sensor_t = np.array([world_wrench_to_sensor(R_ts, r_ts, -e) for e in np.eye(6)])
         gravity = np.array(self.master_plant.model.gravity.linear)
         self._hand_support = np.concatenate((-arm.mass_kg * gravity, np.zeros(3)))
-        self._hand_wrench = ZERO6
         self._v_handle_prev = (0.0, 0.0, 0.0)
         self._w_handle_prev = (0.0, 0.0, 0.0)
         self._last_command: SlaveCommand | None = None
@@ -172,12 +180,9 @@ class LockstepSimulation:
         """The operator on the handle (spring-damper part; the hand's mass rides on the plant), and the master
         JR3 fed with the full hand wrench including the hand's inertia.
 
-        The human is evaluated once per control cycle and held over its sub-steps: an arm of 100-1000 N/m
-        and a few kg changes nothing within 1 ms, and the JR3 samples the held value at its own rate."""
-        if self._hand_substep:
-            self._hand_substep -= 1
-            return self._hand_wrench
-        self._hand_substep = self.sim.substeps - 1
+        The human is evaluated once per control cycle and held over its sub-steps (the plant's hold_external):
+        an arm of 100-1000 N/m and a few kg changes nothing within 1 ms, and the JR3 samples the held value at
+        its own rate."""
         t = self._t_sub
         arm = self.sim.operator
         pull = self.operator.spring_damper_wrench(t, p, R, v, w)
@@ -194,23 +199,32 @@ class LockstepSimulation:
         self.jr3_master.step(world_wrench_to_sensor(R @ R_hs, R @ r_hs, measured), self.period_s)
         # the hand's mass rides on the handle body, so the plant weighs it; the arm carries that weight itself
         # (it is no force between hand and handle, and the sensor does not see it)
-        self._hand_wrench = pull + self._hand_support
-        return self._hand_wrench
+        return pull + self._hand_support
 
     def _contact(self, p, R, v, w, dt):
-        """The environment on the tool; the slave JR3 fed with the tool's wrench on the environment."""
+        """The environment on the tool, every sub-step; its wrench and the tool's rotation are kept for the
+        slave JR3, which is fed the whole step at once afterwards (_feed_slave_jr3)."""
         env = self.environment
         wrench = env.wrench_on_tool(p, R, v, w, dt)
+        i = self._substep
+        self._substep = i + 1
         if env.in_contact:
-            R_ts, r_ts = self._sensor_in_tool
-            # the tool's wrench on the environment, as the sensor behind the tool measures it
-            sensor = world_wrench_to_sensor(R @ R_ts, R @ r_ts, -wrench)
-            self._true_tool_wrench = -wrench
-        else:
-            sensor = ZERO6
-            self._true_tool_wrench = ZERO6
-        self.jr3_slave.step(sensor, dt)
-        return wrench if env.in_contact else None
+            self._sub_wrench[i] = wrench
+            self._sub_rotation[i] = R
+            return wrench
+        self._sub_wrench[i] = 0.0
+        return None
+
+    def _feed_slave_jr3(self) -> None:
+        """The slave JR3 over the step's sub-steps: the tool's wrench on the environment in the sensor frame.
+
+        The wrench the environment applies (world frame, about the tip) goes into the tool frame with each
+        sub-step's rotation, [f, m] R (one stacked product), then into the sensor frame by the fixed map of
+        tool to sensor (the sensor sits on the tool's body)."""
+        tool = np.matmul(self._sub_wrench.reshape(-1, 2, 3), self._sub_rotation)  # rows [R^T f, R^T m]
+        sensor = tool.reshape(-1, 6) @ self._tool_to_sensor_t
+        self.jr3_slave.step_block(sensor, self.dt_sub)
+        self._true_tool_wrench = -self._sub_wrench[-1] if self.environment.in_contact else ZERO6
 
     # --- one control cycle ---------------------------------------------------------------------------------
 
@@ -238,7 +252,8 @@ class LockstepSimulation:
         self.link_ms.send(k, SlaveCommand(p_master_m=out_m.p_ref_m.copy(), quat_master=out_m.quat_ref.copy(),
                                           psi_rad=None, engage=engaged))
         self._t_sub = t
-        self.master_plant.step(out_m.current_a, self.sim.substeps, self.dt_sub, external=self._hand)
+        self.master_plant.step(out_m.current_a, self.sim.substeps, self.dt_sub, external=self._hand,
+                               hold_external=True)
         if record is not None:
             self._record_master(record, row, t, engaged, q_m, out_m, feedback, gain)
 
@@ -254,7 +269,17 @@ class LockstepSimulation:
         use = self._last_command if self.fresh_slave.state != LOST else None
         out_s = self.slave.step(q_s, dq_s, w_tool_sensor, use)
         self.link_sm.send(k, out_s.wrench_feedback.copy())
-        self.slave_plant.step(out_s.current_a, self.sim.substeps, self.dt_sub, external=self._contact)
+        plant = self.slave_plant
+        p_tool, _, v_tool, _ = plant.frame_motion()
+        reach = math.sqrt(float(v_tool.dot(v_tool))) * self.period_s + CONTACT_ARMING_DISTANCE_M
+        if self.environment.prepare_step(p_tool, reach):
+            self._substep = 0
+            plant.step(out_s.current_a, self.sim.substeps, self.dt_sub, external=self._contact)
+            self._feed_slave_jr3()
+        else:  # nothing within reach this step: no wrench, the sensor reads its noise
+            plant.step(out_s.current_a, self.sim.substeps, self.dt_sub)
+            self.jr3_slave.step(ZERO6, self.period_s)
+            self._true_tool_wrench = ZERO6
         if record is not None:
             self._record_slave(record, row, q_s, out_s, command)
 

@@ -209,11 +209,16 @@ class RobotPlant:
         substeps: int,
         dt_substep: float,
         external: ExternalWrench | object | None = None,
+        *,
+        hold_external: bool = False,
     ) -> None:
         """Advance substeps x dt_substep [s] with the current command [A] (n,) held (saturated at the limits).
 
         external: None, a callable (p, R, v, w, dt) -> wrench (6,) or None, or an object with `wrench_on_tool`
-        of that signature; it needs a wrench_frame. Raises UnsafeCommand for a non-finite command and SimulationError if
+        of that signature; it needs a wrench_frame. hold_external: call it once, at the start of the step with
+        dt = the whole step, and hold its joint torque J^T wrench over the sub-steps (for a slow external agent
+        such as the operator's arm, whose wrench and Jacobian change nothing within a step); otherwise it is
+        called every sub-step (contact). Raises UnsafeCommand for a non-finite command and SimulationError if
         the state became non-finite (a diverging external model).
         """
         command = np.asarray(current_command_a, dtype=float)
@@ -234,23 +239,25 @@ class RobotPlant:
 
         self._prepare(substeps, dt)
         drive = self.drive
-        self._current_a = drive.current_profile(self._current_a, drive.saturate(command), *self._lag, self._active_rows)
+        rows = self._active_rows
+        self._current_a = drive.current_profile(self._current_a, drive.saturate(command), *self._lag, rows)
         armed = self._armed_stops(substeps * dt)
 
         model, data, q, dq, tmp, dt_box = self.model, self.data, self._q, self._dq, self._tmp, self._dt_box
-        aba, mul, add = pin.aba, np.multiply, np.add  # (a, b, out) positional: the cheapest ufunc call
+        aba, convention = pin.aba, pin.Convention.WORLD  # the convention given: Pinocchio resolves it faster
+        mul, add = np.multiply, np.add  # (a, b, out) positional: the cheapest ufunc call
         friction = drive.add_friction if drive.has_friction else None
-        frame_id, jacobian, lwa = self.frame_id, pin.computeFrameJacobian, pin.LOCAL_WORLD_ALIGNED
-        twist, v, w = self._twist, self._v_world, self._w_world
-        p, R = (self._p_world, self._R_world) if frame_id is not None else (None, None)
         wrench = None
-        single = self.n == 1  # Pinocchio hands the Jacobian of a 1-DoF robot back as shape (6,)
+        if wrench_fn is not None and hold_external:
+            J = self._frame_jacobian()
+            wrench = wrench_fn(self._p_world, self._R_world, self._v_world, self._w_world, substeps * dt)
+            if wrench is not None:
+                add(rows, J.T.dot(wrench), rows)
+            wrench_fn = None
+        p, R, v, w = (self._p_world, self._R_world, self._v_world, self._w_world) if wrench_fn else (None,) * 4
         for tau in self._row_views[:substeps]:  # each row: the drive torque of its sub-step
             if wrench_fn is not None:
-                J = jacobian(model, data, q, frame_id, lwa)  # (6, n), also updates the placement p, R
-                if single:
-                    J = J.reshape(6, 1)
-                J.dot(dq, out=twist)
+                J = self._frame_jacobian()  # (6, n), also updates the placement p, R and the twist v, w
                 wrench = wrench_fn(p, R, v, w, dt)
                 if wrench is not None:
                     add(tau, J.T.dot(wrench), tau)
@@ -258,7 +265,7 @@ class RobotPlant:
                 friction(dq, tau)
             if armed:
                 self._add_stop_torque(armed, tau)
-            ddq = aba(model, data, q, dq, tau)
+            ddq = aba(model, data, q, dq, tau, convention)
             mul(ddq, dt_box, ddq)
             add(dq, ddq, dq)
             mul(dq, dt_box, tmp)
@@ -271,6 +278,23 @@ class RobotPlant:
                 "the external model or the command diverged"
             )
         self._counts = None
+
+    def frame_motion(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(p (3,), R (3, 3), v (3,), w (3,)) of the wrench frame at the current state, world frame (copies):
+        what an external model is called with at the start of the next step."""
+        if self.frame_id is None:
+            raise ValueError("plant: frame_motion needs a wrench_frame at construction")
+        self._frame_jacobian()
+        return self._p_world.copy(), self._R_world.copy(), self._v_world.copy(), self._w_world.copy()
+
+    def _frame_jacobian(self) -> np.ndarray:
+        """The wrench frame's Jacobian (6, n) at the current q (LOCAL_WORLD_ALIGNED); updates the placement
+        buffers p, R and the twist buffers v, w."""
+        J = pin.computeFrameJacobian(self.model, self.data, self._q, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        if self.n == 1:  # Pinocchio hands the Jacobian of a 1-DoF robot back as shape (6,)
+            J = J.reshape(6, 1)
+        J.dot(self._dq, out=self._twist)
+        return J
 
     # --- internals -----------------------------------------------------------------------------------------
 
