@@ -39,6 +39,7 @@ from teleop.controllers import quaternion as quat
 from teleop.controllers.slave_kinematics import TASK_DIM, SlaveKinematics, SlaveState
 from teleop.controllers.slave_params import ConfigurationControlParams
 from teleop.controllers.swivel import wrap_angle
+from teleop.controllers.vector_ops import clip
 from teleop.errors import UnsafeCommand
 
 # the plain Newton step J^-1 e is taken when lambda^2 <= this * sigma_min^2 (relative change of the step)
@@ -138,7 +139,7 @@ class ConfigurationControl:
                     return np.linalg.lstsq(jac, e, rcond=None)[0], 0.0
         lam_sq += e_sq
         if lam_sq <= _NEWTON_RATIO * sigma_low * sigma_low:  # damping changes no component by more than this
-            return jac_inv @ e, math.sqrt(lam_sq)
+            return jac_inv.dot(e), math.sqrt(lam_sq)
         jjt = np.dot(jac, jac.T)
         jjt.ravel()[:: TASK_DIM + 1] += lam_sq  # + lambda^2 I; positive definite since lambda > 0
         return np.dot(LLT(jjt).solve(e), jac), math.sqrt(lam_sq)  # J^T y as y J
@@ -158,7 +159,7 @@ class ConfigurationControl:
         error_vector = quat.error_vector
         newton_step = self.newton_step
         q_min, q_max, max_step = self._q_min, self._q_max, self._max_step
-        q = np.minimum(np.maximum(np.asarray(q0, dtype=float), q_min), q_max)
+        q = clip(np.asarray(q0, dtype=float), q_min, q_max)
         q_free = q
 
         converged = False
@@ -185,6 +186,6 @@ class ConfigurationControl:
             if largest > max_step:
                 dq *= max_step / largest
             q_free = q + dq
-            q = np.minimum(np.maximum(q_free, q_min), q_max)
+            q = clip(q_free, q_min, q_max)
         limited = q_free is not q and np.count_nonzero(q != q_free) > 0
         return IKResult(q, converged, iterations, e_p, e_r, e_psi, lam, limited, jac_evaluated)

@@ -65,7 +65,7 @@ class Clutch:
         self.engaged = bool(engage)
         if not engage:
             return self.p_hold, self.quat_hold
-        p_d = self._offset + self._sR @ p_master
+        p_d = self._offset + self._sR.dot(p_master)
         quat_d = quat.multiply(quat_master, self._quat_right)
         if self._rotated:
             quat_d = quat.multiply(self.quat_sm, quat_d)

@@ -23,6 +23,7 @@ from teleop.controllers.master_params import MasterConfig
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.rotational_ik import RotationalIK
 from teleop.controllers.safety import limit_joint_reference, require_finite, require_within, shape_torque
+from teleop.controllers.vector_ops import clip
 from teleop.controllers.vishard10_kinematics import ViSHaRD10Kinematics
 from teleop.controllers.wrench import sensor_wrench_to_world
 
@@ -104,9 +105,9 @@ class MasterPipeline:
         adm = self.admittance
         adm.step(h_ext - feedback_gain * wrench_feedback)
 
-        p_ik = np.minimum(np.maximum(adm.p_ref, self._ik_lo), self._ik_hi)
+        p_ik = clip(adm.p_ref, self._ik_lo, self._ik_hi)
         q_trans, jac = self.kinematics.inverse_function_and_jacobian(p_ik)
-        dq_trans = jac @ adm.v_ref
+        dq_trans = jac.dot(adm.v_ref)
         self.q_rot_star, dq_rot_star = self.rotational_ik.step(self.q_rot_star, adm.quat_ref, adm.omega_ref, self.dt)
         q_ref = self.kinematics.assemble(q_trans, self.q_rot_star)
         dq_ref = self.kinematics.assemble_velocity(dq_trans, dq_rot_star)

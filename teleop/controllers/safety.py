@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from teleop.controllers.robot_model import LimitVectors
+from teleop.controllers.vector_ops import clip
 from teleop.errors import UnsafeCommand
 
 
@@ -23,12 +24,12 @@ def _mask(flags: np.ndarray) -> int:
     """Bit i set where flags[i] is true. (np.count_nonzero is a direct C call; ndarray.any() is not.)"""
     if not np.count_nonzero(flags):
         return 0
-    return int(flags @ _POWERS_OF_TWO[: flags.shape[0]])
+    return int(flags.dot(_POWERS_OF_TWO[: flags.shape[0]]))
 
 
 def require_finite(name: str, values: np.ndarray) -> np.ndarray:
     """values (n,) unchanged if every element is finite; otherwise UnsafeCommand naming the first bad index."""
-    if math.isfinite(values @ values):  # one C call; nan or inf anywhere makes the sum of squares non-finite
+    if math.isfinite(values.dot(values)):  # one C call; nan or inf anywhere makes the sum of squares non-finite
         return values
     finite = np.isfinite(values)
     if np.count_nonzero(finite) < finite.size:
@@ -54,8 +55,7 @@ def require_within(name: str, values: np.ndarray, lo: np.ndarray, hi: np.ndarray
 def _clip_then_slew(value, previous, lo, hi, max_step) -> tuple[np.ndarray, int]:
     """Clip into [lo, hi], then to previous +- max_step: inside the limits the result stays inside; a
     previous value outside them comes back at the slew rate instead of jumping."""
-    clipped = np.minimum(np.maximum(value, lo), hi)
-    shaped = np.minimum(np.maximum(clipped, previous - max_step), previous + max_step)
+    shaped = clip(clip(value, lo, hi), previous - max_step, previous + max_step)
     return shaped, _mask(shaped != value)
 
 
@@ -81,7 +81,7 @@ def shape_torque(tau: np.ndarray, tau_prev: np.ndarray, dt: float,
     """limit_torque then torque_to_current in one pass: (tau [N m], current [A], tau_mask, current_mask)."""
     tau, tau_mask = limit_torque(tau, tau_prev, dt, limits)
     current = tau * limits.amp_per_torque_nm
-    shaped = np.minimum(np.maximum(current, -limits.current_a), limits.current_a)
+    shaped = clip(current, -limits.current_a, limits.current_a)
     return tau, shaped, tau_mask, _mask(shaped != current)
 
 
@@ -89,5 +89,5 @@ def torque_to_current(tau: np.ndarray, limits: LimitVectors) -> tuple[np.ndarray
     """Motor current setpoints [A] for joint torques [N m] (i = tau / (N eta kt)), clipped to the current limit."""
     require_finite("joint torque", tau)
     current = tau / limits.torque_per_amp_nm
-    shaped = np.minimum(np.maximum(current, -limits.current_a), limits.current_a)
+    shaped = clip(current, -limits.current_a, limits.current_a)
     return shaped, _mask(shaped != current)

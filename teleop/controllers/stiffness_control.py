@@ -38,6 +38,6 @@ class StiffnessController:
     def torque(self, jacobian_aug, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
         """tau of the module docstring; jacobian_aug (n, n) at the measured q."""
         J = jacobian_aug
-        elastic = J.T @ (self.stiffness_task * (J @ (q_d - q)) + self.damping_task * (J @ (dq_d - dq)))
+        elastic = J.T.dot(self.stiffness_task * J.dot(q_d - q) + self.damping_task * J.dot(dq_d - dq))
         dynamics = pin.rnea(self.model.model, self.model.data, q, dq, ddq_d)
         return elastic + dynamics + self.friction.torque(dq_d)

@@ -20,7 +20,8 @@ Per joint i (JointSpec):
   v_s = F_c dt / I (3.9e-4 rad/s for the slave's shoulder at 100 us). Under a steady torque tau below F_c a
   joint creeps at most at dt tau / I (1.6e-4 rad/s for the shoulder holding 0.5 N m).
 
-Real-time safe after construction: the hot-loop methods write into arrays given to them.
+Real-time safe after construction: the hot-loop methods write into arrays given to them. The friction law's
+arithmetic is in C (teleop/sim_hw/_substep.c), which the plant's sub-step loop calls directly.
 """
 
 from __future__ import annotations
@@ -34,12 +35,8 @@ from teleop.controllers.robot_spec import JointSpec
 
 CURRENT_LOOP_BANDWIDTH_HZ = 2500.0
 
-try:  # the ufunc behind np.clip (np.clip's Python wrapper costs five times as much on 7 elements)
-    from numpy._core.umath import clip as _clip
-except ImportError:  # numpy < 2
-    from numpy.core.umath import clip as _clip
-
-_multiply, _add = np.multiply, np.add
+from teleop.controllers.vector_ops import clip
+from teleop.sim_hw import _substep
 
 
 def _ro(a: np.ndarray) -> np.ndarray:
@@ -89,17 +86,17 @@ class DriveModel:
         self.has_friction = bool(np.any(rubbing))
         self._dt = None
         # hot-loop gains and buffers: -(I/dt - b') dq (then clipped to +-F_c) and -b' dq
-        self._gains = np.zeros((2, n))  # rows: stick gain, viscous gain
-        self._stick_gain, self._viscous_gain = self._gains
-        self._terms = np.zeros((2, n))
-        self._stick, self._viscous = self._terms
-        self._neg_coulomb = _ro(-coulomb)
+        # the friction law's gains for the compiled sub-step (_substep.c): [-(I/dt - b'), -b', F_c], (3n,)
+        self.friction_gains = np.zeros(3 * n)
+        self._stick_gain = self.friction_gains[:n]
+        self._viscous_gain = self.friction_gains[n:2 * n]
+        self.friction_gains[2 * n:] = coulomb
 
     # --- current loop --------------------------------------------------------------------------------------
 
     def saturate(self, command_a: np.ndarray) -> np.ndarray:
         """The current command [A] (n,) limited to +-current_limit_a (a new array)."""
-        return np.minimum(np.maximum(command_a, self._neg_current_limit_a), self.current_limit_a)
+        return clip(command_a, self._neg_current_limit_a, self.current_limit_a)
 
     def lag_factors(self, dt: float, substeps: int) -> tuple[np.ndarray, float]:
         """The lag over sub-steps of dt [s]: ((tau/dt)(1 - a) a^k for k = 0..substeps-1, shape (substeps, 1),
@@ -136,14 +133,9 @@ class DriveModel:
     def add_friction(self, dq: np.ndarray, tau: np.ndarray) -> None:
         """tau += friction torque [N m] at joint velocity dq [rad/s] (n,), for the dt of prepare_friction.
 
-        -b' dq - clip((I/dt - b') dq, +-F_c) with b' = min(b, I/dt): the law of the module docstring. Both
-        products in one ufunc call on a (2, n) buffer, the clip as numpy's clip ufunc: four calls in all, ten
-        times per control cycle."""
-        terms = self._terms
-        _multiply(self._gains, dq, terms)
-        _clip(self._stick, self._neg_coulomb, self.coulomb_nm, self._stick)
-        _add(tau, self._stick, tau)
-        _add(tau, self._viscous, tau)
+        -b' dq - clip((I/dt - b') dq, +-F_c) with b' = min(b, I/dt): the law of the module docstring, computed
+        in C (_substep.c) from friction_gains; the plant's sub-step adds it in the same call as its update."""
+        _substep.add_friction(dq, tau, self.friction_gains)
 
     def friction_torque(self, dq: np.ndarray, dt: float) -> np.ndarray:
         """The friction torque [N m] (n,) at velocity dq [rad/s] for sub-steps of dt [s] (a new array)."""

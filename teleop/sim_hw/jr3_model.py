@@ -214,7 +214,7 @@ class Jr3Model:
         x[:ns] = self._z
         x[ns:ns + 6] = self._u_prev
         x[ns + 6:ns + 6 * k] = u[:-1].reshape(-1)
-        self._z = g @ x[:ns + 6 * k]
+        self._z = g.dot(x[:ns + 6 * k])
         self._u_prev = u[-1]
 
     def _schedule(self, n_sub: int) -> tuple[np.ndarray, int]:

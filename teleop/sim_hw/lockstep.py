@@ -196,7 +196,7 @@ class LockstepSimulation:
         self._v_handle_prev, self._w_handle_prev = (vx, vy, vz), (wx, wy, wz)
         measured = pull - inertial
         R_hs, r_hs = self._sensor_in_handle
-        self.jr3_master.step(world_wrench_to_sensor(R @ R_hs, R @ r_hs, measured), self.period_s)
+        self.jr3_master.step(world_wrench_to_sensor(R.dot(R_hs), R.dot(r_hs), measured), self.period_s)
         # the hand's mass rides on the handle body, so the plant weighs it; the arm carries that weight itself
         # (it is no force between hand and handle, and the sensor does not see it)
         return pull + self._hand_support

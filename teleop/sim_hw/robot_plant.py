@@ -14,7 +14,8 @@ sub-steps (10 x 100 us per 1 ms control cycle) and advances, per sub-step:
    kept. The controllers' h (tool on environment) is minus this wrench;
 2. the joint torque: drive torque (current lag, see drive_model) + friction + end stops + J^T wrench;
 3. ABA on the plant's own copy of the model, whose armature is the reflected rotor inertia N^2 J_rotor;
-4. semi-implicit (symplectic) Euler: dq += dt ddq, then q += dt dq. Stiff contact is stable while
+4. semi-implicit (symplectic) Euler: dq += dt ddq, then q += dt dq (with the next sub-step's friction, one call
+   of the compiled teleop/sim_hw/_substep.c). Stiff contact is stable while
    omega dt < 2 for the stiffest mode (1e5 N/m at the slave's tool is omega dt ~ 0.03 at 10 kHz).
 
 End stops (PlantParams.end_stops): a mechanical stop end_stop_margin_rad beyond each configured joint limit, a
@@ -42,6 +43,7 @@ from teleop.controllers.robot_model import RobotModel
 from teleop.drivers.encoder_codec import EncoderCodec, MultiTurnDecoder
 from teleop.errors import SimulationError, UnsafeCommand
 from teleop.schema import spec, validate_instance
+from teleop.sim_hw import _substep
 from teleop.sim_hw.drive_model import CURRENT_LOOP_BANDWIDTH_HZ, DriveModel
 
 # A stop is armed when a joint is closer to it than |dq| T + this at the start of a control step: a joint would
@@ -133,12 +135,10 @@ class RobotPlant:
         self._state = np.zeros(2 * n)  # [q, dq]: one array so that one dot product checks both are finite
         self._q, self._dq = self._state[:n], self._state[n:]
         self._current_a = np.zeros(n)
-        self._tmp = np.zeros(n)
         self._twist = np.zeros(6)
         self._v_world, self._w_world = self._twist[:3], self._twist[3:]
         self._rows = np.zeros((0, n))
-        self._row_views: list[np.ndarray] = []
-        self._dt_box = np.zeros(())  # dt as a 0-d array: ufuncs take it faster than a Python float
+        self._row_pairs: list[tuple[np.ndarray, np.ndarray | None]] = []  # (row, next row) of the sub-steps
         self._lag_key = None
         self._lag = None
         if self.frame_id is not None:
@@ -243,10 +243,14 @@ class RobotPlant:
         self._current_a = drive.current_profile(self._current_a, drive.saturate(command), *self._lag, rows)
         armed = self._armed_stops(substeps * dt)
 
-        model, data, q, dq, tmp, dt_box = self.model, self.data, self._q, self._dq, self._tmp, self._dt_box
+        model, data, q, dq, state = self.model, self.data, self._q, self._dq, self._state
         aba, convention = pin.aba, pin.Convention.WORLD  # the convention given: Pinocchio resolves it faster
-        mul, add = np.multiply, np.add  # (a, b, out) positional: the cheapest ufunc call
-        friction = drive.add_friction if drive.has_friction else None
+        advance, add = _substep.advance, np.add
+        gains = drive.friction_gains if drive.has_friction else None
+        steps = self._row_pairs[:substeps]
+        if gains is not None:
+            _substep.add_friction(dq, steps[0][0], gains)
+        steps[-1] = (steps[-1][0], None)  # the last sub-step has no next one to add friction to
         wrench = None
         if wrench_fn is not None and hold_external:
             J = self._frame_jacobian()
@@ -255,21 +259,18 @@ class RobotPlant:
                 add(rows, J.T.dot(wrench), rows)
             wrench_fn = None
         p, R, v, w = (self._p_world, self._R_world, self._v_world, self._w_world) if wrench_fn else (None,) * 4
-        for tau in self._row_views[:substeps]:  # each row: the drive torque of its sub-step
+        # each row: the torque of its sub-step: the drives' (current lag), plus friction at the sub-step's start
+        # velocity, added by the previous sub-step's update (the first row's above), plus contact and stops
+        for tau, tau_next in steps:
             if wrench_fn is not None:
                 J = self._frame_jacobian()  # (6, n), also updates the placement p, R and the twist v, w
                 wrench = wrench_fn(p, R, v, w, dt)
                 if wrench is not None:
                     add(tau, J.T.dot(wrench), tau)
-            if friction is not None:
-                friction(dq, tau)
             if armed:
                 self._add_stop_torque(armed, tau)
             ddq = aba(model, data, q, dq, tau, convention)
-            mul(ddq, dt_box, ddq)
-            add(dq, ddq, dq)
-            mul(dq, dt_box, tmp)
-            add(q, tmp, q)
+            advance(state, ddq, dt, tau_next, gains)  # dq += dt ddq; q += dt dq; tau_next += friction(dq)
 
         self._last_wrench = np.zeros(6) if wrench is None else np.array(wrench, dtype=float).reshape(6)
         if not math.isfinite(float(self._state.dot(self._state))):
@@ -310,11 +311,11 @@ class RobotPlant:
             return
         if self._rows.shape[0] < substeps:
             self._rows = np.zeros((substeps, self.n))
-            self._row_views = list(self._rows)
+            views = list(self._rows)
+            self._row_pairs = list(zip(views, views[1:] + [None]))
         self._active_rows = self._rows[:substeps]
         self._lag = self.drive.lag_factors(dt, substeps)
         self._lag_key = (substeps, dt)
-        self._dt_box[()] = dt
         self.drive.prepare_friction(dt)
         self._prepare_stops(dt)
 

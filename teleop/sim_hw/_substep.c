@@ -1,0 +1,134 @@
+/* The arithmetic of one plant sub-step that is not dynamics: joint friction and the semi-implicit Euler update.
+ *
+ * The plant's sub-step loop (teleop/sim_hw/robot_plant.py) runs ten times per 1 ms control cycle: per sub-step,
+ * Pinocchio's ABA gives ddq, then the state is advanced and the next sub-step's friction is added to its torque.
+ * As numpy calls on 7- or 10-element vectors that is eight calls of ~0.4 us each, mostly call overhead; here it is
+ * one. The laws are those documented in drive_model.py (friction) and robot_plant.py (integrator).
+ *
+ * Arguments are float64 buffers (numpy arrays, C-contiguous), checked for length on every call.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+typedef struct {
+    Py_buffer view;
+    int held;
+} Buffer;
+
+static int get_buffer(PyObject *obj, Buffer *b, Py_ssize_t length, int writable, const char *name) {
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    b->held = 0;
+    if (PyObject_GetBuffer(obj, &b->view, flags) != 0) {
+        PyErr_Format(PyExc_TypeError, "%s must be a C-contiguous%s float64 array", name, writable ? " writable" : "");
+        return -1;
+    }
+    b->held = 1;
+    if (b->view.itemsize != 8 || b->view.format == NULL || strcmp(b->view.format, "d") != 0) {
+        PyErr_Format(PyExc_TypeError, "%s must be a float64 array", name);
+        return -1;
+    }
+    if (length >= 0 && b->view.len != length * 8) {
+        PyErr_Format(PyExc_ValueError, "%s must have %zd elements, got %zd", name, length, b->view.len / 8);
+        return -1;
+    }
+    return 0;
+}
+
+static void release(Buffer *b) {
+    if (b->held) {
+        PyBuffer_Release(&b->view);
+        b->held = 0;
+    }
+}
+
+/* tau += -b' dq - clip((I/dt - b') dq, +-F_c): gains = [stick_gain (n), viscous_gain (n), coulomb (n)] with
+ * stick_gain = -(I/dt - b'), viscous_gain = -b'. */
+static void friction(const double *dq, double *tau, const double *gains, Py_ssize_t n) {
+    const double *stick = gains, *viscous = gains + n, *coulomb = gains + 2 * n;
+    for (Py_ssize_t i = 0; i < n; ++i) {
+        double s = stick[i] * dq[i];
+        if (s > coulomb[i]) s = coulomb[i];
+        else if (s < -coulomb[i]) s = -coulomb[i];
+        tau[i] += s + viscous[i] * dq[i];
+    }
+}
+
+PyDoc_STRVAR(add_friction_doc,
+"add_friction(dq, tau, gains)\n--\n\n"
+"tau (n,) += the stick-slip friction torque at velocity dq (n,); gains (3n,) = [stick_gain, viscous_gain,\n"
+"coulomb] (DriveModel.friction_gains).");
+
+static PyObject *add_friction(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 3) {
+        PyErr_SetString(PyExc_TypeError, "add_friction(dq, tau, gains) takes 3 arguments");
+        return NULL;
+    }
+    Buffer dq = {.held = 0}, tau = {.held = 0}, gains = {.held = 0};
+    PyObject *result = NULL;
+    if (get_buffer(args[0], &dq, -1, 0, "dq") != 0) goto done;
+    Py_ssize_t n = dq.view.len / 8;
+    if (get_buffer(args[1], &tau, n, 1, "tau") != 0) goto done;
+    if (get_buffer(args[2], &gains, 3 * n, 0, "gains") != 0) goto done;
+    friction(dq.view.buf, tau.view.buf, gains.view.buf, n);
+    result = Py_NewRef(Py_None);
+done:
+    release(&gains);
+    release(&tau);
+    release(&dq);
+    return result;
+}
+
+PyDoc_STRVAR(advance_doc,
+"advance(state, ddq, dt, tau_next, gains)\n--\n\n"
+"One semi-implicit Euler step of state (2n,) = [q, dq] with the acceleration ddq (n,) over dt [s]:\n"
+"dq += dt ddq, then q += dt dq. Then, unless tau_next is None, tau_next (n,) += the friction torque at the\n"
+"new dq (add_friction with gains (3n,), or nothing when gains is None).");
+
+static PyObject *advance(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 5) {
+        PyErr_SetString(PyExc_TypeError, "advance(state, ddq, dt, tau_next, gains) takes 5 arguments");
+        return NULL;
+    }
+    double dt = PyFloat_AsDouble(args[2]);
+    if (dt == -1.0 && PyErr_Occurred()) return NULL;
+    Buffer state = {.held = 0}, ddq = {.held = 0}, tau = {.held = 0}, gains = {.held = 0};
+    PyObject *result = NULL;
+    if (get_buffer(args[0], &state, -1, 1, "state") != 0) goto done;
+    Py_ssize_t n = state.view.len / 16;
+    if (state.view.len != 16 * n) {
+        PyErr_SetString(PyExc_ValueError, "state must have an even number of elements ([q, dq])");
+        goto done;
+    }
+    if (get_buffer(args[1], &ddq, n, 0, "ddq") != 0) goto done;
+    if (args[3] != Py_None && args[4] != Py_None) {  /* checked before anything is written */
+        if (get_buffer(args[3], &tau, n, 1, "tau_next") != 0) goto done;
+        if (get_buffer(args[4], &gains, 3 * n, 0, "gains") != 0) goto done;
+    }
+    double *q = state.view.buf, *dq = q + n;
+    const double *a = ddq.view.buf;
+    for (Py_ssize_t i = 0; i < n; ++i) {
+        dq[i] += dt * a[i];
+        q[i] += dt * dq[i];
+    }
+    if (tau.held) friction(dq, tau.view.buf, gains.view.buf, n);
+    result = Py_NewRef(Py_None);
+done:
+    release(&gains);
+    release(&tau);
+    release(&ddq);
+    release(&state);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"add_friction", (PyCFunction)(void (*)(void))add_friction, METH_FASTCALL, add_friction_doc},
+    {"advance", (PyCFunction)(void (*)(void))advance, METH_FASTCALL, advance_doc},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_substep", "Friction and the semi-implicit Euler update of one plant sub-step.", -1,
+    methods,
+};
+
+PyMODINIT_FUNC PyInit__substep(void) { return PyModule_Create(&module); }

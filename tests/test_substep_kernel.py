@@ -1,0 +1,64 @@
+"""The compiled sub-step arithmetic (teleop/sim_hw/_substep.c): the friction law and the semi-implicit Euler
+update as documented, and buffers of the wrong kind refused before anything is written."""
+
+import numpy as np
+import pytest
+
+from teleop.sim_hw import _substep
+
+
+def reference_friction(dq, stick_gain, viscous_gain, coulomb):
+    """-b' dq - clip((I/dt - b') dq, +-F_c), written with numpy (gains as DriveModel stores them)."""
+    return np.clip(stick_gain * dq, -coulomb, coulomb) + viscous_gain * dq
+
+
+def test_friction_matches_the_law_on_both_sides_of_the_stick_slip_corner():
+    rng = np.random.default_rng(0)
+    n = 7
+    stick, viscous, coulomb = -rng.uniform(10, 1000, n), -rng.uniform(0, 2, n), rng.uniform(0.1, 5, n)
+    gains = np.concatenate((stick, viscous, coulomb))
+    for scale in (1e-5, 1e-3, 1e-1, 10.0):  # sticking (linear) through sliding (clipped)
+        dq = rng.normal(size=n) * scale
+        tau = rng.normal(size=n)
+        expected = tau + reference_friction(dq, stick, viscous, coulomb)
+        _substep.add_friction(dq, tau, gains)
+        np.testing.assert_allclose(tau, expected, rtol=1e-15, atol=1e-15)
+
+
+def test_advance_is_semi_implicit_euler_then_friction_at_the_new_velocity():
+    rng = np.random.default_rng(1)
+    n = 10
+    q, dq, ddq = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n) * 100
+    stick, viscous, coulomb = -rng.uniform(10, 1000, n), -rng.uniform(0, 2, n), rng.uniform(0.1, 5, n)
+    gains = np.concatenate((stick, viscous, coulomb))
+    dt = 1e-4
+    state = np.concatenate((q, dq))
+    tau_next = np.zeros(n)
+    _substep.advance(state, ddq, dt, tau_next, gains)
+    dq_new = dq + dt * ddq
+    np.testing.assert_allclose(state[n:], dq_new, rtol=1e-15)
+    np.testing.assert_allclose(state[:n], q + dt * dq_new, rtol=1e-15)  # q moves with the NEW velocity
+    np.testing.assert_allclose(tau_next, reference_friction(dq_new, stick, viscous, coulomb), rtol=1e-14)
+    before = state.copy()
+    _substep.advance(state, ddq, dt, None, None)  # no next sub-step: the state only
+    np.testing.assert_allclose(state[n:], before[n:] + dt * ddq, rtol=1e-15)
+
+
+@pytest.mark.parametrize("bad, match", [
+    (lambda n: dict(ddq=np.zeros(n + 1)), "ddq must have 7 elements"),
+    (lambda n: dict(ddq=np.zeros(n, dtype=np.float32)), "ddq must be a float64"),
+    (lambda n: dict(state=np.zeros(2 * n + 1)), "even number"),
+    (lambda n: dict(state=np.zeros(2 * n)[::-1]), "C-contiguous"),
+    (lambda n: dict(tau_next=np.zeros(n - 1)), "tau_next must have 7 elements"),
+    (lambda n: dict(gains=np.zeros(2 * n)), "gains must have 21 elements"),
+])
+def test_wrong_buffers_are_refused_and_the_state_is_untouched(bad, match):
+    n = 7
+    args = dict(state=np.arange(2.0 * n), ddq=np.ones(n), tau_next=np.zeros(n), gains=np.zeros(3 * n))
+    args.update(bad(n))
+    state_before = np.array(args["state"])
+    with pytest.raises((TypeError, ValueError), match=match):
+        _substep.advance(args["state"], args["ddq"], 1e-4, args["tau_next"], args["gains"])
+    np.testing.assert_array_equal(args["state"], state_before)
+    with pytest.raises(ValueError, match="tau must have 7"):
+        _substep.add_friction(np.zeros(n), np.zeros(n + 2), np.zeros(3 * n))
