@@ -2,7 +2,9 @@
 hardware in a forked one, meeting once per cycle through shared memory.
 
 The link's delay is at least one cycle, so in cycle k each side needs only what the other sent in cycle k - d:
-both compute cycle k at once, each waiting (spinning) until the other has finished cycle k - d. The shared link
+both compute cycle k at once, each waiting (spinning) until the other has sent its packet of cycle k - d. A node
+sends right after its control step, before its hardware is stepped, so a side may run ahead of the other by up to
+d cycles plus a plant step: the jitter of one side stalls the other less often. The shared link
 keeps MemoryLink's semantics -- the same seeded loss drawn by the sender, the newest arrived packet -- so a
 parallel run gives the same record, bit for bit, as the single-process run of the same seed (tested).
 No threads; fork start method (Linux).
@@ -44,13 +46,13 @@ def decode_command(row: np.ndarray) -> SlaveCommand:
 class SharedLink:
     """MemoryLink's send/receive over a shared buffer of one row per cycle (payload + a sent flag)."""
 
-    def __init__(self, link: MemoryLink, n_cycles: int, width: int, encode, decode, done: np.ndarray, sender: int):
+    def __init__(self, link: MemoryLink, n_cycles: int, width: int, encode, decode):
         self.delay_cycles = link.delay_cycles
         self.loss_probability = link.loss_probability
         self._rng = link._rng
         self._rows = _shared((n_cycles, width + 1), np.float64)
+        self._sent_cycles = _shared((1,), np.int64)  # cycles whose send is complete (delivered or lost)
         self._encode, self._decode = encode, decode
-        self._done, self._sender = done, sender
         self.peer_alive = lambda: True  # set by the runner: a dead peer must end the wait, not hang it
         self.sent = self.lost = self.delivered = 0
 
@@ -59,17 +61,18 @@ class SharedLink:
         if self.loss_probability and self._rng.random() < self.loss_probability:  # the draw MemoryLink makes
             self.lost += 1
             self._rows[cycle, -1] = 0.0
-            return
-        self._rows[cycle, :-1] = self._encode(packet)
-        self._rows[cycle, -1] = 1.0
+        else:
+            self._rows[cycle, :-1] = self._encode(packet)
+            self._rows[cycle, -1] = 1.0
+        self._sent_cycles[0] = cycle + 1  # after the row: the reader checks this first (x86 keeps store order)
 
     def receive(self, cycle: int):
         j = cycle - self.delay_cycles
         if j < 0:
             return None
-        done, sender = self._done, self._sender
+        sent = self._sent_cycles
         spins = 0
-        while done[sender] <= j:  # the other side has not finished cycle j yet
+        while sent[0] <= j:  # the other side has not sent its packet of cycle j yet
             os.sched_yield()
             spins += 1
             if spins % 20000 == 0 and not self.peer_alive():
@@ -82,12 +85,11 @@ class SharedLink:
 
 def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> CycleRecord:
     """Run n_cycles of `sim` on two processes; returns the merged record. `sim` is used up."""
-    done = _shared((2,), np.int64)  # cycles finished by [master, slave]
-    sim.link_ms = SharedLink(sim.link_ms, n_cycles, COMMAND_WIDTH, encode_command, decode_command, done, 0)
-    sim.link_sm = SharedLink(sim.link_sm, n_cycles, FEEDBACK_WIDTH, np.asarray, np.copy, done, 1)
+    sim.link_ms = SharedLink(sim.link_ms, n_cycles, COMMAND_WIDTH, encode_command, decode_command)
+    sim.link_sm = SharedLink(sim.link_sm, n_cycles, FEEDBACK_WIDTH, np.asarray, np.copy)
     ctx = mp.get_context("fork")
     parent_end, child_end = ctx.Pipe(duplex=False)
-    slave = ctx.Process(target=_slave_side, args=(sim, n_cycles, done, child_end), daemon=True)
+    slave = ctx.Process(target=_slave_side, args=(sim, n_cycles, child_end), daemon=True)
     parent_pid = os.getpid()
     sim.link_ms.peer_alive = lambda: os.getppid() == parent_pid  # read by the slave (the child)
     slave.start()
@@ -97,7 +99,6 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
     try:
         for k in range(n_cycles):
             sim.master_half(k, rec, k)
-            done[0] = k + 1
             if progress is not None and k % 100 == 0:
                 progress(k, n_cycles)
         columns, lost = parent_end.recv()
@@ -116,11 +117,10 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
     return rec
 
 
-def _slave_side(sim: LockstepSimulation, n_cycles: int, done: np.ndarray, pipe) -> None:
+def _slave_side(sim: LockstepSimulation, n_cycles: int, pipe) -> None:
     rec = sim.new_record(n_cycles)
     for k in range(n_cycles):
         sim.slave_half(k, rec, k)
-        done[1] = k + 1
     columns = {f.name: array for f, array in rec.columns() if f.name.startswith(SLAVE_PREFIXES)}
     pipe.send((columns, sim.link_sm.lost))
     pipe.close()
