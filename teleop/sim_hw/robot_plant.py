@@ -259,11 +259,17 @@ class RobotPlant:
                 add(rows, J.T.dot(wrench), rows)
             wrench_fn = None
         p, R, v, w = (self._p_world, self._R_world, self._v_world, self._w_world) if wrench_fn else (None,) * 4
+        jacobian, frame_id, lwa, twist = pin.computeFrameJacobian, self.frame_id, pin.LOCAL_WORLD_ALIGNED, self._twist
+        single = self.n == 1  # Pinocchio hands the Jacobian of a 1-DoF robot back as shape (6,)
         # each row: the torque of its sub-step: the drives' (current lag), plus friction at the sub-step's start
         # velocity, added by the previous sub-step's update (the first row's above), plus contact and stops
         for tau, tau_next in steps:
             if wrench_fn is not None:
-                J = self._frame_jacobian()  # (6, n), also updates the placement p, R and the twist v, w
+                # _frame_jacobian inlined: a method call per sub-step would cost as much as the product
+                J = jacobian(model, data, q, frame_id, lwa)  # (6, n), also updates the placement p, R
+                if single:
+                    J = J.reshape(6, 1)
+                J.dot(dq, out=twist)  # v, w
                 wrench = wrench_fn(p, R, v, w, dt)
                 if wrench is not None:
                     add(tau, J.T.dot(wrench), tau)
