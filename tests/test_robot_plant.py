@@ -391,14 +391,18 @@ def test_an_end_stop_holds_a_joint_driven_into_it_and_never_pulls(one_joint_urdf
 # --- external wrench -----------------------------------------------------------------------------------------
 
 
-def test_the_wrench_callback_sees_the_frame_kinematics_and_its_wrench_acts_through_the_jacobian(robot_home):
+def wrench_case(robot_home, seed: int, speed: float = 1.0):
+    """(robot, frame role, frame id, Reference, q near home, dq, a random wrench) for the external-wrench tests."""
     robot, q0 = robot_home
     role = "handle" if robot.n == 10 else "tool"
-    frame = robot.frame_id(role)
-    ref = Reference(robot)
-    rng = np.random.default_rng(6)
-    q, dq = q0 + rng.uniform(-0.2, 0.2, robot.n), rng.normal(size=robot.n)
+    rng = np.random.default_rng(seed)
+    q, dq = q0 + rng.uniform(-0.2, 0.2, robot.n), rng.normal(size=robot.n) * speed
     wrench = rng.normal(size=6) * [20, 20, 20, 2, 2, 2]
+    return robot, role, robot.frame_id(role), Reference(robot), q, dq, wrench
+
+
+def test_the_wrench_callback_sees_the_frame_kinematics_and_its_wrench_acts_through_the_jacobian(robot_home):
+    robot, role, frame, ref, q, dq, wrench = wrench_case(robot_home, 6)
     seen = []
 
     def record(p, R, v, w, dt):
@@ -426,13 +430,7 @@ def test_the_wrench_callback_sees_the_frame_kinematics_and_its_wrench_acts_throu
 
 
 def test_a_held_external_wrench_is_asked_once_per_step_and_acts_through_the_jacobian_at_its_start(robot_home):
-    robot, q0 = robot_home
-    role = "handle" if robot.n == 10 else "tool"
-    frame = robot.frame_id(role)
-    ref = Reference(robot)
-    rng = np.random.default_rng(8)
-    q, dq = q0 + rng.uniform(-0.2, 0.2, robot.n), rng.normal(size=robot.n) * 0.3
-    wrench = rng.normal(size=6) * [20, 20, 20, 2, 2, 2]
+    robot, role, frame, ref, q, dq, wrench = wrench_case(robot_home, 8, speed=0.3)
     seen = []
 
     def record(p, R, v, w, dt):
@@ -460,12 +458,9 @@ def test_a_held_external_wrench_is_asked_once_per_step_and_acts_through_the_jaco
 
 
 def test_frame_motion_is_the_frame_kinematics_at_the_current_state(robot_home):
-    robot, q0 = robot_home
-    role = "handle" if robot.n == 10 else "tool"
-    rng = np.random.default_rng(9)
-    q, dq = q0 + rng.uniform(-0.2, 0.2, robot.n), rng.normal(size=robot.n)
+    robot, role, frame, ref, q, dq, _ = wrench_case(robot_home, 9)
     plant = RobotPlant(robot, q, dq, wrench_frame=role, params=FREE)
-    for got, want in zip(plant.frame_motion(), Reference(robot).frame(q, dq, robot.frame_id(role))):
+    for got, want in zip(plant.frame_motion(), ref.frame(q, dq, frame)):
         np.testing.assert_allclose(got, want, atol=1e-12)
     with pytest.raises(ValueError, match="wrench_frame"):
         RobotPlant(robot, q, dq, params=FREE).frame_motion()

@@ -70,7 +70,9 @@ class EncoderCodec:
         self.resolution_rad = 2.0 * math.pi / cpr  # one count of joint angle, (n,)
         self.offset_counts = offset
         self._counts_per_rad = cpr / (2.0 * math.pi)
-        for a in (self.counts_per_rev, self.resolution_rad, self.offset_counts, self._counts_per_rad):
+        self._offset_plus_half = offset + 0.5
+        for a in (self.counts_per_rev, self.resolution_rad, self.offset_counts, self._counts_per_rad,
+                  self._offset_plus_half):
             a.setflags(write=False)
 
     @classmethod
@@ -79,10 +81,14 @@ class EncoderCodec:
         return cls([counts_per_joint_rev(j) for j in joints], offset_counts)
 
     def encode(self, q_rad: np.ndarray) -> np.ndarray:
-        """Raw readings of joint angles q [rad], shape (n,) -> int32 ndarray (n,), wrapped at 32 bits."""
-        x = np.floor(np.multiply(q_rad, self._counts_per_rad) + 0.5).astype(np.int64)
-        x += self.offset_counts
-        return x.astype(np.int32)  # an integer cast keeps the low 32 bits: the two's complement wrap
+        """Raw readings of joint angles q [rad], shape (n,) -> int32 ndarray (n,), wrapped at 32 bits.
+
+        floor(q cpr + offset + 0.5): the offset is an integer, so adding it before the floor is exact while the
+        count stays below 2^52 (a billion turns of any of these encoders)."""
+        x = np.multiply(q_rad, self._counts_per_rad)
+        x += self._offset_plus_half
+        np.floor(x, out=x)
+        return x.astype(np.int64).astype(np.int32)  # the integer cast keeps the low 32 bits: the two's complement wrap
 
     def first_unwrapped(self, raw_counts) -> np.ndarray:
         """Unwrapped counts (int64, (n,)) of a first reading: the value within 2^31 counts of each joint's offset."""
@@ -103,22 +109,35 @@ class EncoderCodec:
 class MultiTurnDecoder:
     """Successive raw readings of n encoders -> continuous joint angles [rad], with multi-turn unwrapping.
 
-    Explicit state: the unwrapped counts of the last reading. `reset(raw)` takes a first reading.
+    Explicit state: the unwrapped counts of the last reading and that raw reading. Each step is the difference
+    of two readings in int32 arithmetic, which wraps exactly as the counters do: the shortest step mod 2^32, as
+    EncoderCodec.unwrap computes it (a joint must move less than 2^31 counts between two readings).
+    `reset(raw)` takes a first reading.
     """
 
     def __init__(self, codec: EncoderCodec, first_raw_counts):
         self.codec = codec
-        self.unwrapped = codec.first_unwrapped(first_raw_counts)
+        self.reset(first_raw_counts)
+
+    @property
+    def unwrapped(self) -> np.ndarray:
+        """Unwrapped counts (int64, (n,)) of the last reading."""
+        return self._from_offset + self.codec.offset_counts
 
     def reset(self, first_raw_counts) -> np.ndarray:
         """Start again from a first reading; returns its angles [rad] (n,)."""
-        self.unwrapped = self.codec.first_unwrapped(first_raw_counts)
-        return self.codec.decode(self.unwrapped)
+        unwrapped = self.codec.first_unwrapped(first_raw_counts)
+        self._last_raw = np.asarray(first_raw_counts).astype(np.int32)
+        self._from_offset = unwrapped - self.codec.offset_counts  # int64: counts from each joint's zero
+        return self._from_offset * self.codec.resolution_rad
 
     def update(self, raw_counts) -> np.ndarray:
         """Angles [rad] (n,) of the next reading (raw int32 counts, shape (n,))."""
-        self.unwrapped = self.codec.unwrap(self.unwrapped, raw_counts)
-        return self.codec.decode(self.unwrapped)
+        raw = np.asarray(raw_counts, dtype=np.int32)
+        step = raw - self._last_raw  # int32 arrays wrap modulo 2^32 into [-2^31, 2^31), silently
+        self._last_raw = raw
+        self._from_offset = self._from_offset + step
+        return self._from_offset * self.codec.resolution_rad
 
 
 def velocity_filter_coefficient(cutoff_hz: float, period_s: float) -> float:
