@@ -62,3 +62,23 @@ def test_wrong_buffers_are_refused_and_the_state_is_untouched(bad, match):
     np.testing.assert_array_equal(args["state"], state_before)
     with pytest.raises(ValueError, match="tau must have 7"):
         _substep.add_friction(np.zeros(n), np.zeros(n + 2), np.zeros(3 * n))
+
+
+def test_drive_rows_saturate_the_command_and_follow_the_exact_lag():
+    """Row k is N eta kt (u + (i - u) m_k) with u the saturated command; the current ends at u + (i - u) a^S."""
+    rng = np.random.default_rng(2)
+    n, substeps = 7, 10
+    current, command = rng.normal(size=n) * 3, rng.normal(size=n) * 10
+    limit, torque_per_amp = np.full(n, 5.0), rng.uniform(1, 20, n)
+    mean = rng.uniform(0.1, 1.0, (substeps, 1))
+    end = 0.2
+    rows = np.zeros((substeps, n))
+    u = np.clip(command, -limit, limit)
+    expected_rows = torque_per_amp * (u + (current - u) * mean)
+    expected_current = u + (current - u) * end
+    _substep.drive_rows(current, command, limit, torque_per_amp, mean, end, rows)
+    np.testing.assert_allclose(rows, expected_rows, rtol=1e-15)
+    np.testing.assert_allclose(current, expected_current, rtol=1e-15)
+    assert np.any(np.abs(command) > limit)  # the case saturates some joints
+    with pytest.raises(ValueError, match="rows must have 70"):
+        _substep.drive_rows(current, command, limit, torque_per_amp, mean, end, np.zeros((substeps, n + 1)))

@@ -1,4 +1,5 @@
-/* The arithmetic of one plant sub-step that is not dynamics: joint friction and the semi-implicit Euler update.
+/* The arithmetic of the plant's sub-steps that is not dynamics: the drives' current lag, joint friction and the
+ * semi-implicit Euler update.
  *
  * The plant's sub-step loop (teleop/sim_hw/robot_plant.py) runs ten times per 1 ms control cycle: per sub-step,
  * Pinocchio's ABA gives ddq, then the state is advanced and the next sub-step's friction is added to its torque.
@@ -120,14 +121,61 @@ done:
     return result;
 }
 
+PyDoc_STRVAR(drive_rows_doc,
+"drive_rows(current, command, limit, torque_per_amp, mean_factors, end_factor, rows)\n--\n\n"
+"The drives over one control step (DriveModel.current_profile): the command (n,) [A] saturated at +-limit (n,),\n"
+"rows (S, n) filled with the motor torque [N m] of each sub-step, torque_per_amp (u + (i - u) m_k) with the\n"
+"lag's mean factors m_k (S,), and current (n,) [A] advanced in place to u + (i - u) end_factor.");
+
+static PyObject *drive_rows(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 7) {
+        PyErr_SetString(PyExc_TypeError,
+                        "drive_rows(current, command, limit, torque_per_amp, mean_factors, end_factor, rows) takes 7 arguments");
+        return NULL;
+    }
+    double end_factor = PyFloat_AsDouble(args[5]);
+    if (end_factor == -1.0 && PyErr_Occurred()) return NULL;
+    Buffer current = {.held = 0}, command = {.held = 0}, limit = {.held = 0}, tpa = {.held = 0}, mean = {.held = 0},
+           rows = {.held = 0};
+    PyObject *result = NULL;
+    if (get_buffer(args[0], &current, -1, 1, "current") != 0) goto done;
+    Py_ssize_t n = current.view.len / 8;
+    if (get_buffer(args[1], &command, n, 0, "command") != 0) goto done;
+    if (get_buffer(args[2], &limit, n, 0, "limit") != 0) goto done;
+    if (get_buffer(args[3], &tpa, n, 0, "torque_per_amp") != 0) goto done;
+    if (get_buffer(args[4], &mean, -1, 0, "mean_factors") != 0) goto done;
+    Py_ssize_t substeps = mean.view.len / 8;
+    if (get_buffer(args[6], &rows, substeps * n, 1, "rows") != 0) goto done;
+    double *i_a = current.view.buf, *out = rows.view.buf;
+    const double *u_cmd = command.view.buf, *lim = limit.view.buf, *k = tpa.view.buf, *m = mean.view.buf;
+    for (Py_ssize_t j = 0; j < n; ++j) {
+        double u = u_cmd[j];
+        if (u > lim[j]) u = lim[j];
+        else if (u < -lim[j]) u = -lim[j];
+        double error = i_a[j] - u;
+        for (Py_ssize_t s = 0; s < substeps; ++s) out[s * n + j] = k[j] * (u + error * m[s]);
+        i_a[j] = u + error * end_factor;
+    }
+    result = Py_NewRef(Py_None);
+done:
+    release(&rows);
+    release(&mean);
+    release(&tpa);
+    release(&limit);
+    release(&command);
+    release(&current);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"add_friction", (PyCFunction)(void (*)(void))add_friction, METH_FASTCALL, add_friction_doc},
     {"advance", (PyCFunction)(void (*)(void))advance, METH_FASTCALL, advance_doc},
+    {"drive_rows", (PyCFunction)(void (*)(void))drive_rows, METH_FASTCALL, drive_rows_doc},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module = {
-    PyModuleDef_HEAD_INIT, "_substep", "Friction and the semi-implicit Euler update of one plant sub-step.", -1,
+    PyModuleDef_HEAD_INIT, "_substep", "The drives' lag, friction and the semi-implicit Euler update of the plant's sub-steps.", -1,
     methods,
 };
 

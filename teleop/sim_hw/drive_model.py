@@ -107,16 +107,14 @@ class DriveModel:
         column.setflags(write=False)
         return column, a**substeps
 
-    def current_profile(self, current_a, command_a, mean_factors, end_factor, torque_rows) -> np.ndarray:
-        """Fill torque_rows (substeps, n) with the motor torque [N m] applied over each sub-step; return the
-        current [A] (n,) at the end. current_a: at the start; command_a: saturated, held; the factors from
-        lag_factors."""
-        error = current_a - command_a
-        np.multiply(mean_factors, error * self.torque_per_amp_nm, out=torque_rows)
-        torque_rows += command_a * self.torque_per_amp_nm
-        error *= end_factor
-        error += command_a
-        return error
+    def current_profile(self, current_a: np.ndarray, command_a: np.ndarray, mean_factors, end_factor: float,
+                        torque_rows: np.ndarray) -> None:
+        """Fill torque_rows (substeps, n) with the motor torque [N m] applied over each sub-step and advance
+        current_a [A] (n,, float64, in place) from the step's start to its end. command_a (n,) [A]: held over
+        the step, saturated here at the current limit; the factors from lag_factors. One call of
+        _substep.drive_rows instead of eight small numpy calls."""
+        _substep.drive_rows(current_a, command_a, self.current_limit_a, self.torque_per_amp_nm, mean_factors,
+                            end_factor, torque_rows)
 
     # --- friction ------------------------------------------------------------------------------------------
 

@@ -221,7 +221,7 @@ class RobotPlant:
         called every sub-step (contact). Raises UnsafeCommand for a non-finite command and SimulationError if
         the state became non-finite (a diverging external model).
         """
-        command = np.asarray(current_command_a, dtype=float)
+        command = np.ascontiguousarray(current_command_a, dtype=float)
         if command.shape != (self.n,):
             raise ValueError(f"current_command_a must have shape ({self.n},), got {command.shape}")
         if not math.isfinite(float(command.dot(command))):
@@ -240,7 +240,7 @@ class RobotPlant:
         self._prepare(substeps, dt)
         drive = self.drive
         rows = self._active_rows
-        self._current_a = drive.current_profile(self._current_a, drive.saturate(command), *self._lag, rows)
+        drive.current_profile(self._current_a, command, *self._lag, rows)  # saturates the command
         armed = self._armed_stops(substeps * dt)
 
         model, data, q, dq, state = self.model, self.data, self._q, self._dq, self._state
