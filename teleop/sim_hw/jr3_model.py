@@ -123,7 +123,8 @@ class Jr3Model:
         self._m = filter_matrix(p.filter, cutoff_hz, p.damping_ratio, 1.0 / self._rate)
         self._ns = self._m.shape[0]
         self._blocks: dict[int, np.ndarray] = {}  # K -> the map of a block of K samples (_block_matrix)
-        self._x = np.zeros(self._ns + 6 * _MAX_BLOCK)
+        self._x = np.zeros(self._ns + 6 + 6 * _MAX_BLOCK)  # [z, u_prev, u_0 .. u_(K-1)] (see _filter)
+        self._z_next = np.zeros(self._ns)
         self.cutoff_hz = cutoff_hz
 
     def reset(self, wrench_sensor: np.ndarray | None = None) -> None:
@@ -135,11 +136,13 @@ class Jr3Model:
         w = self._bias.copy()
         if wrench_sensor is not None:
             w += np.asarray(wrench_sensor, dtype=float)
-        self._z = np.zeros(self._ns)  # the filter's state: [y] or [y, y'] (empty without a filter)
-        if self._ns:
-            self._z[:6] = w
-        self._u_prev = w.copy()  # the last input sample, held until the next one
-        self._y = w.copy()  # the filter's output at the latest sample
+        ns = self._ns
+        x = self._x  # [z: the filter's state [y] or [y, y'] (empty without a filter), u_prev: the last input sample]
+        x[:] = 0.0
+        if ns:
+            x[:6] = w
+        x[ns:ns + 6] = w
+        self._y = x[:6] if ns else w.copy()  # the filter's output at the latest sample (a view of z)
         self._phase = 0  # ns x Hz since the last sample
         self._dt_s = -1.0
         self._dt_ticks = 0
@@ -194,28 +197,36 @@ class Jr3Model:
         k = len(rows)
         if k == 0:
             return
-        u = wrenches_sensor[rows]  # (K, 6): each sample takes the wrench of the sub-step containing its instant
-        u += self._noise_rows(k)
+        noise = self._noise_rows(k)
         self._count += k
         ns = self._ns
         if ns == 0:
-            self._y = u[-1]
+            self._y = wrenches_sensor[rows[-1]] + noise[-1]
             return
+        single = n_sub == 1  # one wrench held over the whole step: no gather needed
         for start in range(0, k, _MAX_BLOCK):  # long steps (tests, start-up) in blocks of bounded size
-            self._filter(u[start:start + _MAX_BLOCK])
-        self._y = self._z[:6]
+            block = noise[start:start + _MAX_BLOCK]
+            u = self._inputs(len(block))  # (K, 6) view of the input buffer
+            if single:
+                np.add(block, wrenches_sensor[0], out=u)
+            else:  # each sample takes the wrench of the sub-step containing its instant
+                np.add(block, wrenches_sensor[rows[start:start + _MAX_BLOCK]], out=u)
+            self._filter(len(block))
 
-    def _filter(self, u: np.ndarray) -> None:
-        """The filter over the samples u (K, 6), K <= _MAX_BLOCK."""
-        k, ns = len(u), self._ns
-        g = self._block_matrix(k)
-        # [z_0; u_prev; u_0 .. u_(K-2)]: the input over each sample interval is the sample at its start
-        x = self._x
-        x[:ns] = self._z
-        x[ns:ns + 6] = self._u_prev
-        x[ns + 6:ns + 6 * k] = u[:-1].reshape(-1)
-        self._z = g.dot(x[:ns + 6 * k])
-        self._u_prev = u[-1]
+    def _inputs(self, k: int) -> np.ndarray:
+        """The (k, 6) view of the input buffer where a block's samples u_0 .. u_(k-1) go."""
+        ns = self._ns
+        return self._x[ns + 6:ns + 6 + 6 * k].reshape(k, 6)
+
+    def _filter(self, k: int) -> None:
+        """The filter over the k samples in the input buffer, k <= _MAX_BLOCK.
+
+        The buffer is [z_0; u_prev; u_0 .. u_(K-1)]: the input over each sample interval is the sample at its
+        start, so z_K = [A^K, A^(K-1) B, .., B] [z_0; u_prev; u_0 .. u_(K-2)], and u_(K-1) is the next u_prev."""
+        ns, x = self._ns, self._x
+        self._block_matrix(k).dot(x[:ns + 6 * k], out=self._z_next)
+        x[:ns] = self._z_next
+        x[ns:ns + 6] = x[ns + 6 * k:ns + 6 * k + 6]
 
     def _schedule(self, n_sub: int) -> tuple[np.ndarray, int]:
         """(sub-step index of each sample in a block of n_sub sub-steps, the phase after it), from the phase
