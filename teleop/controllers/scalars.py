@@ -6,9 +6,10 @@ whole small array at once. Sequences (tuples, lists) are passed through as they 
 
 from __future__ import annotations
 
-import numpy as np
-
 
 def floats(a):
-    """a.tolist() for an ndarray, a itself for any other sequence."""
-    return a.tolist() if isinstance(a, np.ndarray) else a
+    """a.tolist() for an ndarray, a itself for any other sequence (a try costs less than an isinstance test)."""
+    try:
+        return a.tolist()
+    except AttributeError:
+        return a

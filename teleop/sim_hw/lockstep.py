@@ -249,8 +249,9 @@ class LockstepSimulation:
             self._last_feedback = feedback
         gain = self.fresh_master.gain if engaged else 0.0
         out_m = self.master.step(q_m, dq_m, w_hand_sensor, self._last_feedback, gain)
-        self.link_ms.send(k, SlaveCommand(p_master_m=out_m.p_ref_m.copy(), quat_master=out_m.quat_ref.copy(),
-                                          psi_rad=None, engage=engaged))
+        # the output's arrays are fresh each cycle: the packet keeps them without a copy
+        self.link_ms.send(k, SlaveCommand(p_master_m=out_m.p_ref_m, quat_master=out_m.quat_ref, psi_rad=None,
+                                          engage=engaged))
         self._t_sub = t
         self.master_plant.step(out_m.current_a, self.sim.substeps, self.dt_sub, external=self._hand,
                                hold_external=True)
@@ -268,7 +269,7 @@ class LockstepSimulation:
             self._last_command = command
         use = self._last_command if self.fresh_slave.state != LOST else None
         out_s = self.slave.step(q_s, dq_s, w_tool_sensor, use)
-        self.link_sm.send(k, out_s.wrench_feedback.copy())
+        self.link_sm.send(k, out_s.wrench_feedback)
         plant = self.slave_plant
         p_tool, _, v_tool, _ = plant.frame_motion()
         reach = math.sqrt(float(v_tool.dot(v_tool))) * self.period_s + CONTACT_ARMING_DISTANCE_M
