@@ -108,3 +108,22 @@ def test_metadata_is_the_records_own_copy():
     rec = CycleRecord(1, metadata=md)
     md["seed"] = 4
     assert rec.metadata == {"scenario": "cone", "seed": 3}
+
+
+def test_packed_columns_keep_their_values_and_one_concatenate_fills_them_all():
+    rec = CycleRecord(6, n_master_joints=10, n_slave_joints=7)
+    rec.slave_q_rad[2] = np.arange(7.0)
+    names = ("slave_q_rad", "slave_psi_rad", "slave_p_tool_m", "t_s")
+    block = rec.pack("slave", names)
+    assert block.shape == (6, 7 + 1 + 3 + 1)
+    np.testing.assert_array_equal(rec.slave_q_rad[2], np.arange(7.0))  # kept
+    assert np.isnan(rec.slave_psi_rad[0]) and rec.slave_psi_rad.shape == (6,)
+    for name in names:
+        assert np.shares_memory(getattr(rec, name), block)
+    np.concatenate((np.full(7, 1.5), (2.5,), (3.0, 4.0, 5.0), (0.004,)), out=block[4])
+    assert rec.slave_q_rad[4].tolist() == [1.5] * 7 and rec.slave_psi_rad[4] == 2.5
+    assert rec.slave_p_tool_m[4].tolist() == [3.0, 4.0, 5.0] and rec.t_s[4] == 0.004
+    rec.trim(5)
+    assert rec.packed["slave"][1].shape[0] == 5 and rec.t_s.shape == (5,)
+    with pytest.raises(KeyError, match="phase"):
+        rec.pack("bad", ("phase",))  # an int8 column cannot join a float block

@@ -6,6 +6,8 @@ frame, every master quantity in the master base frame. Quaternions are [w, x, y,
 
 Filling costs no allocation: `rec.slave_q_rad[k] = q` copies into the preallocated row. Float columns start
 as NaN, so a quantity the runner never set is visible as such; integer and boolean columns start at 0/False.
+`pack` lays several float columns side by side in one block, so that a runner fills all of them for a cycle with
+one np.concatenate (the columns become views of the block; nothing else changes).
 """
 
 from __future__ import annotations
@@ -96,6 +98,7 @@ class CycleRecord:
         self.n_master_joints = int(n_master_joints)
         self.n_slave_joints = int(n_slave_joints)
         self.metadata: dict[str, Any] = dict(metadata or {})
+        self.packed: dict[str, tuple[tuple[str, ...], np.ndarray]] = {}  # group -> (field names, block)
         for f in FIELDS:
             shape = (int(n_cycles),) + self.row_shape(f)
             setattr(self, f.name, np.full(shape, _fill_value(f.dtype), dtype=f.dtype))
@@ -120,6 +123,28 @@ class CycleRecord:
         for f in FIELDS:
             yield f, getattr(self, f.name)
 
+    def pack(self, group: str, names: tuple[str, ...]) -> np.ndarray:
+        """Lay the named float64 fields side by side in one (n_cycles, W) block, in the order of `names`, and make
+        each field a view of its columns (their values are kept). Returns the block: `np.concatenate(values,
+        out=block[k])` then fills all of them for cycle k, the values in the order of `names`, each flattened
+        to its field's row. Kept as `packed[group]`."""
+        fields = {f.name: f for f in FIELDS}
+        widths = []
+        for name in names:
+            f = fields.get(name)
+            if f is None or f.dtype is not np.float64:
+                raise KeyError(f"CycleRecord.pack: {name!r} is not a float64 field")
+            widths.append(int(np.prod(self.row_shape(f), dtype=np.int64)))
+        block = np.empty((self.n_cycles, sum(widths)))
+        start = 0
+        for name, width in zip(names, widths):
+            view = block[:, start:start + width].reshape((self.n_cycles,) + self.row_shape(fields[name]))
+            view[...] = getattr(self, name)
+            setattr(self, name, view)
+            start += width
+        self.packed[group] = (tuple(names), block)
+        return block
+
     def put(self, k: int, **values) -> None:
         """Set fields of cycle k by name: `rec.put(k, t_s=t, slave_q_rad=q)`. Unknown names raise KeyError."""
         for name, value in values.items():
@@ -133,6 +158,7 @@ class CycleRecord:
             raise ValueError(f"CycleRecord.trim: n_run must be in [0, {self.n_cycles}], got {n_run}")
         for f, col in self.columns():
             setattr(self, f.name, col[:n_run])
+        self.packed = {group: (names, block[:n_run]) for group, (names, block) in self.packed.items()}
         return self
 
     def first_difference(self, other: CycleRecord) -> str | None:

@@ -49,6 +49,13 @@ ZERO6.setflags(write=False)
 # the environment is evaluated in a step when the tool is within |v| T + this of an object (see
 # Environment.prepare_step): covering a further 5 mm within 1 ms would take 1e4 m/s^2, far beyond the slave's drives
 CONTACT_ARMING_DISTANCE_M = 0.005
+# the float columns each side records per cycle, in the order _record_master / _record_slave concatenate them
+MASTER_PACKED = ("master_q_rad", "master_q_ref_rad", "master_current_a", "master_p_handle_m", "master_quat_handle",
+                 "master_p_ref_m", "master_quat_ref", "master_wrench_operator", "master_wrench_displayed", "t_s")
+SLAVE_PACKED = ("slave_q_rad", "slave_q_d_rad", "slave_current_a", "slave_p_tool_m", "slave_quat_tool",
+                "slave_p_desired_m", "slave_quat_desired", "slave_p_compliant_m", "slave_quat_compliant",
+                "slave_wrench_measured", "slave_wrench_true", "slave_psi_rad", "slave_psi_desired_rad",
+                "env_screw_turns")
 
 
 @dataclass(frozen=True)
@@ -287,40 +294,32 @@ class LockstepSimulation:
     def _record_master(self, rec, k, t, engaged, q_m, out_m, feedback, gain):
         # the pose the encoders gave at the start of this cycle
         p_h, q_rot = self.master.kinematics.split(q_m)
-        rec.t_s[k] = t
+        np.concatenate((q_m, out_m.q_ref_rad, out_m.current_a, p_h, self.master.kinematics.handle_quaternion(q_rot),
+                        out_m.p_ref_m, out_m.quat_ref, out_m.wrench_operator, self._last_feedback * gain, (t,)),
+                       out=self._packed_row(rec, "master", MASTER_PACKED, k))
         rec.engaged[k] = engaged
-        rec.master_q_rad[k] = q_m
-        rec.master_q_ref_rad[k] = out_m.q_ref_rad
-        rec.master_current_a[k] = out_m.current_a
-        rec.master_p_handle_m[k] = p_h
-        rec.master_quat_handle[k] = self.master.kinematics.handle_quaternion(q_rot)
-        rec.master_p_ref_m[k] = out_m.p_ref_m
-        rec.master_quat_ref[k] = out_m.quat_ref
-        rec.master_wrench_operator[k] = out_m.wrench_operator
-        rec.master_wrench_displayed[k] = self._last_feedback * gain
         rec.link_feedback_age_cycles[k] = self.fresh_master.age_cycles
         rec.link_lost_feedback[k] = feedback is None
 
     def _record_slave(self, rec, k, q_s, out_s, command):
-        rec.slave_q_rad[k] = q_s
-        rec.slave_q_d_rad[k] = out_s.q_d_rad
-        rec.slave_current_a[k] = out_s.current_a
-        rec.slave_p_tool_m[k] = out_s.p_tool_m
-        rec.slave_quat_tool[k] = out_s.quat_tool
-        rec.slave_p_desired_m[k] = out_s.p_desired_m
-        rec.slave_quat_desired[k] = out_s.quat_desired
-        rec.slave_p_compliant_m[k] = out_s.p_compliant_m
-        rec.slave_quat_compliant[k] = out_s.quat_compliant
-        rec.slave_psi_rad[k] = out_s.psi_rad
-        rec.slave_psi_desired_rad[k] = out_s.psi_desired_rad
-        rec.slave_wrench_measured[k] = out_s.wrench_tool_world
-        rec.slave_wrench_true[k] = self._true_tool_wrench
+        contact = self.environment.in_contact
+        turns = self.environment.turns if isinstance(self.environment, Screw) else 0.0
+        np.concatenate((q_s, out_s.q_d_rad, out_s.current_a, out_s.p_tool_m, out_s.quat_tool, out_s.p_desired_m,
+                        out_s.quat_desired, out_s.p_compliant_m, out_s.quat_compliant, out_s.wrench_tool_world,
+                        self._true_tool_wrench, (out_s.psi_rad, out_s.psi_desired_rad, turns)),
+                       out=self._packed_row(rec, "slave", SLAVE_PACKED, k))
         rec.link_command_age_cycles[k] = self.fresh_slave.age_cycles
         rec.link_lost_command[k] = command is None
-        contact = self.environment.in_contact
         rec.env_in_contact[k] = contact
         rec.phase[k] = PHASE_CONTACT if contact else PHASE_FREE_SPACE
-        rec.env_screw_turns[k] = self.environment.turns if isinstance(self.environment, Screw) else 0.0
+
+    @staticmethod
+    def _packed_row(rec: CycleRecord, group: str, names: tuple[str, ...], k: int) -> np.ndarray:
+        """Row k of the record's packed block of `names` (packed on first use): one concatenate fills it."""
+        packed = rec.packed.get(group)
+        if packed is None or packed[0] != names:
+            return rec.pack(group, names)[k]
+        return packed[1][k]
 
     def new_record(self, n_cycles: int) -> CycleRecord:
         return CycleRecord(n_cycles, n_master_joints=self.master.model.n, n_slave_joints=self.slave.model.n,

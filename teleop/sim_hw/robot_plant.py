@@ -153,7 +153,7 @@ class RobotPlant:
         self._q[:] = self._vector(q, "q")
         self._dq[:] = 0.0 if dq is None else self._vector(dq, "dq")
         self._current_a[:] = 0.0 if current_a is None else self._vector(current_a, "current_a")
-        self._last_wrench = np.zeros(6)
+        self._last_wrench = None
         self._decoder = MultiTurnDecoder(self.encoder, self.encoder.encode(self._q))
         self._read_encoders()
 
@@ -180,7 +180,8 @@ class RobotPlant:
     @property
     def external_wrench(self) -> np.ndarray:
         """The wrench [N, N m] (6,) on the robot at the wrench frame, world frame, of the last sub-step (a copy)."""
-        return self._last_wrench.copy()
+        w = self._last_wrench
+        return np.zeros(6) if w is None else np.array(w, dtype=float).reshape(6)
 
     @property
     def encoder_counts(self) -> np.ndarray:
@@ -278,10 +279,10 @@ class RobotPlant:
             ddq = aba(model, data, q, dq, tau, convention)
             advance(state, ddq, dt, tau_next, gains)  # dq += dt ddq; q += dt dq; tau_next += friction(dq)
 
-        self._last_wrench = np.zeros(6) if wrench is None else np.array(wrench, dtype=float).reshape(6)
+        self._last_wrench = wrench  # as returned (copied when asked for)
         if not math.isfinite(float(self._state.dot(self._state))):
             raise SimulationError(
-                f"plant: the state became non-finite (last external wrench {self._last_wrench.tolist()}); "
+                f"plant: the state became non-finite (last external wrench {self.external_wrench.tolist()}); "
                 "the external model or the command diverged"
             )
         self._counts = None
