@@ -457,6 +457,24 @@ def test_a_held_external_wrench_is_asked_once_per_step_and_acts_through_the_jaco
     assert np.abs(per_sub.dq - held.dq).max() < 0.02 * np.abs(held.dq - by_hand.dq).max()
 
 
+def test_a_logged_step_keeps_each_sub_steps_wrench_and_frame_rotation(robot_home):
+    robot, role, frame, ref, q, dq, wrench = wrench_case(robot_home, 10)
+    seen = []
+
+    def every_other(p, R, v, w, dt):  # a wrench on even sub-steps, none on odd ones
+        seen.append(R.copy())
+        return wrench * (len(seen) + 1) if len(seen) % 2 else None
+
+    plant = RobotPlant(robot, q, dq, wrench_frame=role, params=FREE)
+    plant.step(np.zeros(robot.n), SUB, DT, every_other, log_external=True)
+    wrenches, rotations = plant.external_log
+    assert wrenches.shape == (SUB, 6) and rotations.shape == (SUB, 3, 3)
+    for i in range(SUB):
+        np.testing.assert_array_equal(wrenches[i], wrench * (i + 2) if i % 2 == 0 else np.zeros(6))
+        np.testing.assert_array_equal(rotations[i], seen[i])
+    assert not np.array_equal(rotations[0], rotations[-1])  # the frame turned within the step
+
+
 def test_frame_motion_is_the_frame_kinematics_at_the_current_state(robot_home):
     robot, role, frame, ref, q, dq, _ = wrench_case(robot_home, 9)
     plant = RobotPlant(robot, q, dq, wrench_frame=role, params=FREE)

@@ -82,3 +82,30 @@ def test_drive_rows_saturate_the_command_and_follow_the_exact_lag():
     assert np.any(np.abs(command) > limit)  # the case saturates some joints
     with pytest.raises(ValueError, match="rows must have 70"):
         _substep.drive_rows(current, command, limit, torque_per_amp, mean, end, np.zeros((substeps, n + 1)))
+
+
+@pytest.mark.parametrize("order", ["C", "F"])
+def test_add_jt_wrench_is_the_transpose_product_for_any_memory_layout(order):
+    rng = np.random.default_rng(3)
+    jac = np.asarray(rng.normal(size=(6, 7)), order=order)
+    wrench, tau = rng.normal(size=6), rng.normal(size=7)
+    expected = tau + jac.T @ wrench
+    _substep.add_jt_wrench(tau, jac, wrench)
+    np.testing.assert_allclose(tau, expected, rtol=1e-14)
+    with pytest.raises(ValueError, match=r"shape \(6, 7\)"):
+        _substep.add_jt_wrench(tau, jac[:, :6], wrench)
+
+
+def test_a_plant_takes_a_wrench_given_as_a_list_and_refuses_one_of_the_wrong_length():
+    from tests.test_robot_plant import FREE, load_robot
+    from teleop.sim_hw.robot_plant import RobotPlant
+
+    robot, q0 = load_robot("srs7")
+    a = RobotPlant(robot, q0, wrench_frame="tool", params=FREE)
+    b = RobotPlant(robot, q0, wrench_frame="tool", params=FREE)
+    wrench = [1.0, -2.0, 3.0, 0.1, 0.2, -0.3]
+    a.step(np.zeros(7), 10, 1e-4, lambda p, R, v, w, dt: wrench)
+    b.step(np.zeros(7), 10, 1e-4, lambda p, R, v, w, dt: np.array(wrench))
+    np.testing.assert_array_equal(a.q, b.q)
+    with pytest.raises(ValueError, match="must be 6 numbers"):
+        a.step(np.zeros(7), 10, 1e-4, lambda p, R, v, w, dt: [1.0, 2.0])

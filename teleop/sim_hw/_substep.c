@@ -167,10 +167,51 @@ done:
     return result;
 }
 
+PyDoc_STRVAR(add_jt_wrench_doc,
+"add_jt_wrench(tau, jacobian, wrench)\n--\n\n"
+"tau (n,) += jacobian^T wrench: the joint torque of a wrench (6,) [N, N m] at a frame whose Jacobian is\n"
+"jacobian (6, n) (any strides). One call instead of a transpose product and an add.");
+
+static PyObject *add_jt_wrench(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 3) {
+        PyErr_SetString(PyExc_TypeError, "add_jt_wrench(tau, jacobian, wrench) takes 3 arguments");
+        return NULL;
+    }
+    Buffer tau = {.held = 0}, wrench = {.held = 0};
+    Py_buffer jac;
+    int jac_held = 0;
+    PyObject *result = NULL;
+    if (get_buffer(args[0], &tau, -1, 1, "tau") != 0) goto done;
+    Py_ssize_t n = tau.view.len / 8;
+    if (get_buffer(args[2], &wrench, 6, 0, "wrench") != 0) goto done;
+    if (PyObject_GetBuffer(args[1], &jac, PyBUF_STRIDES | PyBUF_FORMAT) != 0) goto done;
+    jac_held = 1;
+    if (jac.ndim != 2 || jac.shape[0] != 6 || jac.shape[1] != n || jac.itemsize != 8 || jac.format == NULL ||
+        strcmp(jac.format, "d") != 0) {
+        PyErr_Format(PyExc_ValueError, "jacobian must be a float64 array of shape (6, %zd)", n);
+        goto done;
+    }
+    const char *base = jac.buf;
+    const double *w = wrench.view.buf;
+    double *t = tau.view.buf;
+    for (Py_ssize_t j = 0; j < n; ++j) {
+        double sum = 0.0;
+        for (int r = 0; r < 6; ++r) sum += *(const double *)(base + r * jac.strides[0] + j * jac.strides[1]) * w[r];
+        t[j] += sum;
+    }
+    result = Py_NewRef(Py_None);
+done:
+    if (jac_held) PyBuffer_Release(&jac);
+    release(&wrench);
+    release(&tau);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"add_friction", (PyCFunction)(void (*)(void))add_friction, METH_FASTCALL, add_friction_doc},
     {"advance", (PyCFunction)(void (*)(void))advance, METH_FASTCALL, advance_doc},
     {"drive_rows", (PyCFunction)(void (*)(void))drive_rows, METH_FASTCALL, drive_rows_doc},
+    {"add_jt_wrench", (PyCFunction)(void (*)(void))add_jt_wrench, METH_FASTCALL, add_jt_wrench_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -158,11 +158,7 @@ class LockstepSimulation:
         self._sensor_in_tool = self._fixed_offset(self.slave.model, "tool", "sensor", q_s0)
         self.cycle = 0
         self._t_sub = 0.0
-        self._substep = 0
-        # the slave JR3's input over a step: the environment's wrench (world, about the tip) and the tool's
-        # rotation at each sub-step, and the fixed map of a tool-frame wrench into the sensor frame (transposed)
-        self._sub_wrench = np.zeros((sim.substeps, 6))
-        self._sub_rotation = np.tile(np.eye(3), (sim.substeps, 1, 1))
+        # the fixed map of a tool-frame wrench of the environment into the slave JR3's frame (transposed)
         R_ts, r_ts = self._sensor_in_tool
         self._tool_to_sensor_t = np.array([world_wrench_to_sensor(R_ts, r_ts, -e) for e in np.eye(6)])
         gravity = np.array(self.master_plant.model.gravity.linear)
@@ -208,30 +204,16 @@ class LockstepSimulation:
         # (it is no force between hand and handle, and the sensor does not see it)
         return pull + self._hand_support
 
-    def _contact(self, p, R, v, w, dt):
-        """The environment on the tool, every sub-step; its wrench and the tool's rotation are kept for the
-        slave JR3, which is fed the whole step at once afterwards (_feed_slave_jr3)."""
-        env = self.environment
-        wrench = env.wrench_on_tool(p, R, v, w, dt)
-        i = self._substep
-        self._substep = i + 1
-        if env.in_contact:
-            self._sub_wrench[i] = wrench
-            self._sub_rotation[i] = R
-            return wrench
-        self._sub_wrench[i] = 0.0
-        return None
-
     def _feed_slave_jr3(self) -> None:
         """The slave JR3 over the step's sub-steps: the tool's wrench on the environment in the sensor frame.
 
-        The wrench the environment applies (world frame, about the tip) goes into the tool frame with each
-        sub-step's rotation, [f, m] R (one stacked product), then into the sensor frame by the fixed map of
-        tool to sensor (the sensor sits on the tool's body)."""
-        tool = np.matmul(self._sub_wrench.reshape(-1, 2, 3), self._sub_rotation)  # rows [R^T f, R^T m]
-        sensor = tool.reshape(-1, 6) @ self._tool_to_sensor_t
-        self.jr3_slave.step_block(sensor, self.dt_sub)
-        self._true_tool_wrench = -self._sub_wrench[-1] if self.environment.in_contact else ZERO6
+        The plant logged each sub-step's wrench of the environment (world frame, about the tip) and the tool's
+        rotation: into the tool frame with each rotation, [f, m] R (one stacked product), then into the sensor
+        frame by the fixed map of tool to sensor (the sensor sits on the tool's body)."""
+        wrenches, rotations = self.slave_plant.external_log
+        tool = np.matmul(wrenches.reshape(-1, 2, 3), rotations)  # rows [R^T f, R^T m]
+        self.jr3_slave.step_block(tool.reshape(-1, 6) @ self._tool_to_sensor_t, self.dt_sub)
+        self._true_tool_wrench = -wrenches[-1] if self.environment.in_contact else ZERO6
 
     # --- one control cycle ---------------------------------------------------------------------------------
 
@@ -280,9 +262,10 @@ class LockstepSimulation:
         plant = self.slave_plant
         p_tool, _, v_tool, _ = plant.frame_motion()
         reach = math.sqrt(float(v_tool.dot(v_tool))) * self.period_s + CONTACT_ARMING_DISTANCE_M
-        if self.environment.prepare_step(p_tool, reach):
-            self._substep = 0
-            plant.step(out_s.current_a, self.sim.substeps, self.dt_sub, external=self._contact)
+        env = self.environment
+        if env.prepare_step(p_tool, reach):  # the environment on the tool every sub-step, logged for the JR3
+            plant.step(out_s.current_a, self.sim.substeps, self.dt_sub, external=env.wrench_on_tool,
+                       log_external=True)
             self._feed_slave_jr3()
         else:  # nothing within reach this step: no wrench, the sensor reads its noise
             plant.step(out_s.current_a, self.sim.substeps, self.dt_sub)

@@ -138,6 +138,7 @@ class RobotPlant:
         self._twist = np.zeros(6)
         self._v_world, self._w_world = self._twist[:3], self._twist[3:]
         self._rows = np.zeros((0, n))
+        self._log = (np.zeros((0, 6)), np.zeros((0, 3, 3)))  # external_log
         self._row_pairs: list[tuple[np.ndarray, np.ndarray | None]] = []  # (row, next row) of the sub-steps
         self._lag_key = None
         self._lag = None
@@ -212,6 +213,7 @@ class RobotPlant:
         external: ExternalWrench | object | None = None,
         *,
         hold_external: bool = False,
+        log_external: bool = False,
     ) -> None:
         """Advance substeps x dt_substep [s] with the current command [A] (n,) held (saturated at the limits).
 
@@ -219,8 +221,9 @@ class RobotPlant:
         of that signature; it needs a wrench_frame. hold_external: call it once, at the start of the step with
         dt = the whole step, and hold its joint torque J^T wrench over the sub-steps (for a slow external agent
         such as the operator's arm, whose wrench and Jacobian change nothing within a step); otherwise it is
-        called every sub-step (contact). Raises UnsafeCommand for a non-finite command and SimulationError if
-        the state became non-finite (a diverging external model).
+        called every sub-step (contact). log_external: keep each sub-step's wrench and frame rotation
+        (external_log), for a sensor model fed the whole step afterwards. Raises UnsafeCommand for a non-finite
+        command and SimulationError if the state became non-finite (a diverging external model).
         """
         command = np.ascontiguousarray(current_command_a, dtype=float)
         if command.shape != (self.n,):
@@ -246,7 +249,7 @@ class RobotPlant:
 
         model, data, q, dq, state = self.model, self.data, self._q, self._dq, self._state
         aba, convention = pin.aba, pin.Convention.WORLD  # the convention given: Pinocchio resolves it faster
-        advance, add = _substep.advance, np.add
+        advance, add, add_jt_wrench = _substep.advance, np.add, _substep.add_jt_wrench
         gains = drive.friction_gains if drive.has_friction else None
         steps = self._row_pairs[:substeps]
         if gains is not None:
@@ -264,7 +267,8 @@ class RobotPlant:
         single = self.n == 1  # Pinocchio hands the Jacobian of a 1-DoF robot back as shape (6,)
         # each row: the torque of its sub-step: the drives' (current lag), plus friction at the sub-step's start
         # velocity, added by the previous sub-step's update (the first row's above), plus contact and stops
-        for tau, tau_next in steps:
+        log = self._external_log(substeps) if log_external and wrench_fn is not None else None
+        for i, (tau, tau_next) in enumerate(steps):
             if wrench_fn is not None:
                 # _frame_jacobian inlined: a method call per sub-step would cost as much as the product
                 J = jacobian(model, data, q, frame_id, lwa)  # (6, n), also updates the placement p, R
@@ -273,7 +277,14 @@ class RobotPlant:
                 J.dot(dq, out=twist)  # v, w
                 wrench = wrench_fn(p, R, v, w, dt)
                 if wrench is not None:
-                    add(tau, J.T.dot(wrench), tau)
+                    try:
+                        add_jt_wrench(tau, J, wrench)  # tau += J^T wrench
+                    except (TypeError, ValueError):  # not a float64 array of 6: convert, or say what was wrong
+                        wrench = self._wrench_array(wrench)
+                        add_jt_wrench(tau, J, wrench)
+                if log is not None:
+                    log[0][i] = 0.0 if wrench is None else wrench
+                    log[1][i] = R
             if armed:
                 self._add_stop_torque(armed, tau)
             ddq = aba(model, data, q, dq, tau, convention)
@@ -294,6 +305,25 @@ class RobotPlant:
             raise ValueError("plant: frame_motion needs a wrench_frame at construction")
         self._frame_jacobian()
         return self._p_world.copy(), self._R_world.copy(), self._v_world.copy(), self._w_world.copy()
+
+    @property
+    def external_log(self) -> tuple[np.ndarray, np.ndarray]:
+        """(wrenches (S, 6) [N, N m], rotations (S, 3, 3)) of the sub-steps of the last step run with
+        log_external: each sub-step's external wrench (world frame, at the frame origin; zero for None) and the
+        frame's rotation R_world_frame it was computed at. Views, overwritten by the next logged step."""
+        return self._log
+
+    def _external_log(self, substeps: int) -> tuple[np.ndarray, np.ndarray]:
+        if self._log[0].shape[0] != substeps:
+            self._log = (np.zeros((substeps, 6)), np.tile(np.eye(3), (substeps, 1, 1)))
+        return self._log
+
+    @staticmethod
+    def _wrench_array(wrench) -> np.ndarray:
+        a = np.ascontiguousarray(wrench, dtype=float)
+        if a.shape != (6,):
+            raise ValueError(f"plant: the external wrench must be 6 numbers [fx, fy, fz, mx, my, mz], got {wrench!r}")
+        return a
 
     def _frame_jacobian(self) -> np.ndarray:
         """The wrench frame's Jacobian (6, n) at the current q (LOCAL_WORLD_ALIGNED); updates the placement
