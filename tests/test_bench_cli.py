@@ -20,11 +20,23 @@ def test_bench_control_prints_the_step_figures(capsys):
 
 
 def test_bench_sim_reports_a_realtime_factor_per_scenario(capsys):
-    assert cli.main(["bench", "sim", "--json", "--seconds", "0.2", "--sim", str(ROOT / "config/sim.toml"), *CONFIGS]) == 0
+    assert cli.main(["bench", "sim", "--json", "--seconds", "0.2", "--repeat", "2", "--sim",
+                     str(ROOT / "config/sim.toml"), *CONFIGS]) == 0
     result = json.loads(capsys.readouterr().out)
     assert set(result["scenarios"]) == {"free-space", "exploration", "screwing"}
-    assert all(v[p]["cycles"] == 200 and v[p]["realtime_factor"] > 0
-               for v in result["scenarios"].values() for p in ("1p", "2p"))
+    for v in result["scenarios"].values():
+        for p in ("1p", "2p"):
+            r = v[p]
+            assert r["cycles"] == 200 and len(r["wall_times_s"]) == 2
+            assert 0 < r["realtime_factor"] <= r["realtime_factor_best"]  # the median is never above the best
+
+
+def test_bench_sim_refuses_a_bad_repeat(capsys):
+    try:
+        cli.main(["bench", "sim", "--repeat", "0"])
+    except SystemExit as exc:
+        assert exc.code == 2
+    assert "--repeat = 0: allowed 1 to 20" in capsys.readouterr().err
 
 
 def test_bench_refuses_too_few_steps(capsys):

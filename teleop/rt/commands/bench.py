@@ -16,16 +16,24 @@ from teleop.rt.config import (
 MIN_STEPS = 10000
 
 
-def _steps(text: str) -> int:
+def _integer_option(option: str, allowed: str, ok, why: str = ""):
+    """An argparse type: an integer for which ok(n) holds, else an error naming the option, value and range."""
     import argparse
 
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--steps = {text!r}: expected an integer >= {MIN_STEPS}") from None
-    if n < MIN_STEPS:
-        raise argparse.ArgumentTypeError(f"--steps = {n}: allowed >= {MIN_STEPS} (percentiles need the samples)")
-    return n
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} = {text!r}: expected an integer, allowed {allowed}") from None
+        if not ok(n):
+            raise argparse.ArgumentTypeError(f"{option} = {n}: allowed {allowed}{why}")
+        return n
+
+    return parse
+
+
+_steps = _integer_option("--steps", f">= {MIN_STEPS}", lambda n: n >= MIN_STEPS, " (percentiles need the samples)")
+_repeats = _integer_option("--repeat", "1 to 20", lambda n: 1 <= n <= 20)
 
 
 def register(sub) -> None:
@@ -42,6 +50,8 @@ def register(sub) -> None:
     m.add_argument("--slave", type=Path, default=DEFAULT_SLAVE_CONFIG)
     m.add_argument("--sim", type=Path, default=DEFAULT_SIM_CONFIG)
     m.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per scenario (> 0)")
+    m.add_argument("--repeat", type=_repeats, default=3,
+                   help="runs of each scenario and mode; the median and the best are reported (1-20)")
     m.add_argument("--json", action="store_true", help="print exactly one JSON object")
     p.set_defaults(func=run)
 
@@ -75,6 +85,7 @@ def run(args) -> int:
 def run_sim(args) -> int:
     """Each scenario's first `--seconds`, no recording: wall time per simulated cycle and the real-time factor."""
     import math
+    import statistics
     import time
 
     from teleop.errors import ConfigError
@@ -88,23 +99,29 @@ def run_sim(args) -> int:
         raise ConfigError(f"--seconds = {args.seconds!r}: allowed a finite number > 0")
     master, slave = load_master_config(args.master), load_slave_config(args.slave)
     sim = build(SimConfig, read_toml(args.sim), str(args.sim))
-    result = {"seconds_per_scenario": args.seconds, "substeps": sim.substeps, "scenarios": {}}
+    result = {"seconds_per_scenario": args.seconds, "substeps": sim.substeps, "repeat": args.repeat, "scenarios": {}}
     from teleop.sim_hw.lockstep_parallel import run_parallel
 
     for name, scenario in sorted(SCENARIOS.items()):
         entry = {}
         for processes in (1, 2):
-            simulation = LockstepSimulation(master, slave, sim, scenario)
-            n = cycles_for(args.seconds, simulation.period_s)
-            t0 = time.perf_counter()
-            if processes == 1:
-                simulation.run(n)
-            else:
-                run_parallel(simulation, n)
-            wall = time.perf_counter() - t0
+            walls = []
+            for _ in range(args.repeat):  # this machine's speed varies between runs: the median and the best
+                simulation = LockstepSimulation(master, slave, sim, scenario)
+                n = cycles_for(args.seconds, simulation.period_s)
+                t0 = time.perf_counter()
+                if processes == 1:
+                    simulation.run(n)
+                else:
+                    run_parallel(simulation, n)
+                walls.append(time.perf_counter() - t0)
+            wall, best = statistics.median(walls), min(walls)
+            sim_s = n * simulation.period_s
             entry[f"{processes}p"] = {"cycles": n, "wall_time_s": round(wall, 3),
                                       "us_per_cycle": round(wall / n * 1e6, 1),
-                                      "realtime_factor": round(n * simulation.period_s / wall, 3)}
+                                      "realtime_factor": round(sim_s / wall, 3),
+                                      "realtime_factor_best": round(sim_s / best, 3),
+                                      "wall_times_s": [round(w, 3) for w in walls]}
         result["scenarios"][name] = entry
     for p in ("1p", "2p"):
         result[f"realtime_factor_min_{p}"] = min(v[p]["realtime_factor"] for v in result["scenarios"].values())
@@ -112,9 +129,10 @@ def run_sim(args) -> int:
         print(json.dumps(result))
         return 0
     print(f"lockstep simulation, {args.seconds:g} s of each scenario, {sim.substeps} plant sub-steps per cycle, "
-          "recording every cycle in memory:")
+          f"recording every cycle in memory; median (best) of {args.repeat} runs:")
     for name, v in result["scenarios"].items():
         one, two = v["1p"], v["2p"]
-        print(f"  {name:12s} one process {one['us_per_cycle']:7.1f} us/cycle ({one['realtime_factor']:5.2f}x)   "
-              f"two processes {two['us_per_cycle']:7.1f} us/cycle ({two['realtime_factor']:5.2f}x real time)")
+        print(f"  {name:12s} one process {one['us_per_cycle']:7.1f} us/cycle ({one['realtime_factor']:5.2f}x, "
+              f"{one['realtime_factor_best']:5.2f}x)   two processes {two['us_per_cycle']:7.1f} us/cycle "
+              f"({two['realtime_factor']:5.2f}x, {two['realtime_factor_best']:5.2f}x real time)")
     return 0
