@@ -111,7 +111,7 @@ class ConfigurationControl:
     def newton_step(self, jacobian: np.ndarray, error, swivel_distance_m: float) -> tuple[np.ndarray, float]:
         """(dq (7,) [rad] before the step limit, lambda) of one damped Newton step.
 
-        jacobian: the (7, 7) augmented Jacobian, whose psi row is scaled in place near a swivel singularity;
+        jacobian: the (7, 7) augmented Jacobian (near a swivel singularity a copy with its psi row scaled is used);
         error: the task error (7,) [m, rad]; swivel_distance_m: distance to the nearer swivel singularity.
         """
         jac = jacobian
@@ -119,6 +119,7 @@ class ConfigurationControl:
         lam_sq = 0.0
         r = swivel_distance_m / self._swivel_threshold
         if r < 1.0:
+            jac = jac.copy()  # the caller's Jacobian stays unscaled
             jac[6] *= r
             e6 *= r
             lam_sq = self._damping_max_sq * (1.0 - r * r)
@@ -154,9 +155,9 @@ class ConfigurationControl:
                 f"configuration control target must be finite with a non-zero quaternion; got p = {p_target!r}, "
                 f"Q = {q_target!r}, psi = {psi_target!r}"
             )
-        q_t = np.array((qw / norm, qx / norm, qy / norm, qz / norm))
+        q_t = (qw / norm, qx / norm, qy / norm, qz / norm)  # floats: the error below stays on floats
         evaluate = self.kinematics.evaluate_raw
-        error_vector = quat.error_vector
+        error_floats = quat.error_floats
         newton_step = self.newton_step
         q_min, q_max, max_step = self._q_min, self._q_max, self._max_step
         q = clip(np.asarray(q0, dtype=float), q_min, q_max)
@@ -169,10 +170,10 @@ class ConfigurationControl:
         while iterations < max_iterations:
             iterations += 1
             p, q_tool, psi, jac, elbow_offset, wrist_offset = evaluate(q)
-            jac_evaluated = jac.copy()  # newton_step may scale its psi row in place
+            jac_evaluated = jac  # fresh from evaluate; newton_step does not change it
             x, y, z = p.tolist()
             ex, ey, ez = px - x, py - y, pz - z
-            rx, ry, rz = error_vector(q_t, q_tool).tolist()
+            rx, ry, rz = error_floats(q_t, q_tool)
             e_psi = wrap_angle(psi_t - psi)
             e_p = math.sqrt(ex * ex + ey * ey + ez * ez)
             e_r = math.sqrt(rx * rx + ry * ry + rz * rz)

@@ -41,10 +41,25 @@ class PositionBasedImpedance:
 
     def reset(self) -> None:
         """No displacement, at rest: the compliant frame equals the desired frame."""
-        self.p_dc = np.zeros(3)
-        self.v_dc = np.zeros(3)
+        self._p_dc = [0.0, 0.0, 0.0]  # the state as floats: the step does scalar arithmetic on it
+        self._v_dc = [0.0, 0.0, 0.0]
+        self._omega_dc = [0.0, 0.0, 0.0]
         self.quat_dc = quat.IDENTITY.copy()
-        self.omega_dc = np.zeros(3)
+
+    @property
+    def p_dc(self) -> np.ndarray:
+        """Position displacement p_dc [m] (3,), world frame (a copy)."""
+        return np.array(self._p_dc)
+
+    @property
+    def v_dc(self) -> np.ndarray:
+        """Its rate p_dc' [m/s] (3,) (a copy)."""
+        return np.array(self._v_dc)
+
+    @property
+    def omega_dc(self) -> np.ndarray:
+        """Angular velocity of the displacement w_dc [rad/s] (3,), world frame (a copy)."""
+        return np.array(self._omega_dc)
 
     def rotational_spring_torque(self) -> np.ndarray:
         """K_o eps_dc = 2 E^T(eta, eps) K'_o eps [N m] (3,), the spring term of (9) with (10)-(11)."""
@@ -67,22 +82,26 @@ class PositionBasedImpedance:
         Scalar arithmetic over the six axes: several times cheaper than numpy on (6,) arrays.
         """
         quat_dc = self.quat_dc.tolist()
-        phi = quat.to_rotation_vector(quat_dc).tolist()
+        phi = quat.rotation_vector_of(*quat_dc)
         spring = self._spring_torque(quat_dc)
         u = wrench.tolist()
+        k_rot = self._k_rot
         for i in range(3):  # the held correction: true spring minus the linear spring of the ZOH
-            u[3 + i] += self._k_rot[i] * phi[i] - spring[i]
-        x = self.p_dc.tolist() + phi
-        v = self.v_dc.tolist() + self.omega_dc.tolist()
+            u[3 + i] += k_rot[i] * phi[i] - spring[i]
+        x = self._p_dc + list(phi)
+        v = self._v_dc + self._omega_dc
         x_next, v_next = [], []
         for (a11, a12, a21, a22, b1, b2), xi, vi, ui in zip(self._coeffs, x, v, u):
             x_next.append(a11 * xi + a12 * vi + b1 * ui)
             v_next.append(a21 * xi + a22 * vi + b2 * ui)
-        self.p_dc = np.array(x_next[:3])
-        self.v_dc = np.array(v_next[:3])
-        self.omega_dc = np.array(v_next[3:])
-        dphi = np.array((x_next[3] - phi[0], x_next[4] - phi[1], x_next[5] - phi[2]))
-        self.quat_dc = quat.normalize(quat.multiply(quat.from_rotation_vector(dphi), quat_dc))
-        p_c = p_d - self.p_dc
-        quat_c = quat.multiply_conjugate_left(self.quat_dc, quat_d)
+        self._p_dc = x_next[:3]
+        self._v_dc = v_next[:3]
+        self._omega_dc = v_next[3:]
+        dq = quat.quaternion_of(x_next[3] - phi[0], x_next[4] - phi[1], x_next[5] - phi[2])
+        w, qx, qy, qz = quat.normalized(*quat.hamilton(*dq, *quat_dc))
+        self.quat_dc = np.array((w, qx, qy, qz))
+        dx, dy, dz = x_next[:3]
+        px, py, pz = p_d.tolist()
+        p_c = np.array((px - dx, py - dy, pz - dz))
+        quat_c = np.array(quat.hamilton(w, -qx, -qy, -qz, *quat_d.tolist()))  # Q_dc^-1 * Q_d
         return p_c, quat_c

@@ -21,18 +21,20 @@ IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 IDENTITY.setflags(write=False)
 
 
+def hamilton(aw, ax, ay, az, bw, bx, by, bz) -> tuple[float, float, float, float]:
+    """The Hamilton product a * b of two quaternions given as floats, as four floats (the scalar kernel of
+    multiply and its variants, for hot paths that stay on floats)."""
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
 def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a * b, shape (4,)."""
-    aw, ax, ay, az = floats(a)
-    bw, bx, by, bz = floats(b)
-    return np.array(
-        (
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        )
-    )
+    return np.array(hamilton(*floats(a), *floats(b)))
 
 
 def conjugate(q: np.ndarray) -> np.ndarray:
@@ -43,40 +45,27 @@ def conjugate(q: np.ndarray) -> np.ndarray:
 
 def multiply_conjugate(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a * b^-1 for unit quaternions, in one product."""
-    aw, ax, ay, az = floats(a)
     bw, bx, by, bz = floats(b)
-    bx, by, bz = -bx, -by, -bz
-    return np.array(
-        (
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        )
-    )
+    return np.array(hamilton(*floats(a), bw, -bx, -by, -bz))
 
 
 def multiply_conjugate_left(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a^-1 * b for unit quaternions, in one product."""
     aw, ax, ay, az = floats(a)
-    bw, bx, by, bz = floats(b)
-    return np.array(
-        (
-            aw * bw + ax * bx + ay * by + az * bz,
-            aw * bx - ax * bw - ay * bz + az * by,
-            aw * by + ax * bz - ay * bw - az * bx,
-            aw * bz - ax * by + ay * bx - az * bw,
-        )
-    )
+    return np.array(hamilton(aw, -ax, -ay, -az, *floats(b)))
 
 
 def normalize(q: np.ndarray) -> np.ndarray:
     """q / |q|; raises ValueError for a zero or non-finite quaternion."""
-    w, x, y, z = floats(q)
+    return np.array(normalized(*floats(q)))
+
+
+def normalized(w: float, x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    """normalize of a quaternion given as floats, as four floats."""
     n = math.sqrt(w * w + x * x + y * y + z * z)
     if not (n > 1e-12 and math.isfinite(n)):
-        raise ValueError(f"cannot normalise quaternion {q!r}: norm {n}")
-    return np.array((w / n, x / n, y / n, z / n))
+        raise ValueError(f"cannot normalise quaternion {(w, x, y, z)!r}: norm {n}")
+    return w / n, x / n, y / n, z / n
 
 
 def positive_scalar(q: np.ndarray) -> np.ndarray:
@@ -84,30 +73,44 @@ def positive_scalar(q: np.ndarray) -> np.ndarray:
     return -q if q[0] < 0.0 else q
 
 
-def from_rotation_vector(rv: np.ndarray) -> np.ndarray:
-    """exp: rotation vector [rad] (axis * angle) -> unit quaternion."""
-    x, y, z = floats(rv)
+def quaternion_of(x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    """from_rotation_vector of a rotation vector given as floats, as four floats."""
     angle = math.sqrt(x * x + y * y + z * z)
     half = 0.5 * angle
     # sin(h)/angle, with its series near zero so that tiny rotations stay exact
     k = math.sin(half) / angle if angle > 1e-8 else 0.5 - angle * angle / 48.0
-    return np.array((math.cos(half), k * x, k * y, k * z))
+    return math.cos(half), k * x, k * y, k * z
 
 
-def to_rotation_vector(q: np.ndarray) -> np.ndarray:
-    """log: unit quaternion -> rotation vector [rad] of the shorter rotation, angle in [0, pi]."""
-    w, x, y, z = floats(q)
+def from_rotation_vector(rv: np.ndarray) -> np.ndarray:
+    """exp: rotation vector [rad] (axis * angle) -> unit quaternion."""
+    return np.array(quaternion_of(*floats(rv)))
+
+
+def rotation_vector_of(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """to_rotation_vector of a unit quaternion given as floats, as three floats."""
     if w < 0.0:
         w, x, y, z = -w, -x, -y, -z
     s = math.sqrt(x * x + y * y + z * z)
     angle = 2.0 * math.atan2(s, w)
     k = angle / s if s > 1e-8 else 2.0 / w  # series: angle ~ 2 s / w
-    return np.array((k * x, k * y, k * z))
+    return k * x, k * y, k * z
+
+
+def to_rotation_vector(q: np.ndarray) -> np.ndarray:
+    """log: unit quaternion -> rotation vector [rad] of the shorter rotation, angle in [0, pi]."""
+    return np.array(rotation_vector_of(*floats(q)))
+
+
+def error_floats(q_target, q) -> tuple[float, float, float]:
+    """error_vector as three floats (for hot paths that stay on floats)."""
+    bw, bx, by, bz = floats(q)
+    return rotation_vector_of(*hamilton(*floats(q_target), bw, -bx, -by, -bz))
 
 
 def error_vector(q_target: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Rotation vector [rad] of q_target * q^-1 (world frame): the rotation that takes q onto q_target."""
-    return to_rotation_vector(multiply_conjugate(q_target, q))
+    return np.array(error_floats(q_target, q))
 
 
 def integrate_world(q: np.ndarray, omega_world: np.ndarray, dt: float) -> np.ndarray:

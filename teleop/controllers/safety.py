@@ -42,9 +42,10 @@ def require_within(name: str, values: np.ndarray, lo: np.ndarray, hi: np.ndarray
                    joint_names: tuple[str, ...] | None = None) -> np.ndarray:
     """values unchanged if finite and lo - tolerance <= values <= hi + tolerance, else UnsafeCommand (for
     measured state). NaN fails the comparison, so one pass checks both."""
-    inside = (values >= lo - tolerance) & (values <= hi + tolerance) if tolerance else (values >= lo) & (values <= hi)
-    if np.count_nonzero(inside) < inside.size:  # NaN compares false: caught here too
+    lo_t, hi_t = (lo - tolerance, hi + tolerance) if tolerance else (lo, hi)
+    if np.count_nonzero(clip(values, lo_t, hi_t) - values):  # zero inside; NaN (nonzero) for NaN
         require_finite(name, values)
+        inside = (values >= lo_t) & (values <= hi_t)
         i = int(np.flatnonzero(~inside)[0])
         who = joint_names[i] if joint_names else str(i)
         slack = f" (tolerance {tolerance:g})" if tolerance else ""
