@@ -125,6 +125,7 @@ class Jr3Model:
         self._blocks: dict[int, np.ndarray] = {}  # K -> the map of a block of K samples (_block_matrix)
         self._x = np.zeros(self._ns + 6 + 6 * _MAX_BLOCK)  # [z, u_prev, u_0 .. u_(K-1)] (see _filter)
         self._z_next = np.zeros(self._ns)
+        self._input_views: dict[int, np.ndarray] = {}
         self.cutoff_hz = cutoff_hz
 
     def reset(self, wrench_sensor: np.ndarray | None = None) -> None:
@@ -214,9 +215,12 @@ class Jr3Model:
             self._filter(len(block))
 
     def _inputs(self, k: int) -> np.ndarray:
-        """The (k, 6) view of the input buffer where a block's samples u_0 .. u_(k-1) go."""
-        ns = self._ns
-        return self._x[ns + 6:ns + 6 + 6 * k].reshape(k, 6)
+        """The (k, 6) view of the input buffer where a block's samples u_0 .. u_(k-1) go (kept per k)."""
+        view = self._input_views.get(k)
+        if view is None:
+            ns = self._ns
+            view = self._input_views[k] = self._x[ns + 6:ns + 6 + 6 * k].reshape(k, 6)
+        return view
 
     def _filter(self, k: int) -> None:
         """The filter over the k samples in the input buffer, k <= _MAX_BLOCK.
