@@ -68,6 +68,11 @@ class MasterPipeline:
         self.joint_control = ComputedTorque(cfg.joint_control, model)
         self._sensor_id = model.frame_id("sensor")
         self._handle_id = model.frame_id("handle")
+        # references into the data's frame placements, which follow every kinematics update (no accessor call
+        # per cycle); the robot model keeps its data alive
+        sensor, handle = model.data.oMf[self._sensor_id], model.data.oMf[self._handle_id]
+        self._R_world_sensor, self._p_world_sensor = sensor.rotation, sensor.translation
+        self._p_world_handle = handle.translation
         self._names = tuple(j.name for j in model.joints)
         self._q_min, self._q_max = model.limits.position_min_rad, model.limits.position_max_rad
         self.reset(self.kinematics.home_q())
@@ -83,11 +88,8 @@ class MasterPipeline:
 
     def sensor_wrench_to_world(self, q: np.ndarray, wrench_sensor: np.ndarray) -> np.ndarray:
         """Operator wrench [N, N m] (6,) from the JR3 frame to the world frame, moments about the handle centre."""
-        data = self.model.data
-        pin.framesForwardKinematics(self.model.model, data, q)
-        oMs = data.oMf[self._sensor_id]
-        return sensor_wrench_to_world(oMs.rotation, oMs.translation - data.oMf[self._handle_id].translation,
-                                      wrench_sensor)
+        pin.framesForwardKinematics(self.model.model, self.model.data, q)
+        return sensor_wrench_to_world(self._R_world_sensor, self._p_world_sensor - self._p_world_handle, wrench_sensor)
 
     def step(self, q: np.ndarray, dq: np.ndarray, wrench_sensor: np.ndarray, wrench_feedback: np.ndarray,
              feedback_gain: float = 1.0) -> MasterOutput:

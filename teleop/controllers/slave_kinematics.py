@@ -84,6 +84,13 @@ class SlaveKinematics:
         if self._shoulder_fixed:
             pin.framesForwardKinematics(self._model, self._data, pin.neutral(self._model))
             self._p_shoulder = tuple(self._data.oMf[self._shoulder].translation.tolist())
+        # references into the data's frame placements, which follow every kinematics update: reading them costs
+        # no accessor call (data.oMf[i] and .translation are a microsecond each); the robot model keeps data alive
+        oMf = self._data.oMf
+        self._tool_placement = oMf[self._tool]
+        self._p_elbow = oMf[self._elbow].translation
+        self._p_wrist = oMf[self._wrist].translation
+        self._p_shoulder_moving = None if self._shoulder_fixed else oMf[self._shoulder].translation
         # scratch: the translational Jacobians of E, W (and S) stacked, so that dpsi/dq is one product
         self._point_jacobians = np.zeros((6 if self._shoulder_fixed else 9, TASK_DIM))
 
@@ -106,14 +113,13 @@ class SlaveKinematics:
         model, data = self._model, self._data
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
-        oMf = data.oMf
-        p, q_tool = _pose(oMf[self._tool])
-        ex, ey, ez = oMf[self._elbow].translation.tolist()
-        wx, wy, wz = oMf[self._wrist].translation.tolist()
+        p, q_tool = _pose(self._tool_placement)
+        ex, ey, ez = self._p_elbow.tolist()
+        wx, wy, wz = self._p_wrist.tolist()
         if self._shoulder_fixed:
             sx, sy, sz = self._p_shoulder
         else:
-            sx, sy, sz = oMf[self._shoulder].translation.tolist()
+            sx, sy, sz = self._p_shoulder_moving.tolist()
         psi, g_d, g_w, elbow_offset, wrist_offset = swivel_terms(
             (ex - sx, ey - sy, ez - sz), (wx - sx, wy - sy, wz - sz), self.reference_vector
         )
@@ -134,26 +140,25 @@ class SlaveKinematics:
     def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """(p_world_tool (3,) [m], q_world_tool (4,) [w, x, y, z], psi [rad]) at q, without Jacobians."""
         pin.framesForwardKinematics(self._model, self._data, q)
-        oMf = self._data.oMf
-        p_s, p_e, p_w = self._points(oMf)
+        p_s, p_e, p_w = self._points()
         d = (p_e[0] - p_s[0], p_e[1] - p_s[1], p_e[2] - p_s[2])
         w = (p_w[0] - p_s[0], p_w[1] - p_s[1], p_w[2] - p_s[2])
-        p, q_tool = _pose(oMf[self._tool])
+        p, q_tool = _pose(self._tool_placement)
         return p, q_tool, swivel_psi(d, w, self.reference_vector)
 
     def points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World positions [m] of the shoulder S, elbow E and wrist W at q, each shape (3,)."""
         pin.framesForwardKinematics(self._model, self._data, q)
-        return tuple(np.array(p) for p in self._points(self._data.oMf))
+        return tuple(np.array(p) for p in self._points())
 
     def frame_position(self, q: np.ndarray, role: str) -> np.ndarray:
         """World position [m] of the frame configured for `role` ('tool', 'sensor', 'shoulder', ...), (3,)."""
         pin.framesForwardKinematics(self._model, self._data, q)
         return np.array(self._data.oMf[self.robot.frame_id(role)].translation)
 
-    def _points(self, oMf):
-        p_s = self._p_shoulder if self._shoulder_fixed else tuple(oMf[self._shoulder].translation.tolist())
-        return p_s, tuple(oMf[self._elbow].translation.tolist()), tuple(oMf[self._wrist].translation.tolist())
+    def _points(self):
+        p_s = self._p_shoulder if self._shoulder_fixed else self._p_shoulder_moving.tolist()
+        return p_s, self._p_elbow.tolist(), self._p_wrist.tolist()
 
 
 def _pose(placement: pin.SE3) -> tuple[np.ndarray, np.ndarray]:

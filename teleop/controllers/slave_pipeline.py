@@ -76,6 +76,8 @@ class SlavePipeline:
         self.clutch = Clutch(cfg.engagement)
         self.R_master_slave = self.clutch.R_sm.T.copy()
         self._sensor_id = model.frame_id("sensor")
+        sensor = model.data.oMf[self._sensor_id]  # references that follow each kinematics update (see SlaveKinematics)
+        self._R_world_sensor, self._p_world_sensor = sensor.rotation, sensor.translation
         self._names = tuple(j.name for j in model.joints)
         self._q_min, self._q_max = model.limits.position_min_rad, model.limits.position_max_rad
         self.reset(self.home_q())
@@ -111,8 +113,7 @@ class SlavePipeline:
         require_finite("dq", dq)
         require_finite("wrench", wrench_sensor)
         p_tool, quat_tool, psi = self.kinematics.forward(q)
-        oMs = self.model.data.oMf[self._sensor_id]
-        wrench = sensor_wrench_to_world(oMs.rotation, oMs.translation - p_tool, wrench_sensor)
+        wrench = sensor_wrench_to_world(self._R_world_sensor, self._p_world_sensor - p_tool, wrench_sensor)
 
         if command is None:
             p_des, quat_des = self.clutch.update(False, self.clutch.p_hold, self.clutch.quat_hold)
