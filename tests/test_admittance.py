@@ -80,3 +80,12 @@ def test_stable_for_any_positive_mass_and_damping(mass, damping):
     assert np.all(np.isfinite(a.p_ref)) and np.all(np.abs(a.v_ref) <= 5.0 / min(damping, 1e9) + 5.0 * DT / mass)
     assert abs(np.linalg.norm(a.quat_ref) - 1) < 1e-12
     del rng
+
+
+
+def test_wall_bits_are_in_wall_as_bits():
+    a = make()
+    for p in ([0.0, 0.0, 0.0], [HI[0] + 0.01, 0.0, 0.0], [HI[0] + 0.01, -10.0, 10.0], [0.0, -10.0, 0.0]):
+        a.reset(np.array(p), quat.IDENTITY)
+        assert a.wall_bits() == sum(1 << i for i, inside in enumerate(a.in_wall().tolist()) if inside)
+    assert a.wall_bits() == 0b010

@@ -55,6 +55,14 @@ class Admittance:
         """Per-axis bool (3,): the reference is beyond the workspace box on that axis."""
         return (self.p_ref > self.hi) | (self.p_ref < self.lo)
 
+    def wall_bits(self) -> int:
+        """in_wall as bits: bit i set when the reference is beyond the box on axis i (scalar, for the loop)."""
+        bits = 0
+        for i, (p, hi, lo) in enumerate(zip(self.p_ref.tolist(), self._hi, self._lo)):
+            if p > hi or p < lo:
+                bits |= 1 << i
+        return bits
+
     def step(self, wrench_net: np.ndarray) -> None:
         """Advance one sample with the net wrench h_ext - h_r [N, N m] (6,) held over it. Real-time safe.
 
@@ -82,4 +90,4 @@ class Admittance:
             dtheta.append(c[1] * w + c[4] * t)
             omega.append(c[3] * w + c[5] * t)
         self.omega_ref = np.array(omega)
-        self.quat_ref = quat.normalize(quat.multiply(quat.from_rotation_vector(np.array(dtheta)), self.quat_ref))
+        self.quat_ref = np.array(quat.normalized(*quat.hamilton(*quat.quaternion_of(*dtheta), *self.quat_ref.tolist())))

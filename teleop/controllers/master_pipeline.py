@@ -122,7 +122,6 @@ class MasterPipeline:
         tau = self.joint_control.torque(q, dq, q_ref, dq_ref, ddq_ref)
         tau, current, clipped_tau, clipped_cur = shape_torque(tau, self.tau, self.dt, self.model.limits)
         self.tau = tau
-        walls = adm.in_wall().tolist()
         return MasterOutput(
             current_a=current,
             torque_nm=tau,
@@ -132,6 +131,6 @@ class MasterPipeline:
             v_ref_m_s=adm.v_ref,
             omega_ref_rad_s=adm.omega_ref,
             wrench_operator=h_ext,
-            in_wall=walls[0] | (walls[1] << 1) | (walls[2] << 2),
+            in_wall=adm.wall_bits(),
             clipped=clipped_ref | (clipped_tau << 10) | (clipped_cur << 20),
         )

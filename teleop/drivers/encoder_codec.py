@@ -174,7 +174,8 @@ class VelocityEstimator:
         self.v = np.zeros_like(self.q_prev)
 
     def update(self, q: np.ndarray) -> np.ndarray:
-        """Velocity [rad/s] (n,) after the angles q [rad] of the next sample (a copy the caller may keep)."""
+        """Velocity [rad/s] (n,) after the angles q [rad] of the next sample: a fresh array each call (the
+        estimator never writes into it), which the caller may keep."""
         self.v = filtered_velocity(self.v, q, self.q_prev, self.period_s, self.alpha)
         self.q_prev = np.array(q, dtype=float)
-        return self.v.copy()
+        return self.v
