@@ -178,8 +178,7 @@ class RotationalIK:
         """
         q5, q8, q9, q10 = floats(q_rot_star)
         wx, wy, wz = floats(omega_ref_world)
-        e = quaternion.error_vector(np.asarray(quat_ref), np.array(_half_angle_quaternion(q5, q8, q9, q10)))
-        ex, ey, ez = e.tolist()
+        ex, ey, ez = quaternion.error_floats(quat_ref, _half_angle_quaternion(q5, q8, q9, q10))
         k = self._k_o
         d5, d8, d9, d10 = self._rates(q5, q8, q9, wx + k * ex, wy + k * ey, wz + k * ez)
         return (
