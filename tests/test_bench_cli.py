@@ -3,6 +3,8 @@
 import json
 from pathlib import Path
 
+import pytest
+
 from teleop.rt import cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,17 +33,13 @@ def test_bench_sim_reports_a_realtime_factor_per_scenario(capsys):
             assert 0 < r["realtime_factor"] <= r["realtime_factor_best"]  # the median is never above the best
 
 
-def test_bench_sim_refuses_a_bad_repeat(capsys):
-    try:
-        cli.main(["bench", "sim", "--repeat", "0"])
-    except SystemExit as exc:
-        assert exc.code == 2
-    assert "--repeat = 0: allowed 1 to 20" in capsys.readouterr().err
-
-
-def test_bench_refuses_too_few_steps(capsys):
-    try:
-        cli.main(["bench", "control", "--steps", "10"])
-    except SystemExit as exc:
-        assert exc.code == 2
-    assert "--steps = 10: allowed >= 10000" in capsys.readouterr().err
+@pytest.mark.parametrize("args, message", [
+    (["bench", "sim", "--repeat", "0"], "--repeat = 0: allowed 1 to 20"),
+    (["bench", "sim", "--repeat", "x"], "--repeat = 'x': expected an integer, allowed 1 to 20"),
+    (["bench", "control", "--steps", "10"], "--steps = 10: allowed >= 10000"),
+])
+def test_bench_refuses_bad_counts_naming_the_option_and_the_range(args, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(args)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
