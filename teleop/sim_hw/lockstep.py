@@ -7,8 +7,10 @@ One control cycle k (t = k T), as the two nodes run it (DESIGN.md section 3):
   slave:  encoders -> q, q'; JR3 -> the tool's wrench on the environment; newest command from the link (held
           for hold_ms, then dropped: the clutch holds the pose); SlavePipeline.step -> currents; the measured
           wrench goes to the link
-  plants: `substeps` sub-steps each with the currents held; the operator acts on the handle and the environment
-          on the tool at every sub-step, and each JR3 model is fed the true wrench at its own 8 kHz.
+  plants: `substeps` sub-steps each with the currents held; the operator's wrench on the handle is evaluated
+          once per cycle and held over them; the environment acts on the tool at every sub-step of the cycles in
+          which the tool can reach an object (Environment.prepare_step; otherwise there is no wrench), and each
+          JR3 model is fed the true wrench of each sub-step at its own 8 kHz (a cycle's samples at once).
 Nothing sleeps; nothing reads a clock. The hand's mass rides on the handle body of the master plant; its
 inertia enters the master JR3's reading (the sensor sits between hand and handle).
 """

@@ -10,8 +10,10 @@ sub-steps (10 x 100 us per 1 ms control cycle) and advances, per sub-step:
    joints as J^T wrench (None for no wrench at all skips that product). An environment passes its bound
    method, e.g. `environment.wrench_on_tool`; an object with a method `wrench_on_tool` is accepted too. It is
    called exactly once per sub-step, in time order, with the state at the start of the sub-step, so it may
-   advance its own state by dt. p, R, v, w are the plant's buffers, valid during the call: copy what is
-   kept. The controllers' h (tool on environment) is minus this wrench;
+   advance its own state by dt (with hold_external: once per step, dt the whole step, its J^T wrench held).
+   p, R, v, w are the plant's buffers, valid during the call: copy what is kept. With log_external each
+   sub-step's wrench and R are kept for a sensor model (external_log). The controllers' h (tool on
+   environment) is minus this wrench;
 2. the joint torque: drive torque (current lag, see drive_model) + friction + end stops + J^T wrench;
 3. ABA on the plant's own copy of the model, whose armature is the reflected rotor inertia N^2 J_rotor;
 4. semi-implicit (symplectic) Euler: dq += dt ddq, then q += dt dq (with the next sub-step's friction, one call
