@@ -167,3 +167,16 @@ def test_a_side_that_dies_ends_the_parallel_run_with_an_error_not_a_hang():
     simulation.slave_half = failing
     with pytest.raises(SimulationError, match="stopped before cycle 200"):
         run_parallel(simulation, 1000)
+
+
+def test_the_broad_phase_changes_nothing_the_record_is_the_same_as_evaluating_contact_every_sub_step(monkeypatch):
+    """Skipping the environment in steps where the tool cannot reach an object is exact: with the arming
+    distance so large that every step evaluates it, the record is the same bit for bit (approach, sponge press)."""
+    import teleop.sim_hw.lockstep as lockstep
+
+    scenario = exploration(presses=1)
+    cheap, _ = run(scenario, duration=4.5)
+    monkeypatch.setattr(lockstep, "CONTACT_ARMING_DISTANCE_M", 1e9)
+    always, _ = run(scenario, duration=4.5)
+    assert cheap.env_in_contact.any() and not cheap.env_in_contact.all()  # both kinds of step were run
+    assert cheap.equal(always), cheap.first_difference(always)
