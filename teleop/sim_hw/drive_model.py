@@ -32,11 +32,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from teleop.controllers.robot_spec import JointSpec
+from teleop.sim_hw import _substep
 
 CURRENT_LOOP_BANDWIDTH_HZ = 2500.0
-
-from teleop.controllers.vector_ops import clip
-from teleop.sim_hw import _substep
 
 
 def _ro(a: np.ndarray) -> np.ndarray:
@@ -70,7 +68,6 @@ class DriveModel:
         self.time_constant_s = 1.0 / (2.0 * math.pi * current_loop_bandwidth_hz)
         self.torque_per_amp_nm = _ro(np.array([j.torque_per_amp_nm for j in joints], dtype=float))
         self.current_limit_a = _ro(np.array([j.current_limit_a for j in joints], dtype=float))
-        self._neg_current_limit_a = _ro(-self.current_limit_a)
         coulomb = np.array([j.coulomb_friction_nm for j in joints], dtype=float)
         viscous = np.array([j.viscous_friction_nm_s_per_rad for j in joints], dtype=float)
         if not friction:
@@ -93,10 +90,6 @@ class DriveModel:
         self.friction_gains[2 * n:] = coulomb
 
     # --- current loop --------------------------------------------------------------------------------------
-
-    def saturate(self, command_a: np.ndarray) -> np.ndarray:
-        """The current command [A] (n,) limited to +-current_limit_a (a new array)."""
-        return clip(command_a, self._neg_current_limit_a, self.current_limit_a)
 
     def lag_factors(self, dt: float, substeps: int) -> tuple[np.ndarray, float]:
         """The lag over sub-steps of dt [s]: ((tau/dt)(1 - a) a^k for k = 0..substeps-1, shape (substeps, 1),

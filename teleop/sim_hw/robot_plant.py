@@ -141,7 +141,7 @@ class RobotPlant:
         self._v_world, self._w_world = self._twist[:3], self._twist[3:]
         self._rows = np.zeros((0, n))
         self._log = (np.zeros((0, 6)), np.zeros((0, 3, 3)))  # external_log
-        self._row_pairs: list[tuple[np.ndarray, np.ndarray | None]] = []  # (row, next row) of the sub-steps
+        self._steps: list[tuple[np.ndarray, np.ndarray | None]] = []  # (row, next row) of each sub-step
         self._lag_key = None
         self._lag = None
         if self.frame_id is not None:
@@ -253,10 +253,9 @@ class RobotPlant:
         aba, convention = pin.aba, pin.Convention.WORLD  # the convention given: Pinocchio resolves it faster
         advance, add, add_jt_wrench = _substep.advance, np.add, _substep.add_jt_wrench
         gains = drive.friction_gains if drive.has_friction else None
-        steps = self._row_pairs[:substeps]
+        steps = self._steps
         if gains is not None:
             _substep.add_friction(dq, steps[0][0], gains)
-        steps[-1] = (steps[-1][0], None)  # the last sub-step has no next one to add friction to
         wrench = None
         if wrench_fn is not None and hold_external:
             J = self._frame_jacobian()
@@ -350,9 +349,9 @@ class RobotPlant:
             return
         if self._rows.shape[0] < substeps:
             self._rows = np.zeros((substeps, self.n))
-            views = list(self._rows)
-            self._row_pairs = list(zip(views, views[1:] + [None]))
         self._active_rows = self._rows[:substeps]
+        rows = list(self._active_rows)
+        self._steps = list(zip(rows, rows[1:] + [None]))  # the last sub-step has no next one to add friction to
         self._lag = self.drive.lag_factors(dt, substeps)
         self._lag_key = (substeps, dt)
         self.drive.prepare_friction(dt)
