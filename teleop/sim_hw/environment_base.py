@@ -42,8 +42,8 @@ class Environment(ABC):
         """Wrench (6,) [N, N m] the environment applies on the tool: world frame, about the tool tip."""
 
     def reset(self) -> None:
-        """Back to the initial state (no contact, no stored deflection)."""
-        self.in_contact = False
+        """Back to the initial state (no contact, no stored deflection); a model with more state extends it."""
+        self.leave()
 
     def clearance_m(self, p) -> float:
         """A lower bound [m] of the distance from a tip at p (3,) [m] to where this model exerts a wrench (0

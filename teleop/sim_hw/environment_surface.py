@@ -33,11 +33,6 @@ class SurfaceContact(Environment):
     def _surface(self, px: float, py: float, pz: float):
         """(depth [m], nx, ny, nz) of a tip at (px, py, pz) inside the body, or None outside it."""
 
-    def reset(self) -> None:
-        super().reset()
-        if self._friction is not None:
-            self._friction.release()
-
     def leave(self) -> None:
         self.in_contact = False
         if self._friction is not None:
