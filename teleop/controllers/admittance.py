@@ -52,11 +52,12 @@ class Admittance:
         self.omega_ref = np.zeros(3)
 
     def in_wall(self) -> np.ndarray:
-        """Per-axis bool (3,): the reference is beyond the workspace box on that axis."""
-        return (self.p_ref > self.hi) | (self.p_ref < self.lo)
+        """Per-axis bool (3,): the reference is beyond the workspace box on that axis (wall_bits as an array)."""
+        bits = self.wall_bits()
+        return np.array([bool(bits >> i & 1) for i in range(3)])
 
     def wall_bits(self) -> int:
-        """in_wall as bits: bit i set when the reference is beyond the box on axis i (scalar, for the loop)."""
+        """Bit i set when the reference is beyond the workspace box on axis i (scalars: cheap in the loop)."""
         bits = 0
         for i, (p, hi, lo) in enumerate(zip(self.p_ref.tolist(), self._hi, self._lo)):
             if p > hi or p < lo:

@@ -98,10 +98,9 @@ class PositionBasedImpedance:
         self._v_dc = v_next[:3]
         self._omega_dc = v_next[3:]
         dq = quat.quaternion_of(x_next[3] - phi[0], x_next[4] - phi[1], x_next[5] - phi[2])
-        w, qx, qy, qz = quat.normalized(*quat.hamilton(*dq, *quat_dc))
-        self.quat_dc = np.array((w, qx, qy, qz))
+        self.quat_dc = np.array(quat.normalized(*quat.hamilton(*dq, *quat_dc)))
         dx, dy, dz = x_next[:3]
         px, py, pz = p_d.tolist()
         p_c = np.array((px - dx, py - dy, pz - dz))
-        quat_c = np.array(quat.hamilton(w, -qx, -qy, -qz, *quat_d.tolist()))  # Q_dc^-1 * Q_d
+        quat_c = quat.multiply_conjugate_left(self.quat_dc, quat_d)  # Q_dc^-1 * Q_d
         return p_c, quat_c

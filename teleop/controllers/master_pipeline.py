@@ -66,13 +66,10 @@ class MasterPipeline:
         self.admittance = Admittance(cfg.admittance, cfg.workspace, self.lo, self.hi, self.dt)
         self.rotational_ik = RotationalIK(cfg.inverse_kinematics)
         self.joint_control = ComputedTorque(cfg.joint_control, model)
-        self._sensor_id = model.frame_id("sensor")
-        self._handle_id = model.frame_id("handle")
-        # references into the data's frame placements, which follow every kinematics update (no accessor call
-        # per cycle); the robot model keeps its data alive
-        sensor, handle = model.data.oMf[self._sensor_id], model.data.oMf[self._handle_id]
+        # placements that follow every kinematics update (RobotModel.placement): no accessor call per cycle
+        sensor = model.placement("sensor")
         self._R_world_sensor, self._p_world_sensor = sensor.rotation, sensor.translation
-        self._p_world_handle = handle.translation
+        self._p_world_handle = model.placement("handle").translation
         self._names = tuple(j.name for j in model.joints)
         self._q_min, self._q_max = model.limits.position_min_rad, model.limits.position_max_rad
         self.reset(self.kinematics.home_q())

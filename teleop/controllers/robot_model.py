@@ -107,6 +107,13 @@ class RobotModel:
         """Pinocchio id of the frame configured for `role` ('tool', 'sensor', 'shoulder', ...)."""
         return self._frame_ids[role]
 
+    def placement(self, role: str) -> pin.SE3:
+        """The placement (world frame) of the frame configured for `role` in this model's `data`: a reference,
+        not a copy, so it and its .rotation / .translation arrays follow every kinematics update on `data`, for
+        as long as this model lives. Hot loops keep it rather than index data.oMf every cycle (each accessor
+        call costs about a microsecond)."""
+        return self.data.oMf[self.frame_id(role)]
+
     @property
     def total_mass_kg(self) -> float:
         return float(sum(inertia.mass for inertia in self.model.inertias))

@@ -84,13 +84,11 @@ class SlaveKinematics:
         if self._shoulder_fixed:
             pin.framesForwardKinematics(self._model, self._data, pin.neutral(self._model))
             self._p_shoulder = tuple(self._data.oMf[self._shoulder].translation.tolist())
-        # references into the data's frame placements, which follow every kinematics update: reading them costs
-        # no accessor call (data.oMf[i] and .translation are a microsecond each); the robot model keeps data alive
-        oMf = self._data.oMf
-        self._tool_placement = oMf[self._tool]
-        self._p_elbow = oMf[self._elbow].translation
-        self._p_wrist = oMf[self._wrist].translation
-        self._p_shoulder_moving = None if self._shoulder_fixed else oMf[self._shoulder].translation
+        # placements that follow every kinematics update (RobotModel.placement): no accessor call per cycle
+        self._tool_placement = robot.placement("tool")
+        self._p_elbow = robot.placement("elbow").translation
+        self._p_wrist = robot.placement("wrist").translation
+        self._p_shoulder_moving = None if self._shoulder_fixed else robot.placement("shoulder").translation
         # scratch: the translational Jacobians of E, W (and S) stacked, so that dpsi/dq is one product
         self._point_jacobians = np.zeros((6 if self._shoulder_fixed else 9, TASK_DIM))
 
@@ -114,12 +112,7 @@ class SlaveKinematics:
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         p, q_tool = _pose(self._tool_placement)
-        ex, ey, ez = self._p_elbow.tolist()
-        wx, wy, wz = self._p_wrist.tolist()
-        if self._shoulder_fixed:
-            sx, sy, sz = self._p_shoulder
-        else:
-            sx, sy, sz = self._p_shoulder_moving.tolist()
+        (sx, sy, sz), (ex, ey, ez), (wx, wy, wz) = self._points()
         psi, g_d, g_w, elbow_offset, wrist_offset = swivel_terms(
             (ex - sx, ey - sy, ez - sz), (wx - sx, wy - sy, wz - sz), self.reference_vector
         )

@@ -75,8 +75,7 @@ class SlavePipeline:
         self.stiffness = StiffnessController(cfg.stiffness_control, model)
         self.clutch = Clutch(cfg.engagement)
         self.R_master_slave = self.clutch.R_sm.T.copy()
-        self._sensor_id = model.frame_id("sensor")
-        sensor = model.data.oMf[self._sensor_id]  # references that follow each kinematics update (see SlaveKinematics)
+        sensor = model.placement("sensor")  # follows each kinematics update (RobotModel.placement)
         self._R_world_sensor, self._p_world_sensor = sensor.rotation, sensor.translation
         self._names = tuple(j.name for j in model.joints)
         self._q_min, self._q_max = model.limits.position_min_rad, model.limits.position_max_rad
