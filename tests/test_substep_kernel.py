@@ -109,3 +109,8 @@ def test_a_plant_takes_a_wrench_given_as_a_list_and_refuses_one_of_the_wrong_len
     np.testing.assert_array_equal(a.q, b.q)
     with pytest.raises(ValueError, match="must be 6 numbers"):
         a.step(np.zeros(7), 10, 1e-4, lambda p, R, v, w, dt: [1.0, 2.0])
+
+
+def test_a_call_with_the_wrong_number_of_arguments_names_the_signature():
+    with pytest.raises(TypeError, match=r"advance\(state, ddq, dt, tau_next, gains\) takes 5 arguments, got 2"):
+        _substep.advance(np.zeros(4), np.zeros(2))

@@ -10,6 +10,7 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <stdarg.h>
 
 typedef struct {
     Py_buffer view;
@@ -42,6 +43,21 @@ static void release(Buffer *b) {
     }
 }
 
+/* release(b) for each of the count Buffer pointers that follow */
+static void release_all(int count, ...) {
+    va_list buffers;
+    va_start(buffers, count);
+    for (int i = 0; i < count; ++i) release(va_arg(buffers, Buffer *));
+    va_end(buffers);
+}
+
+/* 0 when the call has the expected number of arguments, else -1 with a TypeError naming the signature */
+static int expect_args(Py_ssize_t nargs, Py_ssize_t expected, const char *signature) {
+    if (nargs == expected) return 0;
+    PyErr_Format(PyExc_TypeError, "%s takes %zd arguments, got %zd", signature, expected, nargs);
+    return -1;
+}
+
 /* tau += -b' dq - clip((I/dt - b') dq, +-F_c): gains = [stick_gain (n), viscous_gain (n), coulomb (n)] with
  * stick_gain = -(I/dt - b'), viscous_gain = -b'. */
 static void friction(const double *dq, double *tau, const double *gains, Py_ssize_t n) {
@@ -60,10 +76,7 @@ PyDoc_STRVAR(add_friction_doc,
 "coulomb] (DriveModel.friction_gains).");
 
 static PyObject *add_friction(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
-    if (nargs != 3) {
-        PyErr_SetString(PyExc_TypeError, "add_friction(dq, tau, gains) takes 3 arguments");
-        return NULL;
-    }
+    if (expect_args(nargs, 3, "add_friction(dq, tau, gains)") != 0) return NULL;
     Buffer dq = {.held = 0}, tau = {.held = 0}, gains = {.held = 0};
     PyObject *result = NULL;
     if (get_buffer(args[0], &dq, -1, 0, "dq") != 0) goto done;
@@ -73,9 +86,7 @@ static PyObject *add_friction(PyObject *self, PyObject *const *args, Py_ssize_t 
     friction(dq.view.buf, tau.view.buf, gains.view.buf, n);
     result = Py_NewRef(Py_None);
 done:
-    release(&gains);
-    release(&tau);
-    release(&dq);
+    release_all(3, &gains, &tau, &dq);
     return result;
 }
 
@@ -86,10 +97,7 @@ PyDoc_STRVAR(advance_doc,
 "new dq (add_friction with gains (3n,), or nothing when gains is None).");
 
 static PyObject *advance(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
-    if (nargs != 5) {
-        PyErr_SetString(PyExc_TypeError, "advance(state, ddq, dt, tau_next, gains) takes 5 arguments");
-        return NULL;
-    }
+    if (expect_args(nargs, 5, "advance(state, ddq, dt, tau_next, gains)") != 0) return NULL;
     double dt = PyFloat_AsDouble(args[2]);
     if (dt == -1.0 && PyErr_Occurred()) return NULL;
     Buffer state = {.held = 0}, ddq = {.held = 0}, tau = {.held = 0}, gains = {.held = 0};
@@ -114,10 +122,7 @@ static PyObject *advance(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     if (tau.held) friction(dq, tau.view.buf, gains.view.buf, n);
     result = Py_NewRef(Py_None);
 done:
-    release(&gains);
-    release(&tau);
-    release(&ddq);
-    release(&state);
+    release_all(4, &gains, &tau, &ddq, &state);
     return result;
 }
 
@@ -128,11 +133,8 @@ PyDoc_STRVAR(drive_rows_doc,
 "lag's mean factors m_k (S,), and current (n,) [A] advanced in place to u + (i - u) end_factor.");
 
 static PyObject *drive_rows(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
-    if (nargs != 7) {
-        PyErr_SetString(PyExc_TypeError,
-                        "drive_rows(current, command, limit, torque_per_amp, mean_factors, end_factor, rows) takes 7 arguments");
+    if (expect_args(nargs, 7, "drive_rows(current, command, limit, torque_per_amp, mean_factors, end_factor, rows)") != 0)
         return NULL;
-    }
     double end_factor = PyFloat_AsDouble(args[5]);
     if (end_factor == -1.0 && PyErr_Occurred()) return NULL;
     Buffer current = {.held = 0}, command = {.held = 0}, limit = {.held = 0}, tpa = {.held = 0}, mean = {.held = 0},
@@ -158,12 +160,7 @@ static PyObject *drive_rows(PyObject *self, PyObject *const *args, Py_ssize_t na
     }
     result = Py_NewRef(Py_None);
 done:
-    release(&rows);
-    release(&mean);
-    release(&tpa);
-    release(&limit);
-    release(&command);
-    release(&current);
+    release_all(6, &rows, &mean, &tpa, &limit, &command, &current);
     return result;
 }
 
@@ -173,37 +170,31 @@ PyDoc_STRVAR(add_jt_wrench_doc,
 "jacobian (6, n) (any strides). One call instead of a transpose product and an add.");
 
 static PyObject *add_jt_wrench(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
-    if (nargs != 3) {
-        PyErr_SetString(PyExc_TypeError, "add_jt_wrench(tau, jacobian, wrench) takes 3 arguments");
-        return NULL;
-    }
-    Buffer tau = {.held = 0}, wrench = {.held = 0};
-    Py_buffer jac;
-    int jac_held = 0;
+    if (expect_args(nargs, 3, "add_jt_wrench(tau, jacobian, wrench)") != 0) return NULL;
+    Buffer tau = {.held = 0}, wrench = {.held = 0}, jac_buffer = {.held = 0};
+    Py_buffer *jac = &jac_buffer.view;
     PyObject *result = NULL;
     if (get_buffer(args[0], &tau, -1, 1, "tau") != 0) goto done;
     Py_ssize_t n = tau.view.len / 8;
     if (get_buffer(args[2], &wrench, 6, 0, "wrench") != 0) goto done;
-    if (PyObject_GetBuffer(args[1], &jac, PyBUF_STRIDES | PyBUF_FORMAT) != 0) goto done;
-    jac_held = 1;
-    if (jac.ndim != 2 || jac.shape[0] != 6 || jac.shape[1] != n || jac.itemsize != 8 || jac.format == NULL ||
-        strcmp(jac.format, "d") != 0) {
+    if (PyObject_GetBuffer(args[1], jac, PyBUF_STRIDES | PyBUF_FORMAT) != 0) goto done;  /* any strides */
+    jac_buffer.held = 1;
+    if (jac->ndim != 2 || jac->shape[0] != 6 || jac->shape[1] != n || jac->itemsize != 8 || jac->format == NULL ||
+        strcmp(jac->format, "d") != 0) {
         PyErr_Format(PyExc_ValueError, "jacobian must be a float64 array of shape (6, %zd)", n);
         goto done;
     }
-    const char *base = jac.buf;
+    const char *base = jac->buf;
     const double *w = wrench.view.buf;
     double *t = tau.view.buf;
     for (Py_ssize_t j = 0; j < n; ++j) {
         double sum = 0.0;
-        for (int r = 0; r < 6; ++r) sum += *(const double *)(base + r * jac.strides[0] + j * jac.strides[1]) * w[r];
+        for (int r = 0; r < 6; ++r) sum += *(const double *)(base + r * jac->strides[0] + j * jac->strides[1]) * w[r];
         t[j] += sum;
     }
     result = Py_NewRef(Py_None);
 done:
-    if (jac_held) PyBuffer_Release(&jac);
-    release(&wrench);
-    release(&tau);
+    release_all(3, &jac_buffer, &wrench, &tau);
     return result;
 }
 

@@ -178,8 +178,8 @@ class Jr3Model:
 
         The K samples that fall in the block are filtered in one product: with the filter's sample map
         z+ = A z + B u (filter_matrix), z_K = A^K z_0 + sum_j A^(K-1-j) B u_j, whose matrix [A^K, A^(K-1) B, ...,
-        B] is built once per K. Real-time safe after the first block of each length: no allocation except when
-        a noise block is refilled (every 2048 samples).
+        B] is built once per K. Small allocations only (the gathered rows, the product), and a noise block
+        drawn every 2048 samples.
         """
         if dt != self._dt_s:
             dt_ns = round(dt * 1e9)
