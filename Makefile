@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test bench venv clean
 
-$(STAMP): pyproject.toml setup.py teleop/sim_hw/_substep.c
+$(STAMP): pyproject.toml setup.py teleop/sim_hw/_substep.c teleop/sim_hw/contact_models.c teleop/sim_hw/contact_models.h
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'

@@ -41,6 +41,27 @@ def cone_surface_point(cone: Cone, azimuth, along, inward=False):
     return point, -normal if inward else normal
 
 
+def reference_hit(env, p):
+    """(depth [m], outward unit normal (3,)) of the face that pushes a tip at p out of the sponge's block or the
+    cone, or None outside: the geometry of the models' docstrings, written out independently of their code."""
+    x, y, z = p
+    if isinstance(env, Sponge):
+        (cx, cy, top), (sx, sy, sz) = env.params.top_center_m, env.params.size_m
+        faces = [(top - z, (0.0, 0.0, 1.0)), (sx / 2 - (x - cx), (1.0, 0.0, 0.0)), (sx / 2 + (x - cx), (-1.0, 0.0, 0.0)),
+                 (sy / 2 - (y - cy), (0.0, 1.0, 0.0)), (sy / 2 + (y - cy), (0.0, -1.0, 0.0))]
+        if min(d for d, _ in faces) <= 0.0 or z <= top - sz:
+            return None
+        depth, normal = min(faces, key=lambda face: face[0])
+        return depth, np.array(normal)
+    a, (ax, ay, az) = env.params.half_angle_rad, env.params.apex_m
+    r, z_rel = math.hypot(x - ax, y - ay), z - az
+    signed = r * math.cos(a) + z_rel * math.sin(a)
+    if signed >= 0.0 or not -env.params.height_m < z_rel < 0.0:
+        return None
+    azimuth = math.atan2(y - ay, x - ax)
+    return -signed, np.array([math.cos(a) * math.cos(azimuth), math.cos(a) * math.sin(azimuth), math.sin(a)])
+
+
 # --- contact never pulls -------------------------------------------------------------------------------------
 
 PULL_CASES = {  # a model and the box [m] around its reference point where tips are drawn
@@ -65,7 +86,7 @@ def test_contact_never_pulls_even_when_leaving_fast(case):
         p = centre + rng.uniform([-bx, -by, -bz], [bx, by, 0.01])
         v = rng.normal(0.0, 1.0, 3) * rng.choice([0.01, 0.3, 10.0])  # up to 10 m/s in any direction
         f = env.wrench_on_tool(p, R_DOWN, v, ZERO, DT)
-        hit = env.contact_normal(p)
+        hit = reference_hit(env, p)
         assert env.in_contact == (hit is not None)
         if hit is None:
             np.testing.assert_array_equal(f, 0.0)
@@ -410,9 +431,9 @@ def test_skipping_a_step_releases_friction_and_the_screw_coupling_like_leaving_d
     inside, _ = cone_surface_point(cone, 0.3, 0.03, inward=True)
     point = inside - 1e-4 * cone_surface_point(cone, 0.3, 0.03)[1]
     cone.wrench_on_tool(point, R_DOWN, ZERO, ZERO, DT)
-    assert cone.in_contact and cone._friction._anchor is not None
+    assert cone.in_contact and cone.friction_anchor is not None
     assert cone.prepare_step(point + np.array([0.0, 0.0, 0.3]), 0.01) is False
-    assert not cone.in_contact and cone._friction._anchor is None
+    assert not cone.in_contact and cone.friction_anchor is None
 
     screw = Screw()
     screw.wrench_on_tool(pressed_in_slot(screw), R_DOWN, ZERO, ZERO, DT)

@@ -17,8 +17,10 @@ call of the step: the model is left as after calls that found the tip outside (`
 sensor's are zero. `clearance_m(p)` is the lower bound of the distance to the bodies it uses (0 = unknown:
 always evaluate).
 
-Contacts never pull: every normal force is clamped >= 0 (teleop.sim_hw.environment_contact).
-Scalar arithmetic on Python floats throughout (numpy on 3-vectors costs ~1 us a call).
+Contacts never pull: every normal force is clamped >= 0. The sponge, the cone and the screw are compiled
+(teleop.sim_hw.environment_compiled, teleop/sim_hw/contact_models.c): `contact_models()` hands the plant their
+arrays, and its fused sub-step evaluates them without a Python call. A model written in Python (contact_models()
+is None) is called through wrench_on_tool.
 """
 
 from __future__ import annotations
@@ -33,9 +35,7 @@ class Environment(ABC):
     """A contact model at the tool tip; see the module docstring for the frames and units."""
 
     name = "environment"
-
-    def __init__(self):
-        self.in_contact = False
+    in_contact: bool = False
 
     @abstractmethod
     def wrench_on_tool(self, p: np.ndarray, R: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
@@ -61,6 +61,11 @@ class Environment(ABC):
     def leave(self) -> None:
         """The state a call that finds the tip outside every body leaves behind."""
         self.in_contact = False
+
+    def contact_models(self) -> tuple[np.ndarray, ...] | None:
+        """The arrays of the compiled models that stand for this environment in the plant's fused sub-step
+        (teleop.sim_hw.environment_compiled), or None: a Python model, called through wrench_on_tool."""
+        return None
 
 
 class FreeSpace(Environment):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from teleop.sim_hw import _substep
 from teleop.sim_hw.environment_base import Environment
 
 
@@ -16,23 +17,35 @@ class Composite(Environment):
     name = "composite"
 
     def __init__(self, parts: list[Environment]):
-        super().__init__()
         self.parts = tuple(parts)
-        self._active = self.parts
+        self._narrow(self.parts)
+
+    @property
+    def in_contact(self) -> bool:
+        return any(part.in_contact for part in self.parts)
+
+    def _narrow(self, active: tuple[Environment, ...]) -> None:
+        self._active = active
+        # the fused sub-step evaluates the active parts when all of them are compiled
+        models = [part.contact_models() for part in active]
+        if any(m is None for m in models) or sum(map(len, models)) > _substep.MAX_MODELS:
+            self._models = None
+        else:
+            self._models = tuple(array for m in models for array in m)
 
     def clearance_m(self, p) -> float:
         return min(part.clearance_m(p) for part in self.parts)
 
     def prepare_step(self, p, reach_m: float) -> bool:
-        self._active = tuple(part for part in self.parts if part.prepare_step(p, reach_m))
-        if not self._active:
-            self.in_contact = False
+        self._narrow(tuple(part for part in self.parts if part.prepare_step(p, reach_m)))
         return bool(self._active)
 
     def leave(self) -> None:
         for part in self.parts:
             part.leave()
-        self.in_contact = False
+
+    def contact_models(self) -> tuple[np.ndarray, ...] | None:
+        return self._models
 
     def wrench_on_tool(self, p, R, v, w, dt):
         total = None
@@ -40,11 +53,10 @@ class Composite(Environment):
             wrench = part.wrench_on_tool(p, R, v, w, dt)
             if part.in_contact:
                 total = wrench if total is None else total + wrench
-        self.in_contact = total is not None
         return total if total is not None else np.zeros(6)
 
     def reset(self) -> None:
         super().reset()
-        self._active = self.parts
+        self._narrow(self.parts)
         for part in self.parts:
             part.reset()

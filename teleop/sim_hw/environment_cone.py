@@ -7,8 +7,9 @@ distance r and height z_rel = z - z_apex, the signed distance to the lateral sur
     s = r cos(a) + z_rel sin(a)          (a = half angle; s < 0 inside)
 
 and the closest surface point lies along the outward normal n = (cos(a) e_r, sin(a)), e_r the radial unit
-vector: the depth is -s and the normal force (teleop.sim_hw.environment_contact) acts along n, with optional
-spring-slider Coulomb friction along the surface. On the axis itself e_r is undefined and +x is taken.
+vector: the depth is -s and the normal force acts along n, with optional spring-slider Coulomb friction along
+the surface (teleop/sim_hw/contact_models.c: cone_surface). On the axis itself e_r is undefined and +x is
+taken.
 The contact is a point: no moment about the tip.
 """
 
@@ -42,14 +43,16 @@ class ConeParams:
 
 class Cone(SurfaceContact):
     name = "cone"
+    kind = "cone"
 
     def __init__(self, params: ConeParams | None = None):
         self.params = p = params or ConeParams()
-        super().__init__(p)
         self._ax, self._ay, self._az = p.apex_m
         self._h = p.height_m
         self._cos = math.cos(p.half_angle_rad)
         self._sin = math.sin(p.half_angle_rad)
+        super().__init__(p, {"apex_x": self._ax, "apex_y": self._ay, "apex_z": self._az, "height": self._h,
+                             "cos_half": self._cos, "sin_half": self._sin})
 
     def clearance_m(self, p) -> float:
         """A lower bound [m] of the distance from p to the cone: the largest gap to the three planes that
@@ -59,17 +62,3 @@ class Cone(SurfaceContact):
         dx, dy, z_rel = px - self._ax, py - self._ay, pz - self._az
         s = math.sqrt(dx * dx + dy * dy) * self._cos + z_rel * self._sin
         return max(s, z_rel, -self._h - z_rel, 0.0)
-
-    def _surface(self, px, py, pz):
-        z_rel = pz - self._az
-        if z_rel >= 0.0 or z_rel <= -self._h:
-            return None
-        dx, dy = px - self._ax, py - self._ay
-        r = math.sqrt(dx * dx + dy * dy)
-        s = r * self._cos + z_rel * self._sin
-        if s >= 0.0:
-            return None
-        if r > 1e-12:
-            k = self._cos / r
-            return -s, k * dx, k * dy, self._sin
-        return -s, self._cos, 0.0, self._sin

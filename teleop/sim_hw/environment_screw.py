@@ -9,7 +9,8 @@ with a slot (recess) of radius slot_radius_m and depth slot_depth_m in its top. 
 turning clockwise seen from above, i.e. about -z. The work piece is a plate at the height where the head lands
 after max_turns (z_top - head_height_m at max_turns), so the head bottoms out on it.
 
-Contacts (normal forces never pull; teleop.sim_hw.environment_contact):
+Contacts (normal forces never pull; the laws are written out at the top of teleop/sim_hw/contact_models.c,
+which computes this model: screw_wrench):
 - Inserted: the tip within the slot radius and below z_top. The socket's wall (the peg in the hole) is a stiff
   lateral spring-damper that acts only beyond the wall radius: a chamfer narrows it from slot_radius_m at the
   top to the clearance at lead_in_m deep, so entering at the rim has no force step and the chamfer guides the
@@ -34,14 +35,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
-from teleop.schema import spec, validate_instance
 from teleop.controllers.scalars import floats
-from teleop.sim_hw.environment_base import Environment
-from teleop.sim_hw.environment_contact import normal_force
-
-_TWO_PI = 2.0 * math.pi
+from teleop.schema import spec, validate_instance
+from teleop.sim_hw.environment_compiled import CompiledEnvironment
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -84,45 +80,58 @@ class ScrewParams:
             raise ValueError(f"initial_turns = {self.initial_turns!r}: must be at most max_turns = {self.max_turns!r}")
 
 
-class Screw(Environment):
+_STATE_SLOTS = ("turns", "engaged", "ref0", "ref1", "ref2", "ref3", "ref4", "ref5", "twist_raw", "phi", "psi",
+                "turns_at_insertion")
+
+
+class Screw(CompiledEnvironment):
     name = "screw"
+    kind = "screw"
 
     def __init__(self, params: ScrewParams | None = None):
-        super().__init__()
         self.params = p = params or ScrewParams()
         self._axx, self._axy = p.axis_xy_m
-        self._z0 = p.head_top_z0_m
-        self._pitch = p.pitch_m
         self._head_r = p.head_radius_m
-        self._head_r2 = p.head_radius_m**2
-        self._head_h = p.head_height_m
-        self._slot_r2 = p.slot_radius_m**2
-        self._slot_r = p.slot_radius_m
-        self._clearance = p.clearance_m
-        self._slot_d = p.slot_depth_m
-        self._lead_in = p.lead_in_m
-        self._max_turns = p.max_turns
-        self._tau_f = p.thread_torque_nm
         self._plate_z = p.head_top_z0_m - p.pitch_m * p.max_turns - p.head_height_m if p.plate else -math.inf
-        self._k_ax, self._c_ax = p.axial_stiffness_n_per_m, p.axial_damping_n_s_per_m
-        self._k_lat, self._c_lat = p.lateral_stiffness_n_per_m, p.lateral_damping_n_s_per_m
-        self._k_rot, self._c_rot = p.torsional_stiffness_nm_per_rad, p.torsional_damping_nm_s_per_rad
+        super().__init__({
+            "axis_x": self._axx, "axis_y": self._axy, "z0": p.head_top_z0_m, "pitch": p.pitch_m,
+            "head_r": p.head_radius_m, "head_r2": p.head_radius_m**2, "head_h": p.head_height_m,
+            "slot_r2": p.slot_radius_m**2, "slot_r": p.slot_radius_m, "clearance": p.clearance_m,
+            "slot_d": p.slot_depth_m, "lead_in": p.lead_in_m, "max_turns": p.max_turns,
+            "thread_torque": p.thread_torque_nm, "plate_z": self._plate_z,
+            "k_ax": p.axial_stiffness_n_per_m, "c_ax": p.axial_damping_n_s_per_m,
+            "k_lat": p.lateral_stiffness_n_per_m, "c_lat": p.lateral_damping_n_s_per_m,
+            "k_rot": p.torsional_stiffness_nm_per_rad, "c_rot": p.torsional_damping_nm_s_per_rad,
+        })
         self.reset()
+
+    def _state_slots(self) -> tuple[str, ...]:
+        return _STATE_SLOTS
 
     def reset(self) -> None:
         super().reset()
-        self.turns = float(self.params.initial_turns)  # screw turns driven, > 0 tightening
-        self.engaged = False  # the tip inside the slot, the rotation coupled
-        self._ref = None  # rows 0 and 1 of R_world_tool at insertion
-        self._twist_raw = 0.0
-        self._phi = 0.0  # tool rotation about +z since insertion [rad]
-        self._psi = 0.0  # screw rotation about +z since insertion [rad]
-        self._turns_at_insertion = self.turns
+        for slot in _STATE_SLOTS:
+            self._set(slot, 0.0)
+        self.turns = float(self.params.initial_turns)
+
+    @property
+    def turns(self) -> float:
+        """Screw turns driven, > 0 tightening."""
+        return self._get("turns")
+
+    @turns.setter
+    def turns(self, value: float) -> None:
+        self._set("turns", float(value))
+
+    @property
+    def engaged(self) -> bool:
+        """The tip is inside the slot and the tool's rotation coupled to the screw."""
+        return bool(self._get("engaged"))
 
     @property
     def head_top_z(self) -> float:
         """Height of the head's top now [m]."""
-        return self._z0 - self._pitch * self.turns
+        return self.params.head_top_z0_m - self.params.pitch_m * self.turns
 
     @property
     def plate_z(self) -> float:
@@ -132,7 +141,9 @@ class Screw(Environment):
     @property
     def coupling_torque_nm(self) -> float:
         """Deflection torque of the tool-slot spring, k_rot (phi - psi), about +z [N m] (0 unless engaged)."""
-        return self._k_rot * (self._phi - self._psi) if self.engaged else 0.0
+        if not self.engaged:
+            return 0.0
+        return self.params.torsional_stiffness_nm_per_rad * (self._get("phi") - self._get("psi"))
 
     def clearance_m(self, p) -> float:
         """A lower bound [m] of the distance from p to the screw and the plate: the distance to the head's
@@ -145,86 +156,4 @@ class Screw(Environment):
 
     def leave(self) -> None:
         self.in_contact = False
-        self.engaged = False
-
-    def wrench_on_tool(self, p, R, v, w, dt):
-        px, py, pz = floats(p)
-        vx, vy, vz = floats(v)
-        dx, dy = px - self._axx, py - self._axy
-        r2 = dx * dx + dy * dy
-        z_top = self._z0 - self._pitch * self.turns
-        fx = fy = fz = mz = 0.0
-        if pz < z_top and r2 < self._slot_r2:
-            self.in_contact = True
-            insertion = z_top - pz
-            ramp = insertion / self._lead_in if insertion < self._lead_in else 1.0
-            wall = self._slot_r - ramp * (self._slot_r - self._clearance)
-            r = math.sqrt(r2)
-            if r > wall:  # against the socket's wall: pushed back toward the axis
-                nx, ny = dx / r, dy / r
-                fn = normal_force(r - wall, vx * nx + vy * ny, self._k_lat, self._c_lat, 0.0)
-                fx, fy = -fn * nx, -fn * ny
-            depth = insertion - self._slot_d
-            if depth > 0.0:
-                fz = normal_force(depth, -vz, self._k_ax, self._c_ax, 0.0)
-            mz = self._twist_reaction(R, floats(w)[2])
-            return np.array((fx, fy, fz, 0.0, 0.0, mz))
-        self.engaged = False
-        if r2 < self._head_r2 and z_top - self._head_h < pz < z_top:
-            self.in_contact = True
-            depth_top = z_top - pz
-            r = math.sqrt(r2)
-            depth_side = self._head_r - r
-            if depth_top <= depth_side:
-                fz = normal_force(depth_top, -vz, self._k_ax, self._c_ax, 0.0)
-            else:
-                nx, ny = dx / r, dy / r
-                fn = normal_force(depth_side, -(vx * nx + vy * ny), self._k_ax, self._c_ax, 0.0)
-                fx, fy = fn * nx, fn * ny
-        elif pz < self._plate_z:
-            self.in_contact = True
-            fz = normal_force(self._plate_z - pz, -vz, self._k_ax, self._c_ax, 0.0)
-        else:
-            self.leave()
-            return np.zeros(6)
-        return np.array((fx, fy, fz, 0.0, 0.0, 0.0))
-
-    def _twist_reaction(self, R, wz: float) -> float:
-        """Advance the tool-slot spring and the thread; the environment's moment on the tool about z [N m]."""
-        (r00, r01, r02), (r10, r11, r12), _ = floats(R)
-        if not self.engaged:
-            self.engaged = True
-            self._ref = (r00, r01, r02, r10, r11, r12)
-            self._twist_raw = self._phi = self._psi = 0.0
-            self._turns_at_insertion = self.turns
-        a00, a01, a02, a10, a11, a12 = self._ref
-        # twist about z of R R_ref^T: atan2(m10 - m01, m00 + m11) = 2 atan2(q_z, q_w) of that rotation
-        raw = math.atan2(
-            (r10 * a00 + r11 * a01 + r12 * a02) - (r00 * a10 + r01 * a11 + r02 * a12),
-            (r00 * a00 + r01 * a01 + r02 * a02) + (r10 * a10 + r11 * a11 + r12 * a12),
-        )
-        d = raw - self._twist_raw
-        if d > math.pi:
-            d -= _TWO_PI
-        elif d < -math.pi:
-            d += _TWO_PI
-        self._twist_raw = raw
-        phi = self._phi + d
-        self._phi = phi
-        k = self._k_rot
-        tau = k * (phi - self._psi) + self._c_rot * wz
-        tau_f = self._tau_f
-        if tau > tau_f or tau < -tau_f:
-            limited = tau_f if tau > 0.0 else -tau_f
-            psi = phi - limited / k
-            turns = self._turns_at_insertion - psi / _TWO_PI
-            if turns > self._max_turns:
-                # bottomed out: the screw stops, the spring stands against it
-                turns = self._max_turns
-                psi = (self._turns_at_insertion - turns) * _TWO_PI
-                tau = k * (phi - psi) + self._c_rot * wz
-            else:
-                tau = limited
-            self._psi = psi
-            self.turns = turns
-        return -tau
+        self._set("engaged", 0.0)  # the tool's orientation is taken afresh at the next insertion

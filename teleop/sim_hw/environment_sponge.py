@@ -1,9 +1,9 @@
 """A soft sponge: a box-shaped block on a support, touched on its top and its four sides.
 
 The block spans top_center_m +- size/2 in x and y and size_z below the top. A tip inside the block is pushed out
-through the nearest of its top and side faces (its bottom rests on the support), with the normal force of
-teleop.sim_hw.environment_contact along that face's outward normal and, if friction_coefficient > 0,
-spring-slider Coulomb friction along the face. The contact is a point: no moment about the tip.
+through the nearest of its top and side faces (its bottom rests on the support), with the normal force along
+that face's outward normal and, if friction_coefficient > 0, spring-slider Coulomb friction along the face
+(teleop/sim_hw/contact_models.c: sponge_surface). The contact is a point: no moment about the tip.
 The default block sits 4 cm below the slave's home tool tip (0.63, 0, 0.48) [m], slave base frame.
 """
 
@@ -36,13 +36,15 @@ class SpongeParams:
 
 class Sponge(SurfaceContact):
     name = "sponge"
+    kind = "sponge"
 
     def __init__(self, params: SpongeParams | None = None):
         self.params = p = params or SpongeParams()
-        super().__init__(p)
         self._cx, self._cy, self._top = p.top_center_m
         self._hx, self._hy = 0.5 * p.size_m[0], 0.5 * p.size_m[1]
         self._bottom = self._top - p.size_m[2]
+        super().__init__(p, {"center_x": self._cx, "center_y": self._cy, "top": self._top, "half_x": self._hx,
+                             "half_y": self._hy, "bottom": self._bottom})
 
     def clearance_m(self, p) -> float:
         """Distance [m] from p to the block (0 inside)."""
@@ -52,18 +54,3 @@ class Sponge(SurfaceContact):
         ez = max(pz - self._top, self._bottom - pz)
         ex, ey, ez = max(ex, 0.0), max(ey, 0.0), max(ez, 0.0)
         return math.sqrt(ex * ex + ey * ey + ez * ez)
-
-    def _surface(self, px, py, pz):
-        dx, dy = px - self._cx, py - self._cy
-        depth = self._top - pz
-        if depth <= 0.0 or pz <= self._bottom:
-            return None
-        side_x = self._hx - abs(dx)
-        side_y = self._hy - abs(dy)
-        if side_x <= 0.0 or side_y <= 0.0:
-            return None
-        if depth <= side_x and depth <= side_y:
-            return depth, 0.0, 0.0, 1.0
-        if side_x <= side_y:
-            return side_x, (1.0 if dx > 0.0 else -1.0), 0.0, 0.0
-        return side_y, 0.0, (1.0 if dy > 0.0 else -1.0), 0.0

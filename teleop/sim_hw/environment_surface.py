@@ -1,61 +1,43 @@
 """A solid touched at a point through its nearest surface: the part that the sponge and the cone share.
 
-A subclass gives the geometry, `_surface(px, py, pz) -> (depth, nx, ny, nz) | None` (the depth [m] of a tip
-inside the body and the outward unit normal of the surface that pushes it out), and the common parameters
-(stiffness, Kelvin-Voigt and Hunt-Crossley damping, optional spring-slider Coulomb friction); the normal force of
-teleop.sim_hw.environment_contact acts along the normal and never pulls. No moment about the tip.
+A subclass gives the geometry (its slots of teleop/sim_hw/contact_models.c: the depth of a tip inside the body
+and the outward unit normal of the surface that pushes it out, computed there) and the common parameters
+(stiffness, Kelvin-Voigt and Hunt-Crossley damping, optional spring-slider Coulomb friction); the normal force
+acts along the normal and never pulls (the laws are written out at the top of contact_models.c). No moment
+about the tip.
 """
 
 from __future__ import annotations
 
-from abc import abstractmethod
+from teleop.sim_hw.environment_compiled import CompiledEnvironment
 
-import numpy as np
-
-from teleop.controllers.scalars import floats
-from teleop.sim_hw.environment_base import Environment
-from teleop.sim_hw.environment_contact import StickSlipFriction, normal_force
+_ANCHOR_SLOTS = ("has_anchor", "anchor_x", "anchor_y", "anchor_z")
 
 
-class SurfaceContact(Environment):
-    def __init__(self, params):
-        super().__init__()
-        self._k = params.stiffness_n_per_m
-        self._c = params.damping_n_s_per_m
-        self._c_hc = params.hunt_crossley_damping_n_s_per_m2
-        self._friction = None
-        if params.friction_coefficient > 0.0:
-            self._friction = StickSlipFriction(
-                params.friction_coefficient, params.tangential_stiffness_n_per_m, params.tangential_damping_n_s_per_m
-            )
+class SurfaceContact(CompiledEnvironment):
+    def __init__(self, params, geometry: dict[str, float]):
+        friction = params.friction_coefficient > 0.0
+        super().__init__({
+            "stiffness": params.stiffness_n_per_m,
+            "damping": params.damping_n_s_per_m,
+            "damping_hc": params.hunt_crossley_damping_n_s_per_m2,
+            "mu": params.friction_coefficient,  # 0 = frictionless
+            "tangential_stiffness": params.tangential_stiffness_n_per_m if friction else 1.0,
+            "tangential_damping": params.tangential_damping_n_s_per_m if friction else 0.0,
+            **geometry,
+        })
 
-    @abstractmethod
-    def _surface(self, px: float, py: float, pz: float):
-        """(depth [m], nx, ny, nz) of a tip at (px, py, pz) inside the body, or None outside it."""
+    def _state_slots(self) -> tuple[str, ...]:
+        return _ANCHOR_SLOTS
+
+    @property
+    def friction_anchor(self) -> tuple[float, float, float] | None:
+        """Where the friction spring is anchored on the surface [m], world frame (None: not in contact, or
+        frictionless)."""
+        if not self._get("has_anchor"):
+            return None
+        return self._get("anchor_x"), self._get("anchor_y"), self._get("anchor_z")
 
     def leave(self) -> None:
         self.in_contact = False
-        if self._friction is not None:
-            self._friction.release()
-
-    def contact_normal(self, p: np.ndarray) -> tuple[float, np.ndarray] | None:
-        """(depth [m], outward unit normal (3,)) of the surface that pushes a tip at p (3,), or None outside."""
-        hit = self._surface(*floats(p))
-        return None if hit is None else (hit[0], np.array(hit[1:]))
-
-    def wrench_on_tool(self, p, R, v, w, dt):
-        px, py, pz = floats(p)
-        hit = self._surface(px, py, pz)
-        if hit is None:
-            if self.in_contact:
-                self.leave()
-            return np.zeros(6)
-        self.in_contact = True
-        depth, nx, ny, nz = hit
-        vx, vy, vz = floats(v)
-        fn = normal_force(depth, -(vx * nx + vy * ny + vz * nz), self._k, self._c, self._c_hc)
-        fx, fy, fz = fn * nx, fn * ny, fn * nz
-        if self._friction is not None:
-            tx, ty, tz = self._friction.force(px, py, pz, vx, vy, vz, nx, ny, nz, fn)
-            fx, fy, fz = fx + tx, fy + ty, fz + tz
-        return np.array((fx, fy, fz, 0.0, 0.0, 0.0))
+        self._set("has_anchor", 0.0)  # the anchor is set again at the next touch

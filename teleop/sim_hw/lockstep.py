@@ -266,8 +266,7 @@ class LockstepSimulation:
         reach = math.sqrt(float(v_tool.dot(v_tool))) * self.period_s + CONTACT_ARMING_DISTANCE_M
         env = self.environment
         if env.prepare_step(p_tool, reach):  # the environment on the tool every sub-step, logged for the JR3
-            plant.step(out_s.current_a, self.sim.substeps, self.dt_sub, external=env.wrench_on_tool,
-                       log_external=True)
+            plant.step(out_s.current_a, self.sim.substeps, self.dt_sub, external=env, log_external=True)
             self._feed_slave_jr3()
         else:  # nothing within reach this step: no wrench, the sensor reads its noise
             plant.step(out_s.current_a, self.sim.substeps, self.dt_sub)

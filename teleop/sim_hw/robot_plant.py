@@ -12,8 +12,10 @@ sub-steps (10 x 100 us per 1 ms control cycle) and advances, per sub-step:
    called exactly once per sub-step, in time order, with the state at the start of the sub-step, so it may
    advance its own state by dt (with hold_external: once per step, dt the whole step, its J^T wrench held).
    p, R, v, w are the plant's buffers, valid during the call: copy what is kept. With log_external each
-   sub-step's wrench and R are kept for a sensor model (external_log). The controllers' h (tool on
-   environment) is minus this wrench;
+   sub-step's wrench and R are kept for a sensor model (external_log). An environment whose
+   `contact_models()` is not None (the compiled sponge, cone and screw, teleop.sim_hw.environment_compiled) is
+   not called: one compiled call per sub-step takes the twist, evaluates those models, adds J^T wrench and logs.
+   The controllers' h (tool on environment) is minus this wrench;
 2. the joint torque: drive torque (current lag, see drive_model) + friction + end stops + J^T wrench;
 3. ABA on the plant's own copy of the model, whose armature is the reflected rotor inertia N^2 J_rotor;
 4. semi-implicit (symplectic) Euler: dq += dt ddq, then q += dt dq (with the next sub-step's friction, one call
@@ -237,11 +239,13 @@ class RobotPlant:
         dt = float(dt_substep)
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt_substep must be > 0 [s], got {dt_substep!r}")
-        wrench_fn = None
+        wrench_fn = models = None
         if external is not None:
             if self.frame_id is None:
                 raise ValueError("plant: an external wrench needs a wrench_frame at construction")
             wrench_fn = getattr(external, "wrench_on_tool", external)
+            if not hold_external and hasattr(external, "contact_models"):
+                models = external.contact_models()  # compiled: evaluated by the fused sub-step, no Python call
 
         self._prepare(substeps, dt)
         drive = self.drive
@@ -269,8 +273,17 @@ class RobotPlant:
         # each row: the torque of its sub-step: the drives' (current lag), plus friction at the sub-step's start
         # velocity, added by the previous sub-step's update (the first row's above), plus contact and stops
         log = self._external_log(substeps) if log_external and wrench_fn is not None else None
+        if models is not None:
+            contact = _substep.contact_substep
+            wrench_rows, rotation_rows = self._log_rows if log is not None else self._scratch_rows
         for i, (tau, tau_next) in enumerate(steps):
-            if wrench_fn is not None:
+            if models is not None:
+                J = jacobian(model, data, q, frame_id, lwa)  # (6, n), also updates the placement p, R
+                if single:
+                    J = J.reshape(6, 1)
+                # twist = J dq, the environment's wrench, tau += J^T wrench, and the log: one call
+                contact(models, J, dq, twist, p, R, tau, wrench_rows[i], rotation_rows[i])
+            elif wrench_fn is not None:
                 # _frame_jacobian inlined: a method call per sub-step would cost as much as the product
                 J = jacobian(model, data, q, frame_id, lwa)  # (6, n), also updates the placement p, R
                 if single:
@@ -291,6 +304,8 @@ class RobotPlant:
             ddq = aba(model, data, q, dq, tau, convention)
             advance(state, ddq, dt, tau_next, gains)  # dq += dt ddq; q += dt dq; tau_next += friction(dq)
 
+        if models is not None:
+            wrench = wrench_rows[-1]
         self._last_wrench = wrench  # as returned (copied when asked for)
         if not math.isfinite(float(self._state.dot(self._state))):
             raise SimulationError(
@@ -317,6 +332,7 @@ class RobotPlant:
     def _external_log(self, substeps: int) -> tuple[np.ndarray, np.ndarray]:
         if self._log[0].shape[0] != substeps:
             self._log = (np.zeros((substeps, 6)), np.tile(np.eye(3), (substeps, 1, 1)))
+            self._log_rows = (list(self._log[0]), list(self._log[1]))  # each sub-step's rows, for the fused call
         return self._log
 
     @staticmethod
@@ -352,6 +368,8 @@ class RobotPlant:
         self._active_rows = self._rows[:substeps]
         rows = list(self._active_rows)
         self._steps = list(zip(rows, rows[1:] + [None]))  # the last sub-step has no next one to add friction to
+        scratch = np.zeros(6)  # the fused contact sub-step's wrench when nothing is logged (the last one is kept)
+        self._scratch_rows = ([scratch] * substeps, [None] * substeps)
         self._lag = self.drive.lag_factors(dt, substeps)
         self._lag_key = (substeps, dt)
         self.drive.prepare_friction(dt)
