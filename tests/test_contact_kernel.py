@@ -56,10 +56,12 @@ def test_the_summed_wrench_is_that_of_the_parts_in_contact():
     sponge, cone = touching_models()[0].parts
     v = np.array([0.01, -0.02, -0.05])
     total = scene.wrench_on_tool(p, R_DOWN, v, np.zeros(3), 1e-4)
-    parts = sponge.wrench_on_tool(p, R_DOWN, v, np.zeros(3), 1e-4) + cone.wrench_on_tool(p, R_DOWN, v, np.zeros(3), 1e-4)
+    w = np.zeros(3)
+    parts = sponge.wrench_on_tool(p, R_DOWN, v, w, 1e-4) + cone.wrench_on_tool(p, R_DOWN, v, w, 1e-4)
     np.testing.assert_allclose(total, parts, rtol=1e-15)
     out = np.full(6, np.nan)
-    assert _substep.environment_wrench(scene.contact_models(), p + [0.0, 0.0, 1.0], R_DOWN, v, np.zeros(3), out) is False
+    far = p + [0.0, 0.0, 1.0]
+    assert _substep.environment_wrench(scene.contact_models(), far, R_DOWN, v, w, out) is False
     np.testing.assert_array_equal(out, 0.0)  # nothing in reach: zero, and every part out of contact
     assert not scene.in_contact and sponge.friction_anchor is not None and scene.parts[0].friction_anchor is None
 

@@ -47,7 +47,8 @@ def reference_hit(env, p):
     x, y, z = p
     if isinstance(env, Sponge):
         (cx, cy, top), (sx, sy, sz) = env.params.top_center_m, env.params.size_m
-        faces = [(top - z, (0.0, 0.0, 1.0)), (sx / 2 - (x - cx), (1.0, 0.0, 0.0)), (sx / 2 + (x - cx), (-1.0, 0.0, 0.0)),
+        faces = [(top - z, (0.0, 0.0, 1.0)),
+                 (sx / 2 - (x - cx), (1.0, 0.0, 0.0)), (sx / 2 + (x - cx), (-1.0, 0.0, 0.0)),
                  (sy / 2 - (y - cy), (0.0, 1.0, 0.0)), (sy / 2 + (y - cy), (0.0, -1.0, 0.0))]
         if min(d for d, _ in faces) <= 0.0 or z <= top - sz:
             return None

@@ -225,9 +225,11 @@ class RobotPlant:
         of that signature; it needs a wrench_frame. hold_external: call it once, at the start of the step with
         dt = the whole step, and hold its joint torque J^T wrench over the sub-steps (for a slow external agent
         such as the operator's arm, whose wrench and Jacobian change nothing within a step); otherwise it is
-        called every sub-step (contact). log_external: keep each sub-step's wrench and frame rotation
-        (external_log), for a sensor model fed the whole step afterwards. Raises UnsafeCommand for a non-finite
-        command and SimulationError if the state became non-finite (a diverging external model).
+        called every sub-step (contact), or, for an environment whose contact_models() is not None, its
+        compiled models are evaluated in the fused sub-step instead. log_external: keep each sub-step's wrench
+        and frame rotation (external_log), for a sensor model fed the whole step afterwards. Raises
+        UnsafeCommand for a non-finite command and SimulationError if the state became non-finite (a diverging
+        external model).
         """
         command = np.ascontiguousarray(current_command_a, dtype=float)
         if command.shape != (self.n,):
