@@ -157,3 +157,35 @@ def test_more_models_than_the_kernel_takes_are_refused_and_a_composite_of_them_f
     assert scene.contact_models() is None
     f = scene.wrench_on_tool(np.array([0.45, 0.0, 0.39]), R_DOWN, np.zeros(3), np.zeros(3), 1e-4)
     np.testing.assert_allclose(f[:3], [0.0, 0.0, 2 * 500.0 * 0.01])  # inside the blocks centred at x = 0.4 and 0.5
+
+
+def test_after_reset_a_nested_composite_hands_the_plant_all_its_models_again():
+    inner = Composite([Sponge(), Cone(ConeParams(apex_m=(0.3, 0.0, 0.44)))])
+    scene = Composite([inner, Screw(ScrewParams(axis_xy_m=(0.9, 0.0), plate=False))])
+    assert scene.prepare_step(np.array([0.63, 0.0, 0.9]), 0.01) is False  # nothing in reach: all narrowed away
+    assert scene.contact_models() == ()
+    scene.reset()
+    assert len(scene.contact_models()) == 3
+    inside = np.array([0.63, 0.0, 0.43])
+    out = np.zeros(6)
+    assert _substep.environment_wrench(scene.contact_models(), inside, R_DOWN, np.zeros(3), np.zeros(3), out)
+    np.testing.assert_allclose(out[:3], [0.0, 0.0, 500.0 * 0.01])
+
+
+def test_a_composite_takes_any_object_with_a_wrench_as_a_part():
+    class Push:
+        in_contact = True
+
+        def clearance_m(self, p):
+            return 0.0
+
+        def prepare_step(self, p, reach_m):
+            return True
+
+        def wrench_on_tool(self, p, R, v, w, dt):
+            return np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+    scene = Composite([Push(), Sponge()])
+    assert scene.contact_models() is None  # called through Python
+    f = scene.wrench_on_tool(np.array([0.63, 0.0, 0.43]), R_DOWN, np.zeros(3), np.zeros(3), 1e-4)
+    np.testing.assert_allclose(f[:3], [1.0, 0.0, 5.0])

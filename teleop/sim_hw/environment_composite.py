@@ -27,7 +27,7 @@ class Composite(Environment):
     def _narrow(self, active: tuple[Environment, ...]) -> None:
         self._active = active
         # the fused sub-step evaluates the active parts when all of them are compiled
-        models = [part.contact_models() for part in active]
+        models = [getattr(part, "contact_models", lambda: None)() for part in active]  # any object with a wrench
         if any(m is None for m in models) or sum(map(len, models)) > _substep.MAX_MODELS:
             self._models = None
         else:
@@ -57,6 +57,6 @@ class Composite(Environment):
 
     def reset(self) -> None:
         super().reset()
-        self._narrow(self.parts)
         for part in self.parts:
             part.reset()
+        self._narrow(self.parts)  # after the parts: a nested composite's models are whole again
