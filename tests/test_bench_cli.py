@@ -31,6 +31,7 @@ def test_bench_sim_reports_a_realtime_factor_per_scenario(capsys):
             r = v[p]
             assert r["cycles"] == 200 and len(r["wall_times_s"]) == 2
             assert 0 < r["realtime_factor"] <= r["realtime_factor_best"]  # the median is never above the best
+        assert v["platform_fixed_work_us_p50"] > 0  # the machine's speed when the scenario ran
 
 
 @pytest.mark.parametrize("args, message", [

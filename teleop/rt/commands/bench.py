@@ -100,13 +100,16 @@ def run_sim(args) -> int:
     master, slave = load_master_config(args.master), load_slave_config(args.slave)
     sim = build(SimConfig, read_toml(args.sim), str(args.sim))
     result = {"seconds_per_scenario": args.seconds, "substeps": sim.substeps, "repeat": args.repeat, "scenarios": {}}
+    from teleop.rt.bench_control import platform_jitter
     from teleop.sim_hw.lockstep_parallel import run_parallel
 
     for name, scenario in sorted(SCENARIOS.items()):
         entry = {}
+        fixed_work = []  # the machine's speed at the time: a constant workload timed before each run
         for processes in (1, 2):
             walls = []
             for _ in range(args.repeat):  # this machine's speed varies between runs: the median and the best
+                fixed_work.append(platform_jitter(500).p50_us)
                 simulation = LockstepSimulation(master, slave, sim, scenario)
                 n = cycles_for(args.seconds, simulation.period_s)
                 t0 = time.perf_counter()
@@ -122,6 +125,7 @@ def run_sim(args) -> int:
                                       "realtime_factor": round(sim_s / wall, 3),
                                       "realtime_factor_best": round(sim_s / best, 3),
                                       "wall_times_s": [round(w, 3) for w in walls]}
+        entry["platform_fixed_work_us_p50"] = round(statistics.median(fixed_work), 1)
         result["scenarios"][name] = entry
     for p in ("1p", "2p"):
         result[f"realtime_factor_min_{p}"] = min(v[p]["realtime_factor"] for v in result["scenarios"].values())
@@ -134,5 +138,8 @@ def run_sim(args) -> int:
         one, two = v["1p"], v["2p"]
         print(f"  {name:12s} one process {one['us_per_cycle']:7.1f} us/cycle ({one['realtime_factor']:5.2f}x, "
               f"{one['realtime_factor_best']:5.2f}x)   two processes {two['us_per_cycle']:7.1f} us/cycle "
-              f"({two['realtime_factor']:5.2f}x, {two['realtime_factor_best']:5.2f}x real time)")
+              f"({two['realtime_factor']:5.2f}x, {two['realtime_factor_best']:5.2f}x real time)   "
+              f"fixed work {v['platform_fixed_work_us_p50']:5.1f} us")
+    print("  (fixed work: a constant workload timed before each run, as in `teleop bench control`; a larger value "
+          "means this machine was slower then)")
     return 0
