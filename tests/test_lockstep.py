@@ -169,6 +169,23 @@ def test_a_side_that_dies_ends_the_parallel_run_with_an_error_not_a_hang():
         run_parallel(simulation, 1000)
 
 
+def test_a_slave_that_dies_after_its_last_cycle_is_reported_with_its_exit_code():
+    from teleop.errors import SimulationError
+    from teleop.sim_hw.lockstep_parallel import run_parallel
+
+    simulation = LockstepSimulation(MASTER, SLAVE, SIM, exploration(presses=1))
+    healthy = simulation.slave_half
+
+    def failing(k, rec=None, row=0):
+        healthy(k, rec, row)
+        if k == 299:
+            raise SystemExit(4)  # every packet sent, the record's columns written, but no report
+
+    simulation.slave_half = failing
+    with pytest.raises(SimulationError, match="exit code 4"):
+        run_parallel(simulation, 300)
+
+
 def test_the_broad_phase_changes_nothing_the_record_is_the_same_as_evaluating_contact_every_sub_step(monkeypatch):
     """Skipping the environment in steps where the tool cannot reach an object is exact: with the arming
     distance so large that every step evaluates it, the record is the same bit for bit (approach, sponge press)."""

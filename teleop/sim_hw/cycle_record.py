@@ -90,7 +90,7 @@ class CycleRecord:
     """
 
     def __init__(self, n_cycles: int, *, n_master_joints: int = 10, n_slave_joints: int = 7,
-                 metadata: dict[str, Any] | None = None):
+                 metadata: dict[str, Any] | None = None, allocate=np.empty):
         for name, value in (("n_cycles", n_cycles), ("n_master_joints", n_master_joints),
                             ("n_slave_joints", n_slave_joints)):
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 0:
@@ -99,9 +99,12 @@ class CycleRecord:
         self.n_slave_joints = int(n_slave_joints)
         self.metadata: dict[str, Any] = dict(metadata or {})
         self.packed: dict[str, tuple[tuple[str, ...], np.ndarray]] = {}  # group -> (field names, block)
+        # allocate(shape, dtype) -> array: where the columns live (shared memory for the two-process runner)
+        self._allocate = allocate
         for f in FIELDS:
-            shape = (int(n_cycles),) + self.row_shape(f)
-            setattr(self, f.name, np.full(shape, _fill_value(f.dtype), dtype=f.dtype))
+            column = allocate((int(n_cycles),) + self.row_shape(f), f.dtype)
+            column[...] = _fill_value(f.dtype)
+            setattr(self, f.name, column)
 
     def row_shape(self, f: Field) -> tuple[int, ...]:
         """Shape of one cycle's value of field `f`: () for scalars, (w,) otherwise."""
@@ -135,7 +138,7 @@ class CycleRecord:
             if f is None or f.dtype is not np.float64:
                 raise KeyError(f"CycleRecord.pack: {name!r} is not a float64 field")
             widths.append(int(np.prod(self.row_shape(f), dtype=np.int64)))
-        block = np.empty((self.n_cycles, sum(widths)))
+        block = self._allocate((self.n_cycles, sum(widths)), np.float64)
         start = 0
         for name, width in zip(names, widths):
             view = block[:, start:start + width].reshape((self.n_cycles,) + self.row_shape(fields[name]))

@@ -305,10 +305,11 @@ class LockstepSimulation:
             return rec.pack(group, names)[k]
         return packed[1][k]
 
-    def new_record(self, n_cycles: int) -> CycleRecord:
+    def new_record(self, n_cycles: int, allocate=np.empty) -> CycleRecord:
+        """An empty record of n_cycles for this simulation; allocate(shape, dtype) places its columns."""
         return CycleRecord(n_cycles, n_master_joints=self.master.model.n, n_slave_joints=self.slave.model.n,
                            metadata={"scenario": self.scenario.name, "seed": self.sim.seed,
-                                     "period_s": self.period_s, "substeps": self.sim.substeps})
+                                     "period_s": self.period_s, "substeps": self.sim.substeps}, allocate=allocate)
 
     def run(self, n_cycles: int, progress=None) -> CycleRecord:
         """Run n_cycles, recording every one; progress(done, total) is called every 100 cycles if given."""

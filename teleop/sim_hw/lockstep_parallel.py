@@ -1,5 +1,6 @@
 """The lockstep simulation on two cores: the master node and its hardware in this process, the slave node and its
-hardware in a forked one, meeting once per cycle through shared memory.
+hardware in a forked one, meeting once per cycle through shared memory. The record lives in shared memory too:
+each side fills its own columns of the one record, and nothing is copied back at the end.
 
 The link's delay is at least one cycle, so in cycle k each side needs only what the other sent in cycle k - d:
 both compute cycle k at once, each waiting (spinning) until the other has sent its packet of cycle k - d. A node
@@ -20,12 +21,11 @@ import numpy as np
 from teleop.controllers.slave_pipeline import SlaveCommand
 from teleop.errors import SimulationError
 from teleop.sim_hw.cycle_record import CycleRecord
-from teleop.sim_hw.lockstep import LockstepSimulation
+from teleop.sim_hw.lockstep import MASTER_PACKED, SLAVE_PACKED, LockstepSimulation
 from teleop.sim_hw.memory_link import MemoryLink
 
 COMMAND_WIDTH = 8  # p (3), quat (4), engage
 FEEDBACK_WIDTH = 6  # wrench
-SLAVE_PREFIXES = ("slave_", "env_", "phase", "link_command_age_cycles", "link_lost_command")
 
 
 def _shared(shape: tuple[int, ...], dtype) -> np.ndarray:
@@ -84,32 +84,35 @@ class SharedLink:
 
 
 def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> CycleRecord:
-    """Run n_cycles of `sim` on two processes; returns the merged record. `sim` is used up."""
+    """Run n_cycles of `sim` on two processes; returns the record. `sim` is used up."""
     sim.link_ms = SharedLink(sim.link_ms, n_cycles, COMMAND_WIDTH, encode_command, decode_command)
     sim.link_sm = SharedLink(sim.link_sm, n_cycles, FEEDBACK_WIDTH, np.asarray, np.copy)
+    # one record in shared memory, its float columns packed before the fork, so that both sides see the same blocks
+    rec = sim.new_record(n_cycles, allocate=_shared)
+    rec.pack("master", MASTER_PACKED)
+    rec.pack("slave", SLAVE_PACKED)
     ctx = mp.get_context("fork")
     parent_end, child_end = ctx.Pipe(duplex=False)
-    slave = ctx.Process(target=_slave_side, args=(sim, n_cycles, child_end), daemon=True)
+    slave = ctx.Process(target=_slave_side, args=(sim, n_cycles, rec, child_end), daemon=True)
     parent_pid = os.getpid()
     sim.link_ms.peer_alive = lambda: os.getppid() == parent_pid  # read by the slave (the child)
     slave.start()
     sim.link_sm.peer_alive = slave.is_alive  # read by the master (this process)
     child_end.close()
-    rec = sim.new_record(n_cycles)
     try:
         for k in range(n_cycles):
             sim.master_half(k, rec, k)
             if progress is not None and k % 100 == 0:
                 progress(k, n_cycles)
-        columns, lost = parent_end.recv()
+        lost = parent_end.recv()  # the slave's columns are in rec already
+    except EOFError:  # the slave ended without reporting: its exit code says why
+        lost = None
     finally:
         slave.join(timeout=10)
         if slave.is_alive():
             slave.kill()
-    if slave.exitcode not in (0, None):
+    if slave.exitcode not in (0, None) or lost is None:
         raise SimulationError(f"the slave side of the parallel simulation failed (exit code {slave.exitcode})")
-    for name, values in columns.items():
-        getattr(rec, name)[...] = values
     sim.link_sm.lost = lost
     sim.cycle = n_cycles
     if progress is not None:
@@ -117,10 +120,8 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
     return rec
 
 
-def _slave_side(sim: LockstepSimulation, n_cycles: int, pipe) -> None:
-    rec = sim.new_record(n_cycles)
+def _slave_side(sim: LockstepSimulation, n_cycles: int, rec: CycleRecord, pipe) -> None:
     for k in range(n_cycles):
         sim.slave_half(k, rec, k)
-    columns = {f.name: array for f, array in rec.columns() if f.name.startswith(SLAVE_PREFIXES)}
-    pipe.send((columns, sim.link_sm.lost))
+    pipe.send(sim.link_sm.lost)
     pipe.close()
