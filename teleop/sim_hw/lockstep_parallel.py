@@ -13,6 +13,7 @@ No threads; fork start method (Linux).
 
 from __future__ import annotations
 
+import mmap
 import multiprocessing as mp
 import os
 
@@ -29,10 +30,12 @@ FEEDBACK_WIDTH = 6  # wrench
 
 
 def _shared(shape: tuple[int, ...], dtype) -> np.ndarray:
-    """A numpy view of memory that a forked child shares with its parent."""
+    """A numpy view of memory that a forked child shares with its parent: an anonymous shared mapping (not a
+    file in /dev/shm, whose size containers often limit), zero-filled, freed with the last view."""
     dtype = np.dtype(dtype)
-    raw = mp.get_context("fork").RawArray("b", int(np.prod(shape)) * dtype.itemsize)
-    return np.frombuffer(raw, dtype=dtype).reshape(shape)
+    count = int(np.prod(shape, dtype=np.int64))
+    memory = mmap.mmap(-1, max(count * dtype.itemsize, 1))  # MAP_SHARED | MAP_ANONYMOUS
+    return np.frombuffer(memory, dtype=dtype, count=count).reshape(shape)
 
 
 def encode_command(c: SlaveCommand) -> np.ndarray:
