@@ -38,6 +38,7 @@ class CompiledEnvironment(Environment):
         self.model_array[self._slots["kind"]] = layout["kind"]
         for name, value in values.items():
             self.model_array[self._slots[name]] = value
+        self._in_contact = self._slots["in_contact"]
         self._models = (self.model_array,)
         self._wrench = np.zeros(6)
 
@@ -53,11 +54,11 @@ class CompiledEnvironment(Environment):
 
     @property
     def in_contact(self) -> bool:
-        return bool(self.model_array[1])
+        return bool(self.model_array[self._in_contact])
 
     @in_contact.setter
     def in_contact(self, value: bool) -> None:
-        self.model_array[1] = 1.0 if value else 0.0
+        self.model_array[self._in_contact] = 1.0 if value else 0.0
 
     def contact_models(self) -> tuple[np.ndarray, ...]:
         """The arrays the compiled sub-step evaluates (and advances) for this environment."""

@@ -299,17 +299,22 @@ class LockstepSimulation:
 
     @staticmethod
     def _packed_row(rec: CycleRecord, group: str, names: tuple[str, ...], k: int) -> np.ndarray:
-        """Row k of the record's packed block of `names` (packed on first use): one concatenate fills it."""
+        """Row k of the record's packed block of `names` (packed here for a record not made by new_record): one
+        concatenate fills it."""
         packed = rec.packed.get(group)
         if packed is None or packed[0] != names:
             return rec.pack(group, names)[k]
         return packed[1][k]
 
     def new_record(self, n_cycles: int, allocate=np.empty) -> CycleRecord:
-        """An empty record of n_cycles for this simulation; allocate(shape, dtype) places its columns."""
-        return CycleRecord(n_cycles, n_master_joints=self.master.model.n, n_slave_joints=self.slave.model.n,
-                           metadata={"scenario": self.scenario.name, "seed": self.sim.seed,
-                                     "period_s": self.period_s, "substeps": self.sim.substeps}, allocate=allocate)
+        """An empty record of n_cycles for this simulation, each side's float columns already packed (so that a
+        forked side fills the same blocks); allocate(shape, dtype) places its columns."""
+        rec = CycleRecord(n_cycles, n_master_joints=self.master.model.n, n_slave_joints=self.slave.model.n,
+                          metadata={"scenario": self.scenario.name, "seed": self.sim.seed,
+                                    "period_s": self.period_s, "substeps": self.sim.substeps}, allocate=allocate)
+        rec.pack("master", MASTER_PACKED)
+        rec.pack("slave", SLAVE_PACKED)
+        return rec
 
     def run(self, n_cycles: int, progress=None) -> CycleRecord:
         """Run n_cycles, recording every one; progress(done, total) is called every 100 cycles if given."""

@@ -22,7 +22,7 @@ import numpy as np
 from teleop.controllers.slave_pipeline import SlaveCommand
 from teleop.errors import SimulationError
 from teleop.sim_hw.cycle_record import CycleRecord
-from teleop.sim_hw.lockstep import MASTER_PACKED, SLAVE_PACKED, LockstepSimulation
+from teleop.sim_hw.lockstep import LockstepSimulation
 from teleop.sim_hw.memory_link import MemoryLink
 
 COMMAND_WIDTH = 8  # p (3), quat (4), engage
@@ -90,10 +90,7 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
     """Run n_cycles of `sim` on two processes; returns the record. `sim` is used up."""
     sim.link_ms = SharedLink(sim.link_ms, n_cycles, COMMAND_WIDTH, encode_command, decode_command)
     sim.link_sm = SharedLink(sim.link_sm, n_cycles, FEEDBACK_WIDTH, np.asarray, np.copy)
-    # one record in shared memory, its float columns packed before the fork, so that both sides see the same blocks
-    rec = sim.new_record(n_cycles, allocate=_shared)
-    rec.pack("master", MASTER_PACKED)
-    rec.pack("slave", SLAVE_PACKED)
+    rec = sim.new_record(n_cycles, allocate=_shared)  # one record in shared memory, made before the fork
     ctx = mp.get_context("fork")
     parent_end, child_end = ctx.Pipe(duplex=False)
     slave = ctx.Process(target=_slave_side, args=(sim, n_cycles, rec, child_end), daemon=True)
