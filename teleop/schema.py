@@ -104,8 +104,8 @@ def _convert(value: Any, tp: Any, meta: dict, key: str, where: str) -> Any:
         else:
             item_types = list(args)
             length = len(args)
-        if length is not None and len(value) != length:
-            raise ConfigError(f"{where}: {key} = {value!r}: expected an array of {length} elements, got {len(value)}")
+        if length is not None and len(value) != length:  # no dump of the array: the counts say it all
+            raise ConfigError(f"{where}: {key}: {len(value)} elements found, {length} wanted")
         if meta.get("min_length") is not None and len(value) < meta["min_length"]:
             raise ConfigError(f"{where}: {key}: expected at least {meta['min_length']} elements, got {len(value)}")
         return tuple(_convert(v, t, meta, f"{key}[{i}]", where) for i, (v, t) in enumerate(zip(value, item_types)))
@@ -160,16 +160,81 @@ def validate_instance(obj) -> None:
             raise ConfigError(f"{exc}{doc}") from None
 
 
+def type_text(tp: Any, meta: dict | None = None) -> str:
+    """A field's type in words: 'float', '3 x float', '7 x JointSpec table', "'a' | 'b'", '... or none'."""
+    meta = meta or {}
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return f"{type_text(args[0], meta)}, optional"
+    if origin is Literal:
+        return " | ".join(repr(a) for a in typing.get_args(tp))
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            n = meta.get("length")
+            count = str(n) if n is not None else (f">= {meta['min_length']}" if meta.get("min_length") else "n")
+            return f"{count} x {type_text(args[0])}"
+        if len(set(args)) == 1:
+            return f"{len(args)} x {type_text(args[0])}"
+        return "(" + ", ".join(type_text(a) for a in args) + ")"
+    if dataclasses.is_dataclass(tp):
+        return f"{tp.__name__} table"
+    return getattr(tp, "__name__", str(tp))
+
+
+def _default_text(f: dataclasses.Field) -> str:
+    if f.default is not _MISSING:
+        value = f.default
+    elif f.default_factory is not _MISSING:
+        value = f.default_factory()
+        if dataclasses.is_dataclass(value):
+            return ""  # a table of defaults: its keys say theirs
+    else:
+        return "required"
+    if value is None:
+        return "default: none"
+    if isinstance(value, tuple):
+        return f"default: [{', '.join(f'{v:g}' if isinstance(v, float) else repr(v) for v in value)}]"
+    return f"default: {value:g}" if isinstance(value, float) else f"default: {value!r}"
+
+
+def _nested(tp: Any) -> tuple[type | None, str]:
+    """(the dataclass inside a field's type, the key suffix for it): a table, an optional table or an array of
+    tables ('[]')."""
+    if dataclasses.is_dataclass(tp):
+        return tp, ""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return _nested(args[0])
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis and dataclasses.is_dataclass(args[0]):
+            return args[0], "[]"
+    return None, ""
+
+
 def describe(cls: type, prefix: str = "") -> list[tuple[str, str, str]]:
-    """(dotted key, type, constraints and doc) for every field, for help texts and --set checks."""
+    """(dotted key, type, constraints, default and doc) for every field, nested tables and arrays of tables
+    included (an array of tables appears as 'key' and its keys as 'key[].name'), for help texts."""
     rows = []
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
         key = f"{prefix}.{f.name}" if prefix else f.name
         tp = hints[f.name]
-        if dataclasses.is_dataclass(tp):
-            rows.extend(describe(tp, key))
+        meta = dict(f.metadata)
+        inner, suffix = _nested(tp)
+        if inner is not None and not suffix and not meta.get("doc") and typing.get_origin(tp) is None:
+            rows.extend(describe(inner, key))  # a plain sub-table: its keys are the rows
+            continue
+        if inner is None:
+            bounds = _bounds_text(meta)
+            type_words = type_text(tp, meta) + (f" {bounds}" if bounds else "")
         else:
-            meta = dict(f.metadata)
-            rows.append((key, getattr(tp, "__name__", str(tp)), " ".join(filter(None, [_bounds_text(meta), meta.get("doc", "")]))))
+            type_words = type_text(tp, meta)
+        text = "; ".join(filter(None, [_default_text(f), meta.get("doc", "")]))
+        rows.append((key, type_words, text))
+        if inner is not None:
+            rows.extend(describe(inner, key + suffix))
     return rows

@@ -37,7 +37,7 @@ def test_shipped_configs_load_into_frozen_objects():
     [
         ("master", "mass_kg = [3.0, 3.0, 3.0]", "mass_kgs = [3.0, 3.0, 3.0]", r"unknown key admittance\.mass_kgs = .*allowed keys in \[admittance\]: .*mass_kg"),
         ("master", "mass_kg = [3.0, 3.0, 3.0]", "mass_kg = [4.0, -1.0, 4.0]", r"admittance\.mass_kg\[1\] = -1\.0: allowed > 0"),
-        ("master", "mass_kg = [3.0, 3.0, 3.0]", "mass_kg = [4.0, 4.0]", r"admittance\.mass_kg = \[4\.0, 4\.0\]: expected an array of 3 elements, got 2"),
+        ("master", "mass_kg = [3.0, 3.0, 3.0]", "mass_kg = [4.0, 4.0]", r"admittance\.mass_kg: 2 elements found, 3 wanted$"),
         ("master", "mass_kg = [3.0, 3.0, 3.0]", 'mass_kg = "heavy"', r"admittance\.mass_kg = 'heavy': expected an array"),
         ("master", "period_ns = 1_000_000", "period_ns = 1.5e6", r"loop\.period_ns = 1500000\.0: expected an integer"),
         ("master", "period_ns = 1_000_000", "period_ns = 50", r"loop\.period_ns = 50: allowed >= 100000 and <= 1e\+07"),
@@ -59,7 +59,7 @@ def test_bad_value_is_refused_naming_file_key_value_and_allowed(tmp_path, side, 
 def test_stiffness_needs_seven_entries(tmp_path):
     path = write_variant(tmp_path, "slave", "stiffness = [4000.0, 4000.0, 4000.0, 150.0, 150.0, 150.0, 20.0]",
                          "stiffness = [4000.0, 4000.0, 4000.0, 150.0, 150.0, 150.0]")
-    with pytest.raises(ConfigError, match=r"stiffness_control\.stiffness = .*expected an array of 7 elements"):
+    with pytest.raises(ConfigError, match=r"stiffness_control\.stiffness: 6 elements found, 7 wanted$"):
         load_slave_config(path)
 
 

@@ -204,12 +204,12 @@ def test_psi_follows_the_elbow_swivel_about_s_w(kin):
 
 @pytest.mark.parametrize("key", ["tool_frame", "elbow_frame", "shoulder_frame", "wrist_frame", "sensor_frame"])
 @pytest.mark.parametrize("config", sorted(CONFIGS))
-def test_a_frame_missing_from_the_urdf_is_a_model_error_naming_it(config, key):
+def test_a_frame_missing_from_the_urdf_is_refused_at_load_naming_it(config, key):
     table = read_toml(CONFIGS[config])
     table["robot"][key] = "no_such_frame"
-    cfg = load_slave_config(CONFIGS[config], table)
-    with pytest.raises(ModelError, match="no_such_frame"):
-        slave_model(cfg)
+    role = key.removesuffix("_frame")
+    with pytest.raises(ConfigError, match=f"{role} frame 'no_such_frame' is not in the URDF"):
+        load_slave_config(CONFIGS[config], table)
 
 
 def test_a_zero_swivel_reference_vector_is_refused():

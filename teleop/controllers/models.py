@@ -25,4 +25,6 @@ def slave_model(cfg: SlaveConfig) -> RobotModel:
         "sensor": r.sensor_frame,
         "tool": r.tool_frame,
     }
-    return RobotModel(Path(r.urdf), r.joints, frames)
+    added = {name: offset for name, offset in ((r.sensor_frame, r.sensor_offset), (r.tool_frame, r.tool_offset))
+             if offset is not None}
+    return RobotModel(Path(r.urdf), r.joints, frames, locked=r.locked_joints, added_frames=added)

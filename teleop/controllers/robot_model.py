@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from teleop.controllers.robot_spec import JointSpec
+from teleop.controllers.robot_spec import FrameOffset, JointSpec, LockedJoint
+from teleop.controllers.urdf_checks import check_link_inertias, compare_joint_limits
 from teleop.errors import ModelError
 
 PACKAGE_PREFIX = "package://"
@@ -74,22 +75,35 @@ class RobotModel:
     Not thread-safe: `data` is scratch space of the one loop that owns this object.
     """
 
-    def __init__(self, urdf_path: Path, joints: tuple[JointSpec, ...], frame_names: dict[str, str]):
+    def __init__(self, urdf_path: Path, joints: tuple[JointSpec, ...], frame_names: dict[str, str],
+                 locked: tuple[LockedJoint, ...] = (), added_frames: dict[str, FrameOffset] | None = None):
+        """Refuses (ModelError) a URDF with a physically impossible link inertia, joints that differ from the
+        configured ones (after locking `locked`), config limits outside the URDF's, and missing frames.
+        `added_frames` maps a new frame's name to its offset from a URDF frame. `warnings` lists what was
+        resolved silently before (config limits narrower than the URDF's)."""
         self.urdf_path = Path(urdf_path)
         try:
-            self.model = pin.buildModelFromUrdf(str(self.urdf_path))
+            urdf_xml = self.urdf_path.read_text()
+        except OSError as exc:
+            raise ModelError(f"{self.urdf_path}: cannot be read: {exc}") from None
+        check_link_inertias(urdf_xml, str(self.urdf_path))
+        try:
+            self.model = pin.buildModelFromXML(urdf_xml)
         except Exception as exc:  # pinocchio raises plain ValueError/RuntimeError on malformed files
             raise ModelError(f"{self.urdf_path}: cannot be parsed as URDF: {exc}") from None
+        self.model = lock_joints(self.model, locked, str(self.urdf_path))
         urdf_joints = [self.model.names[i] for i in range(1, self.model.njoints)]
         configured = [j.name for j in joints]
         if urdf_joints != configured:
-            raise ModelError(
-                f"{self.urdf_path}: the URDF's movable joints are {urdf_joints}, the config names {configured}; "
-                "they must be the same joints in the same (base to tip) order"
-            )
+            raise ModelError(f"{self.urdf_path}: {_joint_mismatch(urdf_joints, configured)}")
         for i in range(1, self.model.njoints):
             if self.model.joints[i].nq != 1 or self.model.joints[i].nv != 1:
                 raise ModelError(f"{self.urdf_path}: joint {self.model.names[i]} is not a 1-DoF revolute joint")
+        self.warnings: tuple[str, ...] = tuple(compare_joint_limits(
+            tuple(joints), self.model.lowerPositionLimit, self.model.upperPositionLimit, self.model.velocityLimit,
+            self.model.effortLimit, str(self.urdf_path)))
+        for name, offset in (added_frames or {}).items():
+            _add_frame(self.model, name, offset, str(self.urdf_path))
         self.joints = tuple(joints)
         self.n = self.model.nv
         # reflected rotor inertia N^2 J_rotor of each drive: part of M(q) for every law that compensates it
@@ -121,3 +135,57 @@ class RobotModel:
     def gravity_torque(self, q: np.ndarray) -> np.ndarray:
         """g(q) [N m], shape (n,)."""
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
+
+
+def _joint_mismatch(urdf_joints: list[str], configured: list[str]) -> str:
+    """One line saying how the URDF's movable joints and the configured joints differ."""
+    extra = [n for n in urdf_joints if n not in configured]
+    missing = [n for n in configured if n not in urdf_joints]
+    if extra and not missing:
+        lock = ", ".join(f'{{ name = "{n}", position_rad = 0.0 }}' for n in extra)
+        return (f"the URDF has movable joints the config does not list: {extra}; list them in robot.joints or "
+                f"lock them with robot.locked_joints = [{lock}]")
+    if missing:
+        return f"the config names joints that are not movable joints of the URDF: {missing}; its movable joints are {urdf_joints}"
+    return (f"the URDF's movable joints are {urdf_joints}, the config names {configured}; "
+            "they must be the same joints in the same (base to tip) order")
+
+
+def lock_joints(model: pin.Model, locked: tuple[LockedJoint, ...], source: str) -> pin.Model:
+    """The model with `locked` joints fixed at their positions (Pinocchio's buildReducedModel)."""
+    if not locked:
+        return model
+    q_ref = pin.neutral(model)
+    ids = []
+    for lj in locked:
+        if not model.existJointName(lj.name) or model.getJointId(lj.name) == 0:
+            movable = [model.names[i] for i in range(1, model.njoints)]
+            raise ModelError(f"{source}: robot.locked_joints: {lj.name!r} is not a movable joint of the URDF; "
+                             f"its movable joints are {movable}")
+        jid = model.getJointId(lj.name)
+        if model.joints[jid].nq != 1:
+            raise ModelError(f"{source}: robot.locked_joints: {lj.name!r} is not a 1-DoF joint")
+        iq = model.joints[jid].idx_q
+        lo, hi = float(model.lowerPositionLimit[iq]), float(model.upperPositionLimit[iq])
+        if not lo - 1e-12 <= lj.position_rad <= hi + 1e-12:
+            raise ModelError(f"{source}: robot.locked_joints: {lj.name} position_rad = {lj.position_rad:g} is "
+                             f"outside the URDF's limits [{lo:g}, {hi:g}]")
+        q_ref[iq] = lj.position_rad
+        ids.append(jid)
+    return pin.buildReducedModel(model, sorted(set(ids)), q_ref)
+
+
+def _add_frame(model: pin.Model, name: str, offset: FrameOffset, source: str) -> None:
+    """Adds operational frame `name` at `offset` from an existing frame (tool and sensor offsets)."""
+    if model.existFrame(name):
+        raise ModelError(f"{source}: frame {name!r} is in the URDF already; give the offset frame a new name "
+                         "(robot.tool_frame / robot.sensor_frame) or drop the offset")
+    if not model.existFrame(offset.parent_frame):
+        known = [f.name for f in model.frames]
+        raise ModelError(f"{source}: parent_frame {offset.parent_frame!r} of frame {name!r} is not in the URDF; "
+                         f"frames: {known}")
+    parent_id = model.getFrameId(offset.parent_frame)
+    parent = model.frames[parent_id]
+    rotation = pin.rpy.rpyToMatrix(*offset.rpy_rad)
+    placement = parent.placement * pin.SE3(rotation, np.array(offset.xyz_m, dtype=float))
+    model.addFrame(pin.Frame(name, parent.parentJoint, parent_id, placement, pin.FrameType.OP_FRAME))

@@ -45,3 +45,21 @@ class JointSpec:
     def torque_per_amp_nm(self) -> float:
         """Joint torque per motor ampere [N m/A]."""
         return self.gear_ratio * self.efficiency * self.torque_constant_nm_per_a
+
+
+@dataclass(frozen=True, kw_only=True)
+class LockedJoint:
+    """A movable URDF joint held at a fixed position (a gripper's finger, say): removed from the model by
+    Pinocchio's buildReducedModel, so the URDF need not be edited."""
+
+    name: str = spec(doc="joint name in the URDF")
+    position_rad: float = spec(0.0, doc="the position it is locked at (within the URDF's limits)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrameOffset:
+    """A frame added to the loaded model at a fixed offset from a frame of the URDF (a sensor, a tool)."""
+
+    parent_frame: str = spec(doc="URDF frame (link or joint name) the offset is relative to")
+    xyz_m: tuple[float, float, float] = spec((0.0, 0.0, 0.0), doc="origin in the parent frame")
+    rpy_rad: tuple[float, float, float] = spec((0.0, 0.0, 0.0), doc="roll, pitch, yaw as in a URDF <origin>")

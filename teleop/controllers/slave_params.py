@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from teleop.controllers.master_params import LoopParams
-from teleop.controllers.robot_spec import JointSpec
+from teleop.controllers.robot_spec import FrameOffset, JointSpec, LockedJoint
 from teleop.schema import spec
 
 Vec3 = tuple[float, float, float]
@@ -21,7 +21,18 @@ class SlaveRobot:
     wrist_frame: str = spec(doc="frame at the wrist centre W")
     sensor_frame: str = spec(doc="frame of the JR3 sensor (the measured wrench's point)")
     tool_frame: str = spec(doc="frame of the tool tip (the controlled pose)")
-    home_q_rad: tuple[float, ...] | None = spec(None, length=7, doc="a working pose away from singularities")
+    home_q_rad: tuple[float, ...] | None = spec(
+        None, length=7, doc="a working pose away from singularities (default: the middle of every joint range)")
+    locked_joints: tuple[LockedJoint, ...] = spec((), doc="URDF joints held fixed (a gripper's fingers, say)")
+    sensor_offset: FrameOffset | None = spec(None, doc="adds sensor_frame to the model at this offset")
+    tool_offset: FrameOffset | None = spec(None, doc="adds tool_frame to the model at this offset")
+
+    def __post_init__(self):
+        if self.home_q_rad is not None:
+            for j, value in zip(self.joints, self.home_q_rad):
+                if not j.position_min_rad <= value <= j.position_max_rad:
+                    raise ValueError(f"home_q_rad: joint {j.name} = {value:g} rad is outside its range "
+                                     f"[{j.position_min_rad:g}, {j.position_max_rad:g}]")
 
 
 @dataclass(frozen=True, kw_only=True)

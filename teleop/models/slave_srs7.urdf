@@ -105,14 +105,14 @@
     <child link="shoulder_1_link"/>
     <origin xyz="0 0 0.50" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.9" upper="2.9" effort="80" velocity="2.0"/>
+    <limit lower="-2.9" upper="2.9" effort="110" velocity="2.0"/>
   </joint>
   <joint name="shoulder_2" type="revolute">
     <parent link="shoulder_1_link"/>
     <child link="shoulder_2_link"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.0" upper="2.0" effort="80" velocity="2.0"/>
+    <limit lower="-2.0" upper="2.0" effort="110" velocity="2.0"/>
   </joint>
   <joint name="shoulder_3" type="revolute">
     <parent link="shoulder_2_link"/>
