@@ -25,3 +25,13 @@ class UnsafeCommand(TeleopError):
 
 class SimulationError(TeleopError):
     """The simulation cannot go on: a plant's state became non-finite, or one side of a parallel run stopped."""
+
+
+class RunAborted(SimulationError):
+    """A simulated run stopped at a cycle because one side refused to go on (UnsafeCommand, a plant that became
+    non-finite, ...). Carries the side, the cycle, its time and the reason, and the record up to (not
+    including) that cycle, so the run's recording and report can still be written."""
+
+    def __init__(self, side: str, cycle: int, t_s: float, reason: str, record=None):
+        super().__init__(f"{side} stopped at cycle {cycle} (t = {t_s:.3f} s): {reason}")
+        self.side, self.cycle, self.t_s, self.reason, self.record = side, cycle, t_s, reason, record

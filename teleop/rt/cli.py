@@ -18,8 +18,19 @@ COMMANDS = ("analyze", "bench", "config", "demo", "sim")
 EXIT_USAGE = 2
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("teleop")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="teleop", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"teleop {_version()}",
+                        help="print the installed version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
         importlib.import_module(f"teleop.rt.commands.{name}").register(sub)

@@ -31,7 +31,7 @@ from teleop.controllers.slave_params import SlaveConfig
 from teleop.controllers.slave_pipeline import SlaveCommand, SlavePipeline
 from teleop.controllers.wrench import world_wrench_to_sensor
 from teleop.drivers.encoder_codec import VelocityEstimator
-from teleop.errors import ConfigError
+from teleop.errors import ConfigError, RunAborted, TeleopError
 from teleop.link.freshness import LOST, LinkFreshness
 from teleop.sim_hw.cycle_record import PHASE_CONTACT, PHASE_FREE_SPACE, CycleRecord
 from teleop.sim_hw.environment_base import Environment, FreeSpace
@@ -317,10 +317,18 @@ class LockstepSimulation:
         return rec
 
     def run(self, n_cycles: int, progress=None) -> CycleRecord:
-        """Run n_cycles, recording every one; progress(done, total) is called every 100 cycles if given."""
+        """Run n_cycles, recording every one; progress(done, total) is called every 100 cycles if given.
+        A side that refuses to go on raises RunAborted with the record of the cycles before."""
         rec = self.new_record(n_cycles)
         for i in range(n_cycles):
-            self.step(rec, i)
+            side = "master"
+            try:  # step(), with the failing side named
+                self.master_half(i, rec, i)
+                side = "slave"
+                self.slave_half(i, rec, i)
+            except TeleopError as exc:
+                raise RunAborted(side, i, i * self.period_s, str(exc), rec.trim(i)) from None
+            self.cycle = i + 1
             if progress is not None and i % 100 == 0:
                 progress(i, n_cycles)
         if progress is not None:

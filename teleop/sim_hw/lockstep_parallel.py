@@ -20,13 +20,21 @@ import os
 import numpy as np
 
 from teleop.controllers.slave_pipeline import SlaveCommand
-from teleop.errors import SimulationError
+from teleop.errors import RunAborted, SimulationError, TeleopError
 from teleop.sim_hw.cycle_record import CycleRecord
 from teleop.sim_hw.lockstep import LockstepSimulation
 from teleop.sim_hw.memory_link import MemoryLink
 
 COMMAND_WIDTH = 8  # p (3), quat (4), engage
 FEEDBACK_WIDTH = 6  # wrench
+
+
+# how long the master waits for the slave's report once the slave has stopped sending [s]
+REPORT_TIMEOUT_S = 5.0
+
+
+class PeerStopped(SimulationError):
+    """The other side stopped sending before the cycle this side waits for."""
 
 
 def _shared(shape: tuple[int, ...], dtype) -> np.ndarray:
@@ -79,7 +87,7 @@ class SharedLink:
             os.sched_yield()
             spins += 1
             if spins % 20000 == 0 and not self.peer_alive():
-                raise SimulationError(f"the other side of the parallel simulation stopped before cycle {j}")
+                raise PeerStopped(f"the other side of the parallel simulation stopped before cycle {j}")
         if self._rows[j, -1] == 0.0:
             return None
         self.delivered += 1
@@ -99,20 +107,37 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
     slave.start()
     sim.link_sm.peer_alive = slave.is_alive  # read by the master (this process)
     child_end.close()
+    report = None
     try:
         for k in range(n_cycles):
-            sim.master_half(k, rec, k)
+            try:
+                sim.master_half(k, rec, k)
+            except PeerStopped:
+                report = _report(parent_end, REPORT_TIMEOUT_S)
+                if report is not None and report[0] == "failed":
+                    _, cycle, reason = report
+                    raise RunAborted("slave", cycle, cycle * sim.period_s, reason, rec.trim(cycle)) from None
+                raise
+            except TeleopError as exc:  # the master side refused: the slave waits for it, so it is stopped
+                slave.kill()
+                raise RunAborted("master", k, k * sim.period_s, str(exc), rec.trim(k)) from None
             if progress is not None and k % 100 == 0:
                 progress(k, n_cycles)
-        lost = parent_end.recv()  # the slave's columns are in rec already
-    except EOFError:  # the slave ended without reporting: its exit code says why
-        lost = None
+        report = _report(parent_end, None)  # the slave's columns are in rec already
+    except BaseException:  # whatever stopped this side: the slave would wait for it, so it goes too
+        slave.kill()
+        raise
     finally:
         slave.join(timeout=10)
         if slave.is_alive():
             slave.kill()
-    if slave.exitcode not in (0, None) or lost is None:
+            slave.join()
+    if report is not None and report[0] == "failed":  # the slave failed after the master's last cycle
+        _, cycle, reason = report
+        raise RunAborted("slave", cycle, cycle * sim.period_s, reason, rec.trim(cycle))
+    if slave.exitcode not in (0, None) or report is None:
         raise SimulationError(f"the slave side of the parallel simulation failed (exit code {slave.exitcode})")
+    lost = report[1]
     sim.link_sm.lost = lost
     sim.cycle = n_cycles
     if progress is not None:
@@ -120,8 +145,25 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
     return rec
 
 
+def _report(pipe, timeout_s: float | None):
+    """The slave's ('ok', packets lost) or ('failed', cycle, reason), or None when it ended without one."""
+    try:
+        if timeout_s is not None and not pipe.poll(timeout_s):
+            return None
+        return pipe.recv()
+    except EOFError:  # the slave ended without reporting: its exit code says why
+        return None
+
+
 def _slave_side(sim: LockstepSimulation, n_cycles: int, rec: CycleRecord, pipe) -> None:
-    for k in range(n_cycles):
-        sim.slave_half(k, rec, k)
-    pipe.send(sim.link_sm.lost)
-    pipe.close()
+    """The slave's cycles; a refusal (TeleopError) is reported as ('failed', cycle, reason), not a traceback."""
+    k = 0
+    try:
+        for k in range(n_cycles):
+            sim.slave_half(k, rec, k)
+    except TeleopError as exc:
+        pipe.send(("failed", k, str(exc)))
+    else:
+        pipe.send(("ok", sim.link_sm.lost))
+    finally:
+        pipe.close()

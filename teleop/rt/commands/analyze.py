@@ -94,8 +94,8 @@ def _delay_ms(text: str) -> float:
 def register(sub) -> None:
     p = sub.add_parser("analyze", help="1-DoF stability and displayed-stiffness analysis (Sec. 4, Fig. 8)",
                        description=__doc__.splitlines()[0])
-    p.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG, help="master config")
-    p.add_argument("--slave", type=Path, default=DEFAULT_SLAVE_CONFIG, help="slave config")
+    p.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG, help=f"master config (default: {DEFAULT_MASTER_CONFIG})")
+    p.add_argument("--slave", type=Path, default=DEFAULT_SLAVE_CONFIG, help=f"slave config (default: {DEFAULT_SLAVE_CONFIG})")
     p.add_argument("--axis", choices=sorted(AXES), default="x", help="Cartesian axis of the gains (default x)")
     p.add_argument("--delay-ms", type=_delay_ms, default=None,
                    help="one-way link delay each direction [ms], a whole number of control periods >= 1 "
@@ -107,8 +107,8 @@ def register(sub) -> None:
     p.add_argument("--k-env", type=_k_env, nargs="+", default=list(DEFAULT_K_ENV), metavar="N_PER_M",
                    help="environment stiffnesses of the table [N/m] (default: "
                         + ", ".join(f"{k:g}" for k in DEFAULT_K_ENV) + ")")
-    p.add_argument("--out", type=Path, default=Path("runs/analysis.png"), help="PNG to write")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
+    p.add_argument("--out", type=Path, default=Path("runs/analysis.png"), help="PNG to write (default: runs/analysis.png)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary (default: the summary)")
     p.set_defaults(func=run)
 
 

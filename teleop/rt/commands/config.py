@@ -19,34 +19,30 @@ SIDES = {
     "slave": (SlaveConfig, load_slave_config),
 }
 EXIT_CHECK_FAILED = 1
-FORMAT = argparse.ArgumentDefaultsHelpFormatter
 
 
 def register(sub) -> None:
     p = sub.add_parser("config", help="check a config file, describe the keys of a side, or find a URDF's frames")
     verbs = p.add_subparsers(dest="verb", required=True)
-    check = verbs.add_parser("check", formatter_class=FORMAT,
-                             help="load and validate a config (and its URDF); exit 2 if invalid")
+    check = verbs.add_parser("check", help="load and validate a config (and its URDF); exit 2 if invalid")
     check.add_argument("side", choices=sorted(SIDES), help="which side's schema the file follows")
     check.add_argument("path", type=Path, help="the TOML config file")
-    check.add_argument("--json", action="store_true", help="print exactly one JSON object")
-    check.add_argument("--strict", action="store_true", help="exit 1 when the check has warnings")
-    desc = verbs.add_parser("describe", formatter_class=FORMAT,
-                            help="every key of a config (master, slave, sim) with its type, range and default")
+    check.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
+    check.add_argument("--strict", action="store_true", help="exit 1 when the check has warnings (default: warnings do not fail)")
+    desc = verbs.add_parser("describe", help="every key of a config (master, slave, sim) with its type, range and default")
     desc.add_argument("side", choices=sorted(SIDES) + ["sim"], help="which config to describe")
-    desc.add_argument("--json", action="store_true", help="print exactly one JSON object")
-    frames = verbs.add_parser("frames", formatter_class=FORMAT,
-                              help="a 7-DoF URDF's frames at the home pose, the joint axes they lie on, and a "
+    desc.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
+    frames = verbs.add_parser("frames",  help="a 7-DoF URDF's frames at the home pose, the joint axes they lie on, and a "
                                    "suggested shoulder/elbow/wrist/sensor/tool frame set")
     frames.add_argument("side", choices=["slave"], help="the side the URDF is for")
     frames.add_argument("urdf", type=Path, help="the URDF file")
     frames.add_argument("--home-q-rad", type=_floats, default=None, metavar="Q1,...,Q7",
                         help="the pose to evaluate (default: the middle of every joint range)")
     frames.add_argument("--lock", action="append", default=[], metavar="JOINT=RAD", type=_lock,
-                        help="hold an extra movable joint (a finger) at a position; repeatable")
+                        help="hold an extra movable joint (a finger) at a position; repeatable (default: none)")
     frames.add_argument("--tolerance-m", type=float, default=1e-4,
-                        help="how close to a joint axis a frame origin must be to count as on it")
-    frames.add_argument("--json", action="store_true", help="print exactly one JSON object")
+                        help="how close to a joint axis a frame origin must be to count as on it [m] (default: 1e-4)")
+    frames.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     p.set_defaults(func=run)
 
 

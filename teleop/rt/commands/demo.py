@@ -18,8 +18,8 @@ CONFIG_DIR = DEFAULT_MASTER_CONFIG.parent
 
 def register(sub) -> None:
     p = sub.add_parser("demo", help="run the end-to-end demo (config check, analysis, benchmark, simulation)")
-    p.add_argument("--config-dir", type=Path, default=CONFIG_DIR, help="folder with master.toml and slave.toml")
-    p.add_argument("--out", type=Path, default=Path("runs"), help="folder for the plots")
+    p.add_argument("--config-dir", type=Path, default=CONFIG_DIR, help=f"folder with master.toml and slave.toml (default: {CONFIG_DIR})")
+    p.add_argument("--out", type=Path, default=Path("runs"), help="folder for the plots (default: runs)")
     p.set_defaults(func=run)
 
 

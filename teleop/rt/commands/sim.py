@@ -14,9 +14,12 @@ import time
 from datetime import datetime
 from pathlib import Path
 
-from teleop.errors import ConfigError
+from teleop.errors import ConfigError, RunAborted
 
 from teleop.rt.config import DEFAULT_MASTER_CONFIG, DEFAULT_SIM_CONFIG, DEFAULT_SLAVE_CONFIG
+
+
+EXIT_RUN_FAILED = 1  # the run started and a side stopped it (a check failed); 2 is a usage/config error
 
 
 def register(sub) -> None:
@@ -25,18 +28,24 @@ def register(sub) -> None:
     p = sub.add_parser("sim", help="run one of the paper's experiments in the lockstep simulation")
     p.add_argument("scenario", choices=sorted(SCENARIOS), help="free-space, exploration or screwing")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the whole script)")
-    p.add_argument("--seed", type=int, default=None, help="seed of every random source (default: sim.toml's)")
+    p.add_argument("--seed", type=int, default=None, help="seed of every random source (default: sim.toml's seed)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override a config value (master.*, slave.*, else the simulation's); repeatable")
-    p.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG)
-    p.add_argument("--slave", type=Path, default=DEFAULT_SLAVE_CONFIG)
-    p.add_argument("--sim", type=Path, default=DEFAULT_SIM_CONFIG)
-    p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<scenario>-<time>/)")
-    p.add_argument("--no-recording", action="store_true", help="skip the MCAP file (faster)")
+                   help="override a config value (master.*, slave.*, else the simulation's); repeatable "
+                        "(default: none)")
+    p.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG,
+                   help=f"the master's config (default: {DEFAULT_MASTER_CONFIG})")
+    p.add_argument("--slave", type=Path, default=DEFAULT_SLAVE_CONFIG,
+                   help=f"the slave's config (default: {DEFAULT_SLAVE_CONFIG})")
+    p.add_argument("--sim", type=Path, default=DEFAULT_SIM_CONFIG,
+                   help=f"the simulation's config; a missing file means every default (default: {DEFAULT_SIM_CONFIG})")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: runs/<scenario>-<time>/)")
+    p.add_argument("--no-recording", action="store_true", help="skip the MCAP file, faster (default: written)")
+    p.add_argument("--no-reach-check", action="store_true",
+                   help="run even when the scenario's targets leave the arm's reach (default: refused before the run)")
     p.add_argument("--processes", type=int, choices=(1, 2), default=None,
-                   help="2: master and slave sides on two cores (the same record, bit for bit); "
-                        "default 2 where there are two CPUs")
-    p.add_argument("--json", action="store_true", help="print exactly one JSON object")
+                   help="2: master and slave sides on two cores, the same record bit for bit "
+                        "(default: 2 where there are two CPUs, else 1)")
+    p.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     p.set_defaults(func=run)
 
 
@@ -64,13 +73,26 @@ def run(args) -> int:
     if args.seed is not None:
         args.sets = [*args.sets, f"seed={args.seed}"]
     tables = apply_overrides(tables, args.sets)
-    master = load_master_config(args.master, tables["master"])
-    slave = load_slave_config(args.slave, tables["slave"])
+    warnings: list[str] = []
+    master = load_master_config(args.master, tables["master"], warnings)
+    slave = load_slave_config(args.slave, tables["slave"], warnings)
+    if not args.json:
+        for w in warnings:
+            print(f"teleop sim: warning: {w}", file=sys.stderr)
     sim = build(SimConfig, tables["sim"], str(args.sim))
     scenario = SCENARIOS[args.scenario]
     duration = scenario.duration_s if args.duration is None else args.duration
 
     simulation = LockstepSimulation(master, slave, sim, scenario)
+    if not args.no_reach_check:
+        from teleop.sim_hw.reachability import first_unreachable
+
+        names = tuple(j.name for j in slave.robot.joints)
+        miss = first_unreachable(simulation.slave.configuration_control, simulation.slave.home_q(), scenario,
+                                 names, until_s=duration)
+        if miss is not None:
+            raise ConfigError(f"{miss.describe(scenario.name)}; choose another robot.home_q_rad in {args.slave} "
+                              "(or run it anyway with --no-reach-check)")
     out = args.out or Path("runs") / f"{scenario.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
     out.mkdir(parents=True, exist_ok=True)
     n = cycles_for(duration, simulation.period_s)
@@ -81,40 +103,54 @@ def run(args) -> int:
         bar = ProgressBar(scenario.name, period_s=simulation.period_s)
         progress = bar.update
     processes = args.processes or (2 if len(os.sched_getaffinity(0)) >= 2 else 1)
+    failed = None
     t0 = time.perf_counter()
-    if processes == 2:
-        from teleop.sim_hw.lockstep_parallel import run_parallel
+    try:
+        if processes == 2:
+            from teleop.sim_hw.lockstep_parallel import run_parallel
 
-        record = run_parallel(simulation, n, progress)
-    else:
-        record = simulation.run(n, progress)
+            record = run_parallel(simulation, n, progress)
+        else:
+            record = simulation.run(n, progress)
+    except RunAborted as exc:  # keep what ran: recording, plots and report up to the failing cycle
+        record, failed = exc.record, exc
     wall = time.perf_counter() - t0
     if progress is not None:
         bar.close()
     record.metadata.update({"master_config": str(args.master), "slave_config": str(args.slave),
                             "sim_config": str(args.sim), "overrides": " ".join(args.sets)})
-
+    ran_s = record.n_cycles * simulation.period_s
     report = {"scenario": scenario.name, "seed": sim.seed, "processes": processes,
-              "sim_time_s": round(n * simulation.period_s, 6),
-              "wall_time_s": round(wall, 3), "realtime_factor": round(n * simulation.period_s / wall, 3)}
-    report.update(summarize(record, simulation.R_slave_master, simulation.period_s,
-                            simulation.link_ms.lost + simulation.link_sm.lost))
+              "sim_time_s": round(ran_s, 6),
+              "wall_time_s": round(wall, 3), "realtime_factor": round(ran_s / wall, 3) if wall > 0 else None}
+    if failed is not None:
+        report["failed"] = {"cycle": failed.cycle, "t_s": round(failed.t_s, 6), "side": failed.side,
+                            "reason": failed.reason}
+    plottable = record.n_cycles >= 2
+    if plottable:
+        report.update(summarize(record, simulation.R_slave_master, simulation.period_s,
+                                simulation.link_ms.lost + simulation.link_sm.lost))
     report["out"] = str(out)
+    report["warnings"] = warnings
     files = []
     if not args.no_recording:
         from teleop.rt.recording import write_recording
 
         files.append(str(write_recording(record, out / "recording.mcap").path))
-    from teleop.rt.sim_plots import plot_run
+    if plottable:
+        from teleop.rt.sim_plots import plot_run
 
-    files += [str(p) for p in plot_run(record, out, simulation.R_slave_master, screw=scenario.name == "screwing")]
+        files += [str(p) for p in plot_run(record, out, simulation.R_slave_master, screw=scenario.name == "screwing")]
     report["files"] = files
     report = {k: _finite_or_none(v) for k, v in report.items()}
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     if args.json:
         print(json.dumps(report))
-        return 0
-    _print_summary(report, sys.stdout)
+    else:
+        _print_summary(report, sys.stdout)
+    if failed is not None:  # the one line, after the report is safe on disk
+        print(f"teleop sim: error: {failed}; the run up to it is in {out}/", file=sys.stderr)
+        return EXIT_RUN_FAILED
     return 0
 
 
@@ -123,6 +159,9 @@ def _fmt(value, unit="", digits=2):
 
 
 def _print_summary(r: dict, stream) -> None:
+    if "position_rms_mm" not in r:  # aborted before two cycles: nothing to summarise
+        print(f"{r['scenario']}: stopped after {r['sim_time_s']:.3f} s simulated", file=stream)
+        return
     print(f"{r['scenario']}: {r['sim_time_s']:.1f} s simulated in {r['wall_time_s']:.1f} s "
           f"({r['realtime_factor']:.2f}x real time, {r['processes']} process{'es' if r['processes'] > 1 else ''}), "
           f"seed {r['seed']}", file=stream)
