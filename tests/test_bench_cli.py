@@ -1,6 +1,9 @@
-"""The benchmark commands run and print their one JSON object (their figures are not asserted: a benchmark)."""
+"""The benchmark commands run and print their one JSON object. Their timings are not asserted (a benchmark, on a
+shared machine); what is asserted is that the figures reported are the ones the runs gave: each percentile
+within the samples' range, each real-time factor the simulated time over the wall times listed beside it."""
 
 import json
+import statistics
 from pathlib import Path
 
 import pytest
@@ -14,11 +17,12 @@ CONFIGS = ["--master", str(ROOT / "config/master.toml"), "--slave", str(ROOT / "
 def test_bench_control_prints_the_step_figures(capsys):
     assert cli.main(["bench", "control", "--json", "--no-rt", *CONFIGS]) == 0
     result = json.loads(capsys.readouterr().out)
-    for key in ("slave_step_us_p50", "slave_step_us_p99", "master_step_us_p50", "master_step_us_p99",
-                "slave_pinocchio_floor_us", "master_pinocchio_floor_us"):
+    for key in ("slave_pinocchio_floor_us", "master_pinocchio_floor_us", "platform_fixed_work_us_p50"):
         assert result[key] > 0
-    assert result["steps"] >= 10000
-    assert result["slave_pinocchio_floor_us"] < result["slave_step_us_p50"]
+    for side in ("slave", "master"):  # a p99 below its own p50 would be a mislabelled or mis-sorted figure
+        assert 0 < result[f"{side}_step_us_p50"] <= result[f"{side}_step_us_p99"]
+    assert result["platform_fixed_work_us_p50"] <= result["platform_fixed_work_us_p99"]
+    assert result["steps"] == 10000
 
 
 def test_bench_sim_reports_a_realtime_factor_per_scenario(capsys):
@@ -30,7 +34,10 @@ def test_bench_sim_reports_a_realtime_factor_per_scenario(capsys):
         for p in ("1p", "2p"):
             r = v[p]
             assert r["cycles"] == 200 and len(r["wall_times_s"]) == 2
-            assert 0 < r["realtime_factor"] <= r["realtime_factor_best"]  # the median is never above the best
+            sim_s = r["cycles"] * 1e-3  # the shipped 1 kHz loop
+            walls = r["wall_times_s"]  # rounded to 1 ms in the output: compare at that precision
+            assert r["realtime_factor"] == pytest.approx(sim_s / statistics.median(walls), rel=0.02, abs=0.02)
+            assert r["realtime_factor_best"] == pytest.approx(sim_s / min(walls), rel=0.02, abs=0.02)
         assert v["platform_fixed_work_us_p50"] > 0  # the machine's speed when the scenario ran
 
 

@@ -66,11 +66,11 @@ def test_the_summed_wrench_is_that_of_the_parts_in_contact():
     assert not scene.in_contact and sponge.friction_anchor is not None and scene.parts[0].friction_anchor is None
 
 
-def plant_pair():
-    from tests.test_robot_plant import FREE, load_robot
-
+@pytest.fixture
+def plant_pair(load_robot, free_plant_params):
+    """Two identical slave plants at the home pose (no friction, no end stops)."""
     robot, q0 = load_robot("srs7")
-    return [RobotPlant(robot, q0, wrench_frame="tool", params=FREE) for _ in range(2)]
+    return [RobotPlant(robot, q0, wrench_frame="tool", params=free_plant_params) for _ in range(2)]
 
 
 def placed(kind, p_tool):
@@ -84,8 +84,8 @@ def placed(kind, p_tool):
 
 
 @pytest.mark.parametrize("kind", ["sponge", "cone", "screw"])
-def test_the_fused_plant_path_moves_the_robot_as_a_python_call_of_the_same_model_does(kind):
-    fused, called = plant_pair()
+def test_the_fused_plant_path_moves_the_robot_as_a_python_call_of_the_same_model_does(kind, plant_pair):
+    fused, called = plant_pair
     q0 = fused.q
     env_fused, env_called = placed(kind, fused.frame_motion()[0]), placed(kind, fused.frame_motion()[0])
     command = np.full(7, 0.2)
@@ -100,9 +100,13 @@ def test_the_fused_plant_path_moves_the_robot_as_a_python_call_of_the_same_model
     assert np.abs(called.external_log[0]).max() > 0.1  # the contact acted
 
 
-def test_a_composite_with_a_python_part_is_called_through_python():
-    class Wall:
+def test_a_composite_with_a_python_part_is_called_through_python(plant_pair):
+    """A part without compiled models makes the whole composite go through Python: the plant then calls the
+    composite every sub-step, the Python part's wrench acts on the arm, and the motion is the one of calling the
+    same scene by hand."""
+    class Wall:  # pushes the tool up with 20 N whenever asked; counts the calls
         in_contact = False
+        calls = 0
 
         def prepare_step(self, p, reach_m):
             return True
@@ -110,13 +114,34 @@ def test_a_composite_with_a_python_part_is_called_through_python():
         def contact_models(self):
             return None
 
-        def wrench_on_tool(self, p, R, v, w, dt):
-            self.in_contact = True
-            return np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+        def clearance_m(self, p):
+            return 0.0
 
-    scene = Composite([Sponge(), Wall()])
-    assert scene.contact_models() is None
+        def leave(self):
+            self.in_contact = False
+
+        def wrench_on_tool(self, p, R, v, w, dt):
+            self.calls += 1
+            self.in_contact = True
+            return np.array([0.0, 0.0, 20.0, 0.0, 0.0, 0.0])
+
+    via_scene, by_hand = plant_pair
+    far_sponge = Sponge(SpongeParams(top_center_m=(5.0, 5.0, 5.0)))  # compiled, never touched
+    wall = Wall()
+    scene = Composite([far_sponge, wall])
+    assert scene.contact_models() is None  # the compiled path is not offered
     assert Composite([Sponge(), Cone()]).contact_models() is not None
+    command = np.zeros(7)
+    q0 = via_scene.q.copy()
+    for _ in range(20):
+        assert scene.prepare_step(via_scene.frame_motion()[0], 0.01)
+        via_scene.step(command, 10, 1e-4, external=scene, log_external=True)
+        by_hand.step(command, 10, 1e-4, external=lambda p, R, v, w, dt: np.array([0.0, 0.0, 20.0, 0, 0, 0]),
+                     log_external=True)
+    assert wall.calls == 20 * 10 and scene.in_contact and not far_sponge.in_contact
+    np.testing.assert_allclose(via_scene.external_log[0][:, 2], 20.0)  # the wall's wrench, every sub-step
+    assert np.abs(via_scene.q - q0).max() > 1e-5  # the wall moved the arm
+    np.testing.assert_array_equal(via_scene.q, by_hand.q)
 
 
 @pytest.mark.parametrize("bad, match", [

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from teleop.errors import ConfigError
+from teleop.sim_hw.environment_composite import Composite
 from teleop.schema import build
 from teleop.sim_hw.environment import (
     Cone,
@@ -443,12 +444,39 @@ def test_skipping_a_step_releases_friction_and_the_screw_coupling_like_leaving_d
     assert not screw.in_contact and not screw.engaged
 
 
+class CountingPart:
+    """A part far from everything that counts the times its wrench is asked for."""
+
+    in_contact = False
+    calls = 0
+
+    def clearance_m(self, p):
+        return 10.0
+
+    def prepare_step(self, p, reach_m):
+        return reach_m >= 10.0
+
+    def leave(self):
+        pass
+
+    def wrench_on_tool(self, p, R, v, w, dt):
+        self.calls += 1
+        return np.zeros(6)
+
+
 def test_a_composite_evaluates_only_the_parts_within_reach():
     scene = composite_scene()
     sponge, cone = scene.parts
+    counted = CountingPart()
+    spied = Composite([*scene.parts, counted])
     over_sponge = np.array([0.5, 0.0, 0.41])
+    assert spied.prepare_step(over_sponge, 0.02) is True
+    spied.wrench_on_tool(over_sponge, R_DOWN, ZERO, ZERO, DT)
+    assert counted.calls == 0  # out of reach this step: never asked
+    assert spied.prepare_step(over_sponge, 20.0) is True
+    spied.wrench_on_tool(over_sponge, R_DOWN, ZERO, ZERO, DT)
+    assert counted.calls == 1  # within reach: asked
     assert scene.prepare_step(over_sponge, 0.02) is True
-    assert scene._active == (sponge,)
     inside = np.array([0.5, 0.0, 0.39])
     f = scene.wrench_on_tool(inside, R_DOWN, ZERO, ZERO, DT)
     np.testing.assert_allclose(f[:3], [0.0, 0.0, 500.0 * 0.01])

@@ -6,7 +6,6 @@ import pytest
 from teleop.controllers import quaternion as quat
 from teleop.controllers.impedance import PositionBasedImpedance
 from teleop.controllers.slave_params import ImpedanceParams
-from tests.test_second_order import analytic_step_response
 
 DT = 1e-3
 PARAMS = ImpedanceParams(
@@ -15,7 +14,7 @@ PARAMS = ImpedanceParams(
 )
 
 
-def test_translational_step_matches_analytic_second_order_solution():
+def test_translational_step_matches_analytic_second_order_solution(analytic_step_response):
     imp = PositionBasedImpedance(PARAMS, DT)
     p_d, q_d = np.array([0.5, 0.1, 0.2]), quat.IDENTITY
     f = np.array([10.0, -5.0, 20.0])
@@ -31,7 +30,7 @@ def test_translational_step_matches_analytic_second_order_solution():
         np.testing.assert_allclose(traj[:, axis], expected, atol=1e-12)
 
 
-def test_small_rotational_step_matches_analytic_second_order_solution():
+def test_small_rotational_step_matches_analytic_second_order_solution(analytic_step_response):
     """For small angles 2 E^T K'_o eps = K'_o theta: the linear solution holds to O(theta^3)."""
     imp = PositionBasedImpedance(PARAMS, DT)
     axis = np.array([0.0, 0.6, 0.8])

@@ -15,13 +15,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from teleop.controllers.models import master_model, slave_model
+from teleop.controllers.models import master_model
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.robot_spec import JointSpec
 from teleop.controllers.vishard10_kinematics import ViSHaRD10Kinematics
 from teleop.drivers.encoder_codec import EncoderCodec
 from teleop.errors import ConfigError, UnsafeCommand
-from teleop.rt.config import load_master_config, load_slave_config
+from teleop.rt.config import load_master_config
 from teleop.schema import build
 from teleop.sim_hw.drive_model import DriveModel
 from teleop.sim_hw.robot_plant import PlantParams, RobotPlant
@@ -30,24 +30,11 @@ ROOT = Path(__file__).resolve().parent.parent
 DT = 1e-4  # plant sub-step [s]
 SUB = 10  # sub-steps per 1 ms control cycle
 TAU_I = 1.0 / (2 * math.pi * 2500.0)  # current-loop time constant [s]
-FREE = PlantParams(friction=False, end_stops=False)
-
-
-def load_robot(name: str) -> tuple[RobotModel, np.ndarray]:
-    """A fresh RobotModel (tests may change its gravity) and its home configuration."""
-    if name == "vishard10":
-        robot = master_model(load_master_config(ROOT / "config" / "master.toml"))
-        return robot, ViSHaRD10Kinematics(robot).home_q()
-    path = {"srs7": ROOT / "config" / "slave.toml", "iiwa_like7": ROOT / "tests" / "models" / "iiwa_like7.toml"}[name]
-    cfg = load_slave_config(path)
-    return slave_model(cfg), np.array(cfg.robot.home_q_rad)
-
-
 ROBOTS = ["srs7", "iiwa_like7", "vishard10"]
 
 
 @pytest.fixture(scope="module", params=ROBOTS)
-def robot_home(request):
+def robot_home(request, load_robot):
     return load_robot(request.param)
 
 
@@ -130,12 +117,12 @@ def one_joint(urdf, **overrides) -> tuple[RobotModel, JointSpec, float]:
 
 
 @pytest.mark.parametrize("name", ROBOTS)
-def test_without_gravity_friction_or_current_the_plant_conserves_kinetic_energy(name):
+def test_without_gravity_friction_or_current_the_plant_conserves_kinetic_energy(name, load_robot, free_plant_params):
     robot, q0 = load_robot(name)
     robot.model.gravity = pin.Motion.Zero()  # this test's own copy
     ref = Reference(robot, gravity=False)
     dq0 = np.random.default_rng(1).normal(size=robot.n) * 0.5
-    plant = RobotPlant(robot, q0, dq0, params=FREE)
+    plant = RobotPlant(robot, q0, dq0, params=free_plant_params)
     e0 = sum(ref.energy(plant.q, plant.dq))
     worst = 0.0
     for _ in range(3000):
@@ -146,13 +133,13 @@ def test_without_gravity_friction_or_current_the_plant_conserves_kinetic_energy(
 
 
 @pytest.mark.parametrize("name", ROBOTS)
-def test_with_gravity_kinetic_plus_potential_energy_is_conserved_to_first_order_in_dt(name):
+def test_with_gravity_kinetic_plus_potential_energy_is_conserved_to_first_order_in_dt(name, load_robot, free_plant_params):
     robot, q0 = load_robot(name)
     ref = Reference(robot)
     dq0 = np.random.default_rng(2).normal(size=robot.n) * 0.5
 
     def worst_error(dt):
-        plant = RobotPlant(robot, q0, dq0, params=FREE)
+        plant = RobotPlant(robot, q0, dq0, params=free_plant_params)
         e0 = sum(ref.energy(plant.q, plant.dq))
         worst = peak_kinetic = 0.0
         for _ in range(1000):
@@ -171,12 +158,12 @@ def test_with_gravity_kinetic_plus_potential_energy_is_conserved_to_first_order_
 # --- drives: current lag, torque, acceleration ---------------------------------------------------------------
 
 
-def test_constant_current_gives_the_pinocchio_acceleration_at_the_state(robot_home):
+def test_constant_current_gives_the_pinocchio_acceleration_at_the_state(robot_home, free_plant_params):
     robot, q0 = robot_home
     ref = Reference(robot)
     rng = np.random.default_rng(4)
     limit = np.array([j.current_limit_a for j in robot.joints])
-    plant = RobotPlant(robot, q0, params=FREE)
+    plant = RobotPlant(robot, q0, params=free_plant_params)
     for joint in range(robot.n):
         q = q0 + rng.uniform(-0.2, 0.2, robot.n)
         dq = rng.normal(size=robot.n)
@@ -307,7 +294,7 @@ class Wall:
         return 0.5 * self.k * depth * depth if depth > 0 else 0.0
 
 
-def test_pressing_on_a_1e5_n_per_m_wall_through_a_constant_current_settles_and_never_gains_energy():
+def test_pressing_on_a_1e5_n_per_m_wall_through_a_constant_current_settles_and_never_gains_energy(load_robot):
     robot, q0 = load_robot("srs7")
     ref = Reference(robot)
     tool = robot.frame_id("tool")
@@ -335,7 +322,7 @@ def test_pressing_on_a_1e5_n_per_m_wall_through_a_constant_current_settles_and_n
     assert wall.calls == 1000 * SUB
 
 
-def test_bouncing_between_1e5_n_per_m_walls_without_damping_or_friction_keeps_its_energy(one_joint_urdf):
+def test_bouncing_between_1e5_n_per_m_walls_without_damping_or_friction_keeps_its_energy(one_joint_urdf, free_plant_params):
     # the tip (0.5 m from the axis) turns in the horizontal plane and bounces between two walls y = +-0.3 m
     robot, _, inertia = one_joint(one_joint_urdf, coulomb_friction_nm=0.0, viscous_friction_nm_s_per_rad=0.0)
     walls = [Wall(0.3, 1e5, 0.0, axis=1, normal=-1.0), Wall(-0.3, 1e5, 0.0, axis=1, normal=1.0)]
@@ -343,7 +330,7 @@ def test_bouncing_between_1e5_n_per_m_walls_without_damping_or_friction_keeps_it
     def both(p, R, v, w, dt):
         return walls[0].wrench_on_tool(p, R, v, w, dt) + walls[1].wrench_on_tool(p, R, v, w, dt)
 
-    plant = RobotPlant(robot, [0.0], [6.0], wrench_frame="tool", params=FREE)
+    plant = RobotPlant(robot, [0.0], [6.0], wrench_frame="tool", params=free_plant_params)
     e0 = 0.5 * inertia * 36.0
     free_error, contact_error, bounces = 0.0, 0.0, 0
     for _ in range(1000):
@@ -401,7 +388,7 @@ def wrench_case(robot_home, seed: int, speed: float = 1.0):
     return robot, role, robot.frame_id(role), Reference(robot), q, dq, wrench
 
 
-def test_the_wrench_callback_sees_the_frame_kinematics_and_its_wrench_acts_through_the_jacobian(robot_home):
+def test_the_wrench_callback_sees_the_frame_kinematics_and_its_wrench_acts_through_the_jacobian(robot_home, free_plant_params):
     robot, role, frame, ref, q, dq, wrench = wrench_case(robot_home, 6)
     seen = []
 
@@ -409,7 +396,7 @@ def test_the_wrench_callback_sees_the_frame_kinematics_and_its_wrench_acts_throu
         seen.append((p.copy(), R.copy(), v.copy(), w.copy(), dt))
         return wrench
 
-    plant = RobotPlant(robot, q, dq, wrench_frame=role, params=FREE)
+    plant = RobotPlant(robot, q, dq, wrench_frame=role, params=free_plant_params)
     plant.step(np.zeros(robot.n), 1, DT, record)
     p, R, v, w, dt = seen[0]
     p_ref, R_ref, v_ref, w_ref = ref.frame(q, dq, frame)
@@ -429,7 +416,7 @@ def test_the_wrench_callback_sees_the_frame_kinematics_and_its_wrench_acts_throu
     np.testing.assert_array_equal(plant.external_wrench, np.zeros(6))
 
 
-def test_a_held_external_wrench_is_asked_once_per_step_and_acts_through_the_jacobian_at_its_start(robot_home):
+def test_a_held_external_wrench_is_asked_once_per_step_and_acts_through_the_jacobian_at_its_start(robot_home, free_plant_params):
     robot, role, frame, ref, q, dq, wrench = wrench_case(robot_home, 8, speed=0.3)
     seen = []
 
@@ -437,7 +424,7 @@ def test_a_held_external_wrench_is_asked_once_per_step_and_acts_through_the_jaco
         seen.append((p.copy(), v.copy(), dt))
         return wrench
 
-    held = RobotPlant(robot, q, dq, wrench_frame=role, params=FREE)
+    held = RobotPlant(robot, q, dq, wrench_frame=role, params=free_plant_params)
     held.step(np.zeros(robot.n), SUB, DT, record, hold_external=True)
     assert len(seen) == 1 and seen[0][2] == pytest.approx(SUB * DT)
     p_ref, _, v_ref, _ = ref.frame(q, dq, frame)
@@ -446,18 +433,18 @@ def test_a_held_external_wrench_is_asked_once_per_step_and_acts_through_the_jaco
     np.testing.assert_array_equal(held.external_wrench, wrench)
     # the same as adding J(q_start)^T wrench to the joint torque over the step
     tau_held = ref.jacobian(q, frame).T @ wrench
-    by_hand = RobotPlant(robot, q, dq, wrench_frame=role, params=FREE)
+    by_hand = RobotPlant(robot, q, dq, wrench_frame=role, params=free_plant_params)
     by_hand.step(np.zeros(robot.n), SUB, DT)
     # ... whose effect, to first order, is M^-1 tau_held over the step
     np.testing.assert_allclose((held.dq - by_hand.dq) / (SUB * DT), ref.acceleration(q, dq, tau_held)
                                - ref.acceleration(q, dq, np.zeros(robot.n)), rtol=0.02, atol=0.02)
     # and within a fraction of a per-sub-step evaluation of the same constant wrench
-    per_sub = RobotPlant(robot, q, dq, wrench_frame=role, params=FREE)
+    per_sub = RobotPlant(robot, q, dq, wrench_frame=role, params=free_plant_params)
     per_sub.step(np.zeros(robot.n), SUB, DT, lambda p, R, v, w, dt: wrench)
     assert np.abs(per_sub.dq - held.dq).max() < 0.02 * np.abs(held.dq - by_hand.dq).max()
 
 
-def test_a_logged_step_keeps_each_sub_steps_wrench_and_frame_rotation(robot_home):
+def test_a_logged_step_keeps_each_sub_steps_wrench_and_frame_rotation(robot_home, free_plant_params):
     robot, role, frame, ref, q, dq, wrench = wrench_case(robot_home, 10)
     seen = []
 
@@ -465,7 +452,7 @@ def test_a_logged_step_keeps_each_sub_steps_wrench_and_frame_rotation(robot_home
         seen.append(R.copy())
         return wrench * (len(seen) + 1) if len(seen) % 2 else None
 
-    plant = RobotPlant(robot, q, dq, wrench_frame=role, params=FREE)
+    plant = RobotPlant(robot, q, dq, wrench_frame=role, params=free_plant_params)
     plant.step(np.zeros(robot.n), SUB, DT, every_other, log_external=True)
     wrenches, rotations = plant.external_log
     assert wrenches.shape == (SUB, 6) and rotations.shape == (SUB, 3, 3)
@@ -475,13 +462,13 @@ def test_a_logged_step_keeps_each_sub_steps_wrench_and_frame_rotation(robot_home
     assert not np.array_equal(rotations[0], rotations[-1])  # the frame turned within the step
 
 
-def test_frame_motion_is_the_frame_kinematics_at_the_current_state(robot_home):
+def test_frame_motion_is_the_frame_kinematics_at_the_current_state(robot_home, free_plant_params):
     robot, role, frame, ref, q, dq, _ = wrench_case(robot_home, 9)
-    plant = RobotPlant(robot, q, dq, wrench_frame=role, params=FREE)
+    plant = RobotPlant(robot, q, dq, wrench_frame=role, params=free_plant_params)
     for got, want in zip(plant.frame_motion(), ref.frame(q, dq, frame)):
         np.testing.assert_allclose(got, want, atol=1e-12)
     with pytest.raises(ValueError, match="wrench_frame"):
-        RobotPlant(robot, q, dq, params=FREE).frame_motion()
+        RobotPlant(robot, q, dq, params=free_plant_params).frame_motion()
 
 
 def test_the_plant_leaves_the_controllers_robot_model_untouched(robot_home):
@@ -501,10 +488,10 @@ def test_the_plant_leaves_the_controllers_robot_model_untouched(robot_home):
 # --- encoders ------------------------------------------------------------------------------------------------
 
 
-def test_encoder_readings_quantise_wrap_and_decode_to_the_true_angle_within_half_a_count():
+def test_encoder_readings_quantise_wrap_and_decode_to_the_true_angle_within_half_a_count(load_robot, free_plant_params):
     robot, q0 = load_robot("srs7")
     offsets = [2**31 - 50, -(2**31) + 50, 0, 7, -7, 2**31 - 1, 123456]
-    plant = RobotPlant(robot, q0, np.full(robot.n, 0.3), params=FREE, encoder_offset_counts=offsets)
+    plant = RobotPlant(robot, q0, np.full(robot.n, 0.3), params=free_plant_params, encoder_offset_counts=offsets)
     codec = EncoderCodec.from_joints(robot.joints, offsets)
     signs_seen = set()
     for _ in range(300):  # free fall under gravity: every joint moves through many counts
@@ -521,7 +508,7 @@ def test_encoder_readings_quantise_wrap_and_decode_to_the_true_angle_within_half
 # --- determinism, validation, speed-relevant behaviour -----------------------------------------------------
 
 
-def test_the_same_inputs_give_bit_identical_states():
+def test_the_same_inputs_give_bit_identical_states(load_robot):
     robot, q0 = load_robot("srs7")
     ref = Reference(robot)
     p0 = ref.frame(q0, np.zeros(robot.n), robot.frame_id("tool"))[0]

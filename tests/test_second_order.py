@@ -6,28 +6,13 @@ import pytest
 from teleop.controllers.second_order import SecondOrderZOH, expm
 
 
-def analytic_step_response(m, d, k, u, t):
-    """x(t) of m x'' + d x' + k x = u from rest, any damping (k > 0)."""
-    wn = np.sqrt(k / m)
-    zeta = d / (2 * np.sqrt(k * m))
-    x_inf = u / k
-    if zeta < 1:
-        wd = wn * np.sqrt(1 - zeta**2)
-        return x_inf * (1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t)))
-    if zeta > 1:
-        s1 = -wn * (zeta - np.sqrt(zeta**2 - 1))
-        s2 = -wn * (zeta + np.sqrt(zeta**2 - 1))
-        return x_inf * (1 + (s2 * np.exp(s1 * t) - s1 * np.exp(s2 * t)) / (s1 - s2))
-    return x_inf * (1 - np.exp(-wn * t) * (1 + wn * t))
-
-
 def test_expm_matches_closed_form_rotation():
     a = np.array([[0.0, -2.0], [2.0, 0.0]])
     np.testing.assert_allclose(expm(a), [[np.cos(2), -np.sin(2)], [np.sin(2), np.cos(2)]], atol=1e-13)
 
 
 @pytest.mark.parametrize("m,d,k", [(2.0, 10.0, 2000.0), (2.0, 126.49, 2000.0), (1.0, 500.0, 100.0), (0.02, 2.0, 50.0)])
-def test_step_response_equals_analytic_solution_at_samples(m, d, k):
+def test_step_response_equals_analytic_solution_at_samples(m, d, k, analytic_step_response):
     dt, u = 1e-3, 7.0
     sys = SecondOrderZOH(np.array([m]), d, k, dt)
     x, v = np.zeros(1), np.zeros(1)

@@ -96,13 +96,12 @@ def test_add_jt_wrench_is_the_transpose_product_for_any_memory_layout(order):
         _substep.add_jt_wrench(tau, jac[:, :6], wrench)
 
 
-def test_a_plant_takes_a_wrench_given_as_a_list_and_refuses_one_of_the_wrong_length():
-    from tests.test_robot_plant import FREE, load_robot
+def test_a_plant_takes_a_wrench_given_as_a_list_and_refuses_one_of_the_wrong_length(load_robot, free_plant_params):
     from teleop.sim_hw.robot_plant import RobotPlant
 
     robot, q0 = load_robot("srs7")
-    a = RobotPlant(robot, q0, wrench_frame="tool", params=FREE)
-    b = RobotPlant(robot, q0, wrench_frame="tool", params=FREE)
+    a = RobotPlant(robot, q0, wrench_frame="tool", params=free_plant_params)
+    b = RobotPlant(robot, q0, wrench_frame="tool", params=free_plant_params)
     wrench = [1.0, -2.0, 3.0, 0.1, 0.2, -0.3]
     a.step(np.zeros(7), 10, 1e-4, lambda p, R, v, w, dt: wrench)
     b.step(np.zeros(7), 10, 1e-4, lambda p, R, v, w, dt: np.array(wrench))

@@ -42,17 +42,34 @@ def home_pose_problem(kin: SlaveKinematics, q: np.ndarray, sigma_threshold: floa
     return None
 
 
+SUGGESTION_SAMPLES = 400  # random poses tried when no single-joint move helps
+
+
 def suggest_home_q(kin: SlaveKinematics, q: np.ndarray, sigma_threshold: float) -> np.ndarray | None:
-    """A nearby non-singular pose: q with one joint moved by 1/8 or 1/4 of its range (the one giving the
-    largest sigma_min), or None when no such single move passes. Deterministic, 7 x 4 evaluations."""
+    """A nearby non-singular pose, or None when none is found. First q with one joint moved by 1/8 or 1/4 of its
+    range (the candidate with the largest sigma_min); failing that (a straight arm is singular at the shoulder,
+    the elbow and the wrist at once), the nearest of SUGGESTION_SAMPLES poses drawn within a quarter range of q
+    (a fixed seed: the same config gets the same suggestion) whose margins are twice the bounds."""
     q = np.asarray(q, dtype=float)
     span = kin.q_max - kin.q_min
+
+    def passes(trial, factor):
+        sigma, distance = singularity_margins(kin, trial)
+        return distance >= factor * kin.singular_distance_m and sigma >= factor * sigma_threshold, sigma
+
     best, best_sigma = None, -1.0
     for i in range(q.size):
         for fraction in (0.125, -0.125, 0.25, -0.25):
             trial = q.copy()
             trial[i] = np.clip(q[i] + fraction * span[i], kin.q_min[i], kin.q_max[i])
-            sigma, distance = singularity_margins(kin, trial)
-            if distance >= 2.0 * kin.singular_distance_m and sigma >= sigma_threshold and sigma > best_sigma:
+            ok, sigma = passes(trial, 2.0)
+            if ok and sigma > best_sigma:
                 best, best_sigma = trial, sigma
-    return best
+    if best is not None:
+        return best
+    rng = np.random.default_rng(0)
+    trials = np.clip(q + rng.uniform(-0.25, 0.25, size=(SUGGESTION_SAMPLES, q.size)) * span, kin.q_min, kin.q_max)
+    for trial in trials[np.argsort(np.linalg.norm((trials - q) / span, axis=1))]:
+        if passes(trial, 2.0)[0]:
+            return trial
+    return None

@@ -12,6 +12,7 @@ them), so the positions are evaluated once, at a home pose. The result is a plai
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,12 @@ from teleop.controllers.robot_spec import LockedJoint
 from teleop.errors import ModelError
 
 ARM_JOINTS = 7
-SENSOR_HINTS = ("jr3", "ft", "sensor", "force")
+SENSOR_HINTS = {"jr3", "ft", "fts", "sensor", "force", "wrench"}  # whole words of a frame's name
+FLANGE_HINTS = {"flange", "ee", "tool0"}
+
+
+def _words(name: str) -> set[str]:
+    return set(re.split(r"[^a-z0-9]+", name.lower()))
 
 
 def _point_line_distance(p: np.ndarray, point: np.ndarray, axis: np.ndarray) -> float:
@@ -42,6 +48,19 @@ def _closest_point_of_lines(p1, a1, p2, a2) -> np.ndarray | None:
     return 0.5 * ((p1 + s * a1) + (p2 + t * a2))
 
 
+def _frames_moved_by(model: pin.Model, joint_names: set[str]) -> set[str]:
+    """Names of the frames carried by the named joints or by joints after them (before those are locked)."""
+    moved = set()
+    for jid in range(1, model.njoints):
+        j, chain = jid, set()
+        while j > 0:
+            chain.add(model.names[j])
+            j = model.parents[j]
+        if chain & joint_names:
+            moved.update(f.name for f in model.frames if f.parentJoint == jid)
+    return moved
+
+
 def find_frames(urdf_path: Path, home_q_rad: tuple[float, ...] | None = None,
                 locked: tuple[LockedJoint, ...] = (), tolerance_m: float = 1e-4) -> dict:
     """Frames of the URDF at the home pose (default: the middle of every joint range), the joint axes they
@@ -51,6 +70,7 @@ def find_frames(urdf_path: Path, home_q_rad: tuple[float, ...] | None = None,
         model = pin.buildModelFromUrdf(str(urdf_path))
     except Exception as exc:
         raise ModelError(f"{urdf_path}: cannot be parsed as URDF: {exc}") from None
+    moving = _frames_moved_by(model, {lj.name for lj in locked})  # fingers and the like: no tool, no sensor
     model = lock_joints(model, locked, str(urdf_path))
     names = [model.names[i] for i in range(1, model.njoints)]
     if len(names) != ARM_JOINTS or any(model.joints[i].nq != 1 for i in range(1, model.njoints)):
@@ -93,7 +113,7 @@ def find_frames(urdf_path: Path, home_q_rad: tuple[float, ...] | None = None,
     shoulder_c, wrist_c = on_all(names[0:3]), on_all(names[4:7])
     elbow_c = [f for f in on_all([names[3]]) if f not in shoulder_c and f not in wrist_c]
     last = names[-1]
-    flange = [f for f in frames if f["body_joint"] == last and f not in wrist_c]
+    flange = [f for f in frames if f["body_joint"] == last and f not in wrist_c and f["name"] not in moving]
     intersections = {}
     for role, idx in (("shoulder", (0, 1, 2)), ("wrist", (4, 5, 6))):
         a, b, c = idx
@@ -106,9 +126,11 @@ def find_frames(urdf_path: Path, home_q_rad: tuple[float, ...] | None = None,
         best = prefer_links(cands)
         suggestion[role] = best[0]["name"] if best else None
     wrist_p = np.array(intersections["wrist"]["point_m"] or points[6])
-    sensors = [f for f in flange if any(h in f["name"].lower() for h in SENSOR_HINTS)]
+    sensors = [f for f in flange if _words(f["name"]) & SENSOR_HINTS]
+    flanges = [f for f in flange if _words(f["name"]) & FLANGE_HINTS]
     by_reach = sorted(flange, key=lambda f: float(np.linalg.norm(np.array(f["position_m"]) - wrist_p)))
-    suggestion["sensor_frame"] = (prefer_links(sensors) or by_reach or [{"name": None}])[0]["name"]
+    suggestion["sensor_frame"] = (prefer_links(sensors) or prefer_links(flanges) or by_reach
+                                  or [{"name": None}])[0]["name"]
     tool = by_reach[-1]["name"] if by_reach else None
     suggestion["tool_frame"] = tool if tool != suggestion["sensor_frame"] else None
     notes = []
@@ -118,8 +140,14 @@ def find_frames(urdf_path: Path, home_q_rad: tuple[float, ...] | None = None,
             notes.append(f"the axes of {', '.join(x['joints'])} do not meet in one point: not a spherical {role}")
         elif suggestion[f"{role}_frame"] is None:
             notes.append(f"no frame lies at the {role} centre {x['point_m']}: add a fixed link there in the URDF")
+    if not sensors:
+        notes.append("no frame is named like a force sensor: where the sensor sits elsewhere than the suggested "
+                     "frame, add it with [robot.sensor_offset] (parent_frame, xyz_m, rpy_rad)")
     if suggestion["tool_frame"] is None:
         notes.append("no tool frame beyond the sensor: add one with [robot.tool_offset] (parent_frame, xyz_m, rpy_rad)")
+    else:
+        notes.append(f"the tool frame is the frame farthest out on the last body ({suggestion['tool_frame']}); for a "
+                     "tool point beyond it (a gripper's fingertips, a probe) add [robot.tool_offset]")
     return {"urdf": str(urdf_path), "joints": names, "home_q_rad": [round(float(v), 6) for v in q],
             "tolerance_m": tolerance_m, "frames": frames, "intersections": intersections,
             "candidates": {"shoulder": [f["name"] for f in shoulder_c], "elbow": [f["name"] for f in elbow_c],
