@@ -172,3 +172,6 @@ def no_leaked_children_or_sockets(request):
     if problems:
         pytest.fail(f"{request.node.nodeid} left behind: {'; '.join(problems)}", pytrace=False)
 
+
+
+pytest_plugins = ["pytester"]  # tests/test_leak_guard.py runs the guard on tests that leak

@@ -14,6 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ["--master", str(ROOT / "config/master.toml"), "--slave", str(ROOT / "config/slave.toml")]
 
 
+@pytest.mark.slow
 def test_bench_control_prints_the_step_figures(capsys):
     assert cli.main(["bench", "control", "--json", "--no-rt", *CONFIGS]) == 0
     result = json.loads(capsys.readouterr().out)
@@ -25,6 +26,7 @@ def test_bench_control_prints_the_step_figures(capsys):
     assert result["steps"] == 10000
 
 
+@pytest.mark.slow
 def test_bench_sim_reports_a_realtime_factor_per_scenario(capsys):
     assert cli.main(["bench", "sim", "--json", "--seconds", "0.2", "--repeat", "2", "--sim",
                      str(ROOT / "config/sim.toml"), *CONFIGS]) == 0

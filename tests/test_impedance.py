@@ -86,6 +86,7 @@ def test_spring_torque_is_2_E_transpose_K_eps():
     np.testing.assert_allclose(imp.rotational_spring_torque(), 2 * E.T @ (50.0 * eps), atol=1e-14)
 
 
+@pytest.mark.slow
 def test_quaternion_stays_unit_over_a_million_steps():
     imp = PositionBasedImpedance(PARAMS, DT)
     rng = np.random.default_rng(7)

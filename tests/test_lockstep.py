@@ -39,6 +39,7 @@ def test_same_seed_gives_identical_records_and_another_seed_does_not():
     assert not a.equal(c)  # the sensors' noise follows the seed
 
 
+@pytest.mark.slow
 def test_free_space_tracks_within_1_mm_and_half_a_degree():
     _, r = run(free_space())
     assert r["free_space_s"] > 10.0
@@ -48,6 +49,7 @@ def test_free_space_tracks_within_1_mm_and_half_a_degree():
     assert r["peak_contact_force_n"] == 0.0 and r["link_lost"] == 0
 
 
+@pytest.mark.slow
 def test_exploration_contacts_are_stable_and_forces_track():
     rec, r = run(exploration(presses=1))
     assert r["contact_s"] > 2.0 and len(r["contact_phases"]) >= 2
@@ -59,6 +61,7 @@ def test_exploration_contacts_are_stable_and_forces_track():
     assert pushes.min() >= -1e-9
 
 
+@pytest.mark.slow
 def test_screwing_turns_the_screw_while_lateral_force_stays_low():
     strokes = 2
     _, r = run(screwing(strokes=strokes))
@@ -67,6 +70,7 @@ def test_screwing_turns_the_screw_while_lateral_force_stays_low():
     assert r["contact_stable"], r["contact_phases"]
 
 
+@pytest.mark.slow
 def test_contact_with_a_1e5_n_per_m_wall_stays_stable():
     """The sponge made as stiff as 1e5 N/m: a flat wall, pressed once and held."""
     sim = dataclasses.replace(SIM, sponge=dataclasses.replace(SIM.sponge, stiffness_n_per_m=1e5, damping_n_s_per_m=30.0))
@@ -137,6 +141,7 @@ def test_the_hand_weighs_nothing_on_the_master_at_rest():
     assert np.abs(rec.master_wrench_operator[:, :3]).max() < 0.5
 
 
+@pytest.mark.slow
 def test_two_processes_give_the_same_record_bit_for_bit():
     """Master and slave halves on two cores, meeting through shared memory: the single-process result,
     with packet loss and a two-cycle delay exercising the link."""
@@ -186,6 +191,7 @@ def test_a_slave_that_dies_after_its_last_cycle_is_reported_with_its_exit_code()
         run_parallel(simulation, 300)
 
 
+@pytest.mark.slow
 def test_the_broad_phase_changes_nothing_the_record_is_the_same_as_evaluating_contact_every_sub_step(monkeypatch):
     """Skipping the environment in steps where the tool cannot reach an object is exact: with the arming
     distance so large that every step evaluates it, the record is the same bit for bit (approach, sponge press)."""
