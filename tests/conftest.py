@@ -77,12 +77,6 @@ def free_plant_params():
     return PlantParams(friction=False, end_stops=False)
 
 
-@pytest.fixture(scope="session")
-def shipped_configs():
-    """Paths of the shipped configs: {'master': ..., 'slave': ..., 'sim': ...}."""
-    return {side: ROOT / "config" / f"{side}.toml" for side in ("master", "slave", "sim")}
-
-
 # --- the leak guard ----------------------------------------------------------------------------------------
 
 
