@@ -161,7 +161,7 @@ def validate_instance(obj) -> None:
 
 
 def type_text(tp: Any, meta: dict | None = None) -> str:
-    """A field's type in words: 'float', '3 x float', '7 x JointSpec table', "'a' | 'b'", '... or none'."""
+    """A field's type in words: 'float', '3 x float', '7 x JointSpec table', "'a' | 'b'", 'str, optional'."""
     meta = meta or {}
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
@@ -194,9 +194,20 @@ def _default_text(f: dataclasses.Field) -> str:
         return "required"
     if value is None:
         return "default: none"
+    return f"default: {_toml_text(value)}"
+
+
+def _toml_text(value: Any) -> str:
+    """A default as it would be written in the TOML file."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, str):
+        return f'"{value}"'
     if isinstance(value, tuple):
-        return f"default: [{', '.join(f'{v:g}' if isinstance(v, float) else repr(v) for v in value)}]"
-    return f"default: {value:g}" if isinstance(value, float) else f"default: {value!r}"
+        return "[" + ", ".join(_toml_text(v) for v in value) + "]"
+    return repr(value)
 
 
 def _nested(tp: Any) -> tuple[type | None, str]:

@@ -41,6 +41,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
+    except BrokenPipeError:  # the reader (`| head`) has gone: not an error of this command
+        sys.stderr.close()
+        return 0
     except TeleopError as exc:
         # a bad config, model or input: one clear line, no traceback
         print(f"teleop {args.command}: error: {exc}", file=sys.stderr)
