@@ -86,11 +86,12 @@ def test_the_command_each_shipped_config_comment_names_runs(capsys):
 
 
 def test_check_prints_the_warnings_and_strict_makes_them_fail(capsys):
-    iiwa = str(MODELS / "iiwa_like7.toml")  # its a3-a5 drives give twice their torque limits
+    iiwa = str(MODELS / "iiwa_like7.toml")  # a3-a5 drives give twice their torque limits; no rotor inertia
     code, out, _ = run_cli(["config", "check", "slave", iiwa, "--json"], capsys)
     summary = json.loads(out)
     assert code == 0 and summary["valid"] is True
-    assert [w.split(":")[0] for w in summary["warnings"]] == ["joint a3", "joint a4", "joint a5"]
+    assert [w.split(":")[0] for w in summary["warnings"][:3]] == ["joint a3", "joint a4", "joint a5"]
+    assert summary["warnings"][3].startswith("stiffness_control.damping gives D T / M = 4.65")
     assert run_cli(["config", "check", "slave", iiwa, "--strict"], capsys)[0] == 1
     assert run_cli(["config", "check", "slave", str(DEFAULT_SLAVE_CONFIG), "--strict"], capsys)[0] == 0
 

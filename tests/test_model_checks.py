@@ -293,3 +293,37 @@ def test_an_array_of_the_wrong_length_is_one_line_with_both_lengths(change, mess
     with pytest.raises(ConfigError, match=message) as info:
         load_slave_config(SHIPPED_SLAVE, table)
     assert "\n" not in str(info.value) and "{" not in str(info.value)  # no dump of the array
+
+
+# --- gains against the arm's inertia -----------------------------------------------------------------------
+
+
+def test_damping_too_large_for_a_light_wrist_is_warned_and_the_run_it_warns_of_diverges():
+    """The iiwa-like test arm has no rotor inertia: with the default gains its wrist's D T / M is 4.65 and the
+    simulated arm diverges into a joint limit; with a fifth of the damping it is 0.93, not warned, and tracks."""
+    from teleop.errors import RunAborted
+    from teleop.schema import build
+    from teleop.sim_hw.lockstep import LockstepSimulation
+    from teleop.sim_hw.scenarios import free_space
+    from teleop.sim_hw.sim_config import SimConfig
+
+    iiwa = MODELS / "iiwa_like7.toml"
+    master = load_master_config(ROOT / "config" / "master.toml")
+    sim = build(SimConfig, read_toml(ROOT / "config" / "sim.toml"), "sim.toml")
+    results = {}
+    for scale in (1.0, 0.2):
+        table = slave_table(iiwa)
+        table["stiffness_control"] = {"damping": [scale * d for d in (80.0, 80.0, 80.0, 3.0, 3.0, 3.0, 1.0)]}
+        warnings = []
+        cfg = load_slave_config(iiwa, table, warnings)
+        simulation = LockstepSimulation(master, cfg, sim, free_space())
+        try:
+            rec, aborted = simulation.run(800), None
+        except RunAborted as exc:
+            rec, aborted = exc.record, exc
+        error_m = np.linalg.norm(rec.slave_p_tool_m - rec.slave_p_desired_m, axis=1).max()
+        results[scale] = ([w for w in warnings if w.startswith("stiffness_control.damping")], aborted, error_m)
+    (warned,), aborted, error_m = results[1.0]
+    assert "D T / M = 4.65 at the home pose, mostly joint a7" in warned
+    assert aborted is not None and "outside" in aborted.reason and error_m > 0.1
+    assert results[0.2][0] == [] and results[0.2][1] is None and results[0.2][2] < 1e-3

@@ -71,9 +71,9 @@ def load_slave_config(path: Path | str, table: dict | None = None, warnings: lis
     path = Path(path)
     cfg = _with_resolved_urdf(build(SlaveConfig, read_toml(path) if table is None else table, str(path)), path)
     model = _model_or_config_error(slave_model, cfg, path)
-    _check_home_pose(cfg, model, path)
+    gains = _check_home_pose(cfg, model, path)
     if warnings is not None:
-        warnings.extend([*model.warnings, *drive_warnings(cfg.robot.joints)])
+        warnings.extend([*model.warnings, *drive_warnings(cfg.robot.joints), *gains])
     return cfg
 
 
@@ -84,8 +84,10 @@ def _model_or_config_error(make, cfg, path: Path):
         raise ConfigError(f"{path}: {exc}") from None
 
 
-def _check_home_pose(cfg: SlaveConfig, model, path: Path) -> None:
-    """ConfigError, in one line with what to set, when the home pose (given or default) is singular."""
+def _check_home_pose(cfg: SlaveConfig, model, path: Path) -> list[str]:
+    """ConfigError, in one line with what to set, when the home pose (given or default) is singular; else the
+    warnings about the gains at that pose (teleop.controllers.gain_checks)."""
+    from teleop.controllers.gain_checks import damping_step_warning
     from teleop.controllers.home_pose import default_home_q, home_pose_problem, suggest_home_q
     from teleop.controllers.slave_kinematics import SlaveKinematics
 
@@ -95,7 +97,9 @@ def _check_home_pose(cfg: SlaveConfig, model, path: Path) -> None:
     threshold = cfg.configuration_control.singular_value_threshold
     why = home_pose_problem(kin, q, threshold)
     if why is None:
-        return
+        gains = damping_step_warning(model.model, q, kin.evaluate(q).jacobian, cfg.stiffness_control.damping,
+                                     cfg.loop.period_ns * 1e-9, tuple(j.name for j in cfg.robot.joints))
+        return [] if gains is None else [gains]
     which = "robot.home_q_rad" if given else "the default home pose (no robot.home_q_rad: the middle of every joint range)"
     suggestion = suggest_home_q(kin, q, threshold)
     hint = (f"set robot.home_q_rad = [{', '.join(f'{v:.4g}' for v in suggestion)}] or another pose with the elbow bent"
