@@ -44,7 +44,7 @@ def weak_shoulder_config(tmp_path) -> Path:
 
 @pytest.fixture(scope="module")
 def aborted_runs(tmp_path_factory):
-    """The same failing run, once per process count: (exit code, stdout, stderr, out dir) each."""
+    """The same failing run (with 5 % packet loss), once per process count: (exit code, stdout, stderr, out dir)."""
     import contextlib
     import io
 
@@ -56,7 +56,7 @@ def aborted_runs(tmp_path_factory):
         stdout, stderr = io.StringIO(), io.StringIO()
         with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
             code = cli.main(["sim", "free-space", "--duration", "1.0", "--processes", str(processes), "--json",
-                             "--slave", str(slave), "--out", str(out)])
+                             "--slave", str(slave), "--out", str(out), "--set", "link.loss_probability=0.05"])
         runs[processes] = (code, stdout.getvalue(), stderr.getvalue(), out)
     return runs
 
@@ -88,6 +88,8 @@ def test_an_aborted_run_keeps_its_recording_report_and_plots_up_to_the_failure(a
         for plot in ("position_tracking.png", "force_tracking.png", "torque_tracking.png"):
             assert (out / plot).stat().st_size > 10_000
         assert report["processes"] == processes
+    reports = [json.loads(stdout) for _, stdout, _, _ in aborted_runs.values()]
+    assert reports[0]["link_lost"] == reports[1]["link_lost"] > 0  # both sides' losses, up to the failure
 
 
 def test_a_master_side_failure_in_two_processes_stops_the_slave_and_keeps_the_cycles_before():
@@ -171,3 +173,14 @@ def test_a_target_beyond_the_arms_length_misses_by_the_excess():
     miss = first_unreachable(pipe.configuration_control, pipe.home_q(), far, tuple(j.name for j in cfg.robot.joints))
     assert miss is not None and miss.t_s < 2.0
     assert 1.0 < miss.worst_position_miss_m < 2.0 and miss.worst_t_s == 2.0
+
+
+def test_the_reach_check_leaves_the_run_unchanged_bit_for_bit():
+    """It solves the IK on the pipeline's own kinematics before the run: the record is the one without it."""
+    slave = load_slave_config(SHIPPED_SLAVE)
+    checked = LockstepSimulation(MASTER, slave, SIM, free_space())
+    names = tuple(j.name for j in slave.robot.joints)
+    assert first_unreachable(checked.slave.configuration_control, checked.slave.home_q(), free_space(), names) is None
+    fresh = LockstepSimulation(MASTER, slave, SIM, free_space())
+    a, b = checked.run(300), fresh.run(300)
+    assert a.equal(b), a.first_difference(b)

@@ -115,7 +115,7 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
             except PeerStopped:
                 report = _report(parent_end, REPORT_TIMEOUT_S)
                 if report is not None and report[0] == "failed":
-                    _, cycle, reason = report
+                    _, cycle, reason, sim.link_sm.lost = report
                     raise RunAborted("slave", cycle, cycle * sim.period_s, reason, rec.trim(cycle)) from None
                 raise
             except TeleopError as exc:  # the master side refused: the slave waits for it, so it is stopped
@@ -133,7 +133,7 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
             slave.kill()
             slave.join()
     if report is not None and report[0] == "failed":  # the slave failed after the master's last cycle
-        _, cycle, reason = report
+        _, cycle, reason, sim.link_sm.lost = report
         raise RunAborted("slave", cycle, cycle * sim.period_s, reason, rec.trim(cycle))
     if slave.exitcode not in (0, None) or report is None:
         raise SimulationError(f"the slave side of the parallel simulation failed (exit code {slave.exitcode})")
@@ -146,7 +146,8 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
 
 
 def _report(pipe, timeout_s: float | None):
-    """The slave's ('ok', packets lost) or ('failed', cycle, reason), or None when it ended without one."""
+    """The slave's ('ok', packets lost) or ('failed', cycle, reason, packets lost), or None when it ended
+    without one."""
     try:
         if timeout_s is not None and not pipe.poll(timeout_s):
             return None
@@ -156,13 +157,14 @@ def _report(pipe, timeout_s: float | None):
 
 
 def _slave_side(sim: LockstepSimulation, n_cycles: int, rec: CycleRecord, pipe) -> None:
-    """The slave's cycles; a refusal (TeleopError) is reported as ('failed', cycle, reason), not a traceback."""
+    """The slave's cycles; a refusal (TeleopError) is reported as ('failed', cycle, reason, packets lost), not
+    as a traceback."""
     k = 0
     try:
         for k in range(n_cycles):
             sim.slave_half(k, rec, k)
     except TeleopError as exc:
-        pipe.send(("failed", k, str(exc)))
+        pipe.send(("failed", k, str(exc), sim.link_sm.lost))
     else:
         pipe.send(("ok", sim.link_sm.lost))
     finally:
