@@ -148,6 +148,8 @@ def test_frames_refuses_a_bad_option_naming_it(capsys):
     code, _, err = run_cli(["config", "frames", "slave", str(NEW_ARM_URDF), *LOCK_FINGERS,
                             "--home-q-rad", "0,0,0"], capsys)
     assert code == 2 and "--home-q-rad: 3 values found, 7 wanted" in err
+    code, _, err = run_cli(["config", "frames", "slave", "no/such.urdf"], capsys)
+    assert code == 2 and f"{Path.cwd() / 'no/such.urdf'}: no such URDF file" in err
 
 
 # --- every command's options -------------------------------------------------------------------------------

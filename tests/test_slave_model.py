@@ -9,10 +9,9 @@ import pinocchio as pin
 import pytest
 
 from teleop.controllers import quaternion as quat
-from teleop.controllers.models import slave_model
 from teleop.controllers.slave_kinematics import SlaveKinematics
 from teleop.controllers.swivel import swivel_angle, wrap_angle
-from teleop.errors import ConfigError, ModelError
+from teleop.errors import ConfigError
 from teleop.rt.config import load_slave_config, read_toml
 
 ROOT = Path(__file__).resolve().parent.parent

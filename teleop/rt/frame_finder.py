@@ -66,6 +66,8 @@ def find_frames(urdf_path: Path, home_q_rad: tuple[float, ...] | None = None,
     """Frames of the URDF at the home pose (default: the middle of every joint range), the joint axes they
     lie on, the axis intersections, and a suggested frame set. ModelError if the arm is not 7 revolute joints."""
     urdf_path = Path(urdf_path)
+    if not urdf_path.is_file():
+        raise ModelError(f"{urdf_path.resolve()}: no such URDF file")
     try:
         model = pin.buildModelFromUrdf(str(urdf_path))
     except Exception as exc:
