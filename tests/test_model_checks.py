@@ -227,6 +227,14 @@ def test_a_bad_locked_joint_is_refused_naming_it(locked, message):
         load_slave_config(NEW_ARM, table)
 
 
+def test_the_master_refuses_a_locked_joint_that_is_not_in_its_urdf():
+    table = read_toml(ROOT / "config" / "master.toml")
+    table["robot"]["urdf"] = str(ROOT / "teleop" / "models" / "vishard10.urdf")
+    table["robot"]["locked_joints"] = [{"name": "q11", "position_rad": 0.0}]
+    with pytest.raises(ConfigError, match=r"robot\.locked_joints: 'q11' is not a movable joint of the URDF"):
+        load_master_config(ROOT / "config" / "master.toml", table)
+
+
 def test_a_locked_joint_holds_its_frames_at_the_locked_position():
     def finger_offset(opening):
         table = slave_table(NEW_ARM)

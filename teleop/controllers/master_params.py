@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from teleop.controllers.robot_spec import JointSpec
+from teleop.controllers.robot_spec import JointSpec, LockedJoint
 from teleop.schema import spec
 
 Vec3 = tuple[float, float, float]
@@ -16,6 +16,7 @@ class MasterRobot:
     joints: tuple[JointSpec, ...] = spec(length=10, doc="the ten joints q1..q10, base to handle")
     handle_frame: str = spec("handle", doc="frame at the handle centre P")
     sensor_frame: str = spec("jr3", doc="frame of the handle's JR3 sensor")
+    locked_joints: tuple[LockedJoint, ...] = spec((), doc="URDF joints held fixed (not part of the ten)")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -12,7 +12,8 @@ from teleop.controllers.slave_params import SlaveConfig
 def master_model(cfg: MasterConfig) -> RobotModel:
     """ViSHaRD10 model with frames 'handle' and 'sensor'."""
     r = cfg.robot
-    return RobotModel(Path(r.urdf), r.joints, {"handle": r.handle_frame, "sensor": r.sensor_frame})
+    return RobotModel(Path(r.urdf), r.joints, {"handle": r.handle_frame, "sensor": r.sensor_frame},
+                      locked=r.locked_joints)
 
 
 def slave_model(cfg: SlaveConfig) -> RobotModel:
