@@ -135,19 +135,34 @@ def test_the_shoulder_and_wrist_candidates_lie_on_their_three_axes_at_any_pose(u
             np.testing.assert_allclose(positions[name], x["point_m"], atol=2e-4)
 
 
+def test_frames_of_a_config_uses_its_urdf_home_pose_and_locked_joints(capsys):
+    import tomllib
+
+    config = MODELS / "srs_gripper7.toml"
+    home = tomllib.loads(config.read_text())["robot"]["home_q_rad"]
+    of_config = frames_json([str(config)], capsys)
+    of_urdf = frames_json([str(NEW_ARM_URDF), *LOCK_FINGERS, "--home-q-rad", ",".join(map(str, home))], capsys)
+    assert of_config["home_q_rad"] == pytest.approx(home)
+    assert {k: v for k, v in of_config.items() if k != "urdf"} == {k: v for k, v in of_urdf.items() if k != "urdf"}
+
+
 def test_frames_of_an_arm_with_extra_joints_says_to_lock_them(capsys):
     code, _, err = run_cli(["config", "frames", "slave", str(NEW_ARM_URDF)], capsys)
     assert code == 2
     assert "9 movable joints" in err and "gripper_finger_left_joint" in err and "--lock NAME=VALUE" in err
 
 
-def test_frames_refuses_a_bad_option_naming_it(capsys):
+def test_frames_refuses_a_bad_option_naming_it(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         cli.main(["config", "frames", "slave", str(NEW_ARM_URDF), "--lock", "finger"])
     assert exc.value.code == 2 and "'finger': expected JOINT=RAD" in capsys.readouterr().err
     code, _, err = run_cli(["config", "frames", "slave", str(NEW_ARM_URDF), *LOCK_FINGERS,
                             "--home-q-rad", "0,0,0"], capsys)
     assert code == 2 and "--home-q-rad: 3 values found, 7 wanted" in err
+    no_urdf = tmp_path / "arm.toml"
+    no_urdf.write_text('[robot]\nshoulder_frame = "s"\n')
+    code, _, err = run_cli(["config", "frames", "slave", str(no_urdf)], capsys)
+    assert code == 2 and "missing key robot.urdf" in err
     code, _, err = run_cli(["config", "frames", "slave", "no/such.urdf"], capsys)
     assert code == 2 and f"{Path.cwd() / 'no/such.urdf'}: no such URDF file" in err
 

@@ -35,7 +35,8 @@ def register(sub) -> None:
     frames = verbs.add_parser("frames",  help="a 7-DoF URDF's frames at the home pose, the joint axes they lie on, and a "
                                    "suggested shoulder/elbow/wrist/sensor/tool frame set")
     frames.add_argument("side", choices=["slave"], help="the side the URDF is for")
-    frames.add_argument("urdf", type=Path, help="the URDF file")
+    frames.add_argument("urdf", type=Path, metavar="FILE",
+                        help="the URDF, or a slave config whose URDF, home pose and locked joints are used")
     frames.add_argument("--home-q-rad", type=_floats, default=None, metavar="Q1,...,Q7",
                         help="the pose to evaluate (default: the middle of every joint range)")
     frames.add_argument("--lock", action="append", default=[], metavar="JOINT=RAD", type=_lock,
@@ -111,14 +112,44 @@ def _describe(args) -> int:
     return 0
 
 
+def _frames_inputs_of_config(path: Path):
+    """(URDF path, home_q_rad or None, locked joints) of a slave config, each key validated as the loader does."""
+    from teleop.controllers.robot_model import resolve_urdf_path
+    from teleop.controllers.robot_spec import LockedJoint
+    from teleop.errors import ModelError
+    from teleop.rt.config import read_toml
+    from teleop.schema import build
+
+    robot = read_toml(path).get("robot")
+    if not isinstance(robot, dict) or not isinstance(robot.get("urdf"), str):
+        raise ConfigError(f"{path}: missing key robot.urdf (the URDF to look at)")
+    try:
+        urdf = resolve_urdf_path(robot["urdf"], path.parent)
+    except ModelError as exc:
+        raise ConfigError(f"{path}: robot.urdf = {robot['urdf']!r}: {exc}") from None
+    home = robot.get("home_q_rad")
+    if home is not None and (not isinstance(home, list) or not all(isinstance(v, (int, float)) for v in home)):
+        raise ConfigError(f"{path}: robot.home_q_rad = {home!r}: expected an array of numbers")
+    locked = robot.get("locked_joints", [])
+    if not isinstance(locked, list):
+        raise ConfigError(f"{path}: robot.locked_joints = {locked!r}: expected an array of tables")
+    locks = tuple(build(LockedJoint, item, str(path), f"robot.locked_joints[{i}]") for i, item in enumerate(locked))
+    return urdf, None if home is None else tuple(float(v) for v in home), locks
+
+
 def _frames(args) -> int:
     from teleop.errors import ModelError
     from teleop.rt.frame_finder import find_frames
 
     if not args.tolerance_m > 0:
         raise ConfigError(f"--tolerance-m = {args.tolerance_m!r}: allowed a number > 0")
+    urdf, home, locks = args.urdf, args.home_q_rad, tuple(args.lock)
+    if urdf.suffix == ".toml":  # a config in the making: only the keys this needs, so that its frames may be wrong
+        urdf, config_home, config_locks = _frames_inputs_of_config(urdf)
+        home = config_home if home is None else home
+        locks = locks or config_locks
     try:
-        found = find_frames(args.urdf, args.home_q_rad, tuple(args.lock), args.tolerance_m)
+        found = find_frames(urdf, home, locks, args.tolerance_m)
     except ModelError as exc:
         raise ConfigError(str(exc)) from None
     if args.json:
