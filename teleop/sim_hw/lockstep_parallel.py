@@ -8,6 +8,9 @@ sends right after its control step, before its hardware is stepped, so a side ma
 d cycles plus a plant step: the jitter of one side stalls the other less often. The shared link
 keeps MemoryLink's semantics -- the same seeded loss drawn by the sender, the newest arrived packet -- so a
 parallel run gives the same record, bit for bit, as the single-process run of the same seed (tested).
+A side that refuses to go on (a TeleopError: a joint past its limit, a non-finite command) ends the run as
+RunAborted naming the side, the cycle and the reason, exactly as the single-process run does: the slave reports
+its failure through the pipe instead of printing a traceback, and the record keeps the cycles before it.
 No threads; fork start method (Linux).
 """
 
@@ -95,7 +98,8 @@ class SharedLink:
 
 
 def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> CycleRecord:
-    """Run n_cycles of `sim` on two processes; returns the record. `sim` is used up."""
+    """Run n_cycles of `sim` on two processes; returns the record. `sim` is used up. RunAborted when a side
+    refuses to go on; SimulationError when the slave process ends without a word."""
     sim.link_ms = SharedLink(sim.link_ms, n_cycles, COMMAND_WIDTH, encode_command, decode_command)
     sim.link_sm = SharedLink(sim.link_sm, n_cycles, FEEDBACK_WIDTH, np.asarray, np.copy)
     rec = sim.new_record(n_cycles, allocate=_shared)  # one record in shared memory, made before the fork
