@@ -5,15 +5,25 @@ stable at any sample time for every M, D > 0. Orientation is a unit quaternion i
 with the exact rotation increment of each sample. Where the reference position leaves the workspace box an
 axis switches to the wall dynamics M x'' + (D + D_w) x' + K_w (x - bound) = f, also exact ZOH: a stiff
 spring that the operator feels, never a clamp that would make the reference jump.
+
+Two limits keep the reference where the master's joints can follow (reference_limits.py): a per-axis speed
+limit passed to each step (the handle reference never moves faster on an axis; what the limit holds back is
+felt as resistance, and it only ever removes energy), and `scale_last_step`, which takes back part of a
+step that would ask a joint for more than it can do.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from teleop.controllers import quaternion as quat
 from teleop.controllers.master_params import AdmittanceParams, WorkspaceParams
 from teleop.controllers.second_order import SecondOrderZOH
+
+
+_UNBOUNDED = ((-math.inf, math.inf),) * 3
 
 
 def _coefficients(zoh: SecondOrderZOH) -> list[tuple[float, ...]]:
@@ -40,6 +50,7 @@ class Admittance:
             mass, damping + workspace.wall_damping_n_s_per_m, workspace.wall_stiffness_n_per_m, dt
         )
         self._rot = SecondOrderZOH(np.array(params.inertia_kg_m2), np.array(params.damping_n_m_s_per_rad), 0.0, dt)
+        self.dt = float(dt)
         self._lo, self._hi = self.lo.tolist(), self.hi.tolist()
         self._free_c, self._wall_c, self._rot_c = (_coefficients(z) for z in (self._free, self._wall, self._rot))
         self.reset(0.5 * (self.lo + self.hi), quat.IDENTITY)
@@ -50,6 +61,7 @@ class Admittance:
         self.v_ref = np.zeros(3)
         self.quat_ref = quat.normalize(np.array(quat_ref, dtype=float))
         self.omega_ref = np.zeros(3)
+        self._p_prev, self._quat_prev, self._dtheta = self.p_ref, self.quat_ref, (0.0, 0.0, 0.0)
 
     def in_wall(self) -> np.ndarray:
         """Per-axis bool (3,): the reference is beyond the workspace box on that axis (wall_bits as an array)."""
@@ -64,14 +76,23 @@ class Admittance:
                 bits |= 1 << i
         return bits
 
-    def step(self, wrench_net: np.ndarray) -> None:
+    def step(self, wrench_net: np.ndarray, v_min_m_s=None, v_max_m_s=None) -> None:
         """Advance one sample with the net wrench h_ext - h_r [N, N m] (6,) held over it. Real-time safe.
 
+        v_min_m_s <= 0 <= v_max_m_s (3,) [m/s], optional (both or neither): per axis, the reference's velocity
+        and its displacement over the sample (divided by dt) are held within [v_min, v_max].
         Per-axis scalar arithmetic: for three axes it is several times cheaper than numpy on (3,) arrays.
         """
         fx, fy, fz, tx, ty, tz = wrench_net.tolist()
+        self._p_prev, self._quat_prev = self.p_ref, self.quat_ref
         p_next, v_next = [], []
-        for i, (p, v, f) in enumerate(zip(self.p_ref.tolist(), self.v_ref.tolist(), (fx, fy, fz))):
+        if v_max_m_s is None:
+            bounds = _UNBOUNDED
+        else:
+            bounds = tuple(zip(v_min_m_s.tolist(), v_max_m_s.tolist()))
+        dt = self.dt
+        for i, (p, v, f, (v_lo, v_hi)) in enumerate(zip(self.p_ref.tolist(), self.v_ref.tolist(), (fx, fy, fz),
+                                                        bounds)):
             hi, lo = self._hi[i], self._lo[i]
             if p > hi or p < lo:
                 bound = hi if p > hi else lo
@@ -83,6 +104,13 @@ class Admittance:
                 c = self._free_c[i]  # k = 0: a11 = 1, a21 = 0
                 p_next.append(p + c[1] * v + c[4] * f)
                 v_next.append(c[3] * v + c[5] * f)
+            if not v_lo <= v_next[i] <= v_hi:
+                v_next[i] = v_hi if v_next[i] > v_hi else v_lo
+            dp = p_next[i] - p
+            if dp > v_hi * dt:
+                p_next[i] = p + v_hi * dt
+            elif dp < v_lo * dt:
+                p_next[i] = p + v_lo * dt
         self.p_ref = np.array(p_next)
         self.v_ref = np.array(v_next)
         # rotation: exact increment of the angle over the sample (zero start), applied on the group
@@ -90,5 +118,19 @@ class Admittance:
         for c, w, t in zip(self._rot_c, self.omega_ref.tolist(), (tx, ty, tz)):
             dtheta.append(c[1] * w + c[4] * t)
             omega.append(c[3] * w + c[5] * t)
+        self._dtheta = dtheta
         self.omega_ref = np.array(omega)
         self.quat_ref = np.array(quat.normalized(*quat.hamilton(*quat.quaternion_of(*dtheta), *self.quat_ref.tolist())))
+
+    def scale_last_step(self, s: float) -> None:
+        """Take only the fraction s in [0, 1] of the last step: the pose moves s times as far from where the step
+        started (the rotation by s times its angle about the same axis), with s times the velocities; s = 0 puts
+        the reference back where it was, at rest. Real-time safe."""
+        if not 0.0 <= s <= 1.0:
+            raise ValueError(f"step fraction s = {s!r}: allowed 0 <= s <= 1")
+        self.p_ref = self._p_prev + s * (self.p_ref - self._p_prev)
+        self.v_ref = s * self.v_ref
+        self.omega_ref = s * self.omega_ref
+        dx, dy, dz = self._dtheta = tuple(s * a for a in self._dtheta)  # so that a second call composes
+        self.quat_ref = np.array(quat.normalized(*quat.hamilton(*quat.quaternion_of(s * dx, s * dy, s * dz),
+                                                                *self._quat_prev.tolist())))

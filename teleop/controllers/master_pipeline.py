@@ -4,7 +4,11 @@ One cycle (DESIGN.md section 3, step 4):
   operator wrench (JR3, sensor frame) -> world frame at the handle centre
   admittance  M x'' + D x' = h_ext - g h_r (+ workspace wall)           -> x_r, x_r'
   partitioned IK: inverse function (4)-(6) for translation, (7) for rotation -> q_r, q_r', q_r''
-  safety: reference clipped to the joint limits and rate limited; measured q checked against its limits
+  reference limits (reference_limits.py): the admittance's speed per axis is limited by the inverse
+    function's Jacobian; a step that would still take a joint past its velocity or position limits, or the
+    handle out of the inverse function's domain, is taken only in part (the same fraction of the whole
+    step, in task space), so q_r is always the partitioned IK of a handle pose; measured q checked against
+    its limits
   computed torque on the Pinocchio model -> tau; torque limits and slew; currents with their limits
 g in [0, 1] fades the displayed force (the link layer lowers it on link loss). The pose sent to the slave is
 the admittance reference x_r, which is the handle pose under perfect position tracking (the paper's x_m = x_r).
@@ -22,8 +26,8 @@ from teleop.controllers.computed_torque import ComputedTorque
 from teleop.controllers.master_params import MasterConfig
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.rotational_ik import RotationalIK
-from teleop.controllers.safety import limit_joint_reference, require_finite, require_within, shape_torque
-from teleop.controllers.vector_ops import clip
+from teleop.controllers.reference_limits import axis_speed_limits, step_scale, wall_approach_bounds
+from teleop.controllers.safety import require_finite, require_within, shape_torque
 from teleop.controllers.vishard10_kinematics import ViSHaRD10Kinematics
 from teleop.controllers.wrench import sensor_wrench_to_world
 
@@ -31,6 +35,11 @@ from teleop.controllers.wrench import sensor_wrench_to_world
 POSITION_TOLERANCE_RAD = 0.05
 # the IK input stays this fraction of the wall margin inside the inverse function's singular edges
 IK_DOMAIN_FRACTION = 0.8
+# a scaled step is mapped again and checked; the inverse function is so nearly linear over one step that the
+# second check passes (a step's curvature changes it by ~1e-3 of itself); after this many the reference holds
+MAX_STEP_SCALINGS = 4
+UNBOUNDED3 = np.full(3, np.inf)
+UNBOUNDED3.setflags(write=False)
 
 
 @dataclass(slots=True)
@@ -46,7 +55,8 @@ class MasterOutput:
     omega_ref_rad_s: np.ndarray  # (3,) reference angular velocity, world frame
     wrench_operator: np.ndarray  # (6,) operator wrench on the handle, world frame, handle centre
     in_wall: int  # bit i: the reference is beyond the workspace wall on axis i
-    clipped: int  # bits 0-9 reference clipped, 10-19 torque clipped, 20-29 current clipped
+    clipped: int  # bits 0-9 the joint that held the reference's step back, 10-19 torque clipped, 20-29 current clipped
+    step_fraction: float  # the fraction of the admittance's step the reference took (1: all of it)
 
 
 class MasterPipeline:
@@ -72,6 +82,12 @@ class MasterPipeline:
         self._p_world_handle = model.placement("handle").translation
         self._names = tuple(j.name for j in model.joints)
         self._q_min, self._q_max = model.limits.position_min_rad, model.limits.position_max_rad
+        self._velocity_limit = model.limits.velocity_rad_s
+        self._approach_deceleration = cfg.workspace.approach_deceleration_m_s2
+        self._approach_speed = cfg.workspace.approach_speed_m_s
+        self._max_step = model.limits.velocity_rad_s * self.dt
+        # q' = T q_trans' for q_rot_star' = 0 (assemble is linear): the Jacobian of all ten joints is T J
+        self._T = np.stack([self.kinematics.assemble_velocity(e, np.zeros(4)) for e in np.eye(6)], axis=1)
         self.reset(self.kinematics.home_q())
 
     def reset(self, q_measured: np.ndarray) -> None:
@@ -81,6 +97,7 @@ class MasterPipeline:
         self.admittance.reset(p, self.kinematics.handle_quaternion(self.q_rot_star))
         self.q_ref = q.copy()
         self.dq_ref = np.zeros(self.model.n)
+        self._jac = self.kinematics.inverse_function_jacobian(self.admittance.p_ref)  # at the current reference
         self.tau = self.model.gravity_torque(q)  # the torque a held arm already carries: no slew at start
 
     def sensor_wrench_to_world(self, q: np.ndarray, wrench_sensor: np.ndarray) -> np.ndarray:
@@ -102,19 +119,40 @@ class MasterPipeline:
         require_finite("feedback wrench", wrench_feedback)
         h_ext = self.sensor_wrench_to_world(q, wrench_sensor)
         adm = self.admittance
-        adm.step(h_ext - feedback_gain * wrench_feedback)
-
-        p_ik = clip(adm.p_ref, self._ik_lo, self._ik_hi)
-        q_trans, jac = self.kinematics.inverse_function_and_jacobian(p_ik)
-        dq_trans = jac.dot(adm.v_ref)
-        self.q_rot_star, dq_rot_star = self.rotational_ik.step(self.q_rot_star, adm.quat_ref, adm.omega_ref, self.dt)
-        q_ref = self.kinematics.assemble(q_trans, self.q_rot_star)
-        dq_ref = self.kinematics.assemble_velocity(dq_trans, dq_rot_star)
-        q_ref, clipped_ref = limit_joint_reference(q_ref, self.q_ref, self.dt, self.model.limits)
-        if clipped_ref:  # the reference was held back: its velocity is what the shaping let through
-            dq_ref = (q_ref - self.q_ref) * (1.0 / self.dt)
+        p_start = adm.p_ref
+        speed = axis_speed_limits(self._T.dot(self._jac), self._velocity_limit)
+        v_min, v_max = wall_approach_bounds(p_start, self.lo, self.hi, self._approach_deceleration,
+                                            self._approach_speed)
+        adm.step(h_ext - feedback_gain * wrench_feedback, np.maximum(v_min, -speed), np.minimum(v_max, speed))
+        fraction, _ = step_scale(p_start, adm.p_ref, UNBOUNDED3, self._ik_lo, self._ik_hi)  # stay in the domain
+        if fraction < 1.0:
+            adm.scale_last_step(fraction)
+        q_trans, jac = self.kinematics.inverse_function_and_jacobian(adm.p_ref)
+        q_rot_star, dq_rot_star = self.rotational_ik.step(self.q_rot_star, adm.quat_ref, adm.omega_ref, self.dt)
+        rot_step = q_rot_star - self.q_rot_star
+        q_ref = self.kinematics.assemble(q_trans, q_rot_star)
+        clipped_ref = 0
+        for _ in range(MAX_STEP_SCALINGS):
+            s, joint = step_scale(self.q_ref, q_ref, self._max_step, self._q_min, self._q_max)
+            if joint < 0:
+                break
+            clipped_ref |= 1 << joint
+            adm.scale_last_step(s)  # the same fraction of the whole step, translation and rotation
+            fraction *= s
+            q_trans, jac = self.kinematics.inverse_function_and_jacobian(adm.p_ref)
+            q_rot_star = self.q_rot_star + fraction * rot_step
+            q_ref = self.kinematics.assemble(q_trans, q_rot_star)
+        else:
+            if step_scale(self.q_ref, q_ref, self._max_step, self._q_min, self._q_max)[1] >= 0:
+                adm.scale_last_step(0.0)  # no part of the step fits: hold the last reference, at rest
+                fraction = 0.0
+                q_trans, jac = self.kinematics.inverse_function_and_jacobian(adm.p_ref)
+                q_rot_star = self.q_rot_star
+                q_ref = self.kinematics.assemble(q_trans, q_rot_star)
+        require_finite("joint reference", q_ref)
+        dq_ref = self.kinematics.assemble_velocity(jac.dot(adm.v_ref), dq_rot_star * fraction)
         ddq_ref = (dq_ref - self.dq_ref) * (1.0 / self.dt)
-        self.q_ref, self.dq_ref = q_ref, dq_ref
+        self.q_ref, self.dq_ref, self.q_rot_star, self._jac = q_ref, dq_ref, q_rot_star, jac
 
         tau = self.joint_control.torque(q, dq, q_ref, dq_ref, ddq_ref)
         tau, current, clipped_tau, clipped_cur = shape_torque(tau, self.tau, self.dt, self.model.limits)
@@ -130,4 +168,5 @@ class MasterPipeline:
             wrench_operator=h_ext,
             in_wall=adm.wall_bits(),
             clipped=clipped_ref | (clipped_tau << 10) | (clipped_cur << 20),
+            step_fraction=fraction,
         )
