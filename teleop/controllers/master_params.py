@@ -37,7 +37,7 @@ class WorkspaceParams:
     wall_stiffness_n_per_m: float = spec(2.0e4, gt=0)
     wall_damping_n_s_per_m: float = spec(200.0, ge=0)
     approach_deceleration_m_s2: float = spec(
-        10.0, gt=0, doc="toward a wall the reference moves only as fast as it can stop at this deceleration")
+        5.0, gt=0, doc="toward a wall the reference moves only as fast as it can stop at this deceleration")
     approach_speed_m_s: float = spec(0.1, gt=0, doc="the speed at which the reference may reach a wall's plane")
 
 

@@ -31,7 +31,7 @@ from teleop.controllers.slave_params import SlaveConfig
 from teleop.controllers.slave_pipeline import SlaveCommand, SlavePipeline
 from teleop.controllers.wrench import world_wrench_to_sensor
 from teleop.drivers.encoder_codec import VelocityEstimator
-from teleop.errors import ConfigError
+from teleop.errors import ConfigError, UnsafeCommand
 from teleop.link.freshness import LOST, LinkFreshness
 from teleop.sim_hw.cycle_record import PHASE_CONTACT, PHASE_FREE_SPACE, CycleRecord
 from teleop.sim_hw.environment_base import Environment, FreeSpace
@@ -58,6 +58,18 @@ SLAVE_PACKED = ("slave_q_rad", "slave_q_d_rad", "slave_current_a", "slave_p_tool
                 "slave_p_desired_m", "slave_quat_desired", "slave_p_compliant_m", "slave_quat_compliant",
                 "slave_wrench_measured", "slave_wrench_true", "slave_psi_rad", "slave_psi_desired_rad",
                 "env_screw_turns")
+
+
+class NodeFault(UnsafeCommand):
+    """A side's pipeline refused its input in a cycle (UnsafeCommand): a node would go to its safe state there.
+    The simulation has no safe state to show, so the run ends at that cycle and reports the fault."""
+
+    def __init__(self, side: str, cycle: int, t_s: float, message: str):
+        super().__init__(f"{side} fault at t = {t_s:.3f} s: {message}")
+        self.side, self.cycle, self.t_s, self.reason = side, cycle, t_s, message
+
+    def as_dict(self) -> dict:
+        return {"side": self.side, "t_s": round(self.t_s, 6), "message": self.reason}
 
 
 @dataclass(frozen=True)
@@ -93,7 +105,13 @@ def build_environment(scenario: Scenario, sim: SimConfig, p_tool0: np.ndarray) -
 def operator_waypoints(scenario: Scenario, start: StartPoses, R_slave_master: np.ndarray, scale: float,
                        quat_slave_master: np.ndarray) -> tuple[Waypoint, ...]:
     """The scenario's intent (tool offsets in the slave frame) as handle waypoints in the master frame:
-    the inverse of the clutch's map, so that the slave would follow the script exactly."""
+    the inverse of the clutch's map, so that the slave would follow the script exactly. A scenario with
+    intent_frame "master" gives handle offsets in the master frame already."""
+    if scenario.intent_frame == "master":
+        R_slave_master, scale, quat_slave_master = np.eye(3), 1.0, quat.IDENTITY
+    elif scenario.intent_frame != "slave":
+        raise ConfigError(f"scenario {scenario.name!r}: intent_frame = {scenario.intent_frame!r}; "
+                          "allowed 'slave' or 'master'")
     R_ms = R_slave_master.T
     q_ms = quat.conjugate(quat_slave_master)
     out = []
@@ -170,6 +188,7 @@ class LockstepSimulation:
         self._last_command: SlaveCommand | None = None
         self._last_feedback = ZERO6
         self._true_tool_wrench = ZERO6
+        self.faults: list[dict] = []  # NodeFault.as_dict() of the fault that ended the run, if one did
 
     @staticmethod
     def _fixed_offset(model, frame_role: str, sensor_role: str, q) -> tuple[np.ndarray, np.ndarray]:
@@ -239,7 +258,10 @@ class LockstepSimulation:
         if feedback is not None:
             self._last_feedback = feedback
         gain = self.fresh_master.gain if engaged else 0.0
-        out_m = self.master.step(q_m, dq_m, w_hand_sensor, self._last_feedback, gain)
+        try:
+            out_m = self.master.step(q_m, dq_m, w_hand_sensor, self._last_feedback, gain)
+        except UnsafeCommand as exc:
+            raise NodeFault("master", k, t, str(exc)) from exc
         # the output's arrays are fresh each cycle: the packet keeps them without a copy
         self.link_ms.send(k, SlaveCommand(p_master_m=out_m.p_ref_m, quat_master=out_m.quat_ref, psi_rad=None,
                                           engage=engaged))
@@ -259,7 +281,10 @@ class LockstepSimulation:
         if command is not None:
             self._last_command = command
         use = self._last_command if self.fresh_slave.state != LOST else None
-        out_s = self.slave.step(q_s, dq_s, w_tool_sensor, use)
+        try:
+            out_s = self.slave.step(q_s, dq_s, w_tool_sensor, use)
+        except UnsafeCommand as exc:
+            raise NodeFault("slave", k, k * self.period_s, str(exc)) from exc
         self.link_sm.send(k, out_s.wrench_feedback)
         plant = self.slave_plant
         p_tool, _, v_tool, _ = plant.frame_motion()
@@ -317,10 +342,15 @@ class LockstepSimulation:
         return rec
 
     def run(self, n_cycles: int, progress=None) -> CycleRecord:
-        """Run n_cycles, recording every one; progress(done, total) is called every 100 cycles if given."""
+        """Run n_cycles, recording every one; progress(done, total) is called every 100 cycles if given. A
+        NodeFault ends the run: it goes to `faults` and the record keeps the cycles before it."""
         rec = self.new_record(n_cycles)
         for i in range(n_cycles):
-            self.step(rec, i)
+            try:
+                self.step(rec, i)
+            except NodeFault as fault:
+                self.faults.append(fault.as_dict())
+                return rec.trim(i)
             if progress is not None and i % 100 == 0:
                 progress(i, n_cycles)
         if progress is not None:

@@ -16,13 +16,14 @@ from __future__ import annotations
 import mmap
 import multiprocessing as mp
 import os
+import time
 
 import numpy as np
 
 from teleop.controllers.slave_pipeline import SlaveCommand
 from teleop.errors import SimulationError
 from teleop.sim_hw.cycle_record import CycleRecord
-from teleop.sim_hw.lockstep import LockstepSimulation
+from teleop.sim_hw.lockstep import LockstepSimulation, NodeFault
 from teleop.sim_hw.memory_link import MemoryLink
 
 COMMAND_WIDTH = 8  # p (3), quat (4), engage
@@ -87,7 +88,8 @@ class SharedLink:
 
 
 def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> CycleRecord:
-    """Run n_cycles of `sim` on two processes; returns the record. `sim` is used up."""
+    """Run n_cycles of `sim` on two processes; returns the record. `sim` is used up. A NodeFault on either side
+    ends the run as in LockstepSimulation.run: it goes to sim.faults and the record is trimmed before it."""
     sim.link_ms = SharedLink(sim.link_ms, n_cycles, COMMAND_WIDTH, encode_command, decode_command)
     sim.link_sm = SharedLink(sim.link_sm, n_cycles, FEEDBACK_WIDTH, np.asarray, np.copy)
     rec = sim.new_record(n_cycles, allocate=_shared)  # one record in shared memory, made before the fork
@@ -99,18 +101,31 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
     slave.start()
     sim.link_sm.peer_alive = slave.is_alive  # read by the master (this process)
     child_end.close()
+    fault = None
     try:
         for k in range(n_cycles):
             sim.master_half(k, rec, k)
             if progress is not None and k % 100 == 0:
                 progress(k, n_cycles)
-        lost = parent_end.recv()  # the slave's columns are in rec already
-    except EOFError:  # the slave ended without reporting: its exit code says why
-        lost = None
+        lost = parent_end.recv()  # the slave's columns are in rec already (or it reports its fault)
+    except NodeFault as exc:  # the master's: let the slave finish the cycles before it, then stop it
+        fault, lost = exc.as_dict() | {"cycle": _slave_caught_up(sim, slave, exc.cycle)}, 0
+    except (EOFError, SimulationError) as exc:  # the slave stopped: with a fault it said so first
+        lost = _last_report(parent_end)
+        if lost is None and isinstance(exc, SimulationError):
+            raise
     finally:
+        if fault is not None and slave.is_alive():  # it waits for a packet of the master's that will not come
+            slave.kill()
         slave.join(timeout=10)
         if slave.is_alive():
             slave.kill()
+    if isinstance(lost, dict):  # the slave's fault
+        fault, lost = lost, 0
+    if fault is not None:
+        sim.faults.append({key: v for key, v in fault.items() if key != "cycle"})
+        sim.cycle = fault["cycle"]
+        return rec.trim(fault["cycle"])
     if slave.exitcode not in (0, None) or lost is None:
         raise SimulationError(f"the slave side of the parallel simulation failed (exit code {slave.exitcode})")
     sim.link_sm.lost = lost
@@ -120,8 +135,31 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
     return rec
 
 
+def _last_report(pipe, timeout_s: float = 0.1):
+    """What the slave sent before it stopped (its fault), or None when it sent nothing."""
+    try:
+        return pipe.recv() if pipe.poll(timeout_s) else None
+    except EOFError:
+        return None
+
+
+def _slave_caught_up(sim: LockstepSimulation, slave, cycle: int, timeout_s: float = 5.0) -> int:
+    """After the master's fault in `cycle`: wait (bounded) until the slave has recorded the cycles before it, and
+    return how many cycles both sides recorded. The slave has recorded cycle j once it has sent its packet of cycle j + 1."""
+    sent = sim.link_sm._sent_cycles
+    deadline = time.monotonic() + timeout_s
+    while sent[0] < cycle + 1 and slave.is_alive() and time.monotonic() < deadline:
+        os.sched_yield()
+    return max(0, min(cycle, int(sent[0]) - 1))
+
+
 def _slave_side(sim: LockstepSimulation, n_cycles: int, rec: CycleRecord, pipe) -> None:
-    for k in range(n_cycles):
-        sim.slave_half(k, rec, k)
+    try:
+        for k in range(n_cycles):
+            sim.slave_half(k, rec, k)
+    except NodeFault as exc:  # reported before this side stops, so the master ends the run at that cycle
+        pipe.send(exc.as_dict() | {"cycle": exc.cycle})
+        pipe.close()
+        return
     pipe.send(sim.link_sm.lost)
     pipe.close()

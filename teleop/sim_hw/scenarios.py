@@ -5,7 +5,8 @@ at the start (slave base frame): the runner maps the intent into the master's fr
 the same script works whatever the robots' absolute poses. Waypoints are reached with minimum-jerk timing by
 the operator model; a `push_n` limits the force the operator builds up toward an unreachable (blocked) target,
 which is how contact stops the hand. `released` lists the intervals in which the operator releases the clutch
-(the slave holds; the master displays no force).
+(the slave holds; the master displays no force). A scenario whose `intent_frame` is "master" gives its offsets
+as handle offsets in the master's base frame instead (for tests of the master itself, such as its walls).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ class Scenario:
     objects: tuple[str, ...]  # environment objects: 'sponge', 'cone', 'screw'
     waypoints: tuple[Waypoint, ...]
     released: tuple[tuple[float, float], ...] = ()  # clutch released in [t0, t1)
+    intent_frame: str = "slave"  # "slave": tool offsets, slave base frame; "master": handle offsets, master base
 
     def engaged(self, t: float) -> bool:
         return not any(t0 <= t < t1 for t0, t1 in self.released)
@@ -111,4 +113,30 @@ def screwing(strokes: int = 7, stroke_deg: float = 120.0) -> Scenario:
                     "while pressing, ratcheting out of the socket", t + 2.5, ("screw",), tuple(w))
 
 
-SCENARIOS = {s.name: s for s in (free_space(), exploration(), screwing())}
+# the handle's offsets from the workspace centre that lie 5 cm beyond each wall of the shipped master
+# (config/master.toml: walls at 0.45 m in x and y and 0.30 m in z from the centre)
+WALL_TARGETS_M: dict[str, Vec3] = {"+x": (0.50, 0.0, 0.0), "-x": (-0.50, 0.0, 0.0), "+y": (0.0, 0.50, 0.0),
+                                   "-y": (0.0, -0.50, 0.0), "+z": (0.0, 0.0, 0.35), "-z": (0.0, 0.0, -0.35)}
+
+
+def workspace_edge(push_n: float = 10.0, walls: tuple[str, ...] = tuple(WALL_TARGETS_M)) -> Scenario:
+    """The operator pushes the master's handle from the workspace centre into each wall in turn (`walls`, of
+    WALL_TARGETS_M), with up to `push_n`: the intent jumps beyond the wall within 0.4 s, faster than the admittance
+    lets the handle follow, so the hand pushes with push_n all the way and reaches the wall as fast as the master
+    allows; it keeps pushing for 1.2 s, then goes back to the centre. The clutch stays released (the slave holds
+    still, the master displays no feedback): what is tested is the master's own wall."""
+    unknown = [w for w in walls if w not in WALL_TARGETS_M]
+    if unknown or not walls:
+        raise ValueError(f"walls = {walls!r}: allowed one or more of {', '.join(WALL_TARGETS_M)}")
+    w = [Waypoint(0.0, ZERO), Waypoint(0.5, ZERO)]
+    t = 0.5
+    for name in walls:
+        target = WALL_TARGETS_M[name]
+        w += [Waypoint(t + 0.4, target, push_n=push_n), Waypoint(t + 1.6, target, push_n=push_n),
+              Waypoint(t + 2.8, ZERO), Waypoint(t + 3.2, ZERO)]
+        t += 3.2
+    return Scenario("workspace-edge", f"pushes of up to {push_n:g} N into the master's walls {' '.join(walls)} in "
+                    "turn, clutch released", t, (), tuple(w), released=((0.0, t + 1.0),), intent_frame="master")
+
+
+SCENARIOS = {s.name: s for s in (free_space(), exploration(), screwing(), workspace_edge())}

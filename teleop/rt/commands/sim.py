@@ -1,7 +1,8 @@
 """`teleop sim SCENARIO`: the paper's experiments on the simulated hardware, in lockstep on a virtual clock.
 
 Writes into DIR (default runs/<scenario>-<time>/): recording.mcap (every cycle, Foxglove-readable), PNG plots
-in the style of the paper's Figs. 11-14, report.json; prints a short summary or, with --json, one JSON object.
+in the style of the paper's Figs. 11-14, report.json; prints a short summary or, with --json, one JSON object. Exit code 1 when a side faulted (the
+run ends there; `faults` lists it: side, time, message), else 0.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ def register(sub) -> None:
     from teleop.sim_hw.scenarios import SCENARIOS
 
     p = sub.add_parser("sim", help="run one of the paper's experiments in the lockstep simulation")
-    p.add_argument("scenario", choices=sorted(SCENARIOS), help="free-space, exploration or screwing")
+    p.add_argument("scenario", choices=sorted(SCENARIOS), help="free-space, exploration, screwing or workspace-edge")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the whole script)")
     p.add_argument("--seed", type=int, default=None, help="seed of every random source (default: sim.toml's)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -54,6 +55,7 @@ def run(args) -> int:
     from teleop.sim_hw.metrics import summarize
     from teleop.sim_hw.scenarios import SCENARIOS
     from teleop.sim_hw.sim_config import SimConfig
+    from teleop.sim_hw.wall_metrics import summarize_walls
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ConfigError(f"--duration = {args.duration!r}: allowed a finite number of seconds > 0")
@@ -99,6 +101,8 @@ def run(args) -> int:
               "wall_time_s": round(wall, 3), "realtime_factor": round(n * simulation.period_s / wall, 3)}
     report.update(summarize(record, simulation.R_slave_master, simulation.period_s,
                             simulation.link_ms.lost + simulation.link_sm.lost))
+    report.update(summarize_walls(record, simulation.master.lo, simulation.master.hi, simulation.period_s))
+    report["faults"] = simulation.faults
     report["out"] = str(out)
     files = []
     if not args.no_recording:
@@ -111,11 +115,12 @@ def run(args) -> int:
     report["files"] = files
     report = {k: _finite_or_none(v) for k, v in report.items()}
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    status = 1 if report["faults"] else 0
     if args.json:
         print(json.dumps(report))
-        return 0
+        return status
     _print_summary(report, sys.stdout)
-    return 0
+    return status
 
 
 def _fmt(value, unit="", digits=2):
@@ -135,4 +140,10 @@ def _print_summary(r: dict, stream) -> None:
           file=stream)
     print(f"  elbow psi rms {_fmt(r['elbow_rms_deg'], ' deg', 3)}; screw turns {r['screw_turns']:.2f}; "
           f"link lost {r['link_lost']}", file=stream)
+    print(f"  master: handle beyond a wall by at most {r['wall_penetration_max_mm']:.2f} mm "
+          f"({len(r['walls'])} wall contacts), off its reference by at most {r['handle_tracking_max_mm']:.2f} mm",
+          file=stream)
+    for fault in r["faults"]:
+        print(f"  FAULT ({fault['side']}, t = {fault['t_s']:.3f} s, the run ended there): {fault['message']}",
+              file=stream)
     print(f"  wrote {r['out']}/ (report.json, {len(r['files'])} files)", file=stream)
