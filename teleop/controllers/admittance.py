@@ -132,5 +132,5 @@ class Admittance:
         self.v_ref = s * self.v_ref
         self.omega_ref = s * self.omega_ref
         dx, dy, dz = self._dtheta = tuple(s * a for a in self._dtheta)  # so that a second call composes
-        self.quat_ref = np.array(quat.normalized(*quat.hamilton(*quat.quaternion_of(s * dx, s * dy, s * dz),
+        self.quat_ref = np.array(quat.normalized(*quat.hamilton(*quat.quaternion_of(dx, dy, dz),
                                                                 *self._quat_prev.tolist())))
