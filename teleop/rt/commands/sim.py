@@ -97,8 +97,8 @@ def run(args) -> int:
                             "sim_config": str(args.sim), "overrides": " ".join(args.sets)})
 
     report = {"scenario": scenario.name, "seed": sim.seed, "processes": processes,
-              "sim_time_s": round(n * simulation.period_s, 6),
-              "wall_time_s": round(wall, 3), "realtime_factor": round(n * simulation.period_s / wall, 3)}
+              "sim_time_s": round(len(record) * simulation.period_s, 6),  # less than asked when a fault ended it
+              "wall_time_s": round(wall, 3), "realtime_factor": round(len(record) * simulation.period_s / wall, 3)}
     report.update(summarize(record, simulation.R_slave_master, simulation.period_s,
                             simulation.link_ms.lost + simulation.link_sm.lost))
     report.update(summarize_walls(record, simulation.master.lo, simulation.master.hi, simulation.period_s))
