@@ -132,25 +132,27 @@ class MasterPipeline:
         rot_step = q_rot_star - self.q_rot_star
         q_ref = self.kinematics.assemble(q_trans, q_rot_star)
         clipped_ref = 0
+        joint_fraction = 1.0  # of the step the rotational IK took from the (possibly already scaled) reference
         for _ in range(MAX_STEP_SCALINGS):
             s, joint = step_scale(self.q_ref, q_ref, self._max_step, self._q_min, self._q_max)
             if joint < 0:
                 break
             clipped_ref |= 1 << joint
             adm.scale_last_step(s)  # the same fraction of the whole step, translation and rotation
-            fraction *= s
+            joint_fraction *= s
             q_trans, jac = self.kinematics.inverse_function_and_jacobian(adm.p_ref)
-            q_rot_star = self.q_rot_star + fraction * rot_step
+            q_rot_star = self.q_rot_star + joint_fraction * rot_step
             q_ref = self.kinematics.assemble(q_trans, q_rot_star)
         else:
             if step_scale(self.q_ref, q_ref, self._max_step, self._q_min, self._q_max)[1] >= 0:
                 adm.scale_last_step(0.0)  # no part of the step fits: hold the last reference, at rest
-                fraction = 0.0
+                joint_fraction = 0.0
                 q_trans, jac = self.kinematics.inverse_function_and_jacobian(adm.p_ref)
                 q_rot_star = self.q_rot_star
                 q_ref = self.kinematics.assemble(q_trans, q_rot_star)
+        fraction *= joint_fraction
         require_finite("joint reference", q_ref)
-        dq_ref = self.kinematics.assemble_velocity(jac.dot(adm.v_ref), dq_rot_star * fraction)
+        dq_ref = self.kinematics.assemble_velocity(jac.dot(adm.v_ref), dq_rot_star * joint_fraction)
         ddq_ref = (dq_ref - self.dq_ref) * (1.0 / self.dt)
         self.q_ref, self.dq_ref, self.q_rot_star, self._jac = q_ref, dq_ref, q_rot_star, jac
 
