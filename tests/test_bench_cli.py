@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from teleop.rt import cli
+from teleop.sim_hw.scenarios import SCENARIOS
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ["--master", str(ROOT / "config/master.toml"), "--slave", str(ROOT / "config/slave.toml")]
@@ -25,7 +26,7 @@ def test_bench_sim_reports_a_realtime_factor_per_scenario(capsys):
     assert cli.main(["bench", "sim", "--json", "--seconds", "0.2", "--repeat", "2", "--sim",
                      str(ROOT / "config/sim.toml"), *CONFIGS]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert set(result["scenarios"]) == {"free-space", "exploration", "screwing"}
+    assert set(result["scenarios"]) == set(SCENARIOS)  # every scenario of `teleop sim`
     for v in result["scenarios"].values():
         for p in ("1p", "2p"):
             r = v[p]
