@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from teleop.controllers.models import master_model
-from teleop.controllers.reference_limits import axis_speed_limits, step_scale, wall_approach_bounds
+from teleop.controllers.reference_limits import (ColumnScaledSpeedLimits, axis_speed_limits, step_scale,
+                                                 wall_approach_bounds)
 from teleop.controllers.vishard10_kinematics import ViSHaRD10Kinematics
 from teleop.rt.config import load_master_config
 
@@ -49,6 +50,15 @@ def test_each_axis_limit_is_where_some_joint_uses_up_its_share():
         for axis in range(3):
             used = np.abs(jac10[:, axis]) * limit[axis] * axes_per_joint / VEL
             assert used.max() == pytest.approx(1.0, rel=1e-12)
+
+
+def test_the_per_cycle_form_gives_the_same_limits_as_the_general_one_everywhere():
+    """Each column of the inverse function's Jacobian is a fixed vector times one scalar, so the limits taken
+    once at the centre and rescaled by one entry per column are those of the full computation."""
+    limits = ColumnScaledSpeedLimits(KIN.inverse_function_jacobian(KIN.workspace_centre()), T, VEL)
+    for p in random_positions(np.random.default_rng(3), 300, fraction=0.999):
+        jac = KIN.inverse_function_jacobian(p)
+        np.testing.assert_allclose(limits(jac), axis_speed_limits(T @ jac, VEL), rtol=1e-12)
 
 
 def test_the_axis_limits_fall_to_zero_toward_the_singular_edges():

@@ -79,7 +79,7 @@ class Admittance:
     def step(self, wrench_net: np.ndarray, v_min_m_s=None, v_max_m_s=None) -> None:
         """Advance one sample with the net wrench h_ext - h_r [N, N m] (6,) held over it. Real-time safe.
 
-        v_min_m_s <= 0 <= v_max_m_s (3,) [m/s], optional (both or neither): per axis, the reference's velocity
+        v_min_m_s <= 0 <= v_max_m_s, three floats each (or (3,) arrays) [m/s], optional (both or neither): per axis, the reference's velocity
         and its displacement over the sample (divided by dt) are held within [v_min, v_max].
         Per-axis scalar arithmetic: for three axes it is several times cheaper than numpy on (3,) arrays.
         """
@@ -88,8 +88,8 @@ class Admittance:
         p_next, v_next = [], []
         if v_max_m_s is None:
             bounds = _UNBOUNDED
-        else:
-            bounds = tuple(zip(v_min_m_s.tolist(), v_max_m_s.tolist()))
+        else:  # floats (cheap), or arrays
+            bounds = tuple(zip(v_min_m_s, v_max_m_s))
         dt = self.dt
         for i, (p, v, f, (v_lo, v_hi)) in enumerate(zip(self.p_ref.tolist(), self.v_ref.tolist(), (fx, fy, fz),
                                                         bounds)):
@@ -98,19 +98,22 @@ class Admittance:
                 bound = hi if p > hi else lo
                 c = self._wall_c[i]
                 y = p - bound  # spring coordinate: deflection beyond the wall
-                p_next.append(c[0] * y + c[1] * v + c[4] * f + bound)
-                v_next.append(c[2] * y + c[3] * v + c[5] * f)
+                pn = c[0] * y + c[1] * v + c[4] * f + bound
+                vn = c[2] * y + c[3] * v + c[5] * f
             else:
                 c = self._free_c[i]  # k = 0: a11 = 1, a21 = 0
-                p_next.append(p + c[1] * v + c[4] * f)
-                v_next.append(c[3] * v + c[5] * f)
-            if not v_lo <= v_next[i] <= v_hi:
-                v_next[i] = v_hi if v_next[i] > v_hi else v_lo
-            dp = p_next[i] - p
-            if dp > v_hi * dt:
-                p_next[i] = p + v_hi * dt
-            elif dp < v_lo * dt:
-                p_next[i] = p + v_lo * dt
+                pn = p + c[1] * v + c[4] * f
+                vn = c[3] * v + c[5] * f
+            if vn > v_hi:
+                vn = v_hi
+            elif vn < v_lo:
+                vn = v_lo
+            if pn - p > v_hi * dt:
+                pn = p + v_hi * dt
+            elif pn - p < v_lo * dt:
+                pn = p + v_lo * dt
+            p_next.append(pn)
+            v_next.append(vn)
         self.p_ref = np.array(p_next)
         self.v_ref = np.array(v_next)
         # rotation: exact increment of the angle over the sample (zero start), applied on the group

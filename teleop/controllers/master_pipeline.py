@@ -26,8 +26,9 @@ from teleop.controllers.computed_torque import ComputedTorque
 from teleop.controllers.master_params import MasterConfig
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.rotational_ik import RotationalIK
-from teleop.controllers.reference_limits import axis_speed_limits, step_scale, wall_approach_bounds
+from teleop.controllers.reference_limits import ColumnScaledSpeedLimits, step_scale, wall_approach_bounds
 from teleop.controllers.safety import require_finite, require_within, shape_torque
+from teleop.controllers.vector_ops import clip
 from teleop.controllers.vishard10_kinematics import ViSHaRD10Kinematics
 from teleop.controllers.wrench import sensor_wrench_to_world
 
@@ -86,8 +87,15 @@ class MasterPipeline:
         self._approach_deceleration = cfg.workspace.approach_deceleration_m_s2
         self._approach_speed = cfg.workspace.approach_speed_m_s
         self._max_step = model.limits.velocity_rad_s * self.dt
+        self._lo_step_q = np.concatenate((-self._max_step, self._q_min))
+        self._hi_step_q = np.concatenate((self._max_step, self._q_max))
         # q' = T q_trans' for q_rot_star' = 0 (assemble is linear): the Jacobian of all ten joints is T J
-        self._T = np.stack([self.kinematics.assemble_velocity(e, np.zeros(4)) for e in np.eye(6)], axis=1)
+        T = np.stack([self.kinematics.assemble_velocity(e, np.zeros(4)) for e in np.eye(6)], axis=1)
+        centre = self.kinematics.workspace_centre()
+        self._speed_limits = ColumnScaledSpeedLimits(self.kinematics.inverse_function_jacobian(centre), T,
+                                                     self._velocity_limit)
+        self._ik_lo_f, self._ik_hi_f = self._ik_lo.tolist(), self._ik_hi.tolist()
+        self._lo_f, self._hi_f = self.lo.tolist(), self.hi.tolist()
         self.reset(self.kinematics.home_q())
 
     def reset(self, q_measured: np.ndarray) -> None:
@@ -99,6 +107,39 @@ class MasterPipeline:
         self.dq_ref = np.zeros(self.model.n)
         self._jac = self.kinematics.inverse_function_jacobian(self.admittance.p_ref)  # at the current reference
         self.tau = self.model.gravity_torque(q)  # the torque a held arm already carries: no slew at start
+
+    def _outside_limits(self, q_ref: np.ndarray) -> bool:
+        """True when the step from the last reference to q_ref breaks a velocity or position limit (or is not
+        finite): the cheap test before step_scale, two clip calls."""
+        both = np.concatenate((q_ref - self.q_ref, q_ref))  # (20,): the step and where it ends
+        return bool(np.count_nonzero(clip(both, self._lo_step_q, self._hi_step_q) - both))
+
+    def _fit_step(self, q_trans, jac, q_rot_star):
+        """Take only the largest fraction of this cycle's step that keeps every joint within its velocity and
+        position limits: the admittance goes back by that fraction (translation and rotation alike) and is
+        mapped again, the rotational joints' step is scaled by it. The inverse function's curvature over one
+        step can leave the first mapping a hair outside, so it is checked again (MAX_STEP_SCALINGS); if no
+        fraction fits, the last reference is held. Returns (q_trans, jac, q_rot_star, q_ref, fraction, mask of
+        the joints that bound it)."""
+        adm, kin = self.admittance, self.kinematics
+        rot_step = q_rot_star - self.q_rot_star
+        q_ref = kin.assemble(q_trans, q_rot_star)
+        fraction, clipped = 1.0, 0
+        for _ in range(MAX_STEP_SCALINGS):
+            s, joint = step_scale(self.q_ref, q_ref, self._max_step, self._q_min, self._q_max)
+            if joint < 0:
+                return q_trans, jac, q_rot_star, q_ref, fraction, clipped
+            clipped |= 1 << joint
+            adm.scale_last_step(s)
+            fraction *= s
+            q_trans, jac = kin.inverse_function_and_jacobian(adm.p_ref)
+            q_rot_star = self.q_rot_star + fraction * rot_step
+            q_ref = kin.assemble(q_trans, q_rot_star)
+        if step_scale(self.q_ref, q_ref, self._max_step, self._q_min, self._q_max)[1] < 0:
+            return q_trans, jac, q_rot_star, q_ref, fraction, clipped
+        adm.scale_last_step(0.0)  # no part of the step fits: hold the last reference, at rest
+        q_trans, jac = kin.inverse_function_and_jacobian(adm.p_ref)
+        return q_trans, jac, self.q_rot_star, kin.assemble(q_trans, self.q_rot_star), 0.0, clipped
 
     def sensor_wrench_to_world(self, q: np.ndarray, wrench_sensor: np.ndarray) -> np.ndarray:
         """Operator wrench [N, N m] (6,) from the JR3 frame to the world frame, moments about the handle centre."""
@@ -120,39 +161,26 @@ class MasterPipeline:
         h_ext = self.sensor_wrench_to_world(q, wrench_sensor)
         adm = self.admittance
         p_start = adm.p_ref
-        speed = axis_speed_limits(self._T.dot(self._jac), self._velocity_limit)
-        v_min, v_max = wall_approach_bounds(p_start, self.lo, self.hi, self._approach_deceleration,
-                                            self._approach_speed)
-        adm.step(h_ext - feedback_gain * wrench_feedback, np.maximum(v_min, -speed), np.minimum(v_max, speed))
-        fraction, _ = step_scale(p_start, adm.p_ref, UNBOUNDED3, self._ik_lo, self._ik_hi)  # stay in the domain
-        if fraction < 1.0:
+        # the speed the inverse function's Jacobian at the reference allows, and braking toward the walls
+        v_min, v_max = wall_approach_bounds(p_start.tolist(), self._lo_f, self._hi_f, self._approach_deceleration,
+                                            self._approach_speed, self._speed_limits(self._jac))
+        adm.step(h_ext - feedback_gain * wrench_feedback, v_min, v_max)
+        fraction = 1.0
+        (x, y, z), (x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi) = adm.p_ref.tolist(), self._ik_lo_f, self._ik_hi_f
+        if not (x_lo < x < x_hi and y_lo < y < y_hi and z_lo < z < z_hi):
+            fraction, _ = step_scale(p_start, adm.p_ref, UNBOUNDED3, self._ik_lo, self._ik_hi)  # stay in the domain
             adm.scale_last_step(fraction)
         q_trans, jac = self.kinematics.inverse_function_and_jacobian(adm.p_ref)
         q_rot_star, dq_rot_star = self.rotational_ik.step(self.q_rot_star, adm.quat_ref, adm.omega_ref, self.dt)
-        rot_step = q_rot_star - self.q_rot_star
         q_ref = self.kinematics.assemble(q_trans, q_rot_star)
-        clipped_ref = 0
-        joint_fraction = 1.0  # of the step the rotational IK took from the (possibly already scaled) reference
-        for _ in range(MAX_STEP_SCALINGS):
-            s, joint = step_scale(self.q_ref, q_ref, self._max_step, self._q_min, self._q_max)
-            if joint < 0:
-                break
-            clipped_ref |= 1 << joint
-            adm.scale_last_step(s)  # the same fraction of the whole step, translation and rotation
-            joint_fraction *= s
-            q_trans, jac = self.kinematics.inverse_function_and_jacobian(adm.p_ref)
-            q_rot_star = self.q_rot_star + joint_fraction * rot_step
-            q_ref = self.kinematics.assemble(q_trans, q_rot_star)
-        else:
-            if step_scale(self.q_ref, q_ref, self._max_step, self._q_min, self._q_max)[1] >= 0:
-                adm.scale_last_step(0.0)  # no part of the step fits: hold the last reference, at rest
-                joint_fraction = 0.0
-                q_trans, jac = self.kinematics.inverse_function_and_jacobian(adm.p_ref)
-                q_rot_star = self.q_rot_star
-                q_ref = self.kinematics.assemble(q_trans, q_rot_star)
+        joint_fraction, clipped_ref = 1.0, 0
+        if self._outside_limits(q_ref):
+            q_trans, jac, q_rot_star, q_ref, joint_fraction, clipped_ref = self._fit_step(q_trans, jac, q_rot_star)
         fraction *= joint_fraction
         require_finite("joint reference", q_ref)
-        dq_ref = self.kinematics.assemble_velocity(jac.dot(adm.v_ref), dq_rot_star * joint_fraction)
+        if joint_fraction < 1.0:
+            dq_rot_star = dq_rot_star * joint_fraction
+        dq_ref = self.kinematics.assemble_velocity(jac.dot(adm.v_ref), dq_rot_star)
         ddq_ref = (dq_ref - self.dq_ref) * (1.0 / self.dt)
         self.q_ref, self.dq_ref, self.q_rot_star, self._jac = q_ref, dq_ref, q_rot_star, jac
 

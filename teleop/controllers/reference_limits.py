@@ -19,10 +19,12 @@ through the exact inverse function, so the joint reference is always a pose:
    task-space step (admittance.scale_last_step) and maps it again, so the scaled reference is still a pose and
    the handle keeps the direction of its motion.
 
-Pure and real-time safe: small arrays, no state.
+Pure and real-time safe: small arrays or floats; `ColumnScaledSpeedLimits` holds only constants.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -45,17 +47,47 @@ def axis_speed_limits(jac_joint_per_m: np.ndarray, velocity_limit_rad_s: np.ndar
     return per_joint.min(axis=0)
 
 
-def wall_approach_bounds(p_ref: np.ndarray, lo: np.ndarray, hi: np.ndarray, deceleration_m_s2: float,
-                         entry_speed_m_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """(v_min (3,), v_max (3,)) [m/s] for a reference at p_ref (3,) [m] in the box [lo, hi] (3,) [m].
+class ColumnScaledSpeedLimits:
+    """axis_speed_limits for a Jacobian whose every column is a fixed vector times one scalar, at the cost of one
+    division per axis: the limit of axis i is then a constant over |J[r_i, i]|, r_i a row that column moves.
+
+    The inverse function (4)-(6) is such a map (x moves q3, q4 in proportion to d acos(x / 2 l3)/dx, y moves
+    q1..q3 in proportion to dq1/dy, z moves q6, q7 to dq6/dz), and so is T J for the linear assemble T.
+    jac_at (n, k): the Jacobian at one point, joint_map (m, n): the linear map to the limited joints, whose
+    velocity limits are velocity_limit_rad_s (m,).
+    """
+
+    def __init__(self, jac_at: np.ndarray, joint_map: np.ndarray, velocity_limit_rad_s: np.ndarray):
+        jac_at = np.asarray(jac_at, dtype=float)
+        limits = axis_speed_limits(joint_map @ jac_at, velocity_limit_rad_s)
+        rows = np.argmax(np.abs(jac_at), axis=0)
+        self._entries = tuple((int(r), i) for i, r in enumerate(rows))
+        self._constants = tuple(float(lim * abs(jac_at[r, i])) for i, (r, lim) in enumerate(zip(rows, limits)))
+
+    def __call__(self, jac: np.ndarray) -> list[float]:
+        """Per-axis speed limits [m/s] (k floats) at the point where the Jacobian is `jac` (n, k)."""
+        return [c / abs(float(jac[r, i])) for (r, i), c in zip(self._entries, self._constants)]
+
+
+def wall_approach_bounds(p_ref, lo, hi, deceleration_m_s2: float, entry_speed_m_s: float,
+                         speed_limit_m_s=(math.inf, math.inf, math.inf)) -> tuple[list[float], list[float]]:
+    """(v_min, v_max) [m/s], three floats each, for a reference at p_ref [m] in the box [lo, hi] [m] (three
+    floats each, or (3,) arrays), each also within +-speed_limit_m_s (three floats, e.g. axis_speed_limits).
 
     v_max = sqrt(v_e^2 + 2 a max(hi - p, 0)) toward the upper walls, v_min = -sqrt(v_e^2 + 2 a max(p - lo, 0))
-    toward the lower ones; beyond a wall's plane the speed deeper into it is v_e.
+    toward the lower ones; beyond a wall's plane the speed deeper into it is v_e. Floats: for three axes they
+    cost a fraction of numpy's calls.
     """
     a2 = 2.0 * deceleration_m_s2
     e2 = entry_speed_m_s * entry_speed_m_s
-    v_max = np.sqrt(e2 + a2 * np.maximum(hi - p_ref, 0.0))
-    v_min = -np.sqrt(e2 + a2 * np.maximum(p_ref - lo, 0.0))
+    v_min, v_max = [], []
+    for p, low, high, limit in zip(p_ref, lo, hi, speed_limit_m_s):
+        d = high - p
+        v = math.sqrt(e2 + a2 * d) if d > 0.0 else entry_speed_m_s
+        v_max.append(v if v < limit else limit)
+        d = p - low
+        v = math.sqrt(e2 + a2 * d) if d > 0.0 else entry_speed_m_s
+        v_min.append(-v if v < limit else -limit)
     return v_min, v_max
 
 
