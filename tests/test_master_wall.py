@@ -65,7 +65,8 @@ def test_under_any_push_the_reference_is_a_handle_pose_within_the_joint_limits_a
     walls = beyond > 0.0
     k_w = MASTER.workspace.wall_stiffness_n_per_m
     assert walls.any()
-    np.testing.assert_allclose(beyond[walls], np.abs(wrench_world[:3][walls]) / k_w, rtol=0.01, atol=5e-6)  # 0.1 N: settling
+    expected = np.abs(wrench_world[:3][walls]) / k_w
+    np.testing.assert_allclose(beyond[walls], expected, rtol=0.01, atol=5e-6)  # 5e-6 m = 0.1 N: still settling
     assert np.all(np.abs(out.v_ref_m_s[walls]) < 1e-4)
 
 
@@ -90,8 +91,8 @@ def push_with_the_plant(direction, force_n, seconds, arm_damping=5.0):
     feedback (clutch released). The lightest arm damping the simulation allows, so the handle runs as fast as
     the master lets it."""
     target = tuple((0.6 * np.asarray(direction) / np.abs(direction).max()).tolist())
-    scenario = Scenario("push", "", seconds, (), (Waypoint(0.0, (0.0, 0.0, 0.0)), Waypoint(0.3, target, push_n=force_n)),
-                        released=((0.0, seconds + 1.0),), intent_frame="master")
+    intent = (Waypoint(0.0, (0.0, 0.0, 0.0)), Waypoint(0.3, target, push_n=force_n))
+    scenario = Scenario("push", "", seconds, (), intent, released=((0.0, seconds + 1.0),), intent_frame="master")
     sim = dataclasses.replace(SIM, operator=dataclasses.replace(SIM.operator, damping_n_s_per_m=arm_damping))
     simulation = LockstepSimulation(MASTER, SLAVE, sim, scenario)
     n = int(round(seconds / simulation.period_s))
@@ -101,7 +102,8 @@ def push_with_the_plant(direction, force_n, seconds, arm_damping=5.0):
         p_handle[k] = kin.handle_position(simulation.master_plant.q_measured)
         simulation.master_half(k)  # raises NodeFault if the master faults
         p_ref[k] = master.admittance.p_ref
-        force[k] = master.sensor_wrench_to_world(simulation.master_plant.q_measured, simulation.jr3_master.read().wrench)[:3]
+        q_measured, jr3 = simulation.master_plant.q_measured, simulation.jr3_master.read().wrench
+        force[k] = master.sensor_wrench_to_world(q_measured, jr3)[:3]
     p_handle[n] = kin.handle_position(simulation.master_plant.q_measured)
     return master, p_handle, p_ref, force
 

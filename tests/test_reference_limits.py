@@ -124,7 +124,8 @@ def test_step_scale_keeps_every_joint_within_its_limits_and_is_the_largest_that_
         assert np.all((q >= q_min - 1e-12) & (q <= q_max + 1e-12))
         if s < 1.0:  # a little more would break the limit of the joint it names
             q_more = q_prev + (s * (1 + 1e-6)) * (q_next - q_prev)
-            assert abs(q_more[joint] - q_prev[joint]) > max_step[joint] or not q_min[joint] <= q_more[joint] <= q_max[joint]
+            too_fast = abs(q_more[joint] - q_prev[joint]) > max_step[joint]
+            assert too_fast or not q_min[joint] <= q_more[joint] <= q_max[joint]
         else:
             assert joint == -1
 

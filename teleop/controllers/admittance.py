@@ -79,7 +79,8 @@ class Admittance:
     def step(self, wrench_net: np.ndarray, v_min_m_s=None, v_max_m_s=None) -> None:
         """Advance one sample with the net wrench h_ext - h_r [N, N m] (6,) held over it. Real-time safe.
 
-        v_min_m_s <= 0 <= v_max_m_s, three floats each (or (3,) arrays) [m/s], optional (both or neither): per axis, the reference's velocity
+        v_min_m_s <= 0 <= v_max_m_s, three floats each (or (3,) arrays) [m/s], optional (both or neither):
+        per axis, the reference's velocity
         and its displacement over the sample (divided by dt) are held within [v_min, v_max].
         Per-axis scalar arithmetic: for three axes it is several times cheaper than numpy on (3,) arrays.
         """

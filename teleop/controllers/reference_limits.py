@@ -105,7 +105,8 @@ def step_scale(q_prev: np.ndarray, q_next: np.ndarray, max_step: np.ndarray, q_m
     lo = np.maximum(-max_step, np.minimum(q_min - q_prev, 0.0))
     hi = np.minimum(max_step, np.maximum(q_max - q_prev, 0.0))
     with np.errstate(divide="ignore", invalid="ignore"):
-        fraction = np.where(step > 0.0, hi / step, np.where(step < 0.0, lo / step, np.where(step == 0.0, np.inf, np.nan)))
+        still = np.where(step == 0.0, np.inf, np.nan)  # a NaN step fits nowhere
+        fraction = np.where(step > 0.0, hi / step, np.where(step < 0.0, lo / step, still))
     j = int(np.argmin(fraction))  # argmin returns the first NaN, if any
     s = float(fraction[j])
     if not s >= 0.0:  # NaN

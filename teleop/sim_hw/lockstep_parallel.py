@@ -145,7 +145,8 @@ def _last_report(pipe, timeout_s: float = 0.1):
 
 def _slave_caught_up(sim: LockstepSimulation, slave, cycle: int, timeout_s: float = 5.0) -> int:
     """After the master's fault in `cycle`: wait (bounded) until the slave has recorded the cycles before it, and
-    return how many cycles both sides recorded. The slave has recorded cycle j once it has sent its packet of cycle j + 1."""
+    return how many cycles both sides recorded. The slave has recorded cycle j once it has sent its packet of
+    cycle j + 1."""
     sent = sim.link_sm._sent_cycles
     deadline = time.monotonic() + timeout_s
     while sent[0] < cycle + 1 and slave.is_alive() and time.monotonic() < deadline:

@@ -39,7 +39,8 @@ def summarize_walls(rec: CycleRecord, lo: np.ndarray, hi: np.ndarray, period_s: 
             for start, end in _runs(in_wall):
                 depth = sign * (p[start:end, axis] - (hi[axis] if sign > 0 else lo[axis]))
                 push = sign * force[start:end, axis]
-                walls.append({"wall": f"{'+' if sign > 0 else '-'}{AXES[axis]}", "t_start_s": round(start * period_s, 3),
+                name = f"{'+' if sign > 0 else '-'}{AXES[axis]}"
+                walls.append({"wall": name, "t_start_s": round(start * period_s, 3),
                               "duration_s": round((end - start) * period_s, 3),
                               "penetration_max_mm": round(float(max(depth.max(), 0.0)) * 1e3, 3),
                               "push_max_n": round(float(push.max()), 3), "push_mean_n": round(float(push.mean()), 3)})

@@ -1,8 +1,8 @@
 """`teleop sim SCENARIO`: the paper's experiments on the simulated hardware, in lockstep on a virtual clock.
 
 Writes into DIR (default runs/<scenario>-<time>/): recording.mcap (every cycle, Foxglove-readable), PNG plots
-in the style of the paper's Figs. 11-14, report.json; prints a short summary or, with --json, one JSON object. Exit code 1 when a side faulted (the
-run ends there; `faults` lists it: side, time, message), else 0.
+in the style of the paper's Figs. 11-14, report.json; prints a short summary or, with --json, one JSON object.
+Exit code 1 when a side faulted (the run ends there; `faults` lists it: side, time, message), else 0.
 """
 
 from __future__ import annotations
