@@ -1,6 +1,5 @@
 """`teleop sim workspace-edge`: the operator pushes the master into each wall in turn; and how a fault ends a run."""
 
-import dataclasses
 import json
 from pathlib import Path
 
@@ -25,11 +24,10 @@ SLAVE = load_slave_config(ROOT / "config/slave.toml")
 SIM = build(SimConfig, read_toml(ROOT / "config/sim.toml"), "config/sim.toml")
 
 
-@pytest.mark.parametrize("arm_damping", [5.0, 15.0], ids=["lightest-arm", "shipped-arm"])
-def test_every_wall_holds_a_10_n_push_without_a_fault(arm_damping):
-    sim = dataclasses.replace(SIM, operator=dataclasses.replace(SIM.operator, damping_n_s_per_m=arm_damping))
+def test_every_wall_holds_a_10_n_push_without_a_fault():
+    """The scenario as shipped (tests/test_master_wall.py pushes each wall with the lightest arm as well)."""
     scenario = workspace_edge()
-    simulation = LockstepSimulation(MASTER, SLAVE, sim, scenario)
+    simulation = LockstepSimulation(MASTER, SLAVE, SIM, scenario)
     rec = simulation.run(cycles_for(scenario.duration_s, simulation.period_s))
     r = summarize_walls(rec, simulation.master.lo, simulation.master.hi, simulation.period_s)
     assert simulation.faults == [] and len(rec) == cycles_for(scenario.duration_s, simulation.period_s)
