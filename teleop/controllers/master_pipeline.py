@@ -5,7 +5,7 @@ One cycle (DESIGN.md section 3, step 4):
   admittance  M x'' + D x' = h_ext - g h_r (+ workspace wall)           -> x_r, x_r'
   partitioned IK: inverse function (4)-(6) for translation, (7) for rotation -> q_r, q_r', q_r''
   reference limits (reference_limits.py): the admittance's speed per axis is limited by the inverse
-    function's Jacobian; a step that would still take a joint past its velocity or position limits, or the
+    function's Jacobian and, toward each wall, by braking at workspace.approach_deceleration_m_s2; a step that would still take a joint past its velocity or position limits, or the
     handle out of the inverse function's domain, is taken only in part (the same fraction of the whole
     step, in task space), so q_r is always the partitioned IK of a handle pose; measured q checked against
     its limits
@@ -25,8 +25,8 @@ from teleop.controllers.admittance import Admittance
 from teleop.controllers.computed_torque import ComputedTorque
 from teleop.controllers.master_params import MasterConfig
 from teleop.controllers.robot_model import RobotModel
-from teleop.controllers.rotational_ik import RotationalIK
 from teleop.controllers.reference_limits import ColumnScaledSpeedLimits, step_scale, wall_approach_bounds
+from teleop.controllers.rotational_ik import RotationalIK
 from teleop.controllers.safety import require_finite, require_within, shape_torque
 from teleop.controllers.vector_ops import clip
 from teleop.controllers.vishard10_kinematics import ViSHaRD10Kinematics
