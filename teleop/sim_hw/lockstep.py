@@ -93,7 +93,13 @@ def build_environment(scenario: Scenario, sim: SimConfig, p_tool0: np.ndarray) -
 def operator_waypoints(scenario: Scenario, start: StartPoses, R_slave_master: np.ndarray, scale: float,
                        quat_slave_master: np.ndarray) -> tuple[Waypoint, ...]:
     """The scenario's intent (tool offsets in the slave frame) as handle waypoints in the master frame:
-    the inverse of the clutch's map, so that the slave would follow the script exactly."""
+    the inverse of the clutch's map, so that the slave would follow the script exactly. A scenario with
+    intent_frame "master" gives handle offsets in the master frame already."""
+    if scenario.intent_frame == "master":
+        R_slave_master, scale, quat_slave_master = np.eye(3), 1.0, quat.IDENTITY
+    elif scenario.intent_frame != "slave":
+        raise ConfigError(f"scenario {scenario.name!r}: intent_frame = {scenario.intent_frame!r}; "
+                          "allowed 'slave' or 'master'")
     R_ms = R_slave_master.T
     q_ms = quat.conjugate(quat_slave_master)
     out = []

@@ -19,6 +19,7 @@ from __future__ import annotations
 import mmap
 import multiprocessing as mp
 import os
+import time
 
 import numpy as np
 
@@ -122,9 +123,10 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
                     _, cycle, reason, sim.link_sm.lost = report
                     raise RunAborted("slave", cycle, cycle * sim.period_s, reason, rec.trim(cycle)) from None
                 raise
-            except TeleopError as exc:  # the master side refused: the slave waits for it, so it is stopped
+            except TeleopError as exc:  # the master side refused: once the slave has recorded the cycles
+                recorded = _slave_caught_up(sim, slave, k)  # before it, it is stopped (it would wait for k)
                 slave.kill()
-                raise RunAborted("master", k, k * sim.period_s, str(exc), rec.trim(k)) from None
+                raise RunAborted("master", k, k * sim.period_s, str(exc), rec.trim(recorded)) from None
             if progress is not None and k % 100 == 0:
                 progress(k, n_cycles)
         report = _report(parent_end, None)  # the slave's columns are in rec already
@@ -158,6 +160,17 @@ def _report(pipe, timeout_s: float | None):
         return pipe.recv()
     except EOFError:  # the slave ended without reporting: its exit code says why
         return None
+
+
+def _slave_caught_up(sim: LockstepSimulation, slave, cycle: int, timeout_s: float = 5.0) -> int:
+    """After the master's fault in `cycle`: wait (bounded) until the slave has recorded the cycles before it, and
+    return how many cycles both sides recorded. The slave has recorded cycle j once it has sent its packet of
+    cycle j + 1."""
+    sent = sim.link_sm._sent_cycles
+    deadline = time.monotonic() + timeout_s
+    while sent[0] < cycle + 1 and slave.is_alive() and time.monotonic() < deadline:
+        os.sched_yield()
+    return max(0, min(cycle, int(sent[0]) - 1))
 
 
 def _slave_side(sim: LockstepSimulation, n_cycles: int, rec: CycleRecord, pipe) -> None:

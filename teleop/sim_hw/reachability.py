@@ -51,7 +51,10 @@ class ReachMiss:
 
 
 def _targets(scenario: Scenario):
-    """(t, offset (3,), rotation vector (3,)) along the script: waypoints and points between them."""
+    """(t, offset (3,), rotation vector (3,)) along the script: waypoints and points between them, where the slave
+    follows them (clutch engaged; the intent of a scenario in the master's frame moves only the master)."""
+    if scenario.intent_frame != "slave":
+        return
     w = scenario.waypoints
     for a, b in zip(w, w[1:] + w[-1:]):
         oa, ob = np.array(a.offset_m, dtype=float), np.array(b.offset_m, dtype=float)
@@ -59,6 +62,8 @@ def _targets(scenario: Scenario):
         steps = 1 if b is a else SEGMENT_SAMPLES + 1
         for i in range(steps):
             s = i / steps
+            if not scenario.engaged(a.t_s + s * (b.t_s - a.t_s)):  # released: the slave holds, nothing to reach
+                continue
             yield a.t_s + s * (b.t_s - a.t_s), oa + s * (ob - oa), ra + s * (rb - ra)
 
 
