@@ -14,7 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ["--master", str(ROOT / "config/master.toml"), "--slave", str(ROOT / "config/slave.toml")]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 KEYS = {"stable", "k_env_max_n_per_m", "stable_set_is_interval", "stable_intervals_n_per_m",
-        "spectral_radius_at_zero_k_env", "displayed_stiffness_limit_n_per_m", "rows", "plot", "gains", "scenario"}
+        "spectral_radius_at_zero_k_env", "displayed_stiffness_limit_n_per_m", "rows", "plot", "gains", "scenario",
+        "displayed_stiffness"}
 ROW_KEYS = {"k_env_n_per_m", "k_displayed_n_per_m", "k_displayed_analytic_n_per_m", "spectral_radius", "stable"}
 
 
@@ -39,16 +40,41 @@ def test_json_is_one_object_with_the_stable_range_and_the_table_and_the_png_is_w
         assert ROW_KEYS <= set(row)
         assert row["stable"] and row["spectral_radius"] < 1.0
         assert row["k_displayed_n_per_m"] == pytest.approx(row["k_displayed_analytic_n_per_m"], rel=1e-9)
+    # the analysis side by side with the same stiffness measured in the simulation, within 10 %
+    shown = result["displayed_stiffness"]
+    assert [d["k_e"] for d in shown] == [500.0, 50000.0]
+    for d, row in zip(shown, result["rows"]):
+        assert d["analysis_n_per_m"] == row["k_displayed_n_per_m"]
+        assert d["simulation_n_per_m"] == pytest.approx(d["analysis_n_per_m"], rel=0.10)
     assert result["plot"] == str(out)
     assert out.read_bytes()[:8] == PNG_MAGIC
 
 
+def test_rotational_axis_analyses_the_rotational_gains_without_a_wall_press(capsys, tmp_path):
+    out = tmp_path / "rz.png"
+    assert run_cli(["analyze", "--json", "--axis", "rz", "--out", str(out), *CONFIGS]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["axis"] == "rz" and result["stable"]
+    assert result["scenario"]["human_mass_kg"] == 0.005  # a wrist's inertia [kg m^2], not an arm's mass
+    assert [d["k_e"] for d in result["displayed_stiffness"]] == [1.0, 5.0, 20.0, 50.0, 200.0, 1000.0]
+    assert all(d["simulation_n_per_m"] is None for d in result["displayed_stiffness"])
+
+
+def test_no_simulation_leaves_the_simulation_column_empty(capsys, tmp_path):
+    assert run_cli(["analyze", "--json", "--no-simulation", "--k-env", "500", "--out", str(tmp_path / "a.png"),
+                    *CONFIGS]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["displayed_stiffness"] == [{"k_e": 500.0, "analysis_n_per_m": result["rows"][0]["k_displayed_n_per_m"],
+                                              "simulation_n_per_m": None}]
+
+
 def test_summary_names_the_stable_range_and_the_paper_materials(capsys, tmp_path):
     out = tmp_path / "a.png"
-    assert run_cli(["analyze", "--out", str(out), "--delay-ms", "2", "--human-mass", "1.5", *CONFIGS]) == 0
+    assert run_cli(["analyze", "--out", str(out), "--delay-ms", "2", "--human-mass", "1.5", "--k-env", "500", "5e4",
+                    *CONFIGS]) == 0
     text = capsys.readouterr().out
     assert "stable for 0 <= k_e <=" in text and "2 + 2 samples" in text and "m = 1.5 kg" in text
-    assert "sponge" in text and "aluminium" in text
+    assert "sponge" in text and "aluminium" in text and "simulation" in text and "K_k = " in text
     assert out.read_bytes()[:8] == PNG_MAGIC
 
 

@@ -57,8 +57,8 @@ def test_bad_value_is_refused_naming_file_key_value_and_allowed(tmp_path, side, 
 
 
 def test_stiffness_needs_seven_entries(tmp_path):
-    path = write_variant(tmp_path, "slave", "stiffness = [4000.0, 4000.0, 4000.0, 150.0, 150.0, 150.0, 20.0]",
-                         "stiffness = [4000.0, 4000.0, 4000.0, 150.0, 150.0, 150.0]")
+    path = write_variant(tmp_path, "slave", "stiffness = [10000.0, 10000.0, 10000.0, 150.0, 150.0, 150.0, 20.0]",
+                         "stiffness = [10000.0, 10000.0, 10000.0, 150.0, 150.0, 150.0]")
     with pytest.raises(ConfigError, match=r"stiffness_control\.stiffness = .*expected an array of 7 elements"):
         load_slave_config(path)
 

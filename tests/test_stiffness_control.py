@@ -44,7 +44,7 @@ def test_small_displacement_torque_is_J_transpose_K_dx(slave):
     for _ in range(20):
         q = home + rng.uniform(-0.3, 0.3, 7)
         delta = rng.normal(size=7)
-        delta *= 1e-5 / np.linalg.norm(delta)
+        delta *= 1e-6 / np.linalg.norm(delta)  # the law is linear in it up to O(|delta|) relative
         J = kin.evaluate(q).jacobian
         tau = ctrl.torque(J, q, zero, q + delta, zero, zero) - model.gravity_torque(q)
         expected = J.T @ (np.array(cfg.stiffness_control.stiffness) * task_displacement(kin, q, q + delta))

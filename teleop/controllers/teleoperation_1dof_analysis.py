@@ -5,7 +5,8 @@
   bisection; the stable set need not be an interval (with a short round trip the loop's stability switches
   as the round-trip phase at the slave's contact resonance moves), so every stable interval found is kept;
 - the displayed stiffness, the static ratio f_h / x_m the operator feels, against the series connection
-  k_e K_s / (k_e + K_s) of environment and slave impedance that the continuous model predicts at DC;
+  1 / (1/k_e + 1/K_k + 1/K_s) of environment, the slave's inner stiffness and its impedance that the
+  continuous model predicts at DC (what an infinitely stiff wall is displayed as: K_k K_s / (K_k + K_s));
 - the displayed impedance f_h / x_m over frequency [N/m, complex].
 
 Pure functions of the gains and the scenario; no I/O.
@@ -37,10 +38,16 @@ def spectral_radius(system: LinearSystem) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(system.A))))
 
 
-def series_stiffness(k_env_n_per_m: float, k_slave_n_per_m: float) -> float:
-    """k_e K_s / (k_e + K_s) [N/m]: environment and slave impedance spring in series, the static display."""
-    total = k_env_n_per_m + k_slave_n_per_m
-    return 0.0 if total == 0 else k_env_n_per_m * k_slave_n_per_m / total
+def series_stiffness(*stiffnesses_n_per_m: float) -> float:
+    """1 / sum(1 / k_i) [N/m]: springs in series (0 if any is 0; an infinite one drops out), the static display."""
+    if any(k == 0 for k in stiffnesses_n_per_m):
+        return 0.0
+    return 1.0 / sum(1.0 / k for k in stiffnesses_n_per_m)
+
+
+def displayed_stiffness_limit(gains: DeviceGains1DoF) -> float:
+    """What an infinitely stiff wall is displayed as at DC [N/m]: the slave's inner and impedance springs in series."""
+    return series_stiffness(gains.inner_stiffness_n_per_m, gains.slave_stiffness_n_per_m)
 
 
 def displayed_impedance(system: LinearSystem, freqs_hz: np.ndarray, input_index: int = _INTENT) -> np.ndarray:
@@ -164,7 +171,8 @@ def stiffness_table(gains: DeviceGains1DoF, scenario: Scenario1DoF, k_envs_n_per
         rows.append(StiffnessRow(
             k_env_n_per_m=float(k),
             k_displayed_n_per_m=displayed_stiffness(system),
-            k_displayed_analytic_n_per_m=series_stiffness(float(k), gains.slave_stiffness_n_per_m),
+            k_displayed_analytic_n_per_m=series_stiffness(float(k), gains.inner_stiffness_n_per_m,
+                                                          gains.slave_stiffness_n_per_m),
             spectral_radius=rho,
             stable=rho < 1.0,
         ))

@@ -7,8 +7,13 @@ come from the flags, defaults those of Scenario1DoF.
 JSON: `stable` (the loop is stable in free space, so the stable range [0, k_env_max] is not empty),
 `k_env_max_n_per_m` (null if unstable in free space or stable over the whole sweep), `stable_set_is_interval`,
 `stable_intervals_n_per_m` ([start, end or null]), `spectral_radius_at_zero_k_env`,
-`displayed_stiffness_limit_n_per_m` (K_s: what an infinitely stiff wall is displayed as), `rows` (one per
---k-env: k_env, k_displayed, k_displayed_analytic [N/m], spectral_radius, stable), `gains`, `scenario`, `plot`.
+`displayed_stiffness_limit_n_per_m` (K_k K_s / (K_k + K_s): what an infinitely stiff wall is displayed as),
+`rows` (one per --k-env: k_env, k_displayed, k_displayed_analytic [N/m], spectral_radius, stable),
+`displayed_stiffness` (one per --k-env: k_e, analysis_n_per_m, simulation_n_per_m: the same stiffness measured
+by pressing the simulated slave into a wall, teleop/sim_hw/wall_press.py; null with --no-simulation, for a
+rotational axis, or where the analysis finds the loop unstable), `gains`, `scenario`, `plot`.
+Axes x, y, z are translational; rx, ry, rz the rotational analogue (the rotational gains, the arm's inertia
+about the axis; stiffnesses in N m/rad, the human flags' defaults those of a wrist).
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from teleop.controllers.teleoperation_1dof import (
+    AXIS_NAMES,
     DeviceGains1DoF,
     Scenario1DoF,
     build_system,
@@ -29,6 +35,7 @@ from teleop.controllers.teleoperation_1dof import (
 )
 from teleop.controllers.teleoperation_1dof_analysis import (
     displayed_impedance,
+    displayed_stiffness_limit,
     spectral_radius,
     stable_env_stiffness_range,
     stiffness_table,
@@ -38,10 +45,15 @@ from teleop.rt.cli import EXIT_USAGE
 from teleop.rt.config import DEFAULT_MASTER_CONFIG, DEFAULT_SLAVE_CONFIG, load_master_config, load_slave_config
 from teleop.schema import field_bounds_text
 
-AXES = {"x": 0, "y": 1, "z": 2}
+AXES = {name: i for i, name in enumerate(AXIS_NAMES)}
+DEFAULT_SIM_CONFIG = Path("config/sim.toml")
 # the paper's materials (Sec. 5, DESIGN.md §9) among a few others, for the table and the plot
 MATERIALS = {500.0: "sponge", 5.0e4: "aluminium"}
 DEFAULT_K_ENV = (100.0, 500.0, 2000.0, 1.0e4, 5.0e4, 1.0e5)
+DEFAULT_K_ENV_ROTATION = (1.0, 5.0, 20.0, 50.0, 200.0, 1000.0)  # N m/rad: up to the screw's socket and beyond
+# a wrist on the handle for a rotational axis: sim_hw.operator.ArmImpedance's defaults; the screw's coupling damping
+ROTATION_SCENARIO = {"human_mass_kg": 0.005, "human_damping_n_s_per_m": 0.2, "human_stiffness_n_per_m": 5.0,
+                     "env_damping_n_s_per_m": 0.1}
 SWEEP_N_PER_M = (1.0, 1.0e9)
 # flag -> Scenario1DoF field it sets
 SCENARIO_FLAGS = {
@@ -96,17 +108,25 @@ def register(sub) -> None:
                        description=__doc__.splitlines()[0])
     p.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG, help="master config")
     p.add_argument("--slave", type=Path, default=DEFAULT_SLAVE_CONFIG, help="slave config")
-    p.add_argument("--axis", choices=sorted(AXES), default="x", help="Cartesian axis of the gains (default x)")
+    p.add_argument("--axis", choices=list(AXES), default="x",
+                   help="axis of the gains: x, y, z, or rotation about them rx, ry, rz (default x)")
     p.add_argument("--delay-ms", type=_delay_ms, default=None,
                    help="one-way link delay each direction [ms], a whole number of control periods >= 1 "
                         f"(default {Scenario1DoF().delay_master_to_slave_samples} period)")
     defaults = Scenario1DoF()
     for flag, field in SCENARIO_FLAGS.items():
-        p.add_argument(flag, type=_scenario_number(field), default=getattr(defaults, field),
-                       help=f"{field} ({field_bounds_text(Scenario1DoF, field)}; default {getattr(defaults, field):g})")
-    p.add_argument("--k-env", type=_k_env, nargs="+", default=list(DEFAULT_K_ENV), metavar="N_PER_M",
-                   help="environment stiffnesses of the table [N/m] (default: "
-                        + ", ".join(f"{k:g}" for k in DEFAULT_K_ENV) + ")")
+        p.add_argument(flag, type=_scenario_number(field), default=None,
+                       help=f"{field} ({field_bounds_text(Scenario1DoF, field)}; default {getattr(defaults, field):g}, "
+                            f"{ROTATION_SCENARIO[field]:g} for a rotational axis)")
+    p.add_argument("--k-env", type=_k_env, nargs="+", default=None, metavar="N_PER_M",
+                   help="environment stiffnesses of the table [N/m, N m/rad for a rotational axis] (default: "
+                        + ", ".join(f"{k:g}" for k in DEFAULT_K_ENV) + "; rotational "
+                        + ", ".join(f"{k:g}" for k in DEFAULT_K_ENV_ROTATION) + ")")
+    p.add_argument("--sim", type=Path, default=DEFAULT_SIM_CONFIG,
+                   help=f"simulation config of the wall presses (default {DEFAULT_SIM_CONFIG})")
+    p.add_argument("--no-simulation", action="store_true",
+                   help="skip measuring the displayed stiffness in the simulation (default: measure it, "
+                        "one wall press per --k-env on up to two processes, a few seconds)")
     p.add_argument("--out", type=Path, default=Path("runs/analysis.png"), help="PNG to write")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
     p.set_defaults(func=run)
@@ -142,16 +162,29 @@ def run(args) -> int:
     delay = _delay_samples(args.delay_ms, gains.period_s)
     if delay is None:
         return EXIT_USAGE
+    rotational = AXES[args.axis] >= 3
+    defaults = Scenario1DoF()
     scenario = Scenario1DoF(
-        **{field: getattr(args, _attr(flag)) for flag, field in SCENARIO_FLAGS.items()},
+        **{field: _given(getattr(args, _attr(flag)), ROTATION_SCENARIO[field] if rotational else getattr(defaults, field))
+           for flag, field in SCENARIO_FLAGS.items()},
         delay_master_to_slave_samples=delay,
         delay_slave_to_master_samples=delay,
     )
+    if args.k_env is None:
+        args.k_env = list(DEFAULT_K_ENV_ROTATION if rotational else DEFAULT_K_ENV)
+    sim = None
+    if not (args.no_simulation or rotational):
+        from teleop.rt.config import read_toml
+        from teleop.schema import build
+        from teleop.sim_hw.sim_config import SimConfig
+
+        sim = build(SimConfig, read_toml(args.sim) if args.sim.exists() else {}, str(args.sim))
     stable_range = stable_env_stiffness_range(gains, scenario, *SWEEP_N_PER_M)
     rows = stiffness_table(gains, scenario, args.k_env)
+    measured = _simulate(args, master, slave, sim, scenario, rows) if sim is not None else {}
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_plot(args.out, gains, scenario, stable_range)
-    summary = _summary(args, gains, scenario, stable_range, rows)
+    write_plot(args.out, gains, scenario, stable_range, measured)
+    summary = _summary(args, gains, scenario, stable_range, rows, measured)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -159,7 +192,35 @@ def run(args) -> int:
     return 0
 
 
-def _summary(args, gains, scenario, stable_range, rows) -> dict:
+def _given(value, default):
+    return default if value is None else value
+
+
+def _simulate(args, master, slave, sim, scenario, rows) -> dict[float, float]:
+    """k_e -> the displayed stiffness measured by a wall press in the simulation, for each stable row."""
+    import os
+
+    from teleop.sim_hw.wall_press import measure_displayed_stiffnesses
+
+    stable = [r for r in rows if r.stable and r.k_env_n_per_m > 0]
+    if not stable:
+        return {}
+    bar = None
+    if not args.json:
+        from teleop.rt.progress import ProgressBar
+
+        bar = ProgressBar("wall presses in the simulation")
+    processes = min(2, len(os.sched_getaffinity(0)))
+    results = measure_displayed_stiffnesses(
+        master, slave, sim, [r.k_env_n_per_m for r in stable], [r.k_displayed_n_per_m for r in stable],
+        axis=AXES[args.axis], env_damping_n_s_per_m=scenario.env_damping_n_s_per_m, processes=processes,
+        progress=bar.update if bar is not None else None)
+    if bar is not None:
+        bar.close()
+    return {r.k_env_n_per_m: r.displayed_n_per_m for r in results}
+
+
+def _summary(args, gains, scenario, stable_range, rows, measured) -> dict:
     return {
         "axis": args.axis,
         "master_config": str(args.master),
@@ -174,7 +235,7 @@ def _summary(args, gains, scenario, stable_range, rows) -> dict:
         "stable_intervals_n_per_m": [list(iv) for iv in stable_range.intervals],
         "k_env_sweep_n_per_m": [0.0, SWEEP_N_PER_M[1]],
         "spectral_radius_at_zero_k_env": float(stable_range.spectral_radius[0]),
-        "displayed_stiffness_limit_n_per_m": gains.slave_stiffness_n_per_m,
+        "displayed_stiffness_limit_n_per_m": displayed_stiffness_limit(gains),
         "rows": [
             {
                 "k_env_n_per_m": r.k_env_n_per_m,
@@ -186,49 +247,70 @@ def _summary(args, gains, scenario, stable_range, rows) -> dict:
             }
             for r in rows
         ],
+        "displayed_stiffness": [
+            {"k_e": r.k_env_n_per_m, "analysis_n_per_m": r.k_displayed_n_per_m if r.stable else None,
+             "simulation_n_per_m": measured.get(r.k_env_n_per_m)}
+            for r in rows
+        ],
         "plot": str(args.out),
     }
 
 
+def _units(axis: str) -> tuple[str, str, str]:
+    """(mass, damping, stiffness) units of a translational or a rotational axis."""
+    return ("kg m^2", "N m s/rad", "N m/rad") if AXES[axis] >= 3 else ("kg", "N s/m", "N/m")
+
+
 def _print_human(s: dict, gains: DeviceGains1DoF, scenario: Scenario1DoF) -> None:
     d = scenario.delay_master_to_slave_samples
+    m, c, k = _units(s["axis"])
     print(f"1-DoF analysis (Sec. 4, Fig. 8), axis {s['axis']}, T = {gains.period_s * 1e3:g} ms, "
           f"link delay {d} + {d} samples")
-    print(f"  master admittance M = {gains.master_mass_kg:g} kg, D = {gains.master_damping_n_s_per_m:g} N s/m;"
-          f" slave impedance M = {gains.slave_mass_kg:g} kg, D = {gains.slave_damping_n_s_per_m:g} N s/m,"
-          f" K = {gains.slave_stiffness_n_per_m:g} N/m")
-    print(f"  human m = {scenario.human_mass_kg:g} kg, d = {scenario.human_damping_n_s_per_m:g} N s/m,"
-          f" k = {scenario.human_stiffness_n_per_m:g} N/m; environment damping {scenario.env_damping_n_s_per_m:g}"
-          " N s/m")
+    print(f"  master admittance M = {gains.master_mass_kg:g} {m}, D = {gains.master_damping_n_s_per_m:g} {c};"
+          f" slave impedance M = {gains.slave_mass_kg:g} {m}, D = {gains.slave_damping_n_s_per_m:g} {c},"
+          f" K = {gains.slave_stiffness_n_per_m:g} {k}")
+    print(f"  slave stiffness control K_k = {gains.inner_stiffness_n_per_m:g} {k}, D_k = "
+          f"{gains.inner_damping_n_s_per_m:g} {c}, arm inertia along the axis {gains.arm_mass_kg:.4g} {m} "
+          "(operational space, home pose)")
+    print(f"  human m = {scenario.human_mass_kg:g} {m}, d = {scenario.human_damping_n_s_per_m:g} {c},"
+          f" k = {scenario.human_stiffness_n_per_m:g} {k}; environment damping {scenario.env_damping_n_s_per_m:g} {c}")
     if not s["stable"]:
         print(f"UNSTABLE in free space (spectral radius {s['spectral_radius_at_zero_k_env']:.6f} at k_e = 0)")
         if scenario.human_mass_kg >= gains.master_mass_kg:
-            print(f"  the hand's mass {scenario.human_mass_kg:g} kg is not below the master's virtual mass "
-                  f"{gains.master_mass_kg:g} kg: an admittance display needs M_m > m_h")
+            print(f"  the hand's mass {scenario.human_mass_kg:g} {m} is not below the master's virtual mass "
+                  f"{gains.master_mass_kg:g} {m}: an admittance display needs M_m > m_h")
     elif s["k_env_max_n_per_m"] is None:
-        print(f"stable for every k_e up to {SWEEP_N_PER_M[1]:.0e} N/m")
+        print(f"stable for every k_e up to {SWEEP_N_PER_M[1]:.0e} {k}")
     else:
-        print(f"stable for 0 <= k_e <= {s['k_env_max_n_per_m']:.4g} N/m "
+        print(f"stable for 0 <= k_e <= {s['k_env_max_n_per_m']:.4g} {k} "
               f"(spectral radius {s['spectral_radius_at_zero_k_env']:.6f} at k_e = 0)")
     if not s["stable_set_is_interval"]:
-        others = ", ".join(_interval_text(iv) for iv in s["stable_intervals_n_per_m"][1 if s["stable"] else 0:])
+        others = ", ".join(_interval_text(iv, k) for iv in s["stable_intervals_n_per_m"][1 if s["stable"] else 0:])
         print(f"  the stable set is not an interval: also stable on {others}")
-    print(f"displayed stiffness saturates at the slave's K = {s['displayed_stiffness_limit_n_per_m']:g} N/m")
-    print(f"  {'k_e [N/m]':>10}  {'':10} {'displayed [N/m]':>16} {'k_e K/(k_e+K)':>14} {'spectral radius':>16}")
-    for r in s["rows"]:
+    print(f"displayed stiffness saturates at K_k K_s / (K_k + K_s) = {s['displayed_stiffness_limit_n_per_m']:.5g} {k}")
+    print(f"  {'k_e':>10}  {'':10} {'analysis':>10} {'series':>10} {'simulation':>11} {'sim/analysis':>13}"
+          f" {'spectral radius':>16}   [{k}]")
+    for r, shown in zip(s["rows"], s["displayed_stiffness"]):
         note = "" if r["stable"] else "  unstable"
-        print(f"  {r['k_env_n_per_m']:10.4g}  {r['material'] or '':10} {r['k_displayed_n_per_m']:16.5g}"
-              f" {r['k_displayed_analytic_n_per_m']:14.5g} {r['spectral_radius']:16.6f}{note}")
+        sim = shown["simulation_n_per_m"]
+        sim_text = f"{sim:11.5g} {sim / r['k_displayed_n_per_m']:13.3f}" if sim is not None else f"{'-':>11} {'':13}"
+        print(f"  {r['k_env_n_per_m']:10.4g}  {r['material'] or '':10} {r['k_displayed_n_per_m']:10.5g}"
+              f" {r['k_displayed_analytic_n_per_m']:10.5g} {sim_text} {r['spectral_radius']:16.6f}{note}")
+    print("  analysis: the sampled loop at DC; series: 1/(1/k_e + 1/K_k + 1/K_s); simulation: the slave pressed "
+          "into a wall" if any(d["simulation_n_per_m"] is not None for d in s["displayed_stiffness"])
+          else "  analysis: the sampled loop at DC; series: 1/(1/k_e + 1/K_k + 1/K_s)")
     print(f"plot: {s['plot']}")
 
 
-def _interval_text(iv) -> str:
+def _interval_text(iv, unit: str) -> str:
     lo, hi = iv
-    return f"[{lo:.4g}, {hi:.4g}] N/m" if hi is not None else f"[{lo:.4g}, {SWEEP_N_PER_M[1]:.0e}] N/m and beyond"
+    return f"[{lo:.4g}, {hi:.4g}] {unit}" if hi is not None else f"[{lo:.4g}, {SWEEP_N_PER_M[1]:.0e}] {unit} and beyond"
 
 
-def write_plot(path: Path, gains: DeviceGains1DoF, scenario: Scenario1DoF, stable_range) -> None:
-    """PNG: spectral radius vs k_e, displayed vs real stiffness, displayed impedance over frequency."""
+def write_plot(path: Path, gains: DeviceGains1DoF, scenario: Scenario1DoF, stable_range,
+               measured: dict[float, float] | None = None) -> None:
+    """PNG: spectral radius vs k_e, displayed vs real stiffness (with the simulation's wall presses, measured:
+    k_e -> displayed), displayed impedance over frequency."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -237,13 +319,15 @@ def write_plot(path: Path, gains: DeviceGains1DoF, scenario: Scenario1DoF, stabl
     k_grid = stable_range.k_grid_n_per_m[1:]  # log axes: k_e = 0 is reported in the text
     rho = stable_range.spectral_radius[1:]
     k_s = gains.slave_stiffness_n_per_m
+    k_limit = displayed_stiffness_limit(gains)
     fig = Figure(figsize=(13, 9), layout="constrained")
     grid = fig.add_gridspec(2, 2)
     ax_rho, ax_k, ax_z = fig.add_subplot(grid[0, :]), fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1])
     d = scenario.delay_master_to_slave_samples
     fig.suptitle(f"1-DoF teleoperation loop (Fig. 8): M_m = {gains.master_mass_kg:g} kg, "
                  f"D_m = {gains.master_damping_n_s_per_m:g} N s/m | M_s = {gains.slave_mass_kg:g} kg, "
-                 f"D_s = {gains.slave_damping_n_s_per_m:g} N s/m, K_s = {k_s:g} N/m | "
+                 f"D_s = {gains.slave_damping_n_s_per_m:g} N s/m, K_s = {k_s:g} N/m, "
+                 f"K_k = {gains.inner_stiffness_n_per_m:g} N/m, D_k = {gains.inner_damping_n_s_per_m:g} N s/m | "
                  f"T = {gains.period_s * 1e3:g} ms, delay {d}+{d} samples", fontsize=11)
 
     for i, (lo, hi) in enumerate(stable_range.intervals):
@@ -280,13 +364,17 @@ def write_plot(path: Path, gains: DeviceGains1DoF, scenario: Scenario1DoF, stabl
     ok = np.array([r.stable for r in rows])
     ax_k.loglog(k_table, k_table, color="k", ls="--", lw=1.0, label="identity (perfect transparency)")
     ax_k.loglog(k_table, [r.k_displayed_analytic_n_per_m for r in rows], color="tab:orange", lw=2.5,
-                label="series k_e K_s / (k_e + K_s)")
+                label="series 1 / (1/k_e + 1/K_k + 1/K_s)")
     if ok.any():
         ax_k.loglog(k_table[ok], shown[ok], "o", color="tab:blue", ms=4, label="discrete model, stable")
     if (~ok).any():
         ax_k.loglog(k_table[~ok], shown[~ok], "x", color="tab:red", ms=5, label="discrete model, unstable")
-    ax_k.axhline(k_s, color="gray", lw=0.8, ls=":")
-    ax_k.annotate(f"K_s = {k_s:g} N/m", (k_table[0], k_s), xytext=(4, 4), textcoords="offset points", color="gray")
+    if measured:
+        ax_k.loglog(list(measured), list(measured.values()), "s", mfc="none", color="tab:green", ms=8,
+                    label="simulation, slave pressed into a wall")
+    ax_k.axhline(k_limit, color="gray", lw=0.8, ls=":")
+    ax_k.annotate(f"K_k K_s / (K_k + K_s) = {k_limit:.4g}", (k_table[0], k_limit), xytext=(4, 4),
+                  textcoords="offset points", color="gray")
     ax_k.set_xlabel("real environment stiffness k_e [N/m]")
     ax_k.set_ylabel("displayed stiffness f_h / x_m at DC [N/m]")
     ax_k.set_title("displayed vs real stiffness")
