@@ -68,6 +68,13 @@ def test_no_simulation_leaves_the_simulation_column_empty(capsys, tmp_path):
                                               "simulation_n_per_m": None}]
 
 
+def test_a_missing_simulation_config_exits_2_naming_it(capsys, tmp_path):
+    missing = tmp_path / "nope.toml"
+    assert run_cli(["analyze", "--sim", str(missing), "--out", str(tmp_path / "a.png"), *CONFIGS]) == 2
+    err = capsys.readouterr().err
+    assert "--sim" in err and str(missing) in err and "no such file" in err
+
+
 def test_summary_names_the_stable_range_and_the_paper_materials(capsys, tmp_path):
     out = tmp_path / "a.png"
     assert run_cli(["analyze", "--out", str(out), "--delay-ms", "2", "--human-mass", "1.5", "--k-env", "500", "5e4",

@@ -106,8 +106,9 @@ def _delay_ms(text: str) -> float:
 def register(sub) -> None:
     p = sub.add_parser("analyze", help="1-DoF stability and displayed-stiffness analysis (Sec. 4, Fig. 8)",
                        description=__doc__.splitlines()[0])
-    p.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG, help="master config")
-    p.add_argument("--slave", type=Path, default=DEFAULT_SLAVE_CONFIG, help="slave config")
+    p.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG,
+                   help=f"master config (default {DEFAULT_MASTER_CONFIG})")
+    p.add_argument("--slave", type=Path, default=DEFAULT_SLAVE_CONFIG, help=f"slave config (default {DEFAULT_SLAVE_CONFIG})")
     p.add_argument("--axis", choices=list(AXES), default="x",
                    help="axis of the gains: x, y, z, or rotation about them rx, ry, rz (default x)")
     p.add_argument("--delay-ms", type=_delay_ms, default=None,
@@ -127,8 +128,8 @@ def register(sub) -> None:
     p.add_argument("--no-simulation", action="store_true",
                    help="skip measuring the displayed stiffness in the simulation (default: measure it, "
                         "one wall press per --k-env on up to two processes, a few seconds)")
-    p.add_argument("--out", type=Path, default=Path("runs/analysis.png"), help="PNG to write")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
+    p.add_argument("--out", type=Path, default=Path("runs/analysis.png"), help="PNG to write (default runs/analysis.png)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary (default: summary)")
     p.set_defaults(func=run)
 
 
@@ -178,6 +179,8 @@ def run(args) -> int:
         from teleop.schema import build
         from teleop.sim_hw.sim_config import SimConfig
 
+        if not args.sim.exists() and args.sim != DEFAULT_SIM_CONFIG:  # the default may be absent: built-in values
+            raise ConfigError(f"--sim {args.sim}: no such file (give a simulation config, or --no-simulation)")
         sim = build(SimConfig, read_toml(args.sim) if args.sim.exists() else {}, str(args.sim))
     stable_range = stable_env_stiffness_range(gains, scenario, *SWEEP_N_PER_M)
     rows = stiffness_table(gains, scenario, args.k_env)
