@@ -64,8 +64,8 @@ def test_no_simulation_leaves_the_simulation_column_empty(capsys, tmp_path):
     assert run_cli(["analyze", "--json", "--no-simulation", "--k-env", "500", "--out", str(tmp_path / "a.png"),
                     *CONFIGS]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert result["displayed_stiffness"] == [{"k_e": 500.0, "analysis_n_per_m": result["rows"][0]["k_displayed_n_per_m"],
-                                              "simulation_n_per_m": None}]
+    analysed = result["rows"][0]["k_displayed_n_per_m"]
+    assert result["displayed_stiffness"] == [{"k_e": 500.0, "analysis_n_per_m": analysed, "simulation_n_per_m": None}]
 
 
 def test_a_missing_simulation_config_exits_2_naming_it(capsys, tmp_path):

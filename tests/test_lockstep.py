@@ -67,12 +67,13 @@ def test_screwing_turns_the_screw_while_lateral_force_stays_low():
     assert r["contact_stable"], r["contact_phases"]
 
 
-@pytest.mark.parametrize("k_wall", [1e5, 2e5])
-def test_contact_with_a_stiff_wall_stays_stable(k_wall):
-    """The sponge made as stiff as 1e5 N/m, and twice that (the margin `teleop analyze` gives: stable up to
-    ~2.8e5 N/m along z): a flat wall, pressed once and held."""
+@pytest.mark.parametrize("k_wall, delay_cycles", [(1e5, 1), (2e5, 1), (1e5, 3)])
+def test_contact_with_a_stiff_wall_stays_stable(k_wall, delay_cycles):
+    """The sponge made as stiff as 1e5 N/m, twice that (the margin `teleop analyze` gives: stable up to
+    ~2.8e5 N/m along z), and 1e5 N/m over a link of three cycles each way: a flat wall, pressed once and held."""
     sim = dataclasses.replace(SIM, sponge=dataclasses.replace(SIM.sponge, stiffness_n_per_m=k_wall,
-                                                              damping_n_s_per_m=30.0))
+                                                              damping_n_s_per_m=30.0),
+                              link=dataclasses.replace(SIM.link, delay_cycles=delay_cycles))
     _, r = run(exploration(presses=1), sim, duration=6.5)
     assert r["contact_s"] > 1.0
     assert r["contact_stable"], r["contact_phases"]

@@ -187,9 +187,9 @@ def test_series_stiffness_of_springs():
 
 def test_a_stiffer_inner_loop_displays_the_wall_stiffer_toward_the_impedance_alone(gains):
     g = reference_gains(gains)
-    shown = [displayed_stiffness(build_system(dataclasses.replace(g, inner_stiffness_n_per_m=k, inner_damping_n_s_per_m=d),
-                                              delays(1, env_stiffness_n_per_m=ALUMINIUM)))
+    inner = [dataclasses.replace(g, inner_stiffness_n_per_m=k, inner_damping_n_s_per_m=d)
              for k, d in ((4000.0, 80.0), (2e4, 400.0), (1e5, 2000.0))]
+    shown = [displayed_stiffness(build_system(gi, delays(1, env_stiffness_n_per_m=ALUMINIUM))) for gi in inner]
     assert shown[0] < shown[1] < shown[2] < series_stiffness(ALUMINIUM, g.slave_stiffness_n_per_m)
 
 

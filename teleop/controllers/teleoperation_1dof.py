@@ -89,7 +89,8 @@ class DeviceGains1DoF:
         with the slave's operational-space inertia at its home pose (the middle of the joint ranges when none is
         configured); the periods must agree."""
         if axis not in range(6):
-            raise ConfigError(f"axis = {axis!r}: allowed 0-5 ({', '.join(f'{i} = {n}' for i, n in enumerate(AXIS_NAMES))})")
+            names = ", ".join(f"{i} = {n}" for i, n in enumerate(AXIS_NAMES))
+            raise ConfigError(f"axis = {axis!r}: allowed 0-5 ({names})")
         if master.loop.period_ns != slave.loop.period_ns:
             raise ConfigError(
                 f"loop.period_ns differs: master {master.loop.period_ns}, slave {slave.loop.period_ns}; "

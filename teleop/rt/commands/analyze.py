@@ -108,7 +108,8 @@ def register(sub) -> None:
                        description=__doc__.splitlines()[0])
     p.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG,
                    help=f"master config (default {DEFAULT_MASTER_CONFIG})")
-    p.add_argument("--slave", type=Path, default=DEFAULT_SLAVE_CONFIG, help=f"slave config (default {DEFAULT_SLAVE_CONFIG})")
+    p.add_argument("--slave", type=Path, default=DEFAULT_SLAVE_CONFIG,
+                   help=f"slave config (default {DEFAULT_SLAVE_CONFIG})")
     p.add_argument("--axis", choices=list(AXES), default="x",
                    help="axis of the gains: x, y, z, or rotation about them rx, ry, rz (default x)")
     p.add_argument("--delay-ms", type=_delay_ms, default=None,
@@ -128,8 +129,10 @@ def register(sub) -> None:
     p.add_argument("--no-simulation", action="store_true",
                    help="skip measuring the displayed stiffness in the simulation (default: measure it, "
                         "one wall press per --k-env on up to two processes, a few seconds)")
-    p.add_argument("--out", type=Path, default=Path("runs/analysis.png"), help="PNG to write (default runs/analysis.png)")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary (default: summary)")
+    p.add_argument("--out", type=Path, default=Path("runs/analysis.png"),
+                   help="PNG to write (default runs/analysis.png)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object instead of the summary (default: summary)")
     p.set_defaults(func=run)
 
 
@@ -166,7 +169,8 @@ def run(args) -> int:
     rotational = AXES[args.axis] >= 3
     defaults = Scenario1DoF()
     scenario = Scenario1DoF(
-        **{field: _given(getattr(args, _attr(flag)), ROTATION_SCENARIO[field] if rotational else getattr(defaults, field))
+        **{field: _given(getattr(args, _attr(flag)),
+                         ROTATION_SCENARIO[field] if rotational else getattr(defaults, field))
            for flag, field in SCENARIO_FLAGS.items()},
         delay_master_to_slave_samples=delay,
         delay_slave_to_master_samples=delay,
