@@ -332,7 +332,7 @@ def write_plot(path: Path, gains: DeviceGains1DoF, scenario: Scenario1DoF, stabl
     ax_rho, ax_k, ax_z = fig.add_subplot(grid[0, :]), fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1])
     d = scenario.delay_master_to_slave_samples
     fig.suptitle(f"1-DoF teleoperation loop (Fig. 8): M_m = {gains.master_mass_kg:g} kg, "
-                 f"D_m = {gains.master_damping_n_s_per_m:g} N s/m | M_s = {gains.slave_mass_kg:g} kg, "
+                 f"D_m = {gains.master_damping_n_s_per_m:g} N s/m\n M_s = {gains.slave_mass_kg:g} kg, "
                  f"D_s = {gains.slave_damping_n_s_per_m:g} N s/m, K_s = {k_s:g} N/m, "
                  f"K_k = {gains.inner_stiffness_n_per_m:g} N/m, D_k = {gains.inner_damping_n_s_per_m:g} N s/m | "
                  f"T = {gains.period_s * 1e3:g} ms, delay {d}+{d} samples", fontsize=11)

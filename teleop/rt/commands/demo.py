@@ -29,6 +29,7 @@ def run(args) -> int:
         ("config check of the master", ["config", "check", "master", str(master)]),
         ("config check of the slave", ["config", "check", "slave", str(slave)]),
         ("Sec. 4 stability analysis", ["analyze", "--master", str(master), "--slave", str(slave),
+                                       "--sim", str(args.config_dir / "sim.toml"),
                                        "--out", str(args.out / "analysis.png")]),
         ("control-step benchmark", ["bench", "control", "--master", str(master), "--slave", str(slave)]),
         ("the paper's exploration experiment, simulated", ["sim", "exploration", "--master", str(master),
