@@ -72,8 +72,9 @@ def test_large_rotation_follows_the_quaternion_spring_law():
         _, q_c = imp.step(np.zeros(3), quat.IDENTITY, np.array([0, 0, 0, 0, 0, tau]))
         angles[i] = -quat.to_rotation_vector(q_c)[2]
     expected = rk4_single_axis(0.02, 0.4, 50.0, tau, DT, n)
-    # the held spring correction lags by about a sample: 0.5 % of the angle, against 7 % for the linear law
-    np.testing.assert_allclose(angles, expected, atol=5e-3)
+    # the spring's nonlinear part interpolated over each sample (ETD2): 1e-5 rad, against 0.04 rad (7 %) for
+    # the linear law and 3e-3 rad for holding the nonlinear part over the sample
+    np.testing.assert_allclose(angles, expected, atol=1e-4)
     assert abs(angles[-1] - tau / 50.0) > 0.04
     assert angles[-1] == pytest.approx(np.arcsin(tau / 50.0), abs=1e-4)
 

@@ -64,3 +64,19 @@ def test_refuses_non_positive_parameters():
         SecondOrderZOH(np.array([0.0]), 1.0, 1.0, 1e-3)
     with pytest.raises(ValueError):
         SecondOrderZOH(np.array([1.0]), -1.0, 1.0, 1e-3)
+
+
+@pytest.mark.parametrize("m,d,k", [(2.0, 10.0, 2000.0), (0.02, 2.0, 50.0), (4.0, 25.0, 0.0)])
+def test_ramp_coefficients_are_the_response_to_an_input_rising_over_the_sample(m, d, k):
+    """From rest, u(t) = t / dt gives x(dt) = 1/dt int_0^dt x_step(s) ds (superposition of delayed steps)."""
+    dt = 1e-2
+    sys = SecondOrderZOH(np.array([m]), d, k, dt)
+    s = np.linspace(0.0, dt, 20001)
+    if k > 0:
+        x_step = analytic_step_response(m, d, k, 1.0, s)
+    else:  # mass-damper: x(t) = (t - tau (1 - exp(-t / tau))) / d
+        x_step = (s - m / d * (1 - np.exp(-s * d / m))) / d
+    v_step = np.gradient(x_step, s)
+    integral = lambda y: float(np.sum((y[1:] + y[:-1]) * np.diff(s)) / 2)
+    assert sys.r1[0] == pytest.approx(integral(x_step) / dt, rel=1e-6)
+    assert sys.r2[0] == pytest.approx(integral(v_step) / dt, rel=1e-4)

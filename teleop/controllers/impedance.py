@@ -8,13 +8,26 @@ the tool applies to the environment, world frame, at the tool point:
 The displacement Q_dc propagates by (12)-(13) with w_dc in the world frame, so the compliant frame gives way
 by the inverse of the displacement, applied on the world side (the orientation analogue of (14)).
 
-Discretisation: each axis is stepped with the exact ZOH of its linear part (second_order.py): for the rotation
-the linear spring K'_o phi on the rotation vector phi = log(Q_dc), plus the difference between the true
-spring 2 E^T K'_o eps and K'_o phi as an input held over the sample (it vanishes to third order in the angle).
-The increment of phi is applied on the group, Q_dc <- exp(dphi) * Q_dc, so Q_dc stays a unit quaternion.
+Discretisation: each axis is stepped with the exact ZOH of its linear part (second_order.py). The translation
+(8) is linear, so its samples are those of the analytic solution. For the rotation the linear part is the
+spring K'_o phi on a coordinate phi that starts each sample at log(Q_dc) and moves with w_dc; the rest of the
+spring, N = K'_o phi - 2 E^T K'_o eps (third order in the angle), is an input: an exponential Runge-Kutta
+step of second order (ETD2RK) holds N at its value at the start (predictor), evaluates it again at the
+predicted end and adds the exact response to N ramping between the two (corrector, first-order hold). The
+increment of phi is applied on the group, Q_dc <- exp(dphi) * Q_dc, so Q_dc stays a unit quaternion. Error
+against the ODE: second order in dt at any angle (a release from 170 deg lands 0.006 deg off at 1 kHz,
+where holding N over the sample gave 2.65 deg); stable wherever the ZOH is, as long as the nonlinear part
+stays slow against the sample (sqrt(2 K'_o / M_o) dt < 1: 1 ms allows K'_o / M_o up to 5e5 rad/s^2).
+
+Bound: about a principal axis the spring is K'_o sin(theta), largest at 90 deg. A larger moment has no
+equilibrium, and past 90 deg the spring weakens: the compliant frame would spin without end. The angle of
+Q_dc is therefore limited to rotation_limit_rad (at most 90 deg): at the limit the frame is held on its
+boundary and the part of w_dc that would take it further is removed.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -37,6 +50,10 @@ class PositionBasedImpedance:
         )
         z = self._zoh
         self._coeffs = [tuple(float(a[i]) for a in (z.a11, z.a12, z.a21, z.a22, z.b1, z.b2)) for i in range(6)]
+        self._ramp = [(float(z.r1[i]), float(z.r2[i])) for i in range(3, 6)]
+        self._angle_max = float(params.rotation_limit_rad)
+        if not 0.0 < self._angle_max <= math.pi:  # pi: no limit (the config allows at most pi/2)
+            raise ValueError(f"impedance rotation_limit_rad = {self._angle_max}: allowed (0, pi]")
         self.reset()
 
     def reset(self) -> None:
@@ -75,6 +92,12 @@ class PositionBasedImpedance:
             2.0 * (w * kz + x * ky - y * kx),
         )
 
+    def _remainder(self, q: list, phi) -> list:
+        """N = K'_o phi - 2 E^T K'_o eps [N m] (3,) at the orientation q and chart coordinate phi."""
+        sx, sy, sz = self._spring_torque(q)
+        kx, ky, kz = self._k_rot
+        return [kx * phi[0] - sx, ky * phi[1] - sy, kz * phi[2] - sz]
+
     def step(self, p_d: np.ndarray, quat_d: np.ndarray, wrench: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Advance one sample; returns the compliant frame (p_c [m] (3,), Q_c (4,)). Real-time safe.
 
@@ -83,24 +106,45 @@ class PositionBasedImpedance:
         """
         quat_dc = self.quat_dc.tolist()
         phi = quat.rotation_vector_of(*quat_dc)
-        spring = self._spring_torque(quat_dc)
+        n_start = self._remainder(quat_dc, phi)
         u = wrench.tolist()
-        k_rot = self._k_rot
-        for i in range(3):  # the held correction: true spring minus the linear spring of the ZOH
-            u[3 + i] += k_rot[i] * phi[i] - spring[i]
+        for i in range(3):  # predictor: N held over the sample
+            u[3 + i] += n_start[i]
         x = self._p_dc + list(phi)
         v = self._v_dc + self._omega_dc
         x_next, v_next = [], []
         for (a11, a12, a21, a22, b1, b2), xi, vi, ui in zip(self._coeffs, x, v, u):
             x_next.append(a11 * xi + a12 * vi + b1 * ui)
             v_next.append(a21 * xi + a22 * vi + b2 * ui)
+        # corrector: N at the predicted end, and the response to N ramping from its start value to that
+        q_end = quat.hamilton(*quat.quaternion_of(x_next[3] - phi[0], x_next[4] - phi[1], x_next[5] - phi[2]),
+                              *quat_dc)
+        n_end = self._remainder(list(q_end), x_next[3:])
+        for i, (r1, r2) in enumerate(self._ramp):
+            dn = n_end[i] - n_start[i]
+            x_next[3 + i] += r1 * dn
+            v_next[3 + i] += r2 * dn
         self._p_dc = x_next[:3]
         self._v_dc = v_next[:3]
         self._omega_dc = v_next[3:]
         dq = quat.quaternion_of(x_next[3] - phi[0], x_next[4] - phi[1], x_next[5] - phi[2])
-        self.quat_dc = np.array(quat.normalized(*quat.hamilton(*dq, *quat_dc)))
+        self.quat_dc = np.array(self._limited(quat.normalized(*quat.hamilton(*dq, *quat_dc))))
         dx, dy, dz = x_next[:3]
         px, py, pz = p_d.tolist()
         p_c = np.array((px - dx, py - dy, pz - dz))
         quat_c = quat.multiply_conjugate_left(self.quat_dc, quat_d)  # Q_dc^-1 * Q_d
         return p_c, quat_c
+
+    def _limited(self, q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+        """q, or its rotation brought back to rotation_limit_rad with the outward part of w_dc removed."""
+        rx, ry, rz = quat.rotation_vector_of(*q)
+        angle = math.sqrt(rx * rx + ry * ry + rz * rz)
+        if angle <= self._angle_max:
+            return q
+        ux, uy, uz = rx / angle, ry / angle, rz / angle
+        wx, wy, wz = self._omega_dc
+        outward = wx * ux + wy * uy + wz * uz  # d(angle)/dt = u . w_dc
+        if outward > 0.0:
+            self._omega_dc = [wx - outward * ux, wy - outward * uy, wz - outward * uz]
+        a = self._angle_max
+        return quat.quaternion_of(a * ux, a * uy, a * uz)

@@ -3,7 +3,9 @@
 Used by the master admittance (k = 0), the slave impedance (8)-(9) and the Sec. 4 analysis, so that all three
 run the same discrete law. Exact ZOH maps the continuous poles s to exp(s dt): for every m > 0, d > 0,
 k >= 0 the discrete system is stable at any sample time (no explicit-Euler stability bound), and the
-response to an input held over each sample equals the analytic solution at the sample instants.
+response to an input held over each sample equals the analytic solution at the sample instants. The response
+to an input ramping linearly over a sample (r1, r2) is exact too: a law with a nonlinear part uses it to
+interpolate that part over the sample (first-order hold) instead of holding it (impedance.py).
 """
 
 from __future__ import annotations
@@ -50,14 +52,17 @@ class SecondOrderZOH:
         self.damping = np.array(damping)
         self.stiffness = np.array(stiffness)
         n = mass.shape[0]
-        coeffs = np.empty((6, n))
+        coeffs = np.empty((8, n))
         for i in range(n):
             m, d, k = mass[i], damping[i], stiffness[i]
-            augmented = np.array([[0.0, 1.0, 0.0], [-k / m, -d / m, 1.0 / m], [0.0, 0.0, 0.0]]) * dt
+            # state [x, v, u, u']: u' = 1/dt is an input ramping from 0 to 1 over the sample
+            augmented = np.array([[0.0, 1.0, 0.0, 0.0], [-k / m, -d / m, 1.0 / m, 0.0],
+                                  [0.0, 0.0, 0.0, 1.0 / dt], [0.0, 0.0, 0.0, 0.0]]) * dt
             e = expm(augmented)
-            coeffs[:, i] = (e[0, 0], e[0, 1], e[1, 0], e[1, 1], e[0, 2], e[1, 2])
-        # x+ = a11 x + a12 v + b1 u ;  v+ = a21 x + a22 v + b2 u
-        self.a11, self.a12, self.a21, self.a22, self.b1, self.b2 = coeffs
+            coeffs[:, i] = (e[0, 0], e[0, 1], e[1, 0], e[1, 1], e[0, 2], e[1, 2], e[0, 3], e[1, 3])
+        # x+ = a11 x + a12 v + b1 u ;  v+ = a21 x + a22 v + b2 u   (u held over the sample)
+        # plus r1 du, r2 du for an input that also rises by du over the sample (from 0 at its start)
+        self.a11, self.a12, self.a21, self.a22, self.b1, self.b2, self.r1, self.r2 = coeffs
         for arr in coeffs:
             arr.setflags(write=False)
 

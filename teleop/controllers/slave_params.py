@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from teleop.controllers.master_params import LoopParams
@@ -44,6 +45,10 @@ class ImpedanceParams:
     damping_n_m_s_per_rad: Vec3 = spec((2.0, 2.0, 2.0), gt=0)
     stiffness_n_per_m: Vec3 = spec((2000.0, 2000.0, 2000.0), ge=0)
     stiffness_n_m_per_rad: Vec3 = spec((50.0, 50.0, 50.0), ge=0, doc="K'_o of (10)")
+    # the spring's restoring moment peaks at 90 deg (K'_o sin(theta) about a principal axis): beyond it a
+    # moment above K'_o has no equilibrium and would spin the compliant frame without end
+    rotation_limit_rad: float = spec(
+        math.pi / 2, gt=0, le=math.pi / 2, doc="largest angle of the compliant rotation Q_dc; it is held there")
 
 
 @dataclass(frozen=True, kw_only=True)
