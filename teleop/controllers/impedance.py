@@ -15,7 +15,7 @@ spring, N = K'_o phi - 2 E^T K'_o eps (third order in the angle), is an input: a
 step of second order (ETD2RK) holds N at its value at the start (predictor), evaluates it again at the
 predicted end and adds the exact response to N ramping between the two (corrector, first-order hold). The
 increment of phi is applied on the group, Q_dc <- exp(dphi) * Q_dc, so Q_dc stays a unit quaternion. Error
-against the ODE: second order in dt at any angle (a release from 170 deg lands 0.006 deg off at 1 kHz,
+against the ODE: second order in dt at any angle (a release from 170 deg lands 0.008 deg off at 1 kHz,
 where holding N over the sample gave 2.65 deg); stable wherever the ZOH is, as long as the nonlinear part
 stays slow against the sample (sqrt(2 K'_o / M_o) dt < 1: 1 ms allows K'_o / M_o up to 5e5 rad/s^2).
 
