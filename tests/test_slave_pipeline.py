@@ -108,3 +108,18 @@ def test_measured_joint_outside_its_limits_is_refused(pipe):
     q[3] = pipe.model.limits.position_min_rad[3] - 0.3
     with pytest.raises(UnsafeCommand, match=pipe.model.joints[3].name):
         pipe.step(q, np.zeros(7), ZERO6, None)
+
+
+def test_stiffness_law_takes_the_jacobian_at_the_measured_q(pipe):
+    """Salisbury's K_j = J^T K_k J with J(q): only then does a wrench h on the tool, which loads the joints with
+    J(q)^T h, meet the task stiffness K_k itself. The reference q_d is 50 mrad away here, so J(q_d) differs."""
+    run(pipe, [None] * 5)
+    q = pipe.q_d + np.array([0.0, 0.05, 0.0, -0.05, 0.05, 0.0, 0.0])
+    given = []
+    law = pipe.stiffness.torque
+    pipe.stiffness.torque = lambda J, *args: given.append(J.copy()) or law(J, *args)
+    pipe.step(q, np.zeros(7), ZERO6, None)
+    at_q = pipe.kinematics.evaluate(q).jacobian
+    at_q_d = pipe.kinematics.evaluate(pipe.q_d).jacobian
+    np.testing.assert_allclose(given[0], at_q, atol=1e-12)
+    assert np.abs(at_q - at_q_d).max() > 1e-3

@@ -111,7 +111,8 @@ class SlavePipeline:
         require_within("q", q, self._q_min, self._q_max, POSITION_TOLERANCE_RAD, self._names)
         require_finite("dq", dq)
         require_finite("wrench", wrench_sensor)
-        p_tool, quat_tool, psi = self.kinematics.forward(q)
+        # one pass at the measured q: tool pose, psi and the augmented Jacobian of Salisbury's law
+        p_tool, quat_tool, psi, jacobian_q, _, _ = self.kinematics.evaluate_raw(q)
         wrench = sensor_wrench_to_world(self._R_world_sensor, self._p_world_sensor - p_tool, wrench_sensor)
 
         if command is None:
@@ -132,9 +133,8 @@ class SlavePipeline:
         ddq_d = (dq_d - self.dq_d) * (1.0 / self.dt)
         self.q_d, self.dq_d = q_d, dq_d
 
-        # K_j = J^T K_k J with J at the reference configuration, which the IK has just evaluated (q tracks
-        # q_d within a fraction of a milliradian, so J(q_d) is J(q) for the law, at a third of the cost)
-        tau = self.stiffness.torque(ik.jacobian, q, dq, q_d, dq_d, ddq_d)
+        # K_j = J^T K_k J with J at the measured q (stiffness_control.py says why not at q_d)
+        tau = self.stiffness.torque(jacobian_q, q, dq, q_d, dq_d, ddq_d)
         tau, current, clipped_tau, clipped_cur = shape_torque(tau, self.tau, self.dt, limits)
         self.tau = tau
         return SlaveOutput(
@@ -156,7 +156,7 @@ class SlavePipeline:
         )
 
     def pinocchio_floor_call(self, q: np.ndarray, dq: np.ndarray):
-        """A callable making the Pinocchio calls of one step: FK at q, Jacobians per IK iteration, RNEA."""
+        """A callable making the Pinocchio calls of one step: Jacobians at q and per IK iteration, RNEA."""
         model, data = self.model.model, self.model.data
         kin = self.kinematics
         frames = (kin._tool, kin._elbow, kin._wrist)
@@ -165,9 +165,7 @@ class SlavePipeline:
         zero = np.zeros(self.model.n)
 
         def call():
-            pin.framesForwardKinematics(model, data, q)
-            pin.SE3ToXYZQUAT(data.oMf[frames[0]])
-            for _ in range(passes):
+            for _ in range(1 + passes):  # the Jacobians at the measured q, then at each IK iterate
                 pin.computeJointJacobians(model, data, q)
                 pin.updateFramePlacements(model, data)
                 pin.SE3ToXYZQUAT(data.oMf[frames[0]])
