@@ -4,7 +4,8 @@
   K_p = w^2, K_d = 2 zeta w
 
 One RNEA call evaluates the rigid-body part (RNEA(q, q', a) = M(q) a + C(q, q') q' + g(q)); tau_f is the
-friction feedforward of the configured drives (friction.py), scaled by friction_compensation.
+friction feedforward of the configured drives (friction.py), scaled by friction_compensation, with its
+Coulomb term smoothed over friction_smoothing_rad_s.
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ class ComputedTorque:
         w = params.natural_frequency_rad_s
         self.kp = w * w
         self.kd = 2.0 * params.damping_ratio * w
-        self.friction = FrictionFeedforward(model.joints, params.friction_compensation)
+        self.friction = FrictionFeedforward(model.joints, params.friction_compensation,
+                                            params.friction_smoothing_rad_s)
 
     def torque(self, q, dq, q_r, dq_r, ddq_r) -> np.ndarray:
         a = ddq_r + self.kd * (dq_r - dq) + self.kp * (q_r - q)

@@ -54,6 +54,10 @@ class JointControlParams:
     natural_frequency_rad_s: float = spec(60.0, gt=0)
     damping_ratio: float = spec(1.0, gt=0)
     friction_compensation: float = spec(1.0, ge=0, le=1, doc="fraction of the configured friction fed forward")
+    # the reference velocity is noise-free, so the Coulomb term can switch sharply: a wide smoothing band
+    # under-compensates the slow motions of a hand at rest, and the handle then lags its reference
+    friction_smoothing_rad_s: float = spec(
+        1e-3, gt=0, doc="velocity scale v_s of the Coulomb feedforward F_c tanh(q_r' / v_s) [rad/s]")
 
 
 @dataclass(frozen=True, kw_only=True)
