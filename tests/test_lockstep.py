@@ -1,6 +1,7 @@
 """The lockstep simulation: repeatable for a seed, and the paper's experiments meet their targets (shortened)."""
 
 import dataclasses
+import functools
 import json
 from pathlib import Path
 
@@ -39,13 +40,39 @@ def test_same_seed_gives_identical_records_and_another_seed_does_not():
     assert not a.equal(c)  # the sensors' noise follows the seed
 
 
+@functools.lru_cache(maxsize=1)
+def free_space_run():
+    return run(free_space())
+
+
 def test_free_space_tracks_within_1_mm_and_half_a_degree():
-    _, r = run(free_space())
+    _, r = free_space_run()
     assert r["free_space_s"] > 10.0
     assert r["position_rms_mm"] <= 1.0 and r["position_max_mm"] <= 3.0
     assert r["orientation_rms_deg"] <= 0.5
     assert r["elbow_rms_deg"] <= 0.5
     assert r["peak_contact_force_n"] == 0.0 and r["link_lost"] == 0
+
+
+def test_the_operator_feels_no_buzz_in_free_space():
+    """The hand's force on the handle, the intent's drift taken out, stays near the JR3's noise (0.05 N rms):
+    with the master's velocity estimate at 200 Hz and the friction feedforward smoothed over 0.01 rad/s the
+    handle buzzed (0.15-0.16 N rms, peaks 0.57-0.71 N, in bursts at ~250 Hz) and its reference swayed."""
+    _, r = free_space_run()
+    assert max(r["free_space_force_rms_n"]) <= 0.1, r["free_space_force_rms_n"]
+    assert max(r["free_space_force_peak_n"]) <= 0.45, r["free_space_force_peak_n"]
+    assert max(r["free_space_torque_peak_nm"]) <= 1.0  # the 45 deg turns take a few tenths of a N m
+    assert r["contact_torque_rms_nm"] is None  # no contact
+
+
+def test_the_master_reference_does_not_sway_where_the_intent_has_no_motion():
+    """Exploration moves in x and z only. With the friction feedforward smoothed over 0.01 rad/s the handle
+    lagged its slow reference through the joints' Coulomb friction and the hand-admittance loop swayed
+    along y (0.18 mm peak to peak over 1.5-3 s, growing; 1.2 Hz); 1e-3 rad/s leaves 0.03 mm."""
+    rec, _ = run(exploration(presses=1), duration=3.0)
+    late = rec.t_s >= 1.5
+    y = rec.master_p_ref_m[late, 1]
+    assert (y.max() - y.min()) * 1e3 <= 0.06
 
 
 def test_exploration_contacts_are_stable_and_forces_track():

@@ -30,6 +30,7 @@ import numpy as np
 from teleop.controllers import quaternion as quat
 from teleop.controllers.swivel import wrap_angle
 from teleop.sim_hw.cycle_record import CycleRecord
+from teleop.sim_hw.operator_feel import operator_feel
 
 FREE_SPACE_GUARD_S = 0.3
 CONTACT_FORCE_N = 0.5
@@ -151,4 +152,5 @@ def summarize(rec: CycleRecord, R_slave_master: np.ndarray, period_s: float, pac
         "screw_turns": float(rec.env_screw_turns[-1]) if len(rec) else 0.0,
         "link_lost": int(packets_lost),
         "link_stale_cycles": _stale_cycles(rec),
+        **operator_feel(rec, R_slave_master, period_s, free, contact),
     }

@@ -122,6 +122,11 @@ def _fmt(value, unit="", digits=2):
     return "n/a" if value is None else f"{value:.{digits}f}{unit}"
 
 
+def _xyz(values, unit: str) -> str:
+    """x/y/z figures of one quantity, or n/a where its phase did not occur."""
+    return "n/a" if values is None else "/".join(f"{v:.2f}" for v in values) + f" {unit}"
+
+
 def _print_summary(r: dict, stream) -> None:
     print(f"{r['scenario']}: {r['sim_time_s']:.1f} s simulated in {r['wall_time_s']:.1f} s "
           f"({r['realtime_factor']:.2f}x real time, {r['processes']} process{'es' if r['processes'] > 1 else ''}), "
@@ -133,6 +138,11 @@ def _print_summary(r: dict, stream) -> None:
           f"rms {_fmt(r['force_tracking_rms_n'], ' N')} ({_fmt(100 * r['force_tracking_relative'] if r['force_tracking_relative'] is not None else None, ' %', 1)} of peak), "
           f"stable {'n/a (no contact phase to judge)' if r['contact_stable'] is None else r['contact_stable']}",
           file=stream)
+    print(f"  operator in free space (x/y/z): force felt, drift removed, rms {_xyz(r['free_space_force_rms_n'], 'N')}, "
+          f"peak {_xyz(r['free_space_force_peak_n'], 'N')}; torque rms {_xyz(r['free_space_torque_rms_nm'], 'N m')}, "
+          f"peak {_xyz(r['free_space_torque_peak_nm'], 'N m')}", file=stream)
+    print(f"  slave in contact (x/y/z): torque rms {_xyz(r['contact_torque_rms_nm'], 'N m')}, "
+          f"peak {_xyz(r['contact_torque_peak_nm'], 'N m')}", file=stream)
     print(f"  elbow psi rms {_fmt(r['elbow_rms_deg'], ' deg', 3)}; screw turns {r['screw_turns']:.2f}; "
           f"link lost {r['link_lost']}", file=stream)
     print(f"  wrote {r['out']}/ (report.json, {len(r['files'])} files)", file=stream)
