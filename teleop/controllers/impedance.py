@@ -52,6 +52,7 @@ class PositionBasedImpedance:
         self._coeffs = [tuple(float(a[i]) for a in (z.a11, z.a12, z.a21, z.a22, z.b1, z.b2)) for i in range(6)]
         self._ramp = [(float(z.r1[i]), float(z.r2[i])) for i in range(3, 6)]
         self._angle_max = float(params.rotation_limit_rad)
+        self._cos_half_limit = math.cos(0.5 * self._angle_max)
         if not 0.0 < self._angle_max <= math.pi:  # pi: no limit (the config allows at most pi/2)
             raise ValueError(f"impedance rotation_limit_rad = {self._angle_max}: allowed (0, pi]")
         self.reset()
@@ -137,6 +138,8 @@ class PositionBasedImpedance:
 
     def _limited(self, q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
         """q, or its rotation brought back to rotation_limit_rad with the outward part of w_dc removed."""
+        if abs(q[0]) >= self._cos_half_limit:  # angle = 2 acos|eta| within the limit: the usual case, cheaply
+            return q
         rx, ry, rz = quat.rotation_vector_of(*q)
         angle = math.sqrt(rx * rx + ry * ry + rz * rz)
         if angle <= self._angle_max:
