@@ -58,6 +58,10 @@ class JointControlParams:
     # under-compensates the slow motions of a hand at rest, and the handle then lags its reference
     friction_smoothing_rad_s: float = spec(
         1e-3, gt=0, doc="velocity scale v_s of the Coulomb feedforward F_c tanh(q_r' / v_s) [rad/s]")
+    # the D gain turns each flicker of an encoder count in q' into a torque step that shakes the handle (felt
+    # as a ~250 Hz buzz) unless the estimate is filtered well below 200 Hz; 50 Hz is 5x the 60 rad/s loop
+    velocity_cutoff_hz: float = spec(
+        50.0, gt=0, doc="cut-off of the joint velocity estimate q' (filtered encoder difference) [Hz]")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -133,7 +133,8 @@ class LockstepSimulation:
         # the drives start carrying gravity, as they do after the nodes' start-up
         for plant, pipe, q0 in ((self.master_plant, self.master, q_m0), (self.slave_plant, self.slave, q_s0)):
             plant.reset(q0, None, pipe.tau / pipe.model.limits.torque_per_amp_nm)
-        self.vel_master = VelocityEstimator(self.master_plant.q_measured, self.period_s, sim.master_velocity_cutoff_hz)
+        self.vel_master = VelocityEstimator(self.master_plant.q_measured, self.period_s,
+                                            master_cfg.joint_control.velocity_cutoff_hz)
         self.vel_slave = VelocityEstimator(self.slave_plant.q_measured, self.period_s, sim.velocity_cutoff_hz)
 
         p_h0, q_rot0 = self.master.kinematics.split(q_m0)

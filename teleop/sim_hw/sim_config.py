@@ -27,10 +27,9 @@ class SimLinkParams:
 class SimConfig:
     substeps: int = spec(10, ge=1, le=100, doc="plant sub-steps per control cycle")
     seed: int = spec(0, ge=0, doc="seed of every random source (noise, loss)")
-    velocity_cutoff_hz: float = spec(200.0, gt=0, doc="slave's joint velocity estimate: filtered encoder difference")
-    # lower on the master: its computed torque's D gain turns each flicker of a count into a torque step that
-    # shakes the handle (felt as a 250 Hz buzz); 50 Hz is still 5x the joint loop's 60 rad/s
-    master_velocity_cutoff_hz: float = spec(50.0, gt=0, doc="master's joint velocity estimate: filtered encoder difference")
+    velocity_cutoff_hz: float = spec(
+        200.0, gt=0, doc="slave's joint velocity estimate: filtered encoder difference (the master's: its "
+        "joint_control.velocity_cutoff_hz)")
     plant: PlantParams = field(default_factory=PlantParams)
     link: SimLinkParams = field(default_factory=SimLinkParams)
     operator: ArmImpedance = field(default_factory=ArmImpedance)
