@@ -110,16 +110,30 @@ def test_measured_joint_outside_its_limits_is_refused(pipe):
         pipe.step(q, np.zeros(7), ZERO6, None)
 
 
-def test_stiffness_law_takes_the_jacobian_at_the_measured_q(pipe):
-    """Salisbury's K_j = J^T K_k J with J(q): only then does a wrench h on the tool, which loads the joints with
-    J(q)^T h, meet the task stiffness K_k itself. The reference q_d is 50 mrad away here, so J(q_d) differs."""
+def test_stiffness_law_takes_the_tool_jacobian_at_the_measured_q(pipe):
+    """Salisbury's K_j = J^T K_k J with the tool rows of J at q: only then does a wrench h on the tool, which
+    loads the joints with J(q)^T h, meet the task stiffness K_k itself; the psi row is the IK's, at the previous
+    q_d. The measured q is 50 mrad from q_d here, so the Jacobians there differ."""
     run(pipe, [None] * 5)
-    q = pipe.q_d + np.array([0.0, 0.05, 0.0, -0.05, 0.05, 0.0, 0.0])
+    q_d_previous = pipe.q_d.copy()
+    q = q_d_previous + np.array([0.0, 0.05, 0.0, -0.05, 0.05, 0.0, 0.0])
     given = []
     law = pipe.stiffness.torque
     pipe.stiffness.torque = lambda J, *args: given.append(J.copy()) or law(J, *args)
     pipe.step(q, np.zeros(7), ZERO6, None)
     at_q = pipe.kinematics.evaluate(q).jacobian
-    at_q_d = pipe.kinematics.evaluate(pipe.q_d).jacobian
-    np.testing.assert_allclose(given[0], at_q, atol=1e-12)
-    assert np.abs(at_q - at_q_d).max() > 1e-3
+    at_q_d = pipe.kinematics.evaluate(q_d_previous).jacobian
+    np.testing.assert_allclose(given[0][:6], at_q[:6], atol=1e-12)
+    np.testing.assert_allclose(given[0][6], at_q_d[6], atol=1e-12)
+    assert np.abs(at_q[:6] - at_q_d[:6]).max() > 1e-3
+
+
+def test_forward_with_tool_jacobian_is_forward_and_the_tool_rows_of_evaluate(pipe):
+    q = pipe.q_d + np.array([0.1, -0.2, 0.3, 0.1, -0.1, 0.2, -0.3])
+    p, quat_tool, psi, jac_tool = pipe.kinematics.forward_with_tool_jacobian(q)
+    p_f, quat_f, psi_f = pipe.kinematics.forward(q)
+    state = pipe.kinematics.evaluate(q)
+    np.testing.assert_allclose(p, p_f, atol=1e-15)
+    np.testing.assert_allclose(quat_tool, quat_f, atol=1e-15)
+    assert psi == pytest.approx(psi_f, abs=1e-15)
+    np.testing.assert_allclose(jac_tool, state.jacobian[:6], atol=1e-15)

@@ -139,6 +139,18 @@ class SlaveKinematics:
         p, q_tool = _pose(self._tool_placement)
         return p, q_tool, swivel_psi(d, w, self.reference_vector)
 
+    def forward_with_tool_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+        """`forward` plus the tool's (6, 7) Jacobian at q (LOCAL_WORLD_ALIGNED: linear, then angular rows), in
+        one pass; the psi row of the augmented Jacobian, which needs the swivel gradient, is left out."""
+        model, data = self._model, self._data
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        p_s, p_e, p_w = self._points()
+        d = (p_e[0] - p_s[0], p_e[1] - p_s[1], p_e[2] - p_s[2])
+        w = (p_w[0] - p_s[0], p_w[1] - p_s[1], p_w[2] - p_s[2])
+        p, q_tool = _pose(self._tool_placement)
+        return p, q_tool, swivel_psi(d, w, self.reference_vector), pin.getFrameJacobian(model, data, self._tool, _LWA)
+
     def points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World positions [m] of the shoulder S, elbow E and wrist W at q, each shape (3,)."""
         pin.framesForwardKinematics(self._model, self._data, q)

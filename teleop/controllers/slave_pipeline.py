@@ -111,8 +111,8 @@ class SlavePipeline:
         require_within("q", q, self._q_min, self._q_max, POSITION_TOLERANCE_RAD, self._names)
         require_finite("dq", dq)
         require_finite("wrench", wrench_sensor)
-        # one pass at the measured q: tool pose, psi and the augmented Jacobian of Salisbury's law
-        p_tool, quat_tool, psi, jacobian_q, _, _ = self.kinematics.evaluate_raw(q)
+        # one pass at the measured q: tool pose, psi and the tool rows of the Jacobian of Salisbury's law
+        p_tool, quat_tool, psi, jacobian_tool_q = self.kinematics.forward_with_tool_jacobian(q)
         wrench = sensor_wrench_to_world(self._R_world_sensor, self._p_world_sensor - p_tool, wrench_sensor)
 
         if command is None:
@@ -133,8 +133,11 @@ class SlavePipeline:
         ddq_d = (dq_d - self.dq_d) * (1.0 / self.dt)
         self.q_d, self.dq_d = q_d, dq_d
 
-        # K_j = J^T K_k J with J at the measured q (stiffness_control.py says why not at q_d)
-        tau = self.stiffness.torque(jacobian_q, q, dq, q_d, dq_d, ddq_d)
+        # K_j = J^T K_k J with the tool rows of J at the measured q (stiffness_control.py says why not at q_d);
+        # the psi row, dpsi/dq, from the IK's evaluation at the previous q_d (sub-milliradian away)
+        jacobian = ik.jacobian  # a fresh copy per step (IKResult)
+        jacobian[:6] = jacobian_tool_q
+        tau = self.stiffness.torque(jacobian, q, dq, q_d, dq_d, ddq_d)
         tau, current, clipped_tau, clipped_cur = shape_torque(tau, self.tau, self.dt, limits)
         self.tau = tau
         return SlaveOutput(
@@ -156,7 +159,8 @@ class SlavePipeline:
         )
 
     def pinocchio_floor_call(self, q: np.ndarray, dq: np.ndarray):
-        """A callable making the Pinocchio calls of one step: Jacobians at q and per IK iteration, RNEA."""
+        """A callable making the Pinocchio calls of one step: the tool Jacobian at q, Jacobians per IK iteration,
+        RNEA."""
         model, data = self.model.model, self.model.data
         kin = self.kinematics
         frames = (kin._tool, kin._elbow, kin._wrist)
@@ -165,7 +169,11 @@ class SlavePipeline:
         zero = np.zeros(self.model.n)
 
         def call():
-            for _ in range(1 + passes):  # the Jacobians at the measured q, then at each IK iterate
+            pin.computeJointJacobians(model, data, q)  # at the measured q: pose and the tool's Jacobian
+            pin.updateFramePlacements(model, data)
+            pin.SE3ToXYZQUAT(data.oMf[frames[0]])
+            pin.getFrameJacobian(model, data, frames[0], lwa)
+            for _ in range(passes):
                 pin.computeJointJacobians(model, data, q)
                 pin.updateFramePlacements(model, data)
                 pin.SE3ToXYZQUAT(data.oMf[frames[0]])

@@ -2,11 +2,13 @@
 
   tau = J^T K_k J (q_d - q) + J^T D_k J (q_d' - q') + M(q) q_d'' + C(q, q') q' + g(q) + tau_f(q_d')
 
-J is the 7x7 augmented Jacobian at the measured q (rows: tool linear, tool angular, psi), K_k and D_k the
-diagonal task-space stiffness and damping over x_E = [p, orientation, psi]. At the measured q, not at the
+J is the 7x7 augmented Jacobian (rows: tool linear, tool angular, psi), K_k and D_k the diagonal task-space
+stiffness and damping over x_E = [p, orientation, psi]. The tool rows are taken at the measured q, not at the
 reference q_d: a wrench h on the tool loads the joints with J(q)^T h, so only J(q) makes the static stiffness
 the environment meets K_k itself (J(q)^T h = J(q)^T K_k J(q) dq gives h = K_k J(q) dq), and J(q) q' is the
-tool's actual twist, so D_k damps the task-space velocity error exactly. The products are evaluated as
+tool's actual twist, so D_k damps the task-space velocity error exactly. The psi row (the null space's soft
+spring, which no wrench on the tool loads) SlavePipeline takes from configuration control's evaluation at the
+previous q_d, a fraction of a milliradian away: its swivel gradient would cost the cycle a second pass. The products are evaluated as
 J^T (K_k * (J e)), never forming K_j, which is the same torque for a quarter of the work. For small
 displacements J (q_d - q) is the task-space displacement dx, so tau - (dynamics) = J^T K_k dx. tau_f is
 the friction feedforward (friction.py) of the configured drives, scaled by friction_compensation.
