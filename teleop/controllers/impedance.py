@@ -16,8 +16,9 @@ step of second order (ETD2RK) holds N at its value at the start (predictor), eva
 predicted end and adds the exact response to N ramping between the two (corrector, first-order hold). The
 increment of phi is applied on the group, Q_dc <- exp(dphi) * Q_dc, so Q_dc stays a unit quaternion. Error
 against the ODE: second order in dt at any angle (a release from 170 deg lands 0.008 deg off at 1 kHz,
-where holding N over the sample gave 2.65 deg); stable wherever the ZOH is, as long as the nonlinear part
-stays slow against the sample (sqrt(2 K'_o / M_o) dt < 1: 1 ms allows K'_o / M_o up to 5e5 rad/s^2).
+where holding N over the sample gave 2.65 deg). The linear part is stable at any dt (ZOH); N is explicit, so
+the step assumes N slow against the sample: sqrt(2 K'_o / M_o) dt is 0.07 with the shipped gains at 1 kHz,
+and settings near 1 have not been tested.
 
 Bound: about a principal axis the spring is K'_o sin(theta), largest at 90 deg. A larger moment has no
 equilibrium, and past 90 deg the spring weakens: the compliant frame would spin without end. The angle of
