@@ -130,22 +130,23 @@ def test_a_steady_10_n_push_into_a_wall_stops_at_its_plane_and_the_hand_feels_it
 
 
 def test_a_twist_faster_than_the_wrist_allows_slows_the_whole_reference_which_stays_where_the_joints_are():
-    """3 N m about z asks for 10 rad/s (0.3 N m s/rad); (7) shares it between q5 and q10, which allow 4 and 5
-    rad/s. The whole step is scaled, the admittance's orientation with it, so the orientation reference never
-    runs ahead of the joints."""
+    """A moment about z that asks for 10 rad/s at the admittance's damping; (7) shares it between q5 and q10, which
+    allow 4 and 5 rad/s. The whole step is scaled, the admittance's orientation with it, so the orientation
+    reference never runs ahead of the joints."""
     from teleop.controllers import quaternion as quat
 
     pipe = MasterPipeline(MASTER, master_model(MASTER))
     kin, limits = pipe.kinematics, pipe.model.limits
     q, dq = pipe.q_ref.copy(), np.zeros(10)
+    moment_nm = 10.0 * MASTER.admittance.damping_n_m_s_per_rad[2]  # terminal rate 10 rad/s
     scaled = 0
     for _ in range(1500):
         q_prev = pipe.q_ref.copy()
-        out = pipe.step(q, dq, world_to_sensor(pipe, q, np.array([5.0, 0.0, 0.0, 0.0, 0.0, 3.0])), ZERO6)
+        out = pipe.step(q, dq, world_to_sensor(pipe, q, np.array([5.0, 0.0, 0.0, 0.0, 0.0, moment_nm])), ZERO6)
         assert np.all(np.abs(out.q_ref_rad - q_prev) <= limits.velocity_rad_s * pipe.dt * (1 + 1e-9))
         orientation = kin.handle_quaternion(kin.rotational_part(out.q_ref_rad))
         assert np.linalg.norm(quat.error_vector(out.quat_ref, orientation)) < 0.01
         scaled += out.step_fraction < 1.0
         q, dq = out.q_ref_rad, pipe.dq_ref
-    terminal = 3.0 / MASTER.admittance.damping_n_m_s_per_rad[2]
+    terminal = moment_nm / MASTER.admittance.damping_n_m_s_per_rad[2]
     assert scaled > 300 and abs(out.omega_ref_rad_s[2]) < 0.9 * terminal
