@@ -99,13 +99,14 @@ class SlavePipeline:
         self.tau = self.model.gravity_torque(q)  # the torque a held arm already carries: no slew at start
 
     def step(self, q: np.ndarray, dq: np.ndarray, wrench_sensor: np.ndarray,
-             command: SlaveCommand | None) -> SlaveOutput:
+             command: SlaveCommand | None, damping_n_m_s_per_rad: float = 0.0) -> SlaveOutput:
         """One control period.
 
         q [rad], dq [rad/s] (7,): measured joints. wrench_sensor (6,): the wrench the tool applies to the
         environment, JR3 frame (as the driver reports it, tool gravity removed). command: the newest valid
         command from the master, or None (no valid command: hold the desired pose; the next engage flag
-        re-anchors the clutch). Raises UnsafeCommand on non-finite input or a measured q outside its limits.
+        re-anchors the clutch). damping_n_m_s_per_rad: joint damping added to the law (the link-loss
+        reaction's, 0 normally). Raises UnsafeCommand on non-finite input or a measured q outside its limits.
         """
         limits = self.model.limits
         require_within("q", q, self._q_min, self._q_max, POSITION_TOLERANCE_RAD, self._names)
@@ -135,6 +136,8 @@ class SlavePipeline:
         # K_j = J^T K_k J with J at the reference configuration, which the IK has just evaluated (q tracks
         # q_d within a fraction of a milliradian, so J(q_d) is J(q) for the law, at a third of the cost)
         tau = self.stiffness.torque(ik.jacobian, q, dq, q_d, dq_d, ddq_d)
+        if damping_n_m_s_per_rad:
+            tau = tau - damping_n_m_s_per_rad * dq
         tau, current, clipped_tau, clipped_cur = shape_torque(tau, self.tau, self.dt, limits)
         self.tau = tau
         return SlaveOutput(

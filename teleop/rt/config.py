@@ -17,6 +17,7 @@ from teleop.schema import build
 DEFAULT_MASTER_CONFIG = Path("config/master.toml")
 DEFAULT_SLAVE_CONFIG = Path("config/slave.toml")
 DEFAULT_SIM_CONFIG = Path("config/sim.toml")
+DEFAULT_LINK_CONFIG = Path("config/link.toml")
 
 
 def read_toml(path: Path) -> dict:
@@ -51,3 +52,10 @@ def load_slave_config(path: Path | str, table: dict | None = None) -> SlaveConfi
     path = Path(path)
     cfg = build(SlaveConfig, read_toml(path) if table is None else table, str(path))
     return _with_resolved_urdf(cfg, path)
+
+
+def load_link_config(path: Path | str):
+    """Validated link config (addresses, key file, loss policy) from `path`."""
+    from teleop.link.config import build_link_config
+
+    return build_link_config(read_toml(Path(path)), path)

@@ -4,9 +4,11 @@ operator, the environment, both JR3s and the link, stepped in lockstep, bit-for-
 One control cycle k (t = k T), as the two nodes run it (DESIGN.md section 3):
   master: encoders -> q, q' (filtered difference); JR3 -> the hand's wrench; newest feedback from the link;
           MasterPipeline.step -> currents; the reference pose goes to the link
-  slave:  encoders -> q, q'; JR3 -> the tool's wrench on the environment; newest command from the link (held
-          for hold_ms, then dropped: the clutch holds the pose); SlavePipeline.step -> currents; the measured
-          wrench goes to the link
+  slave:  encoders -> q, q'; JR3 -> the tool's wrench on the environment; newest command from the link (held,
+          damped from damping_after_ms, dropped after hold_ms: the clutch holds the pose); SlavePipeline.step ->
+          currents; the measured wrench, tool and compliant poses go to the link
+  link:   each direction carries the encoded packets of teleop/link/packets.py, and each side checks what it
+          receives with the LinkSession a node runs (tag, sequence, statistics)
   plants: `substeps` sub-steps each with the currents held; the operator's wrench on the handle is evaluated
           once per cycle and held over them; the environment acts on the tool at every sub-step of the cycles in
           which the tool can reach an object (Environment.prepare_step; otherwise there is no wrench), and each
@@ -32,7 +34,9 @@ from teleop.controllers.slave_pipeline import SlaveCommand, SlavePipeline
 from teleop.controllers.wrench import world_wrench_to_sensor
 from teleop.drivers.encoder_codec import VelocityEstimator
 from teleop.errors import ConfigError
-from teleop.link.freshness import LOST, LinkFreshness
+from teleop.link.freshness import LOST
+from teleop.link.packets import STATUS_CLIPPED, STATUS_ENGAGED, STATUS_IK_CONVERGED, TYPE_COMMAND, TYPE_FEEDBACK
+from teleop.link.session import LinkSession
 from teleop.sim_hw.cycle_record import PHASE_CONTACT, PHASE_FREE_SPACE, CycleRecord
 from teleop.sim_hw.environment_base import Environment, FreeSpace
 from teleop.sim_hw.environment_composite import Composite
@@ -151,10 +155,13 @@ class LockstepSimulation:
         link = sim.link
         self.link_ms = MemoryLink(link.delay_cycles, link.loss_probability, np.random.default_rng(seeds[2]))
         self.link_sm = MemoryLink(link.delay_cycles, link.loss_probability, np.random.default_rng(seeds[3]))
-        hold = max(1, round(link.hold_ms * 1e-3 / self.period_s))
-        fade = max(1, round(link.fade_ms * 1e-3 / self.period_s))
-        self.fresh_master = LinkFreshness(hold, fade)  # feedback at the master
-        self.fresh_slave = LinkFreshness(hold, fade)  # commands at the slave
+        # both links carry the encoded packets; each side runs the link session a node runs
+        self.session_master = LinkSession(TYPE_COMMAND, TYPE_FEEDBACK)
+        self.session_slave = LinkSession(TYPE_FEEDBACK, TYPE_COMMAND)
+        self.period_ns = master_cfg.loop.period_ns
+        self.loss_policy = link.policy()
+        self.fresh_master = self.loss_policy.freshness(self.period_ns)  # feedback at the master
+        self.fresh_slave = self.loss_policy.freshness(self.period_ns)  # commands at the slave
 
         self._sensor_in_handle = self._fixed_offset(self.master.model, "handle", "sensor", q_m0)
         self._sensor_in_tool = self._fixed_offset(self.slave.model, "tool", "sensor", q_s0)
@@ -234,15 +241,19 @@ class LockstepSimulation:
         q_m = self.master_plant.q_measured
         dq_m = self.vel_master.update(q_m)
         w_hand_sensor = self.jr3_master.read().wrench
-        feedback = self.link_sm.receive(k)
-        self.fresh_master.update(feedback is not None)
+        t_ns = k * self.period_ns
+        session = self.session_master
+        data = self.link_sm.receive(k)
+        feedback = session.receive(data, t_ns) if data is not None else None
+        session.end_cycle()
+        fresh = self.fresh_master
+        fresh.update(feedback is not None)
         if feedback is not None:
-            self._last_feedback = feedback
-        gain = self.fresh_master.gain if engaged else 0.0
+            self._last_feedback = feedback.payload.wrench_n
+        gain = fresh.gain if engaged else 0.0
         out_m = self.master.step(q_m, dq_m, w_hand_sensor, self._last_feedback, gain)
-        # the output's arrays are fresh each cycle: the packet keeps them without a copy
-        self.link_ms.send(k, SlaveCommand(p_master_m=out_m.p_ref_m, quat_master=out_m.quat_ref, psi_rad=None,
-                                          engage=engaged))
+        self.link_ms.send(k, bytes(session.encode_command(t_ns, fresh.code, out_m.p_ref_m, out_m.quat_ref,
+                                                          out_m.v_ref_m_s, out_m.omega_ref_rad_s, None, engaged)))
         self._t_sub = t
         self.master_plant.step(out_m.current_a, self.sim.substeps, self.dt_sub, external=self._hand,
                                hold_external=True)
@@ -254,13 +265,23 @@ class LockstepSimulation:
         q_s = self.slave_plant.q_measured
         dq_s = self.vel_slave.update(q_s)
         w_tool_sensor = self.jr3_slave.read().wrench
-        command = self.link_ms.receive(k)
-        self.fresh_slave.update(command is not None)
+        t_ns = k * self.period_ns
+        session = self.session_slave
+        data = self.link_ms.receive(k)
+        command = session.receive(data, t_ns) if data is not None else None
+        session.end_cycle()
+        fresh = self.fresh_slave
+        fresh.update(command is not None)
         if command is not None:
-            self._last_command = command
-        use = self._last_command if self.fresh_slave.state != LOST else None
-        out_s = self.slave.step(q_s, dq_s, w_tool_sensor, use)
-        self.link_sm.send(k, out_s.wrench_feedback)
+            self._last_command = command.payload
+        use = self._last_command if fresh.state != LOST else None
+        damping = self.loss_policy.damping_n_m_s_per_rad * fresh.damping_gain
+        out_s = self.slave.step(q_s, dq_s, w_tool_sensor, use, damping)
+        status = ((STATUS_ENGAGED if self.slave.clutch.engaged else 0)
+                  | (STATUS_IK_CONVERGED if out_s.ik_converged else 0) | (STATUS_CLIPPED if out_s.clipped else 0))
+        self.link_sm.send(k, bytes(session.encode_feedback(t_ns, fresh.code, out_s.wrench_feedback, out_s.p_tool_m,
+                                                           out_s.quat_tool, out_s.p_compliant_m, out_s.quat_compliant,
+                                                           status)))
         plant = self.slave_plant
         p_tool, _, v_tool, _ = plant.frame_motion()
         reach = math.sqrt(float(v_tool.dot(v_tool))) * self.period_s + CONTACT_ARMING_DISTANCE_M

@@ -19,14 +19,12 @@ import os
 
 import numpy as np
 
-from teleop.controllers.slave_pipeline import SlaveCommand
 from teleop.errors import SimulationError
+from teleop.link.packets import COMMAND_SIZE, FEEDBACK_SIZE
 from teleop.sim_hw.cycle_record import CycleRecord
 from teleop.sim_hw.lockstep import LockstepSimulation
 from teleop.sim_hw.memory_link import MemoryLink
 
-COMMAND_WIDTH = 8  # p (3), quat (4), engage
-FEEDBACK_WIDTH = 6  # wrench
 
 
 def _shared(shape: tuple[int, ...], dtype) -> np.ndarray:
@@ -38,24 +36,17 @@ def _shared(shape: tuple[int, ...], dtype) -> np.ndarray:
     return np.frombuffer(memory, dtype=dtype, count=count).reshape(shape)
 
 
-def encode_command(c: SlaveCommand) -> np.ndarray:
-    return np.concatenate((c.p_master_m, c.quat_master, (1.0 if c.engage else 0.0,)))
-
-
-def decode_command(row: np.ndarray) -> SlaveCommand:
-    return SlaveCommand(p_master_m=row[:3].copy(), quat_master=row[3:7].copy(), psi_rad=None, engage=bool(row[7]))
-
-
 class SharedLink:
-    """MemoryLink's send/receive over a shared buffer of one row per cycle (payload + a sent flag)."""
+    """MemoryLink's send/receive over a shared buffer of one row per cycle: the packet's bytes (the link's
+    packets, as on the wire) and a sent flag."""
 
-    def __init__(self, link: MemoryLink, n_cycles: int, width: int, encode, decode):
+    def __init__(self, link: MemoryLink, n_cycles: int, packet_size: int):
         self.delay_cycles = link.delay_cycles
         self.loss_probability = link.loss_probability
         self._rng = link._rng
-        self._rows = _shared((n_cycles, width + 1), np.float64)
+        self._size = packet_size
+        self._rows = _shared((n_cycles, packet_size + 1), np.uint8)
         self._sent_cycles = _shared((1,), np.int64)  # cycles whose send is complete (delivered or lost)
-        self._encode, self._decode = encode, decode
         self.peer_alive = lambda: True  # set by the runner: a dead peer must end the wait, not hang it
         self.sent = self.lost = self.delivered = 0
 
@@ -63,10 +54,10 @@ class SharedLink:
         self.sent += 1
         if self.loss_probability and self._rng.random() < self.loss_probability:  # the draw MemoryLink makes
             self.lost += 1
-            self._rows[cycle, -1] = 0.0
+            self._rows[cycle, -1] = 0
         else:
-            self._rows[cycle, :-1] = self._encode(packet)
-            self._rows[cycle, -1] = 1.0
+            self._rows[cycle, :-1] = np.frombuffer(packet, dtype=np.uint8, count=self._size)
+            self._rows[cycle, -1] = 1
         self._sent_cycles[0] = cycle + 1  # after the row: the reader checks this first (x86 keeps store order)
 
     def receive(self, cycle: int):
@@ -80,16 +71,16 @@ class SharedLink:
             spins += 1
             if spins % 20000 == 0 and not self.peer_alive():
                 raise SimulationError(f"the other side of the parallel simulation stopped before cycle {j}")
-        if self._rows[j, -1] == 0.0:
+        if self._rows[j, -1] == 0:
             return None
         self.delivered += 1
-        return self._decode(self._rows[j, :-1])
+        return self._rows[j, :-1].tobytes()
 
 
 def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> CycleRecord:
     """Run n_cycles of `sim` on two processes; returns the record. `sim` is used up."""
-    sim.link_ms = SharedLink(sim.link_ms, n_cycles, COMMAND_WIDTH, encode_command, decode_command)
-    sim.link_sm = SharedLink(sim.link_sm, n_cycles, FEEDBACK_WIDTH, np.asarray, np.copy)
+    sim.link_ms = SharedLink(sim.link_ms, n_cycles, COMMAND_SIZE)
+    sim.link_sm = SharedLink(sim.link_sm, n_cycles, FEEDBACK_SIZE)
     rec = sim.new_record(n_cycles, allocate=_shared)  # one record in shared memory, made before the fork
     ctx = mp.get_context("fork")
     parent_end, child_end = ctx.Pipe(duplex=False)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from teleop.link.freshness import LossPolicy
 from teleop.schema import spec
 from teleop.sim_hw.environment_cone import ConeParams
 from teleop.sim_hw.environment_screw import ScrewParams
@@ -19,8 +20,19 @@ class SimLinkParams:
 
     delay_cycles: int = spec(1, ge=1, le=1000, doc="one-way delay, each direction [control cycles]")
     loss_probability: float = spec(0.0, ge=0, lt=1, doc="independent loss of each packet")
-    hold_ms: float = spec(20.0, gt=0, doc="newest command used this long, then the slave holds (link lost)")
-    fade_ms: float = spec(50.0, gt=0, doc="the master fades the displayed force to zero over this")
+    damping_after_ms: float = spec(10.0, gt=0, doc="newest command held this long, then the slave adds damping")
+    hold_ms: float = spec(20.0, gt=0, doc="newest command used this long, then the safe stop: the slave holds (link lost)")
+    fade_ms: float = spec(50.0, gt=0, doc="the master fades the displayed force to zero over this, from damping_after_ms")
+    damping_n_m_s_per_rad: float = spec(5.0, ge=0, doc="joint damping the slave adds from damping_after_ms")
+
+    def __post_init__(self):
+        if self.damping_after_ms > self.hold_ms:
+            raise ValueError(f"link.damping_after_ms = {self.damping_after_ms}: allowed <= link.hold_ms ({self.hold_ms})")
+
+    def policy(self) -> LossPolicy:
+        """The graded reaction these settings describe (the nodes read theirs from config/link.toml)."""
+        return LossPolicy(damping_after_ms=self.damping_after_ms, stop_after_ms=self.hold_ms, fade_ms=self.fade_ms,
+                          damping_n_m_s_per_rad=self.damping_n_m_s_per_rad)
 
 
 @dataclass(frozen=True, kw_only=True)

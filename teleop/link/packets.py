@@ -1,0 +1,179 @@
+"""The master<->slave packets (DESIGN.md section 7): the one definition of their bytes.
+
+Every packet is fixed size and little-endian: a 32-byte header, the payload of its type, a 16-byte tag.
+
+  header  magic b"TL", version u8, type u8, flags u8, state u8, reserved u16 (0),
+          seq u32 (from 1), echo_seq u32 (the peer's newest seq received, 0: none yet),
+          sender_time_ns u64, echo_age_ns u32 (time from that packet's arrival to this send, saturated),
+          reserved u32 (0)
+  command (master -> slave)   p_master_m 3 f64, quat_master 4 f64 [w, x, y, z], twist_master 6 f64
+                              [v m/s, w rad/s], psi_rad f64 (valid with FLAG_PSI), engage u8, 7 pad
+  feedback (slave -> master)  wrench_n 6 f64 (h_r, master base), p_tool_m 3 + quat_tool 4 f64 (measured),
+                              p_compliant_m 3 + quat_compliant 4 f64, status u32, 4 pad
+  tag     16 bytes: HMAC-SHA256 of everything before it, truncated (FLAG_HMAC), or CRC-32 u32 + 12 zero bytes
+
+`state` is the sender's view of the link (the freshness stage code), so each side can show the other's.
+Decoding never raises: `decode` returns None and names a reason; the floats of a decoded packet are
+read-only views of its bytes (no copy).
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import NamedTuple
+
+import numpy as np
+
+MAGIC = b"TL"
+VERSION = 1
+TYPE_COMMAND = 1
+TYPE_FEEDBACK = 2
+FLAG_HMAC = 0x01  # the tag is an HMAC (else a CRC-32)
+FLAG_PSI = 0x02  # the command carries psi
+KNOWN_FLAGS = FLAG_HMAC | FLAG_PSI
+
+HEADER = struct.Struct("<2sBBBBHIIQII")
+COMMAND_FLOATS, FEEDBACK_FLOATS = 14, 20
+COMMAND_TAIL = struct.Struct("<B7x")  # engage, after the floats
+FEEDBACK_TAIL = struct.Struct("<I4x")  # status, after the floats
+COMMAND_BODY = struct.Struct(f"<{COMMAND_FLOATS}dB7x")  # the payload read at once, for the checks
+FEEDBACK_BODY = struct.Struct(f"<{FEEDBACK_FLOATS}dI4x")
+TAG_BYTES = 16
+COMMAND_SIZE = HEADER.size + 8 * COMMAND_FLOATS + COMMAND_TAIL.size + TAG_BYTES
+FEEDBACK_SIZE = HEADER.size + 8 * FEEDBACK_FLOATS + FEEDBACK_TAIL.size + TAG_BYTES
+SIZES = {TYPE_COMMAND: COMMAND_SIZE, TYPE_FEEDBACK: FEEDBACK_SIZE}
+ECHO_AGE_MAX_NS = 2**32 - 1
+QUAT_NORM_TOLERANCE = 1e-6  # |q|^2 of a sent orientation is 1 within this, else the packet is malformed
+
+# the feedback's status bits
+STATUS_ENGAGED = 0x1
+STATUS_IK_CONVERGED = 0x2
+STATUS_CLIPPED = 0x4
+
+
+class Command(NamedTuple):
+    """A decoded command: SlaveCommand's fields (what SlavePipeline.step reads), plus the master's twist.
+    (A named tuple, not a frozen dataclass: it is made every cycle, and its construction costs a tenth.)"""
+
+    p_master_m: np.ndarray  # (3,) handle position, master base frame
+    quat_master: np.ndarray  # (4,) handle orientation [w, x, y, z]
+    psi_rad: float | None  # elbow swivel command, or None: the slave keeps its own
+    engage: bool
+    twist_master: np.ndarray  # (6,) [v m/s, w rad/s], master base frame
+
+
+class Feedback(NamedTuple):
+    """A decoded feedback payload."""
+
+    wrench_n: np.ndarray  # (6,) h_r [N, N m], master base frame
+    p_tool_m: np.ndarray  # (3,) measured tool position, slave base frame
+    quat_tool: np.ndarray  # (4,)
+    p_compliant_m: np.ndarray  # (3,) compliant tool position, slave base frame
+    quat_compliant: np.ndarray  # (4,)
+    status: int  # STATUS_* bits
+
+
+class Header(NamedTuple):
+    type: int
+    flags: int
+    state: int
+    seq: int
+    echo_seq: int
+    sender_time_ns: int
+    echo_age_ns: int
+
+
+class Packet(NamedTuple):
+    header: Header
+    payload: Command | Feedback
+
+
+def payload_floats(buf: bytearray, kind: int) -> np.ndarray:
+    """A writable view of the payload's floats in a packet buffer of `kind` (filled by *_floats)."""
+    n = COMMAND_FLOATS if kind == TYPE_COMMAND else FEEDBACK_FLOATS
+    return np.frombuffer(buf, dtype="<f8", count=n, offset=HEADER.size)
+
+
+def encode_into(buf: bytearray, kind: int, flags: int, state: int, seq: int, echo_seq: int, sender_time_ns: int,
+                echo_age_ns: int, tail: int) -> None:
+    """Header and the tail (engage or status) into `buf`, whose floats were written through payload_floats;
+    the tag is the caller's (auth.Tagger.sign). Real-time safe: no allocation beyond the struct calls."""
+    HEADER.pack_into(buf, 0, MAGIC, VERSION, kind, flags, state, 0, seq, echo_seq, sender_time_ns,
+                     min(echo_age_ns, ECHO_AGE_MAX_NS), 0)
+    if kind == TYPE_COMMAND:
+        COMMAND_TAIL.pack_into(buf, HEADER.size + 8 * COMMAND_FLOATS, tail)
+    else:
+        FEEDBACK_TAIL.pack_into(buf, HEADER.size + 8 * FEEDBACK_FLOATS, tail)
+
+
+def command_floats(p_master_m, quat_master, v_master_m_s, omega_master_rad_s, psi_rad: float | None,
+                   out: np.ndarray) -> np.ndarray:
+    """The command's floats in wire order into out (14,); psi None is sent as 0 without FLAG_PSI."""
+    out[0:3] = p_master_m
+    out[3:7] = quat_master
+    out[7:10] = v_master_m_s
+    out[10:13] = omega_master_rad_s
+    out[13] = 0.0 if psi_rad is None else psi_rad
+    return out
+
+
+def feedback_floats(wrench_n, p_tool_m, quat_tool, p_compliant_m, quat_compliant, out: np.ndarray) -> np.ndarray:
+    """The feedback's floats in wire order into out (20,)."""
+    out[0:6] = wrench_n
+    out[6:9] = p_tool_m
+    out[9:13] = quat_tool
+    out[13:16] = p_compliant_m
+    out[16:20] = quat_compliant
+    return out
+
+
+def decode_header(data: bytes) -> tuple[Header | None, str]:
+    """The header of a datagram of any length, checked for size, magic, version, type and flags; or
+    (None, reason) with reason one of 'short', 'oversized', 'magic', 'version', 'type', 'malformed'."""
+    n = len(data)
+    if n < HEADER.size:
+        return None, "short"
+    magic, version, kind, flags, state, reserved, seq, echo_seq, t_ns, age_ns, reserved2 = HEADER.unpack_from(data)
+    if magic != MAGIC:
+        return None, "magic"
+    if version != VERSION:
+        return None, "version"
+    size = SIZES.get(kind)
+    if size is None:
+        return None, "type"
+    if n < size:
+        return None, "short"
+    if n > size:
+        return None, "oversized"
+    if flags & ~KNOWN_FLAGS or reserved or reserved2 or seq == 0:
+        return None, "malformed"
+    return Header(kind, flags, state, seq, echo_seq, t_ns, age_ns), ""
+
+
+def decode_payload(data: bytes, header: Header) -> Command | Feedback | None:
+    """The payload of a packet whose header and tag were checked; None if its values are not valid
+    (non-finite, an orientation not of unit norm, an engage byte other than 0 or 1)."""
+    off = HEADER.size
+    if header.type == TYPE_COMMAND:
+        t = COMMAND_BODY.unpack_from(data, off)
+        if t[14] > 1 or not _finite(t, COMMAND_FLOATS) or not _unit(t, 3):
+            return None
+        v = np.frombuffer(data, dtype="<f8", count=COMMAND_FLOATS, offset=off)
+        return Command(v[0:3], v[3:7], t[13] if header.flags & FLAG_PSI else None, t[14] == 1, v[7:13])
+    t = FEEDBACK_BODY.unpack_from(data, off)
+    if not _finite(t, FEEDBACK_FLOATS) or not (_unit(t, 9) and _unit(t, 16)):
+        return None
+    v = np.frombuffer(data, dtype="<f8", count=FEEDBACK_FLOATS, offset=off)
+    return Feedback(v[0:6], v[6:9], v[9:13], v[13:16], v[16:20], t[20])
+
+
+def _finite(values: tuple, n: int) -> bool:
+    """All of values[:n] finite, checked on their sum (a nan or inf in any makes s - s nan). A sum that
+    overflows also fails: magnitudes near 1e308 are no pose or wrench."""
+    s = sum(values[:n])
+    return s - s == 0.0
+
+
+def _unit(values: tuple, i: int) -> bool:
+    w, x, y, z = values[i:i + 4]
+    return abs(w * w + x * x + y * y + z * z - 1.0) <= QUAT_NORM_TOLERANCE

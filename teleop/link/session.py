@@ -1,0 +1,143 @@
+"""One side's half of the link protocol without a socket: stamping and signing what it sends, checking what
+it receives (the codec, the tag, the sequence and replay window) and its statistics. The UDP endpoint and
+the simulation's in-memory links both run it, so the simulated experiments exercise the same code.
+
+Sequence rules, per received packet that passed the codec and the tag:
+  seq newer than the newest           accepted (it becomes the newest; the seqs skipped are lost until they come)
+  older, within the window, unseen    reordered: counted, dropped (a newer one is already in use)
+  older, within the window, seen      duplicate: counted, dropped
+  older than the window               rejected as 'replay', unless its sender time is later than the newest's:
+                                      then the peer has restarted its sequence, which begins again there
+With a key a replayed packet cannot pass for a restart (its sender time is the one it was signed with).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from teleop.link.auth import Tagger
+from teleop.link.packets import (
+    FLAG_PSI,
+    SIZES,
+    Packet,
+    command_floats,
+    decode_header,
+    decode_payload,
+    encode_into,
+    feedback_floats,
+    payload_floats,
+)
+from teleop.link.stats import LinkStats
+
+REPLAY_WINDOW = 64  # seqs behind the newest that are still told apart (reordered or duplicate)
+_WINDOW_MASK = (1 << REPLAY_WINDOW) - 1
+_SENT_TIMES = 1024  # the send times kept for matching echoes (1 s of packets at 1 kHz)
+
+
+class LinkSession:
+    """Send `tx_type` packets, receive `rx_type` ones. Not thread-safe; real-time safe."""
+
+    def __init__(self, tx_type: int, rx_type: int, tagger: Tagger | None = None):
+        self.tx_type, self.rx_type = tx_type, rx_type
+        self.tagger = tagger or Tagger()
+        self.stats = LinkStats()
+        self._buf = bytearray(SIZES[tx_type])
+        self._floats = payload_floats(self._buf, tx_type)  # written in place, no copy
+        self._sent_ns = np.zeros(_SENT_TIMES, dtype=np.int64)
+        self.seq = 0  # of the last packet sent
+        self._top = 0  # newest seq received (0: none)
+        self._top_time_ns = 0
+        self._seen = 0  # bit i: seq top - i received
+        self._first = 0
+        self._unique = 0
+        self._arrival_ns = 0  # of the newest packet, for the echo
+        self._received_this_cycle = False
+
+    # --- sending --------------------------------------------------------------------------------------
+
+    def encode_command(self, t_ns: int, state: int, p_master_m, quat_master, v_master_m_s, omega_master_rad_s,
+                       psi_rad: float | None, engage: bool) -> bytearray:
+        """The next command packet, stamped at t_ns [ns] and signed (a buffer reused by the next call). Poses
+        and twist in the master base frame, psi [rad] or None (the slave keeps its own)."""
+        command_floats(p_master_m, quat_master, v_master_m_s, omega_master_rad_s, psi_rad, self._floats)
+        return self._finish(t_ns, state, FLAG_PSI if psi_rad is not None else 0, int(engage))
+
+    def encode_feedback(self, t_ns: int, state: int, wrench_n, p_tool_m, quat_tool, p_compliant_m, quat_compliant,
+                        status: int) -> bytearray:
+        """The next feedback packet, stamped at t_ns [ns] and signed (a buffer reused by the next call)."""
+        feedback_floats(wrench_n, p_tool_m, quat_tool, p_compliant_m, quat_compliant, self._floats)
+        return self._finish(t_ns, state, 0, status)
+
+    def _finish(self, t_ns: int, state: int, flags: int, tail: int) -> bytearray:
+        self.seq += 1
+        seq = self.seq
+        self._sent_ns[seq % _SENT_TIMES] = t_ns
+        age = t_ns - self._arrival_ns if self._top else 0
+        encode_into(self._buf, self.tx_type, flags | self.tagger.flags, state, seq, self._top, t_ns, max(age, 0), tail)
+        self.tagger.sign(self._buf)
+        return self._buf
+
+    # --- receiving ------------------------------------------------------------------------------------
+
+    def receive(self, data: bytes, t_ns: int) -> Packet | None:
+        """Check one datagram that arrived by t_ns [ns]: the packet if it is valid and the newest so far,
+        else None with the reason counted. Never raises on any bytes."""
+        stats = self.stats
+        header, reason = decode_header(data)
+        if header is None:
+            stats.reject(reason)
+            return None
+        if header.type != self.rx_type:
+            stats.reject("type")
+            return None
+        if not self.tagger.verify(data, header.flags):
+            stats.reject("tag")
+            return None
+        payload = decode_payload(data, header)
+        if payload is None:
+            stats.reject("malformed")
+            return None
+        seq = header.seq
+        if seq > self._top or self._top == 0:
+            if self._top == 0:
+                self._first, self._seen = seq, 1
+            else:
+                self._seen = ((self._seen << (seq - self._top)) | 1) & _WINDOW_MASK
+            self._newest(seq, header.sender_time_ns, t_ns)
+        else:
+            behind = self._top - seq
+            if behind >= REPLAY_WINDOW:
+                if header.sender_time_ns <= self._top_time_ns:
+                    stats.reject("replay")
+                    return None
+                stats.restart()  # a later sender time with a far lower seq: the peer began again
+                self._first, self._seen = seq, 1
+                self._unique = 0
+                self._newest(seq, header.sender_time_ns, t_ns)
+            elif self._seen >> behind & 1:
+                stats.duplicate += 1
+                return None
+            else:
+                self._seen |= 1 << behind
+                self._unique += 1
+                stats.reordered += 1
+                stats.sequence(self._first, self._top, self._unique)
+                return None
+        echo = header.echo_seq
+        if 0 < echo <= self.seq and self.seq - echo < _SENT_TIMES:
+            stats.add_rtt(t_ns - int(self._sent_ns[echo % _SENT_TIMES]) - header.echo_age_ns)
+        return Packet(header, payload)
+
+    def _newest(self, seq: int, sender_time_ns: int, t_ns: int) -> None:
+        self._top, self._top_time_ns, self._arrival_ns = seq, sender_time_ns, t_ns
+        self._unique += 1
+        self._received_this_cycle = True
+        self.stats.accepted += 1
+        self.stats.sequence(self._first, self._top, self._unique)
+
+    def end_cycle(self) -> bool:
+        """Close the receiving half of a cycle (for the success rate); whether a new packet came in it."""
+        got = self._received_this_cycle
+        self._received_this_cycle = False
+        self.stats.end_cycle(got)
+        return got
