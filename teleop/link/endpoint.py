@@ -3,8 +3,9 @@
 `poll(t_ns)` drains the socket and returns the newest valid packet of the cycle (or None); `send` stamps,
 signs and sends one packet. Datagrams from any address but the configured peer are counted
 ('foreign_source') and dropped before they are parsed. Nothing blocks and nothing raises on what the network
-delivers; a failed send is counted. No threads. With `peer=None` the endpoint follows the first source whose
-packet is valid (the echo side of `teleop diag link`), and no other afterwards.
+delivers; a failed send is counted. No threads. With `peer=None` (the echo side of `teleop diag link`) any
+source is heard and the endpoint sends to the source of its newest valid packet; a new client's sequence is
+taken as the peer's restart (LinkSession), so with a key only holders of the key are answered.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ class LinkEndpoint:
     def __init__(self, local: tuple[str, int], peer: tuple[str, int] | None, session: LinkSession):
         self.session = session
         self.peer = peer
+        self._follow = peer is None
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._sock.setblocking(False)
@@ -42,12 +44,15 @@ class LinkEndpoint:
     def fileno(self) -> int:
         return self._sock.fileno()
 
-    def poll(self, t_ns: int) -> Packet | None:
+    def poll(self, t_ns: int, end_cycle: bool = True, max_datagrams: int = 1 << 30) -> Packet | None:
         """Drain the socket; the newest valid packet that arrived since the last poll, or None. Ends the
-        session's cycle (success rate). Real-time safe apart from the decoded packet's small objects."""
+        session's cycle (success rate) unless end_cycle is False (a caller polling several times in a cycle
+        ends it itself with session.end_cycle()); with max_datagrams, at most that many are read (an echo
+        side answering each packet reads one at a time). Real-time safe apart from the decoded packet's objects."""
         newest = None
         sock, view, session = self._sock, self._rx_view, self.session
-        while True:
+        follow = self._follow
+        for _ in range(max_datagrams):
             try:
                 n, source = sock.recvfrom_into(view)
             except BlockingIOError:
@@ -55,15 +60,16 @@ class LinkEndpoint:
             except OSError:  # e.g. an ICMP error reported on the socket: counted, the drain goes on
                 self.receive_errors += 1
                 continue
-            if self.peer is not None and source != self.peer:
+            if not follow and source != self.peer:
                 session.stats.reject("foreign_source")
                 continue
             packet = session.receive(bytes(view[:n]), t_ns)
             if packet is not None:
                 newest = packet
-                if self.peer is None:
+                if follow:
                     self.peer = source
-        session.end_cycle()
+        if end_cycle:
+            session.end_cycle()
         return newest
 
     def send_bytes(self, packet: bytes | bytearray) -> bool:

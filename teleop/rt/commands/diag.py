@@ -1,0 +1,15 @@
+"""`teleop diag <what>`: diagnostics. Each entry of DIAG_COMMANDS is a module
+`teleop/rt/commands/diag_<name>.py` exposing register(subparsers), imported when the command line is built."""
+
+from __future__ import annotations
+
+import importlib
+
+DIAG_COMMANDS = ("link",)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("diag", help="diagnostics: " + ", ".join(DIAG_COMMANDS))
+    which = p.add_subparsers(dest="diag", metavar="WHAT", required=True)
+    for name in DIAG_COMMANDS:
+        importlib.import_module(f"teleop.rt.commands.diag_{name}").register(which)
