@@ -10,6 +10,7 @@ from __future__ import annotations
 import hmac
 import os
 import stat
+import struct
 import zlib
 from pathlib import Path
 
@@ -18,6 +19,7 @@ from teleop.link.packets import FLAG_HMAC, TAG_BYTES
 
 MIN_KEY_BYTES = 16
 _ZERO_PAD = bytes(TAG_BYTES - 4)
+_CRC = struct.Struct("<I12x")
 
 
 def load_key(path: Path | str) -> bytes:
@@ -62,8 +64,12 @@ class Tagger:
 
     def sign(self, buf: bytearray) -> None:
         """Write the tag of buf[:-TAG_BYTES] into its last TAG_BYTES."""
-        body = memoryview(buf)[:-TAG_BYTES]
-        buf[-TAG_BYTES:] = self._tag(body)
+        n = len(buf) - TAG_BYTES
+        with memoryview(buf) as view:
+            if self._key is None:
+                _CRC.pack_into(buf, n, zlib.crc32(view[:n]))
+            else:
+                buf[n:] = hmac.digest(self._key, view[:n], "sha256")[:TAG_BYTES]
 
     def verify(self, data: bytes, flags: int) -> bool:
         """Whether the packet's tag is the one this side would make (and of the same kind: a keyed side

@@ -13,7 +13,8 @@ Every packet is fixed size and little-endian: a 32-byte header, the payload of i
   tag     16 bytes: HMAC-SHA256 of everything before it, truncated (FLAG_HMAC), or CRC-32 u32 + 12 zero bytes
 
 `state` is the sender's view of the link (the freshness stage code), so each side can show the other's.
-Decoding never raises: `decode` returns None and names a reason; the floats of a decoded packet are
+Sending is two steps: pack (header and payload, once the values are known), then stamp (seq, echo, times)
+and sign just before the send. Decoding never raises: `decode` returns None and names a reason; the floats of a decoded packet are
 read-only views of its bytes (no copy).
 """
 
@@ -34,13 +35,11 @@ KNOWN_FLAGS = FLAG_HMAC | FLAG_PSI
 
 HEADER = struct.Struct("<2sBBBBHIIQII")
 COMMAND_FLOATS, FEEDBACK_FLOATS = 14, 20
-COMMAND_TAIL = struct.Struct("<B7x")  # engage, after the floats
-FEEDBACK_TAIL = struct.Struct("<I4x")  # status, after the floats
 COMMAND_BODY = struct.Struct(f"<{COMMAND_FLOATS}dB7x")  # the payload read at once, for the checks
 FEEDBACK_BODY = struct.Struct(f"<{FEEDBACK_FLOATS}dI4x")
 TAG_BYTES = 16
-COMMAND_SIZE = HEADER.size + 8 * COMMAND_FLOATS + COMMAND_TAIL.size + TAG_BYTES
-FEEDBACK_SIZE = HEADER.size + 8 * FEEDBACK_FLOATS + FEEDBACK_TAIL.size + TAG_BYTES
+COMMAND_SIZE = HEADER.size + COMMAND_BODY.size + TAG_BYTES
+FEEDBACK_SIZE = HEADER.size + FEEDBACK_BODY.size + TAG_BYTES
 SIZES = {TYPE_COMMAND: COMMAND_SIZE, TYPE_FEEDBACK: FEEDBACK_SIZE}
 ECHO_AGE_MAX_NS = 2**32 - 1
 QUAT_NORM_TOLERANCE = 1e-6  # |q|^2 of a sent orientation is 1 within this, else the packet is malformed
@@ -88,43 +87,34 @@ class Packet(NamedTuple):
     payload: Command | Feedback
 
 
-def payload_floats(buf: bytearray, kind: int) -> np.ndarray:
-    """A writable view of the payload's floats in a packet buffer of `kind` (filled by *_floats)."""
-    n = COMMAND_FLOATS if kind == TYPE_COMMAND else FEEDBACK_FLOATS
-    return np.frombuffer(buf, dtype="<f8", count=n, offset=HEADER.size)
+COMMAND_PACK = struct.Struct(HEADER.format + f"{COMMAND_FLOATS}dB7x")  # header and payload, before the tag
+FEEDBACK_PACK = struct.Struct(HEADER.format + f"{FEEDBACK_FLOATS}dI4x")
+STAMP = struct.Struct("<IIQI")  # seq, echo_seq, sender_time_ns, echo_age_ns: written last, just before the tag
+STAMP_OFFSET = 8
 
 
-def encode_into(buf: bytearray, kind: int, flags: int, state: int, seq: int, echo_seq: int, sender_time_ns: int,
-                echo_age_ns: int, tail: int) -> None:
-    """Header and the tail (engage or status) into `buf`, whose floats were written through payload_floats;
-    the tag is the caller's (auth.Tagger.sign). Real-time safe: no allocation beyond the struct calls."""
-    HEADER.pack_into(buf, 0, MAGIC, VERSION, kind, flags, state, 0, seq, echo_seq, sender_time_ns,
-                     min(echo_age_ns, ECHO_AGE_MAX_NS), 0)
-    if kind == TYPE_COMMAND:
-        COMMAND_TAIL.pack_into(buf, HEADER.size + 8 * COMMAND_FLOATS, tail)
-    else:
-        FEEDBACK_TAIL.pack_into(buf, HEADER.size + 8 * FEEDBACK_FLOATS, tail)
+def pack_command(buf: bytearray, flags: int, state: int, p_master_m, quat_master, v_master_m_s, omega_master_rad_s,
+                 psi_rad: float | None, engage: bool) -> None:
+    """Header (without its stamp) and command payload into buf (COMMAND_SIZE); psi None is sent as 0
+    without FLAG_PSI. Arrays are numpy (3,)/(4,)/(3,)/(3,). Real-time safe: one struct call."""
+    COMMAND_PACK.pack_into(buf, 0, MAGIC, VERSION, TYPE_COMMAND, flags | (FLAG_PSI if psi_rad is not None else 0),
+                           state, 0, 0, 0, 0, 0, 0, *p_master_m.tolist(), *quat_master.tolist(),
+                           *v_master_m_s.tolist(), *omega_master_rad_s.tolist(),
+                           0.0 if psi_rad is None else psi_rad, 1 if engage else 0)
 
 
-def command_floats(p_master_m, quat_master, v_master_m_s, omega_master_rad_s, psi_rad: float | None,
-                   out: np.ndarray) -> np.ndarray:
-    """The command's floats in wire order into out (14,); psi None is sent as 0 without FLAG_PSI."""
-    out[0:3] = p_master_m
-    out[3:7] = quat_master
-    out[7:10] = v_master_m_s
-    out[10:13] = omega_master_rad_s
-    out[13] = 0.0 if psi_rad is None else psi_rad
-    return out
+def pack_feedback(buf: bytearray, flags: int, state: int, wrench_n, p_tool_m, quat_tool, p_compliant_m,
+                  quat_compliant, status: int) -> None:
+    """Header (without its stamp) and feedback payload into buf (FEEDBACK_SIZE). Real-time safe."""
+    FEEDBACK_PACK.pack_into(buf, 0, MAGIC, VERSION, TYPE_FEEDBACK, flags, state, 0, 0, 0, 0, 0, 0,
+                            *wrench_n.tolist(), *p_tool_m.tolist(), *quat_tool.tolist(), *p_compliant_m.tolist(),
+                            *quat_compliant.tolist(), status)
 
 
-def feedback_floats(wrench_n, p_tool_m, quat_tool, p_compliant_m, quat_compliant, out: np.ndarray) -> np.ndarray:
-    """The feedback's floats in wire order into out (20,)."""
-    out[0:6] = wrench_n
-    out[6:9] = p_tool_m
-    out[9:13] = quat_tool
-    out[13:16] = p_compliant_m
-    out[16:20] = quat_compliant
-    return out
+def stamp_into(buf: bytearray, seq: int, echo_seq: int, sender_time_ns: int, echo_age_ns: int) -> None:
+    """The header's stamp: written after the payload so that the sender time is as close to the send as the
+    tag allows (the round trip then holds only the tag and the system call of each side, not the packing)."""
+    STAMP.pack_into(buf, STAMP_OFFSET, seq, echo_seq, sender_time_ns, min(echo_age_ns, ECHO_AGE_MAX_NS))
 
 
 def decode_header(data: bytes) -> tuple[Header | None, str]:

@@ -16,17 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from teleop.link.auth import Tagger
-from teleop.link.packets import (
-    FLAG_PSI,
-    SIZES,
-    Packet,
-    command_floats,
-    decode_header,
-    decode_payload,
-    encode_into,
-    feedback_floats,
-    payload_floats,
-)
+from teleop.link.packets import SIZES, Packet, decode_header, decode_payload, pack_command, pack_feedback, stamp_into
 from teleop.link.stats import LinkStats
 
 REPLAY_WINDOW = 64  # seqs behind the newest that are still told apart (reordered or duplicate)
@@ -42,7 +32,6 @@ class LinkSession:
         self.tagger = tagger or Tagger()
         self.stats = LinkStats()
         self._buf = bytearray(SIZES[tx_type])
-        self._floats = payload_floats(self._buf, tx_type)  # written in place, no copy
         self._sent_ns = np.zeros(_SENT_TIMES, dtype=np.int64)
         self.seq = 0  # of the last packet sent
         self._top = 0  # newest seq received (0: none)
@@ -53,29 +42,44 @@ class LinkSession:
         self._arrival_ns = 0  # of the newest packet, for the echo
         self._received_this_cycle = False
 
-    # --- sending --------------------------------------------------------------------------------------
+    # --- sending: pack once the values are known, stamp and sign just before the send ----------------
 
-    def encode_command(self, t_ns: int, state: int, p_master_m, quat_master, v_master_m_s, omega_master_rad_s,
-                       psi_rad: float | None, engage: bool) -> bytearray:
-        """The next command packet, stamped at t_ns [ns] and signed (a buffer reused by the next call). Poses
-        and twist in the master base frame, psi [rad] or None (the slave keeps its own)."""
-        command_floats(p_master_m, quat_master, v_master_m_s, omega_master_rad_s, psi_rad, self._floats)
-        return self._finish(t_ns, state, FLAG_PSI if psi_rad is not None else 0, int(engage))
+    def pack_command(self, state: int, p_master_m, quat_master, v_master_m_s, omega_master_rad_s,
+                     psi_rad: float | None, engage: bool) -> None:
+        """The next command's payload (poses and twist in the master base frame, psi [rad] or None: the slave
+        keeps its own); send it with stamp()."""
+        pack_command(self._buf, self.tagger.flags, state, p_master_m, quat_master, v_master_m_s, omega_master_rad_s,
+                     psi_rad, engage)
 
-    def encode_feedback(self, t_ns: int, state: int, wrench_n, p_tool_m, quat_tool, p_compliant_m, quat_compliant,
-                        status: int) -> bytearray:
-        """The next feedback packet, stamped at t_ns [ns] and signed (a buffer reused by the next call)."""
-        feedback_floats(wrench_n, p_tool_m, quat_tool, p_compliant_m, quat_compliant, self._floats)
-        return self._finish(t_ns, state, 0, status)
+    def pack_feedback(self, state: int, wrench_n, p_tool_m, quat_tool, p_compliant_m, quat_compliant,
+                      status: int) -> None:
+        """The next feedback's payload (wrench in the master base frame, poses in the slave's); send it with
+        stamp()."""
+        pack_feedback(self._buf, self.tagger.flags, state, wrench_n, p_tool_m, quat_tool, p_compliant_m,
+                      quat_compliant, status)
 
-    def _finish(self, t_ns: int, state: int, flags: int, tail: int) -> bytearray:
+    def stamp(self, t_ns: int) -> bytearray:
+        """The packed packet with the next seq, the echo of the peer's newest and the send time t_ns [ns],
+        signed: the buffer to send (reused by the next pack)."""
         self.seq += 1
         seq = self.seq
         self._sent_ns[seq % _SENT_TIMES] = t_ns
         age = t_ns - self._arrival_ns if self._top else 0
-        encode_into(self._buf, self.tx_type, flags | self.tagger.flags, state, seq, self._top, t_ns, max(age, 0), tail)
+        stamp_into(self._buf, seq, self._top, t_ns, age if age > 0 else 0)
         self.tagger.sign(self._buf)
         return self._buf
+
+    def encode_command(self, t_ns: int, state: int, p_master_m, quat_master, v_master_m_s, omega_master_rad_s,
+                       psi_rad: float | None, engage: bool) -> bytearray:
+        """pack_command and stamp at t_ns in one call."""
+        self.pack_command(state, p_master_m, quat_master, v_master_m_s, omega_master_rad_s, psi_rad, engage)
+        return self.stamp(t_ns)
+
+    def encode_feedback(self, t_ns: int, state: int, wrench_n, p_tool_m, quat_tool, p_compliant_m, quat_compliant,
+                        status: int) -> bytearray:
+        """pack_feedback and stamp at t_ns in one call."""
+        self.pack_feedback(state, wrench_n, p_tool_m, quat_tool, p_compliant_m, quat_compliant, status)
+        return self.stamp(t_ns)
 
     # --- receiving ------------------------------------------------------------------------------------
 

@@ -40,10 +40,11 @@ def probe(endpoint: LinkEndpoint, n_cycles: int, period_ns: int) -> dict:
     rtt_before = session.stats.rtt_count
     t0 = time.monotonic_ns()
     for k in range(n_cycles):
+        session.pack_command(0, _P, _Q, _P, _P, None, False)
         t_send = time.monotonic_ns()
         # a reply has a whole period, even in a cycle that starts late (a descheduled process catching up)
         deadline = max(t0 + (k + 1) * period_ns, t_send + period_ns)
-        endpoint.send_bytes(session.encode_command(t_send, 0, _P, _Q, _P, _P, None, False))
+        endpoint.send_bytes(session.stamp(t_send))
         seq = session.seq
         while True:
             now = time.monotonic_ns()
@@ -100,5 +101,6 @@ def serve_once(endpoint: LinkEndpoint) -> int:
             if not select.select((endpoint.fileno(),), (), (), 0)[0]:
                 return answered
             continue
-        endpoint.send_bytes(session.encode_feedback(time.monotonic_ns(), 0, _W, _P, _Q, _P, _Q, 0))
+        session.pack_feedback(0, _W, _P, _Q, _P, _Q, 0)
+        endpoint.send_bytes(session.stamp(time.monotonic_ns()))
         answered += 1
