@@ -77,6 +77,7 @@ class ImpairmentProxy:
         self.client: tuple[str, int] | None = None
         self.counts = {"to_server": DirectionCounts(), "to_client": DirectionCounts()}
         self.foreign = 0
+        self.no_client = 0  # server datagrams dropped before any client had sent
         self.send_errors = 0
         self._queue: list = []  # (due_ns, order, direction, index, data, intact)
         self._order = 0
@@ -85,7 +86,7 @@ class ImpairmentProxy:
     def report(self) -> dict:
         return {"listen": f"{self.address[0]}:{self.address[1]}", "forward": f"{self.forward[0]}:{self.forward[1]}",
                 "client": None if self.client is None else f"{self.client[0]}:{self.client[1]}",
-                "foreign": self.foreign, "send_errors": self.send_errors, "in_flight": self.in_flight(),
+                "foreign": self.foreign, "no_client": self.no_client, "send_errors": self.send_errors, "in_flight": self.in_flight(),
                 **{d: c.as_dict() for d, c in self.counts.items()}}
 
     def in_flight(self) -> int:
@@ -120,6 +121,9 @@ class ImpairmentProxy:
                 self.send_errors += 1  # an ICMP error of an earlier send
                 continue
             if source == self.forward:
+                if self.client is None:
+                    self.no_client += 1
+                    continue
                 direction = "to_client"
             elif self.client is None or source == self.client:
                 self.client = source

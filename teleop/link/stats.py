@@ -52,6 +52,16 @@ class LinkStats:
         self.restarts += 1
 
     @property
+    def first_seq(self) -> int:
+        """The first seq received of the current sequence (0: none yet); seqs before it are not counted lost."""
+        return self._first_seq
+
+    @property
+    def newest_seq(self) -> int:
+        """The newest seq received (0: none yet); seqs after it are not counted lost (not known yet)."""
+        return self._top_seq
+
+    @property
     def lost(self) -> int:
         """Seqs up to the newest that never arrived intact (a reordered arrival is not lost)."""
         expected = self._top_seq - self._first_seq + 1 if self._top_seq else 0
@@ -63,9 +73,13 @@ class LinkStats:
         n = min(self.cycles, SUCCESS_WINDOW_CYCLES)
         return self._window_sum / n if n else 0.0
 
+    def rtt_ns(self) -> np.ndarray:
+        """The newest round trips [ns] (at most RTT_SAMPLES; in arrival order until the ring wraps), a copy."""
+        return self._rtt_ns[:min(self.rtt_count, RTT_SAMPLES)].copy()
+
     def rtt_us(self) -> np.ndarray:
-        """The newest round trips [us] (at most RTT_SAMPLES)."""
-        return self._rtt_ns[:min(self.rtt_count, RTT_SAMPLES)] * 1e-3
+        """rtt_ns in [us]."""
+        return self.rtt_ns() * 1e-3
 
     def summary(self) -> dict:
         rtt = self.rtt_us()
