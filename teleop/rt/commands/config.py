@@ -21,11 +21,11 @@ def register(sub) -> None:
     p = sub.add_parser("config", help="check a config file or describe the keys of a side")
     verbs = p.add_subparsers(dest="verb", required=True)
     check = verbs.add_parser("check", help="load and validate a config (and its URDF); exit 2 if invalid")
-    check.add_argument("side", choices=sorted(SIDES))
+    check.add_argument("side", choices=sorted(SIDES) + ["link"])
     check.add_argument("path", type=Path)
-    check.add_argument("--json", action="store_true")
-    desc = verbs.add_parser("describe", help="every key of a config (master, slave, sim) with its type and range")
-    desc.add_argument("side", choices=sorted(SIDES) + ["sim"])
+    check.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    desc = verbs.add_parser("describe", help="every key of a config (master, slave, sim, link) with its type and range")
+    desc.add_argument("side", choices=sorted(SIDES) + ["sim", "link"])
     p.set_defaults(func=run)
 
 
@@ -35,11 +35,17 @@ def run(args) -> int:
             from teleop.sim_hw.sim_config import SimConfig
 
             cls = SimConfig
+        elif args.side == "link":
+            from teleop.link.config import LinkConfig
+
+            cls = LinkConfig
         else:
             cls = SIDES[args.side][0]
         for key, tp, text in describe(cls):
             print(f"{key:48s} {tp:10s} {text}")
         return 0
+    if args.side == "link":
+        return _check_link(args)
     _, loader, model_of = SIDES[args.side]
     cfg = loader(args.path)
     model = model_of(cfg)
@@ -56,4 +62,18 @@ def run(args) -> int:
     else:
         print(f"{args.path}: valid {args.side} config, {len(summary['joints'])} joints, "
               f"model {Path(cfg.robot.urdf).name} ({summary['mass_kg']} kg)")
+    return 0
+
+
+def _check_link(args) -> int:
+    from teleop.rt.config import load_link_config
+
+    cfg = load_link_config(args.path)
+    summary = {"side": "link", "path": str(args.path), "master": vars(cfg.master), "slave": vars(cfg.slave),
+               "tag": "hmac-sha256" if cfg.key_file else "crc32", "valid": True}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{args.path}: valid link config, master {cfg.master.bind} -> {cfg.master.peer}, slave "
+              f"{cfg.slave.bind} -> {cfg.slave.peer}, tag {summary['tag']}")
     return 0
