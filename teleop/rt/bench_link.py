@@ -12,12 +12,14 @@ costs several times its hot cost, for both kinds alike. Budget (DESIGN.md sectio
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import select
 import socket
 import time
 
 import numpy as np
 
+from teleop.link.auth import Tagger
 from teleop.link.endpoint import LinkEndpoint
 from teleop.link.packets import COMMAND_SIZE, FEEDBACK_SIZE, TYPE_COMMAND, TYPE_FEEDBACK
 from teleop.link.session import LinkSession
@@ -30,9 +32,9 @@ _P = np.zeros(3)
 _Q = np.array((1.0, 0.0, 0.0, 0.0))
 
 
-def _echo_process(pipe) -> None:
+def _echo_process(pipe, tagger: Tagger) -> None:
     """The echo side: our endpoint answering commands, a raw socket answering datagrams, until told to stop."""
-    with LinkEndpoint((LOOPBACK, 0), None, LinkSession(TYPE_FEEDBACK, TYPE_COMMAND)) as endpoint, \
+    with LinkEndpoint((LOOPBACK, 0), None, LinkSession(TYPE_FEEDBACK, TYPE_COMMAND, tagger)) as endpoint, \
             socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
         raw.bind((LOOPBACK, 0))
         raw.setblocking(False)
@@ -99,16 +101,18 @@ def _link_ping(endpoint: LinkEndpoint, deadline: int, r: _Pinger) -> None:
     session.end_cycle()
 
 
-def run(seconds: float) -> dict:
+def run(seconds: float, hmac: bool = False) -> dict:
+    """The measurement; with hmac, both sides sign with HMAC-SHA256 (a random key for the run), else CRC-32."""
     n = int(round(seconds * 1e9 / PERIOD_NS))
+    tagger = Tagger(os.urandom(32) if hmac else None)
     ctx = mp.get_context("fork")
     parent_end, child_end = ctx.Pipe()
-    echo = ctx.Process(target=_echo_process, args=(child_end,), daemon=True)
+    echo = ctx.Process(target=_echo_process, args=(child_end, tagger), daemon=True)
     echo.start()
     raw_r, link_r = _Pinger(n), _Pinger(n)
     try:
         link_address, raw_address = parent_end.recv()
-        with LinkEndpoint((LOOPBACK, 0), link_address, LinkSession(TYPE_COMMAND, TYPE_FEEDBACK)) as endpoint, \
+        with LinkEndpoint((LOOPBACK, 0), link_address, LinkSession(TYPE_COMMAND, TYPE_FEEDBACK, tagger)) as endpoint, \
                 socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
             raw.bind((LOOPBACK, 0))
             raw.setblocking(False)
@@ -152,7 +156,7 @@ def run(seconds: float) -> dict:
     ratio = round(rtt_p50 / raw_p50, 3) if rtt_p50 and raw_p50 else None
     lost_link, lost_raw = n - link_answered, n - raw_answered
     lost = lost_link + lost_raw
-    return {"seconds": seconds, "cycles": n, "packet_bytes": [COMMAND_SIZE, FEEDBACK_SIZE],
+    return {"seconds": seconds, "cycles": n, "tag": "hmac-sha256" if hmac else "crc32", "packet_bytes": [COMMAND_SIZE, FEEDBACK_SIZE],
             "rtt_p50_us": rtt_p50, "rtt_p99_us": pct(link_rtt, 99), "rtt_max_us": pct(link_rtt, 100),
             "raw_udp_rtt_p50_us": raw_p50, "raw_udp_rtt_p99_us": pct(raw_rtt, 99),
             "raw_udp_rtt_max_us": pct(raw_rtt, 100), "ratio_p50": ratio, "lost": lost, "lost_link": lost_link,
