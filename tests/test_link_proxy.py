@@ -101,8 +101,7 @@ def proxy_setup():
         line = proxy.stderr.readline()
         assert "listening on 127.0.0.1:" in line, line + proxy.stderr.read()
         proxy_address = ("127.0.0.1", int(line.split("listening on 127.0.0.1:")[1].split(",")[0]))
-        slave.peer = proxy_address
-        slave._follow = False
+        slave.set_peer(proxy_address)
         master = LinkEndpoint(("127.0.0.1", 0), proxy_address, LinkSession(TYPE_COMMAND, TYPE_FEEDBACK))
         yield master, slave, proxy
     finally:

@@ -70,8 +70,8 @@ def test_rtt_from_the_echo_equals_the_round_trip_on_a_virtual_clock(key):
     virtual time the round trip took without the slave's hold between arrival and reply."""
     master_s, slave_s = make_pair(key)
     with LinkEndpoint(LOOPBACK, None, master_s) as master, LinkEndpoint(LOOPBACK, None, slave_s) as slave:
-        master.peer, slave.peer = slave.local, master.local
-        master._follow = slave._follow = False
+        master.set_peer(slave.local)
+        slave.set_peer(master.local)
         rng = np.random.default_rng(7)
         expected = []
         t = 0
@@ -105,8 +105,8 @@ def test_endpoint_drains_keeps_the_newest_and_hears_only_its_peer():
     master_s, slave_s = make_pair(None)
     with LinkEndpoint(LOOPBACK, None, slave_s) as slave, LinkEndpoint(LOOPBACK, None, master_s) as master, \
             socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as stranger:
-        slave.peer, slave._follow = master.local, False
-        master.peer, master._follow = slave.local, False
+        slave.set_peer(master.local)
+        master.set_peer(slave.local)
         stranger.bind(LOOPBACK)
         rng = np.random.default_rng(3)
         intruder = LinkSession(TYPE_COMMAND, TYPE_FEEDBACK)  # valid packets, wrong source

@@ -37,6 +37,10 @@ class LinkEndpoint:
         self.send_errors = 0
         self.receive_errors = 0
 
+    def set_peer(self, peer: tuple[str, int]) -> None:
+        """From now on hear only `peer` and send to it (e.g. once a proxy's address is known)."""
+        self.peer, self._follow = peer, False
+
     @property
     def stats(self):
         return self.session.stats
