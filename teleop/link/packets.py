@@ -142,28 +142,23 @@ def decode_header(data: bytes) -> tuple[Header | None, str]:
 
 def decode_payload(data: bytes, header: Header) -> Command | Feedback | None:
     """The payload of a packet whose header and tag were checked; None if its values are not valid
-    (non-finite, an orientation not of unit norm, an engage byte other than 0 or 1)."""
+    (non-finite, an orientation not of unit norm, an engage byte other than 0 or 1). Finiteness is checked
+    on the floats' sum, so a sum that overflows fails too: magnitudes near 1e308 are no pose or wrench."""
     off = HEADER.size
     if header.type == TYPE_COMMAND:
         t = COMMAND_BODY.unpack_from(data, off)
-        if t[14] > 1 or not _finite(t, COMMAND_FLOATS) or not _unit(t, 3):
+        s = sum(t[:COMMAND_FLOATS])  # a nan or inf in any makes s - s nan
+        w, x, y, z = t[3:7]
+        if t[14] > 1 or s - s != 0.0 or abs(w * w + x * x + y * y + z * z - 1.0) > QUAT_NORM_TOLERANCE:
             return None
         v = np.frombuffer(data, dtype="<f8", count=COMMAND_FLOATS, offset=off)
         return Command(v[0:3], v[3:7], t[13] if header.flags & FLAG_PSI else None, t[14] == 1, v[7:13])
     t = FEEDBACK_BODY.unpack_from(data, off)
-    if not _finite(t, FEEDBACK_FLOATS) or not (_unit(t, 9) and _unit(t, 16)):
+    s = sum(t[:FEEDBACK_FLOATS])
+    w, x, y, z, a, b, c, d = t[9:13] + t[16:20]
+    if (s - s != 0.0 or abs(w * w + x * x + y * y + z * z - 1.0) > QUAT_NORM_TOLERANCE
+            or abs(a * a + b * b + c * c + d * d - 1.0) > QUAT_NORM_TOLERANCE):
         return None
     v = np.frombuffer(data, dtype="<f8", count=FEEDBACK_FLOATS, offset=off)
     return Feedback(v[0:6], v[6:9], v[9:13], v[13:16], v[16:20], t[20])
 
-
-def _finite(values: tuple, n: int) -> bool:
-    """All of values[:n] finite, checked on their sum (a nan or inf in any makes s - s nan). A sum that
-    overflows also fails: magnitudes near 1e308 are no pose or wrench."""
-    s = sum(values[:n])
-    return s - s == 0.0
-
-
-def _unit(values: tuple, i: int) -> bool:
-    w, x, y, z = values[i:i + 4]
-    return abs(w * w + x * x + y * y + z * z - 1.0) <= QUAT_NORM_TOLERANCE

@@ -13,8 +13,6 @@ With a key a replayed packet cannot pass for a restart (its sender time is the o
 
 from __future__ import annotations
 
-import numpy as np
-
 from teleop.link.auth import Tagger
 from teleop.link.packets import SIZES, Packet, decode_header, decode_payload, pack_command, pack_feedback, stamp_into
 from teleop.link.stats import LinkStats
@@ -32,7 +30,7 @@ class LinkSession:
         self.tagger = tagger or Tagger()
         self.stats = LinkStats()
         self._buf = bytearray(SIZES[tx_type])
-        self._sent_ns = np.zeros(_SENT_TIMES, dtype=np.int64)
+        self._sent_ns = [0] * _SENT_TIMES
         self.seq = 0  # of the last packet sent
         self._top = 0  # newest seq received (0: none)
         self._top_time_ns = 0
@@ -129,7 +127,7 @@ class LinkSession:
                 return None
         echo = header.echo_seq
         if 0 < echo <= self.seq and self.seq - echo < _SENT_TIMES:
-            stats.add_rtt(t_ns - int(self._sent_ns[echo % _SENT_TIMES]) - header.echo_age_ns)
+            stats.add_rtt(t_ns - self._sent_ns[echo % _SENT_TIMES] - header.echo_age_ns)
         return Packet(header, payload)
 
     def _newest(self, seq: int, sender_time_ns: int, t_ns: int) -> None:

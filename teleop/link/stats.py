@@ -3,6 +3,8 @@ duplicate, rejected by reason, and the round trip from the peer's echo."""
 
 from __future__ import annotations
 
+from array import array
+
 import numpy as np
 
 SUCCESS_WINDOW_CYCLES = 100
@@ -20,9 +22,10 @@ class LinkStats:
         self.restarts = 0  # the peer began a new sequence (a restarted process)
         self.rejected = dict.fromkeys(REJECT_REASONS, 0)
         self.cycles = 0
-        self._window = np.zeros(SUCCESS_WINDOW_CYCLES, dtype=np.bool_)
+        # plain buffers, not numpy: a Python int written into them costs a third of a numpy scalar write
+        self._window = bytearray(SUCCESS_WINDOW_CYCLES)
         self._window_sum = 0
-        self._rtt_ns = np.zeros(RTT_SAMPLES, dtype=np.int64)
+        self._rtt_ns = array("q", bytes(8 * RTT_SAMPLES))
         self.rtt_count = 0
         self._lost_before = 0  # lost in earlier sequences of a restarted peer
         self._first_seq = 0
@@ -35,8 +38,9 @@ class LinkStats:
     def end_cycle(self, received: bool) -> None:
         """One control cycle ended; `received`: a new valid packet arrived in it."""
         i = self.cycles % SUCCESS_WINDOW_CYCLES
-        self._window_sum += int(received) - int(self._window[i])
-        self._window[i] = received
+        got = 1 if received else 0
+        self._window_sum += got - self._window[i]
+        self._window[i] = got
         self.cycles += 1
 
     def add_rtt(self, rtt_ns: int) -> None:
@@ -75,7 +79,7 @@ class LinkStats:
 
     def rtt_ns(self) -> np.ndarray:
         """The newest round trips [ns] (at most RTT_SAMPLES; in arrival order until the ring wraps), a copy."""
-        return self._rtt_ns[:min(self.rtt_count, RTT_SAMPLES)].copy()
+        return np.array(self._rtt_ns[:min(self.rtt_count, RTT_SAMPLES)], dtype=np.int64)
 
     def rtt_us(self) -> np.ndarray:
         """rtt_ns in [us]."""
