@@ -57,23 +57,21 @@ class Tagger:
     def keyed(self) -> bool:
         return self._key is not None
 
-    def _tag(self, body) -> bytes:
-        if self._key is not None:
-            return hmac.digest(self._key, body, "sha256")[:TAG_BYTES]
-        return zlib.crc32(body).to_bytes(4, "little") + _ZERO_PAD
-
     def sign(self, buf: bytearray) -> None:
         """Write the tag of buf[:-TAG_BYTES] into its last TAG_BYTES."""
         n = len(buf) - TAG_BYTES
-        with memoryview(buf) as view:
-            if self._key is None:
-                _CRC.pack_into(buf, n, zlib.crc32(view[:n]))
-            else:
-                buf[n:] = hmac.digest(self._key, view[:n], "sha256")[:TAG_BYTES]
+        if self._key is None:
+            _CRC.pack_into(buf, n, zlib.crc32(memoryview(buf)[:n]))
+        else:
+            buf[n:] = hmac.digest(self._key, memoryview(buf)[:n], "sha256")[:TAG_BYTES]
 
-    def verify(self, data: bytes, flags: int) -> bool:
-        """Whether the packet's tag is the one this side would make (and of the same kind: a keyed side
-        refuses CRC packets, a keyless one HMAC packets)."""
+    def verify_unpacked(self, data: bytes, flags: int, crc: int, pad: bytes) -> bool:
+        """Whether the packet's tag is the one this side would make, and of the same kind (a keyed side refuses
+        CRC packets, a keyless one HMAC packets). crc, pad: the tag's first 4 bytes as an integer and the other
+        12, from the packet's unpacking."""
         if (flags & FLAG_HMAC) != self.flags:
             return False
-        return hmac.compare_digest(self._tag(memoryview(data)[:-TAG_BYTES]), data[-TAG_BYTES:])
+        n = len(data) - TAG_BYTES
+        if self._key is None:
+            return crc == zlib.crc32(memoryview(data)[:n]) and pad == _ZERO_PAD
+        return hmac.compare_digest(hmac.digest(self._key, memoryview(data)[:n], "sha256")[:TAG_BYTES], data[n:])

@@ -89,6 +89,9 @@ class Packet(NamedTuple):
 
 COMMAND_PACK = struct.Struct(HEADER.format + f"{COMMAND_FLOATS}dB7x")  # header and payload, before the tag
 FEEDBACK_PACK = struct.Struct(HEADER.format + f"{FEEDBACK_FLOATS}dI4x")
+# a whole packet read at once, the tag as CRC-32 + padding (an HMAC tag is compared as bytes)
+COMMAND_UNPACK = struct.Struct(COMMAND_PACK.format + "I12s")
+FEEDBACK_UNPACK = struct.Struct(FEEDBACK_PACK.format + "I12s")
 STAMP = struct.Struct("<IIQI")  # seq, echo_seq, sender_time_ns, echo_age_ns: written last, just before the tag
 STAMP_OFFSET = 8
 
@@ -140,25 +143,48 @@ def decode_header(data: bytes) -> tuple[Header | None, str]:
     return Header(kind, flags, state, seq, echo_seq, t_ns, age_ns), ""
 
 
-def decode_payload(data: bytes, header: Header) -> Command | Feedback | None:
-    """The payload of a packet whose header and tag were checked; None if its values are not valid
-    (non-finite, an orientation not of unit norm, an engage byte other than 0 or 1). Finiteness is checked
-    on the floats' sum, so a sum that overflows fails too: magnitudes near 1e308 are no pose or wrench."""
+def decode(data: bytes, rx_type: int, tagger) -> tuple[Header | None, Command | Feedback | None, str]:
+    """(header, payload, "") of a valid packet of rx_type whose tag `tagger` (auth.Tagger) accepts, or
+    (None, None, reason): 'short', 'oversized', 'magic', 'version', 'type', 'malformed', 'tag'. Checks in that
+    order (the tag before the values: a corrupted packet is 'tag', a well-signed bad one 'malformed'). The
+    common case is one struct call; never raises."""
+    if rx_type == TYPE_COMMAND:
+        if len(data) != COMMAND_SIZE or data[:4] != _COMMAND_PREFIX:
+            return _classify(data, rx_type)
+        t = COMMAND_UNPACK.unpack_from(data)
+    else:
+        if len(data) != FEEDBACK_SIZE or data[:4] != _FEEDBACK_PREFIX:
+            return _classify(data, rx_type)
+        t = FEEDBACK_UNPACK.unpack_from(data)
+    flags = t[3]
+    if flags & ~KNOWN_FLAGS or t[5] or t[10] or t[6] == 0:
+        return None, None, "malformed"
+    if not tagger.verify_unpacked(data, flags, t[-2], t[-1]):
+        return None, None, "tag"
+    header = Header(rx_type, flags, t[4], t[6], t[7], t[8], t[9])
     off = HEADER.size
-    if header.type == TYPE_COMMAND:
-        t = COMMAND_BODY.unpack_from(data, off)
-        s = sum(t[:COMMAND_FLOATS])  # a nan or inf in any makes s - s nan
-        w, x, y, z = t[3:7]
-        if t[14] > 1 or s - s != 0.0 or abs(w * w + x * x + y * y + z * z - 1.0) > QUAT_NORM_TOLERANCE:
-            return None
-        v = np.frombuffer(data, dtype="<f8", count=COMMAND_FLOATS, offset=off)
-        return Command(v[0:3], v[3:7], t[13] if header.flags & FLAG_PSI else None, t[14] == 1, v[7:13])
-    t = FEEDBACK_BODY.unpack_from(data, off)
-    s = sum(t[:FEEDBACK_FLOATS])
-    w, x, y, z, a, b, c, d = t[9:13] + t[16:20]
+    if rx_type == TYPE_COMMAND:
+        s = sum(t[11:25])  # a nan or inf in any makes s - s nan
+        w, x, y, z = t[14:18]
+        if t[25] > 1 or s - s != 0.0 or abs(w * w + x * x + y * y + z * z - 1.0) > QUAT_NORM_TOLERANCE:
+            return None, None, "malformed"
+        v = np.frombuffer(data, _F8, COMMAND_FLOATS, off)  # positional: half the cost of keywords
+        return header, Command(v[0:3], v[3:7], t[24] if flags & FLAG_PSI else None, t[25] == 1, v[7:13]), ""
+    s = sum(t[11:31])
+    w, x, y, z, a, b, c, d = t[20:24] + t[27:31]
     if (s - s != 0.0 or abs(w * w + x * x + y * y + z * z - 1.0) > QUAT_NORM_TOLERANCE
             or abs(a * a + b * b + c * c + d * d - 1.0) > QUAT_NORM_TOLERANCE):
-        return None
-    v = np.frombuffer(data, dtype="<f8", count=FEEDBACK_FLOATS, offset=off)
-    return Feedback(v[0:6], v[6:9], v[9:13], v[13:16], v[16:20], t[20])
+        return None, None, "malformed"
+    v = np.frombuffer(data, _F8, FEEDBACK_FLOATS, off)
+    return header, Feedback(v[0:6], v[6:9], v[9:13], v[13:16], v[16:20], t[31]), ""
 
+
+_F8 = np.dtype("<f8")
+_COMMAND_PREFIX = MAGIC + bytes((VERSION, TYPE_COMMAND))
+_FEEDBACK_PREFIX = MAGIC + bytes((VERSION, TYPE_FEEDBACK))
+
+
+def _classify(data: bytes, rx_type: int) -> tuple[None, None, str]:
+    """The reason a datagram that is not a packet of rx_type's size and prefix is refused."""
+    header, reason = decode_header(data)
+    return None, None, reason if header is None else "type"

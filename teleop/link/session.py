@@ -14,7 +14,7 @@ With a key a replayed packet cannot pass for a restart (its sender time is the o
 from __future__ import annotations
 
 from teleop.link.auth import Tagger
-from teleop.link.packets import SIZES, Packet, decode_header, decode_payload, pack_command, pack_feedback, stamp_into
+from teleop.link.packets import SIZES, Packet, decode, pack_command, pack_feedback, stamp_into
 from teleop.link.stats import LinkStats
 
 REPLAY_WINDOW = 64  # seqs behind the newest that are still told apart (reordered or duplicate)
@@ -28,6 +28,7 @@ class LinkSession:
     def __init__(self, tx_type: int, rx_type: int, tagger: Tagger | None = None):
         self.tx_type, self.rx_type = tx_type, rx_type
         self.tagger = tagger or Tagger()
+        self._sign = self.tagger.sign
         self.stats = LinkStats()
         self._buf = bytearray(SIZES[tx_type])
         self._sent_ns = [0] * _SENT_TIMES
@@ -59,13 +60,14 @@ class LinkSession:
     def stamp(self, t_ns: int) -> bytearray:
         """The packed packet with the next seq, the echo of the peer's newest and the send time t_ns [ns],
         signed: the buffer to send (reused by the next pack)."""
-        self.seq += 1
-        seq = self.seq
+        seq = self.seq = self.seq + 1
         self._sent_ns[seq % _SENT_TIMES] = t_ns
-        age = t_ns - self._arrival_ns if self._top else 0
-        stamp_into(self._buf, seq, self._top, t_ns, age if age > 0 else 0)
-        self.tagger.sign(self._buf)
-        return self._buf
+        top = self._top
+        age = t_ns - self._arrival_ns if top else 0
+        buf = self._buf
+        stamp_into(buf, seq, top, t_ns, age if age > 0 else 0)
+        self._sign(buf)
+        return buf
 
     def encode_command(self, t_ns: int, state: int, p_master_m, quat_master, v_master_m_s, omega_master_rad_s,
                        psi_rad: float | None, engage: bool) -> bytearray:
@@ -85,19 +87,9 @@ class LinkSession:
         """Check one datagram that arrived by t_ns [ns]: the packet if it is valid and the newest so far,
         else None with the reason counted. Never raises on any bytes."""
         stats = self.stats
-        header, reason = decode_header(data)
+        header, payload, reason = decode(data, self.rx_type, self.tagger)
         if header is None:
             stats.reject(reason)
-            return None
-        if header.type != self.rx_type:
-            stats.reject("type")
-            return None
-        if not self.tagger.verify(data, header.flags):
-            stats.reject("tag")
-            return None
-        payload = decode_payload(data, header)
-        if payload is None:
-            stats.reject("malformed")
             return None
         seq = header.seq
         if seq > self._top or self._top == 0:
