@@ -158,7 +158,8 @@ def test_counters_match_the_proxy_and_loss_is_graded_and_recovered_without_jump(
     code = {v: k for k, v in STATE_CODES.items()}
     expected = [OK if a == 0 else HOLDING if a < 10 else DAMPING if a < 20 else LOST for a in age]
     assert [code[s] for s in state] == expected
-    stop = np.flatnonzero(state == STATE_CODES[LOST])
+    first_fresh = np.flatnonzero(age == 0)[0]  # before it the slave had nothing yet (LOST from the start)
+    stop = first_fresh + np.flatnonzero(state[first_fresh:] == STATE_CODES[LOST])
     assert stop.size, "the 60 ms pause must end in the safe stop"
     first_stop = stop[0]
     last_fresh = np.flatnonzero(age[:first_stop] == 0)[-1]
