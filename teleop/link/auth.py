@@ -51,6 +51,8 @@ class Tagger:
         if key is not None and len(key) < MIN_KEY_BYTES:
             raise ConfigError(f"link key: {len(key)} bytes; allowed >= {MIN_KEY_BYTES}")
         self._key = key
+        # the key's inner and outer pads hashed once: each packet then costs a copy and its own bytes
+        self._mac = hmac.new(key, digestmod="sha256") if key is not None else None
         self.flags = FLAG_HMAC if key is not None else 0
 
     @property
@@ -63,7 +65,9 @@ class Tagger:
         if self._key is None:
             _CRC.pack_into(buf, n, zlib.crc32(memoryview(buf)[:n]))
         else:
-            buf[n:] = hmac.digest(self._key, memoryview(buf)[:n], "sha256")[:TAG_BYTES]
+            mac = self._mac.copy()
+            mac.update(memoryview(buf)[:n])
+            buf[n:] = mac.digest()[:TAG_BYTES]
 
     def verify_unpacked(self, data: bytes, flags: int, crc: int, pad: bytes) -> bool:
         """Whether the packet's tag is the one this side would make, and of the same kind (a keyed side refuses
@@ -74,4 +78,6 @@ class Tagger:
         n = len(data) - TAG_BYTES
         if self._key is None:
             return crc == zlib.crc32(memoryview(data)[:n]) and pad == _ZERO_PAD
-        return hmac.compare_digest(hmac.digest(self._key, memoryview(data)[:n], "sha256")[:TAG_BYTES], data[n:])
+        mac = self._mac.copy()
+        mac.update(memoryview(data)[:n])
+        return hmac.compare_digest(mac.digest()[:TAG_BYTES], data[n:])
