@@ -2,6 +2,8 @@
 the only packets ever accepted are genuine ones, each once, in increasing seq (so no replay, no forgery and
 no corruption can change a command)."""
 
+import random
+
 import numpy as np
 import pytest
 
@@ -13,7 +15,8 @@ N_DATAGRAMS = 100_000
 
 @pytest.mark.parametrize("key", [None, KEY], ids=["crc32", "hmac"])
 def test_no_bad_datagram_is_accepted_and_none_raises(key):
-    rng = np.random.default_rng(2024)
+    rng = np.random.default_rng(2024)  # the packets' contents
+    r = random.Random(2024)  # the fuzzing choices (Python's generator: a tenth of numpy's cost per scalar)
     master, slave = make_pair(key)
     wrong_master, _ = make_pair(OTHER_KEY if key else KEY)  # a peer with another key (or one where there is none)
     genuine: list[bytes] = []
@@ -21,25 +24,26 @@ def test_no_bad_datagram_is_accepted_and_none_raises(key):
     last_seq = 0
     kinds = np.zeros(7, dtype=np.int64)
     for i in range(N_DATAGRAMS):
-        kind = int(rng.integers(0, 7))
+        kind = r.randrange(7)
         kinds[kind] += 1
         if kind == 0 or not genuine:  # a genuine packet
             data, _ = random_command(master, rng, t_ns=i * 1000)
             genuine.append(data)
         elif kind == 1:  # random bytes, any length
-            data = rng.bytes(int(rng.integers(0, 2 * COMMAND_SIZE)))
+            data = r.randbytes(r.randrange(2 * COMMAND_SIZE))
         elif kind == 2:  # bit flips in a genuine packet
-            b = bytearray(genuine[int(rng.integers(len(genuine)))])
-            for bit in rng.integers(0, 8 * len(b), size=int(rng.integers(1, 9))):
+            b = bytearray(r.choice(genuine))
+            for _ in range(r.randint(1, 8)):
+                bit = r.randrange(8 * len(b))
                 b[bit >> 3] ^= 1 << (bit & 7)
             data = bytes(b)
         elif kind == 3:  # truncated
-            g = genuine[int(rng.integers(len(genuine)))]
-            data = g[:int(rng.integers(0, len(g)))]
+            g = r.choice(genuine)
+            data = g[:r.randrange(len(g))]
         elif kind == 4:  # extended
-            data = genuine[int(rng.integers(len(genuine)))] + rng.bytes(int(rng.integers(1, 64)))
+            data = r.choice(genuine) + r.randbytes(r.randint(1, 63))
         elif kind == 5:  # a replay of a genuine packet
-            data = genuine[int(rng.integers(len(genuine)))]
+            data = r.choice(genuine)
         else:  # made with the wrong key (or with none)
             data, _ = random_command(wrong_master, rng, t_ns=i * 1000)
         packet = slave.receive(data, t_ns=i * 1000 + 1)

@@ -133,7 +133,7 @@ def run(seconds: float, hmac: bool = False) -> dict:
                 if (now := time.monotonic_ns()) < end:
                     time.sleep((end - now) * 1e-9)
             grace = time.monotonic_ns() + LATE_GRACE_NS  # late replies are not lost (they have no RTT here)
-            while time.monotonic_ns() < grace:
+            while time.monotonic_ns() < grace and (len(raw_r.answered) < n or len(link_r.answered) < n):
                 _raw_ping_drain(raw, raw_r)
                 packet = endpoint.poll(time.monotonic_ns(), end_cycle=False, max_datagrams=1)
                 if packet is None:

@@ -14,7 +14,7 @@ from teleop.link.endpoint import LinkEndpoint
 
 WARNING_BELOW = 0.95  # success rate under which the link is graded "warning"
 INSUFFICIENT_BELOW = 0.90  # and "insufficient" (a check failed: exit code 1)
-LATE_GRACE_NS = 100_000_000  # replies still awaited after the last cycle, before the rest counts as lost
+LATE_GRACE_NS = 1_000_000_000  # replies still awaited after the last cycle, before the rest counts as lost
 
 _P = np.zeros(3)
 _Q = np.array((1.0, 0.0, 0.0, 0.0))

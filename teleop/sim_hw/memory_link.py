@@ -2,7 +2,8 @@
 
 A packet sent in cycle k arrives in cycle k + delay_cycles unless it is lost (independent loss with the given
 probability, from a seeded generator, so a seed gives the same losses every run). The receiver drains what
-has arrived and keeps the newest, as the UDP endpoint does.
+has arrived and keeps the newest, as the UDP endpoint does. The lockstep simulation sends the link's encoded
+packets through it (teleop/link/packets.py), so what arrives is checked by the same LinkSession as on the wire.
 """
 
 from __future__ import annotations
