@@ -14,9 +14,9 @@ from teleop.rt.commands.options import address_option, number_option
 def register(sub) -> None:
     p = sub.add_parser("link-proxy", help="impairment proxy for the link on loopback: delay, loss, duplicates, "
                                           "reordering, corruption, both directions, seeded")
-    p.add_argument("--listen", type=address_option("--listen", allow_port_zero=True), required=True,
+    p.add_argument("--listen", type=address_option("--listen", allow_port_zero=True), required=True, metavar="HOST:PORT",
                    help="HOST:PORT the client (master) sends to; port 0 picks a free one (printed on stderr)")
-    p.add_argument("--forward", type=address_option("--forward"), required=True,
+    p.add_argument("--forward", type=address_option("--forward"), required=True, metavar="HOST:PORT",
                    help="HOST:PORT of the server (slave); its replies go back to the client")
     p.add_argument("--delay-ms", type=number_option("--delay-ms", 0, 10000), default=0.0,
                    help="added one-way delay [ms] (default 0)")
