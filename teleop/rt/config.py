@@ -26,6 +26,7 @@ SHIPPED_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 DEFAULT_MASTER_CONFIG = SHIPPED_CONFIG_DIR / "master.toml"
 DEFAULT_SLAVE_CONFIG = SHIPPED_CONFIG_DIR / "slave.toml"
 DEFAULT_SIM_CONFIG = SHIPPED_CONFIG_DIR / "sim.toml"
+DEFAULT_LINK_CONFIG = SHIPPED_CONFIG_DIR / "link.toml"
 
 
 def read_toml(path: Path) -> dict:
@@ -106,3 +107,10 @@ def _check_home_pose(cfg: SlaveConfig, model, path: Path) -> list[str]:
             if suggestion is not None else "set robot.home_q_rad to a pose with the elbow bent")
     raise ConfigError(f"{path}: {which} = [{', '.join(f'{v:.4g}' for v in q)}] is singular for configuration "
                       f"control: {why}; {hint}")
+
+
+def load_link_config(path: Path | str):
+    """Validated link config (addresses, key file, loss policy) from `path`."""
+    from teleop.link.config import build_link_config
+
+    return build_link_config(read_toml(Path(path)), path)

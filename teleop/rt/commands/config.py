@@ -25,12 +25,12 @@ def register(sub) -> None:
     p = sub.add_parser("config", help="check a config file, describe the keys of a side, or find a URDF's frames")
     verbs = p.add_subparsers(dest="verb", required=True)
     check = verbs.add_parser("check", help="load and validate a config (and its URDF); exit 2 if invalid")
-    check.add_argument("side", choices=sorted(SIDES), help="which side's schema the file follows")
+    check.add_argument("side", choices=sorted(SIDES) + ["link"], help="which schema the file follows")
     check.add_argument("path", type=Path, help="the TOML config file")
     check.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     check.add_argument("--strict", action="store_true", help="exit 1 when the check has warnings (default: warnings do not fail)")
-    desc = verbs.add_parser("describe", help="every key of a config (master, slave, sim) with its type, range and default")
-    desc.add_argument("side", choices=sorted(SIDES) + ["sim"], help="which config to describe")
+    desc = verbs.add_parser("describe", help="every key of a config (master, slave, sim, link) with its type, range and default")
+    desc.add_argument("side", choices=sorted(SIDES) + ["sim", "link"], help="which config to describe")
     desc.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     frames = verbs.add_parser("frames",  help="a 7-DoF URDF's frames at the home pose, the joint axes they lie on, and a "
                                    "suggested shoulder/elbow/wrist/sensor/tool frame set")
@@ -69,6 +69,8 @@ def run(args) -> int:
         return _describe(args)
     if args.verb == "frames":
         return _frames(args)
+    if args.side == "link":
+        return _check_link(args)
     _, loader = SIDES[args.side]
     warnings: list[str] = []
     cfg = loader(args.path, warnings=warnings)
@@ -100,6 +102,10 @@ def _describe(args) -> int:
         from teleop.sim_hw.sim_config import SimConfig
 
         cls = SimConfig
+    elif args.side == "link":
+        from teleop.link.config import LinkConfig
+
+        cls = LinkConfig
     else:
         cls = SIDES[args.side][0]
     rows = describe(cls)
@@ -171,4 +177,18 @@ def _frames(args) -> int:
         print(f"  {key} = {json.dumps(name) if name else '# none found'}", file=out)
     for note in found["notes"]:
         print(f"note: {note}", file=out)
+    return 0
+
+
+def _check_link(args) -> int:
+    from teleop.rt.config import load_link_config
+
+    cfg = load_link_config(args.path)
+    summary = {"side": "link", "path": str(args.path), "master": vars(cfg.master), "slave": vars(cfg.slave),
+               "tag": "hmac-sha256" if cfg.key_file else "crc32", "valid": True}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{args.path}: valid link config, master {cfg.master.bind} -> {cfg.master.peer}, slave "
+              f"{cfg.slave.bind} -> {cfg.slave.peer}, tag {summary['tag']}")
     return 0
