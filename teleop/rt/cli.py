@@ -13,7 +13,7 @@ import sys
 
 from teleop.errors import TeleopError
 
-COMMANDS = ("analyze", "bench", "config", "demo", "sim")
+COMMANDS = ("analyze", "bench", "config", "demo", "diag", "log", "sim")
 
 EXIT_USAGE = 2
 

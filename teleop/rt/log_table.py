@@ -1,0 +1,127 @@
+"""A channel's JSON messages as one flat table: a column per leaf value, named by its path and its unit.
+
+Column names: nested keys joined with "." (`measured.force_n.x`), array elements indexed (`q_rad[3]`), a
+{sec, nsec} time object one integer column `<key>_ns`. Where no key of the path names a unit already
+(`_rad`, `_n`, ...), the unit is appended when it is known: from the JSON Schema's description of that value
+(`... [rad]` -> `_rad`) or, for Foxglove's pose schemas, metres for positions. Every table starts with the
+message's `log_time_ns` and `sequence`.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from teleop.rt.mcap_log import LogChannel, LogMessage
+
+# suffixes that already say a unit (the project names values so: q_rad, force_n, t_s, current_a, ...)
+_UNIT_SUFFIX = re.compile(r"_(rad|deg|m|mm|n|nm|a|v|s|ms|us|ns|hz|cycles|turns|kg|mps|radps|pct|c|bytes)$",
+                          re.IGNORECASE)
+_DESCRIPTION_UNIT = re.compile(r"\[([A-Za-z/ ]{1,12})\]\s*$")  # "... [rad]"; not "[N, N m]" (several units)
+_POSE_SCHEMAS = frozenset({"foxglove.PoseInFrame", "foxglove.Pose", "foxglove.PosesInFrame"})
+_INDEX = re.compile(r"\[\d+\]")
+
+
+def _is_time(value) -> bool:
+    return isinstance(value, dict) and value.keys() == {"sec", "nsec"} and all(
+        isinstance(v, int) and not isinstance(v, bool) for v in value.values())
+
+
+def flatten(value, prefix: str, out: dict) -> None:
+    """Add every leaf of `value` to `out` as path -> scalar (None, bool, int, float or str)."""
+    if _is_time(value):
+        out[f"{prefix}_ns" if prefix else "time_ns"] = value["sec"] * 1_000_000_000 + value["nsec"]
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            flatten(item, f"{prefix}.{key}" if prefix else str(key), out)
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            flatten(item, f"{prefix}[{i}]", out)
+    else:
+        out[prefix] = value
+
+
+def _schema_node(schema: dict | None, path: str) -> dict | None:
+    """The JSON Schema node describing the value at `path` (indices step into `items`), or None."""
+    node = schema
+    for key in _INDEX.sub(".[]", path).split("."):
+        if not isinstance(node, dict) or not key:
+            continue
+        if key == "[]":
+            node = node.get("items")
+        else:
+            node = (node.get("properties") or {}).get(key.removesuffix("_ns"))
+    return node if isinstance(node, dict) else None
+
+
+def unit_suffix(channel: LogChannel, path: str) -> str:
+    """`_unit` to append to the column `path` of `channel`, or "" (unit unknown or already named)."""
+    keys = _INDEX.sub("", path).split(".")
+    if any(_UNIT_SUFFIX.search(k) for k in keys):
+        return ""
+    if channel.schema_name in _POSE_SCHEMAS and "position" in keys:
+        return "_m"
+    node = _schema_node(channel.schema, path)
+    match = _DESCRIPTION_UNIT.search(str((node or {}).get("description", "")))
+    if match is None:
+        return ""
+    return "_" + match.group(1).strip().lower().replace(" ", "").replace("/", "_per_")
+
+
+def _column_name(channel: LogChannel, path: str) -> str:
+    suffix = unit_suffix(channel, path)
+    if not suffix:
+        return path
+    m = re.match(r"^(.*?)((?:\[\d+\])*)$", path)  # the unit goes before the indices: q[3] -> q_rad[3]
+    return f"{m.group(1)}{suffix}{m.group(2)}"
+
+
+@dataclass
+class ChannelTable:
+    """One channel's messages: columns in first-seen order, each a list with one value per message."""
+
+    channel: LogChannel
+    columns: dict[str, list]
+    undecodable: int  # messages that were not a JSON object (counted, left out)
+
+    @property
+    def n_rows(self) -> int:
+        return len(self.columns["log_time_ns"])
+
+    def numeric(self, name: str) -> np.ndarray | None:
+        """Column `name` as float64 (null -> NaN, booleans 0/1), or None when it holds text."""
+        values = self.columns[name]
+        if any(isinstance(v, str) for v in values):
+            return None
+        return np.array([np.nan if v is None else float(v) for v in values], dtype=np.float64)
+
+
+def build_table(channel: LogChannel, messages: list[LogMessage]) -> ChannelTable:
+    """Decode a JSON channel's messages into a ChannelTable (raises ValueError for other encodings)."""
+    if channel.message_encoding != "json":
+        raise ValueError(f"{channel.topic}: message encoding {channel.message_encoding!r} is not decoded "
+                         "(only json)")
+    rows, undecodable = [], 0
+    for m in messages:
+        try:
+            message = json.loads(m.data)
+        except ValueError:
+            message = None
+        if not isinstance(message, dict):
+            undecodable += 1
+            continue
+        row = {"log_time_ns": m.log_time_ns, "sequence": m.sequence}
+        flatten(message, "", row)
+        rows.append(row)
+    paths: dict[str, None] = {"log_time_ns": None, "sequence": None}
+    for row in rows:
+        for key in row:
+            paths.setdefault(key, None)
+    columns = {}
+    for path in paths:
+        name = path if path in ("log_time_ns", "sequence") else _column_name(channel, path)
+        columns[name] = [row.get(path) for row in rows]
+    return ChannelTable(channel, columns, undecodable)

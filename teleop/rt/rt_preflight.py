@@ -1,0 +1,158 @@
+"""Real-time preflight of a machine: what `teleop diag rt` checks before the 1 kHz loop test.
+
+Each check returns a Check with a grade (ok / warning / fail), the value found and a message that says what to
+do next. Kernel and CPU facts are read below `root` (the file system root; tests pass a crafted tree).
+Privileges are tried, not guessed: SCHED_FIFO is set and then undone, memory locked and then unlocked.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+import resource
+from dataclasses import dataclass
+from pathlib import Path
+
+from teleop.rt.loop_test import FAIL, OK, WARNING
+from teleop.rt.realtime import MCL_CURRENT, MCL_FUTURE
+
+
+@dataclass(frozen=True)
+class Check:
+    name: str
+    grade: str
+    value: object
+    message: str
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "grade": self.grade, "value": self.value, "message": self.message}
+
+
+def _read(root: Path, rel: str) -> str | None:
+    try:
+        return (root / rel).read_text().strip()
+    except OSError:
+        return None
+
+
+def _limit(value: int) -> str | int:
+    return "unlimited" if value == resource.RLIM_INFINITY else int(value)
+
+
+def check_kernel(root: Path = Path("/"), uname_version: str | None = None) -> Check:
+    version = uname_version if uname_version is not None else os.uname().version
+    realtime = _read(root, "sys/kernel/realtime")
+    if realtime == "1" or "PREEMPT_RT" in version or "PREEMPT RT" in version:
+        return Check("kernel", OK, version, "PREEMPT_RT kernel")
+    hint = (" (PREEMPT_DYNAMIC: booting with `preempt=full` helps a little, a PREEMPT_RT kernel much more)"
+            if "PREEMPT_DYNAMIC" in version else "")
+    return Check("kernel", WARNING, version,
+                 "not a PREEMPT_RT kernel: wake-ups can be hundreds of us late under load" + hint + "; install and "
+                 "boot one (Debian: `apt install linux-image-rt-amd64`; Ubuntu: `pro enable realtime-kernel`)")
+
+
+def check_sched_fifo(priority: int) -> Check:
+    """Try SCHED_FIFO at `priority`, then put the scheduling back as it was."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    value = {"priority": priority, "rlimit_rtprio": [_limit(soft), _limit(hard)], "root": os.geteuid() == 0}
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:
+        return Check("sched_fifo", FAIL, value,
+                     f"SCHED_FIFO {priority} refused ({exc.strerror}; RLIMIT_RTPRIO {_limit(soft)}): the node would run "
+                     f"without real-time priority; give it `LimitRTPRIO={priority}` in its systemd unit, or for a "
+                     f"user `@realtime - rtprio {priority}` in /etc/security/limits.d/ (and add the user to group "
+                     "realtime, log in again)")
+    os.sched_setscheduler(0, policy, param)
+    return Check("sched_fifo", OK, value, f"SCHED_FIFO {priority} permitted")
+
+
+def check_memlock() -> Check:
+    """Try mlockall(MCL_CURRENT | MCL_FUTURE), then unlock."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_MEMLOCK)
+    value = {"rlimit_memlock_bytes": [_limit(soft), _limit(hard)]}
+    libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
+    if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
+        err = os.strerror(ctypes.get_errno())
+        return Check("memlock", FAIL, value,
+                     f"mlockall refused ({err}; RLIMIT_MEMLOCK {_limit(soft)}): page faults would stall the loop; "
+                     "give the node `LimitMEMLOCK=infinity` in its systemd unit, or for a user "
+                     "`@realtime - memlock unlimited` in /etc/security/limits.d/")
+    libc.munlockall()
+    return Check("memlock", OK, value, "mlockall permitted")
+
+
+def check_governor(root: Path = Path("/")) -> Check:
+    cpu_dir = root / "sys/devices/system/cpu"
+    governors = {}
+    for path in sorted(cpu_dir.glob("cpu[0-9]*/cpufreq/scaling_governor")):
+        governors[path.parent.parent.name] = _read(root, str(path.relative_to(root)))
+    if not governors:
+        return Check("cpu_governor", OK, None,
+                     "no cpufreq scaling (a virtual machine or a fixed-frequency CPU): nothing to set")
+    slow = {cpu: g for cpu, g in governors.items() if g != "performance"}
+    if not slow:
+        return Check("cpu_governor", OK, governors, "every CPU on the performance governor")
+    return Check("cpu_governor", WARNING, governors,
+                 f"{', '.join(f'{c}: {g}' for c, g in slow.items())}: frequency changes add latency; set "
+                 "`sudo cpupower frequency-set -g performance` (or write performance to "
+                 "/sys/devices/system/cpu/cpu*/cpufreq/scaling_governor) and make it persist (cpufrequtils or a unit)")
+
+
+def _cmdline_cpus(cmdline: str, key: str) -> str | None:
+    for word in cmdline.split():
+        if word.startswith(key + "="):
+            return word.split("=", 1)[1]
+    return None
+
+
+def parse_cpu_list(text: str | None) -> tuple[int, ...]:
+    """'1,3-5' -> (1, 3, 4, 5); '' or None -> (); flags such as 'managed_irq,domain,' are skipped."""
+    cpus: set[int] = set()
+    for part in (text or "").split(","):
+        part = part.strip()
+        if "-" in part:
+            lo, _, hi = part.partition("-")
+            if lo.isdigit() and hi.split(":")[0].isdigit():
+                cpus.update(range(int(lo), int(hi.split(":")[0]) + 1))
+        elif part.isdigit():
+            cpus.add(int(part))
+    return tuple(sorted(cpus))
+
+
+def isolated_cpus(root: Path = Path("/")) -> tuple[int, ...]:
+    return parse_cpu_list(_read(root, "sys/devices/system/cpu/isolated"))
+
+
+def check_isolation(root: Path = Path("/")) -> Check:
+    cmdline = _read(root, "proc/cmdline") or ""
+    isolated = isolated_cpus(root)
+    value = {"isolated": list(isolated), **{k: _cmdline_cpus(cmdline, k) for k in ("isolcpus", "nohz_full", "rcu_nocbs")}}
+    last = (os.cpu_count() or 1) - 1
+    if not isolated:
+        return Check("isolated_cpus", WARNING, value,
+                     f"no isolated CPU: other tasks and interrupts share the loop's CPU; add `isolcpus={last} "
+                     f"nohz_full={last} rcu_nocbs={last}` to the kernel command line (GRUB_CMDLINE_LINUX in "
+                     f"/etc/default/grub, `update-grub`, reboot) and pin the node there (`CPUAffinity={last}` in its unit)")
+    if value["nohz_full"] is None:
+        return Check("isolated_cpus", OK, value,
+                     f"CPUs {list(isolated)} isolated; `nohz_full` and `rcu_nocbs` on them would also stop the tick there")
+    return Check("isolated_cpus", OK, value, f"CPUs {list(isolated)} isolated; pin the node to one (CPUAffinity=)")
+
+
+def check_rt_throttling(root: Path = Path("/")) -> Check:
+    runtime = _read(root, "proc/sys/kernel/sched_rt_runtime_us")
+    if runtime is None:
+        return Check("rt_throttling", OK, None, "sched_rt_runtime_us not readable: nothing to check")
+    if runtime == "-1":
+        return Check("rt_throttling", OK, -1, "real-time throttling off")
+    return Check("rt_throttling", OK, int(runtime) if runtime.lstrip("-").isdigit() else runtime,
+                 f"real-time tasks may use {runtime} us of each second (the kernel's guard against a runaway "
+                 "SCHED_FIFO task); a loop that sleeps every cycle never reaches it")
+
+
+def system_checks(priority: int, root: Path = Path("/")) -> list[Check]:
+    return [check_kernel(root), check_sched_fifo(priority), check_memlock(), check_governor(root),
+            check_isolation(root), check_rt_throttling(root)]
