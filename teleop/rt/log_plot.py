@@ -106,7 +106,10 @@ def plot_log(path: Path | str, out: Path | str, channel_names: list[str] | None 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     n = max(1, len(panels))
-    fig, axes = plt.subplots(n, 1, figsize=(12, 1.1 + 1.9 * n), sharex=True, squeeze=False)
+    height_in = 1.1 + 1.9 * n
+    fig, axes = plt.subplots(n, 1, figsize=(12, height_in), sharex=True, squeeze=False)
+    # a fixed layout: tight_layout measures every tick label of every panel and costs seconds on tall figures
+    fig.subplots_adjust(left=0.07, right=0.83, top=1 - 0.6 / height_in, bottom=0.5 / height_in, hspace=0.38)
     for ax, panel in zip(axes[:, 0], panels):
         for label, values in panel.lines:
             ax.plot(*_decimate(panel.t_s, values), linewidth=0.8, label=label)
@@ -124,7 +127,6 @@ def plot_log(path: Path | str, out: Path | str, channel_names: list[str] | None 
     axes[-1, 0].set_xlabel("time since the recording's start [s]")
     fig.suptitle(f"{Path(path).name}" + (f"  (red: {len(events)} fault / black-box messages)" if events else ""),
                  fontsize=10)
-    fig.tight_layout()
     fig.savefig(out, dpi=100)
     plt.close(fig)
     return {"file": str(path), "out": str(out), "channels": [c.topic for c in chosen if c.topic not in skipped],

@@ -64,7 +64,8 @@ def unit_suffix(channel: LogChannel, path: str) -> str:
         return ""
     if channel.schema_name in _POSE_SCHEMAS and "position" in keys:
         return "_m"
-    node = _schema_node(channel.schema, path)
+    # an array's unit is described on the array, not its items: q_rad[3] is looked up as q_rad
+    node = _schema_node(channel.schema, re.sub(r"(\[\d+\])+$", "", path))
     match = _DESCRIPTION_UNIT.search(str((node or {}).get("description", "")))
     if match is None:
         return ""

@@ -1,0 +1,78 @@
+"""Recordings the `teleop log` tests make: a cycle recording as `teleop sim` writes it, and hand-made MCAP
+files with other channels (faults, black boxes, a binary channel, missing cycles)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from mcap.writer import Writer
+
+from teleop.rt.recording import write_recording
+from teleop.sim_hw.cycle_record import CycleRecord
+
+PERIOD_S = 1e-3
+PERIOD_NS = 1_000_000
+
+
+def cycle_record(n: int, seed: int = 3) -> CycleRecord:
+    """n cycles, every column filled with values that differ per cycle and component, t_s every period."""
+    rec = CycleRecord(n, metadata={"scenario": "test", "seed": seed, "period_s": PERIOD_S})
+    rng = np.random.default_rng(seed)
+    for f, col in rec.columns():
+        if col.dtype.kind == "f":
+            col[...] = rng.standard_normal(col.shape) * 10.0 ** rng.integers(-4, 3, col.shape)
+        elif col.dtype == np.bool_:
+            col[...] = rng.random(col.shape) < 0.5
+        else:
+            col[...] = rng.integers(0, 2 if f.name == "phase" else 50, col.shape)
+    rec.t_s[:] = np.arange(n) * PERIOD_S
+    return rec
+
+
+def write_cycles(path: Path, n: int = 300, t_s: np.ndarray | None = None) -> CycleRecord:
+    rec = cycle_record(n)
+    if t_s is not None:
+        rec.t_s[:] = t_s
+    write_recording(rec, path)
+    return rec
+
+
+_STATE_SCHEMA = {"type": "object", "properties": {
+    "angle": {"type": "number", "description": "joint angle [rad]"},
+    "torques": {"type": "array", "items": {"type": "number"}, "description": "joint torques [N m]"},
+    "load_pct": {"type": "number", "description": "bus load [%]"},
+    "mode": {"type": "string"}}}
+
+
+def write_node_log(path: Path, sequences: list[int], times_ns: list[int], faults: list[tuple[int, dict]] = (),
+                   black_boxes: list[int] = (), attachment: str | None = None, binary_messages: int = 0,
+                   metadata: dict[str, str] | None = None) -> None:
+    """A node-style recording: `/node/state` (JSON, one message per (sequence, time)), optional `/node/faults`
+    and `/node/black_box` messages at the given times, an optional attachment, an optional binary channel."""
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start(profile="", library="tests")
+        sid = w.register_schema("test.NodeState", "jsonschema", json.dumps(_STATE_SCHEMA).encode())
+        state = w.register_channel("/node/state", "json", sid)
+        fault_ch = w.register_channel("/node/faults", "json", 0) if faults else None
+        box_ch = w.register_channel("/node/black_box", "json", 0) if black_boxes else None
+        raw_ch = None
+        if binary_messages:
+            raw_sid = w.register_schema("test.Raw", "protobuf", b"\x00\x01")
+            raw_ch = w.register_channel("/node/raw", "protobuf", raw_sid)
+        if metadata:
+            w.add_metadata("/metadata", metadata)
+        for k, (seq, t) in enumerate(zip(sequences, times_ns)):
+            msg = {"angle": 0.001 * k, "torques": [float(k), -float(k)], "load_pct": 10.0, "mode": "engaged"}
+            w.add_message(state, t, json.dumps(msg).encode(), t, seq)
+            if raw_ch is not None and k < binary_messages:
+                w.add_message(raw_ch, t, bytes([k % 256, 1, 2]), t, k)
+        for t, content in faults:
+            w.add_message(fault_ch, t, json.dumps(content).encode(), t, 0)
+        for t in black_boxes:
+            w.add_message(box_ch, t, json.dumps({"cycles": 3}).encode(), t, 0)
+        if attachment:
+            w.add_attachment(times_ns[-1], times_ns[-1], attachment, "application/octet-stream", b"x" * 64)
+        w.finish()

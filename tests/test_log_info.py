@@ -1,0 +1,143 @@
+"""`teleop log info`: channels, counts, duration, gaps, faults and black boxes of any MCAP recording."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from log_files import PERIOD_NS, PERIOD_S, write_cycles, write_node_log
+
+from teleop.rt.cli import main
+from teleop.rt.log_info import find_gaps, log_info, topic_kind
+from teleop.rt.mcap_log import LogFileError
+from teleop.rt.recording import CHANNELS
+
+N = 300
+
+
+@pytest.fixture(scope="module")
+def complete(tmp_path_factory):
+    path = tmp_path_factory.mktemp("info") / "run.mcap"
+    write_cycles(path, N)
+    return path
+
+
+def test_a_complete_cycle_recording_lists_every_channel_with_its_schema_and_count(complete):
+    r = log_info(complete)
+    assert [(c["topic"], c["schema"], c["messages"]) for c in r["channels"]] == \
+        [(ch.topic, ch.schema_name, N) for ch in CHANNELS]
+    assert r["n_cycles_recorded"] == N and r["incomplete_channels"] == {}
+    assert r["duration_s"] == pytest.approx((N - 1) * PERIOD_S, abs=1e-12)
+    assert r["period_ms"] == 1.0 and r["period_source"] == "metadata"
+    assert all(c["periodic"] and c["gaps"] == 0 for c in r["channels"])
+    assert r["ok"] and r["problems"] == [] and r["n_faults"] == 0 and r["truncated"] is None
+    assert r["metadata"]["/metadata"]["scenario"] == "test"
+
+
+def test_a_time_step_longer_than_the_period_is_a_gap_on_every_channel(tmp_path):
+    t = np.arange(N) * PERIOD_S
+    t[150:] += 3 * PERIOD_S  # cycles 150.. three periods late: 3 cycles missing between 149 and 150
+    write_cycles(tmp_path / "gap.mcap", N, t_s=t)
+    r = log_info(tmp_path / "gap.mcap")
+    assert r["n_gaps"] == len(CHANNELS) and r["missing_cycles"] == 3 * len(CHANNELS)
+    first = r["gaps"][0]
+    assert first["after_sequence"] == 149 and first["step_ms"] == pytest.approx(4.0)
+    assert first["missing_cycles"] == 3 and first["after_s"] == pytest.approx(0.149)
+    assert not r["ok"] and "gaps" in r["problems"][0]
+
+
+def test_missing_sequence_numbers_are_gaps_even_at_the_regular_time_step(tmp_path):
+    seq = [k for k in range(200) if not 50 <= k < 55]  # 5 cycles lost, times re-stamped contiguously
+    write_node_log(tmp_path / "seq.mcap", seq, [k * PERIOD_NS for k in range(len(seq))],
+                   metadata={"period_ns": str(PERIOD_NS)})
+    r = log_info(tmp_path / "seq.mcap")
+    assert r["n_gaps"] == 1 and r["gaps"][0]["after_sequence"] == 49 and r["gaps"][0]["missing_cycles"] == 5
+    assert r["period_source"] == "metadata" and r["n_cycles_recorded"] is None
+
+
+@pytest.mark.parametrize("use_sequence", [True, False])
+def test_gaps_count_exactly_the_cycles_removed(use_sequence):
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        kept = np.sort(rng.choice(2000, size=1800, replace=False))
+        kept = np.concatenate([[0], kept[(kept > 0) & (kept < 1999)], [1999]])
+        seq = kept if use_sequence else np.zeros_like(kept)  # all-zero sequences: time steps alone
+        gaps = find_gaps("/x", seq, kept * PERIOD_NS, PERIOD_NS)
+        assert sum(g.missing_cycles for g in gaps) == 2000 - len(kept)
+        assert all(g.step_ns > PERIOD_NS for g in gaps)
+
+
+def test_wake_jitter_below_half_a_period_is_not_a_gap():
+    rng = np.random.default_rng(2)
+    t = np.arange(5000) * PERIOD_NS + rng.integers(0, PERIOD_NS // 4, 5000)  # late wakes up to 250 us
+    assert find_gaps("/x", np.arange(5000), t, PERIOD_NS) == []
+
+
+def test_without_metadata_the_period_is_the_busiest_channels_median_step(tmp_path):
+    write_node_log(tmp_path / "p.mcap", list(range(100)), [k * 2 * PERIOD_NS for k in range(100)])
+    r = log_info(tmp_path / "p.mcap")
+    assert r["period_ms"] == 2.0 and "median step of /node/state" in r["period_source"] and r["ok"]
+
+
+def test_faults_and_black_boxes_are_listed_with_time_and_content_and_fail_the_check(tmp_path):
+    times = [k * PERIOD_NS for k in range(100)]
+    write_node_log(tmp_path / "f.mcap", list(range(100)), times,
+                   faults=[(40 * PERIOD_NS, {"reason": "EMCY 0x2310 on joint 3", "joint": 3})],
+                   black_boxes=[41 * PERIOD_NS], attachment="black_box_slave.npz")
+    r = log_info(tmp_path / "f.mcap")
+    assert r["n_faults"] == 1 and r["faults"][0]["content"]["reason"] == "EMCY 0x2310 on joint 3"
+    assert r["faults"][0]["t_s"] == pytest.approx(0.040)
+    assert r["n_black_boxes"] == 2 and r["black_boxes"][0]["topic"] == "/node/black_box"
+    assert r["black_boxes"][1] == {"attachment": "black_box_slave.npz", "t_s": pytest.approx(0.099), "size_bytes": 64}
+    kinds = {c["topic"]: (c["kind"], c["periodic"]) for c in r["channels"]}
+    assert kinds["/node/faults"] == ("fault", False) and kinds["/node/black_box"] == ("black_box", False)
+    assert not r["ok"] and r["problems"] == ["1 faults recorded"]
+
+
+@pytest.mark.parametrize("topic, kind", [("/slave/faults", "fault"), ("/hal/can0/emcy", "fault"),
+                                         ("/link/errors", "fault"), ("/slave/black_box", "black_box"),
+                                         ("/blackbox/master", "black_box"), ("/slave/joint_state", "data"),
+                                         ("/safety/default_limits", "data")])
+def test_topic_kinds(topic, kind):
+    assert topic_kind(topic) == kind
+
+
+def test_a_channel_that_is_not_json_is_counted_and_checked_like_any_other(tmp_path):
+    write_node_log(tmp_path / "b.mcap", list(range(50)), [k * PERIOD_NS for k in range(50)], binary_messages=50)
+    raw = {c["topic"]: c for c in log_info(tmp_path / "b.mcap")["channels"]}["/node/raw"]
+    assert raw["messages"] == 50 and raw["message_encoding"] == "protobuf" and raw["periodic"]
+
+
+def test_a_truncated_recording_reports_what_it_holds_and_fails_the_check(tmp_path, complete):
+    data = complete.read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(data[: len(data) * 2 // 3])
+    r = log_info(tmp_path / "cut.mcap")
+    assert r["truncated"] and not r["ok"]
+    assert 0 < r["n_messages"] < N * len(CHANNELS)
+    assert r["incomplete_channels"]  # fewer messages than the cycles the header's metadata states
+
+
+@pytest.mark.parametrize("content, expected", [(None, "cannot open"), (b"", "empty or not an MCAP file"),
+                                               (b"not an mcap file at all\n" * 10, "not an MCAP file")])
+def test_a_missing_or_corrupt_file_is_one_line_and_exit_2(tmp_path, capsys, content, expected):
+    path = tmp_path / "bad.mcap"
+    if content is not None:
+        path.write_bytes(content)
+    with pytest.raises(LogFileError, match=expected):
+        log_info(path)
+    for command in ("info", "plot", "export"):
+        extra = ["--csv", str(tmp_path / "csv")] if command == "export" else []
+        assert main(["log", command, str(path), *extra]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and str(path) in err and expected in err
+
+
+def test_cli_exit_code_follows_the_check_and_json_is_one_object(tmp_path, complete, capsys):
+    assert main(["log", "info", str(complete), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["ok"] is True
+    times = [k * PERIOD_NS for k in range(100)]
+    write_node_log(tmp_path / "f.mcap", list(range(100)), times, faults=[(5 * PERIOD_NS, {"reason": "x"})])
+    assert main(["log", "info", str(tmp_path / "f.mcap")]) == 1
+    out = capsys.readouterr().out
+    assert "CHECK FAILED: 1 faults recorded" in out and "/node/faults" in out

@@ -1,0 +1,139 @@
+"""`teleop log plot` and `teleop log export`: a readable figure, CSVs whose values read back exactly, units in
+the column names, unknown channels refused with the list of those there."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from log_files import PERIOD_NS, write_cycles, write_node_log
+
+from teleop.rt.cli import main
+from teleop.rt.log_export import csv_name
+from teleop.rt.log_table import build_table, flatten, unit_suffix
+from teleop.rt.mcap_log import LogChannel, load_all
+from teleop.rt.recording import CHANNELS
+
+N = 300
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("log") / "run.mcap"
+    return path, write_cycles(path, N)
+
+
+def _read_csv(path):
+    with path.open() as f:
+        rows = list(csv.reader(f))
+    return rows[0], rows[1:]
+
+
+def test_export_writes_one_csv_per_channel_whose_values_read_back_exactly(recording, tmp_path, capsys):
+    path, rec = recording
+    assert main(["log", "export", str(path), "--csv", str(tmp_path / "csv"), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert [f["topic"] for f in result["files"]] == [ch.topic for ch in CHANNELS]
+    assert all(f["rows"] == N for f in result["files"]) and result["skipped"] == {}
+    header, rows = _read_csv(tmp_path / "csv" / "slave.joint_state.csv")
+    col = {name: [r[i] for r in rows] for i, name in enumerate(header)}
+    assert [int(v) for v in col["sequence"]] == list(range(N))
+    assert [int(v) for v in col["log_time_ns"]] == list(range(0, N * PERIOD_NS, PERIOD_NS))
+    for j in range(rec.n_slave_joints):
+        assert np.array_equal(np.array(col[f"q_rad[{j}]"], dtype=float), rec.slave_q_rad[:, j])
+    assert np.array_equal(np.array(col["psi_rad"], dtype=float), rec.slave_psi_rad)
+    header, rows = _read_csv(tmp_path / "csv" / "slave.wrench.csv")
+    fz = [float(r[header.index("measured.force_n.z")]) for r in rows]
+    assert np.array_equal(fz, rec.slave_wrench_measured[:, 2])
+    header, rows = _read_csv(tmp_path / "csv" / "link.state.csv")
+    lost = [r[header.index("lost_command")] for r in rows]
+    assert lost == ["true" if v else "false" for v in rec.link_lost_command]
+
+
+def test_exported_columns_carry_units_where_known(recording, tmp_path):
+    path, _ = recording
+    assert main(["log", "export", str(path), "--csv", str(tmp_path)]) == 0
+    header, _ = _read_csv(tmp_path / "slave.tool_pose.csv")
+    assert header[2:] == ["timestamp_ns", "frame_id", "pose.position.x_m", "pose.position.y_m", "pose.position.z_m",
+                          "pose.orientation.x", "pose.orientation.y", "pose.orientation.z", "pose.orientation.w"]
+    header, _ = _read_csv(tmp_path / "master.joint_state.csv")
+    assert {h.split("[")[0] for h in header} == {"log_time_ns", "sequence", "timestamp_ns", "q_rad", "q_ref_rad",
+                                                 "current_a"}
+
+
+def test_units_come_from_the_schema_description_when_the_name_has_none(tmp_path):
+    write_node_log(tmp_path / "n.mcap", list(range(10)), [k * PERIOD_NS for k in range(10)])
+    contents, messages = load_all(tmp_path / "n.mcap")
+    (channel,) = [c for c in contents.channels.values() if c.topic == "/node/state"]
+    table = build_table(channel, messages)
+    assert list(table.columns) == ["log_time_ns", "sequence", "angle_rad", "torques_nm[0]", "torques_nm[1]",
+                                   "load_pct", "mode"]
+    assert table.columns["torques_nm[1]"] == [-float(k) for k in range(10)]
+
+
+def test_unit_suffix_never_doubles_a_unit_the_name_already_has():
+    ch = LogChannel(1, "/x", "json", "s", "jsonschema", {"properties": {
+        "force_n": {"description": "force [N]"}, "t": {"description": "time [s]"}}})
+    assert unit_suffix(ch, "force_n") == "" and unit_suffix(ch, "t") == "_s" and unit_suffix(ch, "other") == ""
+
+
+def test_flatten_keeps_every_leaf_once_and_joins_times():
+    out = {}
+    flatten({"timestamp": {"sec": 2, "nsec": 5}, "a": {"b": [1, {"c": None}]}, "s": "x"}, "", out)
+    assert out == {"timestamp_ns": 2_000_000_005, "a.b[0]": 1, "a.b[1].c": None, "s": "x"}
+
+
+def test_channels_that_are_not_json_are_skipped_by_name(tmp_path, capsys):
+    write_node_log(tmp_path / "b.mcap", list(range(20)), [k * PERIOD_NS for k in range(20)], binary_messages=20)
+    assert main(["log", "export", str(tmp_path / "b.mcap"), "--csv", str(tmp_path / "csv")]) == 0
+    assert "skipped /node/raw: message encoding 'protobuf'" in capsys.readouterr().out
+    assert sorted(p.name for p in (tmp_path / "csv").iterdir()) == [csv_name("/node/state")]
+
+
+def test_plot_draws_a_panel_per_vector_and_leaves_out_clocks_and_counters(recording, tmp_path, capsys):
+    import matplotlib.image
+
+    path, _ = recording
+    out = tmp_path / "fig.png"
+    assert main(["log", "plot", str(path), "--channels", "/slave/wrench,run/state", "--out", str(out), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["channels"] == ["/run/state", "/slave/wrench"]
+    assert result["panels"] == ["/run/state", "/slave/wrench measured.force_n", "/slave/wrench measured.torque_nm",
+                                "/slave/wrench true_contact.force_n", "/slave/wrench true_contact.torque_nm"]
+    small = matplotlib.image.imread(out)
+    assert main(["log", "plot", str(path), "--out", str(tmp_path / "all.png")]) == 0
+    assert "panels from 12 channels" in capsys.readouterr().out
+    big = matplotlib.image.imread(tmp_path / "all.png")
+    assert big.shape[0] > 3 * small.shape[0]  # the figure grows with its panels instead of squeezing them
+
+
+def test_plot_marks_faults_on_the_time_axis(tmp_path, capsys):
+    write_node_log(tmp_path / "f.mcap", list(range(50)), [k * PERIOD_NS for k in range(50)],
+                   faults=[(20 * PERIOD_NS, {"reason": "x"})], black_boxes=[21 * PERIOD_NS])
+    assert main(["log", "plot", str(tmp_path / "f.mcap"), "--out", str(tmp_path / "f.png"), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["fault_marks"] == 2 and (tmp_path / "f.png").stat().st_size > 0
+
+
+def test_an_unknown_channel_is_exit_2_listing_the_channels_there(recording, tmp_path, capsys):
+    path, _ = recording
+    for command, extra in (("plot", ["--out", str(tmp_path / "x.png")]), ("export", ["--csv", str(tmp_path)])):
+        assert main(["log", command, str(path), "--channels", "/slave/wrench", "/slave/wrnech", *extra]) == 2
+        err = capsys.readouterr().err
+        assert "'/slave/wrnech'" in err and all(ch.topic in err for ch in CHANNELS)
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_the_installed_command_has_examples_and_prints_one_json_object(recording):
+    path, _ = recording
+    for sub in ("info", "plot", "export"):
+        help_text = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "log", sub, "--help"],
+                                   capture_output=True, text=True, timeout=60, check=True).stdout
+        assert "example:" in help_text and "default" in help_text
+    done = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "log", "info", str(path), "--json"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and json.loads(done.stdout)["n_messages"] == N * len(CHANNELS)
