@@ -65,7 +65,7 @@ def write_node_log(path: Path, sequences: list[int], times_ns: list[int], faults
         if metadata:
             w.add_metadata("/metadata", metadata)
         for k, (seq, t) in enumerate(zip(sequences, times_ns)):
-            msg = {"angle": 0.001 * k, "torques": [float(k), -float(k)], "load_pct": 10.0, "mode": "engaged"}
+            msg = {"angle": 0.001 * k * k, "torques": [float(k % 7), -float(k)], "load_pct": 10.0, "mode": "engaged"}
             w.add_message(state, t, json.dumps(msg).encode(), t, seq)
             if raw_ch is not None and k < binary_messages:
                 w.add_message(raw_ch, t, bytes([k % 256, 1, 2]), t, k)
@@ -75,4 +75,15 @@ def write_node_log(path: Path, sequences: list[int], times_ns: list[int], faults
             w.add_message(box_ch, t, json.dumps({"cycles": 3}).encode(), t, 0)
         if attachment:
             w.add_attachment(times_ns[-1], times_ns[-1], attachment, "application/octet-stream", b"x" * 64)
+        w.finish()
+
+
+def write_json_channel(path: Path, topic: str, messages: list[dict]) -> None:
+    """One schemaless JSON channel holding `messages`, one per period."""
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start(profile="", library="tests")
+        ch = w.register_channel(topic, "json", 0)
+        for k, m in enumerate(messages):
+            w.add_message(ch, k * PERIOD_NS, json.dumps(m).encode(), k * PERIOD_NS, k)
         w.finish()

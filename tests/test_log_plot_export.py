@@ -10,7 +10,7 @@ import sys
 
 import numpy as np
 import pytest
-from log_files import PERIOD_NS, write_cycles, write_node_log
+from log_files import PERIOD_NS, write_cycles, write_json_channel, write_node_log
 
 from teleop.rt.cli import main
 from teleop.rt.log_export import csv_name
@@ -87,6 +87,16 @@ def test_flatten_keeps_every_leaf_once_and_joins_times():
     assert out == {"timestamp_ns": 2_000_000_005, "a.b[0]": 1, "a.b[1].c": None, "s": "x"}
 
 
+def test_messages_of_differing_shape_share_one_table_with_empty_cells(tmp_path):
+    write_json_channel(tmp_path / "h.mcap", "/events", [{"a": 1}, {"a": 2, "b": [True]}, {"b": [False]}, "x", {"a": 4}])
+    contents, messages = load_all(tmp_path / "h.mcap")
+    table = build_table(next(iter(contents.channels.values())), messages)
+    assert table.columns == {"log_time_ns": [0, 1_000_000, 2_000_000, 4_000_000], "sequence": [0, 1, 2, 4],
+                             "a": [1, 2, None, 4], "b[0]": [None, True, False, None]}
+    assert table.undecodable == 1  # "x" is JSON but not an object: counted, left out
+    assert np.array_equal(table.numeric("a"), [1.0, 2.0, np.nan, 4.0], equal_nan=True)
+
+
 def test_channels_that_are_not_json_are_skipped_by_name(tmp_path, capsys):
     write_node_log(tmp_path / "b.mcap", list(range(20)), [k * PERIOD_NS for k in range(20)], binary_messages=20)
     assert main(["log", "export", str(tmp_path / "b.mcap"), "--csv", str(tmp_path / "csv")]) == 0
@@ -104,11 +114,19 @@ def test_plot_draws_a_panel_per_vector_and_leaves_out_clocks_and_counters(record
     assert result["channels"] == ["/run/state", "/slave/wrench"]
     assert result["panels"] == ["/run/state", "/slave/wrench measured.force_n", "/slave/wrench measured.torque_nm",
                                 "/slave/wrench true_contact.force_n", "/slave/wrench true_contact.torque_nm"]
-    small = matplotlib.image.imread(out)
-    assert main(["log", "plot", str(path), "--out", str(tmp_path / "all.png")]) == 0
-    assert "panels from 12 channels" in capsys.readouterr().out
-    big = matplotlib.image.imread(tmp_path / "all.png")
-    assert big.shape[0] > 3 * small.shape[0]  # the figure grows with its panels instead of squeezing them
+    five = matplotlib.image.imread(out)
+    assert main(["log", "plot", str(path), "--channels", "/run/state", "--out", str(tmp_path / "one.png")]) == 0
+    one = matplotlib.image.imread(tmp_path / "one.png")
+    assert five.shape[0] > 3 * one.shape[0]  # the figure grows with its panels instead of squeezing them
+
+
+def test_plot_draws_every_channel_by_default_and_names_those_it_cannot(tmp_path, capsys):
+    write_node_log(tmp_path / "n.mcap", list(range(50)), [k * PERIOD_NS for k in range(50)], binary_messages=50)
+    assert main(["log", "plot", str(tmp_path / "n.mcap"), "--json"]) == 0  # --out defaults to FILE.png
+    result = json.loads(capsys.readouterr().out)
+    assert result["out"] == str(tmp_path / "n.png") and (tmp_path / "n.png").exists()
+    assert result["panels"] == ["/node/state", "/node/state torques_nm"]  # angle_rad and load_pct share a panel
+    assert result["skipped"] == {"/node/raw": "message encoding 'protobuf' is not decoded (only json)"}
 
 
 def test_plot_marks_faults_on_the_time_axis(tmp_path, capsys):

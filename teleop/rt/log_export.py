@@ -38,12 +38,13 @@ def export_csv(path: Path | str, out_dir: Path | str, channel_names: list[str] |
     except OSError as exc:
         raise LogFileError(f"--csv {out_dir}: cannot create the folder ({exc.strerror})") from None
     by_channel = messages_by_channel(messages)
+    del messages
     files, skipped = [], {}
     for channel in chosen:
         if channel.message_encoding != "json":
             skipped[channel.topic] = f"message encoding {channel.message_encoding!r} is not decoded (only json)"
             continue
-        table = build_table(channel, by_channel.get(channel.channel_id, []))
+        table = build_table(channel, by_channel.pop(channel.channel_id, []))  # dropped once written
         target = out_dir / csv_name(channel.topic)
         names = list(table.columns)
         columns = [table.columns[n] for n in names]

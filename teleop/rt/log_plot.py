@@ -16,7 +16,7 @@ import numpy as np
 
 from teleop.rt.log_info import topic_kind
 from teleop.rt.log_table import ChannelTable, build_table
-from teleop.rt.mcap_log import LogChannel, load_all, messages_by_channel, select_channels
+from teleop.rt.mcap_log import LogChannel, LogFileError, load_all, messages_by_channel, select_channels
 
 MAX_POINTS = 20000  # per line: more points than pixels only slow the drawing
 MAX_LEGEND = 12  # lines named in a panel's legend
@@ -92,6 +92,7 @@ def plot_log(path: Path | str, out: Path | str, channel_names: list[str] | None 
     t0_ns = min((m.log_time_ns for m in messages), default=0)
     events = [(m.log_time_ns - t0_ns) / 1e9 for m in messages
               if m.channel_id in contents.channels and topic_kind(contents.channels[m.channel_id].topic) != "data"]
+    del messages  # by_channel holds them; each channel's are dropped once drawn
     panels: list[Panel] = []
     skipped: dict[str, str] = {}
     for channel in chosen:
@@ -99,12 +100,15 @@ def plot_log(path: Path | str, out: Path | str, channel_names: list[str] | None 
         if reason:
             skipped[channel.topic] = reason
             continue
-        channel_panels = panels_of(build_table(channel, by_channel[channel.channel_id]), t0_ns)
+        channel_panels = panels_of(build_table(channel, by_channel.pop(channel.channel_id)), t0_ns)
         if not channel_panels:
             skipped[channel.topic] = "no numeric values that change"
         panels += channel_panels
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise LogFileError(f"--out {out}: cannot create its folder ({exc.strerror})") from None
     n = max(1, len(panels))
     height_in = 1.1 + 1.9 * n
     fig, axes = plt.subplots(n, 1, figsize=(12, height_in), sharex=True, squeeze=False)
@@ -127,8 +131,12 @@ def plot_log(path: Path | str, out: Path | str, channel_names: list[str] | None 
     axes[-1, 0].set_xlabel("time since the recording's start [s]")
     fig.suptitle(f"{Path(path).name}" + (f"  (red: {len(events)} fault / black-box messages)" if events else ""),
                  fontsize=10)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
+    try:
+        fig.savefig(out, dpi=100)
+    except OSError as exc:
+        raise LogFileError(f"--out {out}: cannot write the PNG ({exc.strerror or exc})") from None
+    finally:
+        plt.close(fig)
     return {"file": str(path), "out": str(out), "channels": [c.topic for c in chosen if c.topic not in skipped],
             "panels": [p.title for p in panels], "skipped": skipped, "fault_marks": len(events)}
 

@@ -105,8 +105,9 @@ def build_table(channel: LogChannel, messages: list[LogMessage]) -> ChannelTable
     if channel.message_encoding != "json":
         raise ValueError(f"{channel.topic}: message encoding {channel.message_encoding!r} is not decoded "
                          "(only json)")
-    rows, undecodable = [], 0
-    for m in messages:
+    by_path: dict[str, list] = {"log_time_ns": [], "sequence": []}  # path -> a value per row so far
+    undecodable, n = 0, 0
+    for m in messages:  # column-wise as it goes: no per-message dict is kept (a channel can have 1e6 messages)
         try:
             message = json.loads(m.data)
         except ValueError:
@@ -116,13 +117,16 @@ def build_table(channel: LogChannel, messages: list[LogMessage]) -> ChannelTable
             continue
         row = {"log_time_ns": m.log_time_ns, "sequence": m.sequence}
         flatten(message, "", row)
-        rows.append(row)
-    paths: dict[str, None] = {"log_time_ns": None, "sequence": None}
-    for row in rows:
-        for key in row:
-            paths.setdefault(key, None)
-    columns = {}
-    for path in paths:
-        name = path if path in ("log_time_ns", "sequence") else _column_name(channel, path)
-        columns[name] = [row.get(path) for row in rows]
+        for path, value in row.items():
+            column = by_path.get(path)
+            if column is None:
+                column = by_path[path] = [None] * n  # a field that first appears now: empty in earlier rows
+            column.append(value)
+        n += 1
+        if len(row) != len(by_path):  # a field this message lacks: empty in this row
+            for column in by_path.values():
+                if len(column) < n:
+                    column.append(None)
+    columns = {(path if path in ("log_time_ns", "sequence") else _column_name(channel, path)): values
+               for path, values in by_path.items()}
     return ChannelTable(channel, columns, undecodable)

@@ -43,7 +43,7 @@ def register(sub) -> None:
     e = which.add_parser("export", help="one CSV per channel, flattened fields, units in the column names",
                          epilog=_EXPORT_EXAMPLE, formatter_class=fmt)
     e.add_argument("file", type=Path, metavar="FILE.mcap", help="the recording")
-    e.add_argument("--csv", type=Path, required=True, metavar="DIR", help="folder for the CSV files (required; created)")
+    e.add_argument("--csv", type=Path, required=True, metavar="DIR", help="folder for the CSV files, created if missing (required: no default)")
     e.add_argument("--channels", nargs="+", metavar="TOPIC", default=None,
                    help="topics to export, space or comma separated (default: every channel)")
     e.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
