@@ -97,7 +97,8 @@ def test_faults_and_black_boxes_are_listed_with_time_and_content_and_fail_the_ch
 
 @pytest.mark.parametrize("topic, kind", [("/slave/faults", "fault"), ("/hal/can0/emcy", "fault"),
                                          ("/link/errors", "fault"), ("/slave/black_box", "black_box"),
-                                         ("/blackbox/master", "black_box"), ("/slave/joint_state", "data"),
+                                         ("/blackbox/master", "black_box"), ("/slave/joint_state", "data"), ("/hal/error_counters", "data"),
+                                         ("/hal/drive_emcy", "fault"),
                                          ("/safety/default_limits", "data")])
 def test_topic_kinds(topic, kind):
     assert topic_kind(topic) == kind

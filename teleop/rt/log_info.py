@@ -7,7 +7,8 @@ Generic over channels (nothing here names a topic of `teleop.rt.recording`):
   checked for gaps. A gap is a sequence number that jumps by more than one (cycles missing) or a log-time step
   larger than GAP_FACTOR periods (more than one cycle's wake jitter): both are reported, with the cycles that
   are missing.
-- Fault channels are those with a topic segment naming faults or errors (`/slave/faults`), black-box channels
+- Fault channels are those with a topic segment ending in fault(s), error(s) or emcy (`/slave/faults`,
+  `/hal/drive_emcy`; not `/hal/error_counters`, which is periodic data), black-box channels
   those naming a black box (`/slave/black_box`); attachments named so count as black boxes too. Each of their
   messages is listed with its time and content.
 - A recording with a `/record` metadata record (written by `teleop.rt.recording`) states its cycle count:
@@ -31,7 +32,7 @@ PERIODIC_TOLERANCE = 0.1
 MAX_LISTED = 20  # gaps, faults and black boxes listed per kind (all are counted)
 RECORD_INFO_NAME = "/record"  # the metadata record of teleop.rt.recording that states the cycle count
 
-_FAULT_SEGMENT = re.compile(r"(^|_)(faults?|errors?|emcy)($|_)", re.IGNORECASE)
+_FAULT_SEGMENT = re.compile(r"(^|_)(faults?|errors?|emcy)$", re.IGNORECASE)  # not error_counters (periodic)
 _BLACK_BOX_SEGMENT = re.compile(r"black_?box", re.IGNORECASE)
 
 

@@ -34,6 +34,8 @@ def info_text(r: dict) -> str:
                          f"next message {g['step_ms']:.3f} ms later, {g['missing_cycles']} cycles missing")
         lines.append("    (a node that missed cycles: check `teleop diag rt` on that machine and the recorder's "
                      "dropped-record count)")
+    elif r["n_messages"] == 0:
+        lines.append("  no messages")
     elif r["period_ms"]:
         lines.append(f"  no gaps: every periodic channel has a message every {r['period_ms']:g} ms")
     lines.append(f"  faults: {r['n_faults']}" + ("" if r["n_faults"] else " (no fault messages)"))
