@@ -155,3 +155,19 @@ def test_the_installed_command_has_examples_and_prints_one_json_object(recording
     done = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "log", "info", str(path), "--json"],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0 and json.loads(done.stdout)["n_messages"] == N * len(CHANNELS)
+
+
+def test_orientation_panels_are_drawn_without_hemisphere_flips(tmp_path):
+    from teleop.rt.log_plot import panels_of
+
+    rng = np.random.default_rng(7)
+    q = np.cumsum(rng.standard_normal((200, 4)) * 0.01, axis=0) + [1.0, 0.0, 0.0, 0.0]
+    q /= np.linalg.norm(q, axis=1)[:, None]
+    flipped = q * np.where(rng.random(200) < 0.3, -1.0, 1.0)[:, None]  # a recorder free to pick q or -q
+    write_json_channel(tmp_path / "q.mcap", "/tool", [
+        {"orientation": {"x": r[1], "y": r[2], "z": r[3], "w": r[0]}} for r in flipped])
+    contents, messages = load_all(tmp_path / "q.mcap")
+    (panel,) = panels_of(build_table(next(iter(contents.channels.values())), messages), 0)
+    drawn = np.column_stack([dict(panel.lines)[k] for k in "wxyz"])
+    assert np.all(np.einsum("ij,ij->i", drawn[1:], drawn[:-1]) > 0)  # continuous
+    assert np.allclose(np.abs(np.einsum("ij,ij->i", drawn, q)), 1.0)  # the same orientations, sign aside

@@ -67,8 +67,22 @@ def panels_of(table: ChannelTable, t0_ns: int) -> list[Panel]:
             continue
         group, label = _group(name)
         groups.setdefault(group, []).append((label if group else name, values))
+    for lines in groups.values():
+        _continuous_quaternion(lines)
     topic = table.channel.topic
     return [Panel(f"{topic} {group}".strip() if group else topic, t_s, lines) for group, lines in groups.items()]
+
+
+def _continuous_quaternion(lines: list[tuple[str, np.ndarray]]) -> None:
+    """q and -q are one orientation: a group {x, y, z, w} is drawn with the sign that keeps it continuous, so
+    that a recorder's hemisphere flips do not show as jumps of 2."""
+    if sorted(label for label, _ in lines) != ["w", "x", "y", "z"]:
+        return
+    q = np.column_stack([values for _, values in lines])
+    flips = np.einsum("ij,ij->i", q[1:], q[:-1]) < 0
+    sign = np.concatenate([[1.0], np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)])
+    for i, (label, _) in enumerate(lines):
+        lines[i] = (label, q[:, i] * sign)
 
 
 def _decimate(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -120,8 +134,9 @@ def plot_log(path: Path | str, out: Path | str, channel_names: list[str] | None 
         for t in events:
             ax.axvline(t, color="red", linewidth=0.8, alpha=0.6)
         ax.set_title(panel.title, fontsize=9, loc="left")
-        if axis_unit(panel.title):
-            ax.set_ylabel(f"[{axis_unit(panel.title)}]", fontsize=8)
+        units = {axis_unit(panel.title)} if axis_unit(panel.title) else {axis_unit(lb) for lb, _ in panel.lines}
+        if len(units) == 1 and "" not in units:  # one unit for the whole panel: on the axis
+            ax.set_ylabel(f"[{units.pop()}]", fontsize=8)
         ax.grid(True, alpha=0.3)
         ax.tick_params(labelsize=8)
         if 1 < len(panel.lines) <= MAX_LEGEND:
