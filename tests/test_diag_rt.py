@@ -221,3 +221,68 @@ def test_help_has_an_example_and_diag_lists_its_commands():
     listed = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "diag", "--help"], capture_output=True,
                             text=True, timeout=60, check=True).stdout
     assert all(name in listed for name in DIAG_COMMANDS)
+
+
+# ---- cyclictest alongside ---------------------------------------------------------------------------------
+
+_HISTOGRAM = "# /dev/cpu_dma_latency set to 0us\n" + "".join(
+    f"{us:06d} {count:06d}\n" for us, count in [(0, 0), (1, 0), (10, 0)]) + "".join(
+    f"{us:06d} {count:06d}\n" for us, count in zip(range(11, 20), [100, 300, 100, 200, 200, 80, 10, 5, 4])) + \
+    "# Total: 000001000\n# Min Latencies: 00011\n# Avg Latencies: 00013\n# Max Latencies: 00019\n" \
+    "# Histogram Overflows: 00001\n"
+
+
+def test_cyclictest_histogram_percentiles():
+    from teleop.rt.cyclictest import parse_histogram
+
+    # cumulative counts 100, 400, 500 (p50 at 13 us), 700, 900, 980, 990 (p99 at 17 us), 995, 999
+    assert parse_histogram(_HISTOGRAM) == {"cycles": 1000, "p50_us": 13, "p99_us": 17, "max_us": 19, "overflows": 1}
+
+
+def test_a_p99_in_the_overflow_is_bounded_by_the_max():
+    from teleop.rt.cyclictest import parse_histogram
+
+    text = "000005 000010\n# Total: 000100\n# Max Latencies: 25000\n# Histogram Overflows: 00090\n"
+    assert parse_histogram(text)["p99_us"] == 25000
+
+
+def test_cyclictest_output_without_a_histogram_is_an_error():
+    from teleop.rt.cyclictest import CyclictestError, parse_histogram
+
+    with pytest.raises(CyclictestError, match="no histogram"):
+        parse_histogram("T: 0 ( 123) P:80 I:1000 C:   1000 Min: 11 Act: 13 Avg: 13 Max: 19\n")
+
+
+@pytest.mark.parametrize("loop_p99_us, machine_p99_us, grade", [(60, 50, OK), (150, 50, WARNING), (20, 5, OK),
+                                                                 (150, 120, OK)])
+def test_the_loop_is_compared_with_cyclictest_by_p99_ratio(loop_p99_us, machine_p99_us, grade):
+    from teleop.rt.rt_diag import compare_cyclictest
+
+    c = compare_cyclictest(loop_p99_us, {"p99_us": machine_p99_us, "max_us": 300, "cycles": 1000})
+    assert c["grade"] == grade and c["value"]["p99_ratio"] == pytest.approx(loop_p99_us / machine_p99_us, abs=1e-3)
+
+
+def test_cyclictest_asked_for_but_not_installed_is_a_usage_error(monkeypatch, capsys):
+    import teleop.rt.cyclictest
+
+    monkeypatch.setattr(teleop.rt.cyclictest.shutil, "which", lambda name: None)
+    assert main(["diag", "rt", "--seconds", "0.1", "--cyclictest"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "apt install rt-tests" in err
+
+
+def test_a_run_with_cyclictest_reports_both_on_the_same_cpu_and_priority():
+    import shutil
+
+    if shutil.which("cyclictest") is None:  # .ci/run installs rt-tests; a developer machine may lack it
+        pytest.skip("cyclictest (rt-tests) not installed")
+    done = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "diag", "rt", "--seconds", "0.5", "--cyclictest",
+                           "--cpu", "0", "--priority", "70", "--json"], capture_output=True, text=True, timeout=90)
+    if check_sched_fifo(70).grade != OK:  # cyclictest itself needs the privilege: refused, said why
+        assert done.returncode == 2 and "privileges" in done.stderr
+        return
+    r = json.loads(done.stdout)
+    (c,) = [c for c in r["checks"] if c["name"] == "cyclictest"]
+    assert " -p 70 " in c["value"]["command"] and " -a 0 " in c["value"]["command"] and c["value"]["cycles"] == 500
+    assert c["value"]["p50_us"] <= c["value"]["p99_us"] <= c["value"]["max_us"]
+    assert r["loop"]["scheduling"]["cpus"] == [0] and r["loop"]["scheduling"]["fifo_priority"] == 70

@@ -19,6 +19,7 @@ SCHED_FIFO on one CPU, its wake lateness graded against the 1 ms budget.
 example:
   teleop diag rt                 # 10 s loop test, human-readable
   teleop diag rt --seconds 60 --json
+  teleop diag rt --cyclictest    # and the machine's own lateness, from cyclictest on the same CPU
 
 exit 0: ok or warnings only; 1: a check failed (the messages say what to change); 2: a bad option."""
 
@@ -55,6 +56,9 @@ def register(sub) -> None:
                    help="CPU of the loop test (default: the first isolated CPU, else the highest-numbered one allowed)")
     p.add_argument("--no-rt", action="store_true",
                    help="run the loop under normal scheduling, to compare (default: SCHED_FIFO and locked memory)")
+    p.add_argument("--cyclictest", action="store_true",
+                   help="then run cyclictest (rt-tests) as long on the same CPU and priority and compare p99s "
+                        "(default: off)")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     p.set_defaults(func=run)
 
@@ -65,6 +69,6 @@ def run(args) -> int:
     allowed = sorted(os.sched_getaffinity(0))
     if args.cpu is not None and args.cpu not in allowed:
         raise ConfigError(f"--cpu = {args.cpu}: allowed one of this process's CPUs {allowed}")
-    report = diagnose(args.seconds, args.priority, args.cpu, realtime=not args.no_rt)
+    report = diagnose(args.seconds, args.priority, args.cpu, realtime=not args.no_rt, cyclictest=args.cyclictest)
     print(json.dumps(report) if args.json else diagnosis_text(report))
     return 0 if report["ok"] else EXIT_CHECK_FAILED
