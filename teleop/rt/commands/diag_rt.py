@@ -21,7 +21,8 @@ example:
   teleop diag rt --seconds 60 --json
   teleop diag rt --cyclictest    # and the machine's own lateness, from cyclictest on the same CPU
 
-exit 0: ok or warnings only; 1: a check failed (the messages say what to change); 2: a bad option."""
+exit 0: ok or warnings only; 1: a check failed (the messages say what to change); 2: a bad option, or
+--cyclictest without a working cyclictest."""
 
 
 def _seconds(text: str) -> float:

@@ -16,8 +16,8 @@ _INFO_EXAMPLE = """example:
   teleop log info runs/free-space/recording.mcap
   teleop log info runs/free-space/recording.mcap --json | jq .gaps
 
-exit 0: no gaps, every channel complete, no faults; 1: the recording shows a problem (listed); 2: no such file
-or not an MCAP file."""
+exit 0: no gaps, every channel complete, no faults; 1: the recording shows a problem (gaps, an incomplete
+channel or file, faults: listed); 2: no such file or not an MCAP file."""
 _PLOT_EXAMPLE = """example:
   teleop log plot runs/exploration/recording.mcap --channels /slave/wrench /master/wrench --out wrench.png"""
 _EXPORT_EXAMPLE = """example:
