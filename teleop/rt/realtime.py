@@ -1,14 +1,20 @@
-"""Real-time set-up of a process: SCHED_FIFO priority, locked memory, CPU affinity (DESIGN.md section 10).
+"""Real-time set-up of a process: SCHED_FIFO priority, locked memory, CPU affinity, frozen gc (DESIGN.md section 10).
 
-Each step is optional and reported; a missing privilege is a warning in the returned report (or an error when
-required), never a crash.
+Each step is optional and reported; a missing privilege is a warning in the returned report, printed by the
+caller as one line (`RealtimeReport.warning_line`), or an error when required (`--require-rt`), never a crash.
+
+The gc is frozen after start-up: everything allocated so far moves to a permanent generation that is never
+scanned, and automatic collection is off, so no collection pause can fall inside a cycle. The loop must then
+not create reference cycles (it allocates only transient ints and floats, freed by reference counting).
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import gc
 import os
+import resource
 from dataclasses import dataclass, field
 
 from teleop.errors import TeleopError
@@ -20,21 +26,81 @@ class RealtimeSetupError(TeleopError):
     """A required real-time setting could not be applied (no privilege, no such CPU)."""
 
 
+FIFO_PRIORITY_RANGE = (1, 99)
+
+
+@dataclass(frozen=True)
+class RealtimeSettings:
+    """What a real-time process asks for; each part can be turned off on its own."""
+
+    fifo_priority: int | None = 80  # SCHED_FIFO priority 1-99; None leaves the scheduler as it is
+    lock_memory: bool = True  # mlockall(MCL_CURRENT | MCL_FUTURE): no page fault in the loop
+    cpus: tuple[int, ...] = ()  # CPU affinity; empty leaves it as it is
+    freeze_gc: bool = True  # gc.freeze() and gc.disable() once start-up is done
+    require: bool = False  # a setting that cannot be applied is an error, not a warning
+
+    def __post_init__(self):
+        from teleop.errors import ConfigError
+
+        lo, hi = FIFO_PRIORITY_RANGE
+        p = self.fifo_priority
+        if p is not None and (isinstance(p, bool) or not isinstance(p, int) or not lo <= p <= hi):
+            raise ConfigError(f"fifo_priority = {p!r}: allowed an integer {lo} to {hi}, or none")
+        for name in ("lock_memory", "freeze_gc", "require"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name} = {getattr(self, name)!r}: allowed true or false")
+        cpus = tuple(self.cpus)
+        if any(isinstance(c, bool) or not isinstance(c, int) or c < 0 for c in cpus) or len(set(cpus)) != len(cpus):
+            raise ConfigError(f"cpus = {list(cpus)!r}: allowed distinct CPU numbers >= 0 (online: "
+                              f"{sorted(os.sched_getaffinity(0))})")
+        object.__setattr__(self, "cpus", cpus)
+
+
 @dataclass
 class RealtimeReport:
     fifo_priority: int | None = None  # the SCHED_FIFO priority in force, or None
     memory_locked: bool = False
     cpus: tuple[int, ...] = ()
     cpus_before: tuple[int, ...] = ()  # the affinity before, for restore_normal_scheduling
+    gc_frozen: bool = False
     warnings: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
         return {"fifo_priority": self.fifo_priority, "memory_locked": self.memory_locked,
-                "cpus": list(self.cpus), "warnings": list(self.warnings)}
+                "cpus": list(self.cpus), "gc_frozen": self.gc_frozen, "warnings": list(self.warnings)}
+
+    def warning_line(self) -> str | None:
+        """All that could not be applied, as the one warning line a process prints (None: all applied)."""
+        if not self.warnings:
+            return None
+        return "real-time set-up incomplete, running without it: " + "; ".join(self.warnings)
+
+
+def _rlimit_text(which: int) -> str:
+    soft, _hard = resource.getrlimit(which)
+    return "unlimited" if soft == resource.RLIM_INFINITY else str(soft)
+
+
+def freeze_gc() -> None:
+    """Collect once, move every object to the permanent generation and stop automatic collection."""
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+
+
+def unfreeze_gc() -> None:
+    gc.unfreeze()
+    gc.enable()
+
+
+def setup_realtime(settings: RealtimeSettings) -> RealtimeReport:
+    """Apply `settings` (call when start-up is done, just before the loop: the gc is frozen last)."""
+    return apply_realtime(settings.fifo_priority, settings.lock_memory, settings.cpus or None,
+                          require=settings.require, freeze=settings.freeze_gc)
 
 
 def apply_realtime(priority: int | None = 80, lock_memory: bool = True, cpus: tuple[int, ...] | None = None,
-                   require: bool = False) -> RealtimeReport:
+                   require: bool = False, freeze: bool = False) -> RealtimeReport:
     """Apply what is asked; with `require`, any failure raises RealtimeSetupError instead of warning."""
     report = RealtimeReport(cpus_before=tuple(sorted(os.sched_getaffinity(0))))
 
@@ -54,13 +120,20 @@ def apply_realtime(priority: int | None = 80, lock_memory: bool = True, cpus: tu
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
             report.fifo_priority = priority
         except (OSError, PermissionError) as exc:
-            fail(f"SCHED_FIFO priority {priority} not applied ({exc}); needs root or LimitRTPRIO")
+            fail(f"SCHED_FIFO priority {priority} not applied ({exc.strerror}; RLIMIT_RTPRIO is "
+                 f"{_rlimit_text(resource.RLIMIT_RTPRIO)}): run as root, or give the user LimitRTPRIO={priority} in "
+                 f"its systemd unit (or rtprio in /etc/security/limits.conf)")
     if lock_memory:
         libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
         if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
             report.memory_locked = True
         else:
-            fail(f"mlockall failed ({os.strerror(ctypes.get_errno())}); needs root or LimitMEMLOCK=infinity")
+            fail(f"mlockall failed ({os.strerror(ctypes.get_errno())}; RLIMIT_MEMLOCK is "
+                 f"{_rlimit_text(resource.RLIMIT_MEMLOCK)} bytes): run as root, or set LimitMEMLOCK=infinity in "
+                 f"the systemd unit (or memlock in /etc/security/limits.conf)")
+    if freeze:
+        freeze_gc()
+        report.gc_frozen = True
     return report
 
 
@@ -78,3 +151,5 @@ def restore_normal_scheduling(report: RealtimeReport | None = None) -> None:
             pass
     if report is not None and report.memory_locked:
         ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True).munlockall()
+    if report is not None and report.gc_frozen:
+        unfreeze_gc()
