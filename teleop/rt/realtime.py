@@ -81,6 +81,28 @@ def _rlimit_text(which: int) -> str:
     return "unlimited" if soft == resource.RLIM_INFINITY else str(soft)
 
 
+class CpuDmaLatency:
+    """Holds /dev/cpu_dma_latency at `us` while open (the PM QoS request cyclictest makes: no deep C-state, whose
+    exit latency would add to every wake-up). Released by close(), or when the process exits."""
+
+    PATH = "/dev/cpu_dma_latency"
+
+    def __init__(self, us: int = 0):
+        self.fd: int | None = None
+        self.error: str | None = None
+        try:
+            self.fd = os.open(self.PATH, os.O_WRONLY)
+            os.write(self.fd, int(us).to_bytes(4, "little", signed=True))
+        except OSError as exc:
+            self.close()
+            self.error = f"{self.PATH} not held at {us} us ({exc.strerror})"
+
+    def close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+
 def freeze_gc() -> None:
     """Collect once, move every object to the permanent generation and stop automatic collection."""
     gc.collect()

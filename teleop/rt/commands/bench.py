@@ -37,7 +37,7 @@ _repeats = _integer_option("--repeat", "1 to 20", lambda n: 1 <= n <= 20)
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim")
+    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, loop")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG,
@@ -58,12 +58,19 @@ def register(sub) -> None:
     m.add_argument("--repeat", type=_repeats, default=3,
                    help="runs of each scenario and mode; the median and the best are reported (1-20; default: 3)")
     m.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
+    from teleop.rt import bench_loop
+
+    bench_loop.add_parser(which)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     if args.bench == "sim":
         return run_sim(args)
+    if args.bench == "loop":
+        from teleop.rt import bench_loop
+
+        return bench_loop.main(args)
     from teleop.rt import bench_control
 
     result = bench_control.run(load_master_config(args.master), load_slave_config(args.slave), args.steps,
