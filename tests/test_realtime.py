@@ -44,6 +44,7 @@ from teleop.rt.realtime import RealtimeSettings, setup_realtime
     ({"lock_memory": 1}, "lock_memory = 1: allowed true or false"),
     ({"cpus": (1, 1)}, r"cpus = \[1, 1\]: allowed distinct CPU numbers >= 0"),
     ({"cpus": (-1,)}, r"cpus = \[-1\]: allowed distinct CPU numbers >= 0"),
+    ({"cpu_dma_latency_us": -1}, "cpu_dma_latency_us = -1: allowed an integer 0 to 1000000, or none"),
 ])
 def test_bad_realtime_settings_are_refused_naming_the_setting(kwargs, message):
     with pytest.raises(ConfigError, match=message):
@@ -116,3 +117,17 @@ def test_a_missing_privilege_is_one_warning_line_naming_what_to_grant():
 def test_a_missing_privilege_is_an_error_when_real_time_is_required():
     result = _unprivileged(require=True)
     assert "SCHED_FIFO priority 70 not applied" in result["error"]
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/cpu_dma_latency"), reason="no /dev/cpu_dma_latency on this kernel")
+def test_the_cpu_dma_latency_request_is_held_while_set_up_and_released_on_restore():
+    report = setup_realtime(RealtimeSettings(fifo_priority=None, lock_memory=False, freeze_gc=False,
+                                             cpu_dma_latency_us=0))
+    try:
+        if report.warnings:
+            pytest.skip(report.warning_line())
+        fd = report.cpu_dma_latency.fd
+        assert os.readlink(f"/proc/self/fd/{fd}") == "/dev/cpu_dma_latency"
+    finally:
+        restore_normal_scheduling(report)
+    assert report.cpu_dma_latency is None and not os.path.exists(f"/proc/self/fd/{fd}")

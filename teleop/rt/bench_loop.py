@@ -17,7 +17,7 @@ import time
 from teleop.rt import cyclictest
 from teleop.rt.clocks import MonotonicClock
 from teleop.rt.fixed_rate_loop import FixedRateLoop
-from teleop.rt.realtime import CpuDmaLatency, RealtimeSettings, restore_normal_scheduling, setup_realtime
+from teleop.rt.realtime import RealtimeSettings, restore_normal_scheduling, setup_realtime
 
 PERIOD_NS = 1_000_000
 HISTOGRAM_MAX_US = 10_000
@@ -57,22 +57,19 @@ def run(seconds: float, priority: int, cpu: int, wait: str = "abstime", spin_ns:
         require_rt: bool = False) -> dict:
     cycles = max(1, round(seconds * 1e9 / PERIOD_NS))
     settings = RealtimeSettings(fifo_priority=priority, lock_memory=True, cpus=(cpu,), freeze_gc=True,
-                                require=require_rt)
-    qos = CpuDmaLatency(0)
+                                require=require_rt, cpu_dma_latency_us=0)
+    report = setup_realtime(settings)
+    dma_held = report.cpu_dma_latency is not None
     try:
-        report = setup_realtime(settings)
-        try:
-            ours = run_ours(cycles, wait, spin_ns)
-        finally:
-            restore_normal_scheduling(report)  # cyclictest's own thread takes the priority next
-        ref, ref_error = None, None
-        try:
-            ref = cyclictest.run(cycles, PERIOD_NS, priority if report.fifo_priority else None, cpu,
-                                 HISTOGRAM_MAX_US, timeout_s=seconds * 3 + 30)
-        except cyclictest.CyclictestError as exc:
-            ref_error = str(exc)
+        ours = run_ours(cycles, wait, spin_ns)
     finally:
-        qos.close()
+        restore_normal_scheduling(report)  # cyclictest's own thread takes the priority and the QoS request next
+    ref, ref_error = None, None
+    try:
+        ref = cyclictest.run(cycles, PERIOD_NS, priority if report.fifo_priority else None, cpu,
+                             HISTOGRAM_MAX_US, timeout_s=seconds * 3 + 30)
+    except cyclictest.CyclictestError as exc:
+        ref_error = str(exc)
     stats = ours["stats"]
     lat = stats.lateness
     result = {
@@ -86,7 +83,7 @@ def run(seconds: float, priority: int, cpu: int, wait: str = "abstime", spin_ns:
         "cyclictest_p50_us": None, "cyclictest_p99_us": None, "cyclictest_p99_9_us": None, "cyclictest_max_us": None,
         "ratio_p99": None,
         "drift_cycles": round(ours["drift_cycles"], 3),
-        "realtime": report.as_dict(), "cpu_dma_latency": qos.error or "held at 0 us",
+        "realtime": report.as_dict(), "cpu_dma_latency_held": dma_held,
         "cyclictest_error": ref_error,
         "load_average": list(os.getloadavg()),
     }

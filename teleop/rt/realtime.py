@@ -38,6 +38,7 @@ class RealtimeSettings:
     cpus: tuple[int, ...] = ()  # CPU affinity; empty leaves it as it is
     freeze_gc: bool = True  # gc.freeze() and gc.disable() once start-up is done
     require: bool = False  # a setting that cannot be applied is an error, not a warning
+    cpu_dma_latency_us: int | None = None  # hold /dev/cpu_dma_latency at this (0: no deep C-states); None: leave
 
     def __post_init__(self):
         from teleop.errors import ConfigError
@@ -46,6 +47,9 @@ class RealtimeSettings:
         p = self.fifo_priority
         if p is not None and (isinstance(p, bool) or not isinstance(p, int) or not lo <= p <= hi):
             raise ConfigError(f"fifo_priority = {p!r}: allowed an integer {lo} to {hi}, or none")
+        c = self.cpu_dma_latency_us
+        if c is not None and (isinstance(c, bool) or not isinstance(c, int) or not 0 <= c <= 1_000_000):
+            raise ConfigError(f"cpu_dma_latency_us = {c!r}: allowed an integer 0 to 1000000, or none")
         for name in ("lock_memory", "freeze_gc", "require"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} = {getattr(self, name)!r}: allowed true or false")
@@ -63,11 +67,13 @@ class RealtimeReport:
     cpus: tuple[int, ...] = ()
     cpus_before: tuple[int, ...] = ()  # the affinity before, for restore_normal_scheduling
     gc_frozen: bool = False
+    cpu_dma_latency: "CpuDmaLatency | None" = None  # the request held open, if asked for and granted
     warnings: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
         return {"fifo_priority": self.fifo_priority, "memory_locked": self.memory_locked,
-                "cpus": list(self.cpus), "gc_frozen": self.gc_frozen, "warnings": list(self.warnings)}
+                "cpus": list(self.cpus), "gc_frozen": self.gc_frozen,
+                "cpu_dma_latency_held": self.cpu_dma_latency is not None, "warnings": list(self.warnings)}
 
     def warning_line(self) -> str | None:
         """All that could not be applied, as the one warning line a process prints (None: all applied)."""
@@ -117,8 +123,21 @@ def unfreeze_gc() -> None:
 
 def setup_realtime(settings: RealtimeSettings) -> RealtimeReport:
     """Apply `settings` (call when start-up is done, just before the loop: the gc is frozen last)."""
-    return apply_realtime(settings.fifo_priority, settings.lock_memory, settings.cpus or None,
-                          require=settings.require, freeze=settings.freeze_gc)
+    report = apply_realtime(settings.fifo_priority, settings.lock_memory, settings.cpus or None,
+                            require=settings.require, freeze=False)
+    if settings.cpu_dma_latency_us is not None:
+        qos = CpuDmaLatency(settings.cpu_dma_latency_us)
+        if qos.error is None:
+            report.cpu_dma_latency = qos
+        elif settings.require:
+            restore_normal_scheduling(report)
+            raise RealtimeSetupError(qos.error + ": run as root (the device is root's only)")
+        else:
+            report.warnings.append(qos.error + ": run as root (the device is root's only)")
+    if settings.freeze_gc:
+        freeze_gc()
+        report.gc_frozen = True
+    return report
 
 
 def apply_realtime(priority: int | None = 80, lock_memory: bool = True, cpus: tuple[int, ...] | None = None,
@@ -175,3 +194,6 @@ def restore_normal_scheduling(report: RealtimeReport | None = None) -> None:
         ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True).munlockall()
     if report is not None and report.gc_frozen:
         unfreeze_gc()
+    if report is not None and report.cpu_dma_latency is not None:
+        report.cpu_dma_latency.close()
+        report.cpu_dma_latency = None
