@@ -48,9 +48,9 @@ needs_cyclictest = pytest.mark.skipif(cyclictest.find() is None, reason=cyclicte
 
 @needs_cyclictest
 def test_bench_loop_reports_both_runs_and_their_ratio(capsys):
-    assert cli.main(["bench", "loop", "--seconds", "0.3", "--json"]) == 0
+    assert cli.main(["bench", "loop", "--seconds", "0.3", "--rounds", "2", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
-    assert r["cycles"] == 300 and r["cyclictest_error"] is None
+    assert r["cycles"] == 300 and r["rounds"] == 2 and r["cyclictest_error"] is None
     for side in ("ours", "cyclictest"):
         assert 0 <= r[f"{side}_p50_us"] <= r[f"{side}_p99_us"] <= r[f"{side}_p99_9_us"] <= r[f"{side}_max_us"]
     assert r["ratio_p99"] == pytest.approx(r["ours_p99_us"] / max(r["cyclictest_p99_us"], 1), abs=1e-3)
@@ -71,6 +71,7 @@ def test_a_missing_cyclictest_says_how_to_install_it(capsys, monkeypatch, tmp_pa
 @pytest.mark.parametrize("args, message", [
     (["--seconds", "0"], "--seconds = 0: allowed 0.1 to 3600"),
     (["--priority", "100"], "--priority = 100: allowed 1 to 99"),
+    (["--rounds", "0"], "--rounds = 0: allowed 1 to 100"),
     (["--spin-us", "x"], "--spin-us = 'x': expected a number, allowed 1 to 1000"),
     (["--wait", "busy"], "invalid choice: 'busy'"),
 ])

@@ -128,6 +128,21 @@ def test_histogram_overflow_reports_the_true_maximum():
     assert h.overflows == 2 and h.percentile_us(50) == 5 and h.percentile_us(100) == 900.0
 
 
+def test_histograms_of_two_runs_merge_into_the_histogram_of_both():
+    rng = np.random.default_rng(11)
+    a, b = rng.integers(0, 3_000_000, 700), rng.integers(0, 3_000_000, 300)
+    one, first, second = Histogram(2000), Histogram(2000), Histogram(2000)
+    for v in np.concatenate([a, b]).tolist():
+        one.add(v)
+    for v in a.tolist():
+        first.add(v)
+    for v in b.tolist():
+        second.add(v)
+    first.merge(second)
+    assert [first.percentile_us(q) for q in (1, 50, 99, 100)] == [one.percentile_us(q) for q in (1, 50, 99, 100)]
+    assert (first.count, first.overflows, first.max_ns, first.sum_ns) == (one.count, one.overflows, one.max_ns, one.sum_ns)
+
+
 def test_stop_from_the_step_ends_the_loop_after_that_cycle():
     clock = VirtualClock()
     calls = []

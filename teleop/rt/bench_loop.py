@@ -1,7 +1,7 @@
 """`teleop bench loop`: our fixed-rate loop's lateness against cyclictest's, at the same priority on the same
 CPU in the same run (DESIGN.md section 11: p99 ratio <= 1.5, no drift).
 
-Both wake every period for the same number of cycles, one after the other (ours first), with memory locked,
+Both wake every period for the same number of cycles, in alternating rounds (ours first), with memory locked,
 /dev/cpu_dma_latency held at 0 (cyclictest does that itself) and the gc frozen for ours; our step does nothing,
 as cyclictest's thread does nothing, so both measure the wake-up alone. Lateness goes into the same 1 us bins
 on both sides and the percentiles are read the same way. Drift: our loop's deadlines against the wall clock
@@ -54,26 +54,41 @@ def run_ours(cycles: int, wait: str, spin_ns: int) -> dict:
 
 
 def run(seconds: float, priority: int, cpu: int, wait: str = "abstime", spin_ns: int = 0,
-        require_rt: bool = False) -> dict:
-    cycles = max(1, round(seconds * 1e9 / PERIOD_NS))
+        require_rt: bool = False, rounds: int = 1) -> dict:
+    """`seconds` of each, in `rounds` alternations (ours, then cyclictest's, `seconds / rounds` each time), so that
+    a stretch when the shared machine is slow falls on both rather than on one."""
+    cycles_per_round = max(1, round(seconds * 1e9 / PERIOD_NS / rounds))
     settings = RealtimeSettings(fifo_priority=priority, lock_memory=True, cpus=(cpu,), freeze_gc=True,
                                 require=require_rt, cpu_dma_latency_us=0)
-    report = setup_realtime(settings)
-    dma_held = report.cpu_dma_latency is not None
-    try:
-        ours = run_ours(cycles, wait, spin_ns)
-    finally:
-        restore_normal_scheduling(report)  # cyclictest's own thread takes the priority and the QoS request next
-    ref, ref_error = None, None
-    try:
-        ref = cyclictest.run(cycles, PERIOD_NS, priority if report.fifo_priority else None, cpu,
-                             HISTOGRAM_MAX_US, timeout_s=seconds * 3 + 30)
-    except cyclictest.CyclictestError as exc:
-        ref_error = str(exc)
-    stats = ours["stats"]
+    stats, drift, ref, ref_error, dma_held = None, 0.0, None, None, True
+    for _ in range(rounds):
+        report = setup_realtime(settings)
+        dma_held = dma_held and report.cpu_dma_latency is not None
+        try:
+            ours = run_ours(cycles_per_round, wait, spin_ns)
+        finally:
+            restore_normal_scheduling(report)  # cyclictest's own thread takes the priority and the QoS request next
+        drift += ours["drift_cycles"]
+        if stats is None:
+            stats = ours["stats"]
+        else:
+            stats.merge(ours["stats"])
+        if ref_error is None:
+            try:
+                hist = cyclictest.run(cycles_per_round, PERIOD_NS, priority if report.fifo_priority else None, cpu,
+                                      HISTOGRAM_MAX_US, timeout_s=seconds / rounds * 3 + 30)
+            except cyclictest.CyclictestError as exc:
+                ref_error, ref = str(exc), None
+            else:
+                if ref is None:
+                    ref = hist
+                else:
+                    ref.merge(hist)
+    cycles = cycles_per_round * rounds
+    ours = {"drift_cycles": drift}
     lat = stats.lateness
     result = {
-        "seconds": seconds, "cycles": cycles, "period_ns": PERIOD_NS, "priority": report.fifo_priority,
+        "seconds": seconds, "rounds": rounds, "cycles": cycles, "period_ns": PERIOD_NS, "priority": report.fifo_priority,
         "cpu": cpu, "wait": wait, "spin_ns": spin_ns,
         "ours_p50_us": lat.percentile_us(50), "ours_p99_us": lat.percentile_us(99),
         "ours_p99_9_us": lat.percentile_us(99.9), "ours_max_us": lat.max_ns / 1000,
@@ -121,6 +136,9 @@ def add_parser(which) -> None:
     p = which.add_parser("loop", help="our loop's wake-up lateness against cyclictest's, same priority and CPU")
     p.add_argument("--seconds", type=number("--seconds", float, 0.1, 3600), default=20.0,
                    help="seconds of each of the two runs, ours then cyclictest's (0.1-3600; default: 20)")
+    p.add_argument("--rounds", type=number("--rounds", int, 1, 100), default=4,
+                   help="alternations of the two runs, each --seconds / --rounds long, so that a slow stretch of a "
+                        "shared machine falls on both (1-100; default: 4)")
     p.add_argument("--priority", type=number("--priority", int, 1, 99), default=80,
                    help="SCHED_FIFO priority of both (1-99; default: 80, the nodes' default)")
     p.add_argument("--cpu", type=number("--cpu", int, 0, 4095), default=None,
@@ -145,12 +163,13 @@ def main(args) -> int:
     if cpu not in os.sched_getaffinity(0):
         raise ConfigError(f"--cpu = {cpu}: allowed one of the CPUs this process may use, {sorted(os.sched_getaffinity(0))}")
     spin_ns = args.spin_us * 1000 if args.wait == "spin" else 0
-    r = run(args.seconds, args.priority, cpu, args.wait, spin_ns, args.require_rt)
+    r = run(args.seconds, args.priority, cpu, args.wait, spin_ns, args.require_rt, args.rounds)
     code = 1 if r["cyclictest_error"] else 0  # no reference, no comparison: the check could not be made
     if args.json:
         print(json.dumps(r))
         return code
-    print(f"loop lateness, {r['cycles']} cycles of {r['period_ns'] // 1000} us each, ours then cyclictest's, "
+    print(f"loop lateness, {r['cycles']} cycles of {r['period_ns'] // 1000} us each, ours and cyclictest's "
+          f"alternating in {r['rounds']} rounds, "
           f"SCHED_FIFO {r['priority']} on CPU {r['cpu']} (load average {r['load_average'][0]:.1f}):")
     print(f"  ours ({r['wait']})  p50 {r['ours_p50_us']:6.0f} us  p99 {r['ours_p99_us']:6.0f} us  "
           f"p99.9 {r['ours_p99_9_us']:6.0f} us  max {r['ours_max_us']:8.1f} us   overruns {r['ours_overruns']} "

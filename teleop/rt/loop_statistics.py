@@ -56,6 +56,17 @@ class Histogram:
                 self.max_ns = max(self.max_ns, us * NS_PER_US)
                 self.min_ns = min(self.min_ns, us * NS_PER_US)
 
+    def merge(self, other: "Histogram") -> None:
+        """Add another histogram of the same bins (runs made in rounds). Not for the loop."""
+        if other.max_us != self.max_us:
+            raise ValueError(f"histograms of {self.max_us} and {other.max_us} bins cannot be merged")
+        for i, n in enumerate(other._counts):
+            self._counts[i] += n
+        self.count += other.count
+        self.sum_ns += other.sum_ns
+        self.max_ns = max(self.max_ns, other.max_ns)
+        self.min_ns = min(self.min_ns, other.min_ns)
+
     @property
     def overflows(self) -> int:
         return self._counts[self.max_us]
@@ -116,6 +127,15 @@ class LoopStatistics:
                 self.resyncs += 1
         else:
             self.miss_run = 0
+
+    def merge(self, other: "LoopStatistics") -> None:
+        """Add the statistics of another run (a benchmark made in rounds). Not for the loop."""
+        self.lateness.merge(other.lateness)
+        self.execution.merge(other.execution)
+        for name in ("cycles", "overruns", "missed_deadlines", "resyncs"):
+            setattr(self, name, getattr(self, name) + getattr(other, name))
+        self.longest_miss_run = max(self.longest_miss_run, other.longest_miss_run)
+        self.miss_run = other.miss_run
 
     def as_dict(self) -> dict:
         lat, ex = self.lateness.summary_us(), self.execution.summary_us()
