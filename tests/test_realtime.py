@@ -131,3 +131,25 @@ def test_the_cpu_dma_latency_request_is_held_while_set_up_and_released_on_restor
     finally:
         restore_normal_scheduling(report)
     assert report.cpu_dma_latency is None and not os.path.exists(f"/proc/self/fd/{fd}")
+
+
+def test_locking_on_fault_keeps_the_resident_set_while_locking_all_of_it():
+    """MCL_ONFAULT: the mappings are locked (VmLck) without being read in at once; a later touch stays resident."""
+    probe = ("import json, mmap\nfrom teleop.rt.realtime import *\n"
+             "rss = lambda k: int(next(l.split()[1] for l in open('/proc/self/status') if l.startswith(k)))\n"
+             "big = mmap.mmap(-1, 64 << 20)  # 64 MB mapped, never touched\n"
+             "before = rss('VmRSS:')\n"
+             "r = setup_realtime(RealtimeSettings(fifo_priority=None, freeze_gc=False, lock_on_fault={onfault}))\n"
+             "print(json.dumps([before, rss('VmRSS:'), rss('VmLck:'), r.memory_locked]))\n")
+    results = {}
+    for onfault in (True, False):
+        out = subprocess.run([sys.executable, "-c", probe.format(onfault=onfault)], capture_output=True, text=True,
+                             timeout=60)
+        assert out.returncode == 0, out.stderr
+        results[onfault] = json.loads(out.stdout)
+    if not (results[True][3] and results[False][3]):
+        pytest.skip("mlockall is not permitted here (RLIMIT_MEMLOCK)")
+    before, after, locked, _ = results[True]
+    assert after - before < 8 << 10 and locked >= 64 << 10  # kB: locked, not read in
+    before, after, _, _ = results[False]
+    assert after - before >= 64 << 10  # every mapping faulted in by mlockall

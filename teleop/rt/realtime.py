@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 from teleop.errors import TeleopError
 
-MCL_CURRENT, MCL_FUTURE = 1, 2
+MCL_CURRENT, MCL_FUTURE, MCL_ONFAULT = 1, 2, 4
 
 
 class RealtimeSetupError(TeleopError):
@@ -35,6 +35,10 @@ class RealtimeSettings:
 
     fifo_priority: int | None = 80  # SCHED_FIFO priority 1-99; None leaves the scheduler as it is
     lock_memory: bool = True  # mlockall(MCL_CURRENT | MCL_FUTURE): no page fault in the loop
+    # MCL_ONFAULT too: lock pages as they are first touched instead of faulting in every mapping at once (a
+    # process with Pinocchio and numpy mapped: RSS 88 MB instead of 229 MB); the loop's pages are resident after
+    # its first cycles, but a page first touched later faults once, inside a cycle
+    lock_on_fault: bool = False
     cpus: tuple[int, ...] = ()  # CPU affinity; empty leaves it as it is
     freeze_gc: bool = True  # gc.freeze() and gc.disable() once start-up is done
     require: bool = False  # a setting that cannot be applied is an error, not a warning
@@ -50,7 +54,7 @@ class RealtimeSettings:
         c = self.cpu_dma_latency_us
         if c is not None and (isinstance(c, bool) or not isinstance(c, int) or not 0 <= c <= 1_000_000):
             raise ConfigError(f"cpu_dma_latency_us = {c!r}: allowed an integer 0 to 1000000, or none")
-        for name in ("lock_memory", "freeze_gc", "require"):
+        for name in ("lock_memory", "lock_on_fault", "freeze_gc", "require"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} = {getattr(self, name)!r}: allowed true or false")
         cpus = tuple(self.cpus)
@@ -124,7 +128,7 @@ def unfreeze_gc() -> None:
 def setup_realtime(settings: RealtimeSettings) -> RealtimeReport:
     """Apply `settings` (call when start-up is done, just before the loop: the gc is frozen last)."""
     report = apply_realtime(settings.fifo_priority, settings.lock_memory, settings.cpus or None,
-                            require=settings.require, freeze=False)
+                            require=settings.require, freeze=False, on_fault=settings.lock_on_fault)
     if settings.cpu_dma_latency_us is not None:
         qos = CpuDmaLatency(settings.cpu_dma_latency_us)
         if qos.error is None:
@@ -141,7 +145,7 @@ def setup_realtime(settings: RealtimeSettings) -> RealtimeReport:
 
 
 def apply_realtime(priority: int | None = 80, lock_memory: bool = True, cpus: tuple[int, ...] | None = None,
-                   require: bool = False, freeze: bool = False) -> RealtimeReport:
+                   require: bool = False, freeze: bool = False, on_fault: bool = False) -> RealtimeReport:
     """Apply what is asked; with `require`, any failure raises RealtimeSetupError instead of warning."""
     report = RealtimeReport(cpus_before=tuple(sorted(os.sched_getaffinity(0))))
 
@@ -166,7 +170,7 @@ def apply_realtime(priority: int | None = 80, lock_memory: bool = True, cpus: tu
                  f"its systemd unit (or rtprio in /etc/security/limits.conf)")
     if lock_memory:
         libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
-        if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
+        if libc.mlockall(MCL_CURRENT | MCL_FUTURE | (MCL_ONFAULT if on_fault else 0)) == 0:
             report.memory_locked = True
         else:
             fail(f"mlockall failed ({os.strerror(ctypes.get_errno())}; RLIMIT_MEMLOCK is "
