@@ -3,7 +3,6 @@ runs, and a missing cyclictest is a clear message with the command that installs
 (a benchmark, on a shared machine)."""
 
 import json
-import shutil
 
 import numpy as np
 import pytest

@@ -1,8 +1,20 @@
-"""Real-time set-up: applied where permitted, reported, and undone by restore_normal_scheduling."""
+"""Real-time set-up: applied where permitted, reported (one warning line, or an error when required), and undone
+by restore_normal_scheduling; the frozen gc never collects in the loop."""
 
+import gc
+import json
 import os
+import resource
+import shutil
+import subprocess
+import sys
 
-from teleop.rt.realtime import apply_realtime, restore_normal_scheduling
+import pytest
+
+from teleop.errors import ConfigError
+from teleop.rt.clocks import VirtualClock
+from teleop.rt.fixed_rate_loop import FixedRateLoop
+from teleop.rt.realtime import RealtimeSettings, apply_realtime, restore_normal_scheduling, setup_realtime
 
 
 def test_affinity_and_scheduler_are_restored():
@@ -22,19 +34,6 @@ def test_a_cpu_that_does_not_exist_is_a_warning_not_a_crash():
 
 # --- settings, the gc, and a process without the privileges -------------------------------------------------
 
-import gc
-import json
-import resource
-import shutil
-import subprocess
-import sys
-
-import pytest
-
-from teleop.errors import ConfigError
-from teleop.rt.clocks import VirtualClock
-from teleop.rt.fixed_rate_loop import FixedRateLoop
-from teleop.rt.realtime import RealtimeSettings, setup_realtime
 
 
 @pytest.mark.parametrize("kwargs, message", [

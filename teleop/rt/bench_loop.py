@@ -85,7 +85,6 @@ def run(seconds: float, priority: int, cpu: int, wait: str = "abstime", spin_ns:
                 else:
                     ref.merge(hist)
     cycles = cycles_per_round * rounds
-    ours = {"drift_cycles": drift}
     lat = stats.lateness
     result = {
         "seconds": seconds, "rounds": rounds, "cycles": cycles, "period_ns": PERIOD_NS, "priority": report.fifo_priority,
@@ -97,7 +96,7 @@ def run(seconds: float, priority: int, cpu: int, wait: str = "abstime", spin_ns:
         "ours_longest_miss_run": stats.longest_miss_run,
         "cyclictest_p50_us": None, "cyclictest_p99_us": None, "cyclictest_p99_9_us": None, "cyclictest_max_us": None,
         "ratio_p99": None,
-        "drift_cycles": round(ours["drift_cycles"], 3),
+        "drift_cycles": round(drift, 3),  # summed over the rounds: ours ran `seconds` in all
         "realtime": report.as_dict(), "cpu_dma_latency_held": dma_held,
         "cyclictest_error": ref_error,
         "load_average": list(os.getloadavg()),
