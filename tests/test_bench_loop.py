@@ -3,6 +3,7 @@ runs, and a missing cyclictest is a clear message with the command that installs
 (a benchmark, on a shared machine)."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -83,3 +84,23 @@ def test_bench_loop_refuses_bad_options_naming_them(args, message, capsys):
 def test_a_cpu_this_process_may_not_use_is_a_usage_error(capsys):
     assert cli.main(["bench", "loop", "--cpu", "4095", "--seconds", "0.1"]) == 2
     assert "--cpu = 4095: allowed one of the CPUs this process may use" in capsys.readouterr().err
+
+
+def test_require_rt_without_the_privilege_is_a_usage_error_naming_what_is_missing(tmp_path):
+    """A real process with RLIMIT_RTPRIO 0 and, as root, no capabilities: `--require-rt` exits 2 with the cause."""
+    import os
+    import resource
+    import subprocess
+    import sys
+
+    def limits():
+        resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))
+
+    cmd = [sys.executable, "-m", "teleop.rt.cli", "bench", "loop", "--seconds", "0.1", "--require-rt"]
+    if os.geteuid() == 0:
+        if shutil.which("setpriv") is None:
+            pytest.skip("running as root and setpriv (util-linux) is missing: cannot drop the privileges")
+        cmd = ["setpriv", "--bounding-set=-all", "--inh-caps=-all", *cmd]
+    out = subprocess.run(cmd, preexec_fn=limits, capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert "teleop bench: error: SCHED_FIFO priority 80 not applied" in out.stderr and "LimitRTPRIO=80" in out.stderr

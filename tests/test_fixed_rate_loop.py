@@ -201,3 +201,39 @@ def test_the_monotonic_clock_never_wakes_before_the_deadline(wait, spin_ns):
     assert stats.cycles == 50 and all(w >= d for d, w in wakes)
     gaps = [b - a for (a, _), (b, _) in zip(wakes, wakes[1:])]
     assert all(g >= 500_000 and g % 500_000 == 0 for g in gaps)  # on the grid (a missed deadline is skipped)
+
+
+_SIGTERM_PROBE = """
+import signal, sys
+from teleop.rt.clocks import MonotonicClock
+from teleop.rt.fixed_rate_loop import FixedRateLoop
+
+wakes = []
+loop = FixedRateLoop(lambda d, w: wakes.append((d, w)), 2_000_000, MonotonicClock())
+signal.signal(signal.SIGTERM, lambda *_: loop.stop())
+print("running", flush=True)
+stats = loop.run(20_000)  # 40 s unless stopped
+early = sum(1 for d, w in wakes if w < d)
+print(stats.cycles, early, flush=True)
+"""
+
+
+def test_sigterm_stops_the_loop_after_the_cycle_in_progress_and_no_wake_is_early():
+    """A signal interrupts clock_nanosleep (EINTR): the sleep resumes to the same deadline, the handler runs,
+    and the loop ends cleanly, well before its 20000 cycles."""
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", _SIGTERM_PROBE], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "running"
+        for _ in range(5):  # a few signals, each landing in a sleep or a step
+            proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    cycles, early = map(int, out.split())
+    assert proc.returncode == 0 and 1 <= cycles < 20_000 and early == 0
