@@ -224,10 +224,12 @@ def test_sigterm_stops_the_loop_after_the_cycle_in_progress_and_no_wake_is_early
     import signal
     import subprocess
     import sys
+    import time
 
     proc = subprocess.Popen([sys.executable, "-c", _SIGTERM_PROBE], stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout.readline().strip() == "running"
+        time.sleep(0.1)  # let it reach its sleeps (a signal before run() must stop it too: the next test)
         for _ in range(5):  # a few signals, each landing in a sleep or a step
             proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=30)
@@ -236,4 +238,10 @@ def test_sigterm_stops_the_loop_after_the_cycle_in_progress_and_no_wake_is_early
             proc.kill()
             proc.wait()
     cycles, early = map(int, out.split())
-    assert proc.returncode == 0 and 1 <= cycles < 20_000 and early == 0
+    assert proc.returncode == 0 and cycles < 20_000 and early == 0
+
+
+def test_a_stop_before_run_is_not_lost():
+    loop = FixedRateLoop(lambda d, w: None, PERIOD_NS, VirtualClock())
+    loop.stop()  # a SIGTERM during start-up
+    assert loop.run(10, start_ns=0).cycles == 0

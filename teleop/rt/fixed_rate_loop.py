@@ -13,6 +13,9 @@ next cycle runs at once: the hardware has waited long enough, and the resync is 
 policy beyond that: the node reads the statistics (the current run of misses) and faults when its bound is
 passed (DESIGN.md section 8).
 
+An exception from the step ends the loop and propagates to the caller, with the statistics kept: mapping it to a
+safe state is the node's job (DESIGN.md section 8), not the loop's.
+
 Real-time safe: the loop body allocates nothing but CPython's transient ints (the statistics are fixed arrays).
 """
 
@@ -39,7 +42,8 @@ def _positive_int(name: str, value, upper: int | None = None) -> int:
 
 class FixedRateLoop:
     """Calls `step(deadline_ns, wake_ns)` every `period_ns` on `clock`. `stop()` (from a signal handler, or the
-    step itself) ends the loop after the cycle in progress."""
+    step itself) ends the loop after the cycle in progress; it is final, so a SIGTERM that arrives before
+    run() has begun is not lost (run() then returns at once)."""
 
     def __init__(self, step: Callable[[int, int], object], period_ns: int, clock: Clock,
                  resync_after_cycles: int = 100, histogram_max_us: int = 10_000):
@@ -63,7 +67,6 @@ class FixedRateLoop:
         period, resync_after = self.period_ns, self.resync_after_cycles
         deadline = clock.now_ns() + period if start_ns is None else start_ns
         self.start_ns = deadline
-        self._stopping = False
         remaining = -1 if cycles is None else cycles
         while remaining != 0 and not self._stopping:
             clock.sleep_until(deadline)
