@@ -228,29 +228,31 @@ def test_help_has_an_example_and_diag_lists_its_commands():
 _HISTOGRAM = "# /dev/cpu_dma_latency set to 0us\n" + "".join(
     f"{us:06d} {count:06d}\n" for us, count in [(0, 0), (1, 0), (10, 0)]) + "".join(
     f"{us:06d} {count:06d}\n" for us, count in zip(range(11, 20), [100, 300, 100, 200, 200, 80, 10, 5, 4])) + \
-    "# Total: 000001000\n# Min Latencies: 00011\n# Avg Latencies: 00013\n# Max Latencies: 00019\n" \
+    "# Total: 000000999\n# Min Latencies: 00011\n# Avg Latencies: 00013\n# Max Latencies: 00019\n" \
     "# Histogram Overflows: 00001\n"
 
 
 def test_cyclictest_histogram_percentiles():
     from teleop.rt.cyclictest import parse_histogram
 
-    # cumulative counts 100, 400, 500 (p50 at 13 us), 700, 900, 980, 990 (p99 at 17 us), 995, 999
-    assert parse_histogram(_HISTOGRAM) == {"cycles": 1000, "p50_us": 13, "p99_us": 17, "max_us": 19, "overflows": 1}
+    # "# Total" counts the binned samples, not the overflow (as cyclictest writes it); cumulative counts 100, 400, 500 (p50 at 13 us), 700, 900, 980, 990 (p99 at 17 us), 995, 999
+    hist = parse_histogram(_HISTOGRAM, 20000)
+    assert (hist.count, hist.percentile_us(50), hist.percentile_us(99), hist.max_ns, hist.overflows) == \
+        (1000, 13, 17, 19000, 1)
 
 
 def test_a_p99_in_the_overflow_is_bounded_by_the_max():
     from teleop.rt.cyclictest import parse_histogram
 
-    text = "000005 000010\n# Total: 000100\n# Max Latencies: 25000\n# Histogram Overflows: 00090\n"
-    assert parse_histogram(text)["p99_us"] == 25000
+    text = "000005 000010\n# Total: 000010\n# Max Latencies: 25000\n# Histogram Overflows: 00090\n"
+    assert parse_histogram(text, 20000).percentile_us(99) == 25000
 
 
 def test_cyclictest_output_without_a_histogram_is_an_error():
     from teleop.rt.cyclictest import CyclictestError, parse_histogram
 
-    with pytest.raises(CyclictestError, match="no histogram"):
-        parse_histogram("T: 0 ( 123) P:80 I:1000 C:   1000 Min: 11 Act: 13 Avg: 13 Max: 19\n")
+    with pytest.raises(CyclictestError):
+        parse_histogram("T: 0 ( 123) P:80 I:1000 C:   1000 Min: 11 Act: 13 Avg: 13 Max: 19\n", 20000)
 
 
 @pytest.mark.parametrize("loop_p99_us, machine_p99_us, grade", [(60, 50, OK), (150, 50, WARNING), (20, 5, OK),
@@ -268,7 +270,7 @@ def test_cyclictest_asked_for_but_not_installed_is_a_usage_error(monkeypatch, ca
     monkeypatch.setattr(teleop.rt.cyclictest.shutil, "which", lambda name: None)
     assert main(["diag", "rt", "--seconds", "0.1", "--cyclictest"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "apt install rt-tests" in err
+    assert err.count("\n") == 1 and "install rt-tests" in err
 
 
 def test_a_run_with_cyclictest_reports_both_on_the_same_cpu_and_priority():

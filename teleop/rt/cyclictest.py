@@ -1,71 +1,97 @@
-"""cyclictest (rt-tests) on the loop test's CPU and priority: the machine's own lateness, to compare with the
-Python loop's (DESIGN.md section 11 allows a node's loop a p99 at most P99_RATIO_BUDGET times cyclictest's).
+"""`cyclictest` (Debian `rt-tests`) as the reference of our loop's lateness: run it, read its histogram.
 
-`parse_histogram` is pure: cyclictest's `-h` output (one line per microsecond bucket, then `# Total`,
-`# Max Latencies` and `# Histogram Overflows`) -> p50 / p99 / max in microseconds.
+With `-h MAX_US --histfile FILE` cyclictest writes one line per microsecond bin, `BIN COUNT` (one count column
+per thread; we run one), then `#` lines with the totals, the maximum and the overflows (samples above MAX_US).
 """
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
+import tempfile
+from pathlib import Path
 
 from teleop.errors import TeleopError
+from teleop.rt.loop_statistics import NS_PER_US, Histogram
 
 P99_RATIO_BUDGET = 1.5
-HISTOGRAM_US = 20000  # buckets of cyclictest's histogram: every lateness below 20 ms is binned exactly
+"""DESIGN.md section 11: a node's loop lateness p99 at most this many times cyclictest's at the same priority."""
+HISTOGRAM_US = 20000  # bins of `run_cyclictest`'s histogram: every lateness below 20 ms is binned exactly
+
+INSTALL_HINT = "cyclictest is missing: install it with `apt-get install rt-tests` (Debian, Ubuntu) or `dnf install rt-tests`"
 
 
 class CyclictestError(TeleopError):
-    """cyclictest is not installed, or it failed or printed no histogram."""
+    """cyclictest failed or wrote a histogram we cannot read (the message has its output)."""
 
 
-def command(seconds: float, priority: int, cpu: int) -> list[str]:
-    loops = max(1, round(seconds * 1000))
-    return ["cyclictest", "-m", "-p", str(priority), "-i", "1000", "-a", str(cpu), "-t", "1", "-l", str(loops),
-            "-q", "-h", str(HISTOGRAM_US)]
+def find() -> str | None:
+    return shutil.which("cyclictest")
 
 
-def parse_histogram(text: str) -> dict:
-    """p50, p99 and max lateness [us] and the sample count from cyclictest's `-q -h N` output."""
-    buckets, total, max_us, overflows = [], None, None, 0
+def parse_histogram(text: str, max_us: int) -> Histogram:
+    """The histogram of a one-thread run as our Histogram (the same 1 us bins, overflows in the last bin, the
+    reported maximum as the maximum)."""
+    hist = Histogram(max_us)
+    counts, total, maximum, overflows = {}, None, None, 0
     for line in text.splitlines():
-        parts = line.split()
-        if len(parts) == 2 and parts[0].isdigit() and parts[1].isdigit():
-            buckets.append((int(parts[0]), int(parts[1])))
-        elif line.startswith("# Total:"):
-            total = int(line.split()[-1])
-        elif line.startswith("# Max Latencies:"):
-            max_us = int(line.split()[-1])
-        elif line.startswith("# Histogram Overflows:"):
-            overflows = int(line.split()[-1])
-    if not buckets or total is None or total == 0 or max_us is None:
-        raise CyclictestError("cyclictest printed no histogram (expected '-h' bucket lines and '# Total:')")
+        line = line.strip()
+        if not line:
+            continue
+        if line.startswith("#"):
+            if m := re.match(r"# Total:\s*(\d+)", line):
+                total = int(m.group(1))
+            elif m := re.match(r"# Max Latencies:\s*(\d+)", line):
+                maximum = int(m.group(1))
+            elif m := re.match(r"# Histogram Overflows:\s*(\d+)", line):
+                overflows = int(m.group(1))
+            continue
+        fields = line.split()
+        if len(fields) != 2 or not all(f.isdigit() for f in fields):
+            raise CyclictestError(f"unexpected histogram line {line!r} (expected 'BIN COUNT' of one thread)")
+        counts[int(fields[0])] = int(fields[1])
+    if total is None or maximum is None:
+        raise CyclictestError("no '# Total' or '# Max Latencies' line in cyclictest's histogram")
+    if sum(counts.values()) != total:
+        raise CyclictestError(f"histogram bins sum to {sum(counts.values())}, '# Total' says {total}")
+    hist.add_counts(counts)
+    if overflows:
+        hist.add_counts({max_us: overflows})
+    hist.max_ns = maximum * NS_PER_US
+    return hist
 
-    def percentile(fraction: float) -> int:
-        need, seen = fraction * total, 0
-        for us, count in buckets:
-            seen += count
-            if seen >= need:
-                return us
-        return max_us  # in the overflows, beyond the histogram: the max bounds it
 
-    return {"cycles": total, "p50_us": percentile(0.5), "p99_us": percentile(0.99), "max_us": max_us,
-            "overflows": overflows}
+def run(cycles: int, period_ns: int, priority: int | None, cpu: int, max_us: int, timeout_s: float) -> Histogram:
+    """One cyclictest thread for `cycles` wake-ups at `period_ns`, SCHED_FIFO `priority` on `cpu`, memory locked."""
+    exe = find()
+    if exe is None:
+        raise CyclictestError(INSTALL_HINT)
+    with tempfile.TemporaryDirectory(prefix="teleop-cyclictest-") as tmp:
+        histfile = Path(tmp) / "histogram.txt"
+        cmd = [exe, "--quiet", "--mlockall", "--threads=1", f"--affinity={cpu}",
+               f"--interval={period_ns // 1000}", f"--loops={cycles}", f"--histogram={max_us}",
+               f"--histfile={histfile}"]
+        if priority is not None:
+            cmd.append(f"--priority={priority}")
+        try:
+            out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+        except subprocess.TimeoutExpired as exc:
+            raise CyclictestError(f"cyclictest did not finish within {timeout_s:.0f} s") from exc
+        if out.returncode != 0 or not histfile.exists():
+            raise CyclictestError(f"cyclictest exited with {out.returncode}: {(out.stderr or out.stdout).strip()}")
+        return parse_histogram(histfile.read_text(), max_us)
 
 
 def run_cyclictest(seconds: float, priority: int, cpu: int) -> dict:
-    """Run cyclictest for `seconds` at `priority` on `cpu`; its figures and the command line."""
-    if shutil.which("cyclictest") is None:
-        raise CyclictestError("--cyclictest: cyclictest is not installed; install rt-tests "
-                              "(Debian/Ubuntu: `apt install rt-tests`) or leave the option out")
-    argv = command(seconds, priority, cpu)
+    """cyclictest for `seconds` of 1 ms wake-ups at `priority` on `cpu` (`teleop diag rt --cyclictest`): its cycles,
+    p50 / p99 / max lateness [us], overflows and the command it ran."""
+    cycles = max(1, round(seconds * 1000))
     try:
-        done = subprocess.run(argv, capture_output=True, text=True, timeout=seconds + 30)
-    except subprocess.TimeoutExpired:
-        raise CyclictestError(f"--cyclictest: `{' '.join(argv)}` did not finish within {seconds + 30:.0f} s") from None
-    if done.returncode != 0:
-        why = (done.stderr or done.stdout).strip().splitlines()[-1:] or ["no output"]
-        raise CyclictestError(f"--cyclictest: `{' '.join(argv)}` exited {done.returncode}: {why[0]} "
-                              "(it needs the SCHED_FIFO and mlockall privileges the checks report)")
-    return {"command": " ".join(argv), **parse_histogram(done.stdout)}
+        hist = run(cycles, 1_000_000, priority, cpu, HISTOGRAM_US, timeout_s=seconds + 30)
+    except CyclictestError as exc:
+        raise CyclictestError(f"--cyclictest: {exc} (it needs the SCHED_FIFO and mlockall privileges the checks "
+                              "report; or leave the option out)") from None
+    command = f"cyclictest -m -p {priority} -i 1000 -a {cpu} -t 1 -l {cycles} -q -h {HISTOGRAM_US}"
+    return {"command": command, "cycles": hist.count, "p50_us": hist.percentile_us(50),
+            "p99_us": hist.percentile_us(99), "max_us": hist.max_ns / NS_PER_US, "overflows": hist.overflows}

@@ -37,7 +37,7 @@ _repeats = _integer_option("--repeat", "1 to 20", lambda n: 1 <= n <= 20)
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link")
+    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG,
@@ -61,6 +61,9 @@ def register(sub) -> None:
     from teleop.rt.commands import bench_link_options
 
     bench_link_options.register(which)
+    from teleop.rt import bench_loop
+
+    bench_loop.add_parser(which)
     p.set_defaults(func=run)
 
 
@@ -71,6 +74,10 @@ def run(args) -> int:
         from teleop.rt.commands import bench_link_options
 
         return bench_link_options.run(args)
+    if args.bench == "loop":
+        from teleop.rt import bench_loop
+
+        return bench_loop.main(args)
     from teleop.rt import bench_control
 
     result = bench_control.run(load_master_config(args.master), load_slave_config(args.slave), args.steps,
