@@ -1,8 +1,8 @@
 """A 1 kHz loop on absolute CLOCK_MONOTONIC deadlines, as a node's, and its grading against the 1 ms budget.
 
-`run_loop` sleeps with clock_nanosleep(TIMER_ABSTIME) to each deadline and records how late it woke; a wake
-after the next deadline is an overrun, and the deadlines it passed are skipped (counted as missed cycles), as a
-node does rather than running the missed cycles back to back. `grade_lateness` is pure: the same samples give
+`run_loop` runs the nodes' own FixedRateLoop (clock_nanosleep TIMER_ABSTIME to each deadline) and records how
+late each cycle woke; a wake after the next deadline is an overrun, and the deadlines it passed are skipped
+(counted as missed cycles), rather than run back to back. `grade_lateness` is pure: the same samples give
 the same grade, so the thresholds are tested on synthetic samples.
 
 Thresholds: a cycle's work has a p99 budget of CYCLE_P99_BUDGET_NS (DESIGN.md section 11, whole cycle with HAL
@@ -14,17 +14,13 @@ PREEMPT_RT machine stays well below it; above it the node works with less margin
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import gc
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
-CLOCK_MONOTONIC = 1
-TIMER_ABSTIME = 1
-EINTR = 4
+from teleop.rt.clocks import MonotonicClock
+from teleop.rt.fixed_rate_loop import FixedRateLoop
 
 CYCLE_P99_BUDGET_NS = 400_000
 WARN_P99_NS = 100_000
@@ -38,10 +34,6 @@ def worst(grades) -> str:
     return max(grades, key=_RANK.__getitem__, default=OK)
 
 
-class _Timespec(ctypes.Structure):
-    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
-
-
 @dataclass(frozen=True)
 class LoopResult:
     period_ns: int
@@ -51,39 +43,27 @@ class LoopResult:
 
 
 def run_loop(period_ns: int, n_cycles: int) -> LoopResult:
-    """Wake at n_cycles absolute deadlines `period_ns` apart (the first one period from now); real-time safe:
-    nothing is allocated inside the loop and gc is off while it runs."""
-    libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
-    nanosleep = libc.clock_nanosleep
-    nanosleep.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.POINTER(_Timespec), ctypes.c_void_p]
-    nanosleep.restype = ctypes.c_int
-    ts = _Timespec()
-    ts_ref = ctypes.byref(ts)
-    now = time.clock_gettime_ns
+    """The node's FixedRateLoop on the monotonic clock (clock_nanosleep TIMER_ABSTIME) for n_cycles, the first
+    deadline one period from now, with a step that only records how late it woke; gc is off while it runs."""
     lateness = np.zeros(n_cycles, dtype=np.int64)
-    missed = 0
+    cycle = [0]
+
+    def record(deadline_ns: int, wake_ns: int) -> None:
+        lateness[cycle[0]] = wake_ns - deadline_ns
+        cycle[0] += 1
+
+    clock = MonotonicClock()
+    loop = FixedRateLoop(record, period_ns, clock)
     gc_was_enabled = gc.isenabled()
     gc.disable()
     try:
-        start = now(CLOCK_MONOTONIC)
-        deadline = start
-        for k in range(n_cycles):
-            deadline += period_ns
-            ts.tv_sec, ts.tv_nsec = divmod(deadline, 1_000_000_000)
-            while nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, ts_ref, None) == EINTR:
-                pass
-            t = now(CLOCK_MONOTONIC)
-            late = t - deadline
-            lateness[k] = late
-            if late >= period_ns:  # overrun: skip the deadlines already passed
-                skipped = late // period_ns
-                missed += skipped
-                deadline += skipped * period_ns
-        elapsed = now(CLOCK_MONOTONIC) - start
+        start = clock.now_ns()
+        stats = loop.run(n_cycles)
+        elapsed = clock.now_ns() - start
     finally:
         if gc_was_enabled:
             gc.enable()
-    return LoopResult(period_ns, lateness, int(missed), int(elapsed))
+    return LoopResult(period_ns, lateness, int(stats.missed_deadlines), int(elapsed))
 
 
 @dataclass(frozen=True)
