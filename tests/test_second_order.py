@@ -52,7 +52,7 @@ def test_refuses_non_positive_parameters():
 
 
 @pytest.mark.parametrize("m,d,k", [(2.0, 10.0, 2000.0), (0.02, 2.0, 50.0), (4.0, 25.0, 0.0)])
-def test_ramp_coefficients_are_the_response_to_an_input_rising_over_the_sample(m, d, k):
+def test_ramp_coefficients_are_the_response_to_an_input_rising_over_the_sample(m, d, k, analytic_step_response):
     """From rest, u(t) = t / dt gives x(dt) = 1/dt int_0^dt x_step(s) ds (superposition of delayed steps)."""
     dt = 1e-2
     sys = SecondOrderZOH(np.array([m]), d, k, dt)

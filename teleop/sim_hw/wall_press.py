@@ -26,7 +26,6 @@ import numpy as np
 
 from teleop.controllers.master_params import MasterConfig
 from teleop.controllers.slave_params import SlaveConfig
-from teleop.controllers.slave_pipeline import SlaveCommand
 from teleop.errors import ConfigError
 from teleop.schema import spec, validate_instance
 from teleop.sim_hw.environment_sponge import Sponge, SpongeParams
@@ -99,11 +98,14 @@ def measure_displayed_stiffness(master_cfg: MasterConfig, slave_cfg: SlaveConfig
     quat0 = runner.start.quat_handle
     p_handle0 = runner.start.p_handle_m
     R_ms = runner.R_slave_master.T
+    zero3 = np.zeros(3)
     for k in range(n):
         travel = speed * max(0.0, k * period - press.start_s)
-        command = SlaveCommand(p_master_m=p_handle0 + R_ms @ (direction * travel), quat_master=quat0,
-                               psi_rad=None, engage=True)
-        runner.link_ms.send(k, command)  # as the master's half sends it; it arrives d cycles later
+        # the master's packet, as its half encodes it; it arrives d cycles later
+        packet = runner.session_master.encode_command(k * runner.period_ns, runner.fresh_master.code,
+                                                      p_handle0 + R_ms @ (direction * travel), quat0, zero3, zero3,
+                                                      None, True)
+        runner.link_ms.send(k, bytes(packet))
         runner.slave_half(k, rec, k)
 
     depth = sign * (rec.slave_p_desired_m[:, axis] - surface)
