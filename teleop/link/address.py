@@ -25,3 +25,15 @@ def parse_address(text: str, what: str, allow_port_zero: bool = False) -> tuple[
     except socket.gaierror as exc:
         raise ConfigError(f"{what} = {text!r}: cannot resolve host {host!r} ({exc.strerror})") from None
     return ip, port
+
+
+def bound_udp_socket(local: tuple[str, int]) -> socket.socket:
+    """A non-blocking UDP socket bound at `local` (port 0: any free port); closed again if binding fails."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.setblocking(False)
+        sock.bind(local)
+    except OSError:
+        sock.close()
+        raise
+    return sock

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import socket
 
+from teleop.link.address import bound_udp_socket
 from teleop.link.packets import SIZES, Packet
 from teleop.link.session import LinkSession
 
@@ -23,13 +24,7 @@ class LinkEndpoint:
         self.session = session
         self.peer = peer
         self._follow = peer is None
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self._sock.setblocking(False)
-            self._sock.bind(local)
-        except OSError:
-            self._sock.close()
-            raise
+        self._sock = bound_udp_socket(local)
         self.local = self._sock.getsockname()
         # one byte more than a packet: a longer datagram shows as oversized, not as a truncated valid packet
         self._rx = bytearray(max(SIZES.values()) + 1)

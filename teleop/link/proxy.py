@@ -21,6 +21,7 @@ import socket
 import time
 from dataclasses import dataclass, field
 
+from teleop.link.address import bound_udp_socket
 from teleop.schema import spec, validate_instance
 
 MAX_DATAGRAM = 65535
@@ -66,13 +67,7 @@ class ImpairmentProxy:
         self.forward = forward
         self.impairment = impairment
         self._rng = random.Random(seed)
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self._sock.bind(listen)
-            self._sock.setblocking(False)
-        except OSError:
-            self._sock.close()
-            raise
+        self._sock = bound_udp_socket(listen)
         self.address = self._sock.getsockname()
         self.client: tuple[str, int] | None = None
         self.counts = {"to_server": DirectionCounts(), "to_client": DirectionCounts()}
