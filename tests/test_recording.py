@@ -1,14 +1,15 @@
-"""MCAP recording of a run: every cycle on every channel, values back exactly, layouts Foxglove understands."""
+"""MCAP recording of a run: every cycle on every channel, values back exactly, protobuf schemas Foxglove reads."""
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from google.protobuf.json_format import MessageToDict
 from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
 
 from teleop.rt import recording
 from teleop.rt.recording import (
@@ -49,8 +50,10 @@ def written(tmp_path_factory):
 
 
 def _messages(path: Path, topic: str):
+    """(message record, decoded body) of a topic, decoded from the schema in the file alone (as Foxglove does)."""
     with path.open("rb") as f:
-        return [(m, json.loads(m.data)) for _, _, m in make_reader(f).iter_messages(topics=[topic])]
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        return [(m, body) for _, _, m, body in reader.iter_decoded_messages(topics=[topic])]
 
 
 def test_every_cycle_is_recorded_on_every_channel(written):
@@ -64,7 +67,7 @@ def test_every_cycle_is_recorded_on_every_channel(written):
 def test_values_and_metadata_round_trip_exactly(written):
     rec, path, _ = written
     back = read_recording(path)
-    assert back.first_difference(rec) is None
+    assert back.first_difference(recording.recorded_values(rec)) is None
     assert (back.n_master_joints, back.n_slave_joints) == (10, 7)
     assert back.metadata == {"scenario": "cone", "seed": 11, "period_s": PERIOD_S,
                              "master_config": "config/master.toml", "gains": [1.5, 2.0]}
@@ -75,67 +78,64 @@ def test_log_and_publish_times_are_the_cycle_times_in_integer_ns_and_sequence_is
     for message, body in _messages(path, "/run/state"):
         k = message.sequence
         assert message.log_time == message.publish_time == round(rec.t_s[k] * 1e9)
-        assert body["cycle"] == k and body["t_s"] == rec.t_s[k]
-        assert body["timestamp"] == {"sec": message.log_time // 10**9, "nsec": message.log_time % 10**9}
+        assert body.cycle == k and body.t_s == rec.t_s[k]
+        assert (body.timestamp.seconds, body.timestamp.nanos) == divmod(message.log_time, 10**9)
 
 
-def test_pose_channels_have_the_foxglove_pose_in_frame_layout(written):
+def test_pose_channels_are_foxglove_pose_in_frame(written):
     rec, path, _ = written
     with path.open("rb") as f:
         summary = make_reader(f).get_summary()
     schema_of = {ch.topic: summary.schemas[ch.schema_id] for ch in summary.channels.values()}
     for topic in ("/master/handle_pose", "/master/ref_pose", "/slave/tool_pose", "/slave/desired_pose",
                   "/slave/compliant_pose"):
-        assert schema_of[topic].name == "foxglove.PoseInFrame" and schema_of[topic].encoding == "jsonschema"
+        assert schema_of[topic].name == "foxglove.PoseInFrame" and schema_of[topic].encoding == "protobuf"
     message, body = _messages(path, "/slave/tool_pose")[17]
     k = message.sequence
-    w, x, y, z = rec.slave_quat_tool[k]
-    assert body["frame_id"] == "slave_base"
-    assert body["pose"]["position"] == dict(zip("xyz", rec.slave_p_tool_m[k].tolist()))
-    assert body["pose"]["orientation"] == {"x": x, "y": y, "z": z, "w": w}
+    w, x, y, z = rec.slave_quat_tool[k].astype(np.float32).tolist()
+    assert body.frame_id == "slave_base"
+    p = body.pose.position
+    assert [p.x, p.y, p.z] == rec.slave_p_tool_m[k].astype(np.float32).tolist()
+    o = body.pose.orientation
+    assert (o.x, o.y, o.z, o.w) == (x, y, z, w)
 
 
-def _conforms(value, schema) -> bool:
-    """The subset of JSON Schema the recording uses: type, properties (all present, none extra), items."""
-    t = schema["type"]
-    if t == "object":
-        return (isinstance(value, dict) and value.keys() == schema["properties"].keys()
-                and all(_conforms(value[k], s) for k, s in schema["properties"].items()))
-    if t == "array":
-        return isinstance(value, list) and all(_conforms(v, schema["items"]) for v in value)
-    if t == "number":
-        return value is None or (isinstance(value, (int, float)) and not isinstance(value, bool))
-    if t == "integer":
-        return isinstance(value, int) and not isinstance(value, bool)
-    return isinstance(value, {"boolean": bool, "string": str}[t])
-
-
-def test_every_message_is_strict_json_that_conforms_to_its_schema(written):
-    _, path, _ = written
-
-    def refuse(name):
-        raise ValueError(f"{name} is not JSON")
-
+def test_every_channel_is_protobuf_with_field_names_that_carry_units(written):
+    rec, path, _ = written
     with path.open("rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages():
-            assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
-            body = json.loads(message.data, parse_constant=refuse)
-            assert _conforms(body, json.loads(schema.data)), channel.topic
+        summary = make_reader(f).get_summary()
+    for ch in summary.channels.values():
+        assert ch.message_encoding == "protobuf" and summary.schemas[ch.schema_id].encoding == "protobuf"
+    message, body = _messages(path, "/master/wrench")[5]
+    as_dict = MessageToDict(body, preserving_proto_field_name=True)
+    k = message.sequence
+    assert as_dict["operator"]["force_n"]["x"] == np.float32(rec.master_wrench_operator[k, 0])
+    assert as_dict["displayed"]["torque_nm"]["z"] == np.float32(rec.master_wrench_displayed[k, 5])
+    message, body = _messages(path, "/slave/joint_state")[9]
+    assert list(body.q_rad) == rec.slave_q_rad[message.sequence].astype(np.float32).tolist()
 
 
-def test_non_finite_values_are_written_as_null_and_read_back_as_nan(tmp_path):
+def test_non_finite_values_round_trip_exactly(tmp_path):
     rec = known_record(50)
     rec.slave_wrench_true[3, 1] = math.inf
     rec.master_q_rad[4, 9] = math.nan
+    rec.slave_psi_rad[5] = -math.inf
     path = write_recording(rec, tmp_path / "nan.mcap").path
     body = next(b for m, b in _messages(path, "/slave/wrench") if m.sequence == 3)
-    assert body["true_contact"]["force_n"]["y"] is None
+    assert body.true_contact.force_n.y == math.inf
     back = read_recording(path)
-    assert np.isnan(back.slave_wrench_true[3, 1]) and np.isnan(back.master_q_rad[4, 9])
-    rec.slave_wrench_true[3, 1] = math.nan
-    assert back.first_difference(rec) is None
+    assert back.first_difference(recording.recorded_values(rec)) is None
 
 
+def test_floats_are_recorded_to_float32_precision_and_the_cycle_time_exactly(written):
+    rec, path, _ = written
+    back = read_recording(path)
+    assert np.array_equal(back.t_s, rec.t_s)
+    for f, col in rec.columns():
+        if col.dtype.kind == "f" and f.name != "t_s":
+            assert recording.recorded_dtype(f.name) == np.float32
+            np.testing.assert_allclose(getattr(back, f.name), col, rtol=2**-24, atol=0)
+    assert not np.array_equal(back.slave_q_rad, rec.slave_q_rad)  # rounded indeed: the record has double noise
 def _write_faulty(path: Path, monkeypatch, fault):
     """Write a 100-cycle record while `fault(sequence)` says what becomes of each /slave/wrench message:
     the list of sequence numbers it is written with."""

@@ -1,17 +1,17 @@
 """A CycleRecord to an MCAP file that Foxglove opens and plots, and back.
 
-One message per cycle on every channel (JSON with a JSON Schema each), log and publish time the cycle's time in
-integer nanoseconds, sequence the cycle index. Poses use the layout of foxglove.PoseInFrame, so the 3D panel
-shows them; everything else is a flat object whose field names carry the unit (`q_rad`, `force_n`).
-The record's metadata goes into the MCAP metadata record "/metadata" (each value as JSON text), the record's
-shape into "/record".
+One protobuf message per cycle on every channel, log and publish time the cycle's time in integer nanoseconds,
+sequence the cycle index. Poses are Foxglove's well-known foxglove.PoseInFrame, so the 3D panel shows them;
+everything else is a teleop.* type built from its layout (teleop.rt.proto_types) whose field names carry the
+unit (`q_rad`, `force_n`). Each channel's schema is its FileDescriptorSet, as Foxglove reads it. The record's
+metadata goes into the MCAP metadata record "/metadata" (each value as JSON text), the record's shape into
+"/record". Chunks are zstd-compressed.
 
-Values round-trip exactly (floats are written with repr); NaN and +-inf have no JSON form and are written as
-null, which reads back as NaN.
-
-Writing builds the JSON text column-wise: each leaf value of a message becomes a list of strings for a block of
-cycles, and one %-template per channel joins them, so the per-message cost is one string format and the
-MCAP writer's add_message.
+Floats are recorded to float32 precision (a relative 6e-8: 0.06 um at 1 m, far below every encoder's and JR3's
+resolution), which halves the file; the cycle time `t_s` alone is kept as a double. Foxglove's PoseInFrame has
+double fields: its values are rounded to float32 first, so that their low 29 mantissa bits are zero and zstd
+takes them away. What is read back equals the record with its floats rounded so (`recorded_values`), NaN and
++-inf included.
 """
 
 from __future__ import annotations
@@ -25,15 +25,16 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from teleop.errors import TeleopError
+from teleop.rt.proto_types import build_message_class, file_descriptor_set
 from teleop.sim_hw.cycle_record import FIELDS, CycleRecord
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 1 was JSON
 METADATA_NAME = "/metadata"
 RECORD_INFO_NAME = "/record"
 MASTER_FRAME = "master_base"
 SLAVE_FRAME = "slave_base"
 
-_BLOCK_CYCLES = 4096  # cycles formatted at a time: bounds the strings held in memory
+_BLOCK_CYCLES = 4096  # cycles converted to Python values at a time: bounds the memory held
 _FIELD_BY_NAME = {f.name: f for f in FIELDS}
 
 
@@ -114,65 +115,60 @@ CHANNELS: tuple[_Channel, ...] = (
 )
 
 
-# ---- layout -> JSON Schema, %-template, leaf list ----------------------------------------------------------
+# ---- layout -> protobuf message class ---------------------------------------------------------------------
 
-_TIME_SCHEMA = {"type": "object", "title": "time", "properties": {
-    "sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
-
-
-def _json_type(field: str) -> str:
-    kind = np.dtype(_FIELD_BY_NAME[field].dtype).kind
-    return {"f": "number", "i": "integer", "b": "boolean"}[kind]
+EXACT_FIELDS = frozenset({"t_s"})  # float fields recorded as doubles; every other one to float32 precision
 
 
-def _schema(node) -> dict:
+def recorded_dtype(field: str) -> np.dtype:
+    """The dtype field `field` is recorded with."""
+    dtype = np.dtype(_FIELD_BY_NAME[field].dtype)
+    return np.dtype(np.float32) if dtype.kind == "f" and field not in EXACT_FIELDS else dtype
+
+
+def recorded_values(rec: CycleRecord) -> CycleRecord:
+    """A copy of `rec` holding what a recording of it reads back: the floats of recorded_dtype float32 rounded."""
+    out = CycleRecord(rec.n_cycles, n_master_joints=rec.n_master_joints, n_slave_joints=rec.n_slave_joints,
+                      metadata=rec.metadata)
+    for f, col in rec.columns():
+        getattr(out, f.name)[...] = col.astype(recorded_dtype(f.name))
+    return out
+
+
+def _kind(node) -> tuple:
     if node is _TIME:
-        return _TIME_SCHEMA
+        return ("time",)
     if node is _CYCLE:
-        return {"type": "integer", "minimum": 0, "description": "cycle index"}
+        return ("cycle",)
     if isinstance(node, str):
-        return {"type": "string"}
-    if isinstance(node, _Leaf):
-        return {"type": _json_type(node.field), "description": _FIELD_BY_NAME[node.field].doc}
-    if isinstance(node, _Row):
-        return {"type": "array", "items": {"type": _json_type(node.field)},
-                "description": _FIELD_BY_NAME[node.field].doc}
-    return {"type": "object", "properties": {k: _schema(v) for k, v in node.items()}}
+        return ("string",)
+    dtype = recorded_dtype(node.field)
+    return ("repeated", dtype) if isinstance(node, _Row) else ("scalar", dtype)
 
 
-def _template(node, rec: CycleRecord, leaves: list) -> str:
-    """JSON text of `node` with %s for every value; appends the value sources to `leaves` in order."""
-    if node is _TIME:
-        leaves += ["sec", "nsec"]
-        return '{"sec": %s, "nsec": %s}'
-    if node is _CYCLE:
-        leaves.append("cycle")
-        return "%s"
-    if isinstance(node, str):
-        return json.dumps(node).replace("%", "%%")
-    if isinstance(node, _Leaf):
-        leaves.append(node)
-        return "%s"
-    if isinstance(node, _Row):
-        (width,) = rec.row_shape(_FIELD_BY_NAME[node.field])
-        leaves += [_Leaf(node.field, i) for i in range(width)]
-        return "[" + ", ".join(["%s"] * width) + "]"
-    return "{" + ", ".join(f"{json.dumps(k)}: {_template(v, rec, leaves)}" for k, v in node.items()) + "}"
+def _message_class(ch: _Channel):
+    if ch.schema_name == "foxglove.PoseInFrame":
+        from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+
+        return PoseInFrame
+    return build_message_class(ch.schema_name, ch.layout, _kind)
 
 
-# ---- writing ------------------------------------------------------------------------------------------------
+MESSAGE_CLASSES = {ch.topic: _message_class(ch) for ch in CHANNELS}
 
-def _texts(col: np.ndarray) -> list[str]:
-    """JSON text of each value of a 1-D column."""
-    kind = col.dtype.kind
-    if kind == "b":
-        return np.where(col, "true", "false").tolist()
-    if kind in "iu":
-        return list(map(str, col.tolist()))
-    texts = list(map(repr, col.tolist()))  # float repr round-trips exactly and is what json.dumps writes
-    for k in np.flatnonzero(~np.isfinite(col)).tolist():
-        texts[k] = "null"
-    return texts
+
+def _nodes(node, prefix: tuple = ()) -> list[tuple[tuple, Any]]:
+    """(key path, node) of every non-dict node of a layout, in key order."""
+    if isinstance(node, dict):
+        return [p for k, v in node.items() for p in _nodes(v, prefix + (k,))]
+    return [(prefix, node)]
+
+
+def _parent(message, keys: tuple):
+    """The (sub)message that holds the field keys[-1], and that field's name."""
+    for key in keys[:-1]:
+        message = getattr(message, key)
+    return message, keys[-1]
 
 
 def _log_times_ns(rec: CycleRecord) -> np.ndarray:
@@ -218,21 +214,19 @@ def write_recording(rec: CycleRecord, path: Path | str) -> WriteResult:
 
 
 def _write(rec: CycleRecord, tmp: Path, t_ns: np.ndarray, metadata: dict[str, str]) -> int:
-    from mcap.writer import Writer
+    from mcap.writer import CompressionType, Writer
 
     n = rec.n_cycles
     sec, nsec = np.divmod(t_ns, 1_000_000_000)
     with tmp.open("wb") as stream:
-        writer = Writer(stream)
+        writer = Writer(stream, compression=CompressionType.ZSTD)  # 1 MB chunks: 4 MB gain nothing
         writer.start(profile="", library="teleop.rt.recording")
-        channel_ids, templates, leaf_lists = [], [], []
+        channel_ids, messages = [], []
         for ch in CHANNELS:
-            schema = dict(_schema(ch.layout), title=ch.schema_name)
-            schema_id = writer.register_schema(ch.schema_name, "jsonschema", json.dumps(schema).encode())
-            channel_ids.append(writer.register_channel(ch.topic, "json", schema_id))
-            leaves: list = []
-            templates.append(_template(ch.layout, rec, leaves))
-            leaf_lists.append(leaves)
+            cls = MESSAGE_CLASSES[ch.topic]
+            schema_id = writer.register_schema(cls.DESCRIPTOR.full_name, "protobuf", file_descriptor_set(cls))
+            channel_ids.append(writer.register_channel(ch.topic, "protobuf", schema_id))
+            messages.append(cls())
         writer.add_metadata(RECORD_INFO_NAME, {
             "format_version": str(FORMAT_VERSION), "n_cycles": str(n),
             "n_master_joints": str(rec.n_master_joints), "n_slave_joints": str(rec.n_slave_joints)})
@@ -240,25 +234,50 @@ def _write(rec: CycleRecord, tmp: Path, t_ns: np.ndarray, metadata: dict[str, st
         add = writer.add_message
         for b0 in range(0, n, _BLOCK_CYCLES):
             b1 = min(b0 + _BLOCK_CYCLES, n)
-            common = {"sec": _texts(sec[b0:b1]), "nsec": _texts(nsec[b0:b1]),
-                      "cycle": list(map(str, range(b0, b1)))}
-            blocks = []
-            for template, leaves in zip(templates, leaf_lists):
-                cols = [common[leaf] if isinstance(leaf, str) else _texts(_column(rec, leaf)[b0:b1])
-                        for leaf in leaves]
-                blocks.append([(template % values).encode() for values in zip(*cols)])
             times = t_ns[b0:b1].tolist()
+            secs, nsecs = sec[b0:b1].tolist(), nsec[b0:b1].tolist()
+            # per channel: (scalar setters, repeated fields, timestamps, cycle setters) with their block's values
+            plans = [_plan(rec, ch, m, b0, b1) for ch, m in zip(CHANNELS, messages)]
             for i, t in enumerate(times):
                 k = b0 + i
-                for channel_id, messages in zip(channel_ids, blocks):
-                    add(channel_id, t, messages[i], t, k)
+                for channel_id, m, (scalars, rows, stamps, cycles) in zip(channel_ids, messages, plans):
+                    for parent, attr, values in scalars:
+                        setattr(parent, attr, values[i])
+                    for field, values in rows:
+                        del field[:]
+                        field.extend(values[i])
+                    for stamp in stamps:
+                        stamp.seconds, stamp.nanos = secs[i], nsecs[i]
+                    for parent, attr in cycles:
+                        setattr(parent, attr, k)
+                    add(channel_id, t, m.SerializeToString(), t, k)
         writer.finish()
     return n * len(CHANNELS)
 
 
-def _column(rec: CycleRecord, leaf: _Leaf) -> np.ndarray:
-    col = getattr(rec, leaf.field)
-    return col if leaf.index is None else col[:, leaf.index]
+def _plan(rec: CycleRecord, ch: _Channel, message, b0: int, b1: int) -> tuple[list, list, list, list]:
+    """Where each value of `ch`'s message goes, with cycles b0..b1-1 of its column as Python values."""
+    scalars, rows, stamps, cycles = [], [], [], []
+    for keys, node in _nodes(ch.layout):
+        parent, attr = _parent(message, keys)
+        if node is _TIME:
+            stamps.append(getattr(parent, attr))
+        elif node is _CYCLE:
+            cycles.append((parent, attr))
+        elif isinstance(node, str):
+            setattr(parent, attr, node)
+        elif isinstance(node, _Row):
+            rows.append((getattr(parent, attr), _column(rec, node, b0, b1).tolist()))
+        else:
+            scalars.append((parent, attr, _column(rec, node, b0, b1).tolist()))
+    return scalars, rows, stamps, cycles
+
+
+def _column(rec: CycleRecord, leaf: _Leaf | _Row, b0: int, b1: int) -> np.ndarray:
+    """Cycles b0..b1-1 of the leaf's column in its recorded dtype (float32 values stay exact as Python floats)."""
+    col = getattr(rec, leaf.field)[b0:b1]
+    col = col if isinstance(leaf, _Row) or leaf.index is None else col[:, leaf.index]
+    return col.astype(recorded_dtype(leaf.field), copy=False)
 
 
 # ---- reading ------------------------------------------------------------------------------------------------
@@ -313,12 +332,6 @@ def _paths(node, prefix: tuple = ()) -> list[tuple[tuple, _Leaf | _Row]]:
     return []
 
 
-def _get(message: dict, keys: tuple):
-    for key in keys:
-        message = message[key]
-    return message
-
-
 def read_recording(path: Path | str) -> CycleRecord:
     """The CycleRecord written to `path`; raises RecordingError unless every channel holds every cycle once."""
     from mcap.reader import make_reader
@@ -357,11 +370,17 @@ def _fill(rec: CycleRecord, ch: _Channel, sequences: list, payloads: list, seen:
     if order.min() < 0 or order.max() >= len(seen) or seen[order].any() or len(np.unique(order)) != len(order):
         raise RecordingError(f"{path}: {ch.topic} holds a cycle twice or one outside 0..{len(seen) - 1}")
     seen[order] = True
-    messages = json.loads(b"[" + b",".join(payloads) + b"]")  # one parse: no per-message call cost
+    parse = MESSAGE_CLASSES[ch.topic].FromString
+    messages = [parse(p) for p in payloads]
     for keys, node in _paths(ch.layout):
         col = getattr(rec, node.field)
-        dtype = np.float64 if col.dtype.kind == "f" else None  # float: null -> NaN
-        values = np.array([_get(m, keys) for m in messages], dtype=dtype)
+        values = []
+        for m in messages:
+            parent, attr = _parent(m, keys)
+            values.append(getattr(parent, attr))
+        if isinstance(node, _Row):
+            values = [list(v) for v in values]
+        values = np.array(values, dtype=col.dtype)
         if isinstance(node, _Row) or node.index is None:
             col[order] = values
         else:
