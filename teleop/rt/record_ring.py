@@ -1,0 +1,85 @@
+"""A single-producer single-consumer ring of fixed-size records in shared memory (an anonymous shared mmap that
+a forked recorder process inherits; no named segment to leak).
+
+The 1 kHz loop `push`es one record per cycle: one copy into a slot and one counter store, no lock, no system
+call, never blocking; when the ring is full the record is dropped and counted. The recorder process `pop`s
+what is there. Counters are monotonic int64s in the first bytes of the segment: `written` (advanced by the
+producer after the slot's bytes are in place), `read` (advanced by the consumer after it copied them out),
+`dropped`, and `closed` (set by the producer at the end of a run). One writer per counter, and x86-64 and
+arm64 numpy stores of aligned int64s are not torn, so no lock is needed.
+"""
+
+from __future__ import annotations
+
+import mmap
+
+import numpy as np
+
+_WRITTEN, _READ, _DROPPED, _CLOSED = range(4)
+_HEADER_BYTES = 64  # counters, padded to a cache line
+
+
+class RecordRing:
+    def __init__(self, dtype: np.dtype, capacity: int):
+        if not isinstance(capacity, int) or isinstance(capacity, bool) or capacity < 1:
+            raise ValueError(f"record ring: capacity must be an integer >= 1, got {capacity!r}")
+        self.dtype = np.dtype(dtype)
+        self.capacity = capacity
+        self._memory = mmap.mmap(-1, _HEADER_BYTES + capacity * self.dtype.itemsize)  # MAP_SHARED|MAP_ANONYMOUS
+        self._counters = np.ndarray((4,), np.int64, self._memory, 0)
+        self._slots = np.ndarray((capacity,), self.dtype, self._memory, _HEADER_BYTES)
+        self._counters[:] = 0
+
+    # ---- producer (the loop) -------------------------------------------------------------------------------
+
+    def push(self, record: np.ndarray) -> bool:
+        """Copy `record` into the next slot; False (and counted) when the ring is full."""
+        c = self._counters
+        written = int(c[_WRITTEN])
+        if written - int(c[_READ]) >= self.capacity:
+            c[_DROPPED] += 1
+            return False
+        self._slots[written % self.capacity] = record
+        c[_WRITTEN] = written + 1  # after the bytes: the consumer never sees a half-written slot
+        return True
+
+    def close(self) -> None:
+        """No more records: the consumer drains what is left and stops."""
+        self._counters[_CLOSED] = 1
+
+    # ---- consumer (the recorder) ---------------------------------------------------------------------------
+
+    def pop(self, out: np.ndarray) -> int:
+        """Copy up to len(out) records, oldest first, into `out`; returns how many."""
+        c = self._counters
+        read = int(c[_READ])
+        n = min(int(c[_WRITTEN]) - read, len(out))
+        if n <= 0:
+            return 0
+        first = read % self.capacity
+        head = min(n, self.capacity - first)
+        out[:head] = self._slots[first:first + head]
+        out[head:n] = self._slots[:n - head]
+        c[_READ] = read + n  # after the copy: the producer may now reuse the slots
+        return n
+
+    @property
+    def written(self) -> int:
+        return int(self._counters[_WRITTEN])
+
+    @property
+    def dropped(self) -> int:
+        return int(self._counters[_DROPPED])
+
+    @property
+    def closed(self) -> bool:
+        return bool(self._counters[_CLOSED])
+
+    @property
+    def pending(self) -> int:
+        return int(self._counters[_WRITTEN] - self._counters[_READ])
+
+    def release(self) -> None:
+        """Unmap (in this process; a forked process keeps its own mapping until it releases it)."""
+        del self._counters, self._slots
+        self._memory.close()

@@ -1,0 +1,266 @@
+"""The recorder process: a side's loop hands it one fixed-size record per cycle through a shared-memory ring
+(teleop.rt.record_ring), and it encodes them as protobuf and writes MCAP, off the loop's process.
+
+The loop's side (`Recorder`) only copies the record into the ring (`push`, never blocking; a full ring drops
+the record and counts it). At a fault (`fault(reason, cycle)`) the recorder first writes everything the loop
+pushed before it, then the black box: the last `black_box_cycles` cycles on the same channels in their own file
+`<recording>.blackbox-<cycle>.mcap`, with a `/blackbox` message giving the reason and the cycle range, and the
+same `/blackbox` message in the recording. `stop()` drains the ring, finishes the file and returns the counts:
+after a normal run `records == cycles` and `dropped == 0`.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetrySchema, key
+from teleop.errors import TeleopError
+from teleop.rt.proto_types import build_message_class, file_descriptor_set
+from teleop.rt.record_ring import RecordRing
+
+BLACKBOX_TOPIC = "/blackbox"
+TELEMETRY_METADATA = "/telemetry"
+_TIME, _CYCLE = object(), object()
+_IDLE_SLEEP_S = 0.002  # the recorder's poll period when the ring is empty: 2 cycles of latency, no busy wait
+_BATCH = 512
+
+
+class RecorderError(TeleopError):
+    """The recorder process could not start, write its file or stop in time."""
+
+
+@dataclass(frozen=True)
+class RecorderStats:
+    records: int  # cycles written to the recording
+    cycles: int  # cycles the loop pushed (written + dropped)
+    dropped: int  # records the full ring refused
+    black_boxes: tuple[str, ...]  # files written at faults
+
+
+# ---- message types from a schema ------------------------------------------------------------------------------
+
+def _kind(node) -> tuple:
+    if node is _TIME:
+        return ("time",)
+    if node is _CYCLE:
+        return ("cycle",)
+    if isinstance(node, str):
+        return ("string",)
+    return ("repeated" if node.shape else "scalar", np.dtype(node.dtype))
+
+
+def message_class(channel: TelemetryChannel):
+    layout = {"timestamp": _TIME, "cycle": _CYCLE} | {f.name: f for f in channel.fields}
+    return build_message_class(channel.schema_name, layout, _kind)
+
+
+def _blackbox_class():
+    return build_message_class("teleop.BlackBox", {"timestamp": _TIME, "reason": "", "fault_cycle": _CYCLE,
+                                                   "first_cycle": _CYCLE, "last_cycle": _CYCLE}, _kind)
+
+
+class _Encoder:
+    """Writes records to one MCAP file: a message per channel per record, log time the record's t_ns."""
+
+    def __init__(self, schema: TelemetrySchema, classes: dict, blackbox_class, stream, metadata: dict[str, str]):
+        from mcap.writer import CompressionType, Writer
+
+        self.writer = Writer(stream, compression=CompressionType.ZSTD)
+        self.writer.start(profile="", library="teleop.rt.recorder")
+        names = schema.record_dtype.names
+        self.channels = []  # (channel id, message, [(attr, index in the record tuple, is_row)])
+        for ch in schema.channels:
+            cls = classes[ch.topic]
+            sid = self.writer.register_schema(cls.DESCRIPTOR.full_name, "protobuf", file_descriptor_set(cls))
+            cid = self.writer.register_channel(ch.topic, "protobuf", sid)
+            slots = [(f.name, names.index(key(ch, f)), bool(f.shape)) for f in ch.fields]
+            self.channels.append((cid, cls(), slots))
+        sid = self.writer.register_schema("teleop.BlackBox", "protobuf", file_descriptor_set(blackbox_class))
+        self.blackbox_channel = self.writer.register_channel(BLACKBOX_TOPIC, "protobuf", sid)
+        self.blackbox_class = blackbox_class
+        self.writer.add_metadata(TELEMETRY_METADATA, metadata)
+        self.records = 0
+
+    def write(self, records: np.ndarray) -> None:
+        add = self.writer.add_message
+        for values in records.tolist():  # (cycle, t_ns, field values...): HEADER_FIELDS first
+            cycle, t_ns = values[0], values[1]
+            sec, nsec = divmod(t_ns, 1_000_000_000)
+            for cid, m, slots in self.channels:
+                m.timestamp.seconds, m.timestamp.nanos = sec, nsec
+                m.cycle = cycle
+                for attr, i, is_row in slots:
+                    if is_row:
+                        field = getattr(m, attr)
+                        del field[:]
+                        field.extend(values[i].tolist())
+                    else:
+                        setattr(m, attr, values[i])
+                add(cid, t_ns, m.SerializeToString(), t_ns, cycle)
+        self.records += len(records)
+
+    def blackbox(self, reason: str, fault_cycle: int, first: tuple, last: tuple) -> None:
+        """The /blackbox message: the reason and the cycle range (first and last are (cycle, t_ns))."""
+        m = self.blackbox_class(reason=reason, fault_cycle=fault_cycle, first_cycle=first[0], last_cycle=last[0])
+        m.timestamp.seconds, m.timestamp.nanos = divmod(last[1], 1_000_000_000)
+        self.writer.add_message(self.blackbox_channel, last[1], m.SerializeToString(), last[1], fault_cycle)
+
+    def finish(self, info: dict[str, str]) -> None:
+        self.writer.add_metadata("/recorder", info)
+        self.writer.finish()
+
+
+def _metadata(schema: TelemetrySchema) -> dict[str, str]:
+    return {"side": schema.side, "fields": json.dumps({key(c, f): {"dtype": f.dtype, "shape": list(f.shape),
+                                                                    "unit": f.unit, "doc": f.doc}
+                                                       for c in schema.channels for f in c.fields})}
+
+
+# ---- the process ----------------------------------------------------------------------------------------------
+
+def _run(schema: TelemetrySchema, ring: RecordRing, path: str, black_box_cycles: int, conn) -> None:
+    classes = {ch.topic: message_class(ch) for ch in schema.channels}
+    bb_class = _blackbox_class()
+    path = Path(path)
+    tmp = path.with_name(path.name + ".part")
+    batch = np.empty(_BATCH, schema.record_dtype)
+    # the last cycles, oldest at `seen % len`: the black box's N and what the loop may push after the fault
+    # before the recorder hears of it (at most a full ring)
+    window = np.empty(black_box_cycles + ring.capacity, schema.record_dtype)
+    seen = 0
+    black_boxes = []
+
+    def drain(encoder) -> int:
+        nonlocal seen
+        n = ring.pop(batch)
+        if n:
+            encoder.write(batch[:n])
+            for r in batch[:n]:  # keep the black box's window; numpy copies, no encoding
+                window[seen % len(window)] = r
+                seen += 1
+        return n
+
+    with tmp.open("wb") as stream:
+        encoder = _Encoder(schema, classes, bb_class, stream, _metadata(schema))
+        conn.send(("ready",))
+        while True:
+            n = drain(encoder)
+            while conn.poll():
+                _, reason, fault_cycle = conn.recv()
+                while drain(encoder):  # everything pushed before the fault first
+                    pass
+                black_boxes.append(_write_black_box(schema, classes, bb_class, path, window, seen, reason,
+                                                    fault_cycle, black_box_cycles, encoder))
+            if n == 0:
+                if ring.closed and ring.pending == 0:
+                    break
+                time.sleep(_IDLE_SLEEP_S)
+        cycles = ring.written + ring.dropped
+        encoder.finish({"records": str(encoder.records), "cycles": str(cycles), "dropped": str(ring.dropped)})
+    os.replace(tmp, path)
+    conn.send(("stats", encoder.records, cycles, ring.dropped, tuple(black_boxes)))
+    ring.release()
+
+
+def _write_black_box(schema, classes, bb_class, path: Path, window: np.ndarray, seen: int, reason: str,
+                     fault_cycle: int, black_box_cycles: int, encoder: _Encoder) -> str:
+    if seen < len(window):
+        ordered = window[:seen]
+    else:  # the oldest is where the next one would go
+        start = seen % len(window)
+        ordered = np.concatenate([window[start:], window[:start]])
+    last_n = ordered[ordered["cycle"] <= fault_cycle][-black_box_cycles:]
+    n = len(last_n)
+    if n == 0:  # a fault before any record: the reason alone, at the fault's cycle
+        encoder.blackbox(reason, fault_cycle, (fault_cycle, 0), (fault_cycle, 0))
+        return ""
+    out = path.with_name(f"{path.stem}.blackbox-{fault_cycle}.mcap")
+    first, last = (int(last_n[0]["cycle"]), int(last_n[0]["t_ns"])), (int(last_n[-1]["cycle"]), int(last_n[-1]["t_ns"]))
+    with out.open("wb") as stream:
+        box = _Encoder(schema, classes, bb_class, stream, _metadata(schema))
+        box.write(last_n)
+        box.blackbox(reason, fault_cycle, first, last)
+        box.finish({"records": str(n), "reason": reason})
+    encoder.blackbox(reason, fault_cycle, first, last)
+    return str(out)
+
+
+class Recorder:
+    """The loop's handle on its recorder process. `push` is all the loop does per cycle."""
+
+    def __init__(self, schema: TelemetrySchema, path: Path | str, *, capacity: int = 4096,
+                 black_box_cycles: int = 2000):
+        for name, value in (("capacity", capacity), ("black_box_cycles", black_box_cycles)):
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"Recorder: {name} must be an integer >= 1, got {value!r}")
+        self.schema = schema
+        self.path = Path(path)
+        self._ring = RecordRing(schema.record_dtype, capacity)
+        # fork before the loop runs: the child inherits the ring's mapping (and no resource tracker is started)
+        ctx = multiprocessing.get_context("fork")
+        self._conn, child = ctx.Pipe()
+        self._process = ctx.Process(target=_run, name=f"teleop-recorder-{schema.side}",
+                                    args=(schema, self._ring, str(self.path), black_box_cycles, child))
+        self.stats: RecorderStats | None = None
+
+    def start(self, timeout_s: float = 30.0) -> Recorder:
+        self._process.start()
+        try:
+            if not self._conn.poll(timeout_s):
+                raise RecorderError(f"recorder for {self.path} did not start within {timeout_s} s")
+            self._conn.recv()
+        except (RecorderError, EOFError):
+            self._kill()
+            self._ring.release()
+            raise RecorderError(f"recorder for {self.path} did not start (exit code {self._process.exitcode}; "
+                                "its error is above)") from None
+        return self
+
+    def push(self, record: np.ndarray) -> bool:
+        """Hand one cycle's record over (a copy into shared memory); False if the ring was full (counted)."""
+        return self._ring.push(record)
+
+    def fault(self, reason: str, cycle: int) -> None:
+        """Write the black box for a fault at `cycle` (after the records pushed so far). A short pipe write."""
+        self._conn.send(("fault", str(reason), int(cycle)))
+
+    def stop(self, timeout_s: float = 30.0) -> RecorderStats:
+        """Close the ring, wait until the recorder wrote everything and finished the file; the counts."""
+        if self.stats is not None:
+            return self.stats
+        self._ring.close()
+        try:
+            if not self._conn.poll(timeout_s):
+                raise RecorderError(f"recorder for {self.path} did not finish within {timeout_s} s "
+                                    f"({self._ring.pending} records pending)")
+            try:
+                _, records, cycles, dropped, boxes = self._conn.recv()
+            except EOFError:
+                raise RecorderError(f"recorder for {self.path} exited without finishing the file "
+                                    f"(exit code {self._process.exitcode})") from None
+            self._process.join(timeout_s)
+        finally:
+            self._kill()
+            self._ring.release()
+            self._conn.close()
+        self.stats = RecorderStats(records, cycles, dropped, tuple(b for b in boxes if b))
+        return self.stats
+
+    def _kill(self) -> None:
+        if self._process.is_alive():
+            self._process.kill()
+            self._process.join()
+
+    def __enter__(self) -> Recorder:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+

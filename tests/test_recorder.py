@@ -1,0 +1,160 @@
+"""The recorder process: every pushed cycle on every channel (records == cycles), the black box at a fault,
+a full ring drops and counts instead of blocking. Real processes, real shared memory, files read back from their
+own schemas."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField, TelemetrySchema
+from teleop.rt.record_ring import RecordRing
+from teleop.rt.recorder import BLACKBOX_TOPIC, Recorder
+
+SCHEMA = TelemetrySchema("master", (
+    TelemetryChannel("/master/joint_state", "teleop.test.JointState", (
+        TelemetryField("q_rad", "float64", (10,), "rad"), TelemetryField("current_a", "float32", (10,), "A"))),
+    TelemetryChannel("/loop/timing", "teleop.test.LoopTiming", (
+        TelemetryField("lateness_ns", "int64", (), "ns"), TelemetryField("overrun", "bool"))),
+    TelemetryChannel("/node/state", "teleop.test.NodeState", (TelemetryField("state", "uint8"),)),
+))
+PERIOD_NS = 1_000_000
+
+
+def record_of(k: int) -> np.ndarray:
+    """Cycle k's record: every value a function of k, so that any mix-up shows."""
+    r = SCHEMA.new_record()
+    r["cycle"], r["t_ns"] = k, 5 * 10**9 + k * PERIOD_NS
+    r["/master/joint_state:q_rad"] = np.sin(k + np.arange(10))
+    r["/master/joint_state:current_a"] = np.arange(10) * 0.25 + k
+    r["/loop/timing:lateness_ns"] = (k * 7919) % 100_000
+    r["/loop/timing:overrun"] = k % 13 == 0
+    r["/node/state:state"] = k % 5
+    return r
+
+
+def decoded(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        out: dict[str, list] = {}
+        for _, channel, message, body in reader.iter_decoded_messages(log_time_order=False):
+            out.setdefault(channel.topic, []).append((message, body))
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    return out, meta
+
+
+def check_cycles(by_topic, cycles):
+    """Every channel holds exactly `cycles`, each with the values record_of gave it."""
+    for ch in SCHEMA.channels:
+        got = sorted(by_topic[ch.topic], key=lambda mb: mb[0].sequence)
+        assert [m.sequence for m, _ in got] == list(cycles), ch.topic
+        for message, body in got[:: max(1, len(got) // 50)]:
+            k = message.sequence
+            want = record_of(k)
+            assert message.log_time == want["t_ns"] and body.cycle == k
+            assert (body.timestamp.seconds, body.timestamp.nanos) == divmod(int(want["t_ns"]), 10**9)
+            for f in ch.fields:
+                value = getattr(body, f.name)
+                expected = want[f"{ch.topic}:{f.name}"]
+                assert (list(value) if f.shape else value) == expected.tolist(), (ch.topic, f.name, k)
+
+
+def test_after_a_normal_run_records_equal_cycles_and_every_value_is_there(tmp_path):
+    n = 3000
+    with Recorder(SCHEMA, tmp_path / "master.mcap") as recorder:
+        assert all(recorder.push(record_of(k)) for k in range(n))
+    stats = recorder.stats
+    assert (stats.records, stats.cycles, stats.dropped, stats.black_boxes) == (n, n, 0, ())
+    by_topic, meta = decoded(tmp_path / "master.mcap")
+    check_cycles(by_topic, range(n))
+    assert meta["/recorder"] == {"records": str(n), "cycles": str(n), "dropped": "0"}
+    units = json.loads(meta["/telemetry"]["fields"])
+    assert units["/master/joint_state:current_a"] == {"dtype": "float32", "shape": [10], "unit": "A", "doc": ""}
+    assert not list(tmp_path.glob("*.part"))
+
+
+def test_a_fault_writes_the_last_cycles_with_the_reason(tmp_path):
+    n, fault_at, box = 700, 449, 100
+    recorder = Recorder(SCHEMA, tmp_path / "m.mcap", black_box_cycles=box).start()
+    for k in range(n):
+        recorder.push(record_of(k))
+        if k == fault_at:
+            recorder.fault("joint 3 encoder stale", k)
+    stats = recorder.stop()
+    assert (stats.records, stats.cycles) == (n, n)
+    (path,) = stats.black_boxes
+    assert path.endswith(f"m.blackbox-{fault_at}.mcap")
+    by_topic, meta = decoded(path)
+    check_cycles(by_topic, range(fault_at - box + 1, fault_at + 1))
+    ((_, reason),) = by_topic[BLACKBOX_TOPIC]
+    assert (reason.reason, reason.fault_cycle, reason.first_cycle, reason.last_cycle) == (
+        "joint 3 encoder stale", fault_at, fault_at - box + 1, fault_at)
+    main, _ = decoded(tmp_path / "m.mcap")
+    check_cycles(main, range(n))
+    assert [b.reason for _, b in main[BLACKBOX_TOPIC]] == ["joint 3 encoder stale"]
+
+
+def test_a_fault_before_the_window_is_full_writes_what_there_is(tmp_path):
+    recorder = Recorder(SCHEMA, tmp_path / "m.mcap", black_box_cycles=1000).start()
+    for k in range(30):
+        recorder.push(record_of(k))
+    recorder.fault("stalled peer", 29)
+    (path,) = recorder.stop().black_boxes
+    by_topic, _ = decoded(path)
+    check_cycles(by_topic, range(30))
+
+
+# ---- the ring alone -------------------------------------------------------------------------------------------
+
+def test_a_full_ring_drops_and_counts_and_never_overwrites():
+    ring = RecordRing(SCHEMA.record_dtype, 8)
+    try:
+        accepted = [ring.push(record_of(k)) for k in range(11)]
+        assert accepted == [True] * 8 + [False] * 3 and ring.dropped == 3 and ring.written == 8
+        out = np.empty(20, SCHEMA.record_dtype)
+        assert ring.pop(out) == 8 and out["cycle"][:8].tolist() == list(range(8))
+    finally:
+        ring.release()
+
+
+def test_the_ring_keeps_order_across_wrap_around_with_any_batch_size():
+    ring = RecordRing(SCHEMA.record_dtype, 7)
+    other = ring  # producer and consumer touch disjoint counters: one object may play both
+    try:
+        rng = np.random.default_rng(3)
+        got, k = [], 0
+        out = np.empty(5, SCHEMA.record_dtype)
+        while k < 200:
+            for _ in range(int(rng.integers(0, 8))):
+                if ring.push(record_of(k)):
+                    k += 1
+            n = other.pop(out[: int(rng.integers(1, 6))])
+            got += out["cycle"][:n].tolist()
+            assert np.array_equal(out["/master/joint_state:q_rad"][:n],
+                                  np.array([record_of(c)["/master/joint_state:q_rad"] for c in out["cycle"][:n]]))
+        while n := other.pop(out):
+            got += out["cycle"][:n].tolist()
+        assert got == list(range(k))  # pushes into a full ring were refused, none overwrote
+    finally:
+        ring.release()
+
+
+@pytest.mark.parametrize("field, message", [
+    (lambda: TelemetryField("q", "float128"), "dtype 'float128' is not one of"),
+    (lambda: TelemetryField("Q", "float64"), "'Q': lower_snake_case"),
+    (lambda: TelemetryField("q_rad", "float64", (0,)), r"shape \(0,\)"),
+    (lambda: TelemetryChannel("/a", "teleop.A", (TelemetryField("cycle", "int64"),)), "without 'timestamp' or 'cycle'"),
+    (lambda: TelemetryChannel("a", "teleop.A", (TelemetryField("x", "int64"),)), "topic 'a'"),
+])
+def test_a_bad_schema_is_refused_naming_the_value(field, message):
+    with pytest.raises(ValueError, match=message):
+        field()
+
+
+def test_bad_recorder_sizes_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="capacity must be an integer >= 1, got 0"):
+        Recorder(SCHEMA, tmp_path / "x.mcap", capacity=0)
