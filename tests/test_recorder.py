@@ -158,3 +158,59 @@ def test_a_bad_schema_is_refused_naming_the_value(field, message):
 def test_bad_recorder_sizes_are_refused(tmp_path):
     with pytest.raises(ValueError, match="capacity must be an integer >= 1, got 0"):
         Recorder(SCHEMA, tmp_path / "x.mcap", capacity=0)
+
+
+# ---- live view ------------------------------------------------------------------------------------------------
+
+def test_the_live_view_serves_the_channels_to_a_foxglove_websocket_client(tmp_path):
+    """A client on loopback: advertised channels with our protobuf schemas, then binary message data (opcode 1,
+    subscription id, log time, payload) that decodes to the pushed cycle. foxglove-sdk 0.30 speaks
+    foxglove.sdk.v1, the successor of foxglove.websocket.v1 with the same framing; the client offers both."""
+    import struct
+    import time
+
+    from websockets.sync.client import connect
+
+    from teleop.rt.recorder import message_class
+
+    recorder = Recorder(SCHEMA, tmp_path / "live.mcap", live="127.0.0.1:0").start()
+    try:
+        assert recorder.live_port
+        with connect(f"ws://127.0.0.1:{recorder.live_port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"],
+                     open_timeout=10) as ws:
+            assert ws.subprotocol in ("foxglove.sdk.v1", "foxglove.websocket.v1")
+            advertised = {}
+            deadline = time.monotonic() + 10
+            while len(advertised) < len(SCHEMA.channels) and time.monotonic() < deadline:
+                msg = json.loads(ws.recv(timeout=5))
+                if msg["op"] == "advertise":
+                    advertised |= {c["topic"]: c for c in msg["channels"]}
+            assert advertised.keys() == {c.topic for c in SCHEMA.channels}
+            assert advertised["/loop/timing"]["encoding"] == "protobuf"
+            assert advertised["/loop/timing"]["schemaName"] == "teleop.test.LoopTiming"
+            channel = advertised["/loop/timing"]
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": channel["id"]}]}))
+            body = None
+            k = 0
+            while body is None and k < 5000:  # bounded: 5 s of cycles at most
+                recorder.push(record_of(k))
+                k += 1
+                try:
+                    frame = ws.recv(timeout=0.001)
+                except TimeoutError:
+                    continue
+                if isinstance(frame, bytes) and frame[0] == 1:
+                    sub, log_time = struct.unpack_from("<IQ", frame, 1)
+                    body = message_class(SCHEMA.channels[1]).FromString(frame[13:])
+            assert body is not None and sub == 7
+            want = record_of(body.cycle)
+            assert log_time == want["t_ns"]
+            assert (body.lateness_ns, body.overrun) == (want["/loop/timing:lateness_ns"], want["/loop/timing:overrun"])
+    finally:
+        stats = recorder.stop()
+    assert stats.records == stats.cycles == k
+
+
+def test_a_bad_live_address_is_refused_naming_the_option(tmp_path):
+    with pytest.raises(ValueError, match=r"--live 'localhost': HOST:PORT wanted"):
+        Recorder(SCHEMA, tmp_path / "x.mcap", live="localhost")

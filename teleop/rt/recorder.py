@@ -7,6 +7,9 @@ pushed before it, then the black box: the last `black_box_cycles` cycles on the 
 `<recording>.blackbox-<cycle>.mcap`, with a `/blackbox` message giving the reason and the cycle range, and the
 same `/blackbox` message in the recording. `stop()` drains the ring, finishes the file and returns the counts:
 after a normal run `records == cycles` and `dropped == 0`.
+
+Live view (off by default): with `live="HOST:PORT"` the recorder process also serves the same channels through
+the Foxglove SDK's WebSocket server (protocol foxglove.websocket.v1), which the Foxglove app connects to.
 """
 
 from __future__ import annotations
@@ -69,7 +72,8 @@ def _blackbox_class():
 class _Encoder:
     """Writes records to one MCAP file: a message per channel per record, log time the record's t_ns."""
 
-    def __init__(self, schema: TelemetrySchema, classes: dict, blackbox_class, stream, metadata: dict[str, str]):
+    def __init__(self, schema: TelemetrySchema, classes: dict, blackbox_class, stream, metadata: dict[str, str],
+                 live_context=None):
         from mcap.writer import CompressionType, Writer
 
         self.writer = Writer(stream, compression=CompressionType.ZSTD)
@@ -81,7 +85,7 @@ class _Encoder:
             sid = self.writer.register_schema(cls.DESCRIPTOR.full_name, "protobuf", file_descriptor_set(cls))
             cid = self.writer.register_channel(ch.topic, "protobuf", sid)
             slots = [(f.name, names.index(key(ch, f)), bool(f.shape)) for f in ch.fields]
-            self.channels.append((cid, cls(), slots))
+            self.channels.append((cid, cls(), slots, _live_channel(live_context, ch.topic, cls)))
         sid = self.writer.register_schema("teleop.BlackBox", "protobuf", file_descriptor_set(blackbox_class))
         self.blackbox_channel = self.writer.register_channel(BLACKBOX_TOPIC, "protobuf", sid)
         self.blackbox_class = blackbox_class
@@ -93,7 +97,7 @@ class _Encoder:
         for values in records.tolist():  # (cycle, t_ns, field values...): HEADER_FIELDS first
             cycle, t_ns = values[0], values[1]
             sec, nsec = divmod(t_ns, 1_000_000_000)
-            for cid, m, slots in self.channels:
+            for cid, m, slots, live in self.channels:
                 m.timestamp.seconds, m.timestamp.nanos = sec, nsec
                 m.cycle = cycle
                 for attr, i, is_row in slots:
@@ -103,7 +107,10 @@ class _Encoder:
                         field.extend(values[i].tolist())
                     else:
                         setattr(m, attr, values[i])
-                add(cid, t_ns, m.SerializeToString(), t_ns, cycle)
+                data = m.SerializeToString()
+                add(cid, t_ns, data, t_ns, cycle)
+                if live is not None:
+                    live.log(data, log_time=t_ns)
         self.records += len(records)
 
     def blackbox(self, reason: str, fault_cycle: int, first: tuple, last: tuple) -> None:
@@ -117,6 +124,23 @@ class _Encoder:
         self.writer.finish()
 
 
+def _live_channel(context, topic: str, cls):
+    if context is None:
+        return None
+    import foxglove
+
+    schema = foxglove.Schema(name=cls.DESCRIPTOR.full_name, encoding="protobuf", data=file_descriptor_set(cls))
+    return foxglove.Channel(topic, schema=schema, message_encoding="protobuf", context=context)
+
+
+def parse_live(text: str) -> tuple[str, int]:
+    """HOST:PORT of the live view (port 0: any free port); ValueError naming --live otherwise."""
+    host, sep, port = str(text).rpartition(":")
+    if not sep or not host or not port.isdigit() or int(port) > 65535:
+        raise ValueError(f"--live {text!r}: HOST:PORT wanted, e.g. 127.0.0.1:8765 (port 0..65535)")
+    return host, int(port)
+
+
 def _metadata(schema: TelemetrySchema) -> dict[str, str]:
     return {"side": schema.side, "fields": json.dumps({key(c, f): {"dtype": f.dtype, "shape": list(f.shape),
                                                                     "unit": f.unit, "doc": f.doc}
@@ -125,7 +149,7 @@ def _metadata(schema: TelemetrySchema) -> dict[str, str]:
 
 # ---- the process ----------------------------------------------------------------------------------------------
 
-def _run(schema: TelemetrySchema, ring: RecordRing, path: str, black_box_cycles: int, conn) -> None:
+def _run(schema: TelemetrySchema, ring: RecordRing, path: str, black_box_cycles: int, live, conn) -> None:
     classes = {ch.topic: message_class(ch) for ch in schema.channels}
     bb_class = _blackbox_class()
     path = Path(path)
@@ -147,9 +171,16 @@ def _run(schema: TelemetrySchema, ring: RecordRing, path: str, black_box_cycles:
                 seen += 1
         return n
 
+    server, context, port = None, None, None
+    if live is not None:
+        import foxglove
+
+        context = foxglove.Context()
+        server = foxglove.start_server(name=f"teleop {schema.side}", host=live[0], port=live[1], context=context)
+        port = server.port
     with tmp.open("wb") as stream:
-        encoder = _Encoder(schema, classes, bb_class, stream, _metadata(schema))
-        conn.send(("ready",))
+        encoder = _Encoder(schema, classes, bb_class, stream, _metadata(schema), context)
+        conn.send(("ready", port))
         while True:
             n = drain(encoder)
             while conn.poll():
@@ -165,6 +196,8 @@ def _run(schema: TelemetrySchema, ring: RecordRing, path: str, black_box_cycles:
         cycles = ring.written + ring.dropped
         encoder.finish({"records": str(encoder.records), "cycles": str(cycles), "dropped": str(ring.dropped)})
     os.replace(tmp, path)
+    if server is not None:
+        server.stop()
     conn.send(("stats", encoder.records, cycles, ring.dropped, tuple(black_boxes)))
     ring.release()
 
@@ -196,18 +229,20 @@ class Recorder:
     """The loop's handle on its recorder process. `push` is all the loop does per cycle."""
 
     def __init__(self, schema: TelemetrySchema, path: Path | str, *, capacity: int = 4096,
-                 black_box_cycles: int = 2000):
+                 black_box_cycles: int = 2000, live: str | None = None):
         for name, value in (("capacity", capacity), ("black_box_cycles", black_box_cycles)):
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"Recorder: {name} must be an integer >= 1, got {value!r}")
         self.schema = schema
         self.path = Path(path)
+        live_address = None if live is None else parse_live(live)
+        self.live_port: int | None = None  # the live view's port once started (the one bound for port 0)
         self._ring = RecordRing(schema.record_dtype, capacity)
         # fork before the loop runs: the child inherits the ring's mapping (and no resource tracker is started)
         ctx = multiprocessing.get_context("fork")
         self._conn, child = ctx.Pipe()
         self._process = ctx.Process(target=_run, name=f"teleop-recorder-{schema.side}",
-                                    args=(schema, self._ring, str(self.path), black_box_cycles, child))
+                                    args=(schema, self._ring, str(self.path), black_box_cycles, live_address, child))
         self.stats: RecorderStats | None = None
 
     def start(self, timeout_s: float = 30.0) -> Recorder:
@@ -215,7 +250,7 @@ class Recorder:
         try:
             if not self._conn.poll(timeout_s):
                 raise RecorderError(f"recorder for {self.path} did not start within {timeout_s} s")
-            self._conn.recv()
+            _, self.live_port = self._conn.recv()
         except (RecorderError, EOFError):
             self._kill()
             self._ring.release()
