@@ -214,3 +214,15 @@ def test_the_live_view_serves_the_channels_to_a_foxglove_websocket_client(tmp_pa
 def test_a_bad_live_address_is_refused_naming_the_option(tmp_path):
     with pytest.raises(ValueError, match=r"--live 'localhost': HOST:PORT wanted"):
         Recorder(SCHEMA, tmp_path / "x.mcap", live="localhost")
+
+
+def test_a_record_of_another_schema_is_refused_by_the_ring():
+    ring = RecordRing(SCHEMA.record_dtype, 4)
+    try:
+        with pytest.raises(ValueError, match="one record of dtype"):
+            ring.push(np.zeros(2, SCHEMA.record_dtype))
+        with pytest.raises(ValueError, match="one record of dtype"):
+            ring.push(np.zeros((), [("cycle", np.int64)]))
+        assert ring.written == 0 and ring.dropped == 0
+    finally:
+        ring.release()

@@ -28,20 +28,35 @@ class RecordRing:
         self._memory = mmap.mmap(-1, _HEADER_BYTES + capacity * self.dtype.itemsize)  # MAP_SHARED|MAP_ANONYMOUS
         self._counters = np.ndarray((4,), np.int64, self._memory, 0)
         self._slots = np.ndarray((capacity,), self.dtype, self._memory, _HEADER_BYTES)
+        # the same slots as bytes: a structured assignment copies field by field (3.8 us for a node's 230-byte
+        # record), a byte row copy is one memcpy (0.23 us); see README, teleop bench recorder
+        self._slot_bytes = np.ndarray((capacity, self.dtype.itemsize), np.uint8, self._memory, _HEADER_BYTES)
+        self._record, self._record_bytes = None, None  # the loop's record and its byte view, bound at first push
         self._counters[:] = 0
 
     # ---- producer (the loop) -------------------------------------------------------------------------------
 
     def push(self, record: np.ndarray) -> bool:
-        """Copy `record` into the next slot; False (and counted) when the ring is full."""
+        """Copy `record` (one record of the ring's dtype, usually the same array each cycle) into the next slot;
+        False (and counted) when the ring is full."""
+        if record is not self._record:
+            self._bind(record)
         c = self._counters
         written = int(c[_WRITTEN])
         if written - int(c[_READ]) >= self.capacity:
             c[_DROPPED] += 1
             return False
-        self._slots[written % self.capacity] = record
+        self._slot_bytes[written % self.capacity] = self._record_bytes
         c[_WRITTEN] = written + 1  # after the bytes: the consumer never sees a half-written slot
         return True
+
+    def _bind(self, record: np.ndarray) -> None:
+        if not isinstance(record, np.ndarray) or record.dtype != self.dtype or record.size != 1:
+            raise ValueError(f"record ring: one record of dtype {self.dtype} wanted, got "
+                             f"{getattr(record, 'dtype', type(record).__name__)} x {getattr(record, 'size', '?')}")
+        self._record, self._record_bytes = record, np.ascontiguousarray(record).reshape(1).view(np.uint8)[0:]
+        if not np.shares_memory(self._record_bytes, record):
+            raise ValueError("record ring: the record must be one contiguous array (schema.new_record())")
 
     def close(self) -> None:
         """No more records: the consumer drains what is left and stops."""
@@ -81,5 +96,5 @@ class RecordRing:
 
     def release(self) -> None:
         """Unmap (in this process; a forked process keeps its own mapping until it releases it)."""
-        del self._counters, self._slots
+        del self._counters, self._slots, self._slot_bytes
         self._memory.close()

@@ -37,7 +37,7 @@ _repeats = _integer_option("--repeat", "1 to 20", lambda n: 1 <= n <= 20)
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim")
+    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, recorder")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG,
@@ -58,12 +58,34 @@ def register(sub) -> None:
     m.add_argument("--repeat", type=_repeats, default=3,
                    help="runs of each scenario and mode; the median and the best are reported (1-20; default: 3)")
     m.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
+    r = which.add_parser("recorder", help="the 1 kHz loop's hand-off to the recorder process: push time, records")
+    r.add_argument("--seconds", type=float, default=10.0, help="real-time seconds at 1 kHz (> 0; default: 10)")
+    r.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     p.set_defaults(func=run)
+
+
+def run_recorder(args) -> int:
+    from teleop.rt import bench_recorder
+
+    if not args.seconds > 0:
+        print(f"teleop bench recorder: error: --seconds = {args.seconds}: allowed > 0", file=__import__("sys").stderr)
+        return 2
+    result = bench_recorder.run(args.seconds)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"recorder hand-off over {result['cycles']} cycles at 1 kHz ({result['record_bytes']} B records): "
+              f"push p50 {result['push_ns_p50'] / 1e3:.1f} us, p99 {result['push_ns_p99'] / 1e3:.1f} us, "
+              f"max {result['push_ns_max'] / 1e3:.1f} us; records {result['records']} of {result['cycles']}, "
+              f"dropped {result['dropped']}")
+    return 0 if result["ok"] else 1
 
 
 def run(args) -> int:
     if args.bench == "sim":
         return run_sim(args)
+    if args.bench == "recorder":
+        return run_recorder(args)
     from teleop.rt import bench_control
 
     result = bench_control.run(load_master_config(args.master), load_slave_config(args.slave), args.steps,

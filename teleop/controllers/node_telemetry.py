@@ -1,0 +1,39 @@
+"""The channels every node records besides its pipeline's: joint state, wrench, loop timing, link statistics,
+HAL status and node state, as a TelemetrySchema a side's core extends with its own channels."""
+
+from __future__ import annotations
+
+from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField, TelemetrySchema
+
+
+def node_channels(side: str, n_joints: int) -> tuple[TelemetryChannel, ...]:
+    n = (n_joints,)
+    return (
+        TelemetryChannel(f"/{side}/joint_state", "teleop.JointState", (
+            TelemetryField("q_rad", "float32", n, "rad", "measured joint positions"),
+            TelemetryField("qd_rad_per_s", "float32", n, "rad/s", "joint velocity estimate"),
+            TelemetryField("current_a", "float32", n, "A", "motor current setpoints"))),
+        TelemetryChannel(f"/{side}/wrench", "teleop.Wrench", (
+            TelemetryField("force_n", "float32", (3,), "N", "JR3 force, base frame"),
+            TelemetryField("torque_nm", "float32", (3,), "N m", "JR3 torque, base frame"))),
+        TelemetryChannel(f"/{side}/loop", "teleop.LoopTiming", (
+            TelemetryField("lateness_ns", "int64", (), "ns", "wake-up after the cycle's deadline"),
+            TelemetryField("work_ns", "int64", (), "ns", "deadline to the recorder hand-off"),
+            TelemetryField("overruns", "uint32", (), "", "cycles that missed their deadline so far"))),
+        TelemetryChannel(f"/{side}/link", "teleop.LinkStats", (
+            TelemetryField("rtt_ns", "int64", (), "ns", "newest round-trip time"),
+            TelemetryField("received", "uint32", (), "", "valid packets so far"),
+            TelemetryField("lost", "uint32", (), "", "packets lost so far (sequence gaps)"),
+            TelemetryField("rejected", "uint32", (), "", "bad packets dropped so far"))),
+        TelemetryChannel(f"/{side}/hal", "teleop.HalStatus", (
+            TelemetryField("drive_status", "uint16", n, "", "drive status words"),
+            TelemetryField("bus_errors", "uint32", (), "", "bus errors so far"),
+            TelemetryField("sensor_frame", "uint32", (), "", "newest JR3 frame counter"))),
+        TelemetryChannel(f"/{side}/state", "teleop.NodeState", (
+            TelemetryField("state", "uint8", (), "", "node state (DESIGN.md section 8)"),
+            TelemetryField("engaged", "bool", (), "", "the clutch couples the slave to the master"))),
+    )
+
+
+def node_schema(side: str, n_joints: int) -> TelemetrySchema:
+    return TelemetrySchema(side, node_channels(side, n_joints))
