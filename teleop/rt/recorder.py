@@ -25,7 +25,7 @@ import numpy as np
 
 from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetrySchema, key
 from teleop.errors import TeleopError
-from teleop.rt.proto_types import build_message_class, file_descriptor_set
+from teleop.rt.proto_types import INDEXES, build_message_class, file_descriptor_set
 from teleop.rt.record_ring import RecordRing
 
 BLACKBOX_TOPIC = "/blackbox"
@@ -76,7 +76,7 @@ class _Encoder:
                  live_context=None):
         from mcap.writer import CompressionType, Writer
 
-        self.writer = Writer(stream, compression=CompressionType.ZSTD)
+        self.writer = Writer(stream, compression=CompressionType.ZSTD, index_types=INDEXES)
         self.writer.start(profile="", library="teleop.rt.recorder")
         names = schema.record_dtype.names
         self.channels = []  # (channel id, message, [(attr, index in the record tuple, is_row)])

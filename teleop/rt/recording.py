@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from teleop.errors import TeleopError
-from teleop.rt.proto_types import build_message_class, file_descriptor_set
+from teleop.rt.proto_types import INDEXES, build_message_class, file_descriptor_set
 from teleop.sim_hw.cycle_record import FIELDS, CycleRecord
 
 FORMAT_VERSION = 2  # 1 was JSON
@@ -219,7 +219,7 @@ def _write(rec: CycleRecord, tmp: Path, t_ns: np.ndarray, metadata: dict[str, st
     n = rec.n_cycles
     sec, nsec = np.divmod(t_ns, 1_000_000_000)
     with tmp.open("wb") as stream:
-        writer = Writer(stream, compression=CompressionType.ZSTD)  # 1 MB chunks: 4 MB gain nothing
+        writer = Writer(stream, compression=CompressionType.ZSTD, index_types=INDEXES)
         writer.start(profile="", library="teleop.rt.recording")
         channel_ids, messages = [], []
         for ch in CHANNELS:
