@@ -226,3 +226,18 @@ def test_a_record_of_another_schema_is_refused_by_the_ring():
         assert ring.written == 0 and ring.dropped == 0
     finally:
         ring.release()
+
+
+def test_bench_recorder_prints_one_json_object_with_records_equal_to_cycles():
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "bench", "recorder", "--seconds", "0.3", "--json"],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    result = json.loads(run.stdout)
+    assert result["records"] == result["cycles"] == 300 and result["dropped"] == 0 and result["ok"]
+    assert 0 < result["push_ns_p50"] <= result["push_ns_p99"] <= result["push_ns_max"]
+    bad = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "bench", "recorder", "--seconds", "0"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--seconds = 0.0: allowed > 0" in bad.stderr

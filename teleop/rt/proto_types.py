@@ -28,9 +28,9 @@ _TIMESTAMP_FILE = descriptor_pb2.FileDescriptorProto()
 timestamp_pb2.DESCRIPTOR.CopyToProto(_TIMESTAMP_FILE)
 _POOL.Add(_TIMESTAMP_FILE)
 
-_SCALAR = {"f8": F.TYPE_DOUBLE, "f4": F.TYPE_FLOAT, "i1": F.TYPE_INT32, "i2": F.TYPE_INT32, "i4": F.TYPE_INT32, "i8": F.TYPE_INT64,
-           "u1": F.TYPE_UINT32, "u2": F.TYPE_UINT32, "u4": F.TYPE_UINT32, "u8": F.TYPE_UINT64,
-           "b1": F.TYPE_BOOL}
+_SCALAR = {"f8": F.TYPE_DOUBLE, "f4": F.TYPE_FLOAT, "b1": F.TYPE_BOOL,
+           "i1": F.TYPE_INT32, "i2": F.TYPE_INT32, "i4": F.TYPE_INT32, "i8": F.TYPE_INT64,
+           "u1": F.TYPE_UINT32, "u2": F.TYPE_UINT32, "u4": F.TYPE_UINT32, "u8": F.TYPE_UINT64}
 
 
 def _camel(key: str) -> str:

@@ -5,8 +5,10 @@ The 1 kHz loop `push`es one record per cycle: one copy into a slot and one count
 call, never blocking; when the ring is full the record is dropped and counted. The recorder process `pop`s
 what is there. Counters are monotonic int64s in the first bytes of the segment: `written` (advanced by the
 producer after the slot's bytes are in place), `read` (advanced by the consumer after it copied them out),
-`dropped`, and `closed` (set by the producer at the end of a run). One writer per counter, and x86-64 and
-arm64 numpy stores of aligned int64s are not torn, so no lock is needed.
+`dropped`, and `closed` (set by the producer at the end of a run). One writer per counter and aligned int64
+stores are not torn, so no lock is needed; that the slot's bytes are visible before the counter that publishes
+them rests on x86-64's store order (TSO). A weakly ordered CPU (arm64) would need a barrier that CPython does
+not expose: there, use a local socket instead.
 """
 
 from __future__ import annotations

@@ -65,10 +65,12 @@ def register(sub) -> None:
 
 
 def run_recorder(args) -> int:
+    import sys
+
     from teleop.rt import bench_recorder
 
     if not args.seconds > 0:
-        print(f"teleop bench recorder: error: --seconds = {args.seconds}: allowed > 0", file=__import__("sys").stderr)
+        print(f"teleop bench recorder: error: --seconds = {args.seconds}: allowed > 0", file=sys.stderr)
         return 2
     result = bench_recorder.run(args.seconds)
     if args.json:
