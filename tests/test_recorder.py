@@ -241,3 +241,12 @@ def test_bench_recorder_prints_one_json_object_with_records_equal_to_cycles():
     bad = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "bench", "recorder", "--seconds", "0"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--seconds = 0.0: allowed > 0" in bad.stderr
+
+
+def test_a_recorder_that_cannot_open_its_file_fails_to_start_and_leaves_no_process(tmp_path):
+    from teleop.rt.recorder import RecorderError
+
+    recorder = Recorder(SCHEMA, tmp_path / "no-such-dir" / "m.mcap")
+    with pytest.raises(RecorderError, match="did not start"):
+        recorder.start(timeout_s=20)
+    assert not recorder._process.is_alive()

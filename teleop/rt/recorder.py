@@ -240,18 +240,22 @@ class Recorder:
         self._ring = RecordRing(schema.record_dtype, capacity)
         # fork before the loop runs: the child inherits the ring's mapping (and no resource tracker is started)
         ctx = multiprocessing.get_context("fork")
-        self._conn, child = ctx.Pipe()
+        self._conn, self._child_conn = ctx.Pipe()
         self._process = ctx.Process(target=_run, name=f"teleop-recorder-{schema.side}",
-                                    args=(schema, self._ring, str(self.path), black_box_cycles, live_address, child))
+                                    args=(schema, self._ring, str(self.path), black_box_cycles, live_address,
+                                          self._child_conn))
         self.stats: RecorderStats | None = None
+        self._stopped = False
 
     def start(self, timeout_s: float = 30.0) -> Recorder:
         self._process.start()
+        self._child_conn.close()  # the child's end lives in the child only: its exit is EOF here
         try:
             if not self._conn.poll(timeout_s):
                 raise RecorderError(f"recorder for {self.path} did not start within {timeout_s} s")
             _, self.live_port = self._conn.recv()
         except (RecorderError, EOFError):
+            self._stopped = True
             self._kill()
             self._ring.release()
             raise RecorderError(f"recorder for {self.path} did not start (exit code {self._process.exitcode}; "
@@ -270,6 +274,9 @@ class Recorder:
         """Close the ring, wait until the recorder wrote everything and finished the file; the counts."""
         if self.stats is not None:
             return self.stats
+        if self._stopped:
+            raise RecorderError(f"recorder for {self.path} already stopped without finishing its file")
+        self._stopped = True
         self._ring.close()
         try:
             if not self._conn.poll(timeout_s):
