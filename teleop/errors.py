@@ -25,3 +25,9 @@ class UnsafeCommand(TeleopError):
 
 class SimulationError(TeleopError):
     """The simulation cannot go on: a plant's state became non-finite, or one side of a parallel run stopped."""
+
+
+class HardwareError(TeleopError):
+    """A device or bus cannot be used: it does not answer at set-up, refuses its configuration, or a socket or
+    bus cannot be opened. Raised by the non-real-time paths (configure, activate); the hot path reports
+    faults as data (DeviceFault), never by raising."""
