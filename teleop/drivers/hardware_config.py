@@ -122,6 +122,10 @@ class Jr3Config:
     tool_com_m: tuple[float, ...] = spec((0.0, 0.0, 0.0), length=3, ge=-1, le=1,
                                          doc="the tool's centre of mass in the sensor frame [m]")
     filter_cutoff_hz: float = spec(500.0, ge=0, le=655.35, doc="the sensor's low-pass cut-off (0: none) [Hz]")
+    full_scale_force_n: tuple[int, ...] = spec((200, 200, 400), length=3, ge=1, le=65535,
+                                               doc="I/O board only (a CAN bridge reports its own): fx fy fz [N]")
+    full_scale_moment_dnm: tuple[int, ...] = spec((200, 200, 200), length=3, ge=1, le=65535,
+                                                  doc="I/O board only: mx my mz full scales [dN m]")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -1,0 +1,148 @@
+"""The Ethernet I/O board's UDP protocol (DESIGN.md §4), defined once for the host transport, the board
+simulator and the tests.
+
+Little-endian, fixed size for a given channel count (n_enc encoder, n_amp amplifier channels):
+
+    header   u16 magic 0x5444, u8 version, u8 type, u32 seq, u64 host time [ns]               16 bytes
+    command  n_amp x (u8 enable, f32 current setpoint [A]), u16 watchdog period [ms]            5 n_amp + 2
+    state    u32 echo of the command seq, u64 board time [ns], n_enc x i32 encoder counts,
+             n_amp x (u8 status AMP_* bits, f32 measured current [A]),
+             6 x i16 JR3 counts, u16 JR3 frame counter, u16 JR3 error word                       12 + 4 n_enc + 5 n_amp + 16
+    trailer  u32 CRC-32 (zlib/IEEE 802.3) of every byte before it                              4
+
+In a state datagram the header's seq is the board's own reply counter and its host time echoes the command's,
+so the host sees the round trip in every reply. A datagram is refused (DatagramError with a short reason that
+the transport counts) when it has the wrong length, magic, version or type, or a CRC that does not match.
+
+Real-time safe: one struct.Struct per layout compiled in the constructor, packing into a preallocated buffer.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from typing import NamedTuple
+
+import numpy as np
+
+MAGIC = 0x5444
+VERSION = 1
+TYPE_COMMAND = 1
+TYPE_STATE = 2
+
+HEADER = struct.Struct("<HBBIQ")
+CRC = struct.Struct("<I")
+MAX_CHANNELS = 256
+DROP_REASONS = ("truncated", "oversized", "bad_magic", "bad_version", "bad_type", "bad_crc")
+
+
+class DatagramError(ValueError):
+    """A datagram that is not a valid one of the expected type; `reason` is one of DROP_REASONS."""
+
+    def __init__(self, reason: str, detail: str):
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+
+
+class Command(NamedTuple):
+    seq: int
+    host_time_ns: int
+    enable: np.ndarray  # (n_amp,) bool
+    current_a: np.ndarray  # (n_amp,) float64 [A]
+    watchdog_ms: int
+
+
+class State(NamedTuple):
+    seq: int  # the board's reply counter
+    host_time_ns: int  # echo of the command's host time
+    command_seq: int  # echo of the command's seq
+    board_time_ns: int
+    counts: np.ndarray  # (n_enc,) int64, raw 32-bit counters
+    amp_status: np.ndarray  # (n_amp,) uint8, AMP_* bits
+    measured_current_a: np.ndarray  # (n_amp,) float64
+    jr3_counts: np.ndarray  # (6,) int16
+    jr3_frame_counter: int
+    jr3_error_word: int
+
+
+class IoBoardCodec:
+    """Command and state datagrams of a board with n_enc encoder and n_amp amplifier channels."""
+
+    def __init__(self, n_encoder_channels: int, n_amplifier_channels: int):
+        for key, n in (("n_encoder_channels", n_encoder_channels), ("n_amplifier_channels", n_amplifier_channels)):
+            if not (isinstance(n, int) and 1 <= n <= MAX_CHANNELS):
+                raise ValueError(f"{key} = {n!r}: allowed 1..{MAX_CHANNELS}")
+        self.n_enc = n_encoder_channels
+        self.n_amp = n_amplifier_channels
+        self._command = struct.Struct("<HBBIQ" + "Bf" * self.n_amp + "H")
+        self._state = struct.Struct("<HBBIQ" + "IQ" + "i" * self.n_enc + "Bf" * self.n_amp + "6h" + "HH")
+        self.command_size = self._command.size + CRC.size
+        self.state_size = self._state.size + CRC.size
+        self._command_buf = bytearray(self.command_size)
+        self._state_buf = bytearray(self.state_size)
+        self._interleaved = [0.0] * (2 * self.n_amp)
+
+    # ---- packing -------------------------------------------------------------------------------------------
+    def pack_command(self, seq: int, host_time_ns: int, enable, current_a, watchdog_ms: int) -> bytes:
+        """One command datagram: enable (n_amp,) bool-like, current_a (n_amp,) [A], watchdog [ms]."""
+        v = self._interleaved
+        v[0::2] = [1 if e else 0 for e in enable]
+        v[1::2] = [float(c) for c in current_a]
+        if len(v) != 2 * self.n_amp:
+            raise ValueError(f"command for {self.n_amp} amplifier channels got {len(enable)} enables, "
+                             f"{len(current_a)} currents")
+        buf = self._command_buf
+        self._command.pack_into(buf, 0, MAGIC, VERSION, TYPE_COMMAND, seq & 0xFFFFFFFF, host_time_ns, *v,
+                                watchdog_ms)
+        CRC.pack_into(buf, self._command.size, zlib.crc32(memoryview(buf)[:self._command.size]))
+        return bytes(buf)
+
+    def pack_state(self, seq: int, host_time_ns: int, command_seq: int, board_time_ns: int, counts, amp_status,
+                   measured_current_a, jr3_counts, jr3_frame_counter: int, jr3_error_word: int) -> bytes:
+        """One state datagram; counts are wrapped to 32 bits, the frame counter to 16."""
+        amps = [0.0] * (2 * self.n_amp)
+        amps[0::2] = [int(s) for s in amp_status]
+        amps[1::2] = [float(c) for c in measured_current_a]
+        enc = [((int(c) + (1 << 31)) & 0xFFFFFFFF) - (1 << 31) for c in counts]
+        buf = self._state_buf
+        self._state.pack_into(buf, 0, MAGIC, VERSION, TYPE_STATE, seq & 0xFFFFFFFF, host_time_ns,
+                              command_seq & 0xFFFFFFFF, board_time_ns, *enc, *amps, *[int(c) for c in jr3_counts],
+                              jr3_frame_counter & 0xFFFF, jr3_error_word & 0xFFFF)
+        CRC.pack_into(buf, self._state.size, zlib.crc32(memoryview(buf)[:self._state.size]))
+        return bytes(buf)
+
+    # ---- unpacking -----------------------------------------------------------------------------------------
+    def _check(self, data: bytes, layout: struct.Struct, kind: int) -> tuple:
+        size = layout.size + CRC.size
+        if len(data) < size:
+            raise DatagramError("truncated", f"{len(data)} bytes, expected {size}")
+        if len(data) > size:
+            raise DatagramError("oversized", f"{len(data)} bytes, expected {size}")
+        (crc,) = CRC.unpack_from(data, layout.size)
+        if crc != zlib.crc32(memoryview(data)[:layout.size]):
+            raise DatagramError("bad_crc", f"CRC 0x{crc:08x} does not match the content")
+        fields = layout.unpack_from(data, 0)
+        if fields[0] != MAGIC:
+            raise DatagramError("bad_magic", f"magic 0x{fields[0]:04x}, expected 0x{MAGIC:04x}")
+        if fields[1] != VERSION:
+            raise DatagramError("bad_version", f"version {fields[1]}, expected {VERSION}")
+        if fields[2] != kind:
+            raise DatagramError("bad_type", f"type {fields[2]}, expected {kind}")
+        return fields
+
+    def unpack_command(self, data: bytes) -> Command:
+        """The command in `data`, or DatagramError."""
+        f = self._check(data, self._command, TYPE_COMMAND)
+        amps = f[5:5 + 2 * self.n_amp]
+        return Command(f[3], f[4], np.array(amps[0::2], dtype=bool), np.array(amps[1::2], dtype=float), f[-1])
+
+    def unpack_state(self, data: bytes) -> State:
+        """The state in `data`, or DatagramError."""
+        f = self._check(data, self._state, TYPE_STATE)
+        i = 7
+        counts = np.array(f[i:i + self.n_enc], dtype=np.int64)
+        i += self.n_enc
+        amps = f[i:i + 2 * self.n_amp]
+        i += 2 * self.n_amp
+        return State(f[3], f[4], f[5], f[6], counts, np.array(amps[0::2], dtype=np.uint8),
+                     np.array(amps[1::2], dtype=float), np.array(f[i:i + 6], dtype=np.int16), f[i + 6], f[i + 7])

@@ -1,0 +1,181 @@
+"""The Transport over the Ethernet I/O board (io_board_codec): one command datagram out and the board's state
+datagram in per cycle, on one non-blocking UDP socket connected to the board (the kernel then delivers
+datagrams from the board's address only).
+
+read() drains the socket and keeps the newest valid state (by the board's seq); a datagram of the wrong size,
+type or CRC, or one older than the newest, is dropped and counted, never raised. The board silent for longer
+than its watchdog period is a fault of device "io_board". The board protocol has no JR3 ZERO: zero_jr3()
+keeps the current counts as an offset subtracted here. The JR3's full scales come from config
+(hardware.jr3.full_scale_*), since the board does not report them.
+"""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import numpy as np
+
+from teleop.drivers import io_board_codec as codec
+from teleop.drivers.hardware_config import HardwareConfig
+from teleop.drivers.transport import DeviceFault, RawSample
+from teleop.errors import HardwareError
+
+DEVICE = "io_board"
+MAX_DATAGRAMS_PER_READ = 64  # bounds a read(); a flood beyond it waits for the next cycle
+CONFIGURE_TIMEOUT_S = 1.0
+_RECV_BYTES = 2048  # larger than any valid state (an oversized datagram must be seen as such, not truncated)
+
+
+class IoBoardTransport:
+    """Transport of one side over its I/O board (hardware.transport = "io_board")."""
+
+    def __init__(self, cfg: HardwareConfig, idle=None):
+        """idle: called while configure() waits for the board (an in-process simulator steps there); by
+        default configure() sleeps."""
+        if cfg.io_board is None:
+            raise HardwareError("IoBoardTransport needs hardware.io_board")
+        self.cfg = cfg
+        b = cfg.io_board
+        self.codec = codec.IoBoardCodec(b.encoder_channels, b.amplifier_channels)
+        self._n = cfg.n_joints
+        self._enc = np.array(b.encoder_channel, dtype=np.intp)
+        self._amp = np.array(b.amplifier_channel, dtype=np.intp)
+        self._full_scales = np.array(tuple(cfg.jr3.full_scale_force_n) + tuple(cfg.jr3.full_scale_moment_dnm))
+        self._sock: socket.socket | None = None
+        self._buf = bytearray(_RECV_BYTES)
+        self._enable = False
+        self._seq = 0
+        self._current = np.zeros(b.amplifier_channels)
+        self._enables = np.zeros(b.amplifier_channels, dtype=bool)
+        self._sample = RawSample.empty(self._n)
+        self._last_state_seq: int | None = None
+        self._last_state_t_ns: int | None = None
+        self._silent = False
+        self._jr3_offset = np.zeros(6, dtype=np.int32)
+        self._last_jr3 = np.zeros(6, dtype=np.int16)
+        self._last_frame = -1
+        self.counters = {f"dropped_{r}": 0 for r in codec.DROP_REASONS}
+        self.counters.update(dropped_stale=0, states=0, commands=0, send_errors=0, recv_errors=0)
+        self.last_round_trip_ns = 0
+        self._idle = idle
+
+    @property
+    def n_joints(self) -> int:
+        return self._n
+
+    @property
+    def jr3_full_scales(self) -> np.ndarray:
+        return self._full_scales.copy()
+
+    # --- set-up (not real-time) --------------------------------------------------------------------------
+    def configure(self) -> None:
+        """Open the socket and wait (up to 1 s) for the board to answer a disabled command."""
+        if self._sock is not None:
+            return
+        b = self.cfg.io_board
+        try:
+            family = socket.getaddrinfo(b.host, b.port, type=socket.SOCK_DGRAM)[0][0]
+            sock = socket.socket(family, socket.SOCK_DGRAM)
+            sock.bind(("", b.local_port))
+            sock.connect((b.host, b.port))
+            sock.setblocking(False)
+        except OSError as exc:
+            raise HardwareError(f"io_board {b.host}:{b.port}: cannot open the socket (local port {b.local_port}): "
+                                f"{exc}") from None
+        self._sock = sock
+        deadline = time.monotonic() + CONFIGURE_TIMEOUT_S
+        while time.monotonic() < deadline:
+            now = time.monotonic_ns()
+            self.write(now, self.cfg.period_ns, False, np.zeros(self._n))
+            if self._idle is not None:
+                self._idle()
+            else:
+                time.sleep(0.01)
+            if self.read(time.monotonic_ns(), self.cfg.period_ns).joints_fresh.any():
+                return
+        self.close()
+        raise HardwareError(f"io_board {b.host}:{b.port}: no valid state datagram within {CONFIGURE_TIMEOUT_S} s "
+                            f"(expected {self.codec.state_size} bytes for {self.codec.n_enc} encoder and "
+                            f"{self.codec.n_amp} amplifier channels); counters {self.counters}")
+
+    def activate(self) -> None:
+        self._enable = True
+
+    def deactivate(self) -> None:
+        self._enable = False
+
+    def close(self) -> None:
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+    def zero_jr3(self) -> None:
+        self._jr3_offset = self._last_jr3.astype(np.int32) + self._jr3_offset
+
+    # --- hot path ----------------------------------------------------------------------------------------
+    def read(self, t_ns: int, period_ns: int) -> RawSample:
+        s = self._sample
+        s.faults = []
+        s.joints_fresh = np.zeros(self._n, dtype=bool)
+        s.jr3_fresh = False
+        newest = None
+        sock = self._sock
+        for _ in range(MAX_DATAGRAMS_PER_READ if sock is not None else 0):
+            try:
+                nbytes = sock.recv_into(self._buf)
+            except BlockingIOError:
+                break
+            except OSError:  # e.g. ECONNREFUSED after an ICMP port unreachable: the board is not there yet
+                self.counters["recv_errors"] += 1
+                continue
+            try:
+                state = self.codec.unpack_state(memoryview(self._buf)[:nbytes])
+            except codec.DatagramError as exc:
+                self.counters["dropped_" + exc.reason] += 1
+                continue
+            if self._last_state_seq is not None and ((state.seq - self._last_state_seq) & 0xFFFFFFFF) >= 1 << 31 \
+                    or state.seq == self._last_state_seq:
+                self.counters["dropped_stale"] += 1
+                continue
+            if newest is not None:
+                self.counters["dropped_stale"] += 1  # superseded within this read
+            newest = state
+            self._last_state_seq = state.seq
+        if newest is not None:
+            self.counters["states"] += 1
+            self._last_state_t_ns = t_ns
+            self._silent = False
+            self.last_round_trip_ns = t_ns - newest.host_time_ns
+            s.counts = newest.counts[self._enc]
+            s.amp_status = newest.amp_status[self._amp]
+            s.joints_fresh = np.ones(self._n, dtype=bool)
+            raw = newest.jr3_counts
+            self._last_jr3 = raw
+            if self._jr3_offset.any():
+                raw = np.clip(raw.astype(np.int32) - self._jr3_offset, -32768, 32767).astype(np.int16)
+            s.jr3_counts = raw
+            s.jr3_error_word = newest.jr3_error_word
+            s.jr3_fresh = newest.jr3_frame_counter != self._last_frame
+            s.jr3_frame_counter = self._last_frame = newest.jr3_frame_counter
+        elif self._last_state_t_ns is not None and not self._silent:
+            watchdog_ns = self.cfg.io_board.watchdog_ms * 1_000_000
+            if t_ns - self._last_state_t_ns > watchdog_ns:
+                self._silent = True
+                s.faults.append(DeviceFault(DEVICE, f"no state datagram for more than {self.cfg.io_board.watchdog_ms} ms"))
+        s.counters = self.counters
+        return s
+
+    def write(self, t_ns: int, period_ns: int, enable: bool, current_a: np.ndarray) -> None:
+        on = bool(enable) and self._enable
+        self._enables[self._amp] = on
+        self._current[self._amp] = current_a if on else 0.0
+        self._seq = (self._seq + 1) & 0xFFFFFFFF
+        data = self.codec.pack_command(self._seq, t_ns, self._enables, self._current, self.cfg.io_board.watchdog_ms)
+        if self._sock is None:
+            return
+        try:
+            self._sock.send(data)
+            self.counters["commands"] += 1
+        except OSError:  # full send buffer, refused: counted, the watchdog on the board takes over
+            self.counters["send_errors"] += 1

@@ -1,0 +1,316 @@
+"""One side's robot hardware over any Transport: joint angles, velocities and the wrench in; joint torques out.
+
+The same class runs the ViSHaRD10 (10 joints + JR3) and the slave arm (7 joints + JR3), over CAN or the I/O
+board, as hardware.transport says. Lifecycle as ros2_control defines it, physically:
+
+    UNCONFIGURED  no communication                      configure()  -> INACTIVE
+    INACTIVE      communication up, states readable     activate()   -> ACTIVE
+    ACTIVE        power requested, torques accepted     deactivate() -> INACTIVE
+    ERROR         a device fault: power removed, states still readable; reset() -> INACTIVE
+    FINALIZED     everything released                   shutdown() from any state
+
+Hot path (real-time safe: no allocation beyond small arrays, no blocking, never raises on bad wire data):
+- read(t_ns, period_ns) -> HardwareReading: encoders unwrapped (encoder_codec) with offset and direction,
+  steps larger than the joint can move in the elapsed time (JUMP_FACTOR x its velocity limit) refused as an
+  encoder fault; velocity from the filtered difference; the JR3 counts through the full scales read from the
+  device, the 6x6 calibration matrix and the tool's gravity removed (with a model: the sensor's orientation
+  from the measured joints); the amplifiers' status.
+- write(t_ns, period_ns, tau_nm): joint torques [N m] -> motor currents i = tau / (N eta kt), clipped to each
+  joint's current limit; accepted only when ACTIVE (otherwise the amplifiers are commanded off, which keeps
+  the devices' watchdogs fed).
+A device fault (the transport's DeviceFault, an amplifier's fault, over-current or watchdog bit, an encoder
+jump, the JR3's saturation bits, a JR3 silent for JR3_SILENCE_NS) moves the hardware to ERROR in the read that
+sees it: that cycle's write already commands the amplifiers off. `error` names the device and the reason.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from teleop.drivers import jr3_codec
+from teleop.drivers.encoder_codec import EncoderCodec, VelocityEstimator
+from teleop.drivers.hardware_config import HardwareConfig
+from teleop.drivers.tool_gravity import tool_gravity_wrench_sensor
+from teleop.drivers.transport import AMP_ENABLED, AMP_FAULT, AMP_OVER_CURRENT, AMP_WATCHDOG, DeviceFault, Transport
+from teleop.errors import HardwareError
+
+JUMP_FACTOR = 4.0
+"""An encoder step beyond this many times the joint's velocity limit over the elapsed time is not motion."""
+JUMP_MIN_COUNTS = 64
+"""Steps up to this many counts are never called a jump (quantisation, a count of noise, a late sample)."""
+JR3_SILENCE_NS = 50_000_000
+"""No fresh JR3 sample for this long while the joints answer is a fault of the JR3."""
+
+_AMP_FAULT_BITS = ((AMP_FAULT, "amplifier fault"), (AMP_OVER_CURRENT, "over-current"),
+                   (AMP_WATCHDOG, "watchdog disabled the amplifier (no valid command in time)"))
+_AXES = ("fx", "fy", "fz", "mx", "my", "mz")
+
+
+class HardwareState(enum.Enum):
+    UNCONFIGURED = "unconfigured"
+    INACTIVE = "inactive"
+    ACTIVE = "active"
+    ERROR = "error"
+    FINALIZED = "finalized"
+
+
+@dataclass(slots=True)
+class HardwareReading:
+    """One read(): the joints and the wrench as the laws use them, and what the devices said."""
+
+    t_ns: int
+    q_rad: np.ndarray  # (n,) joint angles
+    dq_rad_s: np.ndarray  # (n,) filtered velocity
+    wrench_sensor: np.ndarray  # (6,) [N, N m] calibrated, tool gravity removed, sensor frame, about its origin
+    wrench_raw_sensor: np.ndarray  # (6,) [N, N m] calibrated, tool gravity not removed
+    amp_status: np.ndarray  # (n,) uint8 AMP_* bits
+    joints_fresh: np.ndarray  # (n,) bool
+    jr3_fresh: bool
+    powered: bool  # every amplifier reports AMP_ENABLED
+    state: HardwareState
+    faults: list[DeviceFault] = field(default_factory=list)  # first seen in this read
+    counters: dict[str, int] = field(default_factory=dict)
+
+
+class RobotHardware:
+    """A side's joints and JR3 over `transport`. model: the side's RobotModel (frame role "sensor") for tool
+    gravity compensation; without it the tool's weight is not removed (wrench_sensor == wrench_raw_sensor)."""
+
+    def __init__(self, cfg: HardwareConfig, transport: Transport, model=None, velocity_cutoff_hz: float = 200.0):
+        if transport.n_joints != cfg.n_joints:
+            raise HardwareError(f"transport serves {transport.n_joints} joints, the hardware config has {cfg.n_joints}")
+        self.cfg = cfg
+        self.transport = transport
+        self.n = n = cfg.n_joints
+        self.names = tuple(j.name for j in cfg.joints)
+        self.state = HardwareState.UNCONFIGURED
+        self.error: DeviceFault | None = None
+        self.period_s = cfg.period_ns * 1e-9
+        offsets = cfg.calibration.encoder_offset_counts or (0,) * n
+        self.encoder = EncoderCodec.from_joints(cfg.joints, offsets)
+        self._direction = np.array(cfg.calibration.encoder_direction or (1,) * n, dtype=float)
+        self._counts_per_rad = self.encoder.counts_per_rev / (2 * np.pi)
+        self._velocity_limit = np.array([j.velocity_limit_rad_s for j in cfg.joints])
+        self._amps_per_nm = np.array([1.0 / j.torque_per_amp_nm for j in cfg.joints])
+        self._current_limit = np.array([j.current_limit_a for j in cfg.joints])
+        self._calibration = np.array(cfg.jr3.calibration_matrix, dtype=float)
+        self._tool_mass = cfg.jr3.tool_mass_kg
+        self._tool_com = np.array(cfg.jr3.tool_com_m, dtype=float)
+        self._model = model
+        if model is not None:
+            import pinocchio as pin  # only with a model: the hardware runs without Pinocchio otherwise
+
+            self._pin = pin
+            self._data = model.model.createData()
+            self._R_world_sensor = self._data.oMf[model.frame_id("sensor")].rotation  # follows every FK on _data
+        self._gravity_at_zero = np.zeros(6)
+        self._lsb = None
+        self._unwrapped: np.ndarray | None = None
+        self._last_raw = np.zeros(n, dtype=np.int64)
+        self._last_fresh_ns = np.zeros(n, dtype=np.int64)
+        self._last_jr3_ns: int | None = None
+        self._velocity: VelocityEstimator | None = None
+        self._q = np.zeros(n)
+        self._wrench_raw = np.zeros(6)
+        self._wrench = np.zeros(6)
+        self._current = np.zeros(n)
+        self._zeros = np.zeros(n)
+        self._reported: set[tuple[str, str]] = set()
+        self.counters: dict[str, int] = {"encoder_jumps": 0, "writes_refused": 0, "current_clipped": 0,
+                                         "non_finite_torque": 0}
+        self._joint_device = self._joint_devices()
+
+    def _joint_devices(self) -> tuple[str, ...]:
+        if self.cfg.transport == "can":
+            by_joint = {d.joint: d.name for d in self.cfg.drives()}
+            return tuple(by_joint[name] for name in self.names)
+        return tuple(f"io_board amplifier {ch} ({name})" for ch, name in zip(self.cfg.io_board.amplifier_channel,
+                                                                             self.names))
+
+    # --- lifecycle (not real-time) -----------------------------------------------------------------------
+    def configure(self) -> None:
+        """UNCONFIGURED -> INACTIVE: bring the transport up, read the JR3's full scales."""
+        self._expect("configure", HardwareState.UNCONFIGURED)
+        self.transport.configure()
+        fs = np.asarray(self.transport.jr3_full_scales)
+        self._lsb = jr3_codec.lsb_per_count(fs[:3], fs[3:])
+        self.state = HardwareState.INACTIVE
+
+    def activate(self) -> None:
+        """INACTIVE -> ACTIVE: request power (the amplifiers report AMP_ENABLED a few cycles later: `powered`)."""
+        self._expect("activate", HardwareState.INACTIVE)
+        if self._unwrapped is None:
+            raise HardwareError("activate: no encoder reading yet; read() until the joints are fresh")
+        self.transport.activate()
+        self.state = HardwareState.ACTIVE
+
+    def deactivate(self) -> None:
+        """ACTIVE -> INACTIVE: remove power."""
+        self._expect("deactivate", HardwareState.ACTIVE)
+        self.transport.deactivate()
+        self.state = HardwareState.INACTIVE
+
+    def reset(self) -> None:
+        """ERROR -> INACTIVE: forget the faults (the devices' own reset happens on the next activation)."""
+        self._expect("reset", HardwareState.ERROR)
+        self.error = None
+        self._reported.clear()
+        self.state = HardwareState.INACTIVE
+
+    def zero_jr3(self) -> None:
+        """The JR3's current load becomes its zero; the tool's weight at this pose is remembered so that gravity
+        compensation keeps removing only the change of the tool's weight (not real-time)."""
+        self.transport.zero_jr3()
+        self._gravity_at_zero = self._tool_gravity()
+
+    def shutdown(self) -> None:
+        """Any state -> FINALIZED: power off, release the transport; idempotent."""
+        if self.state == HardwareState.FINALIZED:
+            return
+        try:
+            if self.state in (HardwareState.ACTIVE, HardwareState.ERROR):
+                self.transport.deactivate()
+        finally:
+            self.transport.close()
+            self.state = HardwareState.FINALIZED
+
+    def _expect(self, what: str, *states: HardwareState) -> None:
+        if self.state not in states:
+            raise HardwareError(f"{what}: the hardware is {self.state.value}, allowed only when "
+                                f"{' or '.join(s.value for s in states)}")
+
+    # --- hot path ----------------------------------------------------------------------------------------
+    def read(self, t_ns: int, period_ns: int) -> HardwareReading:
+        """The newest joint state and wrench; faults seen now move the hardware to ERROR at once."""
+        raw = self.transport.read(t_ns, period_ns)
+        faults = [f for f in raw.faults if self._first(f)]
+        fresh = raw.joints_fresh
+        if fresh.any():
+            faults.extend(self._update_joints(t_ns, raw.counts, fresh))
+        for bit, why in _AMP_FAULT_BITS:
+            hit = (raw.amp_status & bit) != 0
+            if hit.any():
+                for i in np.flatnonzero(hit):
+                    f = DeviceFault(self._joint_device[i], why)
+                    if self._first(f):
+                        faults.append(f)
+        faults.extend(self._update_wrench(t_ns, raw))
+        if self._velocity is not None:
+            dq = self._velocity.update(self._q)
+        else:
+            dq = np.zeros(self.n)
+        if faults and self.state != HardwareState.FINALIZED:
+            self._fail(faults[0])
+        counters = dict(raw.counters)
+        counters.update(self.counters)
+        return HardwareReading(t_ns, self._q.copy(), dq, self._wrench.copy(), self._wrench_raw.copy(),
+                               raw.amp_status.copy(), fresh.copy(), raw.jr3_fresh,
+                               bool(np.all(raw.amp_status & AMP_ENABLED)), self.state, faults, counters)
+
+    def write(self, t_ns: int, period_ns: int, tau_nm: np.ndarray) -> bool:
+        """Joint torques [N m] (n,) to the amplifiers when ACTIVE (True); otherwise they are commanded off
+        (False). A non-finite torque is a fault: nothing of it reaches a device."""
+        if self.state == HardwareState.UNCONFIGURED or self.state == HardwareState.FINALIZED:
+            return False
+        if self.state != HardwareState.ACTIVE:
+            self.counters["writes_refused"] += 1
+            self.transport.write(t_ns, period_ns, False, self._zeros)
+            return False
+        tau = np.asarray(tau_nm, dtype=float)
+        if tau.shape != (self.n,) or not np.isfinite(tau.dot(tau)):
+            self.counters["non_finite_torque"] += 1
+            self._fail(DeviceFault("robot_hardware", f"torque command {tau.tolist()} is not {self.n} finite values"))
+            self.transport.write(t_ns, period_ns, False, self._zeros)
+            return False
+        i = np.multiply(tau, self._amps_per_nm, out=self._current)
+        clipped = np.abs(i) > self._current_limit
+        if clipped.any():
+            self.counters["current_clipped"] += 1
+            np.clip(i, -self._current_limit, self._current_limit, out=i)
+        self.transport.write(t_ns, period_ns, True, i)
+        return True
+
+    @property
+    def current_command_a(self) -> np.ndarray:
+        """The motor currents [A] (n,) of the last accepted write (a copy)."""
+        return self._current.copy()
+
+    # --- pieces of read ----------------------------------------------------------------------------------
+    def _first(self, f: DeviceFault) -> bool:
+        """True the first time a (device, reason) is seen since the last reset: a fault is reported once."""
+        key = (f.device, f.reason)
+        if key in self._reported:
+            return False
+        self._reported.add(key)
+        return True
+
+    def _fail(self, fault: DeviceFault) -> None:
+        if self.state == HardwareState.ERROR:
+            return
+        if self.state == HardwareState.ACTIVE:
+            self.transport.deactivate()
+        if self.state in (HardwareState.ACTIVE, HardwareState.INACTIVE):
+            self.error = fault
+            self.state = HardwareState.ERROR
+
+    def _update_joints(self, t_ns: int, counts: np.ndarray, fresh: np.ndarray) -> list[DeviceFault]:
+        raw = np.asarray(counts, dtype=np.int64)
+        if self._unwrapped is None:
+            if not fresh.all():
+                return []  # the first angles need every joint's reading
+            self._unwrapped = self.encoder.first_unwrapped(raw)
+            self._last_raw = raw.copy()
+            self._last_fresh_ns[:] = t_ns
+            self._q = self._angles()
+            self._velocity = VelocityEstimator(self._q, self.period_s)
+            return []
+        step = ((raw - self._last_raw + (1 << 31)) & 0xFFFFFFFF) - (1 << 31)  # shortest step mod 2^32
+        elapsed_s = np.maximum(t_ns - self._last_fresh_ns, self.cfg.period_ns) * 1e-9
+        allowed = np.maximum(JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * elapsed_s, JUMP_MIN_COUNTS)
+        jump = fresh & (np.abs(step) > allowed)
+        ok = fresh & ~jump
+        self._unwrapped = self._unwrapped + np.where(ok, step, 0)
+        self._last_raw = np.where(ok, raw, self._last_raw)
+        self._last_fresh_ns = np.where(ok, t_ns, self._last_fresh_ns)
+        self._q = self._angles()
+        faults = []
+        if jump.any():
+            self.counters["encoder_jumps"] += int(jump.sum())
+            for i in np.flatnonzero(jump):
+                f = DeviceFault(f"encoder {self.names[i]}",
+                                f"reading jumped {int(step[i])} counts, at most {int(allowed[i])} possible")
+                if self._first(DeviceFault(f.device, "jump")):
+                    faults.append(f)
+        return faults
+
+    def _angles(self) -> np.ndarray:
+        return self._direction * self.encoder.decode(self._unwrapped)
+
+    def _tool_gravity(self) -> np.ndarray:
+        if self._model is None or self._tool_mass == 0.0:
+            return np.zeros(6)
+        self._pin.framesForwardKinematics(self._model.model, self._data, self._q)
+        return tool_gravity_wrench_sensor(self._R_world_sensor, self._tool_mass, self._tool_com)
+
+    def _update_wrench(self, t_ns: int, raw) -> list[DeviceFault]:
+        faults = []
+        device = self.cfg.jr3_device().name if self.cfg.transport == "can" else "jr3"
+        if raw.jr3_fresh:
+            self._last_jr3_ns = t_ns
+            error = raw.jr3_error_word
+            if error & jr3_codec.ERROR_SATURATED_ANY:
+                axes = [a for a, bit in zip(_AXES, jr3_codec.ERROR_SATURATED_AXIS) if error & bit]
+                f = DeviceFault(device, f"saturated ({', '.join(axes)} beyond full scale)")
+                if self._first(DeviceFault(device, "saturated")):
+                    faults.append(f)
+            if not error & jr3_codec.ERROR_SYSTEM_BUSY and self._lsb is not None:
+                self._wrench_raw = self._calibration @ np.multiply(raw.jr3_counts, self._lsb)
+                self._wrench = self._wrench_raw - (self._tool_gravity() - self._gravity_at_zero)
+        elif self._last_jr3_ns is not None and t_ns - self._last_jr3_ns > JR3_SILENCE_NS:
+            f = DeviceFault(device, f"no sample for more than {JR3_SILENCE_NS // 1_000_000} ms")
+            if self._first(f):
+                faults.append(f)
+        return faults

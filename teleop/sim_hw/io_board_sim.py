@@ -1,0 +1,143 @@
+"""The Ethernet I/O board, simulated: answers each valid command datagram at once with a state datagram
+(io_board_codec, the same bytes as the real board) on a UDP socket, over a SimulatedRobotIO.
+
+Board-side watchdog: when no valid command arrived for the command's watchdog period (0 turns it off, and is
+counted), every amplifier is disabled and reports AMP_WATCHDOG, latched, until the host re-arms the board with a
+command that disables every channel: commands that come back after a trip do not power the joints again. Invalid datagrams (size, magic, version, type, CRC) are dropped and counted, as the board does.
+Injected faults (hardware.faults): amplifier_fault (the joint's channel reports AMP_FAULT and is off until the
+host disables it), datagram_loss (that share of the replies is not sent), crc_corrupt (that share of the
+replies goes out with a wrong CRC).
+
+`step(t_ns)`: drain the socket, reply, apply the currents. No sleeping: the sim-hw process or a test drives it.
+"""
+
+from __future__ import annotations
+
+import socket
+
+import numpy as np
+
+from teleop.drivers import io_board_codec as codec
+from teleop.drivers.hardware_config import HardwareConfig
+from teleop.drivers.transport import AMP_ENABLED, AMP_FAULT, AMP_WATCHDOG
+from teleop.sim_hw.fault_schedule import FaultSchedule
+
+MAX_DATAGRAMS_PER_STEP = 64
+
+
+class IoBoardSimulator:
+    """One side's I/O board on (hardware.io_board.host, port)."""
+
+    def __init__(self, hw: HardwareConfig, io, faults: FaultSchedule | None = None, sock: socket.socket | None = None):
+        b = hw.io_board
+        self.hw = hw
+        self.io = io
+        self.codec = codec.IoBoardCodec(b.encoder_channels, b.amplifier_channels)
+        self.faults = faults if faults is not None else FaultSchedule(hw.faults)
+        self._enc = np.array(b.encoder_channel, dtype=np.intp)
+        self._amp = np.array(b.amplifier_channel, dtype=np.intp)
+        self._names = [j.name for j in hw.joints]
+        if sock is None:
+            family = socket.getaddrinfo(b.host, b.port, type=socket.SOCK_DGRAM)[0][0]
+            sock = socket.socket(family, socket.SOCK_DGRAM)
+            sock.bind((b.host, b.port))
+        sock.setblocking(False)
+        self.sock = sock
+        self._buf = bytearray(2048)
+        self._seq = 0
+        self._last_valid_ns: int | None = None
+        self._watchdog_ns = b.watchdog_ms * 1_000_000
+        self._tripped = False
+        self._enable = np.zeros(self.codec.n_amp, dtype=bool)
+        self._current = np.zeros(self.codec.n_amp)
+        self._faulted = np.zeros(self.codec.n_amp, dtype=bool)
+        self._t0_ns: int | None = None
+        self.counters = {f"dropped_{r}": 0 for r in codec.DROP_REASONS}
+        self.counters.update(commands=0, replies=0, replies_lost=0, replies_corrupted=0, watchdog_trips=0,
+                             watchdog_off=0)
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def close(self) -> None:
+        self.sock.close()
+
+    @property
+    def watchdog_tripped(self) -> bool:
+        return self._tripped
+
+    def step(self, t_ns: int) -> None:
+        """Serve the commands that came since the last step at time t_ns, then apply the amplifiers' state."""
+        if self._t0_ns is None:
+            self._t0_ns = t_ns
+        t_s = (t_ns - self._t0_ns) * 1e-9
+        for i, name in enumerate(self._names):
+            if self.faults.active("amplifier_fault", t_s, name) is not None and not self._faulted[self._amp[i]]:
+                self._faulted[self._amp[i]] = True
+        for _ in range(MAX_DATAGRAMS_PER_STEP):
+            try:
+                nbytes, addr = self.sock.recvfrom_into(self._buf)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                continue
+            try:
+                cmd = self.codec.unpack_command(memoryview(self._buf)[:nbytes])
+            except codec.DatagramError as exc:
+                self.counters["dropped_" + exc.reason] += 1
+                continue
+            self.counters["commands"] += 1
+            self._last_valid_ns = t_ns
+            self._watchdog_ns = cmd.watchdog_ms * 1_000_000
+            if cmd.watchdog_ms == 0:
+                self.counters["watchdog_off"] += 1
+            if self._tripped and not cmd.enable.any():
+                self._tripped = False  # the host re-arms a tripped watchdog by disabling every channel
+            # a latched amplifier fault clears when the host disables that channel (unless still injected)
+            self._faulted &= cmd.enable | self._fault_forced(t_s)
+            self._enable[:] = cmd.enable & ~self._faulted & (not self._tripped)
+            self._current[:] = np.where(self._enable, cmd.current_a, 0.0)
+            self._reply(cmd, t_ns, t_s, addr)
+        if (self._last_valid_ns is not None and self._watchdog_ns > 0 and not self._tripped
+                and t_ns - self._last_valid_ns > self._watchdog_ns):
+            self._tripped = True
+            self.counters["watchdog_trips"] += 1
+            self._enable[:] = False
+            self._current[:] = 0.0
+        self.io.apply(self._current[self._amp], self._enable[self._amp])
+
+    def _fault_forced(self, t_s: float) -> np.ndarray:
+        forced = np.zeros(self.codec.n_amp, dtype=bool)
+        for i, name in enumerate(self._names):
+            if self.faults.active("amplifier_fault", t_s, name) is not None:
+                forced[self._amp[i]] = True
+        return forced
+
+    def _status(self) -> np.ndarray:
+        status = np.where(self._enable, AMP_ENABLED, 0).astype(np.uint8)
+        status[self._faulted] |= AMP_FAULT
+        if self._tripped:
+            status |= AMP_WATCHDOG
+        return status
+
+    def _reply(self, cmd: codec.Command, t_ns: int, t_s: float, addr) -> None:
+        if self.faults.hit("datagram_loss", t_s):
+            self.counters["replies_lost"] += 1
+            return
+        counts = np.zeros(self.codec.n_enc, dtype=np.int64)
+        counts[self._enc] = self.io.encoder_counts()
+        measured = np.zeros(self.codec.n_amp)
+        actual = getattr(self.io, "measured_current_a", None)
+        measured[self._amp] = actual if actual is not None else self._current[self._amp]
+        jr3_counts, frame, error = self.io.jr3_sample()
+        self._seq = (self._seq + 1) & 0xFFFFFFFF
+        data = self.codec.pack_state(self._seq, cmd.host_time_ns, cmd.seq, t_ns, counts, self._status(), measured,
+                                     jr3_counts, frame, error)
+        if self.faults.hit("crc_corrupt", t_s):
+            self.counters["replies_corrupted"] += 1
+            data = data[:-1] + bytes([data[-1] ^ 0xFF])
+        try:
+            self.sock.sendto(data, addr)
+            self.counters["replies"] += 1
+        except OSError:
+            self.counters["replies_lost"] += 1
