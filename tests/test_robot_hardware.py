@@ -1,0 +1,260 @@
+"""RobotHardware over a scripted transport: lifecycle, encoders, torque to current, the JR3, faults."""
+
+from pathlib import Path
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from teleop.drivers import jr3_codec
+from teleop.drivers.encoder_codec import EncoderCodec
+from teleop.drivers.hardware_config import load_hardware_config
+from teleop.drivers.robot_hardware import HardwareState, RobotHardware
+from teleop.drivers.tool_gravity import tool_gravity_wrench_sensor
+from teleop.drivers.transport import AMP_ENABLED, AMP_FAULT, AMP_OVER_CURRENT, AMP_WATCHDOG, DeviceFault, RawSample
+from teleop.errors import HardwareError
+
+HW = Path(__file__).resolve().parents[1] / "config" / "hardware"
+P = 1_000_000
+FULL_SCALES = np.array([200, 200, 400, 200, 200, 200])
+
+
+class ScriptedTransport:
+    """A Transport whose next reading the test sets; it keeps what was written."""
+
+    def __init__(self, n):
+        self._n = n
+        self.sample = RawSample.empty(n)
+        self.sample.joints_fresh[:] = True
+        self.sample.amp_status[:] = AMP_ENABLED
+        self.sample.jr3_fresh = True
+        self.writes = []
+        self.calls = []
+
+    n_joints = property(lambda self: self._n)
+    jr3_full_scales = property(lambda self: FULL_SCALES)
+
+    def configure(self): self.calls.append("configure")
+    def activate(self): self.calls.append("activate")
+    def deactivate(self): self.calls.append("deactivate")
+    def close(self): self.calls.append("close")
+    def zero_jr3(self): self.calls.append("zero_jr3")
+
+    def read(self, t_ns, period_ns):
+        s = self.sample
+        out = RawSample(s.counts.copy(), s.amp_status.copy(), s.joints_fresh.copy(), s.jr3_counts.copy(),
+                        s.jr3_frame_counter, s.jr3_error_word, s.jr3_fresh, list(s.faults), {})
+        s.faults = []
+        return out
+
+    def write(self, t_ns, period_ns, enable, current_a):
+        self.writes.append((enable, np.array(current_a, dtype=float)))
+
+
+@pytest.fixture
+def cfg():
+    return load_hardware_config(HW / "slave_can.toml")
+
+
+def _active(cfg, **kw):
+    t = ScriptedTransport(cfg.n_joints)
+    h = RobotHardware(cfg, t, **kw)
+    h.configure()
+    h.read(0, P)
+    h.activate()
+    return h, t
+
+
+def test_lifecycle_runs_in_order_and_refuses_other_transitions(cfg):
+    t = ScriptedTransport(7)
+    h = RobotHardware(cfg, t)
+    assert h.state == HardwareState.UNCONFIGURED
+    with pytest.raises(HardwareError, match="activate: the hardware is unconfigured, allowed only when inactive"):
+        h.activate()
+    h.configure()
+    assert h.state == HardwareState.INACTIVE
+    with pytest.raises(HardwareError, match="configure: the hardware is inactive"):
+        h.configure()
+    h.read(0, P)
+    h.activate()
+    assert h.state == HardwareState.ACTIVE
+    h.deactivate()
+    h.shutdown()
+    h.shutdown()
+    assert h.state == HardwareState.FINALIZED
+    assert t.calls == ["configure", "activate", "deactivate", "close"]
+
+
+def test_commands_reach_the_amplifiers_only_when_active(cfg):
+    t = ScriptedTransport(7)
+    h = RobotHardware(cfg, t)
+    h.configure()
+    h.read(0, P)
+    assert h.write(0, P, np.ones(7)) is False
+    assert t.writes[-1][0] is False and not t.writes[-1][1].any()
+    h.activate()
+    assert h.write(P, P, np.ones(7)) is True
+    assert t.writes[-1][0] is True and t.writes[-1][1].all()
+
+
+def test_torque_becomes_current_through_gear_efficiency_and_torque_constant_with_limits(cfg):
+    h, t = _active(cfg)
+    joints = cfg.joints
+    tau = np.array([0.5 * j.current_limit_a * j.torque_per_amp_nm for j in joints])
+    tau[0] = 10 * joints[0].current_limit_a * joints[0].torque_per_amp_nm  # far beyond the limit
+    tau[1] = -tau[0]
+    h.write(0, P, tau)
+    current = t.writes[-1][1]
+    expected = [tau[i] / (j.gear_ratio * j.efficiency * j.torque_constant_nm_per_a) for i, j in enumerate(joints)]
+    np.testing.assert_allclose(current[2:], expected[2:], rtol=1e-12)
+    assert current[0] == joints[0].current_limit_a and current[1] == -joints[1].current_limit_a
+
+
+def test_a_non_finite_torque_never_reaches_a_device(cfg):
+    h, t = _active(cfg)
+    tau = np.zeros(7)
+    tau[3] = np.nan
+    assert h.write(0, P, tau) is False
+    assert t.writes[-1][0] is False and not t.writes[-1][1].any()
+    assert h.state == HardwareState.ERROR and h.error.device == "robot_hardware"
+
+
+@pytest.mark.parametrize("direction", [1, -1])
+def test_angles_follow_counts_across_the_32_bit_wrap_with_offset_and_direction(cfg, direction):
+    offsets = tuple(int(x) for x in np.linspace(2**31 - 3000, -2**31 + 5, 7))
+    cfg = dataclasses.replace(cfg, calibration=dataclasses.replace(
+        cfg.calibration, encoder_offset_counts=offsets, encoder_direction=(direction,) * 7))
+    codec = EncoderCodec.from_joints(cfg.joints, offsets)
+    t = ScriptedTransport(7)
+    h = RobotHardware(cfg, t)
+    h.configure()
+    q = np.zeros(7)
+    for k in range(400):  # ramps through the counter's wrap on some joints
+        q = np.full(7, 0.3 * np.sin(k * 0.01)) + 0.0005 * k * np.arange(7) / 7
+        t.sample.counts = codec.encode(direction * q).astype(np.int64)
+        r = h.read(k * P, P)
+        np.testing.assert_allclose(r.q_rad, q, atol=np.max(codec.resolution_rad))
+    assert h.state != HardwareState.ERROR
+
+
+def test_velocity_estimate_follows_a_ramp(cfg):
+    t = ScriptedTransport(7)
+    h = RobotHardware(cfg, t)
+    codec = EncoderCodec.from_joints(cfg.joints)
+    h.configure()
+    v = np.linspace(-1.0, 1.0, 7)
+    for k in range(200):
+        t.sample.counts = codec.encode(v * k * 1e-3).astype(np.int64)
+        r = h.read(k * P, P)
+    np.testing.assert_allclose(r.dq_rad_s, v, atol=0.02)
+
+
+def test_an_encoder_jump_is_a_fault_and_does_not_move_the_joint(cfg):
+    h, t = _active(cfg)
+    q_before = h.read(P, P).q_rad
+    t.sample.counts = t.sample.counts.copy()
+    t.sample.counts[4] += 500_000
+    r = h.read(2 * P, P)
+    assert h.state == HardwareState.ERROR
+    assert r.faults[0].device == "encoder wrist_1" and "jumped 500000 counts" in r.faults[0].reason
+    np.testing.assert_array_equal(r.q_rad, q_before)
+    assert h.write(2 * P, P, np.ones(7)) is False
+    assert "deactivate" in t.calls
+
+
+def test_a_fast_but_possible_motion_is_no_jump(cfg):
+    h, t = _active(cfg)
+    j = cfg.joints[0]
+    per_cycle = int(0.9 * j.velocity_limit_rad_s * j.counts_per_joint_rev / (2 * np.pi) * 1e-3)
+    for k in range(1, 50):
+        t.sample.counts = t.sample.counts.copy()
+        t.sample.counts[0] += per_cycle
+        h.read(k * P, P)
+    assert h.state == HardwareState.ACTIVE
+
+
+@pytest.mark.parametrize("bit,words", [(AMP_FAULT, "amplifier fault"), (AMP_OVER_CURRENT, "over-current"),
+                                       (AMP_WATCHDOG, "watchdog")])
+def test_amplifier_fault_bits_put_the_hardware_in_error_naming_the_drive(cfg, bit, words):
+    h, t = _active(cfg)
+    t.sample.amp_status[2] |= bit
+    r = h.read(P, P)
+    assert r.state == HardwareState.ERROR and h.error.device == "drive_shoulder_3" and words in h.error.reason
+    r = h.read(2 * P, P)
+    assert r.faults == []  # reported once
+    h.reset()
+    assert h.state == HardwareState.INACTIVE
+
+
+def test_a_transport_fault_is_the_hardware_error(cfg):
+    h, t = _active(cfg)
+    t.sample.faults = [DeviceFault("drive_elbow", "heartbeat lost")]
+    h.read(P, P)
+    assert h.error == DeviceFault("drive_elbow", "heartbeat lost")
+
+
+def test_jr3_saturation_is_a_fault_naming_the_axes(cfg):
+    h, t = _active(cfg)
+    t.sample.jr3_error_word = jr3_codec.ERROR_SATURATED_AXIS[2] | jr3_codec.ERROR_SATURATED_AXIS[4]
+    h.read(P, P)
+    assert h.error.device == "jr3" and "fz, my" in h.error.reason
+
+
+def test_a_silent_jr3_is_a_fault(cfg):
+    h, t = _active(cfg)
+    t.sample.jr3_fresh = False
+    for k in range(1, 50):
+        h.read(k * P, P)
+    assert h.state == HardwareState.ACTIVE
+    for k in range(50, 53):
+        h.read(k * P, P)
+    assert h.error.device == "jr3" and "no sample" in h.error.reason
+
+
+def test_the_wrench_is_counts_through_full_scales_and_the_calibration_matrix(cfg):
+    rng = np.random.default_rng(0)
+    C = np.eye(6) + 0.05 * rng.standard_normal((6, 6))
+    cfg = dataclasses.replace(cfg, jr3=dataclasses.replace(cfg.jr3, calibration_matrix=tuple(map(tuple, C)),
+                                                           tool_mass_kg=0.0))
+    h, t = _active(cfg)
+    counts = rng.integers(-16384, 16385, 6).astype(np.int16)
+    t.sample.jr3_counts = counts
+    r = h.read(P, P)
+    lsb = jr3_codec.lsb_per_count(FULL_SCALES[:3], FULL_SCALES[3:])
+    np.testing.assert_allclose(r.wrench_sensor, C @ (counts * lsb), rtol=1e-12)
+
+
+def test_tool_gravity_is_removed_in_every_orientation():
+    from teleop.controllers.models import slave_model
+    from teleop.rt.config import load_slave_config
+
+    root = Path(__file__).resolve().parents[1]
+    model = slave_model(load_slave_config(root / "config" / "slave.toml"))
+    cfg = load_hardware_config(HW / "slave_can.toml")
+    codec = EncoderCodec.from_joints(cfg.joints)
+    lsb = jr3_codec.lsb_per_count(FULL_SCALES[:3], FULL_SCALES[3:])
+    rng = np.random.default_rng(3)
+    import pinocchio as pin
+    data = model.model.createData()
+    for _ in range(10):
+        q = rng.uniform(-1.5, 1.5, 7)
+        q[3] = abs(q[3]) + 0.1
+        pin.framesForwardKinematics(model.model, data, q)
+        weight = tool_gravity_wrench_sensor(data.oMf[model.frame_id("sensor")].rotation, cfg.jr3.tool_mass_kg,
+                                            np.array(cfg.jr3.tool_com_m))
+        assert np.linalg.norm(weight[:3]) == pytest.approx(9.81 * cfg.jr3.tool_mass_kg)
+        t = ScriptedTransport(7)
+        h = RobotHardware(cfg, t, model=model)
+        h.configure()
+        t.sample.counts = codec.encode(q).astype(np.int64)
+        t.sample.jr3_counts, _ = jr3_codec.encode(weight + np.array([1.0, -2.0, 3.0, 0.1, 0.2, -0.3]), lsb)
+        r = h.read(0, P)
+        np.testing.assert_allclose(r.wrench_sensor, [1.0, -2.0, 3.0, 0.1, 0.2, -0.3], atol=0.03)
+
+
+def test_tool_gravity_points_down_in_the_sensor_frame_with_its_moment():
+    w = tool_gravity_wrench_sensor(np.eye(3), 2.0, np.array([0.1, 0.0, 0.0]))
+    np.testing.assert_allclose(w, [0, 0, -19.62, 0.0, 1.962, 0.0])
+    R = np.array([[1, 0, 0], [0, -1, 0], [0, 0, -1.0]])  # sensor upside down
+    np.testing.assert_allclose(tool_gravity_wrench_sensor(R, 2.0, np.zeros(3))[:3], [0, 0, 19.62])
