@@ -59,6 +59,7 @@ class IoBoardTransport:
         self.counters.update(dropped_stale=0, states=0, commands=0, send_errors=0, recv_errors=0)
         self.last_round_trip_ns = 0
         self._idle = idle
+        self._replay_first = False
 
     @property
     def n_joints(self) -> int:
@@ -93,6 +94,7 @@ class IoBoardTransport:
             else:
                 time.sleep(0.01)
             if self.read(time.monotonic_ns(), self.cfg.period_ns).joints_fresh.any():
+                self._replay_first = True  # the caller's first read() gets this state as fresh
                 return
         self.close()
         raise HardwareError(f"io_board {b.host}:{b.port}: no valid state datagram within {CONFIGURE_TIMEOUT_S} s "
@@ -143,6 +145,7 @@ class IoBoardTransport:
             newest = state
             self._last_state_seq = state.seq
         if newest is not None:
+            self._replay_first = False
             self.counters["states"] += 1
             self._last_state_t_ns = t_ns
             self._silent = False
@@ -158,6 +161,10 @@ class IoBoardTransport:
             s.jr3_error_word = newest.jr3_error_word
             s.jr3_fresh = newest.jr3_frame_counter != self._last_frame
             s.jr3_frame_counter = self._last_frame = newest.jr3_frame_counter
+        elif self._replay_first:
+            self._replay_first = False
+            s.joints_fresh = np.ones(self._n, dtype=bool)
+            s.jr3_fresh = True
         elif self._last_state_t_ns is not None and not self._silent:
             watchdog_ns = self.cfg.io_board.watchdog_ms * 1_000_000
             if t_ns - self._last_state_t_ns > watchdog_ns:

@@ -12,7 +12,8 @@ board, as hardware.transport says. Lifecycle as ros2_control defines it, physica
 Hot path (real-time safe: no allocation beyond small arrays, no blocking, never raises on bad wire data):
 - read(t_ns, period_ns) -> HardwareReading: encoders unwrapped (encoder_codec) with offset and direction,
   steps larger than the joint can move in the elapsed time (JUMP_FACTOR x its velocity limit) refused as an
-  encoder fault; velocity from the filtered difference; the JR3 counts through the full scales read from the
+  encoder fault; velocity from the difference over the time since the joint's last fresh reading, low-passed
+  (velocity_cutoff_hz), held while no reading comes; the JR3 counts through the full scales read from the
   device, the 6x6 calibration matrix and the tool's gravity removed (with a model: the sensor's orientation
   from the measured joints); the amplifiers' status.
 - write(t_ns, period_ns, tau_nm): joint torques [N m] -> motor currents i = tau / (N eta kt), clipped to each
@@ -31,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from teleop.drivers import jr3_codec
-from teleop.drivers.encoder_codec import EncoderCodec, VelocityEstimator
+from teleop.drivers.encoder_codec import EncoderCodec
 from teleop.drivers.hardware_config import HardwareConfig
 from teleop.drivers.tool_gravity import tool_gravity_wrench_sensor
 from teleop.drivers.transport import AMP_ENABLED, AMP_FAULT, AMP_OVER_CURRENT, AMP_WATCHDOG, DeviceFault, Transport
@@ -112,7 +113,8 @@ class RobotHardware:
         self._last_raw = np.zeros(n, dtype=np.int64)
         self._last_fresh_ns = np.zeros(n, dtype=np.int64)
         self._last_jr3_ns: int | None = None
-        self._velocity: VelocityEstimator | None = None
+        self._dq = np.zeros(n)
+        self._velocity_cutoff_hz = float(velocity_cutoff_hz)
         self._q = np.zeros(n)
         self._wrench_raw = np.zeros(6)
         self._wrench = np.zeros(6)
@@ -198,10 +200,7 @@ class RobotHardware:
                     if self._first(f):
                         faults.append(f)
         faults.extend(self._update_wrench(t_ns, raw))
-        if self._velocity is not None:
-            dq = self._velocity.update(self._q)
-        else:
-            dq = np.zeros(self.n)
+        dq = self._dq.copy()
         if faults and self.state != HardwareState.FINALIZED:
             self._fail(faults[0])
         counters = dict(raw.counters)
@@ -265,7 +264,6 @@ class RobotHardware:
             self._last_raw = raw.copy()
             self._last_fresh_ns[:] = t_ns
             self._q = self._angles()
-            self._velocity = VelocityEstimator(self._q, self.period_s)
             return []
         step = ((raw - self._last_raw + (1 << 31)) & 0xFFFFFFFF) - (1 << 31)  # shortest step mod 2^32
         elapsed_s = np.maximum(t_ns - self._last_fresh_ns, self.cfg.period_ns) * 1e-9
@@ -275,7 +273,12 @@ class RobotHardware:
         self._unwrapped = self._unwrapped + np.where(ok, step, 0)
         self._last_raw = np.where(ok, raw, self._last_raw)
         self._last_fresh_ns = np.where(ok, t_ns, self._last_fresh_ns)
+        q_prev = self._q
         self._q = self._angles()
+        # velocity: the difference over the time since each joint's last reading through a first-order low-pass
+        # (exact for that interval), so a late or lost sample neither zeroes it nor spikes it
+        alpha = np.exp(-2.0 * np.pi * self._velocity_cutoff_hz * elapsed_s)
+        self._dq = np.where(ok, alpha * self._dq + (1.0 - alpha) * (self._q - q_prev) / elapsed_s, self._dq)
         faults = []
         if jump.any():
             self.counters["encoder_jumps"] += int(jump.sum())

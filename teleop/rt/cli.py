@@ -13,7 +13,7 @@ import sys
 
 from teleop.errors import TeleopError
 
-COMMANDS = ("analyze", "bench", "config", "demo", "sim")
+COMMANDS = ("analyze", "bench", "config", "demo", "diag", "sim", "sim_hw")
 
 EXIT_USAGE = 2
 

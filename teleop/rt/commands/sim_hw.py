@@ -1,0 +1,81 @@
+"""`teleop sim-hw master|slave --config FILE`: a side's simulated robot on its configured buses or I/O board."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from teleop.errors import ConfigError
+
+FAULT_HELP = ("inject a fault: KIND[,target=NAME][,at_s=S][,rate=R][,jump_counts=N], KIND one of "
+              "amplifier_fault, encoder_jump, jr3_saturation, heartbeat_loss, frame_loss, bus_silence, "
+              "datagram_loss, crc_corrupt (repeatable; added to hardware.faults; default: none)")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sim-hw", help="serve a side's simulated robot on its configured wire until SIGTERM")
+    p.add_argument("side", choices=("master", "slave"), help="which robot: master (ViSHaRD10) or slave")
+    p.add_argument("--config", type=Path, required=True, help="the side's hardware file (config/hardware/*.toml)")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and the loss draws (default 0)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="stop after this many seconds of wall time (default: run until SIGTERM)")
+    p.add_argument("--json", action="store_true",
+                   help="the ready line as one JSON object (the summary at the end goes to stderr as text)")
+    p.set_defaults(func=run)
+
+
+def parse_fault(text: str) -> dict:
+    """`KIND[,key=value...]` -> a [[hardware.faults]] table (validated with the file's faults)."""
+    parts = [s.strip() for s in text.split(",") if s.strip()]
+    if not parts or "=" in parts[0]:
+        raise ConfigError(f"--fault {text!r}: expected KIND[,key=value...], e.g. amplifier_fault,target=elbow")
+    table: dict = {"kind": parts[0]}
+    for item in parts[1:]:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ConfigError(f"--fault {text!r}: {item!r} is not key=value; keys: target, at_s, rate, jump_counts")
+        if key in ("at_s", "rate"):
+            try:
+                table[key] = float(value)
+            except ValueError:
+                raise ConfigError(f"--fault {text!r}: {key} = {value!r}: expected a number") from None
+        elif key == "jump_counts":
+            try:
+                table[key] = int(value)
+            except ValueError:
+                raise ConfigError(f"--fault {text!r}: jump_counts = {value!r}: expected an integer") from None
+        else:
+            table[key] = value
+    return table
+
+
+def run(args) -> int:
+    from teleop.drivers.hardware_config import load_hardware_config, read_toml_file
+    from teleop.rt.sim_hw_runner import SimHwProcess
+
+    doc = read_toml_file(args.config)
+    if args.fault and isinstance(doc.get("hardware"), dict):
+        doc["hardware"].setdefault("faults", [])
+        doc["hardware"]["faults"] = list(doc["hardware"]["faults"]) + [parse_fault(f) for f in args.fault]
+    hw = load_hardware_config(args.config, doc)
+    if hw.side != args.side:
+        raise ConfigError(f"{args.config}: hardware.side = {hw.side!r}, but the command asks for {args.side!r}")
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError(f"--duration = {args.duration!r}: allowed a number > 0 (or none: until SIGTERM)")
+    proc = SimHwProcess(hw, args.config, seed=args.seed)
+
+    def ready():
+        if args.json:
+            print(json.dumps({"ready": True, "side": hw.side, "serving": proc.describe(), "joints": hw.n_joints,
+                              "faults": [f.kind for f in hw.faults]}), flush=True)
+        else:
+            print(f"sim-hw {hw.side} ready: {proc.describe()}, {hw.n_joints} joints + JR3"
+                  + (f", faults {[f.kind for f in hw.faults]}" if hw.faults else ""), flush=True)
+
+    stats = proc.run(args.duration, ready)
+    counters = getattr(proc.server, "counters", {})
+    print(f"sim-hw {hw.side} stopped after {stats.plant_steps} plant periods ({stats.late_steps} caught up late); "
+          f"device counters {counters}", file=sys.stderr)
+    return 0

@@ -1,0 +1,126 @@
+"""`teleop sim-hw`: one side's simulated robot served on its configured wire, in real time, until stopped.
+
+The plant steps on the wall clock (CLOCK_MONOTONIC) in whole control periods; the devices (the I/O board
+simulator, or the CAN engineer's CanDeviceSet of drives and the JR3 bridge) answer as soon as their socket or
+bus has something, so a host sees the latency of a real device rather than of a polling loop. One thread:
+the loop waits in select() on the devices' file descriptors with a timeout to the next plant period.
+"""
+
+from __future__ import annotations
+
+import select
+import signal
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from teleop.controllers.models import master_model, slave_model
+from teleop.drivers.hardware_config import HardwareConfig, robot_config_path
+from teleop.sim_hw.fault_schedule import FaultSchedule
+from teleop.sim_hw.plant_io import PlantRobotIO
+
+
+def side_model_and_home(hw: HardwareConfig, hw_path):
+    """(RobotModel, home q [rad]) of the side a hardware file is for."""
+    from teleop.rt.config import load_master_config, load_slave_config
+
+    robot_path = robot_config_path(hw_path, hw)
+    if hw.side == "master":
+        from teleop.controllers.vishard10_kinematics import ViSHaRD10Kinematics
+
+        model = master_model(load_master_config(robot_path))
+        return model, ViSHaRD10Kinematics(model).home_q()
+    cfg = load_slave_config(robot_path)
+    model = slave_model(cfg)
+    home = cfg.robot.home_q_rad
+    q0 = np.array(home) if home is not None else 0.5 * (model.limits.position_min_rad + model.limits.position_max_rad)
+    return model, q0
+
+
+def device_server(hw: HardwareConfig, io, faults: FaultSchedule, bus_factory=None):
+    """The simulated devices of the side: the I/O board on its address, or every CAN device on its bus."""
+    if hw.transport == "io_board":
+        from teleop.sim_hw.io_board_sim import IoBoardSimulator
+
+        return IoBoardSimulator(hw, io, faults)
+    from teleop.sim_hw.can_device_set import CanDeviceSet
+
+    return CanDeviceSet(hw, io, bus_factory) if bus_factory is not None else CanDeviceSet(hw, io)
+
+
+def _filenos(server) -> list[int]:
+    fn = getattr(server, "filenos", None)
+    if fn is not None:
+        return [f for f in fn() if f is not None and f >= 0]
+    fileno = getattr(server, "fileno", None)
+    return [fileno()] if fileno is not None else []
+
+
+@dataclass
+class SimHwStats:
+    plant_steps: int = 0
+    device_steps: int = 0
+    late_steps: int = 0  # plant periods caught up after the loop was late by more than one
+
+
+class SimHwProcess:
+    """The loop of `teleop sim-hw`: build with the hardware config, then run() until stop() (or SIGTERM)."""
+
+    def __init__(self, hw: HardwareConfig, hw_path, seed: int = 0):
+        self.hw = hw
+        model, q0 = side_model_and_home(hw, hw_path)
+        self.faults = FaultSchedule(hw.faults, seed)
+        self.io = PlantRobotIO(hw, model, q0, faults=self.faults, seed=seed)
+        # the drives start carrying gravity as after a host's start-up: the arm rests where it is until commanded
+        self.server = device_server(hw, self.io, self.faults)
+        self.stats = SimHwStats()
+        self._running = False
+
+    def describe(self) -> str:
+        if self.hw.transport == "io_board":
+            b = self.hw.io_board
+            return f"I/O board on udp {b.host}:{b.port}"
+        return "CAN " + ", ".join(f"{b.name}={b.interface}:{b.channel}" for b in self.hw.buses)
+
+    def stop(self, *_):
+        self._running = False
+
+    def run(self, duration_s: float | None = None, on_ready=None) -> SimHwStats:
+        """Serve until stop() or SIGTERM/SIGINT (or duration_s of wall time); on_ready() once serving."""
+        previous = {s: signal.signal(s, self.stop) for s in (signal.SIGTERM, signal.SIGINT)}
+        period = self.hw.period_ns
+        fds = _filenos(self.server)
+        self._running = True
+        t0 = time.monotonic_ns()
+        end = None if duration_s is None else t0 + int(duration_s * 1e9)
+        self.io.step(t0)
+        self.server.step(t0)
+        next_plant = t0 + period
+        if on_ready is not None:
+            on_ready()
+        try:
+            while self._running:
+                now = time.monotonic_ns()
+                if end is not None and now >= end:
+                    break
+                if now >= next_plant:
+                    n = self.io.step(now)
+                    self.stats.plant_steps += n
+                    self.stats.late_steps += max(0, n - 1)
+                    next_plant = self.io.t_ns + period
+                self.server.step(now)
+                self.stats.device_steps += 1
+                timeout = max(0.0, (next_plant - time.monotonic_ns()) * 1e-9)
+                if fds:
+                    try:
+                        select.select(fds, [], [], timeout)
+                    except InterruptedError:
+                        pass
+                else:
+                    time.sleep(min(timeout, 0.0002))
+        finally:
+            for s, h in previous.items():
+                signal.signal(s, h)
+            self.server.close()
+        return self.stats

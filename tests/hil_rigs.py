@@ -1,0 +1,243 @@
+"""Rigs for the hardware-in-the-loop tests: a side's RobotHardware wired to its simulated devices.
+
+A rig steps lockstep (simulators in this process, a virtual clock, real loopback sockets or python-can's
+virtual bus) or runs against `teleop sim-hw` as a real process on the wall clock. Every rig closes what it
+opened (sockets, buses, processes) in close().
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import select
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from teleop.drivers.hardware_config import load_hardware_config, read_toml_file
+from teleop.drivers.io_board_transport import IoBoardTransport
+from teleop.drivers.robot_hardware import RobotHardware
+from teleop.rt.sim_hw_runner import side_model_and_home
+from teleop.sim_hw.fault_schedule import FaultSchedule
+from teleop.sim_hw.io_board_sim import IoBoardSimulator
+from teleop.sim_hw.plant_io import PlantRobotIO
+
+ROOT = Path(__file__).resolve().parents[1]
+HW_DIR = ROOT / "config" / "hardware"
+P = 1_000_000
+TEOLEOP = [sys.executable, "-m", "teleop.rt.cli"]
+
+
+def hardware_table(side: str, transport: str, faults=(), **hardware) -> tuple[Path, dict]:
+    """(path, document) of a shipped hardware file with faults and top-level keys replaced."""
+    path = HW_DIR / f"{side}_{'can' if transport == 'can' else 'io_board'}.toml"
+    doc = read_toml_file(path)
+    doc["hardware"]["faults"] = [dict(f) for f in faults]
+    doc["hardware"].update(hardware)
+    return path, doc
+
+
+class LockstepBoardRig:
+    """The I/O board simulator and the plant in this process, over real loopback UDP, on a virtual clock."""
+
+    def __init__(self, side: str, faults=(), seed: int = 0):
+        path, doc = hardware_table(side, "io_board", faults)
+        self.sim_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sim_sock.bind(("127.0.0.1", 0))
+        doc["hardware"]["io_board"]["port"] = self.sim_sock.getsockname()[1]
+        self.hw = load_hardware_config(path, doc)
+        self.model, self.q0 = side_model_and_home(self.hw, path)
+        self.io = PlantRobotIO(self.hw, self.model, self.q0, faults=FaultSchedule(self.hw.faults, seed), seed=seed)
+        self.board = IoBoardSimulator(self.hw, self.io, sock=self.sim_sock)
+        self.t_ns = 0
+        self.transport = IoBoardTransport(self.hw, idle=self._idle)
+        self.hardware = RobotHardware(self.hw, self.transport, self.model)
+
+    def _idle(self):
+        self.board.step(self.t_ns)
+
+    def begin_cycle(self, t_ns: int) -> None:
+        """The devices' time advances to t_ns before the host reads."""
+        self.t_ns = t_ns
+        self.io.step(t_ns)
+        self.board.step(t_ns)
+
+    def end_cycle(self, t_ns: int) -> None:
+        """The devices see the cycle's commands (the board replies at once)."""
+        self.board.step(t_ns)
+
+    def clock(self, k: int) -> int:
+        return k * P
+
+    def wait_until(self, t_ns: int) -> None:
+        pass
+
+    def close(self):
+        self.hardware.shutdown()
+        self.board.close()
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def write_hardware_file(tmp_path: Path, doc: dict) -> Path:
+    """doc as a TOML file in tmp_path, its robot_config made absolute."""
+    hw = doc["hardware"]
+    hw["robot_config"] = str((HW_DIR / hw["robot_config"]).resolve())
+    lines = []
+
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return repr(v)
+
+    lines.append("[hardware]")
+    for k, v in hw.items():
+        if not isinstance(v, (dict, list)) or (isinstance(v, list) and v and not isinstance(v[0], dict)):
+            lines.append(f"{k} = {value(v)}")
+    for k, v in hw.items():
+        if isinstance(v, dict):
+            lines.append(f"[hardware.{k}]")
+            lines += [f"{kk} = {value(vv)}" for kk, vv in v.items()]
+        elif isinstance(v, list) and v and isinstance(v[0], dict):
+            for item in v:
+                lines.append(f"[[hardware.{k}]]")
+                lines += [f"{kk} = {value(vv)}" for kk, vv in item.items()]
+    path = tmp_path / "hardware.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+class SimHwProcess:
+    """`teleop sim-hw SIDE --config FILE` as a child process: started, waited for its ready line, stopped."""
+
+    def __init__(self, side: str, config: Path, extra=(), timeout_s: float = 30.0):
+        self.proc = subprocess.Popen([*TEOLEOP, "sim-hw", side, "--config", str(config), "--json", *extra],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        deadline = time.monotonic() + timeout_s
+        line = ""
+        while time.monotonic() < deadline:
+            r, _, _ = select.select([self.proc.stdout], [], [], 0.2)
+            if r:
+                line = self.proc.stdout.readline()
+                break
+            if self.proc.poll() is not None:
+                break
+        if not line:
+            self.close()
+            raise RuntimeError(f"sim-hw did not get ready: {self.proc.stderr.read() if self.proc.stderr else ''}")
+        self.ready = json.loads(line)
+
+    def close(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        for f in (self.proc.stdout, self.proc.stderr):
+            if f is not None:
+                f.close()
+        return self.proc.returncode
+
+
+class ProcessBoardRig:
+    """RobotHardware over loopback UDP against `teleop sim-hw` (the board simulator in its own process)."""
+
+    def __init__(self, side: str, tmp_path: Path, faults=(), extra=()):
+        path, doc = hardware_table(side, "io_board", faults)
+        doc["hardware"]["io_board"]["port"] = free_udp_port()
+        # this machine is shared: a host or board process can stall for tens of ms, which would trip a 30 ms
+        # watchdog; its behaviour is tested in lockstep
+        doc["hardware"]["io_board"]["watchdog_ms"] = 500
+        cfg_path = write_hardware_file(tmp_path, doc)
+        self.hw = load_hardware_config(cfg_path)
+        self.model, self.q0 = side_model_and_home(self.hw, cfg_path)
+        self.sim = SimHwProcess(side, cfg_path, extra)
+        self.io = None
+        self.transport = IoBoardTransport(self.hw)
+        self.hardware = RobotHardware(self.hw, self.transport, self.model)
+        self._t0 = time.monotonic_ns()
+
+    def begin_cycle(self, t_ns):
+        pass
+
+    def end_cycle(self, t_ns):
+        pass
+
+    def clock(self, k: int) -> int:
+        return self._t0 + k * P
+
+    def wait_until(self, t_ns: int) -> None:
+        delay = (t_ns - time.monotonic_ns()) * 1e-9
+        if delay > 0:
+            time.sleep(delay)
+
+    def close(self):
+        self.hardware.shutdown()
+        self.sim.close()
+
+
+def hold_gains(rig, stiff: bool):
+    """Joint PD(+I) gains scaled by each joint's inertia (the diagonal of M(q0), rotor inertia included):
+    kp = w^2 M_ii, kd = 2 zeta w M_ii, ki = kp / T_i. w = 30 rad/s in lockstep (one cycle of latency);
+    10 rad/s on the wall clock of a shared machine, where replies come a few cycles late at times."""
+    import pinocchio as pin
+
+    model = rig.model.model
+    m = np.diag(pin.crba(model, model.createData(), rig.q0)).copy()
+    w = 30.0 if stiff else 10.0
+    return w * w * m, 2 * 0.9 * w * m, (w * w * m) / 0.3
+
+
+def run_cycles(rig, n_cycles: int, target=None, start: int = 0, stop_on_error: bool = False, on_cycle=None):
+    """n_cycles of read -> PD + gravity -> write; returns the readings. target None holds the first reading."""
+    h = rig.hardware
+    kp, kd, ki = hold_gains(rig, rig.io is not None)
+    integral_nm = np.zeros(h.n)  # integral action: the joints' friction is not to hold them off target
+    friction = np.array([j.coulomb_friction_nm for j in rig.hw.joints])
+    readings = []
+    for k in range(start, start + n_cycles):
+        t = rig.clock(k)
+        rig.wait_until(t)
+        rig.begin_cycle(t)
+        r = h.read(t, P)
+        readings.append(r)
+        if target is None:
+            target = r.q_rad.copy()
+        error = target - r.q_rad
+        integral_nm = np.clip(integral_nm + ki * error * (P * 1e-9), -1.5 * friction - 0.2, 1.5 * friction + 0.2)
+        tau = kp * error + integral_nm - kd * r.dq_rad_s + rig.model.gravity_torque(r.q_rad)
+        if on_cycle is not None:
+            on_cycle(k, r)
+        h.write(t, P, tau)
+        rig.end_cycle(t)
+        if stop_on_error and r.state.value == "error":
+            break
+    return readings
+
+
+def bring_up(rig) -> np.ndarray:
+    """configure, first reading, activate; returns the first angles [rad]."""
+    h = rig.hardware
+    h.configure()
+    t = rig.clock(0)
+    rig.begin_cycle(t)
+    r = h.read(t, P)
+    h.activate()
+    rig.end_cycle(t)
+    return r.q_rad

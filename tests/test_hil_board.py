@@ -1,0 +1,132 @@
+"""Hardware in the loop over the I/O board: each side's robot hardware drives its simulated board, and the
+joints go where they are commanded; faults and bad datagrams end where the design says."""
+
+import numpy as np
+import pytest
+
+from hil_rigs import LockstepBoardRig, ProcessBoardRig, bring_up, run_cycles
+
+SIDES = ["slave", "master"]
+
+
+@pytest.fixture
+def rig_factory(tmp_path):
+    made = []
+
+    def make(kind, side, faults=(), extra=()):
+        rig = LockstepBoardRig(side, faults) if kind == "lockstep" else ProcessBoardRig(side, tmp_path, faults, extra)
+        made.append(rig)
+        return rig
+
+    yield make
+    for rig in made:
+        rig.close()
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_lockstep_joints_go_where_commanded(rig_factory, side):
+    rig = rig_factory("lockstep", side)
+    q0 = bring_up(rig)
+    target = q0 + np.where(np.arange(len(q0)) % 2 == 0, 0.05, -0.05)
+    readings = run_cycles(rig, 1500, target, start=1)
+    r = readings[-1]
+    assert r.state.value == "active" and r.powered
+    np.testing.assert_allclose(r.q_rad, target, atol=0.01)
+    np.testing.assert_allclose(rig.io.q_rad, r.q_rad, atol=1e-3)  # the hardware's angles are the plant's
+    # the tool's weight is removed: in free space the compensated wrench is only the sensor's noise
+    assert np.linalg.norm(r.wrench_sensor[:3]) < 0.3 < np.linalg.norm(r.wrench_raw_sensor[:3])
+    assert r.counters["states"] >= 1499 and r.counters["dropped_bad_crc"] == 0
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_process_joints_go_where_commanded(rig_factory, side):
+    rig = rig_factory("process", side)
+    q0 = bring_up(rig)
+    target = q0 + 0.05
+    readings = run_cycles(rig, 2000, target, start=1)
+    r = readings[-1]
+    assert r.state.value == "active", rig.hardware.error
+    # wall-clock loops on a shared machine: a loose bound, the motion itself is what is checked
+    assert np.max(np.abs(r.q_rad - target)) < 0.02, r.q_rad - target
+    assert r.counters["states"] > 1000
+
+
+def _cycle_of_error(readings):
+    return next(i for i, r in enumerate(readings) if r.state.value == "error")
+
+
+FAULT_CASES = [
+    ({"kind": "amplifier_fault", "target": "elbow", "at_s": 0.05}, "io_board amplifier 3 (elbow)", "amplifier fault"),
+    ({"kind": "encoder_jump", "target": "wrist_2", "at_s": 0.05}, "encoder wrist_2", "jumped 1000000 counts"),
+    ({"kind": "jr3_saturation", "at_s": 0.05}, "jr3", "saturated (fx, fy, fz, mx, my, mz"),
+]
+
+
+@pytest.mark.parametrize("fault,device,words", FAULT_CASES, ids=[c[0]["kind"] for c in FAULT_CASES])
+def test_device_faults_reach_the_error_state_within_two_cycles(rig_factory, fault, device, words):
+    rig = rig_factory("lockstep", "slave", [fault])
+    bring_up(rig)
+    readings = run_cycles(rig, 120, start=1)
+    k = _cycle_of_error(readings) + 1  # cycle number (readings start at cycle 1)
+    assert 50 <= k <= 52, k  # active from cycle 50 (0.05 s), seen by the read of cycle 50 or 51
+    err = rig.hardware.error
+    assert err.device == device and words in err.reason
+    # power is removed: the cycle after the fault the board's amplifiers are off
+    assert not rig.board._enable.any()
+    np.testing.assert_array_equal(rig.io._command_a, 0.0)
+
+
+def test_a_board_that_loses_every_reply_is_a_fault_after_its_watchdog_period(rig_factory):
+    rig = rig_factory("lockstep", "slave", [{"kind": "datagram_loss", "rate": 1.0, "at_s": 0.05}])
+    bring_up(rig)
+    readings = run_cycles(rig, 150, start=1)
+    k = _cycle_of_error(readings) + 1
+    assert 50 + 30 <= k <= 50 + 33, k
+    assert rig.hardware.error.device == "io_board" and "no state datagram" in rig.hardware.error.reason
+
+
+def test_corrupted_replies_are_dropped_and_counted_and_never_move_a_joint(rig_factory):
+    rig = rig_factory("lockstep", "slave", [{"kind": "crc_corrupt", "rate": 0.3, "at_s": 0.0}])
+    q0 = bring_up(rig)
+    readings = run_cycles(rig, 400, start=1)
+    r = readings[-1]
+    assert r.state.value == "active"
+    assert 0.2 * 400 < r.counters["dropped_bad_crc"] < 0.4 * 400
+    # every corrupted reply is dropped (the last one may still be in flight)
+    assert rig.board.counters["replies_corrupted"] - r.counters["dropped_bad_crc"] in (0, 1)
+    np.testing.assert_allclose(r.q_rad, q0, atol=0.01)
+    assert abs(sum(not x.joints_fresh.any() for x in readings) - r.counters["dropped_bad_crc"]) <= 1  # nothing else lost
+
+
+def test_the_board_watchdog_disables_the_amplifiers_when_the_host_falls_silent(rig_factory):
+    rig = rig_factory("lockstep", "slave")
+    bring_up(rig)
+    run_cycles(rig, 100, start=1)
+    assert rig.board._enable.all()
+    for k in range(101, 140):  # the host hangs: no reads, no writes; the plant and board go on
+        rig.begin_cycle(k * 1_000_000)
+    assert rig.board.watchdog_tripped and not rig.board._enable.any()
+    np.testing.assert_array_equal(rig.io._command_a, 0.0)
+    readings = run_cycles(rig, 5, start=140)
+    assert rig.hardware.error is not None and "watchdog" in rig.hardware.error.reason
+    assert not rig.board._enable.any()  # commands after a trip do not power the joints again
+
+
+def test_bad_datagrams_from_the_board_are_dropped_counted_and_never_move_a_joint(rig_factory):
+    rig = rig_factory("lockstep", "slave")
+    bring_up(rig)
+    run_cycles(rig, 20, start=1)
+    host = rig.transport._sock.getsockname()
+    good = rig.board.codec.pack_state(10**6, 0, 0, 0, np.full(7, 123456789), np.zeros(7), np.zeros(7),
+                                      np.zeros(6), 0, 0)
+    h = rig.hardware
+    for k, junk in enumerate([b"", b"\x44", good[:-1], good + b"\0", good[:-4] + b"\0\0\0\0", bytes(4096)]):
+        t = (21 + k) * 1_000_000
+        q_before = h.read(t, 1_000_000).q_rad
+        rig.sim_sock.sendto(junk, host)
+        r = h.read(t + 1, 1_000_000)
+        assert not r.joints_fresh.any()
+        np.testing.assert_array_equal(r.q_rad, q_before)
+    c = r.counters
+    assert (c["dropped_truncated"], c["dropped_oversized"], c["dropped_bad_crc"]) == (3, 2, 1)
+    assert h.state.value == "active"
