@@ -1,0 +1,272 @@
+"""`teleop_ipc`: a python-can interface joining processes of one machine on a simulated CAN bus.
+
+Why (README, "CAN between processes"): python-can's `udp_multicast` spends ~20 us per send (msgpack of a dict,
+`settimeout`, `sendto` to a group every member receives, the sender included) and a select + recvmsg +
+ancillary timestamp per receive, and each node also receives and discards its own frames. This interface sends
+one packed frame (`struct`, 6 bytes + data) per peer over Unix SOCK_SEQPACKET connections and reads with one
+non-blocking recv per frame.
+
+Semantics, as on a real bus (and as SocketCAN by default):
+- every OTHER node on the channel receives every frame, once, in the order its sender sent them (frames from
+  two senders may interleave differently at different receivers; there is no arbitration);
+- the sender does not receive its own frames, unless opened with receive_own_messages=True, in which case
+  recv() returns each sent frame back (is_rx False), as SocketCAN's CAN_RAW_RECV_OWN_MSGS does;
+- a node that joins sees the traffic from then on; a receiver that does not read fast enough loses the frames
+  that do not fit its socket buffer (a controller overrun): send() never blocks, the loss is counted in
+  `tx_overruns`;
+- bitrate is accepted and ignored (no bus timing is simulated); the bus state is always ERROR_ACTIVE.
+
+Mechanics: a channel is a directory (base directory: $TELEOP_CAN_IPC_DIR, default /tmp/teleop-can-ipc-<uid>);
+each bus listens on a socket file there and, at open, connects to every listener present (under an flock on
+the directory, so two nodes joining at once connect exactly once). Connections from later joiners are
+accepted in send() and recv() (a poll of the listener, no exception, when nothing is pending). A peer that
+closed (or died) is dropped on the first failed send or recv; a socket file left by a killed process refuses
+connection and is removed. No thread: recv() polls the peer sockets itself.
+
+Frame format on the wire (one SOCK_SEQPACKET message per frame): id u32, flags u8, dlc u8, then the data
+bytes; little-endian, `_HEADER` below.
+"""
+
+from __future__ import annotations
+
+import collections
+import fcntl
+import os
+import re
+import select
+import socket
+import struct
+import time
+
+import can
+from can import BusABC, CanInitializationError, CanOperationError, Message
+
+INTERFACE_NAME = "teleop_ipc"
+
+_HEADER = struct.Struct("<IBB")  # arbitration id, flags, dlc
+_FLAG_EXTENDED = 0x01
+_FLAG_REMOTE = 0x02
+_FLAG_ERROR = 0x04
+_FLAG_FD = 0x08
+_FLAG_BRS = 0x10
+_FLAG_ESI = 0x20
+_MAX_DATAGRAM = _HEADER.size + 64
+_CHANNEL_RE = re.compile(r"[A-Za-z0-9_.-]{1,40}")
+_counter = 0
+
+
+def base_directory() -> str:
+    """Directory holding one sub-directory per channel."""
+    return os.environ.get("TELEOP_CAN_IPC_DIR") or f"/tmp/teleop-can-ipc-{os.getuid()}"
+
+
+def encode_frame(msg: Message) -> bytes:
+    """The wire bytes of one frame."""
+    flags = ((_FLAG_EXTENDED if msg.is_extended_id else 0) | (_FLAG_REMOTE if msg.is_remote_frame else 0)
+             | (_FLAG_ERROR if msg.is_error_frame else 0) | (_FLAG_FD if msg.is_fd else 0)
+             | (_FLAG_BRS if msg.bitrate_switch else 0) | (_FLAG_ESI if msg.error_state_indicator else 0))
+    return _HEADER.pack(msg.arbitration_id, flags, msg.dlc) + bytes(msg.data)
+
+
+def decode_frame(data: bytes, channel: str | None, timestamp: float) -> Message:
+    """A received can.Message (is_rx True) of wire bytes; struct.error when shorter than the header."""
+    arbitration_id, flags, dlc = _HEADER.unpack_from(data)
+    return Message(timestamp=timestamp, arbitration_id=arbitration_id, is_extended_id=bool(flags & _FLAG_EXTENDED),
+                   is_remote_frame=bool(flags & _FLAG_REMOTE), is_error_frame=bool(flags & _FLAG_ERROR),
+                   is_fd=bool(flags & _FLAG_FD), bitrate_switch=bool(flags & _FLAG_BRS),
+                   error_state_indicator=bool(flags & _FLAG_ESI), dlc=dlc, data=data[_HEADER.size:],
+                   channel=channel, is_rx=True)
+
+
+class IpcCanBus(BusABC):
+    """One node on a simulated CAN bus shared by the processes of this machine (see the module docstring).
+
+    channel: the bus name, 1-40 characters of [A-Za-z0-9_.-]; buses with the same channel are connected.
+    receive_own_messages: recv() also returns the frames this node sent (default False, as on SocketCAN).
+    """
+
+    def __init__(self, channel: str, can_filters=None, receive_own_messages: bool = False, **kwargs):
+        global _counter
+        if not isinstance(channel, str) or not _CHANNEL_RE.fullmatch(channel):
+            raise CanInitializationError(
+                f"{INTERFACE_NAME} channel {channel!r}: allowed 1-40 characters of letters, digits, '_', '.', '-'")
+        self.channel = channel
+        self.channel_info = f"{INTERFACE_NAME} channel '{channel}'"
+        self._receive_own = bool(receive_own_messages)
+        self._own: collections.deque[Message] = collections.deque()
+        self._peers: list[socket.socket] = []
+        self._next_peer = 0
+        self.tx_overruns = 0
+        """Frames a peer could not take (its receive buffer was full); that peer lost them."""
+        self._closed = False
+        directory = os.path.join(base_directory(), channel)
+        try:
+            os.makedirs(directory, mode=0o700, exist_ok=True)
+        except OSError as exc:
+            raise CanInitializationError(f"{INTERFACE_NAME}: cannot create {directory}: {exc}") from exc
+        _counter += 1
+        self._path = os.path.join(directory, f"{os.getpid()}-{_counter}.sock")
+        self._listener = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        lock_fd = os.open(directory, os.O_RDONLY)
+        try:
+            fcntl.flock(lock_fd, fcntl.LOCK_EX)  # join atomically: each pair of nodes connects exactly once
+            self._listener.bind(self._path)
+            self._listener.listen(64)
+            self._listener.setblocking(False)
+            self._joiners = select.poll()  # readable when a node joined: polled (no exception) before each send
+            self._joiners.register(self._listener, select.POLLIN)
+            self._ready = select.epoll()  # every socket of this node: fileno() and recv(timeout) wait on it
+            self._ready.register(self._listener, select.EPOLLIN)
+            for entry in os.scandir(directory):
+                if entry.name.endswith(".sock") and entry.path != self._path:
+                    self._connect(entry.path)
+        except OSError as exc:
+            for p in self._peers:
+                p.close()
+            self._listener.close()
+            raise CanInitializationError(f"{INTERFACE_NAME}: cannot join {directory}: {exc}") from exc
+        finally:
+            fcntl.flock(lock_fd, fcntl.LOCK_UN)
+            os.close(lock_fd)
+        super().__init__(channel=channel, can_filters=can_filters, **kwargs)
+
+    def _connect(self, path: str) -> None:
+        s = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        try:
+            s.connect(path)
+        except (ConnectionRefusedError, FileNotFoundError):
+            s.close()
+            try:
+                os.unlink(path)  # left by a process that died without closing its bus
+            except OSError:
+                pass
+            return
+        s.setblocking(False)
+        self._add_peer(s)
+
+    def _add_peer(self, s: socket.socket) -> None:
+        self._peers.append(s)
+        self._ready.register(s, select.EPOLLIN)
+
+    def _accept_pending(self) -> None:
+        while True:
+            try:
+                s, _ = self._listener.accept()
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            s.setblocking(False)
+            self._add_peer(s)
+
+    def _drop_peer(self, s: socket.socket) -> None:
+        self._peers.remove(s)
+        self._ready.unregister(s)
+        s.close()
+
+    def _poll_peers(self) -> Message | None:
+        """The next frame pending on any peer, or None; fair across peers (round robin)."""
+        peers = self._peers
+        n = len(peers)
+        for i in range(n):
+            k = (self._next_peer + i) % n
+            s = peers[k]
+            try:
+                data = s.recv(_MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                continue
+            except OSError:
+                self._drop_peer(s)
+                return self._poll_peers()
+            if not data:  # the peer closed its end
+                self._drop_peer(s)
+                return self._poll_peers()
+            self._next_peer = k
+            try:
+                return decode_frame(data, self.channel, time.time())
+            except struct.error:
+                continue  # not a frame of ours: the peer is not speaking this protocol
+        return None
+
+    def _recv_internal(self, timeout: float | None):
+        if self._closed:
+            raise CanOperationError(f"{self.channel_info} is shut down")
+        if self._own:
+            return self._own.popleft(), False
+        msg = self._poll_peers()
+        if msg is not None:
+            return msg, False
+        if self._joiners.poll(0):
+            self._accept_pending()
+        if timeout is not None and timeout <= 0:
+            return None, False
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            wait = None if deadline is None else max(0.0, deadline - time.monotonic())
+            self._ready.poll(-1 if wait is None else wait)
+            if self._joiners.poll(0):
+                self._accept_pending()
+            msg = self._poll_peers()
+            if msg is not None:
+                return msg, False
+            if deadline is not None and time.monotonic() >= deadline:
+                return None, False
+
+    def send(self, msg: Message, timeout: float | None = None) -> None:
+        """Hand the frame to every other node; never blocks (a full receiver loses it, counted in tx_overruns)."""
+        if self._closed:
+            raise CanOperationError(f"{self.channel_info} is shut down")
+        if self._joiners.poll(0):
+            self._accept_pending()
+        data = encode_frame(msg)
+        for s in tuple(self._peers):
+            try:
+                s.send(data)
+            except (BlockingIOError, InterruptedError):
+                self.tx_overruns += 1
+            except OSError:  # the peer went away
+                self._drop_peer(s)
+        if self._receive_own:
+            own = Message(timestamp=time.time(), arbitration_id=msg.arbitration_id, is_extended_id=msg.is_extended_id,
+                          is_remote_frame=msg.is_remote_frame, is_error_frame=msg.is_error_frame, is_fd=msg.is_fd,
+                          bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator,
+                          dlc=msg.dlc, data=bytes(msg.data), channel=self.channel, is_rx=False)
+            self._own.append(own)
+
+    @property
+    def peer_count(self) -> int:
+        """Other nodes this bus is connected to (after the last recv() accepted newcomers)."""
+        return len(self._peers)
+
+    def fileno(self) -> int:
+        """A descriptor (an epoll of every socket of this node) that select/poll report readable when a frame is
+        pending or a node joins: one select over the fileno() of several buses waits on all of them."""
+        return self._ready.fileno()
+
+    @property
+    def state(self) -> can.BusState:
+        return can.BusState.ACTIVE
+
+    def shutdown(self) -> None:
+        """Leave the bus: close every connection and remove the socket file. Safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        for s in self._peers:
+            s.close()
+        self._peers.clear()
+        self._listener.close()
+        self._ready.close()
+        try:
+            os.unlink(self._path)
+        except OSError:
+            pass
+        super().shutdown()
+
+    @staticmethod
+    def _detect_available_configs():
+        try:
+            names = sorted(e.name for e in os.scandir(base_directory()) if e.is_dir())
+        except OSError:
+            return []
+        return [{"interface": INTERFACE_NAME, "channel": name} for name in names]

@@ -1,0 +1,216 @@
+"""Benchmark of a python-can interface between two processes: the bus traffic of one CAN side, no devices.
+
+Per bus and cycle the host sends 7 RPDOs and a SYNC (8 frames) and an echo process answers each SYNC with 9
+frames (7 TPDOs, JR3 FORCES and MOMENTS), as a drive bus of the slave does. Two figures per interface:
+
+- `round_trip_us`: from the host's first send to the last of the answers of every bus received (recv with a
+  timeout): the latency a 1 kHz cycle needs well below 1 ms, so that the answers to SYNC k are there for the
+  read of cycle k+1;
+- `read_write_us`: what the HAL pays inside its cycle, paced at 1 kHz: drain every bus without blocking (the
+  answers to the previous SYNC, already arrived), then send the 8 frames per bus. `frames_lost` counts answers
+  missing at the next read.
+
+The echo process waits in one select over every bus's fileno(), as a device simulator can. Run:
+    python -m teleop.rt.bench_canbus --interface teleop_ipc --buses 3 [--json]
+Channels: teleop_ipc uses unique names; udp_multicast one group and port per bus (239.74.163.x, the traffic of
+this machine's loopback only when, as in CI, no other interface is up).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import select
+import time
+
+import numpy as np
+
+RPDOS_PER_BUS = 7
+ANSWERS_PER_SYNC = 9
+SYNC_ID = 0x080
+
+
+def channels_for(interface: str, buses: int) -> list[dict]:
+    """can.Bus keyword arguments of `buses` buses of the interface, unique to this run."""
+    tag = f"{os.getpid()}"
+    if interface == "udp_multicast":
+        return [{"interface": interface, "channel": f"239.74.163.{1 + i}", "port": 43300 + i} for i in range(buses)]
+    if interface == "socketcan":
+        return [{"interface": interface, "channel": f"vcan{i}"} for i in range(buses)]
+    return [{"interface": interface, "channel": f"bench-{tag}-{i}"} for i in range(buses)]
+
+
+def _echo(bus_kwargs: list[dict], ready, stop) -> None:
+    import can
+
+    buses = [can.Bus(**kw) for kw in bus_kwargs]
+    answers = [can.Message(arbitration_id=0x181 + k, data=bytes(6 if k < RPDOS_PER_BUS else 8), is_extended_id=False)
+               for k in range(ANSWERS_PER_SYNC)]
+    ready.set()
+    try:
+        fds = [bus.fileno() for bus in buses]
+        while not stop.is_set():
+            select.select(fds, [], [], 0.01)  # readable when any bus has a frame
+            for bus in buses:
+                msg = bus.recv(timeout=0)
+                while msg is not None:
+                    if msg.arbitration_id == SYNC_ID:
+                        for a in answers:
+                            bus.send(a)
+                    msg = bus.recv(timeout=0)
+    finally:
+        for bus in buses:
+            bus.shutdown()
+
+
+def run(interface: str = "teleop_ipc", buses: int = 3, cycles: int = 2000) -> dict:
+    """Both figures (module docstring) for `buses` buses of `interface`; times in microseconds."""
+    import can
+
+    kwargs = channels_for(interface, buses)
+    ctx = multiprocessing.get_context("spawn")
+    ready, stop = ctx.Event(), ctx.Event()
+    host = [can.Bus(**kw) for kw in kwargs]  # the host joins first: the echo's connections reach it
+    echo = ctx.Process(target=_echo, args=(kwargs, ready, stop), daemon=True)
+    echo.start()
+    try:
+        if not ready.wait(30):
+            raise RuntimeError("the echo process did not start")
+        frames = [can.Message(arbitration_id=0x201 + k, data=bytes(4), is_extended_id=False) for k in range(RPDOS_PER_BUS)]
+        frames.append(can.Message(arbitration_id=SYNC_ID, data=b"", is_extended_id=False))
+        own = interface == "udp_multicast"  # it hands the sender its own frames back: skip them as the HAL must
+        sent_ids = {f.arbitration_id for f in frames}
+
+        def answer(msg) -> bool:
+            return not (own and msg.arbitration_id in sent_ids)
+
+        time.sleep(0.2)
+        round_trip = np.empty(cycles)
+        for c in range(cycles):
+            t0 = time.perf_counter_ns()
+            for bus in host:
+                for f in frames:
+                    bus.send(f)
+            for bus in host:
+                got = 0
+                while got < ANSWERS_PER_SYNC:
+                    msg = bus.recv(timeout=0.05)
+                    if msg is None:
+                        break
+                    got += answer(msg)
+            round_trip[c] = (time.perf_counter_ns() - t0) / 1e3
+        time.sleep(0.01)
+        for bus in host:
+            while bus.recv(timeout=0) is not None:
+                pass
+
+        read_write = np.empty(cycles)
+        read_write_cpu = np.empty(cycles)
+        lost = 0
+        period_ns = 1_000_000
+        deadline = time.monotonic_ns() + period_ns
+        for c in range(cycles + 1):
+            while time.monotonic_ns() < deadline:
+                time.sleep(max(0.0, (deadline - time.monotonic_ns()) / 1e9 - 5e-5))
+            deadline += period_ns
+            t0 = time.perf_counter_ns()
+            c0 = time.thread_time_ns()
+            for bus in host:
+                got = 0
+                msg = bus.recv(timeout=0)
+                while msg is not None:
+                    got += answer(msg)
+                    msg = bus.recv(timeout=0)
+                if c > 0:
+                    lost += max(0, ANSWERS_PER_SYNC - got)
+            for bus in host:
+                for f in frames:
+                    bus.send(f)
+            if c > 0:
+                read_write[c - 1] = (time.perf_counter_ns() - t0) / 1e3
+                read_write_cpu[c - 1] = (time.thread_time_ns() - c0) / 1e3
+    finally:
+        stop.set()
+        echo.join(10)
+        if echo.is_alive():
+            echo.kill()
+            echo.join()
+        for bus in host:
+            bus.shutdown()
+    return {
+        "interface": interface, "buses": buses, "cycles": cycles,
+        "frames_per_cycle": buses * (len(frames) + ANSWERS_PER_SYNC),
+        "round_trip_us_p50": float(np.percentile(round_trip, 50)),
+        "round_trip_us_p99": float(np.percentile(round_trip, 99)),
+        "read_write_us_p50": float(np.percentile(read_write, 50)),
+        "read_write_us_p99": float(np.percentile(read_write, 99)),
+        "read_write_cpu_us_p50": float(np.percentile(read_write_cpu, 50)),
+        "frames_lost": int(lost),
+        **per_frame_costs(interface),
+    }
+
+
+def per_frame_costs(interface: str, frames: int = 150, repeats: int = 20) -> dict:
+    """Median cost [us] of one send, one recv of a pending frame and one recv of an empty bus, between two
+    buses of one process (no scheduling in the figure)."""
+    import can
+
+    kw = channels_for(interface, 1)[0]
+    if interface not in ("udp_multicast", "socketcan"):
+        kw["channel"] += "-pair"
+    a, b = can.Bus(**kw), can.Bus(**kw)
+    try:
+        m = can.Message(arbitration_id=0x201, data=bytes(4), is_extended_id=False)
+        a.send(m)
+        b.recv(0.1)
+        while a.recv(0) is not None:
+            pass
+        costs = np.empty((repeats, 3))
+        for r in range(repeats):
+            t0 = time.perf_counter_ns()
+            for _ in range(frames):
+                a.send(m)
+            t1 = time.perf_counter_ns()
+            for _ in range(frames):
+                b.recv(0)
+            t2 = time.perf_counter_ns()
+            for _ in range(frames):
+                b.recv(0)
+            t3 = time.perf_counter_ns()
+            costs[r] = (t1 - t0, t2 - t1, t3 - t2)
+            while a.recv(0) is not None:  # udp_multicast: the sender's own copies
+                pass
+        med = np.median(costs, axis=0) / frames / 1e3
+    finally:
+        a.shutdown()
+        b.shutdown()
+    return {"send_us": float(med[0]), "recv_us": float(med[1]), "recv_empty_us": float(med[2])}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m teleop.rt.bench_canbus", description=__doc__.splitlines()[0])
+    p.add_argument("--interface", default="teleop_ipc",
+                   help="python-can interface: teleop_ipc, udp_multicast, socketcan (vcan0..) (default teleop_ipc)")
+    p.add_argument("--buses", type=int, default=3, choices=range(1, 6), metavar="1-5", help="buses (default 3)")
+    p.add_argument("--cycles", type=int, default=2000, help="cycles per figure, >= 100 (default 2000)")
+    p.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    args = p.parse_args(argv)
+    if args.cycles < 100:
+        p.error(f"--cycles = {args.cycles}: allowed >= 100 (percentiles need the samples)")
+    r = run(args.interface, args.buses, args.cycles)
+    if args.json:
+        print(json.dumps(r))
+    else:
+        print(f"{r['interface']}, {r['buses']} buses, {r['cycles']} cycles, {r['frames_per_cycle']} frames per cycle:")
+        print(f"  round trip  p50 {r['round_trip_us_p50']:7.1f} us   p99 {r['round_trip_us_p99']:7.1f} us")
+        print(f"  read+write  p50 {r['read_write_us_p50']:7.1f} us   p99 {r['read_write_us_p99']:7.1f} us"
+              f"   answers lost {r['frames_lost']}   CPU p50 {r['read_write_cpu_us_p50']:.1f} us")
+        print(f"  per frame   send {r['send_us']:.2f} us   recv {r['recv_us']:.2f} us   recv of an empty bus "
+              f"{r['recv_empty_us']:.2f} us")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,115 @@
+"""The teleop_ipc python-can interface behaves as a CAN bus: every other node receives, the sender does not."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import uuid
+
+import can
+import pytest
+
+from teleop.drivers.can_ipc_bus import IpcCanBus, decode_frame, encode_frame
+
+
+@pytest.fixture
+def channel(tmp_path, monkeypatch):
+    monkeypatch.setenv("TELEOP_CAN_IPC_DIR", str(tmp_path))
+    return f"t-{uuid.uuid4().hex[:8]}"
+
+
+def _msg(i: int, data: bytes = b"\x01\x02") -> can.Message:
+    return can.Message(arbitration_id=i, data=data, is_extended_id=False)
+
+
+def _drain(bus: can.BusABC) -> list[can.Message]:
+    out = []
+    while (m := bus.recv(timeout=0.05)) is not None:
+        out.append(m)
+    return out
+
+
+def test_the_entry_point_opens_it_by_name(channel):
+    with can.Bus(interface="teleop_ipc", channel=channel) as bus:
+        assert isinstance(bus, IpcCanBus)
+
+
+def test_every_other_node_receives_each_frame_once_and_the_sender_none(channel):
+    with IpcCanBus(channel) as a, IpcCanBus(channel) as b, IpcCanBus(channel) as c:
+        a.send(_msg(0x201))
+        a.send(_msg(0x080, b""))
+        for rx in (b, c):
+            got = _drain(rx)
+            assert [(m.arbitration_id, bytes(m.data), m.is_rx) for m in got] == [(0x201, b"\x01\x02", True),
+                                                                                 (0x080, b"", True)]
+        assert a.recv(timeout=0) is None
+
+
+def test_receive_own_messages_returns_the_sent_frame_marked_tx(channel):
+    with IpcCanBus(channel, receive_own_messages=True) as a, IpcCanBus(channel) as b:
+        a.send(_msg(0x181))
+        own = a.recv(timeout=0)
+        assert own is not None and own.arbitration_id == 0x181 and not own.is_rx
+        assert [m.arbitration_id for m in _drain(b)] == [0x181]
+
+
+def test_a_node_that_joins_later_hears_from_then_on(channel):
+    with IpcCanBus(channel) as a:
+        a.send(_msg(0x101))  # nobody there: lost, as on an empty bus
+        with IpcCanBus(channel) as b:
+            a.send(_msg(0x102))
+            b.send(_msg(0x103))
+            assert [m.arbitration_id for m in _drain(b)] == [0x102]
+            assert [m.arbitration_id for m in _drain(a)] == [0x103]
+
+
+def test_a_peer_that_left_is_dropped_and_its_socket_file_removed(channel, tmp_path):
+    a = IpcCanBus(channel)
+    b = IpcCanBus(channel)
+    a.send(_msg(0x1))
+    assert _drain(b)
+    b.shutdown()
+    b.shutdown()  # twice is fine
+    a.send(_msg(0x2))
+    a.send(_msg(0x3))
+    assert a.peer_count == 0
+    a.shutdown()
+    assert list((tmp_path / channel).iterdir()) == []
+
+
+def test_every_frame_field_round_trips_through_the_wire_bytes():
+    for msg in (can.Message(arbitration_id=0x7FF, data=bytes(range(8)), is_extended_id=False),
+                can.Message(arbitration_id=0x1ABCDE0F, data=b"", is_extended_id=True, is_remote_frame=True, dlc=4),
+                can.Message(arbitration_id=0x123, data=bytes(range(64)), is_fd=True, bitrate_switch=True,
+                            error_state_indicator=True, is_extended_id=False)):
+        back = decode_frame(encode_frame(msg), "c", 1.0)
+        assert back.equals(msg, timestamp_delta=None, check_channel=False, check_direction=False)
+
+
+def test_a_bad_channel_name_is_refused_naming_it(channel):
+    with pytest.raises(can.CanInitializationError, match=r"'a/b'.*allowed"):
+        IpcCanBus("a/b")
+
+
+def test_frames_cross_processes_and_python_can_tools_can_join(channel, tmp_path):
+    with IpcCanBus(channel) as host:
+        code = ("import can\n"
+                f"b = can.Bus(interface='teleop_ipc', channel='{channel}')\n"
+                "m = b.recv(timeout=10)\n"
+                "b.send(can.Message(arbitration_id=m.arbitration_id + 0x100, data=m.data, is_extended_id=False))\n"
+                "b.shutdown()\n")
+        child = subprocess.Popen([sys.executable, "-c", code], env={**os.environ, "TELEOP_CAN_IPC_DIR": str(tmp_path)})
+        try:
+            for _ in range(200):  # the child joins (its connection reaches host) before host sends
+                host.recv(timeout=0.02)
+                if host.peer_count:
+                    break
+            host.send(_msg(0x181, b"\xaa"))
+            reply = host.recv(timeout=10)
+            assert reply is not None and reply.arbitration_id == 0x281 and bytes(reply.data) == b"\xaa"
+            assert child.wait(timeout=10) == 0
+        finally:
+            if child.poll() is None:
+                child.kill()
+                child.wait()
