@@ -27,6 +27,7 @@ sees it: that cycle's write already commands the amplifiers off. `error` names t
 from __future__ import annotations
 
 import enum
+from collections import ChainMap
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,6 +48,7 @@ JR3_SILENCE_NS = 50_000_000
 
 _AMP_FAULT_BITS = ((AMP_FAULT, "amplifier fault"), (AMP_OVER_CURRENT, "over-current"),
                    (AMP_WATCHDOG, "watchdog disabled the amplifier (no valid command in time)"))
+_AMP_FAULT_MASK = AMP_FAULT | AMP_OVER_CURRENT | AMP_WATCHDOG
 _AXES = ("fx", "fy", "fz", "mx", "my", "mz")
 
 
@@ -73,7 +75,7 @@ class HardwareReading:
     powered: bool  # every amplifier reports AMP_ENABLED
     state: HardwareState
     faults: list[DeviceFault] = field(default_factory=list)  # first seen in this read
-    counters: dict[str, int] = field(default_factory=dict)
+    counters: ChainMap = field(default_factory=ChainMap)  # live view: the hardware's and the transport's
 
 
 class RobotHardware:
@@ -115,6 +117,13 @@ class RobotHardware:
         self._last_jr3_ns: int | None = None
         self._dq = np.zeros(n)
         self._velocity_cutoff_hz = float(velocity_cutoff_hz)
+        # the common cycle's constants: one period since every joint's last reading
+        self._rad_per_count = self._direction * self.encoder.resolution_rad
+        self._allowed_one_period = np.maximum(
+            JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * self.period_s, JUMP_MIN_COUNTS)
+        a = float(np.exp(-2.0 * np.pi * self._velocity_cutoff_hz * self.period_s))
+        self._alpha_one_period = a
+        self._velocity_gain_one_period = (1.0 - a) / self.period_s
         self._q = np.zeros(n)
         self._wrench_raw = np.zeros(6)
         self._wrench = np.zeros(6)
@@ -124,6 +133,7 @@ class RobotHardware:
         self.counters: dict[str, int] = {"encoder_jumps": 0, "writes_refused": 0, "current_clipped": 0,
                                          "non_finite_torque": 0}
         self._joint_device = self._joint_devices()
+        self._jr3_device = cfg.jr3_device().name if cfg.transport == "can" else "jr3"
 
     def _joint_devices(self) -> tuple[str, ...]:
         if self.cfg.transport == "can":
@@ -139,6 +149,7 @@ class RobotHardware:
         self.transport.configure()
         fs = np.asarray(self.transport.jr3_full_scales)
         self._lsb = jr3_codec.lsb_per_count(fs[:3], fs[3:])
+        self._counts_to_wrench = self._calibration * self._lsb  # C diag(lsb): column j scaled by axis j's lsb
         self.state = HardwareState.INACTIVE
 
     def activate(self) -> None:
@@ -186,28 +197,38 @@ class RobotHardware:
 
     # --- hot path ----------------------------------------------------------------------------------------
     def read(self, t_ns: int, period_ns: int) -> HardwareReading:
-        """The newest joint state and wrench; faults seen now move the hardware to ERROR at once."""
+        """The newest joint state and wrench; faults seen now move the hardware to ERROR at once.
+
+        The arrays of the reading are the hardware's newest values, never written into afterwards (each read
+        makes new ones); `counters` is a live view of the transport's and the hardware's counters."""
         raw = self.transport.read(t_ns, period_ns)
-        faults = [f for f in raw.faults if self._first(f)]
+        faults = [f for f in raw.faults if self._first(f)] if raw.faults else []
         fresh = raw.joints_fresh
         if fresh.any():
-            faults.extend(self._update_joints(t_ns, raw.counts, fresh))
-        for bit, why in _AMP_FAULT_BITS:
-            hit = (raw.amp_status & bit) != 0
-            if hit.any():
-                for i in np.flatnonzero(hit):
-                    f = DeviceFault(self._joint_device[i], why)
-                    if self._first(f):
-                        faults.append(f)
-        faults.extend(self._update_wrench(t_ns, raw))
-        dq = self._dq.copy()
+            jumps = self._update_joints(t_ns, raw.counts, fresh)
+            if jumps:
+                faults.extend(jumps)
+        status = raw.amp_status
+        if (status & _AMP_FAULT_MASK).any():
+            faults.extend(self._amplifier_faults(status))
+        if raw.jr3_fresh or self._last_jr3_ns is not None:
+            wrench_faults = self._update_wrench(t_ns, raw)
+            if wrench_faults:
+                faults.extend(wrench_faults)
         if faults and self.state != HardwareState.FINALIZED:
             self._fail(faults[0])
-        counters = dict(raw.counters)
-        counters.update(self.counters)
-        return HardwareReading(t_ns, self._q.copy(), dq, self._wrench.copy(), self._wrench_raw.copy(),
-                               raw.amp_status.copy(), fresh.copy(), raw.jr3_fresh,
-                               bool(np.all(raw.amp_status & AMP_ENABLED)), self.state, faults, counters)
+        return HardwareReading(t_ns, self._q, self._dq, self._wrench, self._wrench_raw, status, fresh,
+                               raw.jr3_fresh, bool((status & AMP_ENABLED).all()), self.state, faults,
+                               ChainMap(self.counters, raw.counters))
+
+    def _amplifier_faults(self, status: np.ndarray) -> list[DeviceFault]:
+        faults = []
+        for bit, why in _AMP_FAULT_BITS:
+            for i in np.flatnonzero(status & bit):
+                f = DeviceFault(self._joint_device[i], why)
+                if self._first(f):
+                    faults.append(f)
+        return faults
 
     def write(self, t_ns: int, period_ns: int, tau_nm: np.ndarray) -> bool:
         """Joint torques [N m] (n,) to the amplifiers when ACTIVE (True); otherwise they are commanded off
@@ -265,14 +286,30 @@ class RobotHardware:
             self._last_fresh_ns[:] = t_ns
             self._q = self._angles()
             return []
-        step = ((raw - self._last_raw + (1 << 31)) & 0xFFFFFFFF) - (1 << 31)  # shortest step mod 2^32
-        elapsed_s = np.maximum(t_ns - self._last_fresh_ns, self.cfg.period_ns) * 1e-9
+        step = raw - self._last_raw
+        step += 1 << 31
+        step &= 0xFFFFFFFF
+        step -= 1 << 31  # the shortest step mod 2^32
+        last = self._last_fresh_ns
+        if fresh.all() and last[0] == last[-1] and t_ns - int(last[0]) == self.cfg.period_ns and \
+                not (np.abs(step) > self._allowed_one_period).any():
+            # the common cycle: every joint fresh one period after the last, no jump; constants precomputed
+            self._unwrapped += step
+            self._last_raw = raw
+            last[:] = t_ns
+            q_prev = self._q
+            self._q = q = (self._unwrapped - self.encoder.offset_counts) * self._rad_per_count
+            dq = (q - q_prev) * self._velocity_gain_one_period
+            dq += self._alpha_one_period * self._dq
+            self._dq = dq
+            return []
+        elapsed_s = np.maximum(t_ns - last, self.cfg.period_ns) * 1e-9
         allowed = np.maximum(JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * elapsed_s, JUMP_MIN_COUNTS)
         jump = fresh & (np.abs(step) > allowed)
         ok = fresh & ~jump
         self._unwrapped = self._unwrapped + np.where(ok, step, 0)
         self._last_raw = np.where(ok, raw, self._last_raw)
-        self._last_fresh_ns = np.where(ok, t_ns, self._last_fresh_ns)
+        self._last_fresh_ns = np.where(ok, t_ns, last)
         q_prev = self._q
         self._q = self._angles()
         # velocity: the difference over the time since each joint's last reading through a first-order low-pass
@@ -290,7 +327,7 @@ class RobotHardware:
         return faults
 
     def _angles(self) -> np.ndarray:
-        return self._direction * self.encoder.decode(self._unwrapped)
+        return (self._unwrapped - self.encoder.offset_counts) * self._rad_per_count
 
     def _tool_gravity(self) -> np.ndarray:
         if self._model is None or self._tool_mass == 0.0:
@@ -300,7 +337,7 @@ class RobotHardware:
 
     def _update_wrench(self, t_ns: int, raw) -> list[DeviceFault]:
         faults = []
-        device = self.cfg.jr3_device().name if self.cfg.transport == "can" else "jr3"
+        device = self._jr3_device
         if raw.jr3_fresh:
             self._last_jr3_ns = t_ns
             error = raw.jr3_error_word
@@ -310,8 +347,11 @@ class RobotHardware:
                 if self._first(DeviceFault(device, "saturated")):
                     faults.append(f)
             if not error & jr3_codec.ERROR_SYSTEM_BUSY and self._lsb is not None:
-                self._wrench_raw = self._calibration @ np.multiply(raw.jr3_counts, self._lsb)
-                self._wrench = self._wrench_raw - (self._tool_gravity() - self._gravity_at_zero)
+                self._wrench_raw = w = self._counts_to_wrench.dot(raw.jr3_counts)  # C diag(lsb) counts
+                if self._model is not None and self._tool_mass != 0.0:
+                    w = w - self._tool_gravity()
+                    w += self._gravity_at_zero
+                self._wrench = w
         elif self._last_jr3_ns is not None and t_ns - self._last_jr3_ns > JR3_SILENCE_NS:
             f = DeviceFault(device, f"no sample for more than {JR3_SILENCE_NS // 1_000_000} ms")
             if self._first(f):

@@ -37,7 +37,7 @@ _repeats = _integer_option("--repeat", "1 to 20", lambda n: 1 <= n <= 20)
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim")
+    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, hal")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG)
@@ -53,10 +53,17 @@ def register(sub) -> None:
     m.add_argument("--repeat", type=_repeats, default=3,
                    help="runs of each scenario and mode; the median and the best are reported (1-20)")
     m.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    from teleop.rt.commands import bench_hal_command
+
+    bench_hal_command.register(which)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    if args.bench == "hal":
+        from teleop.rt.commands import bench_hal_command
+
+        return bench_hal_command.run(args)
     if args.bench == "sim":
         return run_sim(args)
     from teleop.rt import bench_control

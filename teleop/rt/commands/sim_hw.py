@@ -18,6 +18,8 @@ def register(sub) -> None:
     p.add_argument("side", choices=("master", "slave"), help="which robot: master (ViSHaRD10) or slave")
     p.add_argument("--config", type=Path, required=True, help="the side's hardware file (config/hardware/*.toml)")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
+    p.add_argument("--board-port", type=int, default=None, metavar="PORT",
+                   help="serve the I/O board on this UDP port instead of hardware.io_board.port (default: the file's)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and the loss draws (default 0)")
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many seconds of wall time (default: run until SIGTERM)")
@@ -59,6 +61,11 @@ def run(args) -> int:
     if args.fault and isinstance(doc.get("hardware"), dict):
         doc["hardware"].setdefault("faults", [])
         doc["hardware"]["faults"] = list(doc["hardware"]["faults"]) + [parse_fault(f) for f in args.fault]
+    if args.board_port is not None and isinstance(doc.get("hardware"), dict):
+        board = doc["hardware"].get("io_board")
+        if not isinstance(board, dict):
+            raise ConfigError(f"--board-port {args.board_port}: {args.config} has no [hardware.io_board]")
+        board["port"] = args.board_port
     hw = load_hardware_config(args.config, doc)
     if hw.side != args.side:
         raise ConfigError(f"{args.config}: hardware.side = {hw.side!r}, but the command asks for {args.side!r}")

@@ -1,0 +1,180 @@
+"""`teleop bench hal`: full cycles of RobotHardware read + write against the simulated devices, per side.
+
+Each backend serves a side's devices as it would in the hardware-in-the-loop setup: the I/O board and the CAN
+stand-in through `teleop sim-hw` in its own process (the host's socket or bus work is what is timed), the
+python-can `virtual` bus with the devices stepped in this process. The host loop runs at the configured period
+on the wall clock (sleeping to each cycle's deadline, as the node does), holds the joints where they are (PD +
+gravity, not timed) and times read() + write() only. frames_per_cycle: datagrams or CAN frames the host sent
+and received, per cycle.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import gc
+import os
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+
+from teleop.drivers.hardware_config import load_hardware_config
+from teleop.drivers.robot_hardware import RobotHardware
+from teleop.rt.sim_hw_runner import side_model_and_home
+
+BUDGET_P50_US = 100.0
+BUDGET_P99_US = 250.0
+HW_DIR = Path("config/hardware")
+WARMUP_CYCLES = 200
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class _BoardBackend:
+    """The I/O board over loopback UDP, the board simulated by `teleop sim-hw` in its own process."""
+
+    name = "io_board"
+
+    def __init__(self, side: str, hw_dir: Path):
+        from teleop.drivers.io_board_transport import IoBoardTransport
+        from teleop.rt.sim_hw_child import SimHwChild
+
+        path = hw_dir / f"{side}_io_board.toml"
+        hw = load_hardware_config(path)
+        port = _free_udp_port()
+        # a shared machine can stall either process for tens of ms: a longer watchdog keeps the bench running
+        hw = dataclasses.replace(hw, io_board=dataclasses.replace(hw.io_board, port=port, watchdog_ms=500))
+        self.child = SimHwChild(side, path, ("--board-port", str(port)))
+        self.hw, self.path = hw, path
+        self.transport = IoBoardTransport(hw)
+
+    def step(self, t_ns: int) -> None:
+        pass
+
+    def frames(self) -> int:
+        c = self.transport.counters
+        return c["commands"] + c["states"] + sum(v for k, v in c.items() if k.startswith("dropped_"))
+
+    def close(self) -> None:
+        self.transport.close()
+        self.child.close()
+
+
+BACKENDS = {"io_board": _BoardBackend}
+
+
+def available_backends() -> dict[str, str]:
+    """Every backend name -> '' when it can run here, else why not."""
+    out = {name: "" for name in BACKENDS}
+    return out
+
+
+def _hold_gains(model, q0):
+    import pinocchio as pin
+
+    m = np.diag(pin.crba(model.model, model.model.createData(), q0)).copy()
+    w = 10.0
+    return w * w * m, 2 * 0.9 * w * m
+
+
+def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=None) -> dict:
+    """Time `cycles` cycles of read + write of one side; returns p50/p99 [us] and frames per cycle.
+    make_realtime: called once the devices run, before the timed loop; returns a RealtimeReport."""
+    from teleop.rt.realtime import restore_normal_scheduling
+
+    backend = backend_cls(side, hw_dir)
+    rt = None
+    try:
+        model, q0 = side_model_and_home(backend.hw, backend.path)
+        hw = RobotHardware(backend.hw, backend.transport, model)
+        hw.configure()
+        period = backend.hw.period_ns
+        t = time.monotonic_ns()
+        r = hw.read(t, period)
+        hw.activate()
+        target = r.q_rad.copy()
+        kp, kd = _hold_gains(model, target)
+        rt = make_realtime() if make_realtime is not None else None
+        times = np.zeros(cycles + WARMUP_CYCLES, dtype=np.int64)
+        frames0 = 0
+        next_t = t
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        try:
+            for k in range(cycles + WARMUP_CYCLES):
+                next_t += period
+                delay = next_t - time.monotonic_ns()
+                if delay > 0:
+                    time.sleep(delay * 1e-9)
+                now = time.monotonic_ns()
+                backend.step(now)
+                a = time.perf_counter_ns()
+                r = hw.read(now, period)
+                tau = kp * (target - r.q_rad) - kd * r.dq_rad_s  # the controller's share is not timed
+                b = time.perf_counter_ns()
+                tau += model.gravity_torque(r.q_rad)
+                c = time.perf_counter_ns()
+                hw.write(now, period, tau)
+                d = time.perf_counter_ns()
+                times[k] = (b - a) + (d - c)
+                if k == WARMUP_CYCLES - 1:
+                    frames0 = backend.frames()
+        finally:
+            gc.enable()
+            gc.unfreeze()
+        frames = backend.frames() - frames0
+        us = times[WARMUP_CYCLES:] / 1e3
+        state = hw.state.value
+        error = hw.error
+        hw.shutdown()
+        return {"p50": float(np.percentile(us, 50)), "p99": float(np.percentile(us, 99)),
+                "max": float(us.max()), "frames_per_cycle": frames / cycles, "state": state,
+                "error": None if error is None else f"{error.device}: {error.reason}",
+                "realtime": rt.as_dict() if rt is not None else None}
+    finally:
+        if rt is not None:
+            restore_normal_scheduling(rt)
+        backend.close()
+
+
+def run(backend_names: list[str], cycles: int, hw_dir: Path = HW_DIR, realtime: bool = True) -> list[dict]:
+    """One result object per backend (the JSON keys of README). With `realtime`, the host loop runs as the
+    node's does: SCHED_FIFO, memory locked, pinned to the last CPU (each where permitted; reported)."""
+    from teleop.rt.realtime import apply_realtime
+
+    from teleop.rt.bench_control import platform_jitter
+
+    results = []
+    for name in backend_names:
+        fixed_work = platform_jitter(500)  # the machine's speed now: compare runs by it (README)
+        sides = {}
+        for side in ("slave", "master"):
+            # the simulator process is started before the host takes its CPU, so it is not pinned with it
+            sides[side] = bench_side(BACKENDS[name], side, cycles, hw_dir,
+                                     (lambda: apply_realtime(cpus=(max(os.sched_getaffinity(0)),)))
+                                     if realtime else None)
+        results.append({
+            "backend": name, "cycles": cycles,
+            "slave_read_write_us_p50": round(sides["slave"]["p50"], 1),
+            "slave_read_write_us_p99": round(sides["slave"]["p99"], 1),
+            "slave_read_write_us_max": round(sides["slave"]["max"], 1),
+            "master_read_write_us_p50": round(sides["master"]["p50"], 1),
+            "master_read_write_us_p99": round(sides["master"]["p99"], 1),
+            "master_read_write_us_max": round(sides["master"]["max"], 1),
+            "frames_per_cycle": round((sides["slave"]["frames_per_cycle"] + sides["master"]["frames_per_cycle"]) / 2, 2),
+            "frames_per_cycle_by_side": {s: round(v["frames_per_cycle"], 2) for s, v in sides.items()},
+            "hardware_state": {s: v["state"] for s, v in sides.items()},
+            "hardware_error": {s: v["error"] for s, v in sides.items()},
+            "budget_p50_us": BUDGET_P50_US, "budget_p99_us": BUDGET_P99_US,
+            "within_budget": all(v["p50"] <= BUDGET_P50_US and v["p99"] <= BUDGET_P99_US for v in sides.values()),
+            "cpus": os.cpu_count(),
+            "platform_fixed_work_us_p50": round(fixed_work.p50_us, 1),
+            "realtime": sides["slave"]["realtime"],
+        })
+    return results
