@@ -167,7 +167,8 @@ class ProcessBoardRig:
         cfg_path = write_hardware_file(tmp_path, doc)
         self.hw = load_hardware_config(cfg_path)
         self.model, self.q0 = side_model_and_home(self.hw, cfg_path)
-        self.sim = SimHwProcess(side, cfg_path, extra)
+        # the simulated board under SCHED_FIFO (where permitted): on a loaded machine a normal process lags
+        self.sim = SimHwProcess(side, cfg_path, ("--rt-priority", "60", *extra))
         self.io = None
         self.transport = IoBoardTransport(self.hw)
         self.hardware = RobotHardware(self.hw, self.transport, self.model)

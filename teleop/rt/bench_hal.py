@@ -27,6 +27,7 @@ BUDGET_P50_US = 100.0
 BUDGET_P99_US = 250.0
 HW_DIR = Path("config/hardware")
 WARMUP_CYCLES = 200
+SIM_RT_PRIORITY = 70  # the simulated devices run as real-time as the host (80), below it: a board answers at once
 
 
 def _free_udp_port() -> int:
@@ -49,7 +50,7 @@ class _BoardBackend:
         port = _free_udp_port()
         # a shared machine can stall either process for tens of ms: a longer watchdog keeps the bench running
         hw = dataclasses.replace(hw, io_board=dataclasses.replace(hw.io_board, port=port, watchdog_ms=500))
-        self.child = SimHwChild(side, path, ("--board-port", str(port)))
+        self.child = SimHwChild(side, path, ("--board-port", str(port), "--rt-priority", str(SIM_RT_PRIORITY)))
         self.hw, self.path = hw, path
         self.transport = IoBoardTransport(hw)
 
@@ -63,6 +64,7 @@ class _BoardBackend:
     def close(self) -> None:
         self.transport.close()
         self.child.close()
+        self.log = self.child.stderr_text.strip()
 
 
 BACKENDS = {"io_board": _BoardBackend}

@@ -26,6 +26,7 @@ class SimHwChild:
             if ready:
                 line = self.proc.stdout.readline()
                 break
+        self.stderr_text = ""
         if not line:
             err = ""
             if self.proc.poll() is not None and self.proc.stderr is not None:
@@ -34,18 +35,21 @@ class SimHwChild:
             raise HardwareError(f"teleop sim-hw {side} --config {config} did not get ready in {timeout_s:g} s"
                                 + (f": {err}" if err else ""))
         self.ready = json.loads(line)
+        self.stderr_text = ""
 
     def close(self) -> int | None:
+        """Stop the process (SIGTERM, then SIGKILL after 10 s); its stderr is kept in `stderr_text`."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        for f in (self.proc.stdout, self.proc.stderr):
-            if f is not None and not f.closed:
-                f.close()
+        try:
+            _, err = self.proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            _, err = self.proc.communicate()
+        except ValueError:  # already closed
+            err = ""
+        if err:
+            self.stderr_text = err
         return self.proc.returncode
 
     def __enter__(self):

@@ -62,6 +62,8 @@ class SimHwStats:
     plant_steps: int = 0
     device_steps: int = 0
     late_steps: int = 0  # plant periods caught up after the loop was late by more than one
+    max_step_ns: int = 0  # the longest plant step (the periods of one catch-up together)
+    max_gap_ns: int = 0  # the longest time between two passes of the loop
 
 
 class SimHwProcess:
@@ -97,15 +99,19 @@ class SimHwProcess:
         self.io.step(t0)
         self.server.step(t0)
         next_plant = t0 + period
+        last_pass = time.monotonic_ns()
         if on_ready is not None:
             on_ready()
         try:
             while self._running:
                 now = time.monotonic_ns()
+                self.stats.max_gap_ns = max(self.stats.max_gap_ns, now - last_pass)
+                last_pass = now
                 if end is not None and now >= end:
                     break
                 if now >= next_plant:
                     n = self.io.step(now)
+                    self.stats.max_step_ns = max(self.stats.max_step_ns, time.monotonic_ns() - now)
                     self.stats.plant_steps += n
                     self.stats.late_steps += max(0, n - 1)
                     next_plant = self.io.t_ns + period

@@ -20,6 +20,9 @@ def register(sub) -> None:
     p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
     p.add_argument("--board-port", type=int, default=None, metavar="PORT",
                    help="serve the I/O board on this UDP port instead of hardware.io_board.port (default: the file's)")
+    p.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                   help="run under SCHED_FIFO at priority N (1-99) with locked memory, where permitted "
+                        "(default: normal scheduling)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and the loss draws (default 0)")
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many seconds of wall time (default: run until SIGTERM)")
@@ -71,18 +74,27 @@ def run(args) -> int:
         raise ConfigError(f"{args.config}: hardware.side = {hw.side!r}, but the command asks for {args.side!r}")
     if args.duration is not None and not args.duration > 0:
         raise ConfigError(f"--duration = {args.duration!r}: allowed a number > 0 (or none: until SIGTERM)")
+    if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
+        raise ConfigError(f"--rt-priority = {args.rt_priority}: allowed 1..99")
     proc = SimHwProcess(hw, args.config, seed=args.seed)
+    rt_warnings = []
+    if args.rt_priority is not None:
+        from teleop.rt.realtime import apply_realtime
+
+        rt_warnings = apply_realtime(priority=args.rt_priority, lock_memory=True, cpus=None).warnings
 
     def ready():
         if args.json:
             print(json.dumps({"ready": True, "side": hw.side, "serving": proc.describe(), "joints": hw.n_joints,
-                              "faults": [f.kind for f in hw.faults]}), flush=True)
+                              "faults": [f.kind for f in hw.faults], "rt_warnings": rt_warnings}), flush=True)
         else:
             print(f"sim-hw {hw.side} ready: {proc.describe()}, {hw.n_joints} joints + JR3"
-                  + (f", faults {[f.kind for f in hw.faults]}" if hw.faults else ""), flush=True)
+                  + (f", faults {[f.kind for f in hw.faults]}" if hw.faults else "")
+                  + "".join(f"; warning: {w}" for w in rt_warnings), flush=True)
 
     stats = proc.run(args.duration, ready)
     counters = getattr(proc.server, "counters", {})
-    print(f"sim-hw {hw.side} stopped after {stats.plant_steps} plant periods ({stats.late_steps} caught up late); "
+    print(f"sim-hw {hw.side} stopped after {stats.plant_steps} plant periods ({stats.late_steps} caught up late, longest "
+          f"plant step {stats.max_step_ns / 1e6:.2f} ms, longest loop gap {stats.max_gap_ns / 1e6:.2f} ms); "
           f"device counters {counters}", file=sys.stderr)
     return 0
