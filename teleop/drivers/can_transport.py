@@ -1,0 +1,258 @@
+"""The CAN Transport: CiA 402 drives and the JR3 CAN bridge on the configured buses, no thread.
+
+configure() opens every bus (bus_factory, default can_setup.open_bus) and sets every device up (SDO, NMT, JR3
+commands; idle() is called while waiting for answers). The cycle:
+
+- read(t_ns, period_ns): drain every bus with recv(timeout=0) and route each frame by its id through one dict
+  lookup (TPDO1, EMCY, heartbeat of each drive; FORCES, MOMENTS, BOOTUP of the JR3). Dropped and counted in
+  RawSample.counters, never raised: unknown ids (`unknown_id`), wrong lengths (`bad_length`), remote
+  frames (`remote_frame`), JR3 halves without partner (`jr3_unpaired`) or not newer (`jr3_stale`). Error
+  frames (SocketCAN's error class in the id) count `error_frames`; error-passive and bus-off are faults of
+  the bus (`bus_error_passive`, `bus_off`), as is a send the bus refuses (`tx_errors`). Heartbeat consumer
+  supervision of each drive.
+- write(t_ns, period_ns, enable, current_a): per drive one controlword step and the target torque [per mille
+  of 0x6076] from the current; RPDOs, then SYNC, on each bus; the host heartbeat every host_heartbeat_ms.
+
+Amplifier bits from each drive's statusword and last EMCY (cia402_drive.Cia402Drive.amp_status).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import can
+import numpy as np
+
+from teleop.drivers import can_setup
+from teleop.drivers import cia402_codec as co
+from teleop.drivers.cia402_drive import Cia402Drive
+from teleop.drivers.hardware_config import BusConfig, HardwareConfig
+from teleop.drivers.jr3_can_bridge import Jr3CanBridge
+from teleop.drivers.transport import DeviceFault, RawSample
+from teleop.errors import HardwareError
+
+# SocketCAN error frame classes (linux/can/error.h): id bits, and data[1] controller status bits
+CAN_ERR_CRTL = 0x004
+CAN_ERR_BUSOFF = 0x040
+CAN_ERR_CRTL_RX_PASSIVE = 0x10
+CAN_ERR_CRTL_TX_PASSIVE = 0x20
+
+_SYNC = can.Message(arbitration_id=co.COB_SYNC, data=b"", is_extended_id=False)
+_HOST_HEARTBEAT = can.Message(arbitration_id=co.COB_HEARTBEAT + co.HOST_NODE_ID,
+                              data=co.HEARTBEAT.pack(co.HB_OPERATIONAL), is_extended_id=False)
+
+
+class CanTransport:
+    """Transport (drivers/transport.py) of a `transport = "can"` hardware config."""
+
+    def __init__(self, cfg: HardwareConfig, bus_factory: Callable[[BusConfig], can.BusABC] | None = None,
+                 idle: Callable[[], None] | None = None):
+        if cfg.transport != "can":
+            raise HardwareError(f"CanTransport needs transport = 'can', the config has {cfg.transport!r}")
+        self.cfg = cfg
+        self._bus_factory = bus_factory or can_setup.open_bus
+        self._idle = idle or can_setup.sleep_briefly
+        joints = {j.name: j for j in cfg.joints}
+        self.drives = [Cia402Drive(d.name, d.node_id, d.rated_torque_nm, joints[d.joint].torque_constant_nm_per_a,
+                                   d.heartbeat_ms) for d in cfg.drives()]
+        self._drive_bus = [d.bus for d in cfg.drives()]
+        jr3 = cfg.jr3_device()
+        self.jr3 = Jr3CanBridge(jr3.name, jr3.node_id, cfg.jr3.filter_cutoff_hz) if jr3 is not None else None
+        self._jr3_bus = jr3.bus if jr3 is not None else None
+        self.buses: dict[str, can.BusABC] = {}
+        self._enable = False
+        self._sample = RawSample.empty(len(self.drives))
+        self._counters = {k: 0 for k in ("unknown_id", "bad_length", "remote_frame", "error_frames",
+                                         "bus_error_passive", "bus_off", "tx_errors", "jr3_unpaired",
+                                         "jr3_stale", "tx_frames", "rx_frames")}
+        self._bus_faulted: set[str] = set()
+        self._next_host_heartbeat_ns: int | None = None
+        self._rpdo_msgs = [can.Message(arbitration_id=d.rpdo_id, data=bytes(4), is_extended_id=False)
+                           for d in self.drives]
+        self._routes: dict[str, dict[int, tuple[Callable, int]]] = {}
+        self._now = [0]  # the time of the read in progress, for the heartbeat handlers
+        self._pending: list[DeviceFault] = []  # faults seen in write(), reported by the next read()
+        self._drives_on: dict[str, list[int]] = {b.name: [i for i, d in enumerate(self._drive_bus) if d == b.name]
+                                                 for b in cfg.buses}
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.drives)
+
+    @property
+    def jr3_full_scales(self) -> np.ndarray:
+        return self.jr3.full_scales.copy() if self.jr3 is not None else np.zeros(6, dtype=np.int64)
+
+    # --- lifecycle (not real-time) ------------------------------------------------------------------------
+
+    def configure(self) -> None:
+        try:
+            for b in self.cfg.buses:
+                self.buses[b.name] = self._bus_factory(b)
+            for drive, bus in zip(self.drives, self._drive_bus):
+                drive.setup(self.buses[bus], self.cfg.host_heartbeat_timeout_ms, self._idle)
+            if self.jr3 is not None:
+                self.jr3.setup(self.buses[self._jr3_bus], self._idle)
+        except Exception:
+            self.close()
+            raise
+        self._build_routes()
+
+    def _build_routes(self) -> None:
+        """id -> (handler, payload length) per bus: one dict lookup per received frame."""
+        for name in self.buses:
+            self._routes[name] = {}
+        for i, (drive, bus) in enumerate(zip(self.drives, self._drive_bus)):
+            r = self._routes[bus]
+            r[drive.tpdo_id] = (self._tpdo(i), co.TPDO1.size)
+            r[drive.emcy_id] = (drive.on_emcy, co.EMCY.size)
+            r[drive.heartbeat_id] = (self._heartbeat(i), co.HEARTBEAT.size)
+        if self.jr3 is not None:
+            r = self._routes[self._jr3_bus]
+            r[self.jr3.forces_id] = (self.jr3.on_forces, 8)
+            r[self.jr3.moments_id] = (self.jr3.on_moments, 8)
+            r[self.jr3.bootup_id] = (lambda data: self.jr3.on_bootup(), 0)
+            r[self.jr3.ack_id] = (lambda data: None, None)  # a late answer to a set-up command
+        for r in self._routes.values():  # other nodes' traffic on a shared bus, and our own SYNC seen back
+            r.setdefault(co.COB_SYNC, (lambda data: None, None))
+
+    def _tpdo(self, i: int):
+        return self.drives[i].on_tpdo
+
+    def _heartbeat(self, i: int):
+        drive = self.drives[i]
+        t = self._now
+
+        def handle(data: bytes) -> None:
+            drive.on_heartbeat(data, t[0])
+        return handle
+
+    def activate(self) -> None:
+        """Request power: drives in FAULT get one fault reset, then step up one state per write()."""
+        self._enable = True
+        for d in self.drives:
+            d.fault_reset = True
+
+    def deactivate(self) -> None:
+        self._enable = False
+
+    def zero_jr3(self) -> None:
+        if self.jr3 is None:
+            raise HardwareError("zero_jr3: no JR3 is configured")
+        self.jr3.zero(self.buses[self._jr3_bus], self._idle)
+
+    def close(self) -> None:
+        """Drives to PRE-OPERATIONAL (their PDOs stop, amplifiers off), then the buses shut down. Idempotent."""
+        buses, self.buses = self.buses, {}
+        for drive, bus_name in zip(self.drives, self._drive_bus):
+            bus = buses.get(bus_name)
+            if bus is not None:
+                try:
+                    bus.send(can.Message(arbitration_id=co.COB_NMT, data=co.NMT.pack(co.NMT_PRE_OPERATIONAL,
+                                                                                     drive.node),
+                                         is_extended_id=False))
+                except Exception:  # closing must finish: a dead bus is closed all the same
+                    pass
+        for bus in buses.values():
+            bus.shutdown()
+
+    # --- cycle ---------------------------------------------------------------------------------------
+
+    def read(self, t_ns: int, period_ns: int) -> RawSample:
+        s = self._sample
+        faults, self._pending = self._pending, []
+        s.faults = faults
+        self._now[0] = t_ns
+        counters = self._counters
+        for d in self.drives:
+            d.fresh = False
+        if self.jr3 is not None:
+            self.jr3.fresh = False
+        for name, bus in self.buses.items():
+            routes = self._routes[name]
+            while True:
+                try:
+                    msg = bus.recv(timeout=0)
+                except can.CanError as exc:
+                    counters["tx_errors"] += 1
+                    self._bus_fault(name, f"receive failed: {exc}", faults)
+                    break
+                if msg is None:
+                    break
+                counters["rx_frames"] += 1
+                if msg.is_error_frame:
+                    self._error_frame(name, msg, faults)
+                    continue
+                if msg.is_remote_frame:
+                    counters["remote_frame"] += 1
+                    continue
+                route = routes.get(msg.arbitration_id)
+                if route is None or msg.is_extended_id:
+                    counters["unknown_id"] += 1
+                    continue
+                handler, size = route
+                if size is not None and msg.dlc != size:
+                    counters["bad_length"] += 1
+                    continue
+                handler(bytes(msg.data))
+        for i, d in enumerate(self.drives):
+            d.supervise(t_ns)
+            if d.fresh:
+                s.counts[i] = d.position_counts
+                s.joints_fresh[i] = True
+            else:
+                s.joints_fresh[i] = False
+            s.amp_status[i] = d.amp_status()
+            if d.faults:
+                faults.extend(DeviceFault(d.name, reason) for reason in d.faults)
+                d.faults.clear()
+        j = self.jr3
+        if j is not None:
+            s.jr3_fresh = j.fresh
+            if j.fresh:
+                s.jr3_counts[:] = j.counts
+                s.jr3_frame_counter = j.frame_counter
+                s.jr3_error_word = j.error_word
+            counters["jr3_unpaired"] = j.unpaired
+            counters["jr3_stale"] = j.stale
+            if j.faults:
+                faults.extend(DeviceFault(j.name, reason) for reason in j.faults)
+                j.faults.clear()
+        s.counters = counters
+        return s
+
+    def _error_frame(self, bus: str, msg: can.Message, faults: list[DeviceFault]) -> None:
+        c = self._counters
+        c["error_frames"] += 1
+        if msg.arbitration_id & CAN_ERR_BUSOFF:
+            c["bus_off"] += 1
+            self._bus_fault(bus, "bus off (error frame)", faults)
+        elif (msg.arbitration_id & CAN_ERR_CRTL and len(msg.data) > 1
+              and msg.data[1] & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE)):
+            c["bus_error_passive"] += 1
+            self._bus_fault(bus, "error passive (error frame)", faults)
+
+    def _bus_fault(self, bus: str, reason: str, faults: list[DeviceFault]) -> None:
+        if bus not in self._bus_faulted:  # reported once; counted every time
+            self._bus_faulted.add(bus)
+            faults.append(DeviceFault(f"bus {bus}", reason))
+
+    def write(self, t_ns: int, period_ns: int, enable: bool, current_a: np.ndarray) -> None:
+        on = enable and self._enable
+        msgs = self._rpdo_msgs
+        for i, d in enumerate(self.drives):
+            msgs[i].data = bytearray(d.rpdo(on, float(current_a[i])))
+        heartbeat = self._next_host_heartbeat_ns is None or t_ns >= self._next_host_heartbeat_ns
+        if heartbeat:
+            self._next_host_heartbeat_ns = t_ns + self.cfg.host_heartbeat_ms * 1_000_000
+        for name, bus in self.buses.items():
+            try:
+                for i in self._drives_on[name]:
+                    bus.send(msgs[i])
+                bus.send(_SYNC)
+                if heartbeat:
+                    bus.send(_HOST_HEARTBEAT)
+            except can.CanError as exc:
+                self._counters["tx_errors"] += 1
+                self._bus_fault(name, f"send refused: {exc}", self._pending)
+        self._counters["tx_frames"] += len(self.drives) + len(self.buses) * (2 if heartbeat else 1)

@@ -1,0 +1,140 @@
+"""Host side of one CiA 402 drive in cyclic synchronous torque mode: set-up by SDO/NMT, then the cycle.
+
+Set-up (not real-time, `setup()`): check the device type is a CiA 402 drive; mode 0x6060 = 10 (CST); rated
+torque 0x6076; RPDO1 = controlword + target torque and TPDO1 = statusword + position actual, both on SYNC
+(each PDO disabled while its mapping is written, as CiA 301 requires); heartbeat producer 0x1017; heartbeat
+consumer 0x1016 on the host's heartbeat, so a silent host faults the drive by itself; then NMT START.
+
+Cycle (real-time safe, no waiting): `on_frame()` takes TPDO1, EMCY and heartbeat frames; `controlword()`
+steps the statusword state machine one step toward the wanted state; `rpdo()` packs controlword and target
+torque [per mille of rated torque] from a motor current [A] through the torque constant. Heartbeat
+supervision: a drive silent for more than `consumer_ns` (2.5 producer periods) or reporting a state other
+than OPERATIONAL is a fault. Faults go to `faults` as (reason) strings; the transport names the device.
+"""
+
+from __future__ import annotations
+
+import can
+
+from teleop.drivers import can_setup
+from teleop.drivers import cia402_codec as co
+from teleop.drivers.cia402_codec import State
+from teleop.drivers.transport import AMP_ENABLED, AMP_FAULT, AMP_OVER_CURRENT, AMP_WATCHDOG
+from teleop.errors import HardwareError
+
+HEARTBEAT_TOLERANCE = 2.5
+"""A drive's heartbeat may be this many producer periods late before the host calls it lost."""
+
+
+class Cia402Drive:
+    """One drive: its configured name, node, rated torque [N m] and motor torque constant [N m / A]."""
+
+    def __init__(self, name: str, node: int, rated_torque_nm: float, torque_constant_nm_per_a: float,
+                 heartbeat_ms: int):
+        self.name = name
+        self.node = node
+        self.rated_torque_mnm = max(1, round(rated_torque_nm * 1000.0))
+        self.permille_per_amp = torque_constant_nm_per_a * 1e6 / self.rated_torque_mnm  # [per mille / A]
+        self.heartbeat_ms = heartbeat_ms
+        self.consumer_ns = int(HEARTBEAT_TOLERANCE * heartbeat_ms * 1_000_000)
+        self.tpdo_id = co.COB_TPDO1 + node
+        self.rpdo_id = co.COB_RPDO1 + node
+        self.emcy_id = co.COB_EMCY + node
+        self.heartbeat_id = co.COB_HEARTBEAT + node
+        self.state = State.NOT_READY_TO_SWITCH_ON
+        self.statusword = 0
+        self.position_counts = 0
+        self.fresh = False
+        self.emcy_code = 0
+        self.last_controlword = co.CW_SHUTDOWN
+        self.fault_reset = False
+        self.last_heartbeat_ns: int | None = None
+        self.heartbeat_lost = False
+        self.faults: list[str] = []
+
+    def setup(self, bus: can.BusABC, host_timeout_ms: int, idle=can_setup.sleep_briefly) -> None:
+        """The SDO/NMT set-up of the module docstring; HardwareError naming the object that failed."""
+        n, d = self.node, self.name
+        can_setup.send(bus, co.COB_NMT, co.NMT.pack(co.NMT_PRE_OPERATIONAL, n), d)
+        device_type = can_setup.sdo_upload(bus, n, co.OD_DEVICE_TYPE, 0, d, idle)
+        if device_type & 0xFFFF != 402:
+            raise HardwareError(f"{d}: device type 0x{device_type:08x} is not a CiA 402 drive (profile "
+                                f"{device_type & 0xFFFF}, need 402)")
+        writes = [(co.OD_MODES_OF_OPERATION, 0, co.MODE_CYCLIC_SYNC_TORQUE, 1),
+                  (co.OD_RATED_TORQUE, 0, self.rated_torque_mnm, 4)]
+        for comm, mapping, cob, entries in ((co.OD_RPDO1_COMM, co.OD_RPDO1_MAP, self.rpdo_id,
+                                             (co.MAP_CONTROLWORD, co.MAP_TARGET_TORQUE)),
+                                            (co.OD_TPDO1_COMM, co.OD_TPDO1_MAP, self.tpdo_id,
+                                             (co.MAP_STATUSWORD, co.MAP_POSITION_ACTUAL))):
+            writes += [(comm, 1, 0x80000000 | cob, 4), (mapping, 0, 0, 1)]
+            writes += [(mapping, 1 + k, e, 4) for k, e in enumerate(entries)]
+            writes += [(mapping, 0, len(entries), 1), (comm, 2, co.PDO_TRANSMISSION_SYNC, 1), (comm, 1, cob, 4)]
+        writes += [(co.OD_HEARTBEAT_PRODUCER, 0, self.heartbeat_ms, 2),
+                   (co.OD_HEARTBEAT_CONSUMER, 1, co.HOST_NODE_ID << 16 | host_timeout_ms, 4)]
+        for index, sub, value, size in writes:
+            can_setup.sdo_download(bus, n, index, sub, value, size, d, idle)
+        self.statusword = can_setup.sdo_upload(bus, n, co.OD_STATUSWORD, 0, d, idle)
+        self.state = co.state_of(self.statusword)
+        can_setup.send(bus, co.COB_NMT, co.NMT.pack(co.NMT_START, n), d)
+
+    # --- cycle ---------------------------------------------------------------------------------------------
+
+    def on_tpdo(self, data: bytes) -> None:
+        sw, pos = co.TPDO1.unpack(data)
+        self.statusword = sw
+        self.position_counts = pos
+        self.fresh = True
+        state = co.state_of(sw)
+        if state != self.state and state in (State.FAULT, State.FAULT_REACTION_ACTIVE):
+            self.faults.append(f"drive entered {state.name} (statusword 0x{sw:04x})")
+        self.state = state
+
+    def on_emcy(self, data: bytes) -> None:
+        code, register, _ = co.EMCY.unpack(data)
+        self.emcy_code = code
+        if code != co.EMCY_NO_ERROR:
+            self.faults.append(f"EMCY 0x{code:04x} {co.describe_emcy(code)}, error register 0x{register:02x}")
+
+    def on_heartbeat(self, data: bytes, t_ns: int) -> None:
+        state = data[0]
+        self.last_heartbeat_ns = t_ns
+        self.heartbeat_lost = False
+        if state == co.HB_BOOTUP:
+            self.faults.append("drive rebooted (boot-up heartbeat)")
+        elif state != co.HB_OPERATIONAL:
+            self.faults.append(f"heartbeat reports NMT state 0x{state:02x}, not OPERATIONAL")
+
+    def supervise(self, t_ns: int) -> None:
+        """Heartbeat consumer: a drive silent for longer than consumer_ns is a fault (once per loss)."""
+        if self.last_heartbeat_ns is None:
+            self.last_heartbeat_ns = t_ns  # supervision starts with the first cycle
+        elif not self.heartbeat_lost and t_ns - self.last_heartbeat_ns > self.consumer_ns:
+            self.heartbeat_lost = True
+            self.faults.append(f"heartbeat lost: none for {(t_ns - self.last_heartbeat_ns) / 1e6:.0f} ms "
+                               f"(producer {self.heartbeat_ms} ms)")
+
+    def amp_status(self) -> int:
+        bits = 0
+        if self.state == State.OPERATION_ENABLED:
+            bits |= AMP_ENABLED
+        if self.state in (State.FAULT, State.FAULT_REACTION_ACTIVE) or self.heartbeat_lost:
+            bits |= AMP_FAULT
+        if self.emcy_code >> 8 == 0x23:
+            bits |= AMP_OVER_CURRENT
+        if self.emcy_code == co.EMCY_HEARTBEAT:
+            bits |= AMP_WATCHDOG
+        return bits
+
+    def rpdo(self, enable: bool, current_a: float) -> bytes:
+        """RPDO1 payload of this cycle: one state-machine step toward enabled (or not) and the torque
+        setpoint (0 unless OPERATION ENABLED), clamped to the i16 range."""
+        cw = co.host_controlword(self.state, enable, self.last_controlword, self.fault_reset)
+        if cw == co.CW_FAULT_RESET:
+            self.fault_reset = False  # one edge per activate()
+            self.emcy_code = 0
+        self.last_controlword = cw
+        torque = 0
+        if enable and self.state == State.OPERATION_ENABLED:
+            x = current_a * self.permille_per_amp
+            torque = 32767 if x >= 32767 else -32768 if x <= -32768 else round(x) if x == x else 0  # NaN: none
+        return co.RPDO1.pack(cw, torque)
