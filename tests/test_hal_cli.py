@@ -1,0 +1,87 @@
+"""The HAL's commands: diag busload, sim-hw's refusals, bench hal's one JSON object."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from teleop.rt import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+HW = ROOT / "config" / "hardware"
+
+
+def test_diag_busload_json_lists_every_bus(capsys):
+    assert cli.main(["diag", "busload", "--config", str(HW / "master_can.toml"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [b["name"] for b in out["buses"]] == ["can0", "can1", "can2", "can3"]
+    for b in out["buses"]:
+        assert set(b) >= {"name", "load_worst", "load_best", "frames_per_s", "devices"}
+        assert 0 < b["load_best"] < b["load_worst"] <= 0.7
+    assert out["max_load"] == max(b["load_worst"] for b in out["buses"])
+    assert sum(len(b["devices"]) for b in out["buses"]) == 11  # 10 drives + the JR3
+
+
+def test_diag_busload_human_readable(capsys):
+    assert cli.main(["diag", "busload", "--config", str(HW / "slave_can.toml")]) == 0
+    out = capsys.readouterr().out
+    assert "can2" in out and "drive_wrist_3, jr3" in out and "max worst-case load 69.2 %" in out
+
+
+def test_diag_busload_refuses_an_overloaded_file_with_exit_2(tmp_path, capsys):
+    text = (HW / "slave_can.toml").read_text().replace('bus = "can1"', 'bus = "can0"').replace(
+        'robot_config = "../slave.toml"', f'robot_config = "{ROOT / "config" / "slave.toml"}"')
+    text = text.replace('name = "drive_elbow"\nbus = "can0"\nnode_id = 1', 'name = "drive_elbow"\nbus = "can0"\nnode_id = 11')
+    text = text.replace('name = "drive_wrist_1"\nbus = "can0"\nnode_id = 2', 'name = "drive_wrist_1"\nbus = "can0"\nnode_id = 12')
+    text = text.replace('name = "drive_wrist_2"\nbus = "can0"\nnode_id = 3', 'name = "drive_wrist_2"\nbus = "can0"\nnode_id = 13')
+    p = tmp_path / "hw.toml"
+    p.write_text(text)
+    assert cli.main(["diag", "busload", "--config", str(p), "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "would carry" in err and "can0" in err and "can1" in err and "can2" in err
+
+
+def test_diag_busload_of_an_io_board_side_has_no_bus(capsys):
+    assert cli.main(["diag", "busload", "--config", str(HW / "slave_io_board.toml"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["buses"] == [] and out["max_load"] == 0.0
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["sim-hw", "master", "--config", str(HW / "slave_io_board.toml")], "hardware.side = 'slave'"),
+    (["sim-hw", "slave", "--config", str(HW / "slave_io_board.toml"), "--fault", "meltdown"], "'meltdown'"),
+    (["sim-hw", "slave", "--config", str(HW / "slave_io_board.toml"), "--fault", "encoder_jump,target"], "key=value"),
+    (["sim-hw", "slave", "--config", str(HW / "slave_io_board.toml"), "--fault", "crc_corrupt,rate=x"], "rate = 'x'"),
+    (["sim-hw", "slave", "--config", str(HW / "slave_io_board.toml"), "--rt-priority", "120"], "allowed 1..99"),
+    (["sim-hw", "slave", "--config", str(HW / "slave_can.toml"), "--board-port", "5000"], "no [hardware.io_board]"),
+])
+def test_sim_hw_refuses_bad_options_with_exit_2(capsys, argv, words):
+    assert cli.main(argv) == 2
+    assert words in capsys.readouterr().err
+
+
+def test_sim_hw_serves_until_sigterm_and_says_when_ready(tmp_path):
+    from teleop.rt.sim_hw_child import SimHwChild
+    from hil_rigs import free_udp_port
+
+    child = SimHwChild("slave", HW / "slave_io_board.toml", ("--board-port", str(free_udp_port())), cwd=ROOT)
+    try:
+        assert child.ready["ready"] is True and child.ready["joints"] == 7
+        assert "I/O board on udp 127.0.0.1:" in child.ready["serving"]
+    finally:
+        assert child.close() == 0
+    assert "stopped after" in child.stderr_text
+
+
+def test_bench_hal_prints_one_json_object_per_backend():
+    out = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "bench", "hal", "--backend", "io_board",
+                          "--cycles", "1000", "--no-rt", "--json"], cwd=ROOT, capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    r = json.loads(out.stdout)
+    for key in ("slave_read_write_us_p50", "slave_read_write_us_p99", "master_read_write_us_p50",
+                "master_read_write_us_p99"):
+        assert r[key] > 0
+    assert r["backend"] == "io_board" and r["frames_per_cycle"] == pytest.approx(2.0, abs=0.2)
