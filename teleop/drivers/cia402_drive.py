@@ -114,11 +114,11 @@ class Cia402Drive:
                                f"(producer {self.heartbeat_ms} ms)")
 
     def amp_status(self) -> int:
-        bits = 0
-        if self.state == State.OPERATION_ENABLED:
-            bits |= AMP_ENABLED
-        if self.state in (State.FAULT, State.FAULT_REACTION_ACTIVE) or self.heartbeat_lost:
-            bits |= AMP_FAULT
+        # an EMCY with an error code stands for a fault until a fault reset, even before the statusword (sent
+        # only on SYNC) shows it: the drive has already cut its current
+        faulted = (self.state in (State.FAULT, State.FAULT_REACTION_ACTIVE) or self.heartbeat_lost
+                   or self.emcy_code != co.EMCY_NO_ERROR)
+        bits = AMP_FAULT if faulted else AMP_ENABLED if self.state == State.OPERATION_ENABLED else 0
         if self.emcy_code >> 8 == 0x23:
             bits |= AMP_OVER_CURRENT
         if self.emcy_code == co.EMCY_HEARTBEAT:
@@ -129,8 +129,8 @@ class Cia402Drive:
         """RPDO1 payload of this cycle: one state-machine step toward enabled (or not) and the torque
         setpoint (0 unless OPERATION ENABLED), clamped to the i16 range."""
         cw = co.host_controlword(self.state, enable, self.last_controlword, self.fault_reset)
+        self.fault_reset = False  # one chance per activate(): a drive that faults later stays in FAULT
         if cw == co.CW_FAULT_RESET:
-            self.fault_reset = False  # one edge per activate()
             self.emcy_code = 0
         self.last_controlword = cw
         torque = 0

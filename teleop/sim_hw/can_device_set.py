@@ -4,8 +4,9 @@ CanDeviceSet(hw, io, bus_factory) makes a Cia402DriveSim per drive (torque const
 and a Jr3BridgeSim for the JR3, opens the buses, and on each step(t_ns), without sleeping:
 1. drains every bus and hands each frame to the devices on that bus in arrival order; a SYNC samples the
    robot (io.encoder_counts(), io.jr3_sample(), once per step) and triggers each device's answer;
-2. applies the drives' currents to the robot (io.apply(current_a, enabled)) after a SYNC;
-3. lets time pass for every drive (heartbeat producer and consumer);
+2. lets time pass for every drive (heartbeat producer and consumer);
+3. applies the drives' currents to the robot (io.apply(current_a, enabled)), so a drive that faults stops
+   its motor within the step;
 4. sends what the devices produced, less the frames an injected fault removes.
 
 Faults from the config (FaultSchedule, times from the first step): amplifier_fault (target joint) puts its
@@ -73,7 +74,6 @@ class CanDeviceSet:
         self._inject(t_s)
         counts = None
         jr3_sample = None
-        synced = False
         for name, bus in self.buses.items():
             drives = self._on_bus[name]
             bridge = self.jr3[1] if self.jr3 is not None and self.jr3[0] == name else None
@@ -91,20 +91,18 @@ class CanDeviceSet:
                             if jr3_sample is None:
                                 jr3_sample = self.io.jr3_sample()
                             bridge.sync(t_ns, jr3_sample[0], jr3_sample[2])
-                        synced = True
                     else:
                         for sim in drives:
                             sim.receive(cid, data, t_ns)
                         if bridge is not None and cid & 0x780 != co.COB_HEARTBEAT:
                             bridge.receive(cid, data, t_ns)
                 msg = bus.recv(timeout=0)
-        if synced:
-            for _, sim, k, _, _ in self.drives:
-                self._current[k] = sim.current_a
-                self._enabled[k] = sim.enabled
-            self.io.apply(self._current, self._enabled)
         for _, sim, *_ in self.drives:
             sim.tick(t_ns)
+        for _, sim, k, _, _ in self.drives:  # every step: a drive that faulted between SYNCs stops at once
+            self._current[k] = sim.current_a
+            self._enabled[k] = sim.enabled
+        self.io.apply(self._current, self._enabled)
         self._flush(t_s)
 
     def _inject(self, t_s: float) -> None:

@@ -1,0 +1,271 @@
+"""The CAN transport against the simulated drives and JR3 bridge, in lockstep on python-can's `virtual` bus.
+
+The robot behind the simulators is a test double (SimulatedRobotIO): encoder counts it is told, currents it
+records. Each cycle: host read, host write, devices step (the devices answer the SYNC of this cycle, the host
+reads the answer next cycle).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import itertools
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+
+from teleop.drivers import cia402_codec as co
+from teleop.drivers import jr3_codec as jc
+from teleop.drivers.can_transport import CAN_ERR_BUSOFF, CAN_ERR_CRTL, CAN_ERR_CRTL_TX_PASSIVE, CanTransport
+from teleop.drivers.hardware_config import FaultConfig, load_hardware_config
+from teleop.drivers.transport import AMP_ENABLED, AMP_FAULT, AMP_WATCHDOG
+from teleop.errors import HardwareError
+from teleop.sim_hw.can_device_set import CanDeviceSet
+
+CONFIG = Path(__file__).resolve().parents[1] / "config" / "hardware"
+PERIOD_NS = 1_000_000
+_run = itertools.count()
+
+
+class RobotDouble:
+    """SimulatedRobotIO: counts set by the test, currents recorded, a fixed JR3 sample."""
+
+    def __init__(self, n: int):
+        self.counts = np.arange(n, dtype=np.int64) * 1000 - 3000
+        self.current_a = np.zeros(n)
+        self.enabled = np.zeros(n, dtype=bool)
+        self.jr3 = (np.array([100, -200, 300, -40, 50, -60], dtype=np.int16), 0, 0)
+
+    def encoder_counts(self):
+        return self.counts
+
+    def apply(self, current_a, enabled):
+        self.current_a[:] = current_a
+        self.enabled[:] = enabled
+
+    def jr3_sample(self):
+        return self.jr3
+
+
+class Rig:
+    def __init__(self, side: str, faults=()):
+        cfg = load_hardware_config(CONFIG / f"{side}_can.toml")
+        tag = next(_run)
+        buses = tuple(dataclasses.replace(b, interface="virtual", channel=f"{side}-{tag}-{b.name}") for b in cfg.buses)
+        self.cfg = dataclasses.replace(cfg, buses=buses, faults=tuple(faults))
+        self.io = RobotDouble(self.cfg.n_joints)
+        self.t_ns = 0
+        self.devices = CanDeviceSet(self.cfg, self.io)
+        self.host = CanTransport(self.cfg, idle=self._idle)
+        self.spy = {b.name: can.Bus(interface="virtual", channel=b.channel) for b in buses}  # a third node
+
+    def _idle(self):  # set-up answers come within 10 us of simulated time, before any fault's at_s
+        self.t_ns += 10_000
+        self.devices.step(self.t_ns)
+
+    def cycle(self, enable=True, current_a=None):
+        self.t_ns += PERIOD_NS
+        s = self.host.read(self.t_ns, PERIOD_NS)
+        cur = np.zeros(self.cfg.n_joints) if current_a is None else current_a
+        self.host.write(self.t_ns, PERIOD_NS, enable, cur)
+        self.devices.step(self.t_ns)
+        return copy.deepcopy(s)  # the transport reuses its sample from read to read
+
+    def run(self, cycles, **kw):
+        return [self.cycle(**kw) for _ in range(cycles)]
+
+    def close(self):
+        self.host.close()
+        self.devices.close()
+        for b in self.spy.values():
+            b.shutdown()
+
+
+@pytest.fixture(params=["slave", "master"])
+def rig(request):
+    r = Rig(request.param)
+    r.host.configure()
+    yield r
+    r.close()
+
+
+def _faults(samples):
+    return [f for s in samples for f in s.faults]
+
+
+def test_configure_reads_the_full_scales_from_the_bridge(rig):
+    assert rig.host.jr3_full_scales.tolist() == list(rig.cfg.jr3.full_scale_force_n) + list(rig.cfg.jr3.full_scale_moment_dnm)
+
+
+def test_drives_come_up_one_step_per_cycle_and_follow_the_current(rig):
+    n = rig.cfg.n_joints
+    current = np.linspace(-0.8, 0.8, n)
+    rig.host.activate()
+    samples = rig.run(6, current_a=current)
+    assert all(s.amp_status[0] & AMP_ENABLED == 0 for s in samples[:3])  # SOD -> RTSO -> SO -> OE: 3 steps
+    last = samples[-1]
+    assert np.all(last.amp_status == AMP_ENABLED) and np.all(last.joints_fresh)
+    assert last.counts.tolist() == rig.io.counts.tolist()
+    assert rig.io.enabled.all()
+    # per mille of the rated torque: within half a per mille of it
+    for d, i_cmd, i_got in zip(rig.host.drives, current, rig.io.current_a):
+        assert abs(i_got - i_cmd) <= 0.5 / d.permille_per_amp + 1e-12
+    assert _faults(samples) == []
+    rig.host.deactivate()
+    s = rig.run(2, current_a=current)[-1]
+    assert not rig.io.enabled.any() and np.all(s.amp_status & AMP_ENABLED == 0)
+
+
+def test_the_jr3_sample_arrives_paired_with_its_frame_counter(rig):
+    samples = rig.run(4)
+    s = samples[-1]
+    assert s.jr3_fresh and s.jr3_counts.tolist() == rig.io.jr3[0].tolist() and s.jr3_error_word == 0
+    counters = [x.jr3_frame_counter for x in samples[1:]]
+    assert all(b > a for a, b in zip(counters, counters[1:]))  # the sensor's frames, ~7.8 per cycle
+
+
+def test_zero_makes_the_next_sample_read_zero(rig):
+    rig.run(2)
+    rig.host.zero_jr3()
+    s = rig.run(3)[-1]
+    assert s.jr3_fresh and s.jr3_counts.tolist() == [0] * 6
+
+
+def test_a_saturated_axis_is_reported_in_the_error_word(rig):
+    rig.io.jr3 = (np.array([16384, 0, 0, 0, 0, -16384], dtype=np.int16), 0,
+                  jc.ERROR_SATURATED_AXIS[0] | jc.ERROR_SATURATED_AXIS[5])
+    s = rig.run(3)[-1]
+    assert s.jr3_error_word == jc.ERROR_SATURATED_AXIS[0] | jc.ERROR_SATURATED_AXIS[5]
+
+
+def _inject(rig, bus, can_id, data, **kw):
+    rig.spy[bus].send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False, **kw))
+
+
+def test_bad_frames_are_dropped_and_counted_never_raised_and_never_move_a_joint(rig):
+    rig.run(3)
+    before = rig.cycle()
+    counts = before.counts.copy()
+    d0 = rig.cfg.drives()[0]
+    jr3 = rig.cfg.jr3_device()
+    _inject(rig, d0.bus, co.COB_TPDO1 + d0.node_id, b"\x37\x02\x00")  # short TPDO
+    _inject(rig, d0.bus, co.COB_TPDO1 + d0.node_id, bytes(8))  # long TPDO
+    _inject(rig, d0.bus, 0x123, b"\x01")  # nobody's id
+    _inject(rig, d0.bus, co.COB_TPDO1 + d0.node_id, b"", is_remote_frame=True)
+    _inject(rig, jr3.bus, jc.OP_FORCES | jr3.node_id, b"\x01\x02")
+    before_counters = dict(before.counters)
+    s = rig.host.read(rig.t_ns + 1, PERIOD_NS)
+    assert s.counters["bad_length"] - before_counters["bad_length"] == 3
+    assert s.counters["unknown_id"] - before_counters["unknown_id"] == 1
+    assert s.counters["remote_frame"] - before_counters["remote_frame"] == 1
+    assert s.counts.tolist() == counts.tolist() and s.faults == []
+
+
+def test_a_stale_or_unpaired_jr3_half_is_dropped(rig):
+    rig.run(3)
+    jr3 = rig.cfg.jr3_device()
+    last = rig.cycle().jr3_frame_counter
+    forces, moments = jc.pack_sample(np.array([9, 9, 9, 9, 9, 9], dtype=np.int16), last)  # not newer
+    _inject(rig, jr3.bus, jc.OP_FORCES | jr3.node_id, forces)
+    _inject(rig, jr3.bus, jc.OP_MOMENTS | jr3.node_id, moments)
+    f2, _ = jc.pack_sample(np.zeros(6, dtype=np.int16), last + 3)
+    _ , m2 = jc.pack_sample(np.zeros(6, dtype=np.int16), last + 4)
+    _inject(rig, jr3.bus, jc.OP_FORCES | jr3.node_id, f2)
+    _inject(rig, jr3.bus, jc.OP_MOMENTS | jr3.node_id, m2)
+    s = rig.host.read(rig.t_ns + 1, PERIOD_NS)
+    assert s.counters["jr3_stale"] == 1 and s.counters["jr3_unpaired"] == 1
+    assert s.jr3_counts.tolist() == rig.io.jr3[0].tolist()  # the bridge's own sample, neither injected one
+
+
+@pytest.mark.parametrize("error_id,data,counter", [(CAN_ERR_BUSOFF, bytes(8), "bus_off"),
+                                                   (CAN_ERR_CRTL, bytes([0, CAN_ERR_CRTL_TX_PASSIVE]) + bytes(6),
+                                                    "bus_error_passive")])
+def test_bus_off_and_error_passive_are_counted_and_a_fault_of_the_bus(rig, error_id, data, counter):
+    rig.run(2)
+    bus = rig.cfg.buses[0].name
+    rig.spy[bus].send(can.Message(arbitration_id=error_id, data=data, is_error_frame=True, is_extended_id=False))
+    s = rig.host.read(rig.t_ns + 1, PERIOD_NS)
+    assert s.counters[counter] == 1 and s.counters["error_frames"] == 1
+    assert [(f.device, counter.replace("bus_", "").replace("_", " ") in f.reason) for f in s.faults] == [(f"bus {bus}", True)]
+
+
+def _fault_rig(side, fault):
+    r = Rig(side, faults=(fault,))
+    r.host.configure()
+    r.host.activate()
+    return r
+
+
+def test_an_amplifier_fault_comes_as_emcy_and_fault_bits_and_a_reset_recovers():
+    joint = "elbow"
+    r = _fault_rig("slave", FaultConfig(kind="amplifier_fault", at_s=0.02, target=joint))
+    try:
+        k = [j.name for j in r.cfg.joints].index(joint)
+        name = [d.name for d in r.cfg.drives() if d.joint == joint][0]
+        samples = r.run(40)
+        faults = _faults(samples)
+        assert any(f.device == name and "EMCY 0x5000" in f.reason for f in faults)
+        assert samples[-1].amp_status[k] & AMP_FAULT and not r.io.enabled[k]
+        assert all(f.device == name for f in faults)
+        r.host.deactivate()
+        r.run(2)
+        r.devices.faults = type(r.devices.faults)(())  # the cause is gone
+        r.host.activate()
+        s = r.run(8)[-1]
+        assert s.amp_status[k] == AMP_ENABLED
+    finally:
+        r.close()
+
+
+def test_a_drive_whose_heartbeat_stops_is_reported_lost():
+    r = _fault_rig("slave", FaultConfig(kind="heartbeat_loss", at_s=0.05, target="drive_wrist_1"))
+    try:
+        faults = _faults(r.run(300))
+        assert [f for f in faults if "heartbeat lost" in f.reason][0].device == "drive_wrist_1"
+    finally:
+        r.close()
+
+
+def test_a_silent_host_faults_every_drive_by_its_heartbeat_consumer():
+    r = Rig("slave")
+    try:
+        r.host.configure()
+        r.host.activate()
+        r.run(30)
+        assert r.io.enabled.all()
+        for _ in range(r.cfg.host_heartbeat_timeout_ms + 20):  # the host process hangs: no frames at all
+            r.t_ns += PERIOD_NS
+            r.devices.step(r.t_ns)
+        assert not r.io.enabled.any()
+        s = r.cycle()
+        assert np.all(s.amp_status & AMP_FAULT) and np.all(s.amp_status & AMP_WATCHDOG)
+        assert {f.device for f in s.faults} == {d.name for d in r.cfg.drives()}
+    finally:
+        r.close()
+
+
+@pytest.mark.parametrize("kind", ["bus_silence", "frame_loss"])
+def test_a_silent_or_lossy_bus_leaves_its_joints_stale_and_their_heartbeats_lost(kind):
+    bus = "can1"
+    r = _fault_rig("slave", FaultConfig(kind=kind, at_s=0.01, target=bus, rate=1.0 if kind == "frame_loss" else None))
+    try:
+        samples = r.run(200)
+        on_bus = [i for i, d in enumerate(r.cfg.drives()) if d.bus == bus]
+        assert not samples[-1].joints_fresh[on_bus].any() and samples[-1].joints_fresh[[0]].all()
+        lost = {f.device for f in _faults(samples) if "heartbeat lost" in f.reason}
+        assert lost == {r.cfg.drives()[i].name for i in on_bus}
+    finally:
+        r.close()
+
+
+def test_configure_names_the_device_that_does_not_answer():
+    r = Rig("slave")
+    try:
+        r.host._idle = lambda: None  # nobody steps the simulators: every request goes unanswered
+        with pytest.raises(HardwareError, match=r"drive_shoulder_1: SDO read 0x1000:0: no answer"):
+            r.host.configure()
+        r.host.close()
+    finally:
+        r.close()
