@@ -164,6 +164,7 @@ class ProcessBoardRig:
         # this machine is shared: a host or board process can stall for tens of ms, which would trip a 30 ms
         # watchdog; its behaviour is tested in lockstep
         doc["hardware"]["io_board"]["watchdog_ms"] = 500
+        doc["hardware"].update(position_timeout_ms=500, jr3_timeout_ms=500)
         cfg_path = write_hardware_file(tmp_path, doc)
         self.hw = load_hardware_config(cfg_path)
         self.model, self.q0 = side_model_and_home(self.hw, cfg_path)
@@ -232,13 +233,133 @@ def run_cycles(rig, n_cycles: int, target=None, start: int = 0, stop_on_error: b
     return readings
 
 
-def bring_up(rig) -> np.ndarray:
-    """configure, first reading, activate; returns the first angles [rad]."""
+def bring_up(rig, max_cycles: int = 100) -> np.ndarray:
+    """configure, cycles with the amplifiers off until every joint has a reading, activate; returns the first
+    angles [rad]. rig.k0 is the next cycle."""
     h = rig.hardware
     h.configure()
-    t = rig.clock(0)
-    rig.begin_cycle(t)
-    r = h.read(t, P)
-    h.activate()
-    rig.end_cycle(t)
-    return r.q_rad
+    for k in range(max_cycles):
+        t = rig.clock(k)
+        rig.wait_until(t)
+        rig.begin_cycle(t)
+        r = h.read(t, P)
+        if r.joints_fresh.all():
+            h.activate()
+        h.write(t, P, np.zeros(h.n))
+        rig.end_cycle(t)
+        if h.state.value == "active":
+            rig.k0 = k + 1
+            return r.q_rad
+    raise AssertionError(f"no reading of every joint in {max_cycles} cycles: {h.state}, {h.error}")
+
+
+# --- CAN ------------------------------------------------------------------------------------------------------
+VCAN = [f"vcan{i}" for i in range(5)]
+
+
+def vcan_missing() -> str:
+    """'' when vcan0-vcan4 exist, else why the socketcan backend cannot run (scripts/vcan-up.sh creates them)."""
+    missing = [v for v in VCAN if not Path(f"/sys/class/net/{v}").exists()]
+    return f"{', '.join(missing)} do not exist (sudo scripts/vcan-up.sh creates them)" if missing else ""
+
+
+def fault_options(faults) -> list[str]:
+    """--fault options of sim-hw for fault tables."""
+    out = []
+    for f in faults:
+        out += ["--fault", ",".join([f["kind"]] + [f"{k}={v}" for k, v in f.items() if k != "kind"])]
+    return out
+
+
+class LockstepCanRig:
+    """The drive and JR3 bridge simulators (CanDeviceSet) and the plant in this process, on python-can's
+    `virtual` bus (or SocketCAN vcan), on a virtual clock."""
+
+    _serial = 0
+
+    def __init__(self, side: str, faults=(), seed: int = 0, interface: str = "virtual"):
+        from teleop.drivers.can_transport import CanTransport
+        from teleop.drivers.hardware_config import with_can_buses
+        from teleop.sim_hw.can_device_set import CanDeviceSet
+
+        LockstepCanRig._serial += 1
+        path, doc = hardware_table(side, "can", faults)
+        prefix = "v" if interface == "socketcan" else f"hil{os.getpid()}-{LockstepCanRig._serial}-"
+        self.hw = with_can_buses(load_hardware_config(path, doc), interface, prefix)
+        self.model, self.q0 = side_model_and_home(self.hw, path)
+        self.io = PlantRobotIO(self.hw, self.model, self.q0, faults=FaultSchedule(self.hw.faults, seed), seed=seed)
+        self.devices = CanDeviceSet(self.hw, self.io, faults=FaultSchedule(self.hw.faults, seed))
+        self.t_ns = 0
+        self.transport = CanTransport(self.hw, idle=self._idle)
+        self.hardware = RobotHardware(self.hw, self.transport, self.model)
+
+    def _idle(self):
+        self.devices.step(self.t_ns)
+
+    def begin_cycle(self, t_ns: int) -> None:
+        self.t_ns = t_ns
+        self.io.step(t_ns)
+        self.devices.step(t_ns)
+
+    def end_cycle(self, t_ns: int) -> None:
+        self.devices.step(t_ns)  # the SYNC just sent: the drives answer with their TPDOs, the bridge its frames
+
+    def clock(self, k: int) -> int:
+        return k * P
+
+    def wait_until(self, t_ns: int) -> None:
+        pass
+
+    def close(self):
+        self.hardware.shutdown()
+        self.devices.close()
+
+
+class ProcessCanRig:
+    """RobotHardware over the cross-process CAN stand-in (teleop_ipc) against `teleop sim-hw` as a process."""
+
+    def __init__(self, side: str, tmp_path: Path, faults=(), extra=(), interface: str = "teleop_ipc"):
+        from teleop.drivers.can_transport import CanTransport
+        from teleop.drivers.hardware_config import with_can_buses
+        from teleop.rt.sim_hw_child import SimHwChild
+
+        path = HW_DIR / f"{side}_can.toml"
+        prefix = "v" if interface == "socketcan" else "hil-"
+        self.env = dict(os.environ, TELEOP_CAN_IPC_DIR=str(tmp_path / "can"))
+        self._old_dir = os.environ.get("TELEOP_CAN_IPC_DIR")
+        os.environ["TELEOP_CAN_IPC_DIR"] = self.env["TELEOP_CAN_IPC_DIR"]
+        # this machine is shared: either process can stall for tens of ms; the timeouts are tested in lockstep
+        self.hw = dataclasses.replace(with_can_buses(load_hardware_config(path), interface, prefix),
+                                      position_timeout_ms=500, jr3_timeout_ms=500)
+        self.model, self.q0 = side_model_and_home(self.hw, path)
+        self.sim = SimHwChild(side, path, ("--can-interface", interface, "--can-channel-prefix", prefix,
+                                           "--rt-priority", "60", *fault_options(faults), *extra),
+                              cwd=ROOT, env=self.env)
+        self.io = None
+        self.transport = CanTransport(self.hw)
+        self.hardware = RobotHardware(self.hw, self.transport, self.model)
+        self._t0 = time.monotonic_ns()
+
+    def begin_cycle(self, t_ns):
+        pass
+
+    def end_cycle(self, t_ns):
+        pass
+
+    def clock(self, k: int) -> int:
+        return self._t0 + k * P
+
+    def wait_until(self, t_ns: int) -> None:
+        delay = (t_ns - time.monotonic_ns()) * 1e-9
+        if delay > 0:
+            time.sleep(delay)
+
+    def close(self):
+        try:
+            self.hardware.shutdown()
+        finally:
+            self.sim.close()
+            if self._old_dir is None:
+                os.environ.pop("TELEOP_CAN_IPC_DIR", None)
+            else:
+                os.environ["TELEOP_CAN_IPC_DIR"] = self._old_dir

@@ -67,7 +67,7 @@ def test_an_overloaded_bus_is_refused_with_the_load_of_every_bus():
 
 @pytest.mark.parametrize("edit,key,allowed", [
     (lambda hw: hw.update(transport="ethercat"), "hardware.transport = 'ethercat'", "'can', 'io_board'"),
-    (lambda hw: hw["devices"][0].update(node_id=128), "hardware.devices[0].node_id = 128", "<= 127"),
+    (lambda hw: hw["devices"][0].update(node_id=127), "hardware.devices[0].node_id = 127", "<= 126"),
     (lambda hw: hw["devices"][0].update(node_id=0), "hardware.devices[0].node_id = 0", ">= 1"),
     (lambda hw: hw["devices"][0].update(bus="can9"), "hardware.devices[0].bus = 'can9'", "'can0', 'can1', 'can2'"),
     (lambda hw: hw["devices"][0].update(joint="knee"), "hardware.devices[0].joint = 'knee'", "shoulder_1"),

@@ -76,13 +76,16 @@ def test_device_faults_reach_the_error_state_within_two_cycles(rig_factory, faul
     np.testing.assert_array_equal(rig.io._command_a, 0.0)
 
 
-def test_a_board_that_loses_every_reply_is_a_fault_after_its_watchdog_period(rig_factory):
+def test_a_board_that_loses_every_reply_is_a_fault_after_the_position_timeout(rig_factory):
     rig = rig_factory("lockstep", "slave", [{"kind": "datagram_loss", "rate": 1.0, "at_s": 0.05}])
     bring_up(rig)
     readings = run_cycles(rig, 150, start=1)
     k = _cycle_of_error(readings) + 1
-    assert 50 + 30 <= k <= 50 + 33, k
-    assert rig.hardware.error.device == "io_board" and "no state datagram" in rig.hardware.error.reason
+    assert 50 + 20 <= k <= 50 + 23, k  # hardware.position_timeout_ms = 20
+    err = rig.hardware.error
+    assert err.device == "io_board amplifier 0 (shoulder_1)" and "no position of joint shoulder_1" in err.reason
+    later = [f.device for r in readings[k:] for f in r.faults]
+    assert "io_board" in later  # and the board's own silence after its watchdog period (30 ms)
 
 
 def test_corrupted_replies_are_dropped_and_counted_and_never_move_a_joint(rig_factory):

@@ -212,6 +212,17 @@ def test_a_silent_jr3_is_a_fault(cfg):
     assert h.error.device == "jr3" and "no sample" in h.error.reason
 
 
+def test_a_joint_without_new_positions_is_a_fault_of_its_drive(cfg):
+    h, t = _active(cfg)
+    t.sample.joints_fresh = np.ones(7, dtype=bool)
+    t.sample.joints_fresh[5] = False
+    for k in range(1, 21):
+        h.read(k * P, P)
+    assert h.state == HardwareState.ACTIVE
+    h.read(21 * P, P)
+    assert h.error.device == "drive_wrist_2" and "no position of joint wrist_2 for more than 20 ms" in h.error.reason
+
+
 def test_the_wrench_is_counts_through_full_scales_and_the_calibration_matrix(cfg):
     rng = np.random.default_rng(0)
     C = np.eye(6) + 0.05 * rng.standard_normal((6, 6))

@@ -52,7 +52,7 @@ class DeviceConfig:
     role: Literal["drive", "jr3"] = spec(doc="a joint's CiA 402 drive or the JR3 CAN bridge")
     name: str = spec(doc="the device's name in messages and faults")
     bus: str = spec(doc="name of the bus it is on")
-    node_id: int = spec(ge=1, le=127, doc="CANopen node id / JR3 bridge node")
+    node_id: int = spec(ge=1, le=126, doc="CANopen node id / JR3 bridge node (127 is the host's heartbeat)")
     joint: str | None = spec(None, doc="drive only: the robot joint it moves (a joint name of the robot config)")
     rated_torque_nm: float | None = spec(None, gt=0, doc="drive only: motor rated torque 0x6076 [N m], the "
                                                          "unit of the per-mille target torque")
@@ -173,6 +173,9 @@ class HardwareConfig:
     host_heartbeat_ms: int = spec(20, ge=1, le=65535, doc="CAN: the host's heartbeat period [ms]")
     host_heartbeat_timeout_ms: int = spec(100, ge=1, le=65535, doc="CAN: each drive's consumer time 0x1016 for "
                                                                    "the host [ms]")
+    position_timeout_ms: int = spec(20, ge=2, le=10_000, doc="a joint without a new position for this long is a "
+                                                             "fault of its drive or board [ms]")
+    jr3_timeout_ms: int = spec(50, ge=2, le=10_000, doc="the JR3 without a new sample for this long is a fault [ms]")
     buses: tuple[BusConfig, ...] = spec((), doc="CAN buses")
     devices: tuple[DeviceConfig, ...] = spec((), doc="CAN devices")
     io_board: IoBoardConfig | None = spec(None, doc="the I/O board")
@@ -214,6 +217,15 @@ class HardwareConfig:
 
     def bus(self, name: str) -> BusConfig:
         return next(b for b in self.buses if b.name == name)
+
+
+def with_can_buses(cfg: HardwareConfig, interface: str, channel_prefix: str = "") -> HardwareConfig:
+    """The same config with every bus on python-can `interface`, channel `channel_prefix + bus name` (a
+    simulation's buses: `virtual` in one process, `teleop_ipc` across processes, vcan)."""
+    if not interface:
+        raise ConfigError(f"CAN interface {interface!r}: expected a python-can interface name")
+    buses = tuple(dataclasses.replace(b, interface=interface, channel=f"{channel_prefix}{b.name}") for b in cfg.buses)
+    return dataclasses.replace(cfg, buses=buses)
 
 
 def _check_can_topology(cfg: HardwareConfig) -> None:

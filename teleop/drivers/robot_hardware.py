@@ -20,7 +20,8 @@ Hot path (real-time safe: no allocation beyond small arrays, no blocking, never 
   joint's current limit; accepted only when ACTIVE (otherwise the amplifiers are commanded off, which keeps
   the devices' watchdogs fed).
 A device fault (the transport's DeviceFault, an amplifier's fault, over-current or watchdog bit, an encoder
-jump, the JR3's saturation bits, a JR3 silent for JR3_SILENCE_NS) moves the hardware to ERROR in the read that
+jump, the JR3's saturation bits, a joint without a new position for hardware.position_timeout_ms, the JR3 without
+a new sample for hardware.jr3_timeout_ms) moves the hardware to ERROR in the read that
 sees it: that cycle's write already commands the amplifiers off. `error` names the device and the reason.
 """
 
@@ -43,8 +44,6 @@ JUMP_FACTOR = 4.0
 """An encoder step beyond this many times the joint's velocity limit over the elapsed time is not motion."""
 JUMP_MIN_COUNTS = 64
 """Steps up to this many counts are never called a jump (quantisation, a count of noise, a late sample)."""
-JR3_SILENCE_NS = 50_000_000
-"""No fresh JR3 sample for this long while the joints answer is a fault of the JR3."""
 
 _AMP_FAULT_BITS = ((AMP_FAULT, "amplifier fault"), (AMP_OVER_CURRENT, "over-current"),
                    (AMP_WATCHDOG, "watchdog disabled the amplifier (no valid command in time)"))
@@ -134,6 +133,8 @@ class RobotHardware:
                                          "non_finite_torque": 0}
         self._joint_device = self._joint_devices()
         self._jr3_device = cfg.jr3_device().name if cfg.transport == "can" else "jr3"
+        self._jr3_timeout_ns = cfg.jr3_timeout_ms * 1_000_000
+        self._position_timeout_ns = cfg.position_timeout_ms * 1_000_000
 
     def _joint_devices(self) -> tuple[str, ...]:
         if self.cfg.transport == "can":
@@ -208,6 +209,8 @@ class RobotHardware:
             jumps = self._update_joints(t_ns, raw.counts, fresh)
             if jumps:
                 faults.extend(jumps)
+        if self._unwrapped is not None and not fresh.all():
+            faults.extend(self._silent_joints(t_ns))
         status = raw.amp_status
         if (status & _AMP_FAULT_MASK).any():
             faults.extend(self._amplifier_faults(status))
@@ -217,9 +220,21 @@ class RobotHardware:
                 faults.extend(wrench_faults)
         if faults and self.state != HardwareState.FINALIZED:
             self._fail(faults[0])
+        # the transport's arrays may be its own buffers, updated in place next read: the reading keeps copies
+        status = status.copy()
+        fresh = fresh.copy()
         return HardwareReading(t_ns, self._q, self._dq, self._wrench, self._wrench_raw, status, fresh,
                                raw.jr3_fresh, bool((status & AMP_ENABLED).all()), self.state, faults,
                                ChainMap(self.counters, raw.counters))
+
+    def _silent_joints(self, t_ns: int) -> list[DeviceFault]:
+        faults = []
+        for i in np.flatnonzero(t_ns - self._last_fresh_ns > self._position_timeout_ns):
+            f = DeviceFault(self._joint_device[i], f"no position of joint {self.names[i]} for more than "
+                                                   f"{self.cfg.position_timeout_ms} ms")
+            if self._first(f):
+                faults.append(f)
+        return faults
 
     def _amplifier_faults(self, status: np.ndarray) -> list[DeviceFault]:
         faults = []
@@ -277,7 +292,7 @@ class RobotHardware:
             self.state = HardwareState.ERROR
 
     def _update_joints(self, t_ns: int, counts: np.ndarray, fresh: np.ndarray) -> list[DeviceFault]:
-        raw = np.asarray(counts, dtype=np.int64)
+        raw = np.array(counts, dtype=np.int64)  # a copy: a transport may update its sample in place
         if self._unwrapped is None:
             if not fresh.all():
                 return []  # the first angles need every joint's reading
@@ -352,8 +367,8 @@ class RobotHardware:
                     w = w - self._tool_gravity()
                     w += self._gravity_at_zero
                 self._wrench = w
-        elif self._last_jr3_ns is not None and t_ns - self._last_jr3_ns > JR3_SILENCE_NS:
-            f = DeviceFault(device, f"no sample for more than {JR3_SILENCE_NS // 1_000_000} ms")
+        elif self._last_jr3_ns is not None and t_ns - self._last_jr3_ns > self._jr3_timeout_ns:
+            f = DeviceFault(device, f"no sample for more than {self.cfg.jr3_timeout_ms} ms")
             if self._first(f):
                 faults.append(f)
         return faults

@@ -49,7 +49,8 @@ class _BoardBackend:
         hw = load_hardware_config(path)
         port = _free_udp_port()
         # a shared machine can stall either process for tens of ms: a longer watchdog keeps the bench running
-        hw = dataclasses.replace(hw, io_board=dataclasses.replace(hw.io_board, port=port, watchdog_ms=500))
+        hw = dataclasses.replace(hw, io_board=dataclasses.replace(hw.io_board, port=port, watchdog_ms=500),
+                                 position_timeout_ms=500, jr3_timeout_ms=500)
         self.child = SimHwChild(side, path, ("--board-port", str(port), "--rt-priority", str(SIM_RT_PRIORITY)))
         self.hw, self.path = hw, path
         self.transport = IoBoardTransport(hw)

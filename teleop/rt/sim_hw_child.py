@@ -16,9 +16,10 @@ from teleop.errors import HardwareError
 class SimHwChild:
     """A running `teleop sim-hw SIDE --config FILE --json [extra...]`; close() stops it (idempotent)."""
 
-    def __init__(self, side: str, config: Path | str, extra=(), timeout_s: float = 30.0, cwd=None):
+    def __init__(self, side: str, config: Path | str, extra=(), timeout_s: float = 30.0, cwd=None, env=None):
         cmd = [sys.executable, "-m", "teleop.rt.cli", "sim-hw", side, "--config", str(config), "--json", *extra]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd)
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
+                                     env=env)
         deadline = time.monotonic() + timeout_s
         line = ""
         while time.monotonic() < deadline and self.proc.poll() is None:

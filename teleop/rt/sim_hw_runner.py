@@ -46,7 +46,7 @@ def device_server(hw: HardwareConfig, io, faults: FaultSchedule, bus_factory=Non
         return IoBoardSimulator(hw, io, faults)
     from teleop.sim_hw.can_device_set import CanDeviceSet
 
-    return CanDeviceSet(hw, io, bus_factory) if bus_factory is not None else CanDeviceSet(hw, io)
+    return CanDeviceSet(hw, io, bus_factory, faults=faults)
 
 
 def _filenos(server) -> list[int]:

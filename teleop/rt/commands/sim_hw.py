@@ -20,6 +20,11 @@ def register(sub) -> None:
     p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
     p.add_argument("--board-port", type=int, default=None, metavar="PORT",
                    help="serve the I/O board on this UDP port instead of hardware.io_board.port (default: the file's)")
+    p.add_argument("--can-interface", default=None, metavar="NAME",
+                   help="put every CAN bus on this python-can interface (teleop_ipc, virtual, socketcan), channel "
+                        "PREFIX + bus name (default: the file's interfaces and channels)")
+    p.add_argument("--can-channel-prefix", default="", metavar="PREFIX",
+                   help="with --can-interface: the channels' prefix (default: none, the channel is the bus name)")
     p.add_argument("--rt-priority", type=int, default=None, metavar="N",
                    help="run under SCHED_FIFO at priority N (1-99) with locked memory, where permitted "
                         "(default: normal scheduling)")
@@ -70,6 +75,12 @@ def run(args) -> int:
             raise ConfigError(f"--board-port {args.board_port}: {args.config} has no [hardware.io_board]")
         board["port"] = args.board_port
     hw = load_hardware_config(args.config, doc)
+    if args.can_interface is not None:
+        if hw.transport != "can":
+            raise ConfigError(f"--can-interface {args.can_interface}: {args.config} has transport {hw.transport!r}")
+        from teleop.drivers.hardware_config import with_can_buses
+
+        hw = with_can_buses(hw, args.can_interface, args.can_channel_prefix)
     if hw.side != args.side:
         raise ConfigError(f"{args.config}: hardware.side = {hw.side!r}, but the command asks for {args.side!r}")
     if args.duration is not None and not args.duration > 0:
