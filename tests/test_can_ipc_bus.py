@@ -113,3 +113,35 @@ def test_frames_cross_processes_and_python_can_tools_can_join(channel, tmp_path)
             if child.poll() is None:
                 child.kill()
                 child.wait()
+
+
+def test_one_thread_may_receive_while_others_send_as_canopen_does(channel):
+    import threading
+
+    with IpcCanBus(channel) as a, IpcCanBus(channel) as b:
+        got, errors = [], []
+
+        def receive():
+            try:
+                while len(got) < 400:
+                    m = a.recv(timeout=5)
+                    if m is None:
+                        return
+                    got.append(m.arbitration_id)
+            except Exception as exc:  # the failure under test
+                errors.append(exc)
+
+        def send(base):
+            for k in range(200):
+                a.send(_msg(base))  # a sends too: its joiner poll races the receiver's
+                b.send(_msg(base + 1))
+
+        rx = threading.Thread(target=receive)
+        rx.start()
+        senders = [threading.Thread(target=send, args=(0x100 * (1 + i),)) for i in range(2)]
+        for t in senders:
+            t.start()
+        for t in senders:
+            t.join()
+        rx.join(10)
+        assert errors == [] and sorted(set(got)) == [0x101, 0x201] and len(got) == 400

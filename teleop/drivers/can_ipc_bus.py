@@ -36,6 +36,7 @@ import re
 import select
 import socket
 import struct
+import threading
 import time
 
 import can
@@ -99,6 +100,9 @@ class IpcCanBus(BusABC):
         self.tx_overruns = 0
         """Frames a peer could not take (its receive buffer was full); that peer lost them."""
         self._closed = False
+        # python-can buses may be sent on from one thread while another receives (canopen's notifier does):
+        # joining and dropping peers is serialised; the frame path itself takes this lock once per call
+        self._lock = threading.Lock()
         directory = os.path.join(base_directory(), channel)
         try:
             os.makedirs(directory, mode=0o700, exist_ok=True)
@@ -160,13 +164,20 @@ class IpcCanBus(BusABC):
             self._add_peer(s)
 
     def _drop_peer(self, s: socket.socket) -> None:
-        self._peers.remove(s)
-        self._ready.unregister(s)
-        s.close()
+        with self._lock:
+            if s in self._peers:
+                self._peers.remove(s)
+                self._ready.unregister(s)
+                s.close()
+
+    def _check_joiners(self) -> None:
+        with self._lock:
+            if self._joiners.poll(0):
+                self._accept_pending()
 
     def _poll_peers(self) -> Message | None:
         """The next frame pending on any peer, or None; fair across peers (round robin)."""
-        peers = self._peers
+        peers = tuple(self._peers)
         n = len(peers)
         for i in range(n):
             k = (self._next_peer + i) % n
@@ -196,16 +207,14 @@ class IpcCanBus(BusABC):
         msg = self._poll_peers()
         if msg is not None:
             return msg, False
-        if self._joiners.poll(0):
-            self._accept_pending()
+        self._check_joiners()
         if timeout is not None and timeout <= 0:
             return None, False
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             wait = None if deadline is None else max(0.0, deadline - time.monotonic())
             self._ready.poll(-1 if wait is None else wait)
-            if self._joiners.poll(0):
-                self._accept_pending()
+            self._check_joiners()
             msg = self._poll_peers()
             if msg is not None:
                 return msg, False
@@ -216,8 +225,7 @@ class IpcCanBus(BusABC):
         """Hand the frame to every other node; never blocks (a full receiver loses it, counted in tx_overruns)."""
         if self._closed:
             raise CanOperationError(f"{self.channel_info} is shut down")
-        if self._joiners.poll(0):
-            self._accept_pending()
+        self._check_joiners()
         data = encode_frame(msg)
         for s in tuple(self._peers):
             try:
@@ -252,9 +260,10 @@ class IpcCanBus(BusABC):
         if self._closed:
             return
         self._closed = True
-        for s in self._peers:
-            s.close()
-        self._peers.clear()
+        with self._lock:
+            for s in self._peers:
+                s.close()
+            self._peers.clear()
         self._listener.close()
         self._ready.close()
         try:
