@@ -49,17 +49,23 @@ class RobotDouble:
         return self.jr3
 
 
+def _channel(backend: str, side: str, tag: int, k: int, name: str) -> str:
+    return f"vcan{k}" if backend == "socketcan" else f"{side}-{tag}-{name}"
+
+
 class Rig:
-    def __init__(self, side: str, faults=()):
+    def __init__(self, side: str, faults=(), backend: str = "virtual"):
         cfg = load_hardware_config(CONFIG / f"{side}_can.toml")
         tag = next(_run)
-        buses = tuple(dataclasses.replace(b, interface="virtual", channel=f"{side}-{tag}-{b.name}") for b in cfg.buses)
+        buses = tuple(dataclasses.replace(b, interface=backend, channel=_channel(backend, side, tag, k, b.name))
+                      for k, b in enumerate(cfg.buses))
+        self.backend = backend
         self.cfg = dataclasses.replace(cfg, buses=buses, faults=tuple(faults))
         self.io = RobotDouble(self.cfg.n_joints)
         self.t_ns = 0
         self.devices = CanDeviceSet(self.cfg, self.io)
         self.host = CanTransport(self.cfg, idle=self._idle)
-        self.spy = {b.name: can.Bus(interface="virtual", channel=b.channel) for b in buses}  # a third node
+        self.spy = {b.name: can.Bus(interface=backend, channel=b.channel) for b in buses}  # a third node
 
     def _idle(self):  # set-up answers come within 10 us of simulated time, before any fault's at_s
         self.t_ns += 10_000
@@ -83,9 +89,21 @@ class Rig:
             b.shutdown()
 
 
-@pytest.fixture(params=["slave", "master"])
-def rig(request):
-    r = Rig(request.param)
+def _vcan_missing() -> str | None:
+    missing = [f"vcan{i}" for i in range(5) if not Path(f"/sys/class/net/vcan{i}").exists()]
+    return f"no {', '.join(missing)} on this machine (create them with scripts/vcan-up.sh)" if missing else None
+
+
+_NO_VCAN = pytest.mark.skipif(_vcan_missing() is not None, reason=str(_vcan_missing()))
+
+
+@pytest.fixture(params=[pytest.param((side, backend), id=f"{side}-{backend}",
+                                     marks=[_NO_VCAN] if backend == "socketcan" else [])
+                        for side in ("slave", "master") for backend in ("virtual", "teleop_ipc", "socketcan")])
+def rig(request, tmp_path, monkeypatch):
+    monkeypatch.setenv("TELEOP_CAN_IPC_DIR", str(tmp_path))
+    side, backend = request.param
+    r = Rig(side, backend=backend)
     r.host.configure()
     yield r
     r.close()
@@ -183,6 +201,8 @@ def test_a_stale_or_unpaired_jr3_half_is_dropped(rig):
                                                    (CAN_ERR_CRTL, bytes([0, CAN_ERR_CRTL_TX_PASSIVE]) + bytes(6),
                                                     "bus_error_passive")])
 def test_bus_off_and_error_passive_are_counted_and_a_fault_of_the_bus(rig, error_id, data, counter):
+    if rig.backend == "socketcan":
+        pytest.skip("on SocketCAN the kernel makes error frames: no node can send one")
     rig.run(2)
     bus = rig.cfg.buses[0].name
     rig.spy[bus].send(can.Message(arbitration_id=error_id, data=data, is_error_frame=True, is_extended_id=False))
