@@ -70,6 +70,7 @@ class CanTransport:
         self._rpdo_msgs = [can.Message(arbitration_id=d.rpdo_id, data=bytes(4), is_extended_id=False)
                            for d in self.drives]
         self._routes: dict[str, dict[int, tuple[Callable, int]]] = {}
+        self._sync_t_ns = 0  # host time of the last SYNC sent
         self._now = [0]  # the time of the read in progress, for the heartbeat handlers
         self._pending: list[DeviceFault] = []  # faults seen in write(), reported by the next read()
         self._drives_on: dict[str, list[int]] = {b.name: [i for i, d in enumerate(self._drive_bus) if d == b.name]
@@ -218,6 +219,8 @@ class CanTransport:
             if j.faults:
                 faults.extend(DeviceFault(j.name, reason) for reason in j.faults)
                 j.faults.clear()
+        # the newest TPDO answers the newest SYNC sent (the TPDO carries no SYNC counter): its host time
+        s.sample_t_ns = self._sync_t_ns
         s.counters = counters
         return s
 
@@ -255,4 +258,5 @@ class CanTransport:
             except can.CanError as exc:
                 self._counters["tx_errors"] += 1
                 self._bus_fault(name, f"send refused: {exc}", self._pending)
+        self._sync_t_ns = t_ns
         self._counters["tx_frames"] += len(self.drives) + len(self.buses) * (2 if heartbeat else 1)
