@@ -173,6 +173,7 @@ class ProcessBoardRig:
         self.io = None
         self.transport = IoBoardTransport(self.hw)
         self.hardware = RobotHardware(self.hw, self.transport, self.model)
+        self._rt = host_realtime()
         self._t0 = time.monotonic_ns()
 
     def begin_cycle(self, t_ns):
@@ -190,8 +191,25 @@ class ProcessBoardRig:
             time.sleep(delay)
 
     def close(self):
-        self.hardware.shutdown()
-        self.sim.close()
+        try:
+            self.hardware.shutdown()
+            self.sim.close()
+        finally:
+            restore_host(self._rt)
+
+
+def host_realtime():
+    """The test's host loop under SCHED_FIFO 50 where permitted (as the node's loop runs), so that this loaded
+    machine does not stall it beyond the devices' watchdogs; restore_host() undoes it."""
+    from teleop.rt.realtime import apply_realtime
+
+    return apply_realtime(priority=50, lock_memory=False, cpus=None)
+
+
+def restore_host(report) -> None:
+    from teleop.rt.realtime import restore_normal_scheduling
+
+    restore_normal_scheduling(report)
 
 
 def hold_gains(rig, stiff: bool):
@@ -330,7 +348,7 @@ class ProcessCanRig:
         os.environ["TELEOP_CAN_IPC_DIR"] = self.env["TELEOP_CAN_IPC_DIR"]
         # this machine is shared: either process can stall for tens of ms; the timeouts are tested in lockstep
         self.hw = dataclasses.replace(with_can_buses(load_hardware_config(path), interface, prefix),
-                                      position_timeout_ms=500, jr3_timeout_ms=500)
+                                      position_timeout_ms=500, jr3_timeout_ms=500, host_heartbeat_timeout_ms=1000)
         self.model, self.q0 = side_model_and_home(self.hw, path)
         self.sim = SimHwChild(side, path, ("--can-interface", interface, "--can-channel-prefix", prefix,
                                            "--rt-priority", "60", *fault_options(faults), *extra),
@@ -338,6 +356,7 @@ class ProcessCanRig:
         self.io = None
         self.transport = CanTransport(self.hw)
         self.hardware = RobotHardware(self.hw, self.transport, self.model)
+        self._rt = host_realtime()
         self._t0 = time.monotonic_ns()
 
     def begin_cycle(self, t_ns):
@@ -359,6 +378,7 @@ class ProcessCanRig:
             self.hardware.shutdown()
         finally:
             self.sim.close()
+            restore_host(self._rt)
             if self._old_dir is None:
                 os.environ.pop("TELEOP_CAN_IPC_DIR", None)
             else:

@@ -44,7 +44,7 @@ class ScriptedTransport:
     def read(self, t_ns, period_ns):
         s = self.sample
         out = RawSample(s.counts.copy(), s.amp_status.copy(), s.joints_fresh.copy(), s.jr3_counts.copy(),
-                        s.jr3_frame_counter, s.jr3_error_word, s.jr3_fresh, list(s.faults), {})
+                        s.jr3_frame_counter, s.jr3_error_word, s.jr3_fresh, list(s.faults), {}, s.sample_t_ns)
         s.faults = []
         return out
 
@@ -161,6 +161,26 @@ def test_an_encoder_jump_is_a_fault_and_does_not_move_the_joint(cfg):
     np.testing.assert_array_equal(r.q_rad, q_before)
     assert h.write(2 * P, P, np.ones(7)) is False
     assert "deactivate" in t.calls
+
+
+def test_a_late_answer_is_judged_by_when_it_was_sampled_not_when_it_arrived(cfg):
+    h, t = _active(cfg)
+    j = cfg.joints[0]
+    per_ms = int(0.9 * j.velocity_limit_rad_s * j.counts_per_joint_rev / (2 * np.pi) * 1e-3)
+    t.sample.sample_t_ns = 0
+    h.read(P, P)
+    # the devices sampled 10 ms later (the host stalled); the answer arrives one read period after the last
+    t.sample.counts = t.sample.counts.copy()
+    t.sample.counts[0] += 10 * per_ms
+    t.sample.sample_t_ns = 10 * P
+    h.read(2 * P, P)
+    assert h.state == HardwareState.ACTIVE
+    # the same step sampled one period after the last is a jump
+    t.sample.counts = t.sample.counts.copy()
+    t.sample.counts[0] += 10 * per_ms
+    t.sample.sample_t_ns = 11 * P
+    h.read(3 * P, P)
+    assert h.error.device == "encoder shoulder_1"
 
 
 def test_a_fast_but_possible_motion_is_no_jump(cfg):

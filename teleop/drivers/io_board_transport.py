@@ -153,6 +153,7 @@ class IoBoardTransport:
             s.counts = newest.counts[self._enc]
             s.amp_status = newest.amp_status[self._amp]
             s.joints_fresh = np.ones(self._n, dtype=bool)
+            s.sample_t_ns = newest.host_time_ns  # the board sampled on the command of that time
             raw = newest.jr3_counts
             self._last_jr3 = raw
             if self._jr3_offset.any():

@@ -112,7 +112,8 @@ class RobotHardware:
         self._lsb = None
         self._unwrapped: np.ndarray | None = None
         self._last_raw = np.zeros(n, dtype=np.int64)
-        self._last_fresh_ns = np.zeros(n, dtype=np.int64)
+        self._last_fresh_ns = np.zeros(n, dtype=np.int64)  # host time of each joint's last new position
+        self._last_sample_ns = np.zeros(n, dtype=np.int64)  # when the devices sampled it (RawSample.sample_t_ns)
         self._last_jr3_ns: int | None = None
         self._dq = np.zeros(n)
         self._velocity_cutoff_hz = float(velocity_cutoff_hz)
@@ -206,7 +207,7 @@ class RobotHardware:
         faults = [f for f in raw.faults if self._first(f)] if raw.faults else []
         fresh = raw.joints_fresh
         if fresh.any():
-            jumps = self._update_joints(t_ns, raw.counts, fresh)
+            jumps = self._update_joints(t_ns, raw.sample_t_ns or t_ns, raw.counts, fresh)
             if jumps:
                 faults.extend(jumps)
         if self._unwrapped is not None and not fresh.all():
@@ -291,7 +292,9 @@ class RobotHardware:
             self.error = fault
             self.state = HardwareState.ERROR
 
-    def _update_joints(self, t_ns: int, counts: np.ndarray, fresh: np.ndarray) -> list[DeviceFault]:
+    def _update_joints(self, t_ns: int, sample_t_ns: int, counts: np.ndarray, fresh: np.ndarray) -> list[DeviceFault]:
+        """t_ns: this read; sample_t_ns: when the devices sampled the positions (host clock), for the elapsed
+        time of the jump check and the velocity; the position timeout runs on t_ns."""
         raw = np.array(counts, dtype=np.int64)  # a copy: a transport may update its sample in place
         if self._unwrapped is None:
             if not fresh.all():
@@ -299,32 +302,35 @@ class RobotHardware:
             self._unwrapped = self.encoder.first_unwrapped(raw)
             self._last_raw = raw.copy()
             self._last_fresh_ns[:] = t_ns
+            self._last_sample_ns[:] = sample_t_ns
             self._q = self._angles()
             return []
         step = raw - self._last_raw
         step += 1 << 31
         step &= 0xFFFFFFFF
         step -= 1 << 31  # the shortest step mod 2^32
-        last = self._last_fresh_ns
-        if fresh.all() and last[0] == last[-1] and t_ns - int(last[0]) == self.cfg.period_ns and \
+        last = self._last_sample_ns
+        if fresh.all() and last[0] == last[-1] and sample_t_ns - int(last[0]) == self.cfg.period_ns and \
                 not (np.abs(step) > self._allowed_one_period).any():
             # the common cycle: every joint fresh one period after the last, no jump; constants precomputed
             self._unwrapped += step
             self._last_raw = raw
-            last[:] = t_ns
+            last[:] = sample_t_ns
+            self._last_fresh_ns[:] = t_ns
             q_prev = self._q
             self._q = q = (self._unwrapped - self.encoder.offset_counts) * self._rad_per_count
             dq = (q - q_prev) * self._velocity_gain_one_period
             dq += self._alpha_one_period * self._dq
             self._dq = dq
             return []
-        elapsed_s = np.maximum(t_ns - last, self.cfg.period_ns) * 1e-9
+        elapsed_s = np.maximum(sample_t_ns - last, self.cfg.period_ns) * 1e-9
         allowed = np.maximum(JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * elapsed_s, JUMP_MIN_COUNTS)
         jump = fresh & (np.abs(step) > allowed)
         ok = fresh & ~jump
         self._unwrapped = self._unwrapped + np.where(ok, step, 0)
         self._last_raw = np.where(ok, raw, self._last_raw)
-        self._last_fresh_ns = np.where(ok, t_ns, last)
+        self._last_sample_ns = np.where(ok, sample_t_ns, last)
+        self._last_fresh_ns = np.where(ok, t_ns, self._last_fresh_ns)
         q_prev = self._q
         self._q = self._angles()
         # velocity: the difference over the time since each joint's last reading through a first-order low-pass

@@ -53,6 +53,9 @@ class RawSample:
     jr3_fresh: True when a new, complete (paired) JR3 sample arrived this cycle.
     faults: the faults first seen this cycle (a persisting fault is reported once).
     counters: running totals since configure(): dropped frames or datagrams by reason, bus errors, ...
+    sample_t_ns: the host time [ns] of the request the positions answer (the SYNC or command datagram that
+        made the devices sample them), 0 when unknown; the encoder plausibility check measures the time
+        between two positions with it, so a late answer is not mistaken for a jump.
     """
 
     counts: np.ndarray
@@ -64,6 +67,7 @@ class RawSample:
     jr3_fresh: bool = False
     faults: list[DeviceFault] = field(default_factory=list)
     counters: dict[str, int] = field(default_factory=dict)
+    sample_t_ns: int = 0
 
     @classmethod
     def empty(cls, n_joints: int) -> RawSample:
