@@ -136,9 +136,9 @@ def test_bad_datagrams_from_the_board_are_dropped_counted_and_never_move_a_joint
 
 
 def test_a_fault_injected_by_option_into_the_sim_hw_process_reaches_the_error_state(rig_factory):
-    rig = rig_factory("process", "slave", extra=("--fault", "amplifier_fault,target=wrist_1,at_s=1.0"))
+    rig = rig_factory("process", "slave", extra=("--fault", "amplifier_fault,target=wrist_1,at_s=2.5"))
     bring_up(rig)
-    readings = run_cycles(rig, 3000, start=1, stop_on_error=True)
+    readings = run_cycles(rig, 6000, start=rig.k0, stop_on_error=True)  # the fault comes 2.5 s after sim-hw starts
     assert readings[-1].state.value == "error"
     assert rig.hardware.error.device == "io_board amplifier 4 (wrist_1)"
     assert rig.hardware.error.reason == "amplifier fault"
