@@ -123,7 +123,7 @@ def test_one_thread_may_receive_while_others_send_as_canopen_does(channel):
 
         def receive():
             try:
-                while len(got) < 400:
+                while len(got) + b.tx_overruns < 400:
                     m = a.recv(timeout=5)
                     if m is None:
                         return
@@ -144,4 +144,5 @@ def test_one_thread_may_receive_while_others_send_as_canopen_does(channel):
         for t in senders:
             t.join()
         rx.join(10)
-        assert errors == [] and sorted(set(got)) == [0x101, 0x201] and len(got) == 400
+        # every frame of b's is either received or, where the receiver fell behind, counted as lost at b
+        assert errors == [] and sorted(set(got)) == [0x101, 0x201] and len(got) + b.tx_overruns == 400

@@ -52,6 +52,7 @@ _FLAG_FD = 0x08
 _FLAG_BRS = 0x10
 _FLAG_ESI = 0x20
 _MAX_DATAGRAM = _HEADER.size + 64
+_SEND_BUFFER_BYTES = 4 << 20  # capped by net.core.wmem_max (doubled by the kernel)
 _CHANNEL_RE = re.compile(r"[A-Za-z0-9_.-]{1,40}")
 _counter = 0
 
@@ -149,6 +150,9 @@ class IpcCanBus(BusABC):
         self._add_peer(s)
 
     def _add_peer(self, s: socket.socket) -> None:
+        # the send buffer bounds how many frames a peer that does not read may fall behind before it loses
+        # them (~1 kB of kernel memory per frame): as large as the kernel allows without privileges
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, _SEND_BUFFER_BYTES)
         self._peers.append(s)
         self._ready.register(s, select.EPOLLIN)
 
