@@ -68,12 +68,100 @@ class _BoardBackend:
         self.log = self.child.stderr_text.strip()
 
 
-BACKENDS = {"io_board": _BoardBackend}
+def _can_config(side: str, hw_dir: Path, interface: str, prefix: str):
+    from teleop.drivers.hardware_config import with_can_buses
+
+    path = hw_dir / f"{side}_can.toml"
+    hw = with_can_buses(load_hardware_config(path), interface, prefix)
+    # a shared machine can stall either process for tens of ms: longer supervision keeps the bench running
+    return path, dataclasses.replace(hw, position_timeout_ms=500, jr3_timeout_ms=500, host_heartbeat_timeout_ms=1000)
+
+
+class _CanProcessBackend:
+    """The CAN transport against `teleop sim-hw` in its own process (drives and JR3 bridge on every bus)."""
+
+    interface = "teleop_ipc"
+    prefix = "bench-"
+
+    def __init__(self, side: str, hw_dir: Path):
+        import tempfile
+
+        from teleop.drivers.can_transport import CanTransport
+        from teleop.rt.sim_hw_child import SimHwChild
+
+        self._dir = tempfile.TemporaryDirectory(prefix="teleop-bench-can-")
+        self._old = os.environ.get("TELEOP_CAN_IPC_DIR")
+        os.environ["TELEOP_CAN_IPC_DIR"] = self._dir.name  # this run's buses meet no other's
+        self.path, self.hw = _can_config(side, hw_dir, self.interface, self.prefix)
+        self.child = SimHwChild(side, self.path, ("--can-interface", self.interface, "--can-channel-prefix",
+                                                  self.prefix, "--rt-priority", str(SIM_RT_PRIORITY)))
+        self.transport = CanTransport(self.hw)
+
+    def step(self, t_ns: int) -> None:
+        pass
+
+    def frames(self) -> int:
+        c = self.transport._counters
+        return c["tx_frames"] + c["rx_frames"]
+
+    def close(self) -> None:
+        self.transport.close()
+        self.child.close()
+        self.log = self.child.stderr_text.strip()
+        if self._old is None:
+            os.environ.pop("TELEOP_CAN_IPC_DIR", None)
+        else:
+            os.environ["TELEOP_CAN_IPC_DIR"] = self._old
+        self._dir.cleanup()
+
+
+class _SocketcanBackend(_CanProcessBackend):
+    """The same on SocketCAN vcan0-vcan4 (bus canN on vcanN)."""
+
+    interface = "socketcan"
+    prefix = "v"
+
+
+class _VirtualBackend:
+    """The CAN transport and the simulated devices in this process on python-can's `virtual` bus; the devices
+    answer between the host's cycles (their time is not timed)."""
+
+    def __init__(self, side: str, hw_dir: Path):
+        from teleop.drivers.can_transport import CanTransport
+        from teleop.sim_hw.can_device_set import CanDeviceSet
+        from teleop.sim_hw.plant_io import PlantRobotIO
+
+        self.path, self.hw = _can_config(side, hw_dir, "virtual", f"bench{os.getpid()}-")
+        model, q0 = side_model_and_home(self.hw, self.path)
+        self.io = PlantRobotIO(self.hw, model, q0)
+        self.devices = CanDeviceSet(self.hw, self.io)
+        self._t = time.monotonic_ns()
+        self.transport = CanTransport(self.hw, idle=lambda: self.devices.step(self._t))
+
+    def step(self, t_ns: int) -> None:
+        self._t = t_ns
+        self.io.step(t_ns)
+        self.devices.step(t_ns)
+
+    def frames(self) -> int:
+        c = self.transport._counters
+        return c["tx_frames"] + c["rx_frames"]
+
+    def close(self) -> None:
+        self.transport.close()
+        self.devices.close()
+
+
+BACKENDS = {"io_board": _BoardBackend, "teleop_ipc": _CanProcessBackend, "virtual": _VirtualBackend,
+            "socketcan": _SocketcanBackend}
 
 
 def available_backends() -> dict[str, str]:
     """Every backend name -> '' when it can run here, else why not."""
     out = {name: "" for name in BACKENDS}
+    missing = [f"vcan{i}" for i in range(5) if not Path(f"/sys/class/net/vcan{i}").exists()]
+    if missing:
+        out["socketcan"] = f"{', '.join(missing)} do not exist (sudo scripts/vcan-up.sh creates them)"
     return out
 
 
@@ -97,8 +185,14 @@ def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=
         hw = RobotHardware(backend.hw, backend.transport, model)
         hw.configure()
         period = backend.hw.period_ns
-        t = time.monotonic_ns()
-        r = hw.read(t, period)
+        for _ in range(100):  # cycles with the amplifiers off until every joint has a position
+            t = time.monotonic_ns()
+            backend.step(t)
+            r = hw.read(t, period)
+            if r.joints_fresh.all():
+                break
+            hw.write(t, period, np.zeros(hw.n))
+            time.sleep(period * 1e-9)
         hw.activate()
         target = r.q_rad.copy()
         kp, kd = _hold_gains(model, target)
