@@ -10,11 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import select
-import signal
 import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -31,7 +27,6 @@ from teleop.sim_hw.plant_io import PlantRobotIO
 ROOT = Path(__file__).resolve().parents[1]
 HW_DIR = ROOT / "config" / "hardware"
 P = 1_000_000
-TEOLEOP = [sys.executable, "-m", "teleop.rt.cli"]
 
 
 def hardware_table(side: str, transport: str, faults=(), **hardware) -> tuple[Path, dict]:
@@ -121,40 +116,6 @@ def write_hardware_file(tmp_path: Path, doc: dict) -> Path:
     return path
 
 
-class SimHwProcess:
-    """`teleop sim-hw SIDE --config FILE` as a child process: started, waited for its ready line, stopped."""
-
-    def __init__(self, side: str, config: Path, extra=(), timeout_s: float = 30.0):
-        self.proc = subprocess.Popen([*TEOLEOP, "sim-hw", side, "--config", str(config), "--json", *extra],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
-        deadline = time.monotonic() + timeout_s
-        line = ""
-        while time.monotonic() < deadline:
-            r, _, _ = select.select([self.proc.stdout], [], [], 0.2)
-            if r:
-                line = self.proc.stdout.readline()
-                break
-            if self.proc.poll() is not None:
-                break
-        if not line:
-            self.close()
-            raise RuntimeError(f"sim-hw did not get ready: {self.proc.stderr.read() if self.proc.stderr else ''}")
-        self.ready = json.loads(line)
-
-    def close(self) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        for f in (self.proc.stdout, self.proc.stderr):
-            if f is not None:
-                f.close()
-        return self.proc.returncode
-
-
 class ProcessBoardRig:
     """RobotHardware over loopback UDP against `teleop sim-hw` (the board simulator in its own process)."""
 
@@ -169,7 +130,9 @@ class ProcessBoardRig:
         self.hw = load_hardware_config(cfg_path)
         self.model, self.q0 = side_model_and_home(self.hw, cfg_path)
         # the simulated board under SCHED_FIFO (where permitted): on a loaded machine a normal process lags
-        self.sim = SimHwProcess(side, cfg_path, ("--rt-priority", "60", *extra))
+        from teleop.rt.sim_hw_child import SimHwChild
+
+        self.sim = SimHwChild(side, cfg_path, ("--rt-priority", "60", *extra), cwd=ROOT)
         self.io = None
         self.transport = IoBoardTransport(self.hw)
         self.hardware = RobotHardware(self.hw, self.transport, self.model)

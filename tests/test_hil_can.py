@@ -111,3 +111,25 @@ def test_lost_frames_are_counted_and_the_joints_still_hold(make_rig):
     assert rig.devices.frames_dropped > 0 and stale > 0
     assert not all(x.jr3_fresh for x in readings)  # a lost JR3 half leaves that cycle without a sample
     np.testing.assert_allclose(r.q_rad, q0, atol=0.01)
+
+
+@pytest.mark.parametrize("kind", ["io_board", "virtual"])
+def test_zeroing_the_jr3_keeps_removing_only_the_change_of_the_tools_weight(make_rig, kind):
+    from hil_rigs import LockstepBoardRig
+
+    rig = LockstepBoardRig("slave") if kind == "io_board" else make_rig("virtual", "slave")
+    try:
+        q0 = bring_up(rig)
+        r = run_cycles(rig, 50, start=rig.k0)[-1]
+        assert np.linalg.norm(r.wrench_raw_sensor[:3]) > 3.0  # the tool's weight, 0.35 kg
+        rig.hardware.zero_jr3()
+        r = run_cycles(rig, 20, start=rig.k0 + 50)[-1]
+        assert np.linalg.norm(r.wrench_raw_sensor[:3]) < 0.3  # the weight at this pose is now the zero
+        target = q0 + np.array([0.0, 0.0, 0.0, 0.0, 0.6, 0.6, 0.0])  # tilt the wrist: the weight turns
+        r = run_cycles(rig, 1500, target, start=rig.k0 + 70)[-1]
+        assert np.max(np.abs(r.q_rad - target)) < 0.01
+        assert np.linalg.norm(r.wrench_raw_sensor[:3]) > 1.0  # the raw reading sees the weight's change
+        assert np.linalg.norm(r.wrench_sensor[:3]) < 0.3  # compensation removes exactly that change
+    finally:
+        if kind == "io_board":
+            rig.close()
