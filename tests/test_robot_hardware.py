@@ -169,16 +169,16 @@ def test_a_late_answer_is_judged_by_when_it_was_sampled_not_when_it_arrived(cfg)
     per_ms = int(0.9 * j.velocity_limit_rad_s * j.counts_per_joint_rev / (2 * np.pi) * 1e-3)
     t.sample.sample_t_ns = 0
     h.read(P, P)
-    # the devices sampled 10 ms later (the host stalled); the answer arrives one read period after the last
+    # the devices sampled 100 ms later (the host stalled); the answer arrives one read period after the last
     t.sample.counts = t.sample.counts.copy()
-    t.sample.counts[0] += 10 * per_ms
-    t.sample.sample_t_ns = 10 * P
+    t.sample.counts[0] += 100 * per_ms
+    t.sample.sample_t_ns = 100 * P
     h.read(2 * P, P)
     assert h.state == HardwareState.ACTIVE
     # the same step sampled one period after the last is a jump
     t.sample.counts = t.sample.counts.copy()
-    t.sample.counts[0] += 10 * per_ms
-    t.sample.sample_t_ns = 11 * P
+    t.sample.counts[0] += 100 * per_ms
+    t.sample.sample_t_ns = 101 * P
     h.read(3 * P, P)
     assert h.error.device == "encoder shoulder_1"
 

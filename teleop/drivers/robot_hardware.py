@@ -11,8 +11,8 @@ board, as hardware.transport says. Lifecycle as ros2_control defines it, physica
 
 Hot path (real-time safe: no allocation beyond small arrays, no blocking, never raises on bad wire data):
 - read(t_ns, period_ns) -> HardwareReading: encoders unwrapped (encoder_codec) with offset and direction,
-  steps larger than the joint can move in the elapsed time (JUMP_FACTOR x its velocity limit) refused as an
-  encoder fault; velocity from the difference over the time since the joint's last fresh reading, low-passed
+  steps larger than the joint can move in the time between the two samples (JUMP_FACTOR x its velocity limit,
+  over that time + JUMP_SLACK_S) refused as an encoder fault; velocity from the difference over the time since the joint's last fresh reading, low-passed
   (velocity_cutoff_hz), held while no reading comes; the JR3 counts through the full scales read from the
   device, the 6x6 calibration matrix and the tool's gravity removed (with a model: the sensor's orientation
   from the measured joints); the amplifiers' status.
@@ -43,7 +43,10 @@ from teleop.errors import HardwareError
 JUMP_FACTOR = 4.0
 """An encoder step beyond this many times the joint's velocity limit over the elapsed time is not motion."""
 JUMP_MIN_COUNTS = 64
-"""Steps up to this many counts are never called a jump (quantisation, a count of noise, a late sample)."""
+"""Steps up to this many counts are never called a jump (quantisation, a count of noise)."""
+JUMP_SLACK_S = 0.010
+"""Added to the time between two samples: the devices' own timing jitter (a simulator catching up, a drive
+sampling late) must not read as a jump; a real glitch (a bit error, a lost counter) is far larger."""
 
 _AMP_FAULT_BITS = ((AMP_FAULT, "amplifier fault"), (AMP_OVER_CURRENT, "over-current"),
                    (AMP_WATCHDOG, "watchdog disabled the amplifier (no valid command in time)"))
@@ -120,7 +123,7 @@ class RobotHardware:
         # the common cycle's constants: one period since every joint's last reading
         self._rad_per_count = self._direction * self.encoder.resolution_rad
         self._allowed_one_period = np.maximum(
-            JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * self.period_s, JUMP_MIN_COUNTS)
+            JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * (self.period_s + JUMP_SLACK_S), JUMP_MIN_COUNTS)
         a = float(np.exp(-2.0 * np.pi * self._velocity_cutoff_hz * self.period_s))
         self._alpha_one_period = a
         self._velocity_gain_one_period = (1.0 - a) / self.period_s
@@ -324,7 +327,8 @@ class RobotHardware:
             self._dq = dq
             return []
         elapsed_s = np.maximum(sample_t_ns - last, self.cfg.period_ns) * 1e-9
-        allowed = np.maximum(JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * elapsed_s, JUMP_MIN_COUNTS)
+        allowed = np.maximum(JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * (elapsed_s + JUMP_SLACK_S),
+                             JUMP_MIN_COUNTS)
         jump = fresh & (np.abs(step) > allowed)
         ok = fresh & ~jump
         self._unwrapped = self._unwrapped + np.where(ok, step, 0)
