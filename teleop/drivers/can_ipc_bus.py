@@ -45,10 +45,10 @@ from can import BusABC, CanInitializationError, CanOperationError, Message
 INTERFACE_NAME = "teleop_ipc"
 
 _HEADER = struct.Struct("<IBB")  # arbitration id, flags, dlc
-_FLAG_EXTENDED = 0x01
-_FLAG_REMOTE = 0x02
-_FLAG_ERROR = 0x04
-_FLAG_FD = 0x08
+FLAG_EXTENDED = _FLAG_EXTENDED = 0x01
+FLAG_REMOTE = _FLAG_REMOTE = 0x02
+FLAG_ERROR = _FLAG_ERROR = 0x04
+FLAG_FD = _FLAG_FD = 0x08
 _FLAG_BRS = 0x10
 _FLAG_ESI = 0x20
 _MAX_DATAGRAM = _HEADER.size + 64
@@ -181,6 +181,30 @@ class IpcCanBus(BusABC):
 
     def _poll_peers(self) -> Message | None:
         """The next frame pending on any peer, or None; fair across peers (round robin)."""
+        while True:
+            data = self._poll_wire()
+            if data is None:
+                return None
+            try:
+                return decode_frame(data, self.channel, time.time())
+            except struct.error:
+                continue  # not a frame of ours: the peer is not speaking this protocol
+
+    def _poll_wire(self) -> bytes | None:
+        """The wire bytes of the next frame pending on any peer, or None; fair across peers (round robin)."""
+        if len(self._peers) == 1:  # the common case, a host and its simulator: no round robin to keep
+            s = self._peers[0]
+            try:
+                data = s.recv(_MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return None
+            except OSError:
+                self._drop_peer(s)
+                return None
+            if not data:
+                self._drop_peer(s)
+                return None
+            return data
         peers = tuple(self._peers)
         n = len(peers)
         for i in range(n):
@@ -192,15 +216,12 @@ class IpcCanBus(BusABC):
                 continue
             except OSError:
                 self._drop_peer(s)
-                return self._poll_peers()
+                return self._poll_wire()
             if not data:  # the peer closed its end
                 self._drop_peer(s)
-                return self._poll_peers()
+                return self._poll_wire()
             self._next_peer = k
-            try:
-                return decode_frame(data, self.channel, time.time())
-            except struct.error:
-                continue  # not a frame of ours: the peer is not speaking this protocol
+            return data
         return None
 
     def _recv_internal(self, timeout: float | None):
@@ -244,6 +265,46 @@ class IpcCanBus(BusABC):
                           bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator,
                           dlc=msg.dlc, data=bytes(msg.data), channel=self.channel, is_rx=False)
             self._own.append(own)
+
+    # --- the real-time fast path: the same frames, without can.Message objects ----------------------------
+
+    def recv_raw(self) -> tuple[int, int, bytes] | None:
+        """The next pending frame as (arbitration id, FLAG_* bits, data), or None at once (never waits).
+
+        The frames recv() would return, in the same order, but not filtered by can_filters: for a real-time
+        reader that dispatches on the id itself (the HAL's CAN transport). A python-can can.Message costs
+        ~2 us to build and check; this path does not build one.
+        """
+        if self._own:
+            m = self._own.popleft()
+            return m.arbitration_id, encode_frame(m)[4], bytes(m.data)
+        while True:
+            data = self._poll_wire()
+            if data is None:
+                self._check_joiners()
+                return None
+            if len(data) >= _HEADER.size:
+                arbitration_id, flags, _ = _HEADER.unpack_from(data)
+                return arbitration_id, flags, data[_HEADER.size:]
+
+    def send_raw(self, arbitration_id: int, data: bytes) -> None:
+        """Send a classic data frame with an 11-bit id (what send() does for such a can.Message, without one).
+
+        Nodes that joined are taken in by recv_raw() when it finds nothing pending (once per drain), not here:
+        a fast-path user drains its bus every cycle."""
+        if self._closed:
+            raise CanOperationError(f"{self.channel_info} is shut down")
+        wire = _HEADER.pack(arbitration_id, 0, len(data)) + data
+        for s in tuple(self._peers):
+            try:
+                s.send(wire)
+            except (BlockingIOError, InterruptedError):
+                self.tx_overruns += 1
+            except OSError:
+                self._drop_peer(s)
+        if self._receive_own:
+            self._own.append(Message(timestamp=time.time(), arbitration_id=arbitration_id, is_extended_id=False,
+                                     data=data, channel=self.channel, is_rx=False))
 
     @property
     def peer_count(self) -> int:

@@ -25,6 +25,7 @@ import numpy as np
 
 from teleop.drivers import can_setup
 from teleop.drivers import cia402_codec as co
+from teleop.drivers.can_frames import FLAG_ERROR, FLAG_REMOTE, frame_reader, frame_sender
 from teleop.drivers.cia402_drive import Cia402Drive
 from teleop.drivers.hardware_config import BusConfig, HardwareConfig
 from teleop.drivers.jr3_can_bridge import Jr3CanBridge
@@ -37,9 +38,8 @@ CAN_ERR_BUSOFF = 0x040
 CAN_ERR_CRTL_RX_PASSIVE = 0x10
 CAN_ERR_CRTL_TX_PASSIVE = 0x20
 
-_SYNC = can.Message(arbitration_id=co.COB_SYNC, data=b"", is_extended_id=False)
-_HOST_HEARTBEAT = can.Message(arbitration_id=co.COB_HEARTBEAT + co.HOST_NODE_ID,
-                              data=co.HEARTBEAT.pack(co.HB_OPERATIONAL), is_extended_id=False)
+_HOST_HEARTBEAT_ID = co.COB_HEARTBEAT + co.HOST_NODE_ID
+_HOST_HEARTBEAT_DATA = co.HEARTBEAT.pack(co.HB_OPERATIONAL)
 
 
 class CanTransport:
@@ -63,12 +63,13 @@ class CanTransport:
         self._enable = False
         self._sample = RawSample.empty(len(self.drives))
         self._counters = {k: 0 for k in ("unknown_id", "bad_length", "remote_frame", "error_frames",
-                                         "bus_error_passive", "bus_off", "tx_errors", "jr3_unpaired",
+                                         "bus_error_passive", "bus_off", "tx_errors", "rx_errors", "jr3_unpaired",
                                          "jr3_stale", "tx_frames", "rx_frames")}
         self._bus_faulted: set[str] = set()
         self._next_host_heartbeat_ns: int | None = None
-        self._rpdo_msgs = [can.Message(arbitration_id=d.rpdo_id, data=bytes(4), is_extended_id=False)
-                           for d in self.drives]
+        self._rpdo_payloads = [bytes(4)] * len(self.drives)
+        self._next_frame: dict[str, Callable] = {}
+        self._send_frame: dict[str, Callable] = {}
         self._routes: dict[str, dict[int, tuple[Callable, int]]] = {}
         self._sync_t_ns = 0  # host time of the last SYNC sent
         self._now = [0]  # the time of the read in progress, for the heartbeat handlers
@@ -100,9 +101,12 @@ class CanTransport:
         self._build_routes()
 
     def _build_routes(self) -> None:
-        """id -> (handler, payload length) per bus: one dict lookup per received frame."""
-        for name in self.buses:
+        """id -> (handler, payload length) per bus: one dict lookup per received frame; frames read and
+        written as tuples (can_frames.py: without can.Message objects where the bus allows)."""
+        for name, bus in self.buses.items():
             self._routes[name] = {}
+            self._next_frame[name] = frame_reader(bus)
+            self._send_frame[name] = frame_sender(bus)
         for i, (drive, bus) in enumerate(zip(self.drives, self._drive_bus)):
             r = self._routes[bus]
             r[drive.tpdo_id] = (self._tpdo(i), co.TPDO1.size)
@@ -171,31 +175,35 @@ class CanTransport:
             self.jr3.fresh = False
         for name, bus in self.buses.items():
             routes = self._routes[name]
+            next_frame = self._next_frame[name]
             while True:
                 try:
-                    msg = bus.recv(timeout=0)
+                    frame = next_frame()
                 except can.CanError as exc:
-                    counters["tx_errors"] += 1
+                    counters["rx_errors"] += 1
                     self._bus_fault(name, f"receive failed: {exc}", faults)
                     break
-                if msg is None:
+                if frame is None:
                     break
                 counters["rx_frames"] += 1
-                if msg.is_error_frame:
-                    self._error_frame(name, msg, faults)
+                cid, flags, data = frame
+                if flags:
+                    if flags & FLAG_ERROR:
+                        self._error_frame(name, cid, data, faults)
+                    elif flags & FLAG_REMOTE:
+                        counters["remote_frame"] += 1
+                    else:  # extended id or CAN FD: nothing of ours
+                        counters["unknown_id"] += 1
                     continue
-                if msg.is_remote_frame:
-                    counters["remote_frame"] += 1
-                    continue
-                route = routes.get(msg.arbitration_id)
-                if route is None or msg.is_extended_id:
+                route = routes.get(cid)
+                if route is None:
                     counters["unknown_id"] += 1
                     continue
                 handler, size = route
-                if size is not None and msg.dlc != size:
+                if size is not None and len(data) != size:
                     counters["bad_length"] += 1
                     continue
-                handler(bytes(msg.data))
+                handler(data)
         for i, d in enumerate(self.drives):
             d.supervise(t_ns)
             if d.fresh:
@@ -224,14 +232,14 @@ class CanTransport:
         s.counters = counters
         return s
 
-    def _error_frame(self, bus: str, msg: can.Message, faults: list[DeviceFault]) -> None:
+    def _error_frame(self, bus: str, error_class: int, data: bytes, faults: list[DeviceFault]) -> None:
         c = self._counters
         c["error_frames"] += 1
-        if msg.arbitration_id & CAN_ERR_BUSOFF:
+        if error_class & CAN_ERR_BUSOFF:
             c["bus_off"] += 1
             self._bus_fault(bus, "bus off (error frame)", faults)
-        elif (msg.arbitration_id & CAN_ERR_CRTL and len(msg.data) > 1
-              and msg.data[1] & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE)):
+        elif (error_class & CAN_ERR_CRTL and len(data) > 1
+              and data[1] & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE)):
             c["bus_error_passive"] += 1
             self._bus_fault(bus, "error passive (error frame)", faults)
 
@@ -242,19 +250,20 @@ class CanTransport:
 
     def write(self, t_ns: int, period_ns: int, enable: bool, current_a: np.ndarray) -> None:
         on = enable and self._enable
-        msgs = self._rpdo_msgs
+        payloads = self._rpdo_payloads
         for i, d in enumerate(self.drives):
-            msgs[i].data = bytearray(d.rpdo(on, float(current_a[i])))
+            payloads[i] = d.rpdo(on, float(current_a[i]))
         heartbeat = self._next_host_heartbeat_ns is None or t_ns >= self._next_host_heartbeat_ns
         if heartbeat:
             self._next_host_heartbeat_ns = t_ns + self.cfg.host_heartbeat_ms * 1_000_000
         for name, bus in self.buses.items():
+            send = self._send_frame[name]
             try:
                 for i in self._drives_on[name]:
-                    bus.send(msgs[i])
-                bus.send(_SYNC)
+                    send(self.drives[i].rpdo_id, payloads[i])
+                send(co.COB_SYNC, b"")
                 if heartbeat:
-                    bus.send(_HOST_HEARTBEAT)
+                    send(_HOST_HEARTBEAT_ID, _HOST_HEARTBEAT_DATA)
             except can.CanError as exc:
                 self._counters["tx_errors"] += 1
                 self._bus_fault(name, f"send refused: {exc}", self._pending)

@@ -7,7 +7,8 @@ frames (7 TPDOs, JR3 FORCES and MOMENTS), as a drive bus of the slave does. Two 
   timeout): the latency a 1 kHz cycle needs well below 1 ms, so that the answers to SYNC k are there for the
   read of cycle k+1;
 - `read_write_us`: what the HAL pays inside its cycle, paced at 1 kHz: drain every bus without blocking (the
-  answers to the previous SYNC, already arrived), then send the 8 frames per bus. `frames_lost` counts answers
+  answers to the previous SYNC, already arrived), then send the 8 frames per bus, through the HAL's own path
+  (drivers/can_frames.py: recv_raw/send_raw where the bus has them, else python-can's recv/send). `frames_lost` counts answers
   missing at the next read.
 
 The echo process waits in one select over every bus's fileno(), as a device simulator can. Run:
@@ -42,8 +43,13 @@ def channels_for(interface: str, buses: int) -> list[dict]:
     return [{"interface": interface, "channel": f"bench-{tag}-{i}"} for i in range(buses)]
 
 
-def _echo(bus_kwargs: list[dict], ready, stop) -> None:
+def _echo(bus_kwargs: list[dict], ready, stop, rt_priority: int | None = None) -> None:
     import can
+
+    if rt_priority is not None:
+        from teleop.rt.realtime import apply_realtime
+
+        apply_realtime(priority=rt_priority, lock_memory=False)
 
     buses = [can.Bus(**kw) for kw in bus_kwargs]
     answers = [can.Message(arbitration_id=0x181 + k, data=bytes(6 if k < RPDOS_PER_BUS else 8), is_extended_id=False)
@@ -65,16 +71,23 @@ def _echo(bus_kwargs: list[dict], ready, stop) -> None:
             bus.shutdown()
 
 
-def run(interface: str = "teleop_ipc", buses: int = 3, cycles: int = 2000) -> dict:
-    """Both figures (module docstring) for `buses` buses of `interface`; times in microseconds."""
+def run(interface: str = "teleop_ipc", buses: int = 3, cycles: int = 2000, rt_priority: int | None = None) -> dict:
+    """Both figures (module docstring) for `buses` buses of `interface`; times in microseconds.
+
+    rt_priority: SCHED_FIFO priority of the host (the echo 10 below it), or None for normal scheduling; a
+    missing privilege is reported in `realtime_warnings`."""
     import can
+
+    from teleop.rt.realtime import apply_realtime, restore_normal_scheduling
 
     kwargs = channels_for(interface, buses)
     ctx = multiprocessing.get_context("spawn")
     ready, stop = ctx.Event(), ctx.Event()
     host = [can.Bus(**kw) for kw in kwargs]  # the host joins first: the echo's connections reach it
-    echo = ctx.Process(target=_echo, args=(kwargs, ready, stop), daemon=True)
+    echo_priority = None if rt_priority is None else max(1, rt_priority - 10)
+    echo = ctx.Process(target=_echo, args=(kwargs, ready, stop, echo_priority), daemon=True)
     echo.start()
+    rt = apply_realtime(priority=rt_priority, lock_memory=False) if rt_priority is not None else None
     try:
         if not ready.wait(30):
             raise RuntimeError("the echo process did not start")
@@ -106,6 +119,11 @@ def run(interface: str = "teleop_ipc", buses: int = 3, cycles: int = 2000) -> di
             while bus.recv(timeout=0) is not None:
                 pass
 
+        from teleop.drivers.can_frames import frame_reader, frame_sender
+
+        readers = [frame_reader(bus) for bus in host]
+        senders = [frame_sender(bus) for bus in host]
+        raw_frames = [(f.arbitration_id, bytes(f.data)) for f in frames]
         read_write = np.empty(cycles)
         read_write_cpu = np.empty(cycles)
         lost = 0
@@ -117,17 +135,17 @@ def run(interface: str = "teleop_ipc", buses: int = 3, cycles: int = 2000) -> di
             deadline += period_ns
             t0 = time.perf_counter_ns()
             c0 = time.thread_time_ns()
-            for bus in host:
+            for next_frame in readers:
                 got = 0
-                msg = bus.recv(timeout=0)
-                while msg is not None:
-                    got += answer(msg)
-                    msg = bus.recv(timeout=0)
+                frame = next_frame()
+                while frame is not None:
+                    got += not (own and frame[0] in sent_ids)
+                    frame = next_frame()
                 if c > 0:
                     lost += max(0, ANSWERS_PER_SYNC - got)
-            for bus in host:
-                for f in frames:
-                    bus.send(f)
+            for send in senders:
+                for cid, data in raw_frames:
+                    send(cid, data)
             if c > 0:
                 read_write[c - 1] = (time.perf_counter_ns() - t0) / 1e3
                 read_write_cpu[c - 1] = (time.thread_time_ns() - c0) / 1e3
@@ -139,6 +157,8 @@ def run(interface: str = "teleop_ipc", buses: int = 3, cycles: int = 2000) -> di
             echo.join()
         for bus in host:
             bus.shutdown()
+        if rt is not None:
+            restore_normal_scheduling(rt)
     return {
         "interface": interface, "buses": buses, "cycles": cycles,
         "frames_per_cycle": buses * (len(frames) + ANSWERS_PER_SYNC),
@@ -147,7 +167,9 @@ def run(interface: str = "teleop_ipc", buses: int = 3, cycles: int = 2000) -> di
         "read_write_us_p50": float(np.percentile(read_write, 50)),
         "read_write_us_p99": float(np.percentile(read_write, 99)),
         "read_write_cpu_us_p50": float(np.percentile(read_write_cpu, 50)),
-        "frames_lost": int(lost),
+        "answers_late": int(lost),
+        "rt_priority": rt.fifo_priority if rt is not None else None,
+        "realtime_warnings": rt.warnings if rt is not None else [],
         **per_frame_costs(interface),
     }
 
@@ -183,10 +205,23 @@ def per_frame_costs(interface: str, frames: int = 150, repeats: int = 20) -> dic
             while a.recv(0) is not None:  # udp_multicast: the sender's own copies
                 pass
         med = np.median(costs, axis=0) / frames / 1e3
+        raw = {}
+        if hasattr(a, "recv_raw"):
+            for r in range(repeats):
+                t0 = time.perf_counter_ns()
+                for _ in range(frames):
+                    a.send_raw(0x201, b"\0\0\0\0")
+                t1 = time.perf_counter_ns()
+                for _ in range(frames):
+                    b.recv_raw()
+                t2 = time.perf_counter_ns()
+                costs[r, :2] = (t1 - t0, t2 - t1)
+            med_raw = np.median(costs[:, :2], axis=0) / frames / 1e3
+            raw = {"send_raw_us": float(med_raw[0]), "recv_raw_us": float(med_raw[1])}
     finally:
         a.shutdown()
         b.shutdown()
-    return {"send_us": float(med[0]), "recv_us": float(med[1]), "recv_empty_us": float(med[2])}
+    return {"send_us": float(med[0]), "recv_us": float(med[1]), "recv_empty_us": float(med[2]), **raw}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -195,20 +230,24 @@ def main(argv: list[str] | None = None) -> int:
                    help="python-can interface: teleop_ipc, udp_multicast, socketcan (vcan0..) (default teleop_ipc)")
     p.add_argument("--buses", type=int, default=3, choices=range(1, 6), metavar="1-5", help="buses (default 3)")
     p.add_argument("--cycles", type=int, default=2000, help="cycles per figure, >= 100 (default 2000)")
+    p.add_argument("--rt-priority", type=int, default=None, choices=range(11, 100), metavar="11-99",
+                   help="SCHED_FIFO priority of the host, the echo 10 below (default: normal scheduling)")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
     args = p.parse_args(argv)
     if args.cycles < 100:
         p.error(f"--cycles = {args.cycles}: allowed >= 100 (percentiles need the samples)")
-    r = run(args.interface, args.buses, args.cycles)
+    r = run(args.interface, args.buses, args.cycles, args.rt_priority)
     if args.json:
         print(json.dumps(r))
     else:
         print(f"{r['interface']}, {r['buses']} buses, {r['cycles']} cycles, {r['frames_per_cycle']} frames per cycle:")
         print(f"  round trip  p50 {r['round_trip_us_p50']:7.1f} us   p99 {r['round_trip_us_p99']:7.1f} us")
         print(f"  read+write  p50 {r['read_write_us_p50']:7.1f} us   p99 {r['read_write_us_p99']:7.1f} us"
-              f"   answers lost {r['frames_lost']}   CPU p50 {r['read_write_cpu_us_p50']:.1f} us")
+              f"   answers late {r['answers_late']}   CPU p50 {r['read_write_cpu_us_p50']:.1f} us")
         print(f"  per frame   send {r['send_us']:.2f} us   recv {r['recv_us']:.2f} us   recv of an empty bus "
               f"{r['recv_empty_us']:.2f} us")
+        if "recv_raw_us" in r:
+            print(f"  raw path    send {r['send_raw_us']:.2f} us   recv {r['recv_raw_us']:.2f} us")
     return 0
 
 

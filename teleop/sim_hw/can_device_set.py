@@ -25,6 +25,7 @@ import numpy as np
 
 from teleop.drivers import can_setup
 from teleop.drivers import cia402_codec as co
+from teleop.drivers.can_frames import frame_reader, frame_sender
 from teleop.drivers.hardware_config import BusConfig, HardwareConfig
 from teleop.sim_hw.cia402_drive_sim import Cia402DriveSim
 from teleop.sim_hw.fault_schedule import FaultSchedule
@@ -55,6 +56,8 @@ class CanDeviceSet:
         except Exception:
             self.close()
             raise
+        self._next_frame = {name: frame_reader(b) for name, b in self.buses.items()}
+        self._send_frame = {name: frame_sender(b) for name, b in self.buses.items()}
         self._on_bus = {name: [sim for bus, sim, *_ in self.drives if bus == name] for name in self.buses}
         self._current = np.zeros(hw.n_joints)
         self._enabled = np.zeros(hw.n_joints, dtype=bool)
@@ -77,10 +80,11 @@ class CanDeviceSet:
         for name, bus in self.buses.items():
             drives = self._on_bus[name]
             bridge = self.jr3[1] if self.jr3 is not None and self.jr3[0] == name else None
-            msg = bus.recv(timeout=0)
-            while msg is not None:
-                if not (msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id):
-                    cid, data = msg.arbitration_id, bytes(msg.data)
+            next_frame = self._next_frame[name]
+            frame = next_frame()
+            while frame is not None:
+                cid, flags, data = frame
+                if not flags:  # error, remote, extended and FD frames are nothing the devices answer
                     if cid == co.COB_SYNC:
                         if counts is None:
                             counts = self.io.encoder_counts()
@@ -96,7 +100,7 @@ class CanDeviceSet:
                             sim.receive(cid, data, t_ns)
                         if bridge is not None and cid & 0x780 != co.COB_HEARTBEAT:
                             bridge.receive(cid, data, t_ns)
-                msg = bus.recv(timeout=0)
+                frame = next_frame()
         for _, sim, *_ in self.drives:
             sim.tick(t_ns)
         for _, sim, k, _, _ in self.drives:  # every step: a drive that faulted between SYNCs stops at once
@@ -127,12 +131,12 @@ class CanDeviceSet:
             if f and f.active("bus_silence", t_s, bus_name) is not None:
                 self.frames_dropped += len(frames)
                 continue
-            bus = self.buses[bus_name]
+            send = self._send_frame[bus_name]
             for cid, data in frames:
                 if f and f.hit("frame_loss", t_s, bus_name):
                     self.frames_dropped += 1
                     continue
-                bus.send(can.Message(arbitration_id=cid, data=data, is_extended_id=False))
+                send(cid, data)
 
     def close(self) -> None:
         """Shut every bus down; idempotent."""

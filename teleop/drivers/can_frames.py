@@ -1,0 +1,45 @@
+"""Frames as (id, flags, data) tuples on any python-can bus: the real-time path of the CAN transport and of
+the device simulators.
+
+`frame_reader(bus)` returns next_frame() -> (arbitration id, FLAG_* bits, data) | None without waiting, and
+`frame_sender(bus)` returns send_frame(id, data) for a classic data frame with an 11-bit id. On a bus that has
+recv_raw/send_raw (teleop_ipc) they are those methods, which build no can.Message (README, "CAN between
+processes": 3.5 -> 1.2 us per frame received); on any other bus they wrap python-can's recv(timeout=0)/send.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import can
+
+from teleop.drivers.can_ipc_bus import FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE
+
+__all__ = ["FLAG_ERROR", "FLAG_EXTENDED", "FLAG_FD", "FLAG_REMOTE", "frame_reader", "frame_sender"]
+
+
+def frame_reader(bus: can.BusABC) -> Callable[[], tuple[int, int, bytes] | None]:
+    raw = getattr(bus, "recv_raw", None)
+    if raw is not None:
+        return raw
+    recv = bus.recv
+
+    def next_frame():
+        msg = recv(timeout=0)
+        if msg is None:
+            return None
+        flags = ((FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_REMOTE if msg.is_remote_frame else 0)
+                 | (FLAG_ERROR if msg.is_error_frame else 0) | (FLAG_FD if msg.is_fd else 0))
+        return msg.arbitration_id, flags, bytes(msg.data)
+    return next_frame
+
+
+def frame_sender(bus: can.BusABC) -> Callable[[int, bytes], None]:
+    raw = getattr(bus, "send_raw", None)
+    if raw is not None:
+        return raw
+    send, message = bus.send, can.Message
+
+    def send_frame(arbitration_id: int, data: bytes) -> None:
+        send(message(arbitration_id=arbitration_id, data=data, is_extended_id=False))
+    return send_frame
