@@ -146,3 +146,28 @@ def test_one_thread_may_receive_while_others_send_as_canopen_does(channel):
         rx.join(10)
         # every frame of b's is either received or, where the receiver fell behind, counted as lost at b
         assert errors == [] and sorted(set(got)) == [0x101, 0x201] and len(got) + b.tx_overruns == 400
+
+
+def test_the_raw_path_carries_the_same_frames_as_the_message_path(channel):
+    from teleop.drivers.can_ipc_bus import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE
+
+    with IpcCanBus(channel) as a, IpcCanBus(channel) as b:
+        assert a.recv_raw() is None  # a drains: it takes b in
+        a.send_raw(0x185, b"\x37\x02\x01\x00\x00\x00")
+        a.send(can.Message(arbitration_id=0x1ABCDEF, data=b"\x01", is_extended_id=True))
+        a.send(can.Message(arbitration_id=0x040, data=bytes(8), is_error_frame=True, is_extended_id=False))
+        a.send(can.Message(arbitration_id=0x201, is_remote_frame=True, dlc=4, is_extended_id=False))
+        m = b.recv(timeout=1)
+        assert (m.arbitration_id, bytes(m.data), m.is_extended_id) == (0x185, b"\x37\x02\x01\x00\x00\x00", False)
+        assert b.recv_raw() == (0x1ABCDEF, FLAG_EXTENDED, b"\x01")
+        assert b.recv_raw() == (0x040, FLAG_ERROR, bytes(8))
+        assert b.recv_raw() == (0x201, FLAG_REMOTE, b"")
+        assert b.recv_raw() is None
+
+
+def test_a_raw_reader_takes_in_a_node_that_joined_when_it_drains(channel):
+    with IpcCanBus(channel) as a:
+        with IpcCanBus(channel) as b:
+            assert a.recv_raw() is None and a.peer_count == 1  # b's connection accepted at the end of the drain
+            a.send_raw(0x080, b"")
+            assert b.recv_raw() == (0x080, 0, b"")
