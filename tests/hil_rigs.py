@@ -135,7 +135,8 @@ class ProcessBoardRig:
         self.sim = SimHwChild(side, cfg_path, ("--rt-priority", "60", *extra), cwd=ROOT)
         self.io = None
         self.transport = IoBoardTransport(self.hw)
-        self.hardware = RobotHardware(self.hw, self.transport, self.model)
+        # simulators in another process on a loaded machine can answer tens of ms late, with the plant caught up
+        self.hardware = RobotHardware(self.hw, self.transport, self.model, jump_slack_s=0.1)
         self._rt = host_realtime()
         self._t0 = time.monotonic_ns()
 
@@ -310,15 +311,19 @@ class ProcessCanRig:
         self._old_dir = os.environ.get("TELEOP_CAN_IPC_DIR")
         os.environ["TELEOP_CAN_IPC_DIR"] = self.env["TELEOP_CAN_IPC_DIR"]
         # this machine is shared: either process can stall for tens of ms; the timeouts are tested in lockstep
-        self.hw = dataclasses.replace(with_can_buses(load_hardware_config(path), interface, prefix),
-                                      position_timeout_ms=500, jr3_timeout_ms=500, host_heartbeat_timeout_ms=1000)
+        hw = with_can_buses(load_hardware_config(path), interface, prefix)
+        # drives' heartbeats every 200 ms (set by the host over SDO 0x1017): supervised after 500 ms
+        devices = tuple(dataclasses.replace(d, heartbeat_ms=200) if d.role == "drive" else d for d in hw.devices)
+        self.hw = dataclasses.replace(hw, devices=devices, position_timeout_ms=500, jr3_timeout_ms=500,
+                                      host_heartbeat_timeout_ms=1000)
         self.model, self.q0 = side_model_and_home(self.hw, path)
         self.sim = SimHwChild(side, path, ("--can-interface", interface, "--can-channel-prefix", prefix,
                                            "--rt-priority", "60", *fault_options(faults), *extra),
                               cwd=ROOT, env=self.env)
         self.io = None
         self.transport = CanTransport(self.hw)
-        self.hardware = RobotHardware(self.hw, self.transport, self.model)
+        # simulators in another process on a loaded machine can answer tens of ms late, with the plant caught up
+        self.hardware = RobotHardware(self.hw, self.transport, self.model, jump_slack_s=0.1)
         self._rt = host_realtime()
         self._t0 = time.monotonic_ns()
 

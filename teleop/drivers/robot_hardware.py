@@ -82,9 +82,12 @@ class HardwareReading:
 
 class RobotHardware:
     """A side's joints and JR3 over `transport`. model: the side's RobotModel (frame role "sensor") for tool
-    gravity compensation; without it the tool's weight is not removed (wrench_sensor == wrench_raw_sensor)."""
+    gravity compensation; without it the tool's weight is not removed (wrench_sensor == wrench_raw_sensor).
+    jump_slack_s: the devices' timing jitter allowed for in the encoder jump check (JUMP_SLACK_S; simulators in
+    other processes on a loaded machine need more)."""
 
-    def __init__(self, cfg: HardwareConfig, transport: Transport, model=None, velocity_cutoff_hz: float = 200.0):
+    def __init__(self, cfg: HardwareConfig, transport: Transport, model=None, velocity_cutoff_hz: float = 200.0,
+                 jump_slack_s: float = JUMP_SLACK_S):
         if transport.n_joints != cfg.n_joints:
             raise HardwareError(f"transport serves {transport.n_joints} joints, the hardware config has {cfg.n_joints}")
         self.cfg = cfg
@@ -120,10 +123,11 @@ class RobotHardware:
         self._last_jr3_ns: int | None = None
         self._dq = np.zeros(n)
         self._velocity_cutoff_hz = float(velocity_cutoff_hz)
+        self._jump_slack_s = float(jump_slack_s)
         # the common cycle's constants: one period since every joint's last reading
         self._rad_per_count = self._direction * self.encoder.resolution_rad
         self._allowed_one_period = np.maximum(
-            JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * (self.period_s + JUMP_SLACK_S), JUMP_MIN_COUNTS)
+            JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * (self.period_s + jump_slack_s), JUMP_MIN_COUNTS)
         a = float(np.exp(-2.0 * np.pi * self._velocity_cutoff_hz * self.period_s))
         self._alpha_one_period = a
         self._velocity_gain_one_period = (1.0 - a) / self.period_s
@@ -327,7 +331,7 @@ class RobotHardware:
             self._dq = dq
             return []
         elapsed_s = np.maximum(sample_t_ns - last, self.cfg.period_ns) * 1e-9
-        allowed = np.maximum(JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * (elapsed_s + JUMP_SLACK_S),
+        allowed = np.maximum(JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * (elapsed_s + self._jump_slack_s),
                              JUMP_MIN_COUNTS)
         jump = fresh & (np.abs(step) > allowed)
         ok = fresh & ~jump

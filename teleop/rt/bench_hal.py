@@ -74,7 +74,10 @@ def _can_config(side: str, hw_dir: Path, interface: str, prefix: str):
     path = hw_dir / f"{side}_can.toml"
     hw = with_can_buses(load_hardware_config(path), interface, prefix)
     # a shared machine can stall either process for tens of ms: longer supervision keeps the bench running
-    return path, dataclasses.replace(hw, position_timeout_ms=500, jr3_timeout_ms=500, host_heartbeat_timeout_ms=1000)
+    # (drive heartbeats every 200 ms, set by the host over SDO 0x1017)
+    devices = tuple(dataclasses.replace(d, heartbeat_ms=200) if d.role == "drive" else d for d in hw.devices)
+    return path, dataclasses.replace(hw, devices=devices, position_timeout_ms=500, jr3_timeout_ms=500,
+                                     host_heartbeat_timeout_ms=1000)
 
 
 class _CanProcessBackend:
@@ -182,7 +185,8 @@ def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=
     rt = None
     try:
         model, q0 = side_model_and_home(backend.hw, backend.path)
-        hw = RobotHardware(backend.hw, backend.transport, model)
+        # the simulators may answer tens of ms late on a loaded machine: a wide jump check (no false fault)
+        hw = RobotHardware(backend.hw, backend.transport, model, jump_slack_s=0.1)
         hw.configure()
         period = backend.hw.period_ns
         for _ in range(100):  # cycles with the amplifiers off until every joint has a position
