@@ -142,3 +142,22 @@ def test_a_fault_injected_by_option_into_the_sim_hw_process_reaches_the_error_st
     assert readings[-1].state.value == "error"
     assert rig.hardware.error.device == "io_board amplifier 4 (wrist_1)"
     assert rig.hardware.error.reason == "amplifier fault"
+
+
+def test_after_a_watchdog_trip_a_reset_and_activation_bring_the_joints_back(rig_factory):
+    rig = rig_factory("lockstep", "slave")
+    q0 = bring_up(rig)
+    run_cycles(rig, 50, start=1)
+    for k in range(51, 90):  # the host hangs; the board trips
+        rig.begin_cycle(k * 1_000_000)
+    run_cycles(rig, 3, start=90)
+    h = rig.hardware
+    assert h.state.value == "error" and "watchdog" in h.error.reason
+    h.reset()
+    readings = run_cycles(rig, 3, start=93)  # INACTIVE: commands disable every channel, which re-arms the board
+    assert not rig.board.watchdog_tripped and not readings[-1].faults
+    h.activate()
+    target = q0 + 0.03
+    r = run_cycles(rig, 1500, target, start=96)[-1]
+    assert r.state.value == "active" and r.powered
+    np.testing.assert_allclose(r.q_rad, target, atol=0.01)

@@ -133,3 +133,11 @@ def test_zeroing_the_jr3_keeps_removing_only_the_change_of_the_tools_weight(make
     finally:
         if kind == "io_board":
             rig.close()
+
+
+def test_a_fault_injected_by_option_into_the_sim_hw_process_reaches_the_error_state(make_rig):
+    rig = make_rig("teleop_ipc", "slave", [{"kind": "amplifier_fault", "target": "elbow", "at_s": 2.5}])
+    bring_up(rig)
+    readings = run_cycles(rig, 6000, start=rig.k0, stop_on_error=True)  # the fault comes 2.5 s after start
+    assert readings[-1].state.value == "error"
+    assert rig.hardware.error.device == "drive_elbow" and "EMCY" in rig.hardware.error.reason
