@@ -161,3 +161,21 @@ def test_after_a_watchdog_trip_a_reset_and_activation_bring_the_joints_back(rig_
     r = run_cycles(rig, 1500, target, start=96)[-1]
     assert r.state.value == "active" and r.powered
     np.testing.assert_allclose(r.q_rad, target, atol=0.01)
+
+
+def test_duplicate_and_older_states_are_dropped_as_stale(rig_factory):
+    rig = rig_factory("lockstep", "slave")
+    bring_up(rig)
+    run_cycles(rig, 10, start=1)
+    host = rig.transport._sock.getsockname()
+    h = rig.hardware
+    newest = rig.board._seq
+    codec = rig.board.codec
+    for seq in (newest, newest - 5, (newest - 2**31) & 0xFFFFFFFF):
+        q_before = h.read(100_000_000, 1_000_000).q_rad
+        rig.sim_sock.sendto(codec.pack_state(seq, 0, 0, 0, np.full(7, 10**6), np.zeros(7), np.zeros(7),
+                                             np.zeros(6), 0, 0), host)
+        r = h.read(100_000_001, 1_000_000)
+        assert not r.joints_fresh.any()
+        np.testing.assert_array_equal(r.q_rad, q_before)
+    assert r.counters["dropped_stale"] == 3

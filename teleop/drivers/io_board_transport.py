@@ -136,9 +136,9 @@ class IoBoardTransport:
             except codec.DatagramError as exc:
                 self.counters["dropped_" + exc.reason] += 1
                 continue
-            if self._last_state_seq is not None and ((state.seq - self._last_state_seq) & 0xFFFFFFFF) >= 1 << 31 \
-                    or state.seq == self._last_state_seq:
-                self.counters["dropped_stale"] += 1
+            last = self._last_state_seq
+            if last is not None and (state.seq == last or ((state.seq - last) & 0xFFFFFFFF) >= 1 << 31):
+                self.counters["dropped_stale"] += 1  # a duplicate, or older than the newest (mod 2^32)
                 continue
             if newest is not None:
                 self.counters["dropped_stale"] += 1  # superseded within this read
