@@ -173,6 +173,7 @@ class CanTransport:
             d.fresh = False
         if self.jr3 is not None:
             self.jr3.fresh = False
+        received = 0
         for name, bus in self.buses.items():
             routes = self._routes[name]
             next_frame = self._next_frame[name]
@@ -185,7 +186,7 @@ class CanTransport:
                     break
                 if frame is None:
                     break
-                counters["rx_frames"] += 1
+                received += 1
                 cid, flags, data = frame
                 if flags:
                     if flags & FLAG_ERROR:
@@ -204,6 +205,7 @@ class CanTransport:
                     counters["bad_length"] += 1
                     continue
                 handler(data)
+        counters["rx_frames"] += received
         for i, d in enumerate(self.drives):
             d.supervise(t_ns)
             if d.fresh:

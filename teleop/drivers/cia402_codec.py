@@ -131,8 +131,7 @@ SW_REMOTE = 0x0200
 SW_TARGET_REACHED = 0x0400
 
 
-def state_of(statusword: int) -> State:
-    """The power state a statusword shows (CiA 402 table of statusword bit patterns)."""
+def _decode_state(statusword: int) -> State:
     if statusword & 0x4F == 0x00:
         return State.NOT_READY_TO_SWITCH_ON
     if statusword & 0x4F == 0x40:
@@ -146,6 +145,16 @@ def state_of(statusword: int) -> State:
         if low == s.value:
             return s
     return State.NOT_READY_TO_SWITCH_ON  # a pattern CiA 402 does not define: taken as not ready
+
+
+_STATE_BITS = 0x6F
+_STATE_TABLE = tuple(_decode_state(sw) for sw in range(_STATE_BITS + 1))  # indexed by statusword & 0x6F
+
+
+def state_of(statusword: int) -> State:
+    """The power state a statusword shows (CiA 402 table of statusword bit patterns): one table lookup, as
+    the cycle decodes every drive's statusword each period."""
+    return _STATE_TABLE[statusword & _STATE_BITS]
 
 
 def statusword_of(state: State, voltage: bool = True) -> int:

@@ -51,6 +51,8 @@ class Cia402Drive:
         self.last_heartbeat_ns: int | None = None
         self.heartbeat_lost = False
         self.faults: list[str] = []
+        self._amp_key: tuple | None = None
+        self._amp_bits = 0
 
     def setup(self, bus: can.BusABC, host_timeout_ms: int, idle=can_setup.sleep_briefly) -> None:
         """The SDO/NMT set-up of the module docstring; HardwareError naming the object that failed."""
@@ -114,6 +116,12 @@ class Cia402Drive:
                                f"(producer {self.heartbeat_ms} ms)")
 
     def amp_status(self) -> int:
+        key = (self.state, self.heartbeat_lost, self.emcy_code)
+        if key != self._amp_key:  # recomputed only when one of its inputs changed
+            self._amp_key, self._amp_bits = key, self._amp_status()
+        return self._amp_bits
+
+    def _amp_status(self) -> int:
         # an EMCY with an error code stands for a fault until a fault reset, even before the statusword (sent
         # only on SYNC) shows it: the drive has already cut its current
         faulted = (self.state in (State.FAULT, State.FAULT_REACTION_ACTIVE) or self.heartbeat_lost
