@@ -51,6 +51,7 @@ sampling late) must not read as a jump; a real glitch (a bit error, a lost count
 _AMP_FAULT_BITS = ((AMP_FAULT, "amplifier fault"), (AMP_OVER_CURRENT, "over-current"),
                    (AMP_WATCHDOG, "watchdog disabled the amplifier (no valid command in time)"))
 _AMP_FAULT_MASK = AMP_FAULT | AMP_OVER_CURRENT | AMP_WATCHDOG
+_count = np.count_nonzero
 _AXES = ("fx", "fy", "fz", "mx", "my", "mz")
 
 
@@ -213,14 +214,15 @@ class RobotHardware:
         raw = self.transport.read(t_ns, period_ns)
         faults = [f for f in raw.faults if self._first(f)] if raw.faults else []
         fresh = raw.joints_fresh
-        if fresh.any():
-            jumps = self._update_joints(t_ns, raw.sample_t_ns or t_ns, raw.counts, fresh)
+        n_fresh = _count(fresh)  # np.count_nonzero: ndarray.any/all cost a Python-level wrapper each
+        if n_fresh:
+            jumps = self._update_joints(t_ns, raw.sample_t_ns or t_ns, raw.counts, fresh, n_fresh == self.n)
             if jumps:
                 faults.extend(jumps)
-        if self._unwrapped is not None and not fresh.all():
+        if self._unwrapped is not None and n_fresh != self.n:
             faults.extend(self._silent_joints(t_ns))
         status = raw.amp_status
-        if (status & _AMP_FAULT_MASK).any():
+        if _count(status & _AMP_FAULT_MASK):
             faults.extend(self._amplifier_faults(status))
         if raw.jr3_fresh or self._last_jr3_ns is not None:
             wrench_faults = self._update_wrench(t_ns, raw)
@@ -232,7 +234,7 @@ class RobotHardware:
         status = status.copy()
         fresh = fresh.copy()
         return HardwareReading(t_ns, self._q, self._dq, self._wrench, self._wrench_raw, status, fresh,
-                               raw.jr3_fresh, bool((status & AMP_ENABLED).all()), self.state, faults,
+                               raw.jr3_fresh, _count(status & AMP_ENABLED) == self.n, self.state, faults,
                                ChainMap(self.counters, raw.counters))
 
     def _silent_joints(self, t_ns: int) -> list[DeviceFault]:
@@ -270,7 +272,7 @@ class RobotHardware:
             return False
         i = np.multiply(tau, self._amps_per_nm, out=self._current)
         clipped = np.abs(i) > self._current_limit
-        if clipped.any():
+        if _count(clipped):
             self.counters["current_clipped"] += 1
             np.clip(i, -self._current_limit, self._current_limit, out=i)
         self.transport.write(t_ns, period_ns, True, i)
@@ -299,12 +301,13 @@ class RobotHardware:
             self.error = fault
             self.state = HardwareState.ERROR
 
-    def _update_joints(self, t_ns: int, sample_t_ns: int, counts: np.ndarray, fresh: np.ndarray) -> list[DeviceFault]:
+    def _update_joints(self, t_ns: int, sample_t_ns: int, counts: np.ndarray, fresh: np.ndarray,
+                       all_fresh: bool) -> list[DeviceFault]:
         """t_ns: this read; sample_t_ns: when the devices sampled the positions (host clock), for the elapsed
         time of the jump check and the velocity; the position timeout runs on t_ns."""
         raw = np.array(counts, dtype=np.int64)  # a copy: a transport may update its sample in place
         if self._unwrapped is None:
-            if not fresh.all():
+            if not all_fresh:
                 return []  # the first angles need every joint's reading
             self._unwrapped = self.encoder.first_unwrapped(raw)
             self._last_raw = raw.copy()
@@ -317,8 +320,8 @@ class RobotHardware:
         step &= 0xFFFFFFFF
         step -= 1 << 31  # the shortest step mod 2^32
         last = self._last_sample_ns
-        if fresh.all() and last[0] == last[-1] and sample_t_ns - int(last[0]) == self.cfg.period_ns and \
-                not (np.abs(step) > self._allowed_one_period).any():
+        if all_fresh and last[0] == last[-1] and sample_t_ns - int(last[0]) == self.cfg.period_ns and \
+                not _count(np.abs(step) > self._allowed_one_period):
             # the common cycle: every joint fresh one period after the last, no jump; constants precomputed
             self._unwrapped += step
             self._last_raw = raw
@@ -346,7 +349,7 @@ class RobotHardware:
         alpha = np.exp(-2.0 * np.pi * self._velocity_cutoff_hz * elapsed_s)
         self._dq = np.where(ok, alpha * self._dq + (1.0 - alpha) * (self._q - q_prev) / elapsed_s, self._dq)
         faults = []
-        if jump.any():
+        if _count(jump):
             self.counters["encoder_jumps"] += int(jump.sum())
             for i in np.flatnonzero(jump):
                 f = DeviceFault(f"encoder {self.names[i]}",
