@@ -26,6 +26,8 @@ import os
 import select
 import time
 
+from pathlib import Path
+
 import numpy as np
 
 RPDOS_PER_BUS = 7
@@ -224,6 +226,73 @@ def per_frame_costs(interface: str, frames: int = 150, repeats: int = 20) -> dic
     return {"send_us": float(med[0]), "recv_us": float(med[1]), "recv_empty_us": float(med[2]), **raw}
 
 
+def transport_cycle(side: str = "slave", interface: str = "teleop_ipc", cycles: int = 3000,
+                    rt_priority: int | None = None) -> dict:
+    """CanTransport read() and write() [us] of one side's example config against its CanDeviceSet, both in
+    this process on `interface` (lockstep: the devices step between the host's cycles, outside the timing)."""
+    import dataclasses
+    import tempfile
+
+    from teleop.drivers.can_transport import CanTransport
+    from teleop.drivers.hardware_config import load_hardware_config
+    from teleop.sim_hw.can_device_set import CanDeviceSet
+
+    root = Path(__file__).resolve().parents[2] / "config" / "hardware"
+    cfg = load_hardware_config(root / f"{side}_can.toml")
+    cfg = dataclasses.replace(cfg, buses=tuple(dataclasses.replace(b, interface=interface,
+                                                                   channel=f"tc{os.getpid()}-{b.name}")
+                                               for b in cfg.buses))
+
+    class Robot:  # SimulatedRobotIO: still joints, a constant JR3 reading
+        counts = np.zeros(cfg.n_joints, dtype=np.int64)
+
+        def encoder_counts(self):
+            return self.counts
+
+        def apply(self, current_a, enabled):
+            pass
+
+        def jr3_sample(self):
+            return np.array([1, 2, 3, 4, 5, 6], dtype=np.int16), 0, 0
+
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ.setdefault("TELEOP_CAN_IPC_DIR", tmp)
+        devices = CanDeviceSet(cfg, Robot())
+        t = [0]
+
+        def idle():
+            t[0] += 10_000
+            devices.step(t[0])
+
+        host = CanTransport(cfg, idle=idle)
+        from teleop.rt.realtime import apply_realtime, restore_normal_scheduling
+
+        rt = apply_realtime(priority=rt_priority, lock_memory=False) if rt_priority is not None else None
+        try:
+            host.configure()
+            host.activate()
+            current = np.full(cfg.n_joints, 0.3)
+            read_us, write_us = np.empty(cycles), np.empty(cycles)
+            for k in range(cycles):
+                t[0] += 1_000_000
+                a = time.perf_counter_ns()
+                host.read(t[0], 1_000_000)
+                b = time.perf_counter_ns()
+                host.write(t[0], 1_000_000, True, current)
+                c = time.perf_counter_ns()
+                devices.step(t[0])
+                read_us[k], write_us[k] = (b - a) / 1e3, (c - b) / 1e3
+        finally:
+            if rt is not None:
+                restore_normal_scheduling(rt)
+            host.close()
+            devices.close()
+    return {"side": side, "interface": interface, "cycles": cycles,
+            "read_us_p50": float(np.median(read_us)), "write_us_p50": float(np.median(write_us)),
+            "read_write_us_p99": float(np.percentile(read_us + write_us, 99)),
+            "rt_priority": rt.fifo_priority if rt is not None else None}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m teleop.rt.bench_canbus", description=__doc__.splitlines()[0])
     p.add_argument("--interface", default="teleop_ipc",
@@ -232,10 +301,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cycles", type=int, default=2000, help="cycles per figure, >= 100 (default 2000)")
     p.add_argument("--rt-priority", type=int, default=None, choices=range(11, 100), metavar="11-99",
                    help="SCHED_FIFO priority of the host, the echo 10 below (default: normal scheduling)")
+    p.add_argument("--transport", choices=("slave", "master"), default=None,
+                   help="instead: time CanTransport read/write of this side against its simulators in process")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
     args = p.parse_args(argv)
     if args.cycles < 100:
         p.error(f"--cycles = {args.cycles}: allowed >= 100 (percentiles need the samples)")
+    if args.transport is not None:
+        r = transport_cycle(args.transport, args.interface, args.cycles, args.rt_priority)
+        if args.json:
+            print(json.dumps(r))
+        else:
+            print(f"CanTransport {r['side']} on {r['interface']}, {r['cycles']} cycles: read p50 {r['read_us_p50']:.1f} us,"
+                  f" write p50 {r['write_us_p50']:.1f} us, read + write p99 {r['read_write_us_p99']:.1f} us")
+        return 0
     r = run(args.interface, args.buses, args.cycles, args.rt_priority)
     if args.json:
         print(json.dumps(r))
