@@ -289,3 +289,30 @@ def test_configure_names_the_device_that_does_not_answer():
         r.host.close()
     finally:
         r.close()
+
+
+def test_random_garbage_on_every_bus_is_dropped_and_counted_and_moves_nothing(rig):
+    rig.host.activate()
+    rig.run(6)
+    before = rig.cycle()
+    ours = set()
+    for d in rig.cfg.drives():
+        ours |= {co.COB_TPDO1 + d.node_id, co.COB_EMCY + d.node_id, co.COB_HEARTBEAT + d.node_id}
+    jr3 = rig.cfg.jr3_device()
+    ours |= {jc.OP_FORCES | jr3.node_id, jc.OP_MOMENTS | jr3.node_id, jc.OP_BOOTUP | jr3.node_id, jc.OP_ACK | jr3.node_id}
+    rng = np.random.default_rng(7)
+    sent = 0
+    for _ in range(300):
+        cid = int(rng.integers(0, 0x800))
+        if cid in ours or cid == co.COB_SYNC:
+            cid = 0x7EE  # an id nobody here uses
+        data = bytes(rng.integers(0, 256, size=int(rng.integers(0, 9)), dtype=np.uint8))
+        _inject(rig, rig.cfg.buses[sent % len(rig.cfg.buses)].name, cid, data)
+        sent += 1
+    for d in rig.cfg.drives()[:2]:  # our ids with lengths no frame of ours has
+        _inject(rig, d.bus, co.COB_TPDO1 + d.node_id, bytes(7))
+        sent += 1
+    s = rig.host.read(rig.t_ns + 1, PERIOD_NS)
+    assert s.counts.tolist() == before.counts.tolist() and s.amp_status.tolist() == before.amp_status.tolist()
+    dropped = sum(s.counters[k] - before.counters[k] for k in ("unknown_id", "bad_length"))
+    assert dropped == sent and s.faults == []

@@ -83,3 +83,17 @@ def test_cob_ids_and_a_bad_node_is_refused():
     assert co.cob_id(co.COB_TPDO1, 5) == 0x185
     with pytest.raises(ValueError, match="128.*1..127"):
         co.cob_id(co.COB_RPDO1, 128)
+
+
+def test_nmt_and_sdo_abort_round_trip():
+    assert co.NMT.unpack(co.NMT.pack(co.NMT_RESET_COMMUNICATION, 0)) == (co.NMT_RESET_COMMUNICATION, 0)
+    cs, index, sub, data = co.SDO.unpack(co.pack_sdo_abort(0x6060, 0, co.SDO_ABORT_VALUE_RANGE))
+    assert (cs, index, sub, int.from_bytes(data, "little")) == (co.SDO_ABORT, 0x6060, 0, co.SDO_ABORT_VALUE_RANGE)
+
+
+def test_every_statusword_decodes_to_a_state_and_the_table_matches_the_bit_patterns():
+    for sw in range(0x10000):
+        state = co.state_of(sw)
+        mask = 0x4F if state in (State.NOT_READY_TO_SWITCH_ON, State.SWITCH_ON_DISABLED, State.FAULT,
+                                 State.FAULT_REACTION_ACTIVE) else 0x6F
+        assert sw & mask == state.value or (state == State.NOT_READY_TO_SWITCH_ON and sw & 0x4F not in (0x40, 0x08, 0x0F))
