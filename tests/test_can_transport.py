@@ -316,3 +316,15 @@ def test_random_garbage_on_every_bus_is_dropped_and_counted_and_moves_nothing(ri
     assert s.counts.tolist() == before.counts.tolist() and s.amp_status.tolist() == before.amp_status.tolist()
     dropped = sum(s.counters[k] - before.counters[k] for k in ("unknown_id", "bad_length"))
     assert dropped == sent and s.faults == []
+
+
+def test_configure_sets_each_drive_up_by_sdo_and_starts_it(rig):
+    for (bus, sim, _, joint, name), d in zip(rig.devices.drives, rig.cfg.drives()):
+        od = {k: v[0] for k, v in sim.od.items()}
+        assert od[(co.OD_MODES_OF_OPERATION, 0)] == co.MODE_CYCLIC_SYNC_TORQUE
+        assert od[(co.OD_RATED_TORQUE, 0)] == round(d.rated_torque_nm * 1000)
+        assert od[(co.OD_HEARTBEAT_PRODUCER, 0)] == d.heartbeat_ms
+        assert od[(co.OD_HEARTBEAT_CONSUMER, 1)] == co.HOST_NODE_ID << 16 | rig.cfg.host_heartbeat_timeout_ms
+        assert od[(co.OD_TPDO1_COMM, 1)] == co.COB_TPDO1 + d.node_id  # enabled again after its mapping
+        assert od[(co.OD_RPDO1_COMM, 2)] == co.PDO_TRANSMISSION_SYNC
+        assert sim.nmt == co.HB_OPERATIONAL
