@@ -167,8 +167,15 @@ def describe(cls: type, prefix: str = "") -> list[tuple[str, str, str]]:
     for f in dataclasses.fields(cls):
         key = f"{prefix}.{f.name}" if prefix else f.name
         tp = hints[f.name]
+        if typing.get_origin(tp) in (typing.Union, types.UnionType):  # an optional table
+            inner = [a for a in typing.get_args(tp) if a is not type(None)]
+            if len(inner) == 1 and dataclasses.is_dataclass(inner[0]):
+                tp = inner[0]
+        args = typing.get_args(tp) if typing.get_origin(tp) is tuple else ()
         if dataclasses.is_dataclass(tp):
             rows.extend(describe(tp, key))
+        elif len(args) == 2 and args[1] is Ellipsis and dataclasses.is_dataclass(args[0]):
+            rows.extend(describe(args[0], f"{key}[]"))  # an array of tables, [[key]]
         else:
             meta = dict(f.metadata)
             rows.append((key, getattr(tp, "__name__", str(tp)), " ".join(filter(None, [_bounds_text(meta), meta.get("doc", "")]))))

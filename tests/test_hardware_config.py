@@ -123,3 +123,20 @@ def test_a_file_without_the_hardware_table_is_refused(tmp_path):
     p.write_text("[robot]\n")
     with pytest.raises(ConfigError, match=r"unknown table \[robot\]"):
         load_hardware_config(p)
+
+
+def test_config_describe_hardware_lists_every_key_of_a_hardware_file(capsys):
+    from teleop.rt import cli
+
+    assert cli.main(["config", "describe", "hardware"]) == 0
+    keys = {line.split()[0] for line in capsys.readouterr().out.splitlines()}
+    for path in FILES:
+        hw = _table(path.name)["hardware"]
+        for k, v in hw.items():
+            if isinstance(v, dict):
+                assert {f"{k}.{kk}" for kk in v} <= keys, k
+            elif isinstance(v, list) and v and isinstance(v[0], dict):
+                assert {f"{k}[].{kk}" for item in v for kk in item} <= keys, k
+            else:
+                assert k in keys
+    assert not any(k.startswith("joints") for k in keys)

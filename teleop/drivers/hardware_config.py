@@ -182,7 +182,7 @@ class HardwareConfig:
     jr3: Jr3Config = spec(Jr3Config(), doc="the JR3's calibration and tool")
     calibration: CalibrationConfig = spec(CalibrationConfig(), doc="encoder calibration")
     faults: tuple[FaultConfig, ...] = spec((), doc="faults the simulators inject")
-    joints: tuple[JointSpec, ...] = ()
+    joints: tuple[JointSpec, ...] = spec((), doc="not a key: filled from robot_config by the loader")
 
     def __post_init__(self):
         if self.host_heartbeat_timeout_ms <= self.host_heartbeat_ms:

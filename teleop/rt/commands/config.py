@@ -24,8 +24,9 @@ def register(sub) -> None:
     check.add_argument("side", choices=sorted(SIDES))
     check.add_argument("path", type=Path)
     check.add_argument("--json", action="store_true")
-    desc = verbs.add_parser("describe", help="every key of a config (master, slave, sim) with its type and range")
-    desc.add_argument("side", choices=sorted(SIDES) + ["sim"])
+    desc = verbs.add_parser("describe", help="every key of a config (master, slave, sim, hardware) with its type "
+                                             "and range")
+    desc.add_argument("side", choices=sorted(SIDES) + ["sim", "hardware"])
     p.set_defaults(func=run)
 
 
@@ -35,9 +36,15 @@ def run(args) -> int:
             from teleop.sim_hw.sim_config import SimConfig
 
             cls = SimConfig
+        elif args.side == "hardware":
+            from teleop.drivers.hardware_config import HardwareConfig
+
+            cls = HardwareConfig
         else:
             cls = SIDES[args.side][0]
         for key, tp, text in describe(cls):
+            if args.side == "hardware" and key.startswith("joints"):
+                continue  # not keys of a hardware file: the loader takes them from robot_config
             print(f"{key:48s} {tp:10s} {text}")
         return 0
     _, loader, model_of = SIDES[args.side]
