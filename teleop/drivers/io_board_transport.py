@@ -11,6 +11,7 @@ keeps the current counts as an offset subtracted here. The JR3's full scales com
 
 from __future__ import annotations
 
+import ipaddress
 import socket
 import time
 
@@ -76,9 +77,11 @@ class IoBoardTransport:
             return
         b = self.cfg.io_board
         try:
-            family = socket.getaddrinfo(b.host, b.port, type=socket.SOCK_DGRAM)[0][0]
+            family, _, _, _, addr = socket.getaddrinfo(b.host, b.port, type=socket.SOCK_DGRAM)[0]
             sock = socket.socket(family, socket.SOCK_DGRAM)
-            sock.bind(("", b.local_port))
+            # a board on loopback (the simulator) is reached from loopback only: nothing listens outside
+            local = addr[0] if ipaddress.ip_address(addr[0]).is_loopback else ""
+            sock.bind((local, b.local_port))
             sock.connect((b.host, b.port))
             sock.setblocking(False)
         except OSError as exc:
