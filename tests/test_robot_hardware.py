@@ -289,3 +289,12 @@ def test_tool_gravity_points_down_in_the_sensor_frame_with_its_moment():
     np.testing.assert_allclose(w, [0, 0, -19.62, 0.0, 1.962, 0.0])
     R = np.array([[1, 0, 0], [0, -1, 0], [0, 0, -1.0]])  # sensor upside down
     np.testing.assert_allclose(tool_gravity_wrench_sensor(R, 2.0, np.zeros(3))[:3], [0, 0, 19.62])
+
+
+@pytest.mark.parametrize("name,transport", [("slave_can.toml", "CanTransport"),
+                                            ("master_io_board.toml", "IoBoardTransport")])
+def test_from_config_picks_the_transport_the_file_names(name, transport):
+    h = RobotHardware.from_config(load_hardware_config(HW / name))
+    assert type(h.transport).__name__ == transport and h.state == HardwareState.UNCONFIGURED
+    h.shutdown()  # nothing was opened: closing is still safe
+    assert h.state == HardwareState.FINALIZED

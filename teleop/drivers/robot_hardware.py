@@ -145,6 +145,19 @@ class RobotHardware:
         self._jr3_timeout_ns = cfg.jr3_timeout_ms * 1_000_000
         self._position_timeout_ns = cfg.position_timeout_ms * 1_000_000
 
+    @classmethod
+    def from_config(cls, cfg: HardwareConfig, model=None, **options) -> RobotHardware:
+        """The robot hardware over the transport cfg.transport names (CanTransport or IoBoardTransport)."""
+        if cfg.transport == "can":
+            from teleop.drivers.can_transport import CanTransport
+
+            transport = CanTransport(cfg)
+        else:
+            from teleop.drivers.io_board_transport import IoBoardTransport
+
+            transport = IoBoardTransport(cfg)
+        return cls(cfg, transport, model, **options)
+
     def _joint_devices(self) -> tuple[str, ...]:
         if self.cfg.transport == "can":
             by_joint = {d.joint: d.name for d in self.cfg.drives()}
