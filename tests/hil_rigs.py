@@ -41,8 +41,8 @@ def hardware_table(side: str, transport: str, faults=(), **hardware) -> tuple[Pa
 class LockstepBoardRig:
     """The I/O board simulator and the plant in this process, over real loopback UDP, on a virtual clock."""
 
-    def __init__(self, side: str, faults=(), seed: int = 0):
-        path, doc = hardware_table(side, "io_board", faults)
+    def __init__(self, side: str, faults=(), seed: int = 0, **hardware):
+        path, doc = hardware_table(side, "io_board", faults, **hardware)
         self.sim_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sim_sock.bind(("127.0.0.1", 0))
         doc["hardware"]["io_board"]["port"] = self.sim_sock.getsockname()[1]

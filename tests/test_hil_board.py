@@ -179,3 +179,20 @@ def test_duplicate_and_older_states_are_dropped_as_stale(rig_factory):
         assert not r.joints_fresh.any()
         np.testing.assert_array_equal(r.q_rad, q_before)
     assert r.counters["dropped_stale"] == 3
+
+
+def test_calibrated_offsets_and_reversed_encoders_read_the_plants_angles(rig_factory):
+    from hil_rigs import LockstepBoardRig
+
+    offsets = [2**31 - 100, -2**31 + 100, 123456, 0, -7, 99, 2**30]
+    directions = [1, -1, -1, 1, -1, 1, -1]
+    rig = LockstepBoardRig("slave", calibration={"encoder_offset_counts": offsets, "encoder_direction": directions})
+    try:
+        q0 = bring_up(rig)
+        np.testing.assert_allclose(q0, rig.io.q_rad, atol=1e-4)
+        target = q0 + 0.05
+        r = run_cycles(rig, 1000, target, start=rig.k0)[-1]
+        np.testing.assert_allclose(r.q_rad, target, atol=0.01)
+        np.testing.assert_allclose(rig.io.q_rad, r.q_rad, atol=2e-3)
+    finally:
+        rig.close()
