@@ -171,3 +171,17 @@ def test_a_raw_reader_takes_in_a_node_that_joined_when_it_drains(channel):
             assert a.recv_raw() is None and a.peer_count == 1  # b's connection accepted at the end of the drain
             a.send_raw(0x080, b"")
             assert b.recv_raw() == (0x080, 0, b"")
+
+
+def test_a_burst_reaches_every_other_node_in_order_frame_by_frame(channel):
+    with IpcCanBus(channel) as a, IpcCanBus(channel) as b, IpcCanBus(channel) as c:
+        assert a.recv_raw() is None  # a takes b and c in
+        burst = [(0x201, b"\x0f\x00\x10\x00"), (0x202, b"\x0f\x00\xf0\xff"), (0x080, b"")]
+        a.send_raw_burst(burst)
+        assert [(m.arbitration_id, bytes(m.data)) for m in _drain(b)] == burst
+        assert [c.recv_raw() for _ in range(4)] == [(i, 0, d) for i, d in burst] + [None]
+
+
+def test_bytes_that_hold_no_whole_frame_are_refused():
+    with pytest.raises(ValueError, match="no complete frame"):
+        decode_frame(b"\x01\x02\x00\x00\x00\x08\x08\x01", "c", 0.0)  # says 8 data bytes, has 1

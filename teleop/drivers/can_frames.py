@@ -2,9 +2,11 @@
 the device simulators.
 
 `frame_reader(bus)` returns next_frame() -> (arbitration id, FLAG_* bits, data) | None without waiting, and
-`frame_sender(bus)` returns send_frame(id, data) for a classic data frame with an 11-bit id. On a bus that has
-recv_raw/send_raw (teleop_ipc) they are those methods, which build no can.Message (README, "CAN between
-processes": 3.5 -> 1.2 us per frame received); on any other bus they wrap python-can's recv(timeout=0)/send.
+`frame_sender(bus)` returns send_frame(id, data) for a classic data frame with an 11-bit id, and
+`burst_sender(bus)` send_burst([(id, data), ...]) for the frames of one cycle back to back. On a bus that has
+recv_raw/send_raw/send_raw_burst (teleop_ipc) they are those methods, which build no can.Message (2.8 -> 0.9 us
+per frame received) and send a burst as one message (one system call and one wake-up of the receiver per bus
+and cycle); on any other bus they wrap python-can's recv(timeout=0)/send, one frame at a time.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import can
 
 from teleop.drivers.can_ipc_bus import FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE
 
-__all__ = ["FLAG_ERROR", "FLAG_EXTENDED", "FLAG_FD", "FLAG_REMOTE", "frame_reader", "frame_sender"]
+__all__ = ["FLAG_ERROR", "FLAG_EXTENDED", "FLAG_FD", "FLAG_REMOTE", "burst_sender", "frame_reader", "frame_sender"]
 
 
 def frame_reader(bus: can.BusABC) -> Callable[[], tuple[int, int, bytes] | None]:
@@ -43,3 +45,15 @@ def frame_sender(bus: can.BusABC) -> Callable[[int, bytes], None]:
     def send_frame(arbitration_id: int, data: bytes) -> None:
         send(message(arbitration_id=arbitration_id, data=data, is_extended_id=False))
     return send_frame
+
+
+def burst_sender(bus: can.BusABC) -> Callable[[list[tuple[int, bytes]]], None]:
+    raw = getattr(bus, "send_raw_burst", None)
+    if raw is not None:
+        return raw
+    send_frame = frame_sender(bus)
+
+    def send_burst(frames) -> None:
+        for cid, data in frames:
+            send_frame(cid, data)
+    return send_burst

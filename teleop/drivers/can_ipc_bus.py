@@ -3,8 +3,8 @@
 Why (README, "CAN between processes"): python-can's `udp_multicast` spends ~20 us per send (msgpack of a dict,
 `settimeout`, `sendto` to a group every member receives, the sender included) and a select + recvmsg +
 ancillary timestamp per receive, and each node also receives and discards its own frames. This interface sends
-one packed frame (`struct`, 6 bytes + data) per peer over Unix SOCK_SEQPACKET connections and reads with one
-non-blocking recv per frame.
+packed frames (`struct`, 7 bytes + data each) over Unix SOCK_SEQPACKET connections, one message per send() or
+per burst (send_raw_burst), and reads with one non-blocking recv per message.
 
 Semantics, as on a real bus (and as SocketCAN by default):
 - every OTHER node on the channel receives every frame, once, in the order its sender sent them (frames from
@@ -23,8 +23,8 @@ accepted in send() and recv() (a poll of the listener, no exception, when nothin
 closed (or died) is dropped on the first failed send or recv; a socket file left by a killed process refuses
 connection and is removed. No thread: recv() polls the peer sockets itself.
 
-Frame format on the wire (one SOCK_SEQPACKET message per frame): id u32, flags u8, dlc u8, then the data
-bytes; little-endian, `_HEADER` below.
+Wire format: a SOCK_SEQPACKET message holds one or more frames back to back, each id u32, flags u8, dlc u8,
+data length u8, then the data bytes; little-endian, `_HEADER` below. A receiver returns them one by one.
 """
 
 from __future__ import annotations
@@ -44,14 +44,14 @@ from can import BusABC, CanInitializationError, CanOperationError, Message
 
 INTERFACE_NAME = "teleop_ipc"
 
-_HEADER = struct.Struct("<IBB")  # arbitration id, flags, dlc
+_HEADER = struct.Struct("<IBBB")  # arbitration id, flags, dlc, data bytes that follow
 FLAG_EXTENDED = _FLAG_EXTENDED = 0x01
 FLAG_REMOTE = _FLAG_REMOTE = 0x02
 FLAG_ERROR = _FLAG_ERROR = 0x04
 FLAG_FD = _FLAG_FD = 0x08
 _FLAG_BRS = 0x10
 _FLAG_ESI = 0x20
-_MAX_DATAGRAM = _HEADER.size + 64
+_MAX_MESSAGE = 16384  # a burst of up to ~200 frames in one message
 _SEND_BUFFER_BYTES = 4 << 20  # capped by net.core.wmem_max (doubled by the kernel)
 _CHANNEL_RE = re.compile(r"[A-Za-z0-9_.-]{1,40}")
 _counter = 0
@@ -62,22 +62,46 @@ def base_directory() -> str:
     return os.environ.get("TELEOP_CAN_IPC_DIR") or f"/tmp/teleop-can-ipc-{os.getuid()}"
 
 
+def _flags_of(msg: Message) -> int:
+    return ((_FLAG_EXTENDED if msg.is_extended_id else 0) | (_FLAG_REMOTE if msg.is_remote_frame else 0)
+            | (_FLAG_ERROR if msg.is_error_frame else 0) | (_FLAG_FD if msg.is_fd else 0)
+            | (_FLAG_BRS if msg.bitrate_switch else 0) | (_FLAG_ESI if msg.error_state_indicator else 0))
+
+
 def encode_frame(msg: Message) -> bytes:
     """The wire bytes of one frame."""
-    flags = ((_FLAG_EXTENDED if msg.is_extended_id else 0) | (_FLAG_REMOTE if msg.is_remote_frame else 0)
-             | (_FLAG_ERROR if msg.is_error_frame else 0) | (_FLAG_FD if msg.is_fd else 0)
-             | (_FLAG_BRS if msg.bitrate_switch else 0) | (_FLAG_ESI if msg.error_state_indicator else 0))
-    return _HEADER.pack(msg.arbitration_id, flags, msg.dlc) + bytes(msg.data)
+    data = bytes(msg.data)
+    return _HEADER.pack(msg.arbitration_id, _flags_of(msg), msg.dlc, len(data)) + data
 
 
-def decode_frame(data: bytes, channel: str | None, timestamp: float) -> Message:
-    """A received can.Message (is_rx True) of wire bytes; struct.error when shorter than the header."""
-    arbitration_id, flags, dlc = _HEADER.unpack_from(data)
+def split_frames(wire: bytes) -> list[tuple[int, int, int, bytes]]:
+    """(id, flags, dlc, data) of each frame of one message, in order; a truncated tail is left out."""
+    frames = []
+    offset, end, size = 0, len(wire), _HEADER.size
+    while offset + size <= end:
+        arbitration_id, flags, dlc, n = _HEADER.unpack_from(wire, offset)
+        offset += size
+        if offset + n > end:
+            break
+        frames.append((arbitration_id, flags, dlc, wire[offset:offset + n]))
+        offset += n
+    return frames
+
+
+def _message(frame: tuple[int, int, int, bytes], channel: str | None, timestamp: float) -> Message:
+    arbitration_id, flags, dlc, data = frame
     return Message(timestamp=timestamp, arbitration_id=arbitration_id, is_extended_id=bool(flags & _FLAG_EXTENDED),
                    is_remote_frame=bool(flags & _FLAG_REMOTE), is_error_frame=bool(flags & _FLAG_ERROR),
                    is_fd=bool(flags & _FLAG_FD), bitrate_switch=bool(flags & _FLAG_BRS),
-                   error_state_indicator=bool(flags & _FLAG_ESI), dlc=dlc, data=data[_HEADER.size:],
-                   channel=channel, is_rx=True)
+                   error_state_indicator=bool(flags & _FLAG_ESI), dlc=dlc, data=data, channel=channel, is_rx=True)
+
+
+def decode_frame(wire: bytes, channel: str | None, timestamp: float) -> Message:
+    """The received can.Message (is_rx True) of the wire bytes of one frame; ValueError when they hold none."""
+    frames = split_frames(wire)
+    if not frames:
+        raise ValueError(f"{len(wire)} bytes hold no complete frame")
+    return _message(frames[0], channel, timestamp)
 
 
 class IpcCanBus(BusABC):
@@ -96,6 +120,7 @@ class IpcCanBus(BusABC):
         self.channel_info = f"{INTERFACE_NAME} channel '{channel}'"
         self._receive_own = bool(receive_own_messages)
         self._own: collections.deque[Message] = collections.deque()
+        self._rx: collections.deque[tuple[int, int, int, bytes]] = collections.deque()  # split, not yet read
         self._peers: list[socket.socket] = []
         self._next_peer = 0
         self.tx_overruns = 0
@@ -179,23 +204,27 @@ class IpcCanBus(BusABC):
             if self._joiners.poll(0):
                 self._accept_pending()
 
+    def _next_frame(self) -> tuple[int, int, int, bytes] | None:
+        """The next received frame (id, flags, dlc, data), or None when nothing is pending."""
+        rx = self._rx
+        while not rx:
+            wire = self._poll_wire()
+            if wire is None:
+                return None
+            rx.extend(split_frames(wire))  # a message without a complete frame adds nothing
+        return rx.popleft()
+
     def _poll_peers(self) -> Message | None:
         """The next frame pending on any peer, or None; fair across peers (round robin)."""
-        while True:
-            data = self._poll_wire()
-            if data is None:
-                return None
-            try:
-                return decode_frame(data, self.channel, time.time())
-            except struct.error:
-                continue  # not a frame of ours: the peer is not speaking this protocol
+        frame = self._next_frame()
+        return None if frame is None else _message(frame, self.channel, time.time())
 
     def _poll_wire(self) -> bytes | None:
         """The wire bytes of the next frame pending on any peer, or None; fair across peers (round robin)."""
         if len(self._peers) == 1:  # the common case, a host and its simulator: no round robin to keep
             s = self._peers[0]
             try:
-                data = s.recv(_MAX_DATAGRAM)
+                data = s.recv(_MAX_MESSAGE)
             except (BlockingIOError, InterruptedError):
                 return None
             except OSError:
@@ -211,7 +240,7 @@ class IpcCanBus(BusABC):
             k = (self._next_peer + i) % n
             s = peers[k]
             try:
-                data = s.recv(_MAX_DATAGRAM)
+                data = s.recv(_MAX_MESSAGE)
             except (BlockingIOError, InterruptedError):
                 continue
             except OSError:
@@ -227,7 +256,7 @@ class IpcCanBus(BusABC):
     def _recv_internal(self, timeout: float | None):
         if self._closed:
             raise CanOperationError(f"{self.channel_info} is shut down")
-        if self._own:
+        if self._own and not self._rx:
             return self._own.popleft(), False
         msg = self._poll_peers()
         if msg is not None:
@@ -275,36 +304,46 @@ class IpcCanBus(BusABC):
         reader that dispatches on the id itself (the HAL's CAN transport). A python-can can.Message costs
         ~2 us to build and check; this path does not build one.
         """
+        if self._rx:
+            f = self._rx.popleft()
+            return f[0], f[1], f[3]
         if self._own:
             m = self._own.popleft()
-            return m.arbitration_id, encode_frame(m)[4], bytes(m.data)
-        while True:
-            data = self._poll_wire()
-            if data is None:
-                self._check_joiners()
-                return None
-            if len(data) >= _HEADER.size:
-                arbitration_id, flags, _ = _HEADER.unpack_from(data)
-                return arbitration_id, flags, data[_HEADER.size:]
+            return m.arbitration_id, _flags_of(m), bytes(m.data)
+        f = self._next_frame()
+        if f is None:
+            self._check_joiners()
+            return None
+        return f[0], f[1], f[3]
 
     def send_raw(self, arbitration_id: int, data: bytes) -> None:
         """Send a classic data frame with an 11-bit id (what send() does for such a can.Message, without one).
 
         Nodes that joined are taken in by recv_raw() when it finds nothing pending (once per drain), not here:
         a fast-path user drains its bus every cycle."""
+        self.send_raw_burst(((arbitration_id, data),))
+
+    def send_raw_burst(self, frames) -> None:
+        """Send classic data frames [(11-bit id, data), ...] back to back, as one message to each peer: every
+        peer receives all of them, in order, or (overrun) none, counted per frame. One system call and one
+        wake-up of each peer per burst instead of per frame: the cycle's RPDOs and SYNC of one bus, or a
+        simulator's answers to one SYNC."""
         if self._closed:
             raise CanOperationError(f"{self.channel_info} is shut down")
-        wire = _HEADER.pack(arbitration_id, 0, len(data)) + data
+        pack = _HEADER.pack
+        wire = b"".join([pack(cid, 0, len(d), len(d)) + d for cid, d in frames])
         for s in tuple(self._peers):
             try:
                 s.send(wire)
             except (BlockingIOError, InterruptedError):
-                self.tx_overruns += 1
+                self.tx_overruns += len(frames)
             except OSError:
                 self._drop_peer(s)
         if self._receive_own:
-            self._own.append(Message(timestamp=time.time(), arbitration_id=arbitration_id, is_extended_id=False,
-                                     data=data, channel=self.channel, is_rx=False))
+            now = time.time()
+            for cid, d in frames:
+                self._own.append(Message(timestamp=now, arbitration_id=cid, is_extended_id=False, data=d,
+                                         channel=self.channel, is_rx=False))
 
     @property
     def peer_count(self) -> int:

@@ -11,7 +11,8 @@ commands; idle() is called while waiting for answers). The cycle:
   the bus (`bus_error_passive`, `bus_off`), as is a send the bus refuses (`tx_errors`). Heartbeat consumer
   supervision of each drive.
 - write(t_ns, period_ns, enable, current_a): per drive one controlword step and the target torque [per mille
-  of 0x6076] from the current; RPDOs, then SYNC, on each bus; the host heartbeat every host_heartbeat_ms.
+  of 0x6076] from the current; RPDOs, then SYNC, on each bus, as one burst per bus (can_frames.burst_sender);
+  the host heartbeat every host_heartbeat_ms.
 
 Amplifier bits from each drive's statusword and last EMCY (cia402_drive.Cia402Drive.amp_status).
 """
@@ -25,7 +26,7 @@ import numpy as np
 
 from teleop.drivers import can_setup
 from teleop.drivers import cia402_codec as co
-from teleop.drivers.can_frames import FLAG_ERROR, FLAG_REMOTE, frame_reader, frame_sender
+from teleop.drivers.can_frames import FLAG_ERROR, FLAG_REMOTE, burst_sender, frame_reader
 from teleop.drivers.cia402_drive import Cia402Drive
 from teleop.drivers.hardware_config import BusConfig, HardwareConfig
 from teleop.drivers.jr3_can_bridge import Jr3CanBridge
@@ -38,8 +39,8 @@ CAN_ERR_BUSOFF = 0x040
 CAN_ERR_CRTL_RX_PASSIVE = 0x10
 CAN_ERR_CRTL_TX_PASSIVE = 0x20
 
-_HOST_HEARTBEAT_ID = co.COB_HEARTBEAT + co.HOST_NODE_ID
-_HOST_HEARTBEAT_DATA = co.HEARTBEAT.pack(co.HB_OPERATIONAL)
+_SYNC_FRAME = (co.COB_SYNC, b"")
+_HOST_HEARTBEAT_FRAME = (co.COB_HEARTBEAT + co.HOST_NODE_ID, co.HEARTBEAT.pack(co.HB_OPERATIONAL))
 
 
 class CanTransport:
@@ -69,7 +70,7 @@ class CanTransport:
         self._next_host_heartbeat_ns: int | None = None
         self._rpdo_payloads = [bytes(4)] * len(self.drives)
         self._next_frame: dict[str, Callable] = {}
-        self._send_frame: dict[str, Callable] = {}
+        self._send_burst: dict[str, Callable] = {}
         self._routes: dict[str, dict[int, tuple[Callable, int]]] = {}
         self._sync_t_ns = 0  # host time of the last SYNC sent
         self._now = [0]  # the time of the read in progress, for the heartbeat handlers
@@ -106,7 +107,7 @@ class CanTransport:
         for name, bus in self.buses.items():
             self._routes[name] = {}
             self._next_frame[name] = frame_reader(bus)
-            self._send_frame[name] = frame_sender(bus)
+            self._send_burst[name] = burst_sender(bus)
         for i, (drive, bus) in enumerate(zip(self.drives, self._drive_bus)):
             r = self._routes[bus]
             r[drive.tpdo_id] = (self._tpdo(i), co.TPDO1.size)
@@ -259,13 +260,12 @@ class CanTransport:
         if heartbeat:
             self._next_host_heartbeat_ns = t_ns + self.cfg.host_heartbeat_ms * 1_000_000
         for name, bus in self.buses.items():
-            send = self._send_frame[name]
+            burst = [(self.drives[i].rpdo_id, payloads[i]) for i in self._drives_on[name]]
+            burst.append(_SYNC_FRAME)
+            if heartbeat:
+                burst.append(_HOST_HEARTBEAT_FRAME)
             try:
-                for i in self._drives_on[name]:
-                    send(self.drives[i].rpdo_id, payloads[i])
-                send(co.COB_SYNC, b"")
-                if heartbeat:
-                    send(_HOST_HEARTBEAT_ID, _HOST_HEARTBEAT_DATA)
+                self._send_burst[name](burst)
             except can.CanError as exc:
                 self._counters["tx_errors"] += 1
                 self._bus_fault(name, f"send refused: {exc}", self._pending)

@@ -8,7 +8,8 @@ frames (7 TPDOs, JR3 FORCES and MOMENTS), as a drive bus of the slave does. Two 
   read of cycle k+1;
 - `read_write_us`: what the HAL pays inside its cycle, paced at 1 kHz: drain every bus without blocking (the
   answers to the previous SYNC, already arrived), then send the 8 frames per bus, through the HAL's own path
-  (drivers/can_frames.py: recv_raw/send_raw where the bus has them, else python-can's recv/send). `frames_lost` counts answers
+  (drivers/can_frames.py: recv_raw and one send_raw_burst per bus where the bus has them, else python-can's
+  recv/send frame by frame); the echo answers through the same path, as CanDeviceSet does. `frames_lost` counts answers
   missing at the next read.
 
 The echo process waits in one select over every bus's fileno(), as a device simulator can. Run:
@@ -53,21 +54,23 @@ def _echo(bus_kwargs: list[dict], ready, stop, rt_priority: int | None = None) -
 
         apply_realtime(priority=rt_priority, lock_memory=False)
 
+    from teleop.drivers.can_frames import burst_sender, frame_reader
+
     buses = [can.Bus(**kw) for kw in bus_kwargs]
-    answers = [can.Message(arbitration_id=0x181 + k, data=bytes(6 if k < RPDOS_PER_BUS else 8), is_extended_id=False)
-               for k in range(ANSWERS_PER_SYNC)]
+    readers = [frame_reader(bus) for bus in buses]
+    senders = [burst_sender(bus) for bus in buses]
+    answers = [(0x181 + k, bytes(6 if k < RPDOS_PER_BUS else 8)) for k in range(ANSWERS_PER_SYNC)]
     ready.set()
     try:
         fds = [bus.fileno() for bus in buses]
         while not stop.is_set():
             select.select(fds, [], [], 0.01)  # readable when any bus has a frame
-            for bus in buses:
-                msg = bus.recv(timeout=0)
-                while msg is not None:
-                    if msg.arbitration_id == SYNC_ID:
-                        for a in answers:
-                            bus.send(a)
-                    msg = bus.recv(timeout=0)
+            for next_frame, send_burst in zip(readers, senders):  # as CanDeviceSet answers
+                frame = next_frame()
+                while frame is not None:
+                    if frame[0] == SYNC_ID:
+                        send_burst(answers)
+                    frame = next_frame()
     finally:
         for bus in buses:
             bus.shutdown()
@@ -121,10 +124,10 @@ def run(interface: str = "teleop_ipc", buses: int = 3, cycles: int = 2000, rt_pr
             while bus.recv(timeout=0) is not None:
                 pass
 
-        from teleop.drivers.can_frames import frame_reader, frame_sender
+        from teleop.drivers.can_frames import burst_sender, frame_reader
 
         readers = [frame_reader(bus) for bus in host]
-        senders = [frame_sender(bus) for bus in host]
+        senders = [burst_sender(bus) for bus in host]
         raw_frames = [(f.arbitration_id, bytes(f.data)) for f in frames]
         read_write = np.empty(cycles)
         read_write_cpu = np.empty(cycles)
@@ -145,9 +148,8 @@ def run(interface: str = "teleop_ipc", buses: int = 3, cycles: int = 2000, rt_pr
                     frame = next_frame()
                 if c > 0:
                     lost += max(0, ANSWERS_PER_SYNC - got)
-            for send in senders:
-                for cid, data in raw_frames:
-                    send(cid, data)
+            for send_burst in senders:
+                send_burst(raw_frames)
             if c > 0:
                 read_write[c - 1] = (time.perf_counter_ns() - t0) / 1e3
                 read_write_cpu[c - 1] = (time.thread_time_ns() - c0) / 1e3

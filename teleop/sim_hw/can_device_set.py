@@ -25,7 +25,7 @@ import numpy as np
 
 from teleop.drivers import can_setup
 from teleop.drivers import cia402_codec as co
-from teleop.drivers.can_frames import frame_reader, frame_sender
+from teleop.drivers.can_frames import burst_sender, frame_reader
 from teleop.drivers.hardware_config import BusConfig, HardwareConfig
 from teleop.sim_hw.cia402_drive_sim import Cia402DriveSim
 from teleop.sim_hw.fault_schedule import FaultSchedule
@@ -57,7 +57,7 @@ class CanDeviceSet:
             self.close()
             raise
         self._next_frame = {name: frame_reader(b) for name, b in self.buses.items()}
-        self._send_frame = {name: frame_sender(b) for name, b in self.buses.items()}
+        self._send_burst = {name: burst_sender(b) for name, b in self.buses.items()}
         self._on_bus = {name: [sim for bus, sim, *_ in self.drives if bus == name] for name in self.buses}
         self._current = np.zeros(hw.n_joints)
         self._enabled = np.zeros(hw.n_joints, dtype=bool)
@@ -124,6 +124,7 @@ class CanDeviceSet:
         devices = [(bus, sim) for bus, sim, *_ in self.drives]
         if self.jr3 is not None:
             devices.append(self.jr3)
+        bursts: dict[str, list[tuple[int, bytes]]] = {}
         for bus_name, dev in devices:
             if not dev.outbox:
                 continue
@@ -131,12 +132,15 @@ class CanDeviceSet:
             if f and f.active("bus_silence", t_s, bus_name) is not None:
                 self.frames_dropped += len(frames)
                 continue
-            send = self._send_frame[bus_name]
-            for cid, data in frames:
+            out = bursts.setdefault(bus_name, [])
+            for frame in frames:
                 if f and f.hit("frame_loss", t_s, bus_name):
                     self.frames_dropped += 1
                     continue
-                send(cid, data)
+                out.append(frame)
+        for bus_name, frames in bursts.items():  # each bus's answers back to back, as one burst
+            if frames:
+                self._send_burst[bus_name](frames)
 
     def close(self) -> None:
         """Shut every bus down; idempotent."""
