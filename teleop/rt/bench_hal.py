@@ -202,6 +202,17 @@ def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=
         kp, kd = _hold_gains(model, target)
         rt = make_realtime() if make_realtime is not None else None
         times = np.zeros(cycles + WARMUP_CYCLES, dtype=np.int64)
+        transport_read = np.zeros(cycles + WARMUP_CYCLES, dtype=np.int64)
+        inner_read = backend.transport.read
+        last = [0]
+
+        def timed_read(t_ns, period_ns):  # the transport's share of read(), timed inside it
+            a = time.perf_counter_ns()
+            sample = inner_read(t_ns, period_ns)
+            last[0] = time.perf_counter_ns() - a
+            return sample
+
+        backend.transport.read = timed_read
         frames0 = 0
         next_t = t
         gc.collect()
@@ -224,6 +235,7 @@ def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=
                 hw.write(now, period, tau)
                 d = time.perf_counter_ns()
                 times[k] = (b - a) + (d - c)
+                transport_read[k] = last[0]
                 if k == WARMUP_CYCLES - 1:
                     frames0 = backend.frames()
         finally:
@@ -231,10 +243,12 @@ def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=
             gc.unfreeze()
         frames = backend.frames() - frames0
         us = times[WARMUP_CYCLES:] / 1e3
+        transport_us = transport_read[WARMUP_CYCLES:] / 1e3
         state = hw.state.value
         error = hw.error
         hw.shutdown()
         return {"p50": float(np.percentile(us, 50)), "p99": float(np.percentile(us, 99)),
+                "transport_read_p50": float(np.percentile(transport_us, 50)),
                 "max": float(us.max()), "frames_per_cycle": frames / cycles, "state": state,
                 "error": None if error is None else f"{error.device}: {error.reason}",
                 "realtime": rt.as_dict() if rt is not None else None}
@@ -270,6 +284,7 @@ def run(backend_names: list[str], cycles: int, hw_dir: Path = HW_DIR, realtime: 
             "master_read_write_us_max": round(sides["master"]["max"], 1),
             "frames_per_cycle": round((sides["slave"]["frames_per_cycle"] + sides["master"]["frames_per_cycle"]) / 2, 2),
             "frames_per_cycle_by_side": {s: round(v["frames_per_cycle"], 2) for s, v in sides.items()},
+            "transport_read_us_p50_by_side": {s: round(v["transport_read_p50"], 1) for s, v in sides.items()},
             "hardware_state": {s: v["state"] for s, v in sides.items()},
             "hardware_error": {s: v["error"] for s, v in sides.items()},
             "budget_p50_us": BUDGET_P50_US, "budget_p99_us": BUDGET_P99_US,
