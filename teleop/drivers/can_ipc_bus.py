@@ -14,6 +14,8 @@ Semantics, as on a real bus (and as SocketCAN by default):
 - a node that joins sees the traffic from then on; a receiver that does not read fast enough loses the frames
   that do not fit its socket buffer (a controller overrun): send() never blocks, the loss is counted in
   `tx_overruns`;
+- send_raw_burst() puts several frames on the bus back to back: each peer receives all of them, in order, or
+  (overrun) none;
 - bitrate is accepted and ignored (no bus timing is simulated); the bus state is always ERROR_ACTIVE.
 
 Mechanics: a channel is a directory (base directory: $TELEOP_CAN_IPC_DIR, default /tmp/teleop-can-ipc-<uid>);

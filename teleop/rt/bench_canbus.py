@@ -46,7 +46,19 @@ def channels_for(interface: str, buses: int) -> list[dict]:
     return [{"interface": interface, "channel": f"bench-{tag}-{i}"} for i in range(buses)]
 
 
-def _echo(bus_kwargs: list[dict], ready, stop, rt_priority: int | None = None) -> None:
+def _per_frame(bus):
+    """burst_sender's fallback: the frames one send at a time (to measure what bursts save)."""
+    from teleop.drivers.can_frames import frame_sender
+
+    send_frame = frame_sender(bus)
+
+    def send_burst(frames):
+        for cid, data in frames:
+            send_frame(cid, data)
+    return send_burst
+
+
+def _echo(bus_kwargs: list[dict], ready, stop, rt_priority: int | None = None, bursts: bool = True) -> None:
     import can
 
     if rt_priority is not None:
@@ -58,7 +70,7 @@ def _echo(bus_kwargs: list[dict], ready, stop, rt_priority: int | None = None) -
 
     buses = [can.Bus(**kw) for kw in bus_kwargs]
     readers = [frame_reader(bus) for bus in buses]
-    senders = [burst_sender(bus) for bus in buses]
+    senders = [burst_sender(bus) if bursts else _per_frame(bus) for bus in buses]
     answers = [(0x181 + k, bytes(6 if k < RPDOS_PER_BUS else 8)) for k in range(ANSWERS_PER_SYNC)]
     ready.set()
     try:
@@ -76,7 +88,8 @@ def _echo(bus_kwargs: list[dict], ready, stop, rt_priority: int | None = None) -
             bus.shutdown()
 
 
-def run(interface: str = "teleop_ipc", buses: int = 3, cycles: int = 2000, rt_priority: int | None = None) -> dict:
+def run(interface: str = "teleop_ipc", buses: int = 3, cycles: int = 2000, rt_priority: int | None = None,
+        bursts: bool = True) -> dict:
     """Both figures (module docstring) for `buses` buses of `interface`; times in microseconds.
 
     rt_priority: SCHED_FIFO priority of the host (the echo 10 below it), or None for normal scheduling; a
@@ -90,7 +103,7 @@ def run(interface: str = "teleop_ipc", buses: int = 3, cycles: int = 2000, rt_pr
     ready, stop = ctx.Event(), ctx.Event()
     host = [can.Bus(**kw) for kw in kwargs]  # the host joins first: the echo's connections reach it
     echo_priority = None if rt_priority is None else max(1, rt_priority - 10)
-    echo = ctx.Process(target=_echo, args=(kwargs, ready, stop, echo_priority), daemon=True)
+    echo = ctx.Process(target=_echo, args=(kwargs, ready, stop, echo_priority, bursts), daemon=True)
     echo.start()
     rt = apply_realtime(priority=rt_priority, lock_memory=False) if rt_priority is not None else None
     try:
@@ -127,7 +140,7 @@ def run(interface: str = "teleop_ipc", buses: int = 3, cycles: int = 2000, rt_pr
         from teleop.drivers.can_frames import burst_sender, frame_reader
 
         readers = [frame_reader(bus) for bus in host]
-        senders = [burst_sender(bus) for bus in host]
+        senders = [burst_sender(bus) if bursts else _per_frame(bus) for bus in host]
         raw_frames = [(f.arbitration_id, bytes(f.data)) for f in frames]
         read_write = np.empty(cycles)
         read_write_cpu = np.empty(cycles)
@@ -164,7 +177,7 @@ def run(interface: str = "teleop_ipc", buses: int = 3, cycles: int = 2000, rt_pr
         if rt is not None:
             restore_normal_scheduling(rt)
     return {
-        "interface": interface, "buses": buses, "cycles": cycles,
+        "interface": interface, "buses": buses, "cycles": cycles, "bursts": bursts,
         "frames_per_cycle": buses * (len(frames) + ANSWERS_PER_SYNC),
         "round_trip_us_p50": float(np.percentile(round_trip, 50)),
         "round_trip_us_p99": float(np.percentile(round_trip, 99)),
@@ -303,6 +316,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cycles", type=int, default=2000, help="cycles per figure, >= 100 (default 2000)")
     p.add_argument("--rt-priority", type=int, default=None, choices=range(11, 100), metavar="11-99",
                    help="SCHED_FIFO priority of the host, the echo 10 below (default: normal scheduling)")
+    p.add_argument("--no-bursts", action="store_true",
+                   help="host and echo send frame by frame even where the bus takes bursts (default: bursts)")
     p.add_argument("--transport", choices=("slave", "master"), default=None,
                    help="instead: time CanTransport read/write of this side against its simulators in process")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
@@ -317,11 +332,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"CanTransport {r['side']} on {r['interface']}, {r['cycles']} cycles: read p50 {r['read_us_p50']:.1f} us,"
                   f" write p50 {r['write_us_p50']:.1f} us, read + write p99 {r['read_write_us_p99']:.1f} us")
         return 0
-    r = run(args.interface, args.buses, args.cycles, args.rt_priority)
+    r = run(args.interface, args.buses, args.cycles, args.rt_priority, bursts=not args.no_bursts)
     if args.json:
         print(json.dumps(r))
     else:
-        print(f"{r['interface']}, {r['buses']} buses, {r['cycles']} cycles, {r['frames_per_cycle']} frames per cycle:")
+        print(f"{r['interface']}, {r['buses']} buses, {r['cycles']} cycles, {r['frames_per_cycle']} frames per cycle"
+              f"{'' if r['bursts'] else ', frame by frame'}:")
         print(f"  round trip  p50 {r['round_trip_us_p50']:7.1f} us   p99 {r['round_trip_us_p99']:7.1f} us")
         print(f"  read+write  p50 {r['read_write_us_p50']:7.1f} us   p99 {r['read_write_us_p99']:7.1f} us"
               f"   answers late {r['answers_late']}   CPU p50 {r['read_write_cpu_us_p50']:.1f} us")
