@@ -328,3 +328,34 @@ def test_configure_sets_each_drive_up_by_sdo_and_starts_it(rig):
         assert od[(co.OD_TPDO1_COMM, 1)] == co.COB_TPDO1 + d.node_id  # enabled again after its mapping
         assert od[(co.OD_RPDO1_COMM, 2)] == co.PDO_TRANSMISSION_SYNC
         assert sim.nmt == co.HB_OPERATIONAL
+
+
+def test_a_controller_that_reports_error_passive_then_bus_off_is_counted_once_each_and_faults_the_bus(tmp_path,
+                                                                                                  monkeypatch):
+    from teleop.drivers.can_ipc_bus import IpcCanBus
+
+    monkeypatch.setenv("TELEOP_CAN_IPC_DIR", str(tmp_path))
+
+    class ReportingBus(IpcCanBus):  # an interface whose controller reports its error state
+        reported = can.BusState.ACTIVE
+
+        @property
+        def state(self):
+            return self.reported
+
+    r = Rig("slave", backend="teleop_ipc")
+    try:
+        r.host._bus_factory = lambda b: ReportingBus(b.channel)
+        r.host.configure()
+        r.run(2)
+        bus = r.host.buses["can1"]
+        bus.reported = can.BusState.PASSIVE
+        s1 = r.cycle()
+        s2 = r.cycle()
+        bus.reported = can.BusState.ERROR
+        s3 = r.cycle()
+        assert (s1.counters["bus_error_passive"], s2.counters["bus_error_passive"]) == (1, 1)
+        assert s3.counters["bus_off"] == 1
+        assert [(f.device, f.reason) for f in s1.faults] == [("bus can1", "error passive (controller state)")]
+    finally:
+        r.close()

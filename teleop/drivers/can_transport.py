@@ -7,8 +7,10 @@ commands; idle() is called while waiting for answers). The cycle:
   lookup (TPDO1, EMCY, heartbeat of each drive; FORCES, MOMENTS, BOOTUP of the JR3). Dropped and counted in
   RawSample.counters, never raised: unknown ids (`unknown_id`), wrong lengths (`bad_length`), remote
   frames (`remote_frame`), JR3 halves without partner (`jr3_unpaired`) or not newer (`jr3_stale`). Error
-  frames (SocketCAN's error class in the id) count `error_frames`; error-passive and bus-off are faults of
-  the bus (`bus_error_passive`, `bus_off`), as is a send the bus refuses (`tx_errors`). Heartbeat consumer
+  frames (SocketCAN's error class in the id) count `error_frames`; error-passive and bus-off, from error
+  frames or from the controller state an interface reports (python-can's `bus.state`, read once per cycle
+  where the interface implements it), are faults of the bus (`bus_error_passive`, `bus_off`), as is a send
+  the bus refuses (`tx_errors`). Heartbeat consumer
   supervision of each drive.
 - write(t_ns, period_ns, enable, current_a): per drive one controlword step and the target torque [per mille
   of 0x6076] from the current; RPDOs, then SYNC, on each bus, as one burst per bus (can_frames.burst_sender);
@@ -71,6 +73,8 @@ class CanTransport:
         self._rpdo_payloads = [bytes(4)] * len(self.drives)
         self._next_frame: dict[str, Callable] = {}
         self._send_burst: dict[str, Callable] = {}
+        self._state_buses: dict[str, can.BusABC] = {}  # buses whose interface reports error-passive / bus-off
+        self._last_state: dict[str, can.BusState] = {}
         self._routes: dict[str, dict[int, tuple[Callable, int]]] = {}
         self._sync_t_ns = 0  # host time of the last SYNC sent
         self._now = [0]  # the time of the read in progress, for the heartbeat handlers
@@ -106,6 +110,8 @@ class CanTransport:
         written as tuples (can_frames.py: without can.Message objects where the bus allows)."""
         for name, bus in self.buses.items():
             self._routes[name] = {}
+            if type(bus).state is not can.BusABC.state:  # the interface reports its controller's state
+                self._state_buses[name] = bus
             self._next_frame[name] = frame_reader(bus)
             self._send_burst[name] = burst_sender(bus)
         for i, (drive, bus) in enumerate(zip(self.drives, self._drive_bus)):
@@ -207,6 +213,8 @@ class CanTransport:
                     continue
                 handler(data)
         counters["rx_frames"] += received
+        for name, bus in self._state_buses.items():
+            self._bus_state(name, bus.state, faults)
         for i, d in enumerate(self.drives):
             d.supervise(t_ns)
             if d.fresh:
@@ -245,6 +253,19 @@ class CanTransport:
               and data[1] & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE)):
             c["bus_error_passive"] += 1
             self._bus_fault(bus, "error passive (error frame)", faults)
+
+    def _bus_state(self, bus: str, state: can.BusState, faults: list[DeviceFault]) -> None:
+        """The controller state an interface reports (python-can's BusState): entering PASSIVE counts
+        bus_error_passive, entering ERROR (bus off) bus_off; both are faults of the bus."""
+        if state == self._last_state.get(bus, can.BusState.ACTIVE):
+            return
+        self._last_state[bus] = state
+        if state == can.BusState.PASSIVE:
+            self._counters["bus_error_passive"] += 1
+            self._bus_fault(bus, "error passive (controller state)", faults)
+        elif state == can.BusState.ERROR:
+            self._counters["bus_off"] += 1
+            self._bus_fault(bus, "bus off (controller state)", faults)
 
     def _bus_fault(self, bus: str, reason: str, faults: list[DeviceFault]) -> None:
         if bus not in self._bus_faulted:  # reported once; counted every time
