@@ -185,3 +185,21 @@ def test_a_burst_reaches_every_other_node_in_order_frame_by_frame(channel):
 def test_bytes_that_hold_no_whole_frame_are_refused():
     with pytest.raises(ValueError, match="no complete frame"):
         decode_frame(b"\x01\x02\x00\x00\x00\x08\x08\x01", "c", 0.0)  # says 8 data bytes, has 1
+
+
+def test_the_socket_file_of_a_killed_process_is_removed_by_the_next_node_that_joins(channel, tmp_path):
+    code = ("import sys, can\n"
+            f"b = can.Bus(interface='teleop_ipc', channel='{channel}')\n"
+            "print('up', flush=True)\n"
+            "sys.stdin.read()\n")
+    child = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                             env={**os.environ, "TELEOP_CAN_IPC_DIR": str(tmp_path)})
+    try:
+        assert child.stdout.readline().strip() == "up"
+        assert len(list((tmp_path / channel).iterdir())) == 1
+    finally:
+        child.kill()  # no shutdown(): its socket file stays behind
+        child.wait()
+    with IpcCanBus(channel) as bus:
+        assert bus.peer_count == 0
+        assert [p.name for p in (tmp_path / channel).iterdir()] == [os.path.basename(bus._path)]
