@@ -13,7 +13,8 @@ frames (7 TPDOs, JR3 FORCES and MOMENTS), as a drive bus of the slave does. Two 
   missing at the next read.
 
 The echo process waits in one select over every bus's fileno(), as a device simulator can. Run:
-    python -m teleop.rt.bench_canbus --interface teleop_ipc --buses 3 [--json]
+    teleop bench canbus --interface teleop_ipc --buses 3 [--rt-priority 80] [--json]
+    (or python -m teleop.rt.bench_canbus with the same options)
 Channels: teleop_ipc uses unique names; udp_multicast one group and port per bus (239.74.163.x, the traffic of
 this machine's loopback only when, as in CI, no other interface is up).
 """
@@ -25,6 +26,7 @@ import json
 import multiprocessing
 import os
 import select
+import sys
 import time
 
 from pathlib import Path
@@ -308,22 +310,53 @@ def transport_cycle(side: str = "slave", interface: str = "teleop_ipc", cycles: 
             "rt_priority": rt.fifo_priority if rt is not None else None}
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m teleop.rt.bench_canbus", description=__doc__.splitlines()[0])
+def _cycles(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--cycles = {text!r}: expected an integer >= 100") from None
+    if n < 100:
+        raise argparse.ArgumentTypeError(f"--cycles = {n}: allowed >= 100 (percentiles need the samples)")
+    return n
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of `teleop bench canbus` and `python -m teleop.rt.bench_canbus`."""
     p.add_argument("--interface", default="teleop_ipc",
                    help="python-can interface: teleop_ipc, udp_multicast, socketcan (vcan0..) (default teleop_ipc)")
     p.add_argument("--buses", type=int, default=3, choices=range(1, 6), metavar="1-5", help="buses (default 3)")
-    p.add_argument("--cycles", type=int, default=2000, help="cycles per figure, >= 100 (default 2000)")
+    p.add_argument("--cycles", type=_cycles, default=2000, help="cycles per figure, >= 100 (default 2000)")
     p.add_argument("--rt-priority", type=int, default=None, choices=range(11, 100), metavar="11-99",
                    help="SCHED_FIFO priority of the host, the echo 10 below (default: normal scheduling)")
     p.add_argument("--no-bursts", action="store_true",
                    help="host and echo send frame by frame even where the bus takes bursts (default: bursts)")
     p.add_argument("--transport", choices=("slave", "master"), default=None,
-                   help="instead: time CanTransport read/write of this side against its simulators in process")
+                   help="instead: time CanTransport read/write of this side against its simulators in process "
+                        "(default: the bus benchmark)")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
-    args = p.parse_args(argv)
-    if args.cycles < 100:
-        p.error(f"--cycles = {args.cycles}: allowed >= 100 (percentiles need the samples)")
+
+
+def run_args(args) -> int:
+    """Run what the parsed options ask and print it (one JSON object with --json); the exit code. A bus that
+    cannot be opened is a ConfigError naming --interface."""
+    import can
+
+    from teleop.errors import ConfigError, HardwareError
+
+    try:
+        return _run_args(args)
+    except (can.CanInterfaceNotImplementedError, can.CanInitializationError, OSError, HardwareError) as exc:
+        raise ConfigError(f"--interface = {args.interface!r}: its buses cannot be opened ({exc}); allowed: an "
+                          f"installed python-can interface that reaches across processes (teleop_ipc, "
+                          f"udp_multicast, socketcan with vcan0-vcan4)") from exc
+
+
+def _run_args(args) -> int:
+    if args.interface == "virtual" and args.transport is None:
+        from teleop.errors import ConfigError
+
+        raise ConfigError("--interface = 'virtual': python-can's virtual bus does not reach another process; "
+                          "allowed here: teleop_ipc, udp_multicast, socketcan (virtual only with --transport)")
     if args.transport is not None:
         r = transport_cycle(args.transport, args.interface, args.cycles, args.rt_priority)
         if args.json:
@@ -345,7 +378,21 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['recv_empty_us']:.2f} us")
         if "recv_raw_us" in r:
             print(f"  raw path    send {r['send_raw_us']:.2f} us   recv {r['recv_raw_us']:.2f} us")
+        for warning in r["realtime_warnings"]:
+            print(f"  warning: {warning}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m teleop.rt.bench_canbus", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    from teleop.errors import TeleopError
+
+    try:
+        return run_args(p.parse_args(argv))
+    except TeleopError as exc:
+        print(f"bench_canbus: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

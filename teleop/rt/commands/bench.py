@@ -37,7 +37,7 @@ _repeats = _integer_option("--repeat", "1 to 20", lambda n: 1 <= n <= 20)
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, hal")
+    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, hal, canbus")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG)
@@ -56,6 +56,9 @@ def register(sub) -> None:
     from teleop.rt.commands import bench_hal_command
 
     bench_hal_command.register(which)
+    from teleop.rt.commands import bench_canbus_command
+
+    bench_canbus_command.register(which)
     p.set_defaults(func=run)
 
 
@@ -64,6 +67,10 @@ def run(args) -> int:
         from teleop.rt.commands import bench_hal_command
 
         return bench_hal_command.run(args)
+    if args.bench == "canbus":
+        from teleop.rt.commands import bench_canbus_command
+
+        return bench_canbus_command.run(args)
     if args.bench == "sim":
         return run_sim(args)
     from teleop.rt import bench_control
