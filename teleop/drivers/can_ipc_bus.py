@@ -1,8 +1,9 @@
 """`teleop_ipc`: a python-can interface joining processes of one machine on a simulated CAN bus.
 
-Why (README, "CAN: drives, JR3 bridge, and the bus between processes"): python-can's `udp_multicast` spends ~20 us per send (msgpack of a dict,
-`settimeout`, `sendto` to a group every member receives, the sender included) and a select + recvmsg +
-ancillary timestamp per receive, and each node also receives and discards its own frames. This interface sends
+Why (README, "CAN: drives, JR3 bridge, and the bus between processes"): python-can's `udp_multicast` spends
+~20 us per send (msgpack of a dict, `settimeout`, `sendto` to a group every member receives, the sender
+included) and a select + recvmsg + ancillary timestamp per receive, and each node also receives and discards
+its own frames. This interface sends
 packed frames (`struct`, 7 bytes + data each) over Unix SOCK_SEQPACKET connections, one message per send() or
 per burst (send_raw_burst), and reads with one non-blocking recv per message.
 
