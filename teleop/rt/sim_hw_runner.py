@@ -1,7 +1,7 @@
 """`teleop sim-hw`: one side's simulated robot served on its configured wire, in real time, until stopped.
 
 The plant steps on the wall clock (CLOCK_MONOTONIC) in whole control periods; the devices (the I/O board
-simulator, or the CAN engineer's CanDeviceSet of drives and the JR3 bridge) answer as soon as their socket or
+simulator, or the CanDeviceSet of drives and the JR3 bridge) answer as soon as their socket or
 bus has something, so a host sees the latency of a real device rather than of a polling loop. One thread:
 the loop waits in select() on the devices' file descriptors with a timeout to the next plant period.
 """
