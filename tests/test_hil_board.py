@@ -196,3 +196,27 @@ def test_calibrated_offsets_and_reversed_encoders_read_the_plants_angles(rig_fac
         np.testing.assert_allclose(rig.io.q_rad, r.q_rad, atol=2e-3)
     finally:
         rig.close()
+
+
+def test_random_bytes_from_the_board_never_raise_and_never_move_a_joint(rig_factory):
+    rig = rig_factory("lockstep", "slave")
+    bring_up(rig)
+    run_cycles(rig, 5, start=1)
+    host = rig.transport._sock.getsockname()
+    h = rig.hardware
+    q_before = h.read(6_000_000, 1_000_000).q_rad
+    rng = np.random.default_rng(7)
+    size = rig.board.codec.state_size
+    sent = 0
+    for k in range(300):
+        n = int(rng.choice([size, size - 1, size + 1, int(rng.integers(0, 400))]))
+        rig.sim_sock.sendto(rng.integers(0, 256, n, dtype=np.uint8).tobytes(), host)
+        sent += 1
+        if k % 50 == 49:
+            r = h.read(6_000_000 + k, 1_000_000)  # drains at most 64 datagrams per read, by design
+            assert not r.joints_fresh.any()
+            np.testing.assert_array_equal(r.q_rad, q_before)
+    for _ in range(10):
+        r = h.read(7_000_000, 1_000_000)
+    dropped = sum(v for key, v in r.counters.items() if key.startswith("dropped_"))
+    assert dropped == sent
