@@ -359,3 +359,16 @@ def test_a_controller_that_reports_error_passive_then_bus_off_is_counted_once_ea
         assert [(f.device, f.reason) for f in s1.faults] == [("bus can1", "error passive (controller state)")]
     finally:
         r.close()
+
+
+def test_a_drive_that_leaves_operational_is_reported_once_not_at_every_heartbeat():
+    r = Rig("slave")
+    try:
+        r.host.configure()
+        r.run(5)
+        d = r.cfg.drives()[0]
+        _inject(r, d.bus, co.COB_NMT, co.NMT.pack(co.NMT_PRE_OPERATIONAL, d.node_id))  # someone else's NMT
+        faults = _faults(r.run(3 * d.heartbeat_ms))
+        assert [f.reason for f in faults if f.device == d.name] == ["heartbeat reports NMT state 0x7f, not OPERATIONAL"]
+    finally:
+        r.close()

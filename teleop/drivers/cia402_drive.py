@@ -49,6 +49,7 @@ class Cia402Drive:
         self.last_controlword = co.CW_SHUTDOWN
         self.fault_reset = False
         self.last_heartbeat_ns: int | None = None
+        self.nmt_state = co.HB_OPERATIONAL  # as NMT START left it; the heartbeats say otherwise if not
         self.heartbeat_lost = False
         self.faults: list[str] = []
         self._amp_key: tuple | None = None
@@ -101,6 +102,9 @@ class Cia402Drive:
         state = data[0]
         self.last_heartbeat_ns = t_ns
         self.heartbeat_lost = False
+        if state == self.nmt_state:
+            return  # a persisting state is reported once
+        self.nmt_state = state
         if state == co.HB_BOOTUP:
             self.faults.append("drive rebooted (boot-up heartbeat)")
         elif state != co.HB_OPERATIONAL:
