@@ -372,3 +372,20 @@ def test_a_drive_that_leaves_operational_is_reported_once_not_at_every_heartbeat
         assert [f.reason for f in faults if f.device == d.name] == ["heartbeat reports NMT state 0x7f, not OPERATIONAL"]
     finally:
         r.close()
+
+
+@pytest.mark.parametrize("held_mnm,ok", [(None, True), (123, False)])
+def test_a_read_only_rated_torque_must_match_the_config(held_mnm, ok):
+    r = Rig("slave")
+    try:
+        _, sim, *_ = r.devices.drives[0]
+        entry = sim.od[(co.OD_RATED_TORQUE, 0)]
+        entry[0] = round(r.cfg.drives()[0].rated_torque_nm * 1000) if held_mnm is None else held_mnm
+        entry[3] = False  # read-only in this drive
+        if ok:
+            r.host.configure()
+        else:
+            with pytest.raises(HardwareError, match=r"drive_shoulder_1: rated torque 0x6076 is 123 mN m .*rated_torque_nm"):
+                r.host.configure()
+    finally:
+        r.close()

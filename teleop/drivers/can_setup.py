@@ -16,6 +16,14 @@ from teleop.drivers import cia402_codec as co
 from teleop.drivers.hardware_config import BusConfig
 from teleop.errors import HardwareError
 
+class SdoAbort(HardwareError):
+    """A device refused an SDO transfer; `code` is the CiA 301 abort code."""
+
+    def __init__(self, message: str, code: int):
+        super().__init__(message)
+        self.code = code
+
+
 SETUP_TIMEOUT_S = 1.0
 """How long a device may take to answer one set-up request."""
 
@@ -80,7 +88,7 @@ def sdo_download(bus: can.BusABC, node: int, index: int, subindex: int, value: i
     cs = answer[0]
     if cs == co.SDO_ABORT:
         code = int.from_bytes(answer[4:8], "little")
-        raise HardwareError(f"{what}: refused by the drive (SDO abort 0x{code:08x})")
+        raise SdoAbort(f"{what}: refused by the drive (SDO abort 0x{code:08x})", code)
     if cs != co.SDO_DOWNLOAD_RESPONSE:
         raise HardwareError(f"{what}: unexpected answer 0x{cs:02x}")
 
@@ -94,7 +102,8 @@ def sdo_upload(bus: can.BusABC, node: int, index: int, subindex: int, device: st
                      co.COB_SDO_RESPONSE + node, what, idle, accept=_sdo_answer(index, subindex))
     cs, _, _, data = co.SDO.unpack(answer)
     if cs == co.SDO_ABORT:
-        raise HardwareError(f"{what}: refused by the drive (SDO abort 0x{int.from_bytes(data, 'little'):08x})")
+        code = int.from_bytes(data, "little")
+        raise SdoAbort(f"{what}: refused by the drive (SDO abort 0x{code:08x})", code)
     if cs & 0xE2 != 0x42:
         raise HardwareError(f"{what}: not an expedited answer (0x{cs:02x})")
     return co.sdo_data(cs, data)[0]

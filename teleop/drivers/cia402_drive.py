@@ -63,8 +63,8 @@ class Cia402Drive:
         if device_type & 0xFFFF != 402:
             raise HardwareError(f"{d}: device type 0x{device_type:08x} is not a CiA 402 drive (profile "
                                 f"{device_type & 0xFFFF}, need 402)")
-        writes = [(co.OD_MODES_OF_OPERATION, 0, co.MODE_CYCLIC_SYNC_TORQUE, 1),
-                  (co.OD_RATED_TORQUE, 0, self.rated_torque_mnm, 4)]
+        self._set_rated_torque(bus, idle)
+        writes = [(co.OD_MODES_OF_OPERATION, 0, co.MODE_CYCLIC_SYNC_TORQUE, 1)]
         for comm, mapping, cob, entries in ((co.OD_RPDO1_COMM, co.OD_RPDO1_MAP, self.rpdo_id,
                                              (co.MAP_CONTROLWORD, co.MAP_TARGET_TORQUE)),
                                             (co.OD_TPDO1_COMM, co.OD_TPDO1_MAP, self.tpdo_id,
@@ -79,6 +79,20 @@ class Cia402Drive:
         self.statusword = can_setup.sdo_upload(bus, n, co.OD_STATUSWORD, 0, d, idle)
         self.state = co.state_of(self.statusword)
         can_setup.send(bus, co.COB_NMT, co.NMT.pack(co.NMT_START, n), d)
+
+    def _set_rated_torque(self, bus: can.BusABC, idle) -> None:
+        """Write 0x6076; a drive where it is read-only (the motor's datum) must already hold the configured
+        value, since target torque is per mille of it."""
+        try:
+            can_setup.sdo_download(bus, self.node, co.OD_RATED_TORQUE, 0, self.rated_torque_mnm, 4, self.name, idle)
+        except can_setup.SdoAbort as exc:
+            if exc.code != co.SDO_ABORT_READ_ONLY:
+                raise
+            held = can_setup.sdo_upload(bus, self.node, co.OD_RATED_TORQUE, 0, self.name, idle)
+            if held != self.rated_torque_mnm:
+                raise HardwareError(f"{self.name}: rated torque 0x6076 is {held} mN m in the drive (read-only), the "
+                                    f"config says rated_torque_nm = {self.rated_torque_mnm / 1000:g}; allowed: the "
+                                    f"drive's value, {held / 1000:g}") from exc
 
     # --- cycle ---------------------------------------------------------------------------------------------
 
