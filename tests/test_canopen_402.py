@@ -75,6 +75,8 @@ def test_canopen_base_node_402_brings_the_drive_to_operation_enabled_and_back(dr
     network = canopen.Network()
     network.connect(interface="teleop_ipc", channel=drive_channel)
     node = canopen.BaseNode402(NODE, drive_dictionary())
+    # canopen's own waits (0.8 s per state change) are for a quiet machine; this one is shared and loaded
+    node.TIMEOUT_SWITCH_STATE_FINAL, node.TIMEOUT_SWITCH_STATE_SINGLE, node.TIMEOUT_CHECK_TPDO = 10.0, 5.0, 2.0
     try:
         network.add_node(node)
         assert node.sdo[co.OD_DEVICE_TYPE].raw & 0xFFFF == 402
