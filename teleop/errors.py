@@ -35,3 +35,9 @@ class RunAborted(SimulationError):
     def __init__(self, side: str, cycle: int, t_s: float, reason: str, record=None):
         super().__init__(f"{side} stopped at cycle {cycle} (t = {t_s:.3f} s): {reason}")
         self.side, self.cycle, self.t_s, self.reason, self.record = side, cycle, t_s, reason, record
+
+
+class HardwareError(TeleopError):
+    """A device or bus cannot be used: it does not answer at set-up, refuses its configuration, or a socket or
+    bus cannot be opened. Raised by the non-real-time paths (configure, activate); the hot path reports
+    faults as data (DeviceFault), never by raising."""

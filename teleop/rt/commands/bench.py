@@ -37,7 +37,7 @@ _repeats = _integer_option("--repeat", "1 to 20", lambda n: 1 <= n <= 20)
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop, recorder")
+    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop, recorder, hal, canbus")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG,
@@ -67,6 +67,12 @@ def register(sub) -> None:
     r = which.add_parser("recorder", help="the 1 kHz loop's hand-off to the recorder process: push time, records")
     r.add_argument("--seconds", type=float, default=10.0, help="real-time seconds at 1 kHz (> 0; default: 10)")
     r.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
+    from teleop.rt.commands import bench_hal_command
+
+    bench_hal_command.register(which)
+    from teleop.rt.commands import bench_canbus_command
+
+    bench_canbus_command.register(which)
     p.set_defaults(func=run)
 
 
@@ -90,6 +96,14 @@ def run_recorder(args) -> int:
 
 
 def run(args) -> int:
+    if args.bench == "hal":
+        from teleop.rt.commands import bench_hal_command
+
+        return bench_hal_command.run(args)
+    if args.bench == "canbus":
+        from teleop.rt.commands import bench_canbus_command
+
+        return bench_canbus_command.run(args)
     if args.bench == "sim":
         return run_sim(args)
     if args.bench == "link":

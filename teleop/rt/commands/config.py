@@ -29,8 +29,8 @@ def register(sub) -> None:
     check.add_argument("path", type=Path, help="the TOML config file")
     check.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     check.add_argument("--strict", action="store_true", help="exit 1 when the check has warnings (default: warnings do not fail)")
-    desc = verbs.add_parser("describe", help="every key of a config (master, slave, sim, link) with its type, range and default")
-    desc.add_argument("side", choices=sorted(SIDES) + ["sim", "link"], help="which config to describe")
+    desc = verbs.add_parser("describe", help="every key of a config (master, slave, sim, link, hardware) with its type, range and default")
+    desc.add_argument("side", choices=sorted(SIDES) + ["sim", "link", "hardware"], help="which config to describe")
     desc.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     frames = verbs.add_parser("frames",  help="a 7-DoF URDF's frames at the home pose, the joint axes they lie on, and a "
                                    "suggested shoulder/elbow/wrist/sensor/tool frame set")
@@ -106,9 +106,15 @@ def _describe(args) -> int:
         from teleop.link.config import LinkConfig
 
         cls = LinkConfig
+    elif args.side == "hardware":
+        from teleop.drivers.hardware_config import HardwareConfig
+
+        cls = HardwareConfig
     else:
         cls = SIDES[args.side][0]
     rows = describe(cls)
+    if args.side == "hardware":  # not keys of a hardware file: the loader takes the joints from robot_config
+        rows = [r for r in rows if not r[0].startswith("joints")]
     if args.json:
         print(json.dumps({"side": args.side, "keys": [{"key": k, "type": t, "text": x} for k, t, x in rows]}))
         return 0

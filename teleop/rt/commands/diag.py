@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import importlib
 
-DIAG_COMMANDS = ("link", "rt")
+DIAG_COMMANDS = ("busload", "link", "rt")
 
 
 def register(sub) -> None:

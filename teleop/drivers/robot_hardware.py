@@ -1,0 +1,404 @@
+"""One side's robot hardware over any Transport: joint angles, velocities and the wrench in; joint torques out.
+
+The same class runs the ViSHaRD10 (10 joints + JR3) and the slave arm (7 joints + JR3), over CAN or the I/O
+board, as hardware.transport says. Lifecycle as ros2_control defines it, physically:
+
+    UNCONFIGURED  no communication                      configure()  -> INACTIVE
+    INACTIVE      communication up, states readable     activate()   -> ACTIVE
+    ACTIVE        power requested, torques accepted     deactivate() -> INACTIVE
+    ERROR         a device fault: power removed, states still readable; reset() -> INACTIVE
+    FINALIZED     everything released                   shutdown() from any state
+
+Hot path (real-time safe: no allocation beyond small arrays, no blocking, never raises on bad wire data):
+- read(t_ns, period_ns) -> HardwareReading: encoders unwrapped (encoder_codec) with offset and direction,
+  steps larger than the joint can move in the time between the two samples (JUMP_FACTOR x its velocity limit,
+  over that time + JUMP_SLACK_S) refused as an encoder fault; velocity from the difference over the time since the joint's last fresh reading, low-passed
+  (velocity_cutoff_hz), held while no reading comes; the JR3 counts through the full scales read from the
+  device, the 6x6 calibration matrix and the tool's gravity removed (with a model: the sensor's orientation
+  from the measured joints); the amplifiers' status.
+- write(t_ns, period_ns, tau_nm): joint torques [N m] -> motor currents i = tau / (N eta kt), clipped to each
+  joint's current limit; accepted only when ACTIVE (otherwise the amplifiers are commanded off, which keeps
+  the devices' watchdogs fed).
+A device fault (the transport's DeviceFault, an amplifier's fault, over-current or watchdog bit, an encoder
+jump, the JR3's saturation bits, a joint without a new position for hardware.position_timeout_ms, the JR3 without
+a new sample for hardware.jr3_timeout_ms) moves the hardware to ERROR in the read that
+sees it: that cycle's write already commands the amplifiers off. `error` names the device and the reason.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections import ChainMap
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from teleop.drivers import jr3_codec
+from teleop.drivers.encoder_codec import EncoderCodec
+from teleop.drivers.hardware_config import HardwareConfig
+from teleop.drivers.tool_gravity import tool_gravity_wrench_sensor
+from teleop.drivers.transport import AMP_ENABLED, AMP_FAULT, AMP_OVER_CURRENT, AMP_WATCHDOG, DeviceFault, Transport
+from teleop.errors import HardwareError
+
+JUMP_FACTOR = 4.0
+"""An encoder step beyond this many times the joint's velocity limit over the elapsed time is not motion."""
+JUMP_MIN_COUNTS = 64
+"""Steps up to this many counts are never called a jump (quantisation, a count of noise)."""
+JUMP_SLACK_S = 0.010
+"""Added to the time between two samples: the devices' own timing jitter (a simulator catching up, a drive
+sampling late) must not read as a jump; a real glitch (a bit error, a lost counter) is far larger."""
+
+_AMP_FAULT_BITS = ((AMP_FAULT, "amplifier fault"), (AMP_OVER_CURRENT, "over-current"),
+                   (AMP_WATCHDOG, "watchdog disabled the amplifier (no valid command in time)"))
+_AMP_FAULT_MASK = AMP_FAULT | AMP_OVER_CURRENT | AMP_WATCHDOG
+_count = np.count_nonzero
+_AXES = ("fx", "fy", "fz", "mx", "my", "mz")
+
+
+class HardwareState(enum.Enum):
+    UNCONFIGURED = "unconfigured"
+    INACTIVE = "inactive"
+    ACTIVE = "active"
+    ERROR = "error"
+    FINALIZED = "finalized"
+
+
+@dataclass(slots=True)
+class HardwareReading:
+    """One read(): the joints and the wrench as the laws use them, and what the devices said."""
+
+    t_ns: int
+    q_rad: np.ndarray  # (n,) joint angles
+    dq_rad_s: np.ndarray  # (n,) filtered velocity
+    wrench_sensor: np.ndarray  # (6,) [N, N m] calibrated, tool gravity removed, sensor frame, about its origin
+    wrench_raw_sensor: np.ndarray  # (6,) [N, N m] calibrated, tool gravity not removed
+    amp_status: np.ndarray  # (n,) uint8 AMP_* bits
+    joints_fresh: np.ndarray  # (n,) bool
+    jr3_fresh: bool
+    powered: bool  # every amplifier reports AMP_ENABLED
+    state: HardwareState
+    faults: list[DeviceFault] = field(default_factory=list)  # first seen in this read
+    counters: ChainMap = field(default_factory=ChainMap)  # live view: the hardware's and the transport's
+
+
+class RobotHardware:
+    """A side's joints and JR3 over `transport`. model: the side's RobotModel (frame role "sensor") for tool
+    gravity compensation; without it the tool's weight is not removed (wrench_sensor == wrench_raw_sensor).
+    jump_slack_s: the devices' timing jitter allowed for in the encoder jump check (JUMP_SLACK_S; simulators in
+    other processes on a loaded machine need more)."""
+
+    def __init__(self, cfg: HardwareConfig, transport: Transport, model=None, velocity_cutoff_hz: float = 200.0,
+                 jump_slack_s: float = JUMP_SLACK_S):
+        if transport.n_joints != cfg.n_joints:
+            raise HardwareError(f"transport serves {transport.n_joints} joints, the hardware config has {cfg.n_joints}")
+        self.cfg = cfg
+        self.transport = transport
+        self.n = n = cfg.n_joints
+        self.names = tuple(j.name for j in cfg.joints)
+        self.state = HardwareState.UNCONFIGURED
+        self.error: DeviceFault | None = None
+        self.period_s = cfg.period_ns * 1e-9
+        offsets = cfg.calibration.encoder_offset_counts or (0,) * n
+        self.encoder = EncoderCodec.from_joints(cfg.joints, offsets)
+        self._direction = np.array(cfg.calibration.encoder_direction or (1,) * n, dtype=float)
+        self._counts_per_rad = self.encoder.counts_per_rev / (2 * np.pi)
+        self._velocity_limit = np.array([j.velocity_limit_rad_s for j in cfg.joints])
+        self._amps_per_nm = np.array([1.0 / j.torque_per_amp_nm for j in cfg.joints])
+        self._current_limit = np.array([j.current_limit_a for j in cfg.joints])
+        self._calibration = np.array(cfg.jr3.calibration_matrix, dtype=float)
+        self._tool_mass = cfg.jr3.tool_mass_kg
+        self._tool_com = np.array(cfg.jr3.tool_com_m, dtype=float)
+        self._model = model
+        if model is not None:
+            import pinocchio as pin  # only with a model: the hardware runs without Pinocchio otherwise
+
+            self._pin = pin
+            self._data = model.model.createData()
+            self._R_world_sensor = self._data.oMf[model.frame_id("sensor")].rotation  # follows every FK on _data
+        self._gravity_at_zero = np.zeros(6)
+        self._lsb = None
+        self._unwrapped: np.ndarray | None = None
+        self._last_raw = np.zeros(n, dtype=np.int64)
+        self._last_fresh_ns = np.zeros(n, dtype=np.int64)  # host time of each joint's last new position
+        self._last_sample_ns = np.zeros(n, dtype=np.int64)  # when the devices sampled it (RawSample.sample_t_ns)
+        self._last_jr3_ns: int | None = None
+        self._dq = np.zeros(n)
+        self._velocity_cutoff_hz = float(velocity_cutoff_hz)
+        self._jump_slack_s = float(jump_slack_s)
+        # the common cycle's constants: one period since every joint's last reading
+        self._rad_per_count = self._direction * self.encoder.resolution_rad
+        self._allowed_one_period = np.maximum(
+            JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * (self.period_s + jump_slack_s), JUMP_MIN_COUNTS)
+        a = float(np.exp(-2.0 * np.pi * self._velocity_cutoff_hz * self.period_s))
+        self._alpha_one_period = a
+        self._velocity_gain_one_period = (1.0 - a) / self.period_s
+        self._q = np.zeros(n)
+        self._wrench_raw = np.zeros(6)
+        self._wrench = np.zeros(6)
+        self._current = np.zeros(n)
+        self._zeros = np.zeros(n)
+        self._reported: set[tuple[str, str]] = set()
+        self.counters: dict[str, int] = {"encoder_jumps": 0, "writes_refused": 0, "current_clipped": 0,
+                                         "non_finite_torque": 0}
+        self._joint_device = self._joint_devices()
+        self._jr3_device = cfg.jr3_device().name if cfg.transport == "can" else "jr3"
+        self._jr3_timeout_ns = cfg.jr3_timeout_ms * 1_000_000
+        self._position_timeout_ns = cfg.position_timeout_ms * 1_000_000
+
+    @classmethod
+    def from_config(cls, cfg: HardwareConfig, model=None, **options) -> RobotHardware:
+        """The robot hardware over the transport cfg.transport names (CanTransport or IoBoardTransport)."""
+        if cfg.transport == "can":
+            from teleop.drivers.can_transport import CanTransport
+
+            transport = CanTransport(cfg)
+        else:
+            from teleop.drivers.io_board_transport import IoBoardTransport
+
+            transport = IoBoardTransport(cfg)
+        return cls(cfg, transport, model, **options)
+
+    def _joint_devices(self) -> tuple[str, ...]:
+        if self.cfg.transport == "can":
+            by_joint = {d.joint: d.name for d in self.cfg.drives()}
+            return tuple(by_joint[name] for name in self.names)
+        return tuple(f"io_board amplifier {ch} ({name})" for ch, name in zip(self.cfg.io_board.amplifier_channel,
+                                                                             self.names))
+
+    # --- lifecycle (not real-time) -----------------------------------------------------------------------
+    def configure(self) -> None:
+        """UNCONFIGURED -> INACTIVE: bring the transport up, read the JR3's full scales."""
+        self._expect("configure", HardwareState.UNCONFIGURED)
+        self.transport.configure()
+        fs = np.asarray(self.transport.jr3_full_scales)
+        self._lsb = jr3_codec.lsb_per_count(fs[:3], fs[3:])
+        self._counts_to_wrench = self._calibration * self._lsb  # C diag(lsb): column j scaled by axis j's lsb
+        self.state = HardwareState.INACTIVE
+
+    def activate(self) -> None:
+        """INACTIVE -> ACTIVE: request power (the amplifiers report AMP_ENABLED a few cycles later: `powered`)."""
+        self._expect("activate", HardwareState.INACTIVE)
+        if self._unwrapped is None:
+            raise HardwareError("activate: no encoder reading yet; read() until the joints are fresh")
+        self.transport.activate()
+        self.state = HardwareState.ACTIVE
+
+    def deactivate(self) -> None:
+        """ACTIVE -> INACTIVE: remove power."""
+        self._expect("deactivate", HardwareState.ACTIVE)
+        self.transport.deactivate()
+        self.state = HardwareState.INACTIVE
+
+    def reset(self) -> None:
+        """ERROR -> INACTIVE: forget the faults (the devices' own reset happens on the next activation)."""
+        self._expect("reset", HardwareState.ERROR)
+        self.error = None
+        self._reported.clear()
+        self.state = HardwareState.INACTIVE
+
+    def zero_jr3(self) -> None:
+        """The JR3's current load becomes its zero; the tool's weight at this pose is remembered so that gravity
+        compensation keeps removing only the change of the tool's weight (not real-time)."""
+        self.transport.zero_jr3()
+        self._gravity_at_zero = self._tool_gravity()
+
+    def shutdown(self) -> None:
+        """Any state -> FINALIZED: power off, release the transport; idempotent."""
+        if self.state == HardwareState.FINALIZED:
+            return
+        try:
+            if self.state in (HardwareState.ACTIVE, HardwareState.ERROR):
+                self.transport.deactivate()
+        finally:
+            self.transport.close()
+            self.state = HardwareState.FINALIZED
+
+    def _expect(self, what: str, *states: HardwareState) -> None:
+        if self.state not in states:
+            raise HardwareError(f"{what}: the hardware is {self.state.value}, allowed only when "
+                                f"{' or '.join(s.value for s in states)}")
+
+    # --- hot path ----------------------------------------------------------------------------------------
+    def read(self, t_ns: int, period_ns: int) -> HardwareReading:
+        """The newest joint state and wrench; faults seen now move the hardware to ERROR at once.
+
+        The arrays of the reading are the hardware's newest values, never written into afterwards (each read
+        makes new ones); `counters` is a live view of the transport's and the hardware's counters."""
+        raw = self.transport.read(t_ns, period_ns)
+        faults = [f for f in raw.faults if self._first(f)] if raw.faults else []
+        fresh = raw.joints_fresh
+        n_fresh = _count(fresh)  # np.count_nonzero: ndarray.any/all cost a Python-level wrapper each
+        if n_fresh:
+            jumps = self._update_joints(t_ns, raw.sample_t_ns or t_ns, raw.counts, fresh, n_fresh == self.n)
+            if jumps:
+                faults.extend(jumps)
+        if self._unwrapped is not None and n_fresh != self.n:
+            faults.extend(self._silent_joints(t_ns))
+        status = raw.amp_status
+        if _count(status & _AMP_FAULT_MASK):
+            faults.extend(self._amplifier_faults(status))
+        if raw.jr3_fresh or self._last_jr3_ns is not None:
+            wrench_faults = self._update_wrench(t_ns, raw)
+            if wrench_faults:
+                faults.extend(wrench_faults)
+        if faults and self.state != HardwareState.FINALIZED:
+            self._fail(faults[0])
+        # the transport's arrays may be its own buffers, updated in place next read: the reading keeps copies
+        status = status.copy()
+        fresh = fresh.copy()
+        return HardwareReading(t_ns, self._q, self._dq, self._wrench, self._wrench_raw, status, fresh,
+                               raw.jr3_fresh, _count(status & AMP_ENABLED) == self.n, self.state, faults,
+                               ChainMap(self.counters, raw.counters))
+
+    def _silent_joints(self, t_ns: int) -> list[DeviceFault]:
+        faults = []
+        for i in np.flatnonzero(t_ns - self._last_fresh_ns > self._position_timeout_ns):
+            f = DeviceFault(self._joint_device[i], f"no position of joint {self.names[i]} for more than "
+                                                   f"{self.cfg.position_timeout_ms} ms")
+            if self._first(f):
+                faults.append(f)
+        return faults
+
+    def _amplifier_faults(self, status: np.ndarray) -> list[DeviceFault]:
+        faults = []
+        for bit, why in _AMP_FAULT_BITS:
+            for i in np.flatnonzero(status & bit):
+                f = DeviceFault(self._joint_device[i], why)
+                if self._first(f):
+                    faults.append(f)
+        return faults
+
+    def write(self, t_ns: int, period_ns: int, tau_nm: np.ndarray) -> bool:
+        """Joint torques [N m] (n,) to the amplifiers when ACTIVE (True); otherwise they are commanded off
+        (False). A non-finite torque is a fault: nothing of it reaches a device."""
+        if self.state == HardwareState.UNCONFIGURED or self.state == HardwareState.FINALIZED:
+            return False
+        if self.state != HardwareState.ACTIVE:
+            self.counters["writes_refused"] += 1
+            self.transport.write(t_ns, period_ns, False, self._zeros)
+            return False
+        tau = np.asarray(tau_nm, dtype=float)
+        if tau.shape != (self.n,) or not np.isfinite(tau.dot(tau)):
+            self.counters["non_finite_torque"] += 1
+            self._fail(DeviceFault("robot_hardware", f"torque command {tau.tolist()} is not {self.n} finite values"))
+            self.transport.write(t_ns, period_ns, False, self._zeros)
+            return False
+        i = np.multiply(tau, self._amps_per_nm, out=self._current)
+        clipped = np.abs(i) > self._current_limit
+        if _count(clipped):
+            self.counters["current_clipped"] += 1
+            np.clip(i, -self._current_limit, self._current_limit, out=i)
+        self.transport.write(t_ns, period_ns, True, i)
+        return True
+
+    @property
+    def current_command_a(self) -> np.ndarray:
+        """The motor currents [A] (n,) of the last accepted write (a copy)."""
+        return self._current.copy()
+
+    # --- pieces of read ----------------------------------------------------------------------------------
+    def _first(self, f: DeviceFault) -> bool:
+        """True the first time a (device, reason) is seen since the last reset: a fault is reported once."""
+        key = (f.device, f.reason)
+        if key in self._reported:
+            return False
+        self._reported.add(key)
+        return True
+
+    def _fail(self, fault: DeviceFault) -> None:
+        if self.state == HardwareState.ERROR:
+            return
+        if self.state == HardwareState.ACTIVE:
+            self.transport.deactivate()
+        if self.state in (HardwareState.ACTIVE, HardwareState.INACTIVE):
+            self.error = fault
+            self.state = HardwareState.ERROR
+
+    def _update_joints(self, t_ns: int, sample_t_ns: int, counts: np.ndarray, fresh: np.ndarray,
+                       all_fresh: bool) -> list[DeviceFault]:
+        """t_ns: this read; sample_t_ns: when the devices sampled the positions (host clock), for the elapsed
+        time of the jump check and the velocity; the position timeout runs on t_ns."""
+        raw = np.array(counts, dtype=np.int64)  # a copy: a transport may update its sample in place
+        if self._unwrapped is None:
+            if not all_fresh:
+                return []  # the first angles need every joint's reading
+            self._unwrapped = self.encoder.first_unwrapped(raw)
+            self._last_raw = raw.copy()
+            self._last_fresh_ns[:] = t_ns
+            self._last_sample_ns[:] = sample_t_ns
+            self._q = self._angles()
+            return []
+        step = raw - self._last_raw
+        step += 1 << 31
+        step &= 0xFFFFFFFF
+        step -= 1 << 31  # the shortest step mod 2^32
+        last = self._last_sample_ns
+        if all_fresh and last[0] == last[-1] and sample_t_ns - int(last[0]) == self.cfg.period_ns and \
+                not _count(np.abs(step) > self._allowed_one_period):
+            # the common cycle: every joint fresh one period after the last, no jump; constants precomputed
+            self._unwrapped += step
+            self._last_raw = raw
+            last[:] = sample_t_ns
+            self._last_fresh_ns[:] = t_ns
+            q_prev = self._q
+            self._q = q = (self._unwrapped - self.encoder.offset_counts) * self._rad_per_count
+            dq = (q - q_prev) * self._velocity_gain_one_period
+            dq += self._alpha_one_period * self._dq
+            self._dq = dq
+            return []
+        elapsed_s = np.maximum(sample_t_ns - last, self.cfg.period_ns) * 1e-9
+        allowed = np.maximum(JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * (elapsed_s + self._jump_slack_s),
+                             JUMP_MIN_COUNTS)
+        jump = fresh & (np.abs(step) > allowed)
+        ok = fresh & ~jump
+        self._unwrapped = self._unwrapped + np.where(ok, step, 0)
+        self._last_raw = np.where(ok, raw, self._last_raw)
+        self._last_sample_ns = np.where(ok, sample_t_ns, last)
+        self._last_fresh_ns = np.where(ok, t_ns, self._last_fresh_ns)
+        q_prev = self._q
+        self._q = self._angles()
+        # velocity: the difference over the time since each joint's last reading through a first-order low-pass
+        # (exact for that interval), so a late or lost sample neither zeroes it nor spikes it
+        alpha = np.exp(-2.0 * np.pi * self._velocity_cutoff_hz * elapsed_s)
+        self._dq = np.where(ok, alpha * self._dq + (1.0 - alpha) * (self._q - q_prev) / elapsed_s, self._dq)
+        faults = []
+        if _count(jump):
+            self.counters["encoder_jumps"] += int(jump.sum())
+            for i in np.flatnonzero(jump):
+                f = DeviceFault(f"encoder {self.names[i]}",
+                                f"reading jumped {int(step[i])} counts, at most {int(allowed[i])} possible")
+                if self._first(DeviceFault(f.device, "jump")):
+                    faults.append(f)
+        return faults
+
+    def _angles(self) -> np.ndarray:
+        return (self._unwrapped - self.encoder.offset_counts) * self._rad_per_count
+
+    def _tool_gravity(self) -> np.ndarray:
+        if self._model is None or self._tool_mass == 0.0:
+            return np.zeros(6)
+        self._pin.framesForwardKinematics(self._model.model, self._data, self._q)
+        return tool_gravity_wrench_sensor(self._R_world_sensor, self._tool_mass, self._tool_com)
+
+    def _update_wrench(self, t_ns: int, raw) -> list[DeviceFault]:
+        faults = []
+        device = self._jr3_device
+        if raw.jr3_fresh:
+            self._last_jr3_ns = t_ns
+            error = raw.jr3_error_word
+            if error & jr3_codec.ERROR_SATURATED_ANY:
+                axes = [a for a, bit in zip(_AXES, jr3_codec.ERROR_SATURATED_AXIS) if error & bit]
+                f = DeviceFault(device, f"saturated ({', '.join(axes)} beyond full scale)")
+                if self._first(DeviceFault(device, "saturated")):
+                    faults.append(f)
+            if not error & jr3_codec.ERROR_SYSTEM_BUSY and self._lsb is not None:
+                self._wrench_raw = w = self._counts_to_wrench.dot(raw.jr3_counts)  # C diag(lsb) counts
+                if self._model is not None and self._tool_mass != 0.0:
+                    w = w - self._tool_gravity()
+                    w += self._gravity_at_zero
+                self._wrench = w
+        elif self._last_jr3_ns is not None and t_ns - self._last_jr3_ns > self._jr3_timeout_ns:
+            f = DeviceFault(device, f"no sample for more than {self.cfg.jr3_timeout_ms} ms")
+            if self._first(f):
+                faults.append(f)
+        return faults

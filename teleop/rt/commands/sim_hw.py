@@ -1,0 +1,111 @@
+"""`teleop sim-hw master|slave --config FILE`: a side's simulated robot on its configured buses or I/O board."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from teleop.errors import ConfigError
+
+FAULT_HELP = ("inject a fault: KIND[,target=NAME][,at_s=S][,rate=R][,jump_counts=N], KIND one of "
+              "amplifier_fault, encoder_jump, jr3_saturation, heartbeat_loss, frame_loss, bus_silence, "
+              "datagram_loss, crc_corrupt (repeatable; added to hardware.faults; default: none)")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sim-hw", help="serve a side's simulated robot on its configured wire until SIGTERM")
+    p.add_argument("side", choices=("master", "slave"), help="which robot: master (ViSHaRD10) or slave")
+    p.add_argument("--config", type=Path, required=True, help="the side's hardware file (config/hardware/*.toml)")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
+    p.add_argument("--board-port", type=int, default=None, metavar="PORT",
+                   help="serve the I/O board on this UDP port instead of hardware.io_board.port (default: the file's)")
+    p.add_argument("--can-interface", default=None, metavar="NAME",
+                   help="put every CAN bus on this python-can interface (teleop_ipc, virtual, socketcan), channel "
+                        "PREFIX + bus name (default: the file's interfaces and channels)")
+    p.add_argument("--can-channel-prefix", default="", metavar="PREFIX",
+                   help="with --can-interface: the channels' prefix (default: none, the channel is the bus name)")
+    p.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                   help="run under SCHED_FIFO at priority N (1-99) with locked memory, where permitted "
+                        "(default: normal scheduling)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and the loss draws (default 0)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="stop after this many seconds of wall time (default: run until SIGTERM)")
+    p.add_argument("--json", action="store_true",
+                   help="the ready line as one JSON object (the summary at the end goes to stderr as text)")
+    p.set_defaults(func=run)
+
+
+def parse_fault(text: str) -> dict:
+    """`KIND[,key=value...]` -> a [[hardware.faults]] table (validated with the file's faults)."""
+    parts = [s.strip() for s in text.split(",") if s.strip()]
+    if not parts or "=" in parts[0]:
+        raise ConfigError(f"--fault {text!r}: expected KIND[,key=value...], e.g. amplifier_fault,target=elbow")
+    table: dict = {"kind": parts[0]}
+    for item in parts[1:]:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ConfigError(f"--fault {text!r}: {item!r} is not key=value; keys: target, at_s, rate, jump_counts")
+        if key in ("at_s", "rate"):
+            try:
+                table[key] = float(value)
+            except ValueError:
+                raise ConfigError(f"--fault {text!r}: {key} = {value!r}: expected a number") from None
+        elif key == "jump_counts":
+            try:
+                table[key] = int(value)
+            except ValueError:
+                raise ConfigError(f"--fault {text!r}: jump_counts = {value!r}: expected an integer") from None
+        else:
+            table[key] = value
+    return table
+
+
+def run(args) -> int:
+    from teleop.drivers.hardware_config import load_hardware_config, read_toml_file
+    from teleop.rt.sim_hw_runner import SimHwProcess
+
+    doc = read_toml_file(args.config)
+    if args.fault and isinstance(doc.get("hardware"), dict):
+        doc["hardware"].setdefault("faults", [])
+        doc["hardware"]["faults"] = list(doc["hardware"]["faults"]) + [parse_fault(f) for f in args.fault]
+    if args.board_port is not None and isinstance(doc.get("hardware"), dict):
+        board = doc["hardware"].get("io_board")
+        if not isinstance(board, dict):
+            raise ConfigError(f"--board-port {args.board_port}: {args.config} has no [hardware.io_board]")
+        board["port"] = args.board_port
+    hw = load_hardware_config(args.config, doc)
+    if args.can_interface is not None:
+        if hw.transport != "can":
+            raise ConfigError(f"--can-interface {args.can_interface}: {args.config} has transport {hw.transport!r}")
+        from teleop.drivers.hardware_config import with_can_buses
+
+        hw = with_can_buses(hw, args.can_interface, args.can_channel_prefix)
+    if hw.side != args.side:
+        raise ConfigError(f"{args.config}: hardware.side = {hw.side!r}, but the command asks for {args.side!r}")
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError(f"--duration = {args.duration!r}: allowed a number > 0 (or none: until SIGTERM)")
+    if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
+        raise ConfigError(f"--rt-priority = {args.rt_priority}: allowed 1..99")
+    proc = SimHwProcess(hw, args.config, seed=args.seed)
+    rt_warnings = []
+    if args.rt_priority is not None:
+        from teleop.rt.realtime import apply_realtime
+
+        rt_warnings = apply_realtime(priority=args.rt_priority, lock_memory=True, cpus=None).warnings
+
+    def ready():
+        if args.json:
+            print(json.dumps({"ready": True, "side": hw.side, "serving": proc.describe(), "joints": hw.n_joints,
+                              "faults": [f.kind for f in hw.faults], "rt_warnings": rt_warnings}), flush=True)
+        else:
+            print(f"sim-hw {hw.side} ready: {proc.describe()}, {hw.n_joints} joints + JR3"
+                  + (f", faults {[f.kind for f in hw.faults]}" if hw.faults else "")
+                  + "".join(f"; warning: {w}" for w in rt_warnings), flush=True)
+
+    stats = proc.run(args.duration, ready)
+    counters = getattr(proc.server, "counters", {})
+    print(f"sim-hw {hw.side} stopped after {stats.plant_steps} plant periods ({stats.late_steps} caught up late, longest "
+          f"plant step {stats.max_step_ns / 1e6:.2f} ms, longest loop gap {stats.max_gap_ns / 1e6:.2f} ms); "
+          f"device counters {counters}", file=sys.stderr)
+    return 0
