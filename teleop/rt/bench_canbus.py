@@ -333,7 +333,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--transport", choices=("slave", "master"), default=None,
                    help="instead: time CanTransport read/write of this side against its simulators in process "
                         "(default: the bus benchmark)")
-    p.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    p.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
 
 
 def run_args(args) -> int:

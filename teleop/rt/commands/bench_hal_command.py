@@ -28,8 +28,8 @@ def register(which) -> None:
     h.add_argument("--cycles", type=_cycles, default=5000, help=f"timed cycles per side (>= {MIN_CYCLES}; default 5000)")
     h.add_argument("--hardware-dir", type=Path, default=Path("config/hardware"),
                    help="where the side_transport.toml hardware files are (default config/hardware)")
-    h.add_argument("--no-rt", action="store_true", help="time under normal scheduling (no SCHED_FIFO, mlockall)")
-    h.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    h.add_argument("--no-rt", action="store_true", help="time under normal scheduling, no SCHED_FIFO or mlockall (default: real-time scheduling)")
+    h.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
 
 
 def run(args) -> int:

@@ -8,8 +8,8 @@ from pathlib import Path
 
 def register(sub) -> None:
     p = sub.add_parser("busload", help="per CAN bus: devices, frames per second, best- and worst-case load")
-    p.add_argument("--config", type=Path, required=True, help="a hardware file (config/hardware/*.toml)")
-    p.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    p.add_argument("--config", type=Path, required=True, help="a hardware file, e.g. config/hardware/slave_can.toml (default: none, required)")
+    p.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     p.set_defaults(func=run)
 
 

@@ -16,7 +16,7 @@ FAULT_HELP = ("inject a fault: KIND[,target=NAME][,at_s=S][,rate=R][,jump_counts
 def register(sub) -> None:
     p = sub.add_parser("sim-hw", help="serve a side's simulated robot on its configured wire until SIGTERM")
     p.add_argument("side", choices=("master", "slave"), help="which robot: master (ViSHaRD10) or slave")
-    p.add_argument("--config", type=Path, required=True, help="the side's hardware file (config/hardware/*.toml)")
+    p.add_argument("--config", type=Path, required=True, help="the side's hardware file, e.g. config/hardware/slave_can.toml (default: none, required)")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
     p.add_argument("--board-port", type=int, default=None, metavar="PORT",
                    help="serve the I/O board on this UDP port instead of hardware.io_board.port (default: the file's)")
@@ -32,7 +32,7 @@ def register(sub) -> None:
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many seconds of wall time (default: run until SIGTERM)")
     p.add_argument("--json", action="store_true",
-                   help="the ready line as one JSON object (the summary at the end goes to stderr as text)")
+                   help="the ready line as one JSON object; the summary at the end goes to stderr as text (default: text)")
     p.set_defaults(func=run)
 
 
