@@ -116,7 +116,26 @@ def write_hardware_file(tmp_path: Path, doc: dict) -> Path:
     return path
 
 
-class ProcessBoardRig:
+class WallClockRig:
+    """A rig whose simulated devices run in their own process on the wall clock: the host only waits for each
+    cycle's deadline (nothing to step between cycles)."""
+
+    def begin_cycle(self, t_ns):
+        pass
+
+    def end_cycle(self, t_ns):
+        pass
+
+    def clock(self, k: int) -> int:
+        return self._t0 + k * P
+
+    def wait_until(self, t_ns: int) -> None:
+        delay = (t_ns - time.monotonic_ns()) * 1e-9
+        if delay > 0:
+            time.sleep(delay)
+
+
+class ProcessBoardRig(WallClockRig):
     """RobotHardware over loopback UDP against `teleop sim-hw` (the board simulator in its own process)."""
 
     def __init__(self, side: str, tmp_path: Path, faults=(), extra=()):
@@ -139,20 +158,6 @@ class ProcessBoardRig:
         self.hardware = RobotHardware(self.hw, self.transport, self.model, jump_slack_s=0.1)
         self._rt = host_realtime()
         self._t0 = time.monotonic_ns()
-
-    def begin_cycle(self, t_ns):
-        pass
-
-    def end_cycle(self, t_ns):
-        pass
-
-    def clock(self, k: int) -> int:
-        return self._t0 + k * P
-
-    def wait_until(self, t_ns: int) -> None:
-        delay = (t_ns - time.monotonic_ns()) * 1e-9
-        if delay > 0:
-            time.sleep(delay)
 
     def close(self):
         try:
@@ -297,7 +302,7 @@ class LockstepCanRig:
         self.devices.close()
 
 
-class ProcessCanRig:
+class ProcessCanRig(WallClockRig):
     """RobotHardware over the cross-process CAN stand-in (teleop_ipc) against `teleop sim-hw` as a process."""
 
     def __init__(self, side: str, tmp_path: Path, faults=(), extra=(), interface: str = "teleop_ipc"):
@@ -326,20 +331,6 @@ class ProcessCanRig:
         self.hardware = RobotHardware(self.hw, self.transport, self.model, jump_slack_s=0.1)
         self._rt = host_realtime()
         self._t0 = time.monotonic_ns()
-
-    def begin_cycle(self, t_ns):
-        pass
-
-    def end_cycle(self, t_ns):
-        pass
-
-    def clock(self, k: int) -> int:
-        return self._t0 + k * P
-
-    def wait_until(self, t_ns: int) -> None:
-        delay = (t_ns - time.monotonic_ns()) * 1e-9
-        if delay > 0:
-            time.sleep(delay)
 
     def close(self):
         try:
