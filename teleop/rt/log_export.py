@@ -1,8 +1,8 @@
 """`teleop log export --csv DIR`: one CSV file per channel, a row per message, the columns of `log_table`.
 
 File names are the topic with "/" as "." (`/slave/joint_state` -> `slave.joint_state.csv`). Floats are written
-with repr (they read back exactly), null as an empty cell, booleans as true/false. Channels that are not JSON
-are skipped and named.
+with repr (they read back exactly), null as an empty cell, booleans as true/false. Channels whose messages cannot
+be decoded (an encoding other than JSON and protobuf, an unusable schema) are skipped and named.
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+from teleop.rt.log_decode import UndecodableChannel
 from teleop.rt.log_table import build_table
 from teleop.rt.mcap_log import LogFileError, load_all, messages_by_channel, select_channels
 
@@ -41,10 +42,11 @@ def export_csv(path: Path | str, out_dir: Path | str, channel_names: list[str] |
     del messages
     files, skipped = [], {}
     for channel in chosen:
-        if channel.message_encoding != "json":
-            skipped[channel.topic] = f"message encoding {channel.message_encoding!r} is not decoded (only json)"
+        try:
+            table = build_table(channel, by_channel.pop(channel.channel_id, []))  # dropped once written
+        except UndecodableChannel as exc:
+            skipped[channel.topic] = str(exc)
             continue
-        table = build_table(channel, by_channel.pop(channel.channel_id, []))  # dropped once written
         target = out_dir / csv_name(channel.topic)
         names = list(table.columns)
         columns = [table.columns[n] for n in names]

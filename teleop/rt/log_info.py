@@ -18,13 +18,13 @@ The recording passes its check when it has no gaps, no incomplete channel, no fa
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from teleop.rt.log_decode import UndecodableChannel, decoder
 from teleop.rt.mcap_log import LogContents, LogMessage, json_metadata_value, read_log
 
 GAP_FACTOR = 1.5  # a log-time step above this many periods is a gap: a late wake is well under half a period
@@ -86,12 +86,16 @@ def _period_from_metadata(metadata: dict[str, dict[str, str]]) -> int | None:
     return None
 
 
-def _event(contents: LogContents, m: LogMessage, t0_ns: int) -> dict:
+def _event(contents: LogContents, decoders: dict, m: LogMessage, t0_ns: int) -> dict:
+    """A fault or black-box message with its decoded content (or its size when it does not decode)."""
     channel = contents.channels.get(m.channel_id)
-    try:
-        content = json.loads(m.data) if channel and channel.message_encoding == "json" else None
-    except ValueError:
-        content = None
+    if m.channel_id not in decoders:
+        try:
+            decoders[m.channel_id] = decoder(channel) if channel else None
+        except UndecodableChannel:
+            decoders[m.channel_id] = None
+    decode = decoders[m.channel_id]
+    content = decode(m.data) if decode else None
     return {"topic": channel.topic if channel else f"channel {m.channel_id}", "t_s": (m.log_time_ns - t0_ns) / 1e9,
             "sequence": m.sequence, "content": content if content is not None else f"{len(m.data)} bytes"}
 
@@ -152,8 +156,9 @@ def log_info(path: Path | str) -> dict:
             "median_step_ms": median_step / 1e6 if median_step is not None else None, "periodic": periodic,
             "gaps": len(channel_gaps), "missing_cycles": sum(g.missing_cycles for g in channel_gaps)})
 
-    faults = [_event(contents, m, t0_ns) for m in events if kinds[m.channel_id] == "fault"]
-    black_boxes = [_event(contents, m, t0_ns) for m in events if kinds[m.channel_id] == "black_box"]
+    decoders: dict = {}
+    faults = [_event(contents, decoders, m, t0_ns) for m in events if kinds[m.channel_id] == "fault"]
+    black_boxes = [_event(contents, decoders, m, t0_ns) for m in events if kinds[m.channel_id] == "black_box"]
     black_boxes += [{"attachment": name, "t_s": (t - t0_ns) / 1e9, "size_bytes": size}
                     for name, t, size in contents.attachments if _BLACK_BOX_SEGMENT.search(name)]
     problems = []

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from teleop.rt.log_decode import UndecodableChannel
 from teleop.rt.log_info import topic_kind
 from teleop.rt.log_table import ChannelTable, build_table
 from teleop.rt.mcap_log import LogChannel, LogFileError, load_all, messages_by_channel, select_channels
@@ -114,7 +115,12 @@ def plot_log(path: Path | str, out: Path | str, channel_names: list[str] | None 
         if reason:
             skipped[channel.topic] = reason
             continue
-        channel_panels = panels_of(build_table(channel, by_channel.pop(channel.channel_id)), t0_ns)
+        try:
+            table = build_table(channel, by_channel.pop(channel.channel_id))
+        except UndecodableChannel as exc:
+            skipped[channel.topic] = str(exc)
+            continue
+        channel_panels = panels_of(table, t0_ns)
         if not channel_panels:
             skipped[channel.topic] = "no numeric values that change"
         panels += channel_panels
@@ -157,8 +163,6 @@ def plot_log(path: Path | str, out: Path | str, channel_names: list[str] | None 
 
 
 def _not_plottable(channel: LogChannel, messages: list) -> str:
-    if channel.message_encoding != "json":
-        return f"message encoding {channel.message_encoding!r} is not decoded (only json)"
     if not messages:
         return "no messages"
     return ""

@@ -1,27 +1,30 @@
-"""A channel's JSON messages as one flat table: a column per leaf value, named by its path and its unit.
+"""A channel's messages (JSON or protobuf, decoded by `log_decode`) as one flat table: a column per leaf value, named by its path and its unit.
 
 Column names: nested keys joined with "." (`measured.force_n.x`), array elements indexed (`q_rad[3]`), a
 {sec, nsec} time object one integer column `<key>_ns`. Where no key of the path names a unit already
 (`_rad`, `_n`, ...), the unit is appended when it is known: from the JSON Schema's description of that value
-(`... [rad]` -> `_rad`) or, for Foxglove's pose schemas, metres for positions. Every table starts with the
+(`... [rad]` -> `_rad`) or, for Foxglove's pose and transform schemas, metres for positions and
+translations. Protobuf field names carry their unit already (`q_rad`, `force_n`). Every table starts with the
 message's `log_time_ns` and `sequence`.
 """
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass
 
 import numpy as np
 
+from teleop.rt.log_decode import decoder
 from teleop.rt.mcap_log import LogChannel, LogMessage
 
 # suffixes that already say a unit (the project names values so: q_rad, force_n, t_s, current_a, ...)
 _UNIT_SUFFIX = re.compile(r"_(rad|deg|m|mm|n|nm|a|v|s|ms|us|ns|hz|cycles|turns|kg|mps|radps|pct|c|bytes)$",
                           re.IGNORECASE)
 _DESCRIPTION_UNIT = re.compile(r"\[([A-Za-z/ ]{1,12})\]\s*$")  # "... [rad]"; not "[N, N m]" (several units)
-_POSE_SCHEMAS = frozenset({"foxglove.PoseInFrame", "foxglove.Pose", "foxglove.PosesInFrame"})
+_POSE_SCHEMAS = frozenset({"foxglove.PoseInFrame", "foxglove.Pose", "foxglove.PosesInFrame",
+                           "foxglove.FrameTransform", "foxglove.FrameTransforms"})
+_LENGTH_KEYS = frozenset({"position", "translation"})  # in Foxglove's types, metres
 _INDEX = re.compile(r"\[\d+\]")
 
 
@@ -62,7 +65,7 @@ def unit_suffix(channel: LogChannel, path: str) -> str:
     keys = _INDEX.sub("", path).split(".")
     if any(_UNIT_SUFFIX.search(k) for k in keys):
         return ""
-    if channel.schema_name in _POSE_SCHEMAS and "position" in keys:
+    if channel.schema_name in _POSE_SCHEMAS and _LENGTH_KEYS.intersection(keys):
         return "_m"
     # an array's unit is described on the array, not its items: q_rad[3] is looked up as q_rad
     node = _schema_node(channel.schema, re.sub(r"(\[\d+\])+$", "", path))
@@ -86,7 +89,7 @@ class ChannelTable:
 
     channel: LogChannel
     columns: dict[str, list]
-    undecodable: int  # messages that were not a JSON object (counted, left out)
+    undecodable: int  # messages that did not decode to an object (counted, left out)
 
     @property
     def n_rows(self) -> int:
@@ -101,17 +104,13 @@ class ChannelTable:
 
 
 def build_table(channel: LogChannel, messages: list[LogMessage]) -> ChannelTable:
-    """Decode a JSON channel's messages into a ChannelTable (raises ValueError for other encodings)."""
-    if channel.message_encoding != "json":
-        raise ValueError(f"{channel.topic}: message encoding {channel.message_encoding!r} is not decoded "
-                         "(only json)")
+    """Decode a channel's messages into a ChannelTable (raises log_decode.UndecodableChannel, a ValueError, for
+    an encoding not decoded or an unusable schema)."""
+    decode = decoder(channel)
     by_path: dict[str, list] = {"log_time_ns": [], "sequence": []}  # path -> a value per row so far
     undecodable, n = 0, 0
     for m in messages:  # column-wise as it goes: no per-message dict is kept (a channel can have 1e6 messages)
-        try:
-            message = json.loads(m.data)
-        except ValueError:
-            message = None
+        message = decode(m.data)
         if not isinstance(message, dict):
             undecodable += 1
             continue

@@ -23,7 +23,8 @@ class LogFileError(TeleopError):
 
 @dataclass(frozen=True)
 class LogChannel:
-    """One channel of a recording; `schema` is the parsed JSON Schema for jsonschema channels, else None."""
+    """One channel of a recording; `schema` is the parsed JSON Schema for jsonschema channels, else None;
+    `schema_data` the schema record's bytes as stored (a protobuf FileDescriptorSet, ...)."""
 
     channel_id: int
     topic: str
@@ -31,6 +32,7 @@ class LogChannel:
     schema_name: str
     schema_encoding: str
     schema: dict | None
+    schema_data: bytes = field(default=b"", repr=False)
 
 
 @dataclass(frozen=True)
@@ -107,7 +109,8 @@ def read_log(path: Path | str, contents: LogContents) -> Iterator[LogMessage]:
                 contents.channels[record.id] = LogChannel(
                     record.id, record.topic, record.message_encoding,
                     schema.name if schema else "", schema.encoding if schema else "",
-                    _parse_schema(schema.encoding, schema.data) if schema else None)
+                    _parse_schema(schema.encoding, schema.data) if schema else None,
+                    bytes(schema.data) if schema else b"")
             elif isinstance(record, Metadata):
                 contents.metadata[record.name] = dict(record.metadata)
             elif isinstance(record, Attachment):
