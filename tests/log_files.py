@@ -1,5 +1,6 @@
-"""Recordings the `teleop log` tests make: a cycle recording as `teleop sim` writes it, and hand-made MCAP
-files with other channels (faults, black boxes, a binary channel, missing cycles)."""
+"""Recordings the `teleop log` tests make: a cycle recording as `teleop sim` writes it (protobuf, zstd chunks,
+no message indexes), and hand-made MCAP files with other channels (JSON ones, Foxglove protobuf ones, faults,
+black boxes, a channel of an encoding that is not decoded, missing cycles)."""
 
 from __future__ import annotations
 
@@ -48,9 +49,10 @@ _STATE_SCHEMA = {"type": "object", "properties": {
 
 def write_node_log(path: Path, sequences: list[int], times_ns: list[int], faults: list[tuple[int, dict]] = (),
                    black_boxes: list[int] = (), attachment: str | None = None, binary_messages: int = 0,
-                   metadata: dict[str, str] | None = None) -> None:
+                   metadata: dict[str, str] | None = None, binary_encoding: str = "cdr") -> None:
     """A node-style recording: `/node/state` (JSON, one message per (sequence, time)), optional `/node/faults`
-    and `/node/black_box` messages at the given times, an optional attachment, an optional binary channel."""
+    and `/node/black_box` messages at the given times, an optional attachment, an optional binary channel
+    `/node/raw` of `binary_encoding` whose schema is not a usable one (3 bytes of garbage per message)."""
     with path.open("wb") as f:
         w = Writer(f)
         w.start(profile="", library="tests")
@@ -60,8 +62,9 @@ def write_node_log(path: Path, sequences: list[int], times_ns: list[int], faults
         box_ch = w.register_channel("/node/black_box", "json", 0) if black_boxes else None
         raw_ch = None
         if binary_messages:
-            raw_sid = w.register_schema("test.Raw", "protobuf", b"\x00\x01")
-            raw_ch = w.register_channel("/node/raw", "protobuf", raw_sid)
+            schema_encoding = "protobuf" if binary_encoding == "protobuf" else "ros2msg"
+            raw_sid = w.register_schema("test.Raw", schema_encoding, b"\x00\x01")
+            raw_ch = w.register_channel("/node/raw", binary_encoding, raw_sid)
         if metadata:
             w.add_metadata("/metadata", metadata)
         for k, (seq, t) in enumerate(zip(sequences, times_ns)):
@@ -84,6 +87,55 @@ def write_json_channel(path: Path, topic: str, messages: list[dict]) -> None:
         w = Writer(f)
         w.start(profile="", library="tests")
         ch = w.register_channel(topic, "json", 0)
+        for k, m in enumerate(messages):
+            w.add_message(ch, k * PERIOD_NS, json.dumps(m).encode(), k * PERIOD_NS, k)
+        w.finish()
+
+
+def transform_of(k: int):
+    """Message k of `/node/tf` (foxglove.FrameTransform): every value a function of k."""
+    from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+
+    m = FrameTransform(parent_frame_id="slave_base", child_frame_id=f"tool{k % 3}")
+    m.timestamp.seconds, m.timestamp.nanos = divmod(k * PERIOD_NS, 1_000_000_000)
+    m.translation.x, m.translation.y, m.translation.z = 0.5 + 1e-4 * k, -0.25, 0.125 * (k % 4)
+    m.rotation.w, m.rotation.z = 1.0 - 1e-6 * k, 1e-3 * k
+    return m
+
+
+def write_protobuf_node_log(path: Path, n: int, faults: list[tuple[int, str]] = (), corrupt: int = 0) -> None:
+    """A protobuf node recording of Foxglove's types, schemas as FileDescriptorSets: `/node/tf` (n messages of
+    transform_of, then `corrupt` payloads that are not a FrameTransform) and `/node/faults` (foxglove.Log at
+    level ERROR, one per (time, text))."""
+    from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+    from foxglove_schemas_protobuf.Log_pb2 import Log
+
+    from teleop.rt.proto_types import file_descriptor_set
+
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start(profile="", library="tests")
+        tf = w.register_channel("/node/tf", "protobuf", w.register_schema(
+            "foxglove.FrameTransform", "protobuf", file_descriptor_set(FrameTransform)))
+        log = w.register_channel("/node/faults", "protobuf", w.register_schema(
+            "foxglove.Log", "protobuf", file_descriptor_set(Log)))
+        for k in range(n):
+            w.add_message(tf, k * PERIOD_NS, transform_of(k).SerializeToString(), k * PERIOD_NS, k)
+        for k in range(n, n + corrupt):
+            w.add_message(tf, k * PERIOD_NS, b"\xff\xff\xff", k * PERIOD_NS, k)  # a truncated varint
+        for t, text in faults:
+            m = Log(level=Log.ERROR, message=text, name="slave")
+            m.timestamp.seconds, m.timestamp.nanos = divmod(t, 1_000_000_000)
+            w.add_message(log, t, m.SerializeToString(), t, 0)
+        w.finish()
+
+
+def write_dicts(path: Path, topic: str, schema_name: str, messages: list[dict]) -> None:
+    """One JSON channel of `messages`, one per period, under a JSON Schema named `schema_name`."""
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start(profile="", library="tests")
+        ch = w.register_channel(topic, "json", w.register_schema(schema_name, "jsonschema", b"{}"))
         for k, m in enumerate(messages):
             w.add_message(ch, k * PERIOD_NS, json.dumps(m).encode(), k * PERIOD_NS, k)
         w.finish()

@@ -1,5 +1,6 @@
-"""`teleop log plot` and `teleop log export`: a readable figure, CSVs whose values read back exactly, units in
-the column names, unknown channels refused with the list of those there."""
+"""`teleop log plot` and `teleop log export`: a readable figure, CSVs whose values read back exactly (protobuf
+recordings of today's recorder, decoded from their stored schemas alone, and JSON ones), units in the column
+names, unknown channels refused with the list of those there."""
 
 from __future__ import annotations
 
@@ -10,13 +11,15 @@ import sys
 
 import numpy as np
 import pytest
-from log_files import PERIOD_NS, write_cycles, write_json_channel, write_node_log
+from log_files import (PERIOD_NS, transform_of, write_cycles, write_dicts, write_json_channel, write_node_log,
+                       write_protobuf_node_log)
 
 from teleop.rt.cli import main
 from teleop.rt.log_export import csv_name
 from teleop.rt.log_table import build_table, flatten, unit_suffix
+from teleop.rt.log_decode import UndecodableChannel, decoder
 from teleop.rt.mcap_log import LogChannel, load_all
-from teleop.rt.recording import CHANNELS
+from teleop.rt.recording import CHANNELS, recorded_values
 
 N = 300
 
@@ -35,6 +38,7 @@ def _read_csv(path):
 
 def test_export_writes_one_csv_per_channel_whose_values_read_back_exactly(recording, tmp_path, capsys):
     path, rec = recording
+    rec = recorded_values(rec)  # floats as recorded (float32 precision): the CSV holds exactly those
     assert main(["log", "export", str(path), "--csv", str(tmp_path / "csv"), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert [f["topic"] for f in result["files"]] == [ch.topic for ch in CHANNELS]
@@ -52,6 +56,31 @@ def test_export_writes_one_csv_per_channel_whose_values_read_back_exactly(record
     header, rows = _read_csv(tmp_path / "csv" / "link.state.csv")
     lost = [r[header.index("lost_command")] for r in rows]
     assert lost == ["true" if v else "false" for v in rec.link_lost_command]
+
+
+def test_every_value_of_every_channel_of_a_cycle_recording_is_in_its_csv_column(recording, tmp_path):
+    from teleop.rt.recording import _Leaf, _paths  # the layout: which record column each message field holds
+
+    path, rec = recording
+    rec = recorded_values(rec)
+    assert main(["log", "export", str(path), "--csv", str(tmp_path)]) == 0
+    for ch in CHANNELS:
+        header, rows = _read_csv(tmp_path / csv_name(ch.topic))
+        col = {name: [r[i] for r in rows] for i, name in enumerate(header)}
+        assert [int(v) for v in col["timestamp_ns"]] == list(range(0, N * PERIOD_NS, PERIOD_NS)), ch.topic
+        for keys, node in _paths(ch.layout):
+            name = ".".join(keys) + ("_m" if "position" in keys else "")  # Foxglove pose positions: metres
+            values = getattr(rec, node.field)
+            if isinstance(node, _Leaf) and node.index is not None:
+                values = values[:, node.index]
+            if values.ndim == 2:  # a joint row: one column per joint
+                got = np.array([[float(v) for v in col[f"{name}[{j}]"]] for j in range(values.shape[1])]).T
+            elif values.dtype == np.bool_:
+                got = np.array([v == "true" for v in col[name]])
+            else:
+                got = np.array(col[name], dtype=values.dtype)
+            assert np.array_equal(got, values), (ch.topic, name)
+    assert len(header) == len(set(header))  # no column twice
 
 
 def test_exported_columns_carry_units_where_known(recording, tmp_path):
@@ -73,6 +102,54 @@ def test_units_come_from_the_schema_description_when_the_name_has_none(tmp_path)
     assert list(table.columns) == ["log_time_ns", "sequence", "angle_rad", "torques_nm[0]", "torques_nm[1]",
                                    "load_pct", "mode"]
     assert table.columns["torques_nm[1]"] == [-float(k) for k in range(10)]
+
+
+def test_foxglove_translations_are_in_metres_and_timestamps_one_ns_column(tmp_path):
+    write_protobuf_node_log(tmp_path / "tf.mcap", 20)
+    contents, messages = load_all(tmp_path / "tf.mcap")
+    (channel,) = [c for c in contents.channels.values() if c.topic == "/node/tf"]
+    table = build_table(channel, [m for m in messages if m.channel_id == channel.channel_id])
+    assert list(table.columns)[2:] == ["timestamp_ns", "parent_frame_id", "child_frame_id", "translation.x_m",
+                                       "translation.y_m", "translation.z_m", "rotation.x", "rotation.y",
+                                       "rotation.z", "rotation.w"]
+    assert table.columns["timestamp_ns"] == [k * PERIOD_NS for k in range(20)]
+    assert table.columns["translation.x_m"] == [transform_of(k).translation.x for k in range(20)]
+    assert table.columns["child_frame_id"] == [f"tool{k % 3}" for k in range(20)]
+
+
+def test_a_protobuf_channel_and_a_json_channel_of_the_same_values_give_one_table(tmp_path):
+    write_protobuf_node_log(tmp_path / "pb.mcap", 30)
+    contents, messages = load_all(tmp_path / "pb.mcap")
+    (channel,) = [c for c in contents.channels.values() if c.topic == "/node/tf"]
+    mine = [m for m in messages if m.channel_id == channel.channel_id]
+    as_json = [{"timestamp": {"sec": 0, "nsec": k * PERIOD_NS}, "parent_frame_id": "slave_base",
+                "child_frame_id": f"tool{k % 3}", "translation": {"x": t.translation.x, "y": t.translation.y,
+                                                                  "z": t.translation.z},
+                "rotation": {"x": t.rotation.x, "y": t.rotation.y, "z": t.rotation.z, "w": t.rotation.w}}
+               for k, t in ((k, transform_of(k)) for k in range(30))]
+    write_dicts(tmp_path / "js.mcap", "/node/tf", "foxglove.FrameTransform", as_json)
+    json_contents, json_messages = load_all(tmp_path / "js.mcap")
+    assert build_table(channel, mine).columns == \
+        build_table(next(iter(json_contents.channels.values())), json_messages).columns
+
+
+def test_protobuf_messages_that_do_not_decode_are_counted_and_left_out(tmp_path):
+    write_protobuf_node_log(tmp_path / "c.mcap", 10, corrupt=3)
+    contents, messages = load_all(tmp_path / "c.mcap")
+    (channel,) = [c for c in contents.channels.values() if c.topic == "/node/tf"]
+    table = build_table(channel, [m for m in messages if m.channel_id == channel.channel_id])
+    assert table.undecodable == 3 and table.columns["sequence"] == list(range(10))
+
+
+@pytest.mark.parametrize("encoding, reason", [
+    ("cdr", "message encoding 'cdr' is not decoded (only json, protobuf)"),
+    ("protobuf", "protobuf schema 'test.Raw' is not a usable FileDescriptorSet")])
+def test_a_channel_that_cannot_be_decoded_says_why(tmp_path, encoding, reason):
+    write_node_log(tmp_path / "b.mcap", [0], [0], binary_messages=1, binary_encoding=encoding)
+    contents, _ = load_all(tmp_path / "b.mcap")
+    (raw,) = [c for c in contents.channels.values() if c.topic == "/node/raw"]
+    with pytest.raises(UndecodableChannel, match=reason.replace("(", r"\(").replace(")", r"\)")):
+        decoder(raw)
 
 
 def test_unit_suffix_never_doubles_a_unit_the_name_already_has():
@@ -97,10 +174,10 @@ def test_messages_of_differing_shape_share_one_table_with_empty_cells(tmp_path):
     assert np.array_equal(table.numeric("a"), [1.0, 2.0, np.nan, 4.0], equal_nan=True)
 
 
-def test_channels_that_are_not_json_are_skipped_by_name(tmp_path, capsys):
+def test_channels_that_cannot_be_decoded_are_skipped_by_name(tmp_path, capsys):
     write_node_log(tmp_path / "b.mcap", list(range(20)), [k * PERIOD_NS for k in range(20)], binary_messages=20)
     assert main(["log", "export", str(tmp_path / "b.mcap"), "--csv", str(tmp_path / "csv")]) == 0
-    assert "skipped /node/raw: message encoding 'protobuf'" in capsys.readouterr().out
+    assert "skipped /node/raw: message encoding 'cdr'" in capsys.readouterr().out
     assert sorted(p.name for p in (tmp_path / "csv").iterdir()) == [csv_name("/node/state")]
 
 
@@ -126,7 +203,7 @@ def test_plot_draws_every_channel_by_default_and_names_those_it_cannot(tmp_path,
     result = json.loads(capsys.readouterr().out)
     assert result["out"] == str(tmp_path / "n.png") and (tmp_path / "n.png").exists()
     assert result["panels"] == ["/node/state", "/node/state torques_nm"]  # angle_rad and load_pct share a panel
-    assert result["skipped"] == {"/node/raw": "message encoding 'protobuf' is not decoded (only json)"}
+    assert result["skipped"] == {"/node/raw": "message encoding 'cdr' is not decoded (only json, protobuf)"}
 
 
 def test_plot_marks_faults_on_the_time_axis(tmp_path, capsys):
