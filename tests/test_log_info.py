@@ -1,4 +1,5 @@
-"""`teleop log info`: channels, counts, duration, gaps, faults and black boxes of any MCAP recording."""
+"""`teleop log info`: channels, counts, duration, gaps, faults and black boxes of any MCAP recording: those of
+today's recorders (protobuf, zstd chunks, no message indexes) and hand-made JSON and protobuf ones."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from log_files import PERIOD_NS, PERIOD_S, write_cycles, write_node_log
+from log_files import PERIOD_NS, PERIOD_S, write_cycles, write_node_log, write_protobuf_node_log
 
 from teleop.rt.cli import main
 from teleop.rt.log_info import find_gaps, log_info, topic_kind
@@ -104,19 +105,76 @@ def test_topic_kinds(topic, kind):
     assert topic_kind(topic) == kind
 
 
-def test_a_channel_that_is_not_json_is_counted_and_checked_like_any_other(tmp_path):
-    write_node_log(tmp_path / "b.mcap", list(range(50)), [k * PERIOD_NS for k in range(50)], binary_messages=50)
+@pytest.mark.parametrize("encoding", ["cdr", "protobuf"])
+def test_a_channel_that_cannot_be_decoded_is_counted_and_checked_like_any_other(tmp_path, encoding):
+    write_node_log(tmp_path / "b.mcap", list(range(50)), [k * PERIOD_NS for k in range(50)], binary_messages=50,
+                   binary_encoding=encoding)
     raw = {c["topic"]: c for c in log_info(tmp_path / "b.mcap")["channels"]}["/node/raw"]
-    assert raw["messages"] == 50 and raw["message_encoding"] == "protobuf" and raw["periodic"]
+    assert raw["messages"] == 50 and raw["message_encoding"] == encoding and raw["periodic"]
 
 
-def test_a_truncated_recording_reports_what_it_holds_and_fails_the_check(tmp_path, complete):
-    data = complete.read_bytes()
-    (tmp_path / "cut.mcap").write_bytes(data[: len(data) * 2 // 3])
+def test_protobuf_faults_are_listed_with_their_decoded_content(tmp_path):
+    write_protobuf_node_log(tmp_path / "pf.mcap", 100, faults=[(40 * PERIOD_NS, "EMCY 0x2310 on joint 3")])
+    r = log_info(tmp_path / "pf.mcap")
+    (fault,) = r["faults"]
+    assert fault["t_s"] == pytest.approx(0.040) and fault["content"]["message"] == "EMCY 0x2310 on joint 3"
+    assert fault["content"]["level"] == "ERROR" and fault["content"]["timestamp"] == {"sec": 0, "nsec": 40_000_000}
+    assert r["problems"] == ["1 faults recorded"]
+
+
+@pytest.fixture(scope="module")
+def long_recording(tmp_path_factory):
+    """A cycle recording of several zstd chunks (mcap's 1 MiB chunk size), no message indexes between them."""
+    from mcap.records import Chunk, MessageIndex
+    from mcap.stream_reader import StreamReader
+
+    path = tmp_path_factory.mktemp("long") / "long.mcap"
+    write_cycles(path, 3000)
+    with path.open("rb") as f:
+        kinds = [type(r) for r in StreamReader(f, emit_chunks=True).records]
+    assert kinds.count(Chunk) >= 2 and MessageIndex not in kinds
+    return path
+
+
+@pytest.mark.parametrize("keep", [0.75, 0.999])
+def test_a_truncated_recording_without_message_indexes_reports_what_it_holds_and_fails_the_check(
+        tmp_path, long_recording, keep):
+    data = long_recording.read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(data[: int(len(data) * keep)])
     r = log_info(tmp_path / "cut.mcap")
-    assert r["truncated"] and not r["ok"]
-    assert 0 < r["n_messages"] < N * len(CHANNELS)
-    assert r["incomplete_channels"]  # fewer messages than the cycles the header's metadata states
+    assert r["truncated"] and not r["ok"] and r["problems"][0].startswith("incomplete file")
+    if keep < 0.9:  # cut inside the last chunk: the complete chunks before it are read
+        assert 0 < r["n_messages"] < 3000 * len(CHANNELS)
+        assert set(r["incomplete_channels"]) == {ch.topic for ch in CHANNELS}  # fewer than /record states
+        counts = [c["messages"] for c in r["channels"]]
+        assert max(counts) - min(counts) <= 1  # written cycle by cycle: the cut splits at most one cycle
+    else:  # cut in the summary: every message is there, the footer is not
+        assert r["n_messages"] == 3000 * len(CHANNELS) and r["incomplete_channels"] == {}
+    assert r["n_gaps"] == 0
+
+
+def test_a_recording_of_the_recorder_process_with_a_fault_lists_its_black_box(tmp_path):
+    from test_recorder import SCHEMA, record_of
+
+    from teleop.rt.recorder import BLACKBOX_TOPIC, Recorder
+
+    n, fault_at = 200, 150
+    recorder = Recorder(SCHEMA, tmp_path / "m.mcap", black_box_cycles=50).start()
+    for k in range(n):
+        recorder.push(record_of(k))
+        if k == fault_at:
+            recorder.fault("joint 3 encoder stale", k)
+    (box_path,) = recorder.stop().black_boxes
+    r = log_info(tmp_path / "m.mcap")
+    counts = {c["topic"]: c["messages"] for c in r["channels"]}
+    assert counts == {**{ch.topic: n for ch in SCHEMA.channels}, BLACKBOX_TOPIC: 1}
+    assert r["period_ms"] == pytest.approx(PERIOD_NS / 1e6) and r["n_gaps"] == 0 and r["truncated"] is None
+    (box,) = r["black_boxes"]
+    assert box["topic"] == BLACKBOX_TOPIC and box["content"]["reason"] == "joint 3 encoder stale"
+    assert (box["content"]["first_cycle"], box["content"]["last_cycle"]) == (fault_at - 49, fault_at)
+    assert r["ok"]  # a black box is listed; only faults fail the check
+    box_info = log_info(box_path)
+    assert {c["topic"]: c["messages"] for c in box_info["channels"]}[SCHEMA.channels[0].topic] == 50
 
 
 @pytest.mark.parametrize("content, expected", [(None, "cannot open"), (b"", "empty or not an MCAP file"),
