@@ -1,4 +1,5 @@
-"""`teleop log info|plot|export FILE.mcap`: look into a recording (any MCAP file whose channels are JSON).
+"""`teleop log info|plot|export FILE.mcap`: look into a recording (any MCAP file; JSON and protobuf
+channels are decoded from the schemas stored in the file, others are counted and named).
 
 Exit codes: 0 ok; 1 `log info` found a problem in the recording (gaps, incomplete channels or file, faults);
 2 a missing or unreadable file, an unknown channel name or a bad option.
@@ -88,7 +89,7 @@ def _export(args) -> int:
     print(f"wrote {len(result['files'])} CSV files to {result['dir']}/ (a row per message, a column per value):")
     for f in result["files"]:
         print(f"  {Path(f['path']).name:32s} {f['rows']:8d} rows {f['columns']:4d} columns"
-              + (f"  ({f['undecodable']} messages not a JSON object, left out)" if f["undecodable"] else ""))
+              + (f"  ({f['undecodable']} messages that do not decode, left out)" if f["undecodable"] else ""))
     for topic, why in result["skipped"].items():
         print(f"  skipped {topic}: {why}")
     if result["truncated"]:
