@@ -200,3 +200,32 @@ def test_cli_exit_code_follows_the_check_and_json_is_one_object(tmp_path, comple
     assert main(["log", "info", str(tmp_path / "f.mcap")]) == 1
     out = capsys.readouterr().out
     assert "CHECK FAILED: 1 faults recorded" in out and "/node/faults" in out
+
+
+def test_the_file_of_a_recorder_process_killed_mid_run_reads_up_to_its_last_complete_chunk(tmp_path):
+    import os
+    import signal
+    import time
+
+    from test_recorder import SCHEMA, record_of
+
+    from teleop.rt.recorder import Recorder, RecorderError
+
+    n = 15000  # about three of mcap's 1 MiB chunks of these records
+    recorder = Recorder(SCHEMA, tmp_path / "m.mcap").start()
+    deadline = time.monotonic() + 60.0
+    for k in range(n):
+        while not recorder.push(record_of(k)):  # a full ring: let the recorder catch up
+            assert time.monotonic() < deadline, "the recorder does not drain its ring"
+            time.sleep(0.001)
+    while recorder._ring.pending:
+        assert time.monotonic() < deadline, "the recorder does not drain its ring"
+        time.sleep(0.005)
+    os.kill(recorder._process.pid, signal.SIGKILL)  # a crash: no summary, no footer, the file left as .part
+    with pytest.raises(RecorderError, match="exited without finishing the file"):
+        recorder.stop()
+    r = log_info(tmp_path / "m.mcap.part")
+    assert r["truncated"] and not r["ok"] and r["n_gaps"] == 0
+    counts = [c["messages"] for c in r["channels"] if c["kind"] == "data"]
+    assert len(counts) == len(SCHEMA.channels)
+    assert 0 < min(counts) and max(counts) - min(counts) <= 1 and max(counts) < n
