@@ -18,7 +18,7 @@ from teleop.rt.cli import main
 from teleop.rt.log_export import csv_name
 from teleop.rt.log_table import build_table, flatten, unit_suffix
 from teleop.rt.log_decode import UndecodableChannel, decoder
-from teleop.rt.mcap_log import LogChannel, load_all
+from teleop.rt.mcap_log import LogChannel, LogMessage, load_all
 from teleop.rt.recording import CHANNELS, recorded_values
 
 N = 300
@@ -248,3 +248,47 @@ def test_orientation_panels_are_drawn_without_hemisphere_flips(tmp_path):
     drawn = np.column_stack([dict(panel.lines)[k] for k in "wxyz"])
     assert np.all(np.einsum("ij,ij->i", drawn[1:], drawn[:-1]) > 0)  # continuous
     assert np.allclose(np.abs(np.einsum("ij,ij->i", drawn, q)), 1.0)  # the same orientations, sign aside
+
+
+def test_protobuf_maps_enums_bytes_durations_and_unset_optionals_decode_to_plain_values():
+    from google.protobuf import descriptor_pb2, descriptor_pool, duration_pb2, message_factory
+    from google.protobuf.descriptor_pb2 import FieldDescriptorProto as F
+
+    from teleop.rt.proto_types import file_descriptor_set
+
+    file = descriptor_pb2.FileDescriptorProto(name="test/drive.proto", package="test", syntax="proto2",
+                                              dependency=["google/protobuf/duration.proto"])
+    msg = file.message_type.add(name="Drive")
+    msg.enum_type.add(name="Mode").value.add(name="IDLE", number=0)
+    msg.enum_type[0].value.add(name="TORQUE", number=4)
+    entry = msg.nested_type.add(name="GainsEntry")
+    entry.options.map_entry = True
+    entry.field.add(name="key", number=1, type=F.TYPE_STRING, label=F.LABEL_OPTIONAL)
+    entry.field.add(name="value", number=2, type=F.TYPE_DOUBLE, label=F.LABEL_OPTIONAL)
+    msg.field.add(name="mode", number=1, type=F.TYPE_ENUM, type_name=".test.Drive.Mode", label=F.LABEL_OPTIONAL)
+    msg.field.add(name="gains", number=2, type=F.TYPE_MESSAGE, type_name=".test.Drive.GainsEntry",
+                  label=F.LABEL_REPEATED)
+    msg.field.add(name="raw", number=3, type=F.TYPE_BYTES, label=F.LABEL_OPTIONAL)
+    msg.field.add(name="age", number=4, type=F.TYPE_MESSAGE, type_name=".google.protobuf.Duration",
+                  label=F.LABEL_OPTIONAL)
+    msg.field.add(name="limit_n", number=5, type=F.TYPE_DOUBLE, label=F.LABEL_OPTIONAL)
+    pool = descriptor_pool.DescriptorPool()
+    dep = descriptor_pb2.FileDescriptorProto()
+    duration_pb2.DESCRIPTOR.CopyToProto(dep)
+    pool.Add(dep)
+    pool.Add(file)
+    Drive = message_factory.GetMessageClass(pool.FindMessageTypeByName("test.Drive"))
+    m = Drive(mode=4, raw=b"\x01\xab", limit_n=12.5)
+    m.gains["kp"], m.gains["kd"] = 300.0, 2.5
+    m.age.seconds, m.age.nanos = 1, 250
+    bare = Drive()  # nothing set: optionals empty, the enum and the map at their defaults
+    schema = file_descriptor_set(Drive)
+    channel = LogChannel(1, "/drive", "protobuf", "test.Drive", "protobuf", None, schema)
+    decode = decoder(channel)
+    assert decode(m.SerializeToString()) == {"mode": "TORQUE", "gains": {"kd": 2.5, "kp": 300.0}, "raw": "01ab",
+                                             "age": {"sec": 1, "nsec": 250}, "limit_n": 12.5}
+    assert decode(bare.SerializeToString()) == {"gains": {}}
+    table = build_table(channel, [LogMessage(1, k, k, k, d)
+                                  for k, d in enumerate([m.SerializeToString(), bare.SerializeToString()])])
+    assert table.columns["age_ns"] == [1_000_000_250, None] and table.columns["gains.kp"] == [300.0, None]
+    assert table.columns["limit_n"] == [12.5, None] and table.columns["mode"] == ["TORQUE", None]

@@ -1,4 +1,5 @@
-"""A channel's messages (JSON or protobuf, decoded by `log_decode`) as one flat table: a column per leaf value, named by its path and its unit.
+"""A channel's messages (JSON or protobuf, decoded by `log_decode`) as one flat table: a column per leaf value,
+named by its path and its unit.
 
 Column names: nested keys joined with "." (`measured.force_n.x`), array elements indexed (`q_rad[3]`), a
 {sec, nsec} time object one integer column `<key>_ns`. Where no key of the path names a unit already
