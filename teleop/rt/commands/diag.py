@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import importlib
 
-DIAG_COMMANDS = ("busload", "link", "rt")
+DIAG_COMMANDS = ("bus", "busload", "link", "rt")
 
 
 def register(sub) -> None:
