@@ -42,11 +42,17 @@ class Decoded:
 
 
 class BusDecoder:
-    """Decodes the frames of one configured bus of `hw`."""
+    """Decodes the frames of one configured bus of `hw`, in arrival order (JR3 full scales are learnt from the
+    GET_FS exchanges seen: after them the JR3 frames carry fx_n ... mz_nm beside the counts)."""
 
     def __init__(self, hw: HardwareConfig, bus_name: str):
         self._drives = {d.node_id: d.name for d in hw.devices if d.bus == bus_name and d.role == "drive"}
         self._jr3 = {d.node_id: d.name for d in hw.devices if d.bus == bus_name and d.role == "jr3"}
+        # the bridge reports its full scales only when asked (GET_FS_*, answered by an ACK that does not say
+        # which): the requests and answers seen give [N] and [N m] per count from then on
+        self._fs_asked: dict[str, int] = {}
+        self._fs: dict[str, dict[int, tuple[int, int, int]]] = {}
+        self._lsb: dict[str, tuple[float, ...]] = {}
 
     def decode(self, can_id: int, data: bytes) -> Decoded:
         """A classic data frame with an 11-bit id; never raises."""
@@ -104,18 +110,31 @@ class BusDecoder:
             fields["value"] = co.sdo_data(cs, payload)[0]
         return Decoded(name, device, fields)
 
-    @staticmethod
-    def _jr3_frame(op: int, device: str, data: bytes) -> Decoded:
+    def _jr3_frame(self, op: int, device: str, data: bytes) -> Decoded:
         name = _JR3_OPS.get(op)
         if name is None:
             return Decoded("unknown", device, {"data": data.hex()})
         if op in (jc.OP_FORCES, jc.OP_MOMENTS):
             c0, c1, c2, counter = jc.unpack_axes(data)
             axes = ("fx", "fy", "fz") if op == jc.OP_FORCES else ("mx", "my", "mz")
-            return Decoded(name, device, {f"{a}_counts": c for a, c in zip(axes, (c0, c1, c2))}
-                           | {"frame_counter": counter})
+            fields = {f"{a}_counts": c for a, c in zip(axes, (c0, c1, c2))} | {"frame_counter": counter}
+            lsb = self._lsb.get(device)
+            if lsb is not None:  # per axis, before the calibration matrix (which needs both frames)
+                first, unit = (0, "n") if op == jc.OP_FORCES else (3, "nm")
+                fields |= {f"{a}_{unit}": round(c * lsb[first + i], 6)
+                           for i, (a, c) in enumerate(zip(axes, (c0, c1, c2)))}
+            return Decoded(name, device, fields)
+        if op in (jc.OP_GET_FS_FORCES, jc.OP_GET_FS_MOMENTS):
+            self._fs_asked[device] = op
         if op == jc.OP_ACK and len(data) == jc.ACK_FULL_SCALES.size:
             state, fs0, fs1, fs2 = jc.unpack_full_scales(data)
+            asked = self._fs_asked.pop(device, None)
+            if asked is not None:
+                self._fs.setdefault(device, {})[asked] = (fs0, fs1, fs2)
+                fs = self._fs[device]
+                if len(fs) == 2 and all(fs[jc.OP_GET_FS_FORCES] + fs[jc.OP_GET_FS_MOMENTS]):
+                    self._lsb[device] = tuple(jc.lsb_per_count(fs[jc.OP_GET_FS_FORCES],
+                                                               fs[jc.OP_GET_FS_MOMENTS]).tolist())
             return Decoded(name, device, {"state": state, "full_scales": [fs0, fs1, fs2]})
         if op == jc.OP_ACK and len(data) == jc.ACK_STATE.size:
             return Decoded(name, device, {"state": jc.ACK_STATE.unpack(data)[0]})

@@ -107,5 +107,5 @@ def print_summary(s: dict) -> None:
     for p in s["problems"]:
         print(f"problem: {p}")
     if s["problems"]:
-        print("check the devices' power and wiring, or start the host (`teleop run ...`) or `teleop sim-hw` so "
+        print("check the devices' power and wiring; start the side's real-time node (or `teleop sim-hw`) so "
               "that the drives send heartbeats and TPDOs")
