@@ -216,3 +216,13 @@ def test_cli_process_listens_to_sim_hw_driven_by_a_host(tmp_path):
     assert {d["cia402_state"] for d in s["devices"] if d["role"] == "drive"} == {"OPERATION_ENABLED"}
     assert s["frames"]["SYNC"] > 0 and s["frames"]["TPDO1"] > 0 and s["frames"]["JR3 forces"] > 0
     assert sum(1 for _ in can.LogReader(str(log))) == sum(s["frames"].values())
+
+
+def test_live_line_names_bus_id_device_and_fields_in_hex(can2):
+    from teleop.rt.bus_monitor import Frame
+    from teleop.rt.commands.diag_bus import format_frame
+
+    data = co.TPDO1.pack(co.statusword_of(co.State.FAULT), 42)
+    line = format_frame(Frame(12.5, "can2", co.COB_TPDO1 + 1, data, can2.decode(co.COB_TPDO1 + 1, data)))
+    assert "can2" in line and " 181 [6] " in line and "TPDO1 drive_wrist_3" in line
+    assert "statusword=0x0218" in line and "cia402_state=FAULT" in line and "position_counts=42" in line

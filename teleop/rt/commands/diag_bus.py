@@ -14,6 +14,10 @@ JSON_SECONDS = 2.0
 POLL_S = 0.001
 """Sleep between two drains of the buses: frames wait at most this long in the interfaces' queues."""
 
+HEX_KEYS = {"statusword": 4, "controlword": 4, "error_code": 4, "error_register": 2, "command": 2, "index": 4,
+            "abort_code": 8, "error_class": 8}
+"""Fields shown in hex in the live lines (digits each), as CiA 301/402 documents them."""
+
 EXAMPLE = """example:
   teleop diag bus --config config/hardware/slave_can.toml              # live, one line per frame, Ctrl-C stops
   teleop diag bus --config config/hardware/slave_can.toml --seconds 5 --log run.blf --json
@@ -45,7 +49,8 @@ def register(sub) -> None:
 def format_frame(frame) -> str:
     d = frame.decoded
     who = f" {d.device}" if d.device else ""
-    fields = " ".join(f"{k}={v}" for k, v in d.fields.items())
+    fields = " ".join(f"{k}=0x{v:0{HEX_KEYS[k]}x}" if k in HEX_KEYS and isinstance(v, int) else f"{k}={v}"
+                      for k, v in d.fields.items())
     return (f"{frame.timestamp_s:17.6f}  {frame.bus:8s} {frame.can_id:03X} [{len(frame.data)}] "
             f"{frame.data.hex(' ').upper():23s}  {d.name}{who}  {fields}")
 
@@ -106,6 +111,6 @@ def print_summary(s: dict) -> None:
               f"{c['state'] or 'not reported'}")
     for p in s["problems"]:
         print(f"problem: {p}")
-    if s["problems"]:
+    if any(p.endswith("not heard") for p in s["problems"]):
         print("check the devices' power and wiring; start the side's real-time node (or `teleop sim-hw`) so "
               "that the drives send heartbeats and TPDOs")
