@@ -226,3 +226,29 @@ def test_live_line_names_bus_id_device_and_fields_in_hex(can2):
     line = format_frame(Frame(12.5, "can2", co.COB_TPDO1 + 1, data, can2.decode(co.COB_TPDO1 + 1, data)))
     assert "can2" in line and " 181 [6] " in line and "TPDO1 drive_wrist_3" in line
     assert "statusword=0x0218" in line and "cia402_state=FAULT" in line and "position_counts=42" in line
+
+
+def test_bad_frames_from_the_wire_are_counted_not_raised():
+    from teleop.drivers.hardware_config import with_can_buses
+
+    hw = with_can_buses(load_hardware_config(SLAVE_CAN), "virtual", f"bad{os.getpid()}-")
+    mon = BusMonitor(hw)
+    sender = can.Bus(interface="virtual", channel=hw.bus("can1").channel)
+    try:
+        def std(can_id, data):
+            return can.Message(arbitration_id=can_id, is_extended_id=False, data=data)
+
+        for msg in (can.Message(arbitration_id=0x20000080, is_error_frame=True, data=bytes(8)),
+                    std(co.COB_TPDO1 + 1, b"\x01\x02"),  # 2 of 6 bytes
+                    can.Message(arbitration_id=0x1ABCDEF, is_extended_id=True, data=b"\x00"),
+                    std(co.COB_TPDO1 + 9, bytes(6)),  # no device at node 9
+                    std(co.COB_HEARTBEAT + 1, co.HEARTBEAT.pack(co.HB_OPERATIONAL))):
+            sender.send(msg)
+        frames = mon.drain()
+    finally:
+        sender.shutdown()
+        mon.close()
+    assert [f.decoded.name for f in frames] == ["error frame", "TPDO1", "unknown", "unknown", "heartbeat"]
+    assert mon.errors["can1"]["error_frames"] == 1 and mon.errors["can1"]["undecoded_frames"] == 3
+    elbow = next(d for d in mon.devices() if d["name"] == "drive_elbow")
+    assert elbow["nmt_state"] == "operational" and elbow["cia402_state"] is None  # the short TPDO1 moved nothing
