@@ -116,7 +116,8 @@ class IoBoardTransport:
             self._sock = None
 
     def zero_jr3(self) -> None:
-        self._jr3_offset = self._last_jr3.astype(np.int32) + self._jr3_offset
+        # _last_jr3 is the board's reading before the offset: it is the new offset, whatever the old one was
+        self._jr3_offset = self._last_jr3.astype(np.int32)
 
     # --- hot path ----------------------------------------------------------------------------------------
     def read(self, t_ns: int, period_ns: int) -> RawSample:
