@@ -55,7 +55,8 @@ class EncoderCodec:
 
     def __init__(self, counts_per_rev: Sequence[float], offset_counts: Sequence[int] | None = None):
         cpr = np.array(counts_per_rev, dtype=float).reshape(-1)
-        if cpr.size == 0 or not np.all(np.isfinite(cpr)) or not np.all(cpr > 0):
+        # no joint at all is allowed: the JR3 read alone (teleop diag jr3) has a hardware without joints
+        if not np.all(np.isfinite(cpr)) or not np.all(cpr > 0):
             raise ValueError(f"counts_per_rev must be finite and > 0 for every joint, got {cpr.tolist()}")
         n = cpr.size
         if offset_counts is None:

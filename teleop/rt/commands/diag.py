@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import importlib
 
-DIAG_COMMANDS = ("busload", "link", "rt")
+DIAG_COMMANDS = ("busload", "encoders", "jr3", "link", "rt")
 
 
 def register(sub) -> None:
