@@ -229,6 +229,7 @@ def test_against_sim_hw_process(tmp_path):
         force = np.array([out["wrench"][k] for k in WRENCH_KEYS[:3]])
         assert np.linalg.norm(force) == pytest.approx(9.81 * hw.jr3.tool_mass_kg, abs=0.3)
         assert out["errors"] == [] and not out["tool_gravity_removed"]
+        _live_readout_until_ctrl_c(cfg, [j.name for j in hw.joints])
     finally:
         sim.close()
 
@@ -245,3 +246,24 @@ def test_a_second_zero_of_the_io_board_jr3_zeroes_again(make_rig):
     wrenches = []
     run_cycles(hardware, rig, 20, lambda k, r: wrenches.append(r.wrench_sensor.copy()), start=1000)
     assert np.linalg.norm(wrenches[-1][:3]) < 0.3, wrenches[-1]
+
+
+def _live_readout_until_ctrl_c(cfg, names):
+    """Without --samples: a line of every joint per ~0.1 s, then SIGINT ends it with exit 0."""
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", "diag", "encoders", "--config", str(cfg)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        lines = [proc.stdout.readline() for _ in range(4)]  # the header, then three readouts
+        assert all(name in lines[-1] for name in names), lines
+        time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=20)
+        assert proc.returncode == 0, (out, err)
+        assert "cycles" in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
