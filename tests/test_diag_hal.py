@@ -216,13 +216,14 @@ def test_against_sim_hw_process(tmp_path):
         out = json.loads(r.stdout)
         q = np.array([out["q_rad"][j.name] for j in hw.joints])
         # the amplifiers stay off, so the arm falls from home: the joints gravity does not load keep their home
-        # angle to one count, the others are somewhere within their limits (the lockstep tests above compare
+        # angle to one count, the others are within their limits or on an end stop (the lockstep tests above compare
         # every angle with the simulator's)
         unloaded = np.abs(model.gravity_torque(q0)) < 1e-9
         assert unloaded.sum() >= 3
         resolution = EncoderCodec.from_joints(hw.joints).resolution_rad
         assert np.all(np.abs(q - q0)[unloaded] <= resolution[unloaded] + 1e-12), (q, q0)
-        assert np.all(q >= model.limits.position_min_rad - 0.05) and np.all(q <= model.limits.position_max_rad + 0.05)
+        slack = 0.25  # the simulated end stops are springs: an arm falling onto one goes past the limit a little
+        assert np.all(q >= model.limits.position_min_rad - slack) and np.all(q <= model.limits.position_max_rad + slack)
         r = _cli("jr3", "--config", str(cfg), "--raw", "--samples", "50", "--json")
         assert r.returncode == 0, r
         out = json.loads(r.stdout)
@@ -267,3 +268,33 @@ def _live_readout_until_ctrl_c(cfg, names):
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
+
+
+def test_jr3_over_can_without_answering_drives_reads_the_jr3_alone(tmp_path):
+    """`teleop sim-hw` over the cross-process CAN stand-in with bus can0 silent: drive_q1 does not answer its
+    set-up, so the JR3 (on can3) is read alone, its wrench with the tool's weight (the pose is unknown)."""
+    import os
+
+    from teleop.rt.sim_hw_child import SimHwChild
+
+    path = ROOT / "config/hardware/master_can.toml"
+    hw = load_hardware_config(path)
+    env = dict(os.environ, TELEOP_CAN_IPC_DIR=str(tmp_path / "can"))
+    can_options = ("--can-interface", "teleop_ipc", "--can-channel-prefix", "diag-")
+    sim = SimHwChild("master", path, (*can_options, "--fault", "bus_silence,target=can0"), cwd=ROOT, env=env)
+    try:
+        r = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "diag", "jr3", "--config", str(path),
+                            *can_options, "--samples", "50", "--json"], capture_output=True, text=True, cwd=ROOT,
+                           env=env, timeout=60)
+        assert r.returncode == 0, r
+        out = json.loads(r.stdout)
+        assert not out["tool_gravity_removed"] and "drive_q1" in out["notes"][0], out
+        force = np.array([out["wrench"][k] for k in WRENCH_KEYS[:3]])
+        assert np.linalg.norm(force) == pytest.approx(9.81 * hw.jr3.tool_mass_kg, abs=0.3)
+        r = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "diag", "encoders", "--config", str(path),
+                            *can_options, "--samples", "5", "--json"], capture_output=True, text=True, cwd=ROOT,
+                           env=env, timeout=60)
+        assert r.returncode == 1, r  # the drives on can0 do not answer: a failed check, naming the drive
+        assert "drive_q1" in json.loads(r.stdout)["errors"][0]
+    finally:
+        sim.close()
