@@ -54,6 +54,7 @@ def run(args) -> int:
     else:
         print(_line(result))
         print(f"{result['cycles']} cycles, {result['fresh_cycles']} with every joint new"
-              + ("" if result["ok"] else "; FAILED: check the devices' power and wiring, then "
-                                         "`teleop diag busload --config FILE`"), file=sys.stderr if not result["ok"] else sys.stdout)
+              + ("" if result["ok"] else "; FAILED: check the named device's power, cable and address (node id, "
+                                         "bus, board port) against the config"),
+              file=sys.stdout if result["ok"] else sys.stderr)
     return 0 if result["ok"] else 1

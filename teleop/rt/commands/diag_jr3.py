@@ -95,6 +95,7 @@ def run(args) -> int:
         print(_line(result))
         print(f"{result['cycles']} cycles, {result['fresh_cycles']} JR3 samples, tool weight "
               f"{'removed' if compensated else 'included'}"
-              + ("" if result["ok"] else "; FAILED: check the JR3's power, cable and bus, then "
-                                         "`teleop diag busload --config FILE`"), file=out)
+              + ("" if result["ok"] else "; FAILED: check the JR3's power, cable and address (node id, bus, "
+                                         "board port) against the config; a saturated axis: unload the sensor"),
+              file=out)
     return 0 if result["ok"] else 1
