@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
 
 def register(sub) -> None:
-    p = sub.add_parser("busload", help="per CAN bus: devices, frames per second, best- and worst-case load")
+    p = sub.add_parser("busload", help="per CAN bus: devices, frames per second, best- and worst-case load",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="example:\n  teleop diag busload --config config/hardware/slave_can.toml --json\n"
+                              "exit codes: 0 every bus within 70 % worst case, 2 a bad or overloaded file (every "
+                              "bus's load named)")
     p.add_argument("--config", type=Path, required=True, help="a hardware file, e.g. config/hardware/slave_can.toml (default: none, required)")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     p.set_defaults(func=run)

@@ -4,6 +4,7 @@ communication test grades: "ok", "warning" (success rate < 0.95) or "insufficien
 
 from __future__ import annotations
 
+import argparse
 import json
 import signal
 import sys
@@ -15,7 +16,13 @@ EXIT_INSUFFICIENT = 1
 
 
 def register(sub) -> None:
-    p = sub.add_parser("link", help="1 kHz round-trip test of the master-slave link with its real packets")
+    p = sub.add_parser("link", help="1 kHz round-trip test of the master-slave link with its real packets",
+                       description=__doc__.splitlines()[0].replace("`", ""),
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="examples:\n"
+                              "  on the slave PC:  teleop diag link --serve 0.0.0.0:47110\n"
+                              "  on the master PC: teleop diag link --peer 192.0.2.20:47110 --seconds 30 --json\n"
+                              "exit codes: 0 ok or warning, 1 insufficient (success rate < 0.90), 2 usage")
     role = p.add_mutually_exclusive_group(required=True)
     role.add_argument("--serve", type=address_option("--serve", allow_port_zero=True), metavar="HOST:PORT",
                       help="be the echo side, bound here (port 0: a free one, printed on stderr; default: neither, one of --serve/--peer is required)")
