@@ -150,12 +150,17 @@ def read_encoders(hardware: RobotHardware, pacer, n_cycles: int | None,
             on_line(result())
         return False
 
+    _read_until_done(hardware, pacer, n_cycles, on_reading, k)
+    return result()
+
+
+def _read_until_done(hardware: RobotHardware, pacer, n_cycles: int | None, on_reading, start: int) -> None:
+    """n_cycles of readings from cycle `start`; with n_cycles None, until Ctrl-C (which then ends it quietly)."""
     try:
-        run_cycles(hardware, pacer, n_cycles, on_reading, start=k)
+        run_cycles(hardware, pacer, n_cycles, on_reading, start=start)
     except KeyboardInterrupt:
         if n_cycles is not None:
             raise
-    return result()
 
 
 ZERO_SETTLE_CYCLES = 20
@@ -216,9 +221,5 @@ def read_jr3(hardware: RobotHardware, pacer, n_cycles: int | None, zero: bool = 
             on_line(result())
         return False
 
-    try:
-        run_cycles(hardware, pacer, n_cycles, on_reading, start=k)
-    except KeyboardInterrupt:
-        if n_cycles is not None:
-            raise
+    _read_until_done(hardware, pacer, n_cycles, on_reading, k)
     return result()
