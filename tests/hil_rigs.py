@@ -38,7 +38,37 @@ def hardware_table(side: str, transport: str, faults=(), **hardware) -> tuple[Pa
     return path, doc
 
 
-class LockstepBoardRig:
+class VirtualClockRig:
+    """A rig whose simulated devices (`devices`, over the plant `io`) run in this process on a virtual clock: the
+    host's set-up waits step them (idle), each cycle advances them before the host reads and lets them answer the
+    cycle's commands after it writes."""
+
+    def _idle(self):
+        self.devices.step(self.t_ns)
+
+    def begin_cycle(self, t_ns: int) -> None:
+        """The devices' time advances to t_ns before the host reads."""
+        self.t_ns = t_ns
+        self.io.step(t_ns)
+        self.devices.step(t_ns)
+
+    def end_cycle(self, t_ns: int) -> None:
+        """The devices see the cycle's commands: the board replies at once; on CAN the SYNC just sent makes the
+        drives answer with their TPDOs and the bridge with its frames."""
+        self.devices.step(t_ns)
+
+    def clock(self, k: int) -> int:
+        return k * P
+
+    def wait_until(self, t_ns: int) -> None:
+        pass
+
+    def close(self):
+        self.hardware.shutdown()
+        self.devices.close()
+
+
+class LockstepBoardRig(VirtualClockRig):
     """The I/O board simulator and the plant in this process, over real loopback UDP, on a virtual clock."""
 
     def __init__(self, side: str, faults=(), seed: int = 0, **hardware):
@@ -49,33 +79,14 @@ class LockstepBoardRig:
         self.hw = load_hardware_config(path, doc)
         self.model, self.q0 = side_model_and_home(self.hw, path)
         self.io = PlantRobotIO(self.hw, self.model, self.q0, faults=FaultSchedule(self.hw.faults, seed), seed=seed)
-        self.board = IoBoardSimulator(self.hw, self.io, sock=self.sim_sock)
+        self.devices = IoBoardSimulator(self.hw, self.io, sock=self.sim_sock)
         self.t_ns = 0
         self.transport = IoBoardTransport(self.hw, idle=self._idle)
         self.hardware = RobotHardware(self.hw, self.transport, self.model)
 
-    def _idle(self):
-        self.board.step(self.t_ns)
-
-    def begin_cycle(self, t_ns: int) -> None:
-        """The devices' time advances to t_ns before the host reads."""
-        self.t_ns = t_ns
-        self.io.step(t_ns)
-        self.board.step(t_ns)
-
-    def end_cycle(self, t_ns: int) -> None:
-        """The devices see the cycle's commands (the board replies at once)."""
-        self.board.step(t_ns)
-
-    def clock(self, k: int) -> int:
-        return k * P
-
-    def wait_until(self, t_ns: int) -> None:
-        pass
-
-    def close(self):
-        self.hardware.shutdown()
-        self.board.close()
+    @property
+    def board(self):
+        return self.devices
 
 
 def free_udp_port() -> int:
@@ -258,7 +269,7 @@ def fault_options(faults) -> list[str]:
     return out
 
 
-class LockstepCanRig:
+class LockstepCanRig(VirtualClockRig):
     """The drive and JR3 bridge simulators (CanDeviceSet) and the plant in this process, on python-can's
     `virtual` bus (or SocketCAN vcan), on a virtual clock."""
 
@@ -280,26 +291,6 @@ class LockstepCanRig:
         self.transport = CanTransport(self.hw, idle=self._idle)
         self.hardware = RobotHardware(self.hw, self.transport, self.model)
 
-    def _idle(self):
-        self.devices.step(self.t_ns)
-
-    def begin_cycle(self, t_ns: int) -> None:
-        self.t_ns = t_ns
-        self.io.step(t_ns)
-        self.devices.step(t_ns)
-
-    def end_cycle(self, t_ns: int) -> None:
-        self.devices.step(t_ns)  # the SYNC just sent: the drives answer with their TPDOs, the bridge its frames
-
-    def clock(self, k: int) -> int:
-        return k * P
-
-    def wait_until(self, t_ns: int) -> None:
-        pass
-
-    def close(self):
-        self.hardware.shutdown()
-        self.devices.close()
 
 
 class ProcessCanRig(WallClockRig):
