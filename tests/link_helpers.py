@@ -26,15 +26,17 @@ def random_command(session: LinkSession, rng: np.random.Generator, t_ns: int):
     """(bytes, the values sent) of a random valid command."""
     values = dict(p=rng.normal(size=3), q=unit_quaternion(rng), v=rng.normal(size=3), w=rng.normal(size=3),
                   psi=float(rng.normal()) if rng.random() < 0.5 else None, engage=bool(rng.random() < 0.5),
+                  head=unit_quaternion(rng) if rng.random() < 0.5 else None, energy=rng.exponential(size=6),
                   state=int(rng.integers(0, 4)))
     data = bytes(session.encode_command(t_ns, values["state"], values["p"], values["q"], values["v"], values["w"],
-                                        values["psi"], values["engage"]))
+                                        values["psi"], values["engage"], values["head"], values["energy"]))
     return data, values
 
 
 def random_feedback(session: LinkSession, rng: np.random.Generator, t_ns: int):
     values = dict(wrench=rng.normal(size=6) * 10, p=rng.normal(size=3), q=unit_quaternion(rng), pc=rng.normal(size=3),
-                  qc=unit_quaternion(rng), status=int(rng.integers(0, 2**32)), state=int(rng.integers(0, 4)))
+                  qc=unit_quaternion(rng), status=int(rng.integers(0, 2**32)), energy=rng.exponential(size=6),
+                  state=int(rng.integers(0, 4)))
     data = bytes(session.encode_feedback(t_ns, values["state"], values["wrench"], values["p"], values["q"],
-                                         values["pc"], values["qc"], values["status"]))
+                                         values["pc"], values["qc"], values["status"], values["energy"]))
     return data, values

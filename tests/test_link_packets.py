@@ -36,6 +36,11 @@ def test_command_round_trip_keeps_every_field(key):
         assert np.array_equal(c.p_master_m, v["p"]) and np.array_equal(c.quat_master, v["q"])
         assert np.array_equal(c.twist_master, np.concatenate((v["v"], v["w"])))
         assert c.psi_rad == v["psi"] and c.engage == v["engage"]  # psi None stays None
+        if v["head"] is None:
+            assert c.quat_head is None
+        else:
+            assert np.array_equal(c.quat_head, v["head"])
+        assert np.array_equal(c.energy_in_j, v["energy"])
 
 
 @TAGS
@@ -47,6 +52,7 @@ def test_feedback_round_trip_keeps_every_field(key):
         assert len(data) == FEEDBACK_SIZE
         f = master.receive(data, t_ns=10 * i + 5).payload
         assert np.array_equal(f.wrench_n, v["wrench"]) and f.status == v["status"]
+        assert np.array_equal(f.energy_in_j, v["energy"])
         for got, sent in ((f.p_tool_m, "p"), (f.quat_tool, "q"), (f.p_compliant_m, "pc"), (f.quat_compliant, "qc")):
             assert np.array_equal(got, v[sent])
 
@@ -54,10 +60,10 @@ def test_feedback_round_trip_keeps_every_field(key):
 def test_layout_is_fixed_little_endian_and_versioned():
     master, _ = make_pair(None)
     data, _ = random_command(master, np.random.default_rng(0), t_ns=0x0102030405060708)
-    assert data[:2] == b"TL" and data[2] == 1 and data[3] == TYPE_COMMAND
+    assert data[:2] == b"TL" and data[2] == 2 and data[3] == TYPE_COMMAND
     seq, echo, t_ns, age = struct.unpack_from("<IIQI", data, STAMP_OFFSET)
     assert (seq, echo, t_ns, age) == (1, 0, 0x0102030405060708, 0)
-    assert HEADER.size == 32 and (COMMAND_SIZE, FEEDBACK_SIZE) == (168, 216)
+    assert HEADER.size == 32 and (COMMAND_SIZE, FEEDBACK_SIZE) == (248, 264)
 
 
 def _resign(data: bytearray, key=None) -> bytes:
@@ -71,7 +77,7 @@ def _bad_inputs():
     good, _ = random_command(master, np.random.default_rng(3), t_ns=5)
     cases = [("empty", b"", "short"), ("header only", good[:HEADER.size], "short"), ("truncated", good[:-1], "short"),
              ("extended", good + b"\0", "oversized"), ("magic", b"XX" + good[2:], "magic"),
-             ("version", good[:2] + b"\x02" + good[3:], "version"), ("type", good[:3] + b"\x09" + good[4:], "type"),
+             ("version 1", good[:2] + b"\x01" + good[3:], "version"), ("type", good[:3] + b"\x09" + good[4:], "type"),
              ("bad tag", good[:-1] + bytes([good[-1] ^ 1]), "tag"),
              ("payload flip", good[:40] + bytes([good[40] ^ 0x10]) + good[41:], "tag"),
              ("feedback where a command is due", None, "type")]
@@ -85,7 +91,16 @@ def _bad_inputs():
     struct.pack_into("<d", b, HEADER.size + 24, 2.0)  # quaternion w: |q| != 1
     cases.append(("non-unit quaternion", _resign(b), "malformed"))
     b = bytearray(good)
-    b[HEADER.size + 8 * 14] = 2  # engage byte
+    struct.pack_into("<d", b, HEADER.size + 8 * 14, 0.5)  # head quaternion w: |q| != 1
+    cases.append(("non-unit head quaternion", _resign(b), "malformed"))
+    b = bytearray(good)
+    struct.pack_into("<d", b, HEADER.size + 8 * 20, -1e-3)  # an input energy below zero
+    cases.append(("negative energy", _resign(b), "malformed"))
+    b = bytearray(good)
+    struct.pack_into("<d", b, HEADER.size + 8 * 23, float("inf"))
+    cases.append(("infinite energy", _resign(b), "malformed"))
+    b = bytearray(good)
+    b[HEADER.size + 8 * 24] = 2  # engage byte
     cases.append(("engage 2", _resign(b), "malformed"))
     b = bytearray(good)
     struct.pack_into("<I", b, STAMP_OFFSET, 0)

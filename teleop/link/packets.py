@@ -7,9 +7,16 @@ Every packet is fixed size and little-endian: a 32-byte header, the payload of i
           sender_time_ns u64, echo_age_ns u32 (time from that packet's arrival to this send, saturated),
           reserved u32 (0)
   command (master -> slave)   p_master_m 3 f64, quat_master 4 f64 [w, x, y, z], twist_master 6 f64
-                              [v m/s, w rad/s], psi_rad f64 (valid with FLAG_PSI), engage u8, 7 pad
+                              [v m/s, w rad/s], psi_rad f64 (valid with FLAG_PSI), quat_head 4 f64 [w, x, y, z]
+                              (the operator's head, master base; valid with FLAG_HEAD, else identity),
+                              energy_in_j 6 f64, engage u8, 7 pad
   feedback (slave -> master)  wrench_n 6 f64 (h_r, master base), p_tool_m 3 + quat_tool 4 f64 (measured),
-                              p_compliant_m 3 + quat_compliant 4 f64, status u32, 4 pad
+                              p_compliant_m 3 + quat_compliant 4 f64, energy_in_j 6 f64, status u32, 4 pad
+
+`energy_in_j` is the sender's cumulative input energy at its port of the two-port passivity observer, per axis
+[x, y, z, rx, ry, rz] [J]: monotone non-decreasing and >= 0 (a negative or non-finite value is malformed), so that
+a lost or late packet only makes the receiver's check conservative; zeros when the sender runs no observer.
+Version 2 added quat_head and energy_in_j; a version-1 peer is refused as 'version'.
   tag     16 bytes: HMAC-SHA256 of everything before it, truncated (FLAG_HMAC), or CRC-32 u32 + 12 zero bytes
 
 `state` is the sender's view of the link (the freshness stage code), so each side can show the other's.
@@ -26,15 +33,16 @@ from typing import NamedTuple
 import numpy as np
 
 MAGIC = b"TL"
-VERSION = 1
+VERSION = 2
 TYPE_COMMAND = 1
 TYPE_FEEDBACK = 2
 FLAG_HMAC = 0x01  # the tag is an HMAC (else a CRC-32)
 FLAG_PSI = 0x02  # the command carries psi
-KNOWN_FLAGS = FLAG_HMAC | FLAG_PSI
+FLAG_HEAD = 0x04  # the command carries the operator's head orientation
+KNOWN_FLAGS = FLAG_HMAC | FLAG_PSI | FLAG_HEAD
 
 HEADER = struct.Struct("<2sBBBBHIIQII")
-COMMAND_FLOATS, FEEDBACK_FLOATS = 14, 20
+COMMAND_FLOATS, FEEDBACK_FLOATS = 24, 26
 COMMAND_BODY = struct.Struct(f"<{COMMAND_FLOATS}dB7x")  # the payload read at once, for the checks
 FEEDBACK_BODY = struct.Struct(f"<{FEEDBACK_FLOATS}dI4x")
 TAG_BYTES = 16
@@ -59,6 +67,8 @@ class Command(NamedTuple):
     psi_rad: float | None  # elbow swivel command, or None: the slave keeps its own
     engage: bool
     twist_master: np.ndarray  # (6,) [v m/s, w rad/s], master base frame
+    quat_head: np.ndarray | None  # (4,) the operator's head orientation [w, x, y, z], master base; None: not tracked
+    energy_in_j: np.ndarray  # (6,) the master's cumulative input energy per axis [J] (passivity observer)
 
 
 class Feedback(NamedTuple):
@@ -70,6 +80,7 @@ class Feedback(NamedTuple):
     p_compliant_m: np.ndarray  # (3,) compliant tool position, slave base frame
     quat_compliant: np.ndarray  # (4,)
     status: int  # STATUS_* bits
+    energy_in_j: np.ndarray  # (6,) the slave's cumulative input energy per axis [J] (passivity observer)
 
 
 class Header(NamedTuple):
@@ -97,21 +108,33 @@ STAMP_OFFSET = 8
 
 
 def pack_command(buf: bytearray, flags: int, state: int, p_master_m, quat_master, v_master_m_s, omega_master_rad_s,
-                 psi_rad: float | None, engage: bool) -> None:
+                 psi_rad: float | None, engage: bool, quat_head=None, energy_in_j=None) -> None:
     """Header (without its stamp) and command payload into buf (COMMAND_SIZE); psi None is sent as 0
-    without FLAG_PSI. Arrays are numpy (3,)/(4,)/(3,)/(3,). Real-time safe: one struct call."""
-    COMMAND_PACK.pack_into(buf, 0, MAGIC, VERSION, TYPE_COMMAND, flags | (FLAG_PSI if psi_rad is not None else 0),
-                           state, 0, 0, 0, 0, 0, 0, *p_master_m.tolist(), *quat_master.tolist(),
-                           *v_master_m_s.tolist(), *omega_master_rad_s.tolist(),
-                           0.0 if psi_rad is None else psi_rad, 1 if engage else 0)
+    without FLAG_PSI, quat_head None as the identity without FLAG_HEAD, energy_in_j None as zeros. Arrays are
+    numpy (3,)/(4,)/(3,)/(3,)/(4,)/(6,). Real-time safe: one struct call."""
+    if psi_rad is not None:
+        flags |= FLAG_PSI
+    if quat_head is not None:
+        flags |= FLAG_HEAD
+    COMMAND_PACK.pack_into(buf, 0, MAGIC, VERSION, TYPE_COMMAND, flags, state, 0, 0, 0, 0, 0, 0,
+                           *p_master_m.tolist(), *quat_master.tolist(), *v_master_m_s.tolist(),
+                           *omega_master_rad_s.tolist(), 0.0 if psi_rad is None else psi_rad,
+                           *(_IDENTITY if quat_head is None else quat_head.tolist()),
+                           *(_ZERO6 if energy_in_j is None else energy_in_j.tolist()), 1 if engage else 0)
 
 
 def pack_feedback(buf: bytearray, flags: int, state: int, wrench_n, p_tool_m, quat_tool, p_compliant_m,
-                  quat_compliant, status: int) -> None:
-    """Header (without its stamp) and feedback payload into buf (FEEDBACK_SIZE). Real-time safe."""
+                  quat_compliant, status: int, energy_in_j=None) -> None:
+    """Header (without its stamp) and feedback payload into buf (FEEDBACK_SIZE); energy_in_j None is sent as
+    zeros. Real-time safe."""
     FEEDBACK_PACK.pack_into(buf, 0, MAGIC, VERSION, TYPE_FEEDBACK, flags, state, 0, 0, 0, 0, 0, 0,
                             *wrench_n.tolist(), *p_tool_m.tolist(), *quat_tool.tolist(), *p_compliant_m.tolist(),
-                            *quat_compliant.tolist(), status)
+                            *quat_compliant.tolist(), *(_ZERO6 if energy_in_j is None else energy_in_j.tolist()),
+                            status)
+
+
+_IDENTITY = (1.0, 0.0, 0.0, 0.0)
+_ZERO6 = (0.0,) * 6
 
 
 def stamp_into(buf: bytearray, seq: int, echo_seq: int, sender_time_ns: int, echo_age_ns: int) -> None:
@@ -164,19 +187,22 @@ def decode(data: bytes, rx_type: int, tagger) -> tuple[Header | None, Command | 
     header = Header(rx_type, flags, t[4], t[6], t[7], t[8], t[9])
     off = HEADER.size
     if rx_type == TYPE_COMMAND:
-        s = sum(t[11:25])  # a nan or inf in any makes s - s nan
+        s = sum(t[11:35])  # a nan or inf in any makes s - s nan
         w, x, y, z = t[14:18]
-        if t[25] > 1 or s - s != 0.0 or abs(w * w + x * x + y * y + z * z - 1.0) > QUAT_NORM_TOLERANCE:
+        hw, hx, hy, hz = t[25:29]
+        if (t[35] > 1 or s - s != 0.0 or abs(w * w + x * x + y * y + z * z - 1.0) > QUAT_NORM_TOLERANCE
+                or abs(hw * hw + hx * hx + hy * hy + hz * hz - 1.0) > QUAT_NORM_TOLERANCE or min(t[29:35]) < 0.0):
             return None, None, "malformed"
         v = np.frombuffer(data, _F8, COMMAND_FLOATS, off)  # positional: half the cost of keywords
-        return header, Command(v[0:3], v[3:7], t[24] if flags & FLAG_PSI else None, t[25] == 1, v[7:13]), ""
-    s = sum(t[11:31])
+        return header, Command(v[0:3], v[3:7], t[24] if flags & FLAG_PSI else None, t[35] == 1, v[7:13],
+                               v[14:18] if flags & FLAG_HEAD else None, v[18:24]), ""
+    s = sum(t[11:37])
     w, x, y, z, a, b, c, d = t[20:24] + t[27:31]
     if (s - s != 0.0 or abs(w * w + x * x + y * y + z * z - 1.0) > QUAT_NORM_TOLERANCE
-            or abs(a * a + b * b + c * c + d * d - 1.0) > QUAT_NORM_TOLERANCE):
+            or abs(a * a + b * b + c * c + d * d - 1.0) > QUAT_NORM_TOLERANCE or min(t[31:37]) < 0.0):
         return None, None, "malformed"
     v = np.frombuffer(data, _F8, FEEDBACK_FLOATS, off)
-    return header, Feedback(v[0:6], v[6:9], v[9:13], v[13:16], v[16:20], t[31]), ""
+    return header, Feedback(v[0:6], v[6:9], v[9:13], v[13:16], v[16:20], t[37], v[20:26]), ""
 
 
 _F8 = np.dtype("<f8")

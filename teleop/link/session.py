@@ -44,18 +44,19 @@ class LinkSession:
     # --- sending: pack once the values are known, stamp and sign just before the send ----------------
 
     def pack_command(self, state: int, p_master_m, quat_master, v_master_m_s, omega_master_rad_s,
-                     psi_rad: float | None, engage: bool) -> None:
+                     psi_rad: float | None, engage: bool, quat_head=None, energy_in_j=None) -> None:
         """The next command's payload (poses and twist in the master base frame, psi [rad] or None: the slave
-        keeps its own); send it with stamp()."""
+        keeps its own; the operator's head orientation or None; the cumulative input energy (6,) [J] or None);
+        send it with stamp()."""
         pack_command(self._buf, self.tagger.flags, state, p_master_m, quat_master, v_master_m_s, omega_master_rad_s,
-                     psi_rad, engage)
+                     psi_rad, engage, quat_head, energy_in_j)
 
     def pack_feedback(self, state: int, wrench_n, p_tool_m, quat_tool, p_compliant_m, quat_compliant,
-                      status: int) -> None:
-        """The next feedback's payload (wrench in the master base frame, poses in the slave's); send it with
-        stamp()."""
+                      status: int, energy_in_j=None) -> None:
+        """The next feedback's payload (wrench in the master base frame, poses in the slave's, the cumulative
+        input energy (6,) [J] or None); send it with stamp()."""
         pack_feedback(self._buf, self.tagger.flags, state, wrench_n, p_tool_m, quat_tool, p_compliant_m,
-                      quat_compliant, status)
+                      quat_compliant, status, energy_in_j)
 
     def stamp(self, t_ns: int) -> bytearray:
         """The packed packet with the next seq, the echo of the peer's newest and the send time t_ns [ns],
@@ -70,15 +71,16 @@ class LinkSession:
         return buf
 
     def encode_command(self, t_ns: int, state: int, p_master_m, quat_master, v_master_m_s, omega_master_rad_s,
-                       psi_rad: float | None, engage: bool) -> bytearray:
+                       psi_rad: float | None, engage: bool, quat_head=None, energy_in_j=None) -> bytearray:
         """pack_command and stamp at t_ns in one call."""
-        self.pack_command(state, p_master_m, quat_master, v_master_m_s, omega_master_rad_s, psi_rad, engage)
+        self.pack_command(state, p_master_m, quat_master, v_master_m_s, omega_master_rad_s, psi_rad, engage,
+                          quat_head, energy_in_j)
         return self.stamp(t_ns)
 
     def encode_feedback(self, t_ns: int, state: int, wrench_n, p_tool_m, quat_tool, p_compliant_m, quat_compliant,
-                        status: int) -> bytearray:
+                        status: int, energy_in_j=None) -> bytearray:
         """pack_feedback and stamp at t_ns in one call."""
-        self.pack_feedback(state, wrench_n, p_tool_m, quat_tool, p_compliant_m, quat_compliant, status)
+        self.pack_feedback(state, wrench_n, p_tool_m, quat_tool, p_compliant_m, quat_compliant, status, energy_in_j)
         return self.stamp(t_ns)
 
     # --- receiving ------------------------------------------------------------------------------------
