@@ -230,6 +230,11 @@ def test_against_sim_hw_process(tmp_path):
         force = np.array([out["wrench"][k] for k in WRENCH_KEYS[:3]])
         assert np.linalg.norm(force) == pytest.approx(9.81 * hw.jr3.tool_mass_kg, abs=0.3)
         assert out["errors"] == [] and not out["tool_gravity_removed"]
+        r = _cli("jr3", "--config", str(cfg), "--raw", "--zero", "--samples", "50", "--json")  # ZERO on the board
+        assert r.returncode == 0, r
+        out = json.loads(r.stdout)
+        assert out["zeroed"] and out["errors"] == []
+        assert np.linalg.norm([out["wrench"][k] for k in WRENCH_KEYS[:3]]) < 0.3  # the tool's weight taken off
         _live_readout_until_ctrl_c(cfg, [j.name for j in hw.joints])
     finally:
         sim.close()

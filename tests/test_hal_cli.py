@@ -82,6 +82,11 @@ def test_bench_hal_prints_one_json_object_per_backend():
     assert out.returncode == 0, out.stderr
     r = json.loads(out.stdout)
     for key in ("slave_read_write_us_p50", "slave_read_write_us_p99", "master_read_write_us_p50",
-                "master_read_write_us_p99"):
+                "master_read_write_us_p99", "slave_read_write_busy_us_p50", "master_read_write_busy_us_p99",
+                "wake_floor_us_p50", "wake_floor_busy_us_p99"):
         assert r[key] > 0
+    for side in ("slave", "master"):  # the net figure is the gross median less the bare socket work's
+        assert r[f"{side}_read_write_net_us_p50"] == pytest.approx(
+            r[f"{side}_read_write_us_p50"] - r["wake_floor_us_p50"], abs=0.11)
+    assert r["budget_figure"].startswith("<side>_read_write_us_p50/p99")
     assert r["backend"] == "io_board" and r["frames_per_cycle"] == pytest.approx(2.0, abs=0.2)

@@ -123,9 +123,9 @@ class Jr3Config:
                                          doc="the tool's centre of mass in the sensor frame [m]")
     filter_cutoff_hz: float = spec(500.0, ge=0, le=655.35, doc="the sensor's low-pass cut-off (0: none) [Hz]")
     full_scale_force_n: tuple[int, ...] = spec((200, 200, 400), length=3, ge=1, le=65535,
-                                               doc="I/O board only (a CAN bridge reports its own): fx fy fz [N]")
+                                               doc="the simulated JR3's force full scales fx fy fz [N] (the host reads the device's)")
     full_scale_moment_dnm: tuple[int, ...] = spec((200, 200, 200), length=3, ge=1, le=65535,
-                                                  doc="I/O board only: mx my mz full scales [dN m]")
+                                                  doc="the simulated JR3's moment full scales mx my mz [dN m]")
 
 
 @dataclass(frozen=True, kw_only=True)

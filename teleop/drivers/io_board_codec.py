@@ -10,6 +10,18 @@ Little-endian, fixed size for a given channel count (n_enc encoder, n_amp amplif
              6 x i16 JR3 counts, u16 JR3 frame counter, u16 JR3 error word                       12 + 4 n_enc + 5 n_amp + 16
     trailer  u32 CRC-32 (zlib/IEEE 802.3) of every byte before it                              4
 
+The JR3 on the board is set up by two more datagrams, not cyclic (configure, zero), the CAN bridge's commands
+(DESIGN.md §4) in the board's framing:
+
+    jr3 command  u8 op (JR3_STOP, JR3_START, JR3_ZERO, JR3_SET_FILTER, JR3_GET_STATE),
+                 u16 low-pass cut-off [0.01 Hz] (START, SET_FILTER; 0 = none)                    3
+    jr3 answer   u32 echo of the command's seq, u8 op echoed, u8 result (JR3_DONE, JR3_UNKNOWN_OP),
+                 u8 sensor running (0/1), u16 cut-off in force [0.01 Hz],
+                 3 x u16 force full scales [N], 3 x u16 moment full scales [dN m]               21
+
+Every answer carries the full scales, so the host reads them from the device whatever it asked. The board acts
+on a command seq once and answers a repeat (the host's retry after a lost answer) without acting again.
+
 In a state datagram the header's seq is the board's own reply counter and its host time echoes the command's,
 so the host sees the round trip in every reply. A datagram is refused (DatagramError with a short reason that
 the transport counts) when it has the wrong length, magic, version or type, or a CRC that does not match.
@@ -29,11 +41,30 @@ MAGIC = 0x5444
 VERSION = 1
 TYPE_COMMAND = 1
 TYPE_STATE = 2
+TYPE_JR3_COMMAND = 3
+TYPE_JR3_ANSWER = 4
+
+JR3_STOP = 1  # stop the sensor's output: frame counter back to 0, zero offset lost
+JR3_START = 2  # start with the cut-off
+JR3_ZERO = 3  # the next sensor frame becomes the offset (that frame reads 0)
+JR3_SET_FILTER = 4  # change the cut-off, running or not
+JR3_GET_STATE = 5  # nothing done: the answer's state and full scales
+JR3_OPS = {JR3_STOP: "STOP", JR3_START: "START", JR3_ZERO: "ZERO", JR3_SET_FILTER: "SET_FILTER",
+           JR3_GET_STATE: "GET_STATE"}
+JR3_DONE = 0
+JR3_UNKNOWN_OP = 1
+JR3_RESULTS = {JR3_DONE: "done", JR3_UNKNOWN_OP: "unknown op"}
 
 HEADER = struct.Struct("<HBBIQ")
 CRC = struct.Struct("<I")
 MAX_CHANNELS = 256
 DROP_REASONS = ("truncated", "oversized", "bad_magic", "bad_version", "bad_type", "bad_crc")
+
+
+JR3_COMMAND = struct.Struct("<HBBIQ" + "BH")
+JR3_ANSWER = struct.Struct("<HBBIQ" + "IBBBH" + "6H")
+JR3_COMMAND_SIZE = JR3_COMMAND.size + CRC.size
+JR3_ANSWER_SIZE = JR3_ANSWER.size + CRC.size
 
 
 class DatagramError(ValueError):
@@ -63,6 +94,96 @@ class State(NamedTuple):
     jr3_counts: np.ndarray  # (6,) int16
     jr3_frame_counter: int
     jr3_error_word: int
+
+
+class Jr3Command(NamedTuple):
+    seq: int
+    host_time_ns: int
+    op: int  # JR3_*
+    cutoff_hz: float
+
+
+class Jr3Answer(NamedTuple):
+    seq: int  # the board's reply counter
+    host_time_ns: int  # echo of the command's host time
+    command_seq: int  # echo of the command's seq
+    op: int
+    result: int  # JR3_DONE, JR3_UNKNOWN_OP
+    running: bool
+    cutoff_hz: float
+    full_scale_force_n: tuple[int, int, int]
+    full_scale_moment_dnm: tuple[int, int, int]
+
+
+def _cutoff_units(cutoff_hz: float) -> int:
+    units = round(float(cutoff_hz) * 100.0)
+    if not 0 <= units <= 0xFFFF:
+        raise ValueError(f"JR3 cut-off {cutoff_hz!r} Hz: allowed 0..655.35 Hz in steps of 0.01 Hz")
+    return units
+
+
+def _with_crc(layout: struct.Struct, *fields) -> bytes:
+    buf = bytearray(layout.size + CRC.size)
+    layout.pack_into(buf, 0, *fields)
+    CRC.pack_into(buf, layout.size, zlib.crc32(memoryview(buf)[:layout.size]))
+    return bytes(buf)
+
+
+def _check(data, layout: struct.Struct, kind: int) -> tuple:
+    """The fields of `data` as `layout` of datagram type `kind`, or DatagramError with its reason."""
+    size = layout.size + CRC.size
+    if len(data) < size:
+        raise DatagramError("truncated", f"{len(data)} bytes, expected {size}")
+    if len(data) > size:
+        raise DatagramError("oversized", f"{len(data)} bytes, expected {size}")
+    (crc,) = CRC.unpack_from(data, layout.size)
+    if crc != zlib.crc32(memoryview(data)[:layout.size]):
+        raise DatagramError("bad_crc", f"CRC 0x{crc:08x} does not match the content")
+    fields = layout.unpack_from(data, 0)
+    if fields[0] != MAGIC:
+        raise DatagramError("bad_magic", f"magic 0x{fields[0]:04x}, expected 0x{MAGIC:04x}")
+    if fields[1] != VERSION:
+        raise DatagramError("bad_version", f"version {fields[1]}, expected {VERSION}")
+    if fields[2] != kind:
+        raise DatagramError("bad_type", f"type {fields[2]}, expected {kind}")
+    return fields
+
+
+def datagram_type(data) -> int | None:
+    """The header's type byte, so a receiver of several types knows which unpack to try; None when the
+    datagram is shorter than a header (the unpack of any type then refuses it as truncated)."""
+    return data[3] if len(data) >= HEADER.size else None
+
+
+def pack_jr3_command(seq: int, host_time_ns: int, op: int, cutoff_hz: float = 0.0) -> bytes:
+    """A JR3 command datagram; ValueError for an op not in JR3_OPS or a cut-off outside 0..655.35 Hz."""
+    if op not in JR3_OPS:
+        raise ValueError(f"JR3 op {op!r}: allowed {', '.join(f'{k} ({v})' for k, v in JR3_OPS.items())}")
+    return _with_crc(JR3_COMMAND, MAGIC, VERSION, TYPE_JR3_COMMAND, seq & 0xFFFFFFFF, host_time_ns, op,
+                     _cutoff_units(cutoff_hz))
+
+
+def unpack_jr3_command(data) -> Jr3Command:
+    """The JR3 command in `data`, or DatagramError (an unknown op is the board's to answer, not refused here)."""
+    f = _check(data, JR3_COMMAND, TYPE_JR3_COMMAND)
+    return Jr3Command(f[3], f[4], f[5], f[6] * 0.01)
+
+
+def pack_jr3_answer(seq: int, host_time_ns: int, command_seq: int, op: int, result: int, running: bool,
+                    cutoff_hz: float, full_scale_force_n, full_scale_moment_dnm) -> bytes:
+    """A JR3 answer datagram."""
+    fs = [int(v) for v in (*full_scale_force_n, *full_scale_moment_dnm)]
+    if len(fs) != 6 or not all(0 <= v <= 0xFFFF for v in fs):
+        raise ValueError(f"JR3 full scales {fs}: need 3 forces and 3 moments, each 0..65535")
+    return _with_crc(JR3_ANSWER, MAGIC, VERSION, TYPE_JR3_ANSWER, seq & 0xFFFFFFFF, host_time_ns,
+                     command_seq & 0xFFFFFFFF, op & 0xFF, result & 0xFF, 1 if running else 0,
+                     _cutoff_units(cutoff_hz), *fs)
+
+
+def unpack_jr3_answer(data) -> Jr3Answer:
+    """The JR3 answer in `data`, or DatagramError."""
+    f = _check(data, JR3_ANSWER, TYPE_JR3_ANSWER)
+    return Jr3Answer(f[3], f[4], f[5], f[6], f[7], bool(f[8]), f[9] * 0.01, tuple(f[10:13]), tuple(f[13:16]))
 
 
 class IoBoardCodec:
@@ -113,22 +234,7 @@ class IoBoardCodec:
 
     # ---- unpacking -----------------------------------------------------------------------------------------
     def _check(self, data: bytes, layout: struct.Struct, kind: int) -> tuple:
-        size = layout.size + CRC.size
-        if len(data) < size:
-            raise DatagramError("truncated", f"{len(data)} bytes, expected {size}")
-        if len(data) > size:
-            raise DatagramError("oversized", f"{len(data)} bytes, expected {size}")
-        (crc,) = CRC.unpack_from(data, layout.size)
-        if crc != zlib.crc32(memoryview(data)[:layout.size]):
-            raise DatagramError("bad_crc", f"CRC 0x{crc:08x} does not match the content")
-        fields = layout.unpack_from(data, 0)
-        if fields[0] != MAGIC:
-            raise DatagramError("bad_magic", f"magic 0x{fields[0]:04x}, expected 0x{MAGIC:04x}")
-        if fields[1] != VERSION:
-            raise DatagramError("bad_version", f"version {fields[1]}, expected {VERSION}")
-        if fields[2] != kind:
-            raise DatagramError("bad_type", f"type {fields[2]}, expected {kind}")
-        return fields
+        return _check(data, layout, kind)
 
     def unpack_command(self, data: bytes) -> Command:
         """The command in `data`, or DatagramError."""

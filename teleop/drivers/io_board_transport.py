@@ -4,9 +4,14 @@ datagrams from the board's address only).
 
 read() drains the socket and keeps the newest valid state (by the board's seq); a datagram of the wrong size,
 type or CRC, or one older than the newest, is dropped and counted, never raised. The board silent for longer
-than its watchdog period is a fault of device "io_board". The board protocol has no JR3 ZERO: zero_jr3()
-keeps the current counts as an offset subtracted here. The JR3's full scales come from config
-(hardware.jr3.full_scale_*), since the board does not report them.
+than its watchdog period is a fault of device "io_board".
+
+The JR3 behind the board is set up as the CAN bridge is, by the board's JR3 command datagrams (not real-time):
+configure() sends STOP (a known state, counter at 0) then START with hardware.jr3.filter_cutoff_hz, and takes
+the full scales from the board's answer (the device's, never assumed); zero_jr3() sends ZERO (the board takes
+its next sensor frame as the offset). Each request is repeated with the same seq until answered (the board acts
+on a seq once), HardwareError naming the command when no answer comes within 1 s or the board refuses it. State
+datagrams that arrive meanwhile are kept for the next read().
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from teleop.errors import HardwareError
 DEVICE = "io_board"
 MAX_DATAGRAMS_PER_READ = 64  # bounds a read(); a flood beyond it waits for the next cycle
 CONFIGURE_TIMEOUT_S = 1.0
+JR3_RETRY_S = 0.05  # a JR3 command unanswered this long is sent again (same seq: the board acts once)
 _RECV_BYTES = 2048  # larger than any valid state (an oversized datagram must be seen as such, not truncated)
 
 
@@ -42,7 +48,7 @@ class IoBoardTransport:
         self._n = cfg.n_joints
         self._enc = np.array(b.encoder_channel, dtype=np.intp)
         self._amp = np.array(b.amplifier_channel, dtype=np.intp)
-        self._full_scales = np.array(tuple(cfg.jr3.full_scale_force_n) + tuple(cfg.jr3.full_scale_moment_dnm))
+        self._full_scales = np.zeros(6, dtype=np.int64)  # the board's answer at configure()
         self._sock: socket.socket | None = None
         self._buf = bytearray(_RECV_BYTES)
         self._enable = False
@@ -53,11 +59,14 @@ class IoBoardTransport:
         self._last_state_seq: int | None = None
         self._last_state_t_ns: int | None = None
         self._silent = False
-        self._jr3_offset = np.zeros(6, dtype=np.int32)
-        self._last_jr3 = np.zeros(6, dtype=np.int16)
         self._last_frame = -1
+        self._held = None  # the newest state drained while a JR3 command waited: the next read() takes it
+        self._jr3_seq = 0
+        self._jr3_answer: codec.Jr3Answer | None = None
+        self.jr3_cutoff_hz: float | None = None  # the cut-off the board reported last
         self.counters = {f"dropped_{r}": 0 for r in codec.DROP_REASONS}
-        self.counters.update(dropped_stale=0, states=0, commands=0, send_errors=0, recv_errors=0)
+        self.counters.update(dropped_stale=0, states=0, commands=0, send_errors=0, recv_errors=0,
+                             jr3_answers_unexpected=0)
         self.last_round_trip_ns = 0
         self._idle = idle
         self._replay_first = False
@@ -98,6 +107,18 @@ class IoBoardTransport:
                 time.sleep(0.01)
             if self.read(time.monotonic_ns(), self.cfg.period_ns).joints_fresh.any():
                 self._replay_first = True  # the caller's first read() gets this state as fresh
+                try:
+                    self._jr3_request(codec.JR3_STOP)
+                    answer = self._jr3_request(codec.JR3_START, self.cfg.jr3.filter_cutoff_hz)
+                except HardwareError:
+                    self.close()
+                    raise
+                fs = answer.full_scale_force_n + answer.full_scale_moment_dnm
+                if min(fs) <= 0:
+                    self.close()
+                    raise HardwareError(f"io_board JR3: the board reports full scales {answer.full_scale_force_n} N, "
+                                        f"{answer.full_scale_moment_dnm} dN m (need > 0)")
+                self._full_scales[:] = fs
                 return
         self.close()
         raise HardwareError(f"io_board {b.host}:{b.port}: no valid state datagram within {CONFIGURE_TIMEOUT_S} s "
@@ -116,8 +137,40 @@ class IoBoardTransport:
             self._sock = None
 
     def zero_jr3(self) -> None:
-        # _last_jr3 is the board's reading before the offset: it is the new offset, whatever the old one was
-        self._jr3_offset = self._last_jr3.astype(np.int32)
+        if self._sock is None:
+            raise HardwareError("io_board JR3 ZERO: the board is not configured")
+        self._jr3_request(codec.JR3_ZERO)
+
+    def _jr3_request(self, op: int, cutoff_hz: float = 0.0) -> codec.Jr3Answer:
+        """Send a JR3 command and wait for its answer (not real-time); HardwareError naming the command."""
+        what = f"io_board JR3 {codec.JR3_OPS[op]}" + (f" (cut-off {cutoff_hz:g} Hz)" if op in (codec.JR3_START,
+                                                                                              codec.JR3_SET_FILTER) else "")
+        self._jr3_seq = seq = (self._jr3_seq + 1) & 0xFFFFFFFF
+        self._jr3_answer = None
+        deadline = time.monotonic() + CONFIGURE_TIMEOUT_S
+        next_send = 0.0
+        while True:
+            now = time.monotonic()
+            if now >= next_send:
+                try:
+                    self._sock.send(codec.pack_jr3_command(seq, time.monotonic_ns(), op, cutoff_hz))
+                except OSError as exc:
+                    raise HardwareError(f"{what}: cannot send to the board: {exc}") from None
+                next_send = now + JR3_RETRY_S
+            if self._idle is not None:
+                self._idle()
+            else:
+                time.sleep(0.0005)
+            self._held = self._drain(self._held, seq)
+            answer = self._jr3_answer
+            if answer is not None:
+                if answer.result != codec.JR3_DONE:
+                    raise HardwareError(f"{what}: the board refused it "
+                                        f"({codec.JR3_RESULTS.get(answer.result, f'result {answer.result}')})")
+                self.jr3_cutoff_hz = answer.cutoff_hz
+                return answer
+            if time.monotonic() > deadline:
+                raise HardwareError(f"{what}: no answer within {CONFIGURE_TIMEOUT_S:g} s; counters {self.counters}")
 
     # --- hot path ----------------------------------------------------------------------------------------
     def read(self, t_ns: int, period_ns: int) -> RawSample:
@@ -125,29 +178,7 @@ class IoBoardTransport:
         s.faults = []
         s.joints_fresh = np.zeros(self._n, dtype=bool)
         s.jr3_fresh = False
-        newest = None
-        sock = self._sock
-        for _ in range(MAX_DATAGRAMS_PER_READ if sock is not None else 0):
-            try:
-                nbytes = sock.recv_into(self._buf)
-            except BlockingIOError:
-                break
-            except OSError:  # e.g. ECONNREFUSED after an ICMP port unreachable: the board is not there yet
-                self.counters["recv_errors"] += 1
-                continue
-            try:
-                state = self.codec.unpack_state(memoryview(self._buf)[:nbytes])
-            except codec.DatagramError as exc:
-                self.counters["dropped_" + exc.reason] += 1
-                continue
-            last = self._last_state_seq
-            if last is not None and (state.seq == last or ((state.seq - last) & 0xFFFFFFFF) >= 1 << 31):
-                self.counters["dropped_stale"] += 1  # a duplicate, or older than the newest (mod 2^32)
-                continue
-            if newest is not None:
-                self.counters["dropped_stale"] += 1  # superseded within this read
-            newest = state
-            self._last_state_seq = state.seq
+        newest, self._held = self._drain(self._held), None
         if newest is not None:
             self._replay_first = False
             self.counters["states"] += 1
@@ -158,11 +189,7 @@ class IoBoardTransport:
             s.amp_status = newest.amp_status[self._amp]
             s.joints_fresh = np.ones(self._n, dtype=bool)
             s.sample_t_ns = newest.host_time_ns  # the board sampled on the command of that time
-            raw = newest.jr3_counts
-            self._last_jr3 = raw
-            if self._jr3_offset.any():
-                raw = np.clip(raw.astype(np.int32) - self._jr3_offset, -32768, 32767).astype(np.int16)
-            s.jr3_counts = raw
+            s.jr3_counts = newest.jr3_counts  # the board subtracts the JR3's zero offset itself
             s.jr3_error_word = newest.jr3_error_word
             s.jr3_fresh = newest.jr3_frame_counter != self._last_frame
             s.jr3_frame_counter = self._last_frame = newest.jr3_frame_counter
@@ -177,6 +204,41 @@ class IoBoardTransport:
                 s.faults.append(DeviceFault(DEVICE, f"no state datagram for more than {self.cfg.io_board.watchdog_ms} ms"))
         s.counters = self.counters
         return s
+
+    def _drain(self, newest, jr3_seq: int | None = None):
+        """Receive everything pending: the newest valid state (or `newest`, if none newer came); a JR3 answer
+        to the command `jr3_seq` goes to _jr3_answer, any other is counted."""
+        sock = self._sock
+        for _ in range(MAX_DATAGRAMS_PER_READ if sock is not None else 0):
+            try:
+                nbytes = sock.recv_into(self._buf)
+            except BlockingIOError:
+                break
+            except OSError:  # e.g. ECONNREFUSED after an ICMP port unreachable: the board is not there yet
+                self.counters["recv_errors"] += 1
+                continue
+            data = memoryview(self._buf)[:nbytes]
+            try:
+                if codec.datagram_type(data) == codec.TYPE_JR3_ANSWER:
+                    answer = codec.unpack_jr3_answer(data)
+                    if jr3_seq is not None and answer.command_seq == jr3_seq:
+                        self._jr3_answer = answer
+                    else:
+                        self.counters["jr3_answers_unexpected"] += 1  # a late repeat's answer
+                    continue
+                state = self.codec.unpack_state(data)
+            except codec.DatagramError as exc:
+                self.counters["dropped_" + exc.reason] += 1
+                continue
+            last = self._last_state_seq
+            if last is not None and (state.seq == last or ((state.seq - last) & 0xFFFFFFFF) >= 1 << 31):
+                self.counters["dropped_stale"] += 1  # a duplicate, or older than the newest (mod 2^32)
+                continue
+            if newest is not None:
+                self.counters["dropped_stale"] += 1  # superseded within this read
+            newest = state
+            self._last_state_seq = state.seq
+        return newest
 
     def write(self, t_ns: int, period_ns: int, enable: bool, current_a: np.ndarray) -> None:
         on = bool(enable) and self._enable

@@ -3,9 +3,11 @@
 Each backend serves a side's devices as it would in the hardware-in-the-loop setup: the I/O board and the CAN
 stand-in through `teleop sim-hw` in its own process (the host's socket or bus work is what is timed), the
 python-can `virtual` bus with the devices stepped in this process. The host loop runs at the configured period
-on the wall clock (sleeping to each cycle's deadline, as the node does), holds the joints where they are (PD +
-gravity, not timed) and times read() + write() only. frames_per_cycle: datagrams or CAN frames the host sent
-and received, per cycle.
+on the wall clock, holds the joints where they are (PD + gravity, not timed) and times read() + write() only,
+twice: sleeping to each cycle's deadline as the node does (the budget's figure), then busy-waiting to each
+deadline (the same cycles with the CPU never idle: the cost back to back). Beside them, the wake floor
+(bench_wake.py): a bare recv + send of one datagram to another process in the same loop, the least any cycle
+pays here. frames_per_cycle: datagrams or CAN frames the host sent and received, per cycle.
 """
 
 from __future__ import annotations
@@ -176,9 +178,37 @@ def _hold_gains(model, q0):
     return w * w * m, 2 * 0.9 * w * m
 
 
+def _timed_cycles(hw, backend, model, target, kp, kd, cycles: int, clock, t0_ns: int, period: int, last_read):
+    """read + write [ns] and the transport's share of read [ns] of each cycle (warm-up included), on the grid
+    t0 + k period of `clock`. Each cycle gets its deadline as its time, as the fixed-rate loop gives the node
+    (the encoder's common-cycle path expects samples one period apart)."""
+    times = np.zeros(cycles + WARMUP_CYCLES, dtype=np.int64)
+    transport_read = np.zeros(cycles + WARMUP_CYCLES, dtype=np.int64)
+    sleep_until = clock.sleep_until
+    deadline = t0_ns
+    for k in range(cycles + WARMUP_CYCLES):
+        deadline += period
+        sleep_until(deadline)
+        backend.step(deadline)
+        a = time.perf_counter_ns()
+        r = hw.read(deadline, period)
+        b = time.perf_counter_ns()
+        tau = kp * (target - r.q_rad) - kd * r.dq_rad_s  # the controller's share is not timed
+        tau += model.gravity_torque(r.q_rad)
+        c = time.perf_counter_ns()
+        hw.write(deadline, period, tau)
+        d = time.perf_counter_ns()
+        times[k] = (b - a) + (d - c)
+        transport_read[k] = last_read[0]
+    return times, transport_read, deadline
+
+
 def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=None) -> dict:
-    """Time `cycles` cycles of read + write of one side; returns p50/p99 [us] and frames per cycle.
-    make_realtime: called once the devices run, before the timed loop; returns a RealtimeReport."""
+    """Time `cycles` cycles of read + write of one side in a 1 kHz loop that sleeps to each deadline (the
+    node's loop: the budget's figure), then as many with a loop that busy-waits to each deadline instead (the
+    same cycles, the CPU never idle: the cost back to back); returns p50/p99 [us] of both and frames per cycle.
+    make_realtime: called once the devices run, before the timed loops; returns a RealtimeReport."""
+    from teleop.rt.clocks import MonotonicClock
     from teleop.rt.realtime import restore_normal_scheduling
 
     backend = backend_cls(side, hw_dir)
@@ -201,8 +231,6 @@ def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=
         target = r.q_rad.copy()
         kp, kd = _hold_gains(model, target)
         rt = make_realtime() if make_realtime is not None else None
-        times = np.zeros(cycles + WARMUP_CYCLES, dtype=np.int64)
-        transport_read = np.zeros(cycles + WARMUP_CYCLES, dtype=np.int64)
         inner_read = backend.transport.read
         last = [0]
 
@@ -213,43 +241,30 @@ def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=
             return sample
 
         backend.transport.read = timed_read
-        frames0 = 0
-        next_t = t
         gc.collect()
         gc.freeze()
         gc.disable()
+        out = {}
         try:
-            for k in range(cycles + WARMUP_CYCLES):
-                next_t += period
-                delay = next_t - time.monotonic_ns()
-                if delay > 0:
-                    time.sleep(delay * 1e-9)
-                now = time.monotonic_ns()
-                backend.step(now)
-                a = time.perf_counter_ns()
-                r = hw.read(now, period)
-                tau = kp * (target - r.q_rad) - kd * r.dq_rad_s  # the controller's share is not timed
-                b = time.perf_counter_ns()
-                tau += model.gravity_torque(r.q_rad)
-                c = time.perf_counter_ns()
-                hw.write(now, period, tau)
-                d = time.perf_counter_ns()
-                times[k] = (b - a) + (d - c)
-                transport_read[k] = last[0]
-                if k == WARMUP_CYCLES - 1:
-                    frames0 = backend.frames()
+            f0 = backend.frames()
+            t = time.monotonic_ns()
+            for wait in ("abstime", "spin"):
+                clock = MonotonicClock(wait, period if wait == "spin" else 0)
+                times, transport, t = _timed_cycles(hw, backend, model, target, kp, kd, cycles, clock, t, period,
+                                                    last)
+                us = times[WARMUP_CYCLES:] / 1e3
+                out[wait] = {"p50": float(np.percentile(us, 50)), "p99": float(np.percentile(us, 99)),
+                             "max": float(us.max()),
+                             "transport_read_p50": float(np.percentile(transport[WARMUP_CYCLES:] / 1e3, 50))}
+            frames = backend.frames() - f0
         finally:
             gc.enable()
             gc.unfreeze()
-        frames = backend.frames() - frames0
-        us = times[WARMUP_CYCLES:] / 1e3
-        transport_us = transport_read[WARMUP_CYCLES:] / 1e3
         state = hw.state.value
         error = hw.error
         hw.shutdown()
-        return {"p50": float(np.percentile(us, 50)), "p99": float(np.percentile(us, 99)),
-                "transport_read_p50": float(np.percentile(transport_us, 50)),
-                "max": float(us.max()), "frames_per_cycle": frames / cycles, "state": state,
+        return {**out["abstime"], "busy": out["spin"],
+                "frames_per_cycle": frames / (2 * (cycles + WARMUP_CYCLES)), "state": state,
                 "error": None if error is None else f"{error.device}: {error.reason}",
                 "realtime": rt.as_dict() if rt is not None else None}
     finally:
@@ -258,12 +273,39 @@ def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=
         backend.close()
 
 
+def floor_of_wake(cycles: int, period_ns: int, make_realtime=None) -> dict:
+    """The bare sleep + recv + send of one datagram from another process (bench_wake.py), slept and busy."""
+    from teleop.rt.bench_wake import wake_floor
+    from teleop.rt.realtime import restore_normal_scheduling
+
+    rt = make_realtime() if make_realtime is not None else None
+    try:
+        out = {}
+        for wait in ("abstime", "spin"):
+            us = wake_floor(cycles, period_ns, wait) / 1e3
+            out[wait] = (float(np.percentile(us, 50)), float(np.percentile(us, 99)))
+        return out
+    finally:
+        if rt is not None:
+            restore_normal_scheduling(rt)
+
+
 def run(backend_names: list[str], cycles: int, hw_dir: Path = HW_DIR, realtime: bool = True) -> list[dict]:
     """One result object per backend (the JSON keys of README). With `realtime`, the host loop runs as the
-    node's does: SCHED_FIFO, memory locked, pinned to the last CPU (each where permitted; reported)."""
+    node's does: SCHED_FIFO, memory locked, pinned to the last CPU (each where permitted; reported).
+
+    `<side>_read_write_us_p50/p99` are the budget's figures: read + write in the 1 kHz loop that sleeps to each
+    deadline. `<side>_read_write_busy_us_*` are the same cycles with a busy-wait to each deadline (the CPU never
+    idles: the cost back to back). `wake_floor_us_*` is the bare recv + send of one datagram to another process
+    in the same sleeping loop (`wake_floor_busy_us_*` busy-waiting), and `<side>_read_write_net_us_p50` the
+    median read + write minus the floor's median: what the HAL adds to the least any cycle on this machine costs.
+    """
     from teleop.rt.realtime import apply_realtime
 
     from teleop.rt.bench_control import platform_jitter
+
+    def make_realtime():
+        return apply_realtime(cpus=(max(os.sched_getaffinity(0)),))
 
     results = []
     for name in backend_names:
@@ -271,20 +313,27 @@ def run(backend_names: list[str], cycles: int, hw_dir: Path = HW_DIR, realtime: 
         sides = {}
         for side in ("slave", "master"):
             # the simulator process is started before the host takes its CPU, so it is not pinned with it
-            sides[side] = bench_side(BACKENDS[name], side, cycles, hw_dir,
-                                     (lambda: apply_realtime(cpus=(max(os.sched_getaffinity(0)),)))
-                                     if realtime else None)
-        results.append({
-            "backend": name, "cycles": cycles,
-            "slave_read_write_us_p50": round(sides["slave"]["p50"], 1),
-            "slave_read_write_us_p99": round(sides["slave"]["p99"], 1),
-            "slave_read_write_us_max": round(sides["slave"]["max"], 1),
-            "master_read_write_us_p50": round(sides["master"]["p50"], 1),
-            "master_read_write_us_p99": round(sides["master"]["p99"], 1),
-            "master_read_write_us_max": round(sides["master"]["max"], 1),
+            sides[side] = bench_side(BACKENDS[name], side, cycles, hw_dir, make_realtime if realtime else None)
+        period = load_hardware_config(hw_dir / "slave_io_board.toml").period_ns
+        floor = floor_of_wake(cycles, period, make_realtime if realtime else None)
+        r = {"backend": name, "cycles": cycles,
+             "budget_figure": "<side>_read_write_us_p50/p99: read + write in a 1 kHz loop that sleeps to each deadline"}
+        for side, v in sides.items():
+            r[f"{side}_read_write_us_p50"] = round(v["p50"], 1)
+            r[f"{side}_read_write_us_p99"] = round(v["p99"], 1)
+            r[f"{side}_read_write_us_max"] = round(v["max"], 1)
+            r[f"{side}_read_write_busy_us_p50"] = round(v["busy"]["p50"], 1)
+            r[f"{side}_read_write_busy_us_p99"] = round(v["busy"]["p99"], 1)
+            r[f"{side}_read_write_net_us_p50"] = round(v["p50"] - floor["abstime"][0], 1)
+        r.update({
+            "wake_floor_us_p50": round(floor["abstime"][0], 1), "wake_floor_us_p99": round(floor["abstime"][1], 1),
+            "wake_floor_busy_us_p50": round(floor["spin"][0], 1),
+            "wake_floor_busy_us_p99": round(floor["spin"][1], 1),
             "frames_per_cycle": round((sides["slave"]["frames_per_cycle"] + sides["master"]["frames_per_cycle"]) / 2, 2),
             "frames_per_cycle_by_side": {s: round(v["frames_per_cycle"], 2) for s, v in sides.items()},
             "transport_read_us_p50_by_side": {s: round(v["transport_read_p50"], 1) for s, v in sides.items()},
+            "transport_read_busy_us_p50_by_side": {s: round(v["busy"]["transport_read_p50"], 1)
+                                                   for s, v in sides.items()},
             "hardware_state": {s: v["state"] for s, v in sides.items()},
             "hardware_error": {s: v["error"] for s, v in sides.items()},
             "budget_p50_us": BUDGET_P50_US, "budget_p99_us": BUDGET_P99_US,
@@ -293,4 +342,5 @@ def run(backend_names: list[str], cycles: int, hw_dir: Path = HW_DIR, realtime: 
             "platform_fixed_work_us_p50": round(fixed_work.p50_us, 1),
             "realtime": sides["slave"]["realtime"],
         })
+        results.append(r)
     return results

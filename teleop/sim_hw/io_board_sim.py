@@ -4,6 +4,10 @@
 Board-side watchdog: when no valid command arrived for the command's watchdog period (0 turns it off, and is
 counted), every amplifier is disabled and reports AMP_WATCHDOG, latched, until the host re-arms the board with a
 command that disables every channel: commands that come back after a trip do not power the joints again. Invalid datagrams (size, magic, version, type, CRC) are dropped and counted, as the board does.
+The JR3 (jr3_electronics.py, as behind the CAN bridge): STOP, START with a cut-off, ZERO, SET_FILTER and
+GET_STATE datagrams are answered with the sensor's state and full scales (hardware.jr3.full_scale_*); a repeated
+command seq is answered again without acting twice; an unknown op is answered JR3_UNKNOWN_OP. The state
+datagrams carry the sensor's counts minus the zero offset and the electronics' frame counter.
 Injected faults (hardware.faults): amplifier_fault (the joint's channel reports AMP_FAULT and is off until the
 host disables it), datagram_loss (that share of the replies is not sent), crc_corrupt (that share of the
 replies goes out with a wrong CRC).
@@ -21,6 +25,7 @@ from teleop.drivers import io_board_codec as codec
 from teleop.drivers.hardware_config import HardwareConfig
 from teleop.drivers.transport import AMP_ENABLED, AMP_FAULT, AMP_WATCHDOG
 from teleop.sim_hw.fault_schedule import FaultSchedule
+from teleop.sim_hw.jr3_electronics import Jr3Electronics
 
 MAX_DATAGRAMS_PER_STEP = 64
 
@@ -52,9 +57,12 @@ class IoBoardSimulator:
         self._current = np.zeros(self.codec.n_amp)
         self._faulted = np.zeros(self.codec.n_amp, dtype=bool)
         self._t0_ns: int | None = None
+        self.jr3 = Jr3Electronics()
+        self._full_scales = (tuple(hw.jr3.full_scale_force_n), tuple(hw.jr3.full_scale_moment_dnm))
+        self._jr3_last: tuple[int, bytes] | None = None  # (command seq, its answer): a repeat is answered again
         self.counters = {f"dropped_{r}": 0 for r in codec.DROP_REASONS}
         self.counters.update(commands=0, replies=0, replies_lost=0, replies_corrupted=0, watchdog_trips=0,
-                             watchdog_off=0)
+                             watchdog_off=0, jr3_commands=0, jr3_repeats=0)
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -81,8 +89,12 @@ class IoBoardSimulator:
                 break
             except OSError:
                 continue
+            data = memoryview(self._buf)[:nbytes]
+            if codec.datagram_type(data) == codec.TYPE_JR3_COMMAND:
+                self._jr3_command(data, t_ns, addr)
+                continue
             try:
-                cmd = self.codec.unpack_command(memoryview(self._buf)[:nbytes])
+                cmd = self.codec.unpack_command(data)
             except codec.DatagramError as exc:
                 self.counters["dropped_" + exc.reason] += 1
                 continue
@@ -105,6 +117,38 @@ class IoBoardSimulator:
             self._enable[:] = False
             self._current[:] = 0.0
         self.io.apply(self._current[self._amp], self._enable[self._amp])
+
+    def _jr3_command(self, data, t_ns: int, addr) -> None:
+        try:
+            cmd = codec.unpack_jr3_command(data)
+        except codec.DatagramError as exc:
+            self.counters["dropped_" + exc.reason] += 1
+            return
+        if self._jr3_last is not None and self._jr3_last[0] == cmd.seq:
+            self.counters["jr3_repeats"] += 1  # the host's retry: its answer was lost; do not act twice
+            answer = self._jr3_last[1]
+        else:
+            self.counters["jr3_commands"] += 1
+            result = codec.JR3_DONE
+            e = self.jr3
+            if cmd.op == codec.JR3_STOP:
+                e.stop(t_ns)
+            elif cmd.op == codec.JR3_START:
+                e.start(cmd.cutoff_hz)
+            elif cmd.op == codec.JR3_ZERO:
+                e.zero()
+            elif cmd.op == codec.JR3_SET_FILTER:
+                e.cutoff_hz = cmd.cutoff_hz
+            elif cmd.op != codec.JR3_GET_STATE:
+                result = codec.JR3_UNKNOWN_OP
+            self._seq = (self._seq + 1) & 0xFFFFFFFF
+            answer = codec.pack_jr3_answer(self._seq, cmd.host_time_ns, cmd.seq, cmd.op, result, e.started,
+                                           e.cutoff_hz, *self._full_scales)
+            self._jr3_last = (cmd.seq, answer)
+        try:
+            self.sock.sendto(answer, addr)
+        except OSError:
+            self.counters["replies_lost"] += 1
 
     def _fault_forced(self, t_s: float) -> np.ndarray:
         forced = np.zeros(self.codec.n_amp, dtype=bool)
@@ -129,7 +173,9 @@ class IoBoardSimulator:
         measured = np.zeros(self.codec.n_amp)
         actual = getattr(self.io, "measured_current_a", None)
         measured[self._amp] = actual if actual is not None else self._current[self._amp]
-        jr3_counts, frame, error = self.io.jr3_sample()
+        jr3_counts, _, error = self.io.jr3_sample()
+        jr3_counts = self.jr3.output(jr3_counts)
+        frame = self.jr3.frame_counter(t_ns)
         self._seq = (self._seq + 1) & 0xFFFFFFFF
         data = self.codec.pack_state(self._seq, cmd.host_time_ns, cmd.seq, t_ns, counts, self._status(), measured,
                                      jr3_counts, frame, error)

@@ -13,7 +13,7 @@ Behaviour, with the firmware facts of DESIGN.md §4:
   (only power-on does);
 - the bridge protocol has no error word: an axis the sensor reports saturated is sent at the rail
   (+-16384 counts, the sign of the sensor's clamped count), which the host driver takes as saturation.
-The low-pass cut-off is stored and acknowledged; the sensor model (jr3_model.py) has its own filter.
+Counter, offset and cut-off are the interface electronics' (jr3_electronics.py, shared with the I/O board).
 Frames to send are appended to `outbox` as (can id, payload). Times are integer nanoseconds passed in.
 """
 
@@ -22,9 +22,9 @@ from __future__ import annotations
 import numpy as np
 
 from teleop.drivers import jr3_codec as jc
+from teleop.sim_hw.jr3_electronics import SENSOR_FRAME_NS, Jr3Electronics
 
-SENSOR_FRAME_NS = 128_500
-"""The sensor's frame period [ns]: its frame counter advances once per frame."""
+__all__ = ["SENSOR_FRAME_NS", "Jr3BridgeSim"]
 
 
 class Jr3BridgeSim:
@@ -37,19 +37,21 @@ class Jr3BridgeSim:
         self.full_scale_force_n = tuple(int(v) for v in full_scale_force_n)
         self.full_scale_moment_dnm = tuple(int(v) for v in full_scale_moment_dnm)
         self.outbox: list[tuple[int, bytes]] = [(jc.OP_BOOTUP | node, b"")]
-        self.started = False
+        self.electronics = Jr3Electronics()
         self.asynchronous = False
-        self.cutoff_hz = 0.0
-        self._offset = np.zeros(6, dtype=np.int64)
-        self._zero_pending = False
         self._async_seen = False
-        self._counter_origin_ns: int | None = None
+
+    @property
+    def started(self) -> bool:
+        return self.electronics.started
+
+    @property
+    def cutoff_hz(self) -> float:
+        return self.electronics.cutoff_hz
 
     def frame_counter(self, t_ns: int) -> int:
         """The sensor frame counter at t_ns (u16): frames since power-on or the last STOP/RESET."""
-        if self._counter_origin_ns is None:
-            self._counter_origin_ns = t_ns
-        return ((t_ns - self._counter_origin_ns) // SENSOR_FRAME_NS) & 0xFFFF
+        return self.electronics.frame_counter(t_ns)
 
     def _ack(self, payload: bytes | None = None) -> None:
         state = jc.STATE_READY if self.started else jc.STATE_NOT_INITIALIZED
@@ -60,28 +62,26 @@ class Jr3BridgeSim:
         op, node = jc.split_can_id(can_id)
         if node != self.node:
             return
+        e = self.electronics
         if op == jc.OP_START_SYNC and len(data) == jc.CUTOFF.size:
-            self.cutoff_hz = jc.unpack_cutoff(data)
-            self.started, self.asynchronous = True, False
+            e.start(jc.unpack_cutoff(data))
+            self.asynchronous = False
             self._ack()
         elif op == jc.OP_START_ASYNC and len(data) == jc.START_ASYNC.size:
-            self.cutoff_hz = jc.CUTOFF.unpack(data[:2])[0] * 0.01
             if not self._async_seen:
                 self._async_seen = True
-                self._offset[:] = 0
-            self.started, self.asynchronous = True, True
+                e.clear_offset()
+            e.start(jc.CUTOFF.unpack(data[:2])[0] * 0.01)
+            self.asynchronous = True
             self._ack()
         elif op in (jc.OP_STOP, jc.OP_RESET):
-            self.started = False
-            self._offset[:] = 0
-            self._zero_pending = False
-            self._counter_origin_ns = t_ns
+            e.stop(t_ns)
             self._ack()
         elif op == jc.OP_ZERO:
-            self._zero_pending = True
+            e.zero()
             self._ack()
         elif op == jc.OP_SET_FILTER and len(data) == jc.CUTOFF.size:
-            self.cutoff_hz = jc.unpack_cutoff(data)
+            e.cutoff_hz = jc.unpack_cutoff(data)
             self._ack()
         elif op == jc.OP_GET_STATE:
             self._ack()
@@ -95,10 +95,7 @@ class Jr3BridgeSim:
     def sync(self, t_ns: int, counts: np.ndarray, error_word: int) -> None:
         """A SYNC: one FORCES and one MOMENTS frame of the sensor's latest counts (6,) and error word."""
         raw = np.asarray(counts, dtype=np.int64)
-        if self._zero_pending:
-            self._offset[:] = raw
-            self._zero_pending = False
-        out = ((raw - self._offset + 0x8000) & 0xFFFF) - 0x8000
+        out = self.electronics.output(raw)
         if error_word & jc.ERROR_SATURATED_ANY:
             for i, bit in enumerate(jc.ERROR_SATURATED_AXIS):
                 if error_word & bit:

@@ -52,14 +52,20 @@ def run(args) -> int:
             print(json.dumps({"backends": results,
                               "skipped": {n: why for n, why in available.items() if why}}))
         return 0
-    print(f"HAL read + write per cycle, {args.cycles} cycles per side at the configured period (budget p50 <= "
-          f"{bench_hal.BUDGET_P50_US:.0f} us, p99 <= {bench_hal.BUDGET_P99_US:.0f} us):")
+    print(f"HAL read + write per cycle, {args.cycles} cycles per side at the configured period; the budget (p50 <= "
+          f"{bench_hal.BUDGET_P50_US:.0f} us, p99 <= {bench_hal.BUDGET_P99_US:.0f} us) is about the first figure, "
+          "the loop sleeping to each deadline as the node's does:")
     for r in results:
-        print(f"  {r['backend']:10s} slave p50 {r['slave_read_write_us_p50']:6.1f} us  p99 "
-              f"{r['slave_read_write_us_p99']:6.1f} us   master p50 {r['master_read_write_us_p50']:6.1f} us  p99 "
-              f"{r['master_read_write_us_p99']:6.1f} us   {r['frames_per_cycle']:.1f} frames/cycle   "
-              + ("within budget" if r["within_budget"] else "OVER BUDGET")
-              + f"   (fixed work {r['platform_fixed_work_us_p50']:.0f} us: 41 us is this machine at its normal speed)")
+        print(f"  {r['backend']:10s} " + "   ".join(
+            f"{s} p50 {r[s + '_read_write_us_p50']:6.1f} us  p99 {r[s + '_read_write_us_p99']:6.1f} us "
+            f"(busy-waiting {r[s + '_read_write_busy_us_p50']:.1f} / {r[s + '_read_write_busy_us_p99']:.1f}; net of "
+            f"the wake floor {r[s + '_read_write_net_us_p50']:.1f})" for s in ("slave", "master"))
+              + f"   {r['frames_per_cycle']:.1f} frames/cycle   "
+              + ("within budget" if r["within_budget"] else "OVER BUDGET"))
+        print(f"             wake floor (recv + send of one datagram from another process, no HAL): p50 "
+              f"{r['wake_floor_us_p50']:.1f} us  p99 {r['wake_floor_us_p99']:.1f} us sleeping, "
+              f"{r['wake_floor_busy_us_p50']:.1f} / {r['wake_floor_busy_us_p99']:.1f} us busy-waiting   "
+              f"(fixed work {r['platform_fixed_work_us_p50']:.0f} us: 41 us is this machine at its normal speed)")
         for side, err in r["hardware_error"].items():
             if err:
                 print(f"    {side}: hardware error during the run: {err}")
