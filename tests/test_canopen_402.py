@@ -119,3 +119,20 @@ def test_the_drive_refuses_what_it_does_not_have_with_the_standard_abort_codes(d
         assert bad_mode.value.code == co.SDO_ABORT_VALUE_RANGE
     finally:
         network.disconnect()
+
+
+def test_canopen_reads_the_drives_name_and_versions_by_segmented_upload(drive_channel):
+    """The canopen package's own SDO client, across processes: 0x1008 and 0x100A are longer than 4 bytes, so the
+    drive answers them segmented; 0x1009 (3 bytes) expedited."""
+    from teleop.sim_hw.cia402_drive_sim import DEVICE_NAME, HARDWARE_VERSION, SOFTWARE_VERSION
+
+    network = canopen.Network()
+    network.connect(interface="teleop_ipc", channel=drive_channel)
+    try:
+        node = network.add_node(NODE, drive_dictionary())
+        assert node.sdo.upload(co.OD_DEVICE_NAME, 0) == DEVICE_NAME
+        assert node.sdo.upload(co.OD_SOFTWARE_VERSION, 0) == SOFTWARE_VERSION
+        assert node.sdo.upload(co.OD_HARDWARE_VERSION, 0) == HARDWARE_VERSION
+        assert len(DEVICE_NAME) > 4 * 7  # several segments, the toggle alternating
+    finally:
+        network.disconnect()

@@ -303,3 +303,29 @@ def test_jr3_over_can_without_answering_drives_reads_the_jr3_alone(tmp_path):
         assert "drive_q1" in json.loads(r.stdout)["errors"][0]
     finally:
         sim.close()
+
+
+def test_encoders_over_can_name_each_drive_by_what_it_reports(tmp_path):
+    """`teleop diag encoders` over the cross-process CAN stand-in: every drive of `teleop sim-hw` answered the
+    set-up's segmented SDO uploads of its device name (0x1008) and software version (0x100A)."""
+    import os
+
+    from teleop.rt.sim_hw_child import SimHwChild
+    from teleop.sim_hw.cia402_drive_sim import DEVICE_NAME, SOFTWARE_VERSION
+
+    path = ROOT / "config/hardware/slave_can.toml"
+    hw = load_hardware_config(path)
+    env = dict(os.environ, TELEOP_CAN_IPC_DIR=str(tmp_path / "can"))
+    can_options = ("--can-interface", "teleop_ipc", "--can-channel-prefix", "ident-")
+    sim = SimHwChild("slave", path, can_options, cwd=ROOT, env=env)
+    try:
+        r = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "diag", "encoders", "--config", str(path),
+                            *can_options, "--samples", "20", "--json"], capture_output=True, text=True, cwd=ROOT,
+                           env=env, timeout=60)
+        assert r.returncode == 0, r
+        drives = json.loads(r.stdout)["drives"]
+        assert sorted(drives) == sorted(d.name for d in hw.drives())
+        for ident in drives.values():
+            assert ident == {"device_name": DEVICE_NAME.decode(), "software_version": SOFTWARE_VERSION.decode()}
+    finally:
+        sim.close()

@@ -16,6 +16,10 @@ from teleop.drivers import cia402_codec as co
 from teleop.drivers.hardware_config import BusConfig
 from teleop.errors import HardwareError
 
+MAX_SDO_UPLOAD_BYTES = 4096
+"""A segmented upload longer than this is refused (a device name or version string is tens of bytes)."""
+
+
 class SdoAbort(HardwareError):
     """A device refused an SDO transfer; `code` is the CiA 301 abort code."""
 
@@ -107,3 +111,71 @@ def sdo_upload(bus: can.BusABC, node: int, index: int, subindex: int, device: st
     if cs & 0xE2 != 0x42:
         raise HardwareError(f"{what}: not an expedited answer (0x{cs:02x})")
     return co.sdo_data(cs, data)[0]
+
+
+def _segment_answer(payload: bytes) -> bool:
+    return len(payload) == 8 and (payload[0] & 0xE0 in (0x00, co.SDO_ABORT))
+
+
+def sdo_upload_bytes(bus: can.BusABC, node: int, index: int, subindex: int, device: str,
+                     idle: Callable[[], None] = sleep_briefly) -> bytes:
+    """Read an object as bytes, by an expedited or a segmented SDO upload, whichever the device answers (a
+    VISIBLE_STRING such as 0x1008 device name); HardwareError on abort, silence, a toggle not alternated or a
+    length other than announced (the transfer is then aborted toward the device)."""
+    what = f"{device}: SDO read 0x{index:04x}:{subindex}"
+    request_id, answer_id = co.COB_SDO_REQUEST + node, co.COB_SDO_RESPONSE + node
+    answer = request(bus, request_id, co.pack_sdo_upload_request(index, subindex), answer_id, what, idle,
+                     accept=_sdo_answer(index, subindex))
+    cs, _, _, data = co.SDO.unpack(answer)
+    if cs == co.SDO_ABORT:
+        code = int.from_bytes(data, "little")
+        raise SdoAbort(f"{what}: refused by the drive (SDO abort 0x{code:08x})", code)
+    if cs & 0xE0 != 0x40:
+        raise HardwareError(f"{what}: unexpected answer 0x{cs:02x}")
+    if cs & 0x02:  # expedited: the data are in this answer
+        size = 4 - ((cs >> 2) & 0x3) if cs & 0x01 else 4
+        return bytes(data[:size])
+    size = int.from_bytes(data, "little") if cs & 0x01 else None
+    if size is not None and size > MAX_SDO_UPLOAD_BYTES:
+        _abort(bus, request_id, index, subindex, co.SDO_ABORT_UNSUPPORTED, what)
+        raise HardwareError(f"{what}: {size} bytes announced, at most {MAX_SDO_UPLOAD_BYTES} read")
+    out = bytearray()
+    toggle = 0
+    while True:
+        seg = request(bus, request_id, co.pack_sdo_upload_segment_request(toggle), answer_id,
+                      f"{what} (segment {len(out) // co.SDO_SEGMENT_BYTES})", idle, accept=_segment_answer)
+        if seg[0] == co.SDO_ABORT:
+            code = int.from_bytes(seg[4:8], "little")
+            raise SdoAbort(f"{what}: the drive aborted the segmented transfer (SDO abort 0x{code:08x})", code)
+        t, chunk, last = co.unpack_sdo_upload_segment(seg)
+        if t != toggle:
+            _abort(bus, request_id, index, subindex, co.SDO_ABORT_TOGGLE, what)
+            raise HardwareError(f"{what}: segment toggle {t}, expected {toggle} (transfer aborted)")
+        out += chunk
+        if len(out) > (size if size is not None else MAX_SDO_UPLOAD_BYTES):
+            _abort(bus, request_id, index, subindex, co.SDO_ABORT_UNSUPPORTED, what)
+            raise HardwareError(f"{what}: more than the {size if size is not None else MAX_SDO_UPLOAD_BYTES} "
+                                f"bytes announced (transfer aborted)")
+        if last:
+            break
+        toggle ^= 1
+    if size is not None and len(out) != size:
+        raise HardwareError(f"{what}: {len(out)} bytes received, {size} announced")
+    return bytes(out)
+
+
+def sdo_upload_string(bus: can.BusABC, node: int, index: int, subindex: int, device: str,
+                      idle: Callable[[], None] = sleep_briefly) -> str | None:
+    """A VISIBLE_STRING object (0x1008, 0x1009, 0x100A), or None where the device has no such object (they are
+    optional in CiA 301); trailing NULs dropped, undecodable bytes replaced."""
+    try:
+        raw = sdo_upload_bytes(bus, node, index, subindex, device, idle)
+    except SdoAbort as exc:
+        if exc.code in (co.SDO_ABORT_NO_OBJECT, co.SDO_ABORT_NO_SUBINDEX):
+            return None
+        raise
+    return raw.rstrip(b"\0").decode("ascii", "replace")
+
+
+def _abort(bus: can.BusABC, request_id: int, index: int, subindex: int, code: int, what: str) -> None:
+    send(bus, request_id, co.pack_sdo_abort(index, subindex, code), what)

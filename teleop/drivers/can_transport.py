@@ -90,6 +90,12 @@ class CanTransport:
     def jr3_full_scales(self) -> np.ndarray:
         return self.jr3.full_scales.copy() if self.jr3 is not None else np.zeros(6, dtype=np.int64)
 
+    @property
+    def identities(self) -> dict[str, dict[str, str | None]]:
+        """Each drive's device name (0x1008) and software version (0x100A) as read at configure() (None where
+        the drive has not the object, or before configure)."""
+        return {d.name: {"device_name": d.device_name, "software_version": d.software_version} for d in self.drives}
+
     # --- lifecycle (not real-time) ------------------------------------------------------------------------
 
     def configure(self) -> None:

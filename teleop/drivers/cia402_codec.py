@@ -8,7 +8,9 @@ the tests. Classic CAN, 11-bit ids, little-endian payloads (DESIGN.md §4):
     EMCY      0x080 + node    [error code u16, error register u8, 5 bytes manufacturer]
     TPDO1     0x180 + node    [statusword 0x6041 u16, position actual 0x6064 i32]     (6 bytes)
     RPDO1     0x200 + node    [controlword 0x6040 u16, target torque 0x6071 i16]      (4 bytes)
-    SDO       0x600 + node request, 0x580 + node response: expedited transfers only (objects <= 4 bytes)
+    SDO       0x600 + node request, 0x580 + node response: expedited transfers (objects <= 4 bytes), and
+              segmented uploads (strings such as 0x1008 device name, 0x100A software version): an
+              initiate answer with the size, then segments of 7 bytes, each asked for with a toggle bit
     heartbeat 0x700 + node    [NMT state u8]
 
 Target torque is in per mille of the rated torque 0x6076 (u32, mN m), as CiA 402 defines it.
@@ -101,6 +103,13 @@ SDO_ABORT_VALUE_RANGE = 0x06090030
 SDO_ABORT_UNSUPPORTED = 0x06010000
 SDO_ABORT_COMMAND = 0x05040001
 SDO_ABORT_STATE = 0x08000022  # cannot be done in the present device state
+SDO_ABORT_TOGGLE = 0x05030000  # toggle bit not alternated
+SDO_UPLOAD_SEGMENTED = 0x41  # initiate upload answer: segmented, size in the data
+SDO_UPLOAD_SEGMENT_REQUEST = 0x60  # | toggle << 4
+SDO_SEGMENT_BYTES = 7
+OD_DEVICE_NAME = 0x1008
+OD_HARDWARE_VERSION = 0x1009
+OD_SOFTWARE_VERSION = 0x100A
 
 # controlword commands (bits 0-3 and 7)
 CW_DISABLE_VOLTAGE = 0x0000
@@ -228,6 +237,34 @@ def pack_sdo_upload_request(index: int, subindex: int) -> bytes:
 def pack_sdo_upload_response(index: int, subindex: int, value: int, size: int) -> bytes:
     cs = 0x43 | ((4 - size) << 2)
     return SDO.pack(cs, index, subindex, (value & ((1 << (8 * size)) - 1)).to_bytes(4, "little"))
+
+
+def pack_sdo_upload_response_bytes(index: int, subindex: int, data: bytes) -> bytes:
+    """The initiate upload answer of an object of `data` bytes: expedited up to 4 bytes, else segmented (the
+    size; the data follow in segments)."""
+    if len(data) <= 4:
+        return SDO.pack(0x43 | ((4 - len(data)) << 2), index, subindex, bytes(data).ljust(4, b"\0"))
+    return SDO.pack(SDO_UPLOAD_SEGMENTED, index, subindex, len(data).to_bytes(4, "little"))
+
+
+def pack_sdo_upload_segment_request(toggle: int) -> bytes:
+    return bytes((SDO_UPLOAD_SEGMENT_REQUEST | (toggle & 1) << 4,)) + bytes(7)
+
+
+def pack_sdo_upload_segment(toggle: int, chunk: bytes, last: bool) -> bytes:
+    """One upload segment: up to 7 bytes of data, the toggle of the request it answers, last or not."""
+    if len(chunk) > SDO_SEGMENT_BYTES or (not last and len(chunk) != SDO_SEGMENT_BYTES):
+        raise ValueError(f"SDO segment of {len(chunk)} bytes: allowed 7, or 0-7 in the last one")
+    unused = SDO_SEGMENT_BYTES - len(chunk)
+    return bytes(((toggle & 1) << 4 | unused << 1 | (1 if last else 0),)) + bytes(chunk) + bytes(unused)
+
+
+def unpack_sdo_upload_segment(payload: bytes) -> tuple[int, bytes, bool]:
+    """(toggle, data bytes, last) of an 8-byte upload segment; ValueError when it is not one (an abort, say)."""
+    if len(payload) != 8 or payload[0] & 0xE0:
+        raise ValueError(f"not an SDO upload segment: {bytes(payload).hex()}")
+    cs = payload[0]
+    return (cs >> 4) & 1, bytes(payload[1:8 - ((cs >> 1) & 0x7)]), bool(cs & 1)
 
 
 def pack_sdo_download_response(index: int, subindex: int) -> bytes:

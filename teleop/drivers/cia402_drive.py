@@ -1,6 +1,8 @@
 """Host side of one CiA 402 drive in cyclic synchronous torque mode: set-up by SDO/NMT, then the cycle.
 
-Set-up (not real-time, `setup()`): check the device type is a CiA 402 drive; mode 0x6060 = 10 (CST); rated
+Set-up (not real-time, `setup()`): check the device type is a CiA 402 drive; read its device name 0x1008
+and software version 0x100A (segmented SDO uploads; None where the drive has not the optional objects), kept
+in `device_name` and `software_version` for the logs and diagnostics; mode 0x6060 = 10 (CST); rated
 torque 0x6076; RPDO1 = controlword + target torque and TPDO1 = statusword + position actual, both on SYNC
 (each PDO disabled while its mapping is written, as CiA 301 requires); heartbeat producer 0x1017; heartbeat
 consumer 0x1016 on the host's heartbeat, so a silent host faults the drive by itself; then NMT START.
@@ -52,6 +54,8 @@ class Cia402Drive:
         self.nmt_state = co.HB_OPERATIONAL  # as NMT START left it; the heartbeats say otherwise if not
         self.heartbeat_lost = False
         self.faults: list[str] = []
+        self.device_name: str | None = None  # 0x1008, read at setup()
+        self.software_version: str | None = None  # 0x100A
         self._amp_key: tuple | None = None
         self._amp_bits = 0
 
@@ -63,6 +67,8 @@ class Cia402Drive:
         if device_type & 0xFFFF != 402:
             raise HardwareError(f"{d}: device type 0x{device_type:08x} is not a CiA 402 drive (profile "
                                 f"{device_type & 0xFFFF}, need 402)")
+        self.device_name = can_setup.sdo_upload_string(bus, n, co.OD_DEVICE_NAME, 0, d, idle)
+        self.software_version = can_setup.sdo_upload_string(bus, n, co.OD_SOFTWARE_VERSION, 0, d, idle)
         self._set_rated_torque(bus, idle)
         writes = [(co.OD_MODES_OF_OPERATION, 0, co.MODE_CYCLIC_SYNC_TORQUE, 1)]
         for comm, mapping, cob, entries in ((co.OD_RPDO1_COMM, co.OD_RPDO1_MAP, self.rpdo_id,

@@ -3,9 +3,10 @@
 What it does, as a real drive does:
 - NMT: boots into PRE-OPERATIONAL (boot-up heartbeat first); START, STOP, PRE-OPERATIONAL, RESET NODE and
   RESET COMMUNICATION (the last two restore the object dictionary's defaults and boot again);
-- SDO server (expedited) on the object dictionary entries we use (the OD table below): aborts name the
-  reason with the standard abort codes; PDO communication and mapping records are readable by any client
-  (the canopen package reads them);
+- SDO server on the object dictionary entries we use (the OD table below): expedited transfers, and
+  segmented uploads of the objects longer than 4 bytes (0x1008 device name, 0x100A software version), the
+  toggle bit checked (abort 0x05030000 when not alternated); aborts name the reason with the standard abort
+  codes; PDO communication and mapping records are readable by any client (the canopen package reads them);
 - RPDO1 (controlword + target torque) is buffered and takes effect on the next SYNC (synchronous RPDO); on
   SYNC, in OPERATIONAL, it applies the controlword (one CiA 402 transition), then sends TPDO1 (statusword +
   position actual); the motor current is target torque / 1000 * rated torque / torque constant while
@@ -26,12 +27,19 @@ from teleop.drivers.cia402_codec import State
 from teleop.drivers.encoder_codec import wrap_int32
 
 _RO, _RW = False, True
+DEVICE_NAME = b"teleop simulated CiA 402 CST drive"
+HARDWARE_VERSION = b"sim"
+SOFTWARE_VERSION = b"teleop cia402_drive_sim 1"
 
 
 def default_object_dictionary(node_id: int) -> dict[tuple[int, int], list]:
-    """(index, sub) -> [value, size in bytes, signed, writable] of a drive at node_id, as after power-on."""
+    """(index, sub) -> [value, size in bytes, signed, writable] of a drive at node_id, as after power-on; a
+    VISIBLE_STRING's value is its bytes."""
     return {
         (co.OD_DEVICE_TYPE, 0): [co.DEVICE_TYPE_SERVO, 4, False, _RO],
+        (co.OD_DEVICE_NAME, 0): [DEVICE_NAME, len(DEVICE_NAME), False, _RO],
+        (co.OD_HARDWARE_VERSION, 0): [HARDWARE_VERSION, len(HARDWARE_VERSION), False, _RO],
+        (co.OD_SOFTWARE_VERSION, 0): [SOFTWARE_VERSION, len(SOFTWARE_VERSION), False, _RO],
         (co.OD_ERROR_REGISTER, 0): [0, 1, False, _RO],
         (co.OD_HEARTBEAT_CONSUMER, 0): [1, 1, False, _RO],
         (co.OD_HEARTBEAT_CONSUMER, 1): [0, 4, False, _RW],
@@ -91,6 +99,7 @@ class Cia402DriveSim:
         self._enter(State.SWITCH_ON_DISABLED)  # transition 1, done by the drive after its self-test
         self._cw_applied = 0
         self._rpdo: tuple[int, int] | None = None
+        self._upload: list | None = None  # a segmented upload in progress: [data, bytes sent, next toggle, index, sub]
         self._next_heartbeat_ns = t_ns
         self._consumer_last_ns: int | None = None
         self._consumer_tripped = False
@@ -199,9 +208,31 @@ class Cia402DriveSim:
         elif command in (co.NMT_RESET_NODE, co.NMT_RESET_COMMUNICATION):
             self._boot(t_ns)
 
+    def _upload_segment(self, cs: int, reply: int) -> None:
+        up = self._upload
+        if up is None:
+            self.outbox.append((reply, co.pack_sdo_abort(0, 0, co.SDO_ABORT_COMMAND)))
+            return
+        data, sent, toggle, index, sub = up
+        if (cs >> 4) & 1 != toggle:
+            self._upload = None
+            self.outbox.append((reply, co.pack_sdo_abort(index, sub, co.SDO_ABORT_TOGGLE)))
+            return
+        chunk = data[sent:sent + co.SDO_SEGMENT_BYTES]
+        last = sent + len(chunk) >= len(data)
+        self.outbox.append((reply, co.pack_sdo_upload_segment(toggle, chunk, last)))
+        self._upload = None if last else [data, sent + len(chunk), toggle ^ 1, index, sub]
+
     def _sdo(self, data: bytes) -> None:
         cs, index, sub, payload = co.SDO.unpack(data)
         reply = co.COB_SDO_RESPONSE + self.node_id
+        if cs & 0xE0 == co.SDO_UPLOAD_SEGMENT_REQUEST:
+            self._upload_segment(cs, reply)
+            return
+        if cs == co.SDO_ABORT:  # the client gave up a transfer
+            self._upload = None
+            return
+        self._upload = None  # a new request ends any transfer in progress
         entry = self.od.get((index, sub))
         if entry is None:
             code = co.SDO_ABORT_NO_SUBINDEX if any(k[0] == index for k in self.od) else co.SDO_ABORT_NO_OBJECT
@@ -209,12 +240,17 @@ class Cia402DriveSim:
             return
         value, size, signed, writable = entry
         if cs == co.SDO_UPLOAD_REQUEST:
-            self.outbox.append((reply, co.pack_sdo_upload_response(index, sub, value, size)))
+            if isinstance(value, bytes):
+                self.outbox.append((reply, co.pack_sdo_upload_response_bytes(index, sub, value)))
+                if len(value) > 4:
+                    self._upload = [value, 0, 0, index, sub]
+            else:
+                self.outbox.append((reply, co.pack_sdo_upload_response(index, sub, value, size)))
             return
         if cs & 0xE0 != 0x20 or not cs & 0x02:  # not an expedited download: segmented transfers unsupported
             self.outbox.append((reply, co.pack_sdo_abort(index, sub, co.SDO_ABORT_COMMAND)))
             return
-        if not writable:
+        if not writable or isinstance(value, bytes):
             self.outbox.append((reply, co.pack_sdo_abort(index, sub, co.SDO_ABORT_READ_ONLY)))
             return
         raw, _ = co.sdo_data(cs, payload)

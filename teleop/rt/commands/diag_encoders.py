@@ -49,10 +49,17 @@ def run(args) -> int:
                   "errors": [f"set-up: {exc}"], "ok": False}
     finally:
         hardware.shutdown()
+    # over CAN, what each drive said it is at set-up (segmented SDO uploads of 0x1008 and 0x100A)
+    drives = getattr(hardware.transport, "identities", {})
     if args.json:
-        print(json.dumps({"config": str(args.config), "side": hw.side, "transport": hw.transport, **result}))
+        print(json.dumps({"config": str(args.config), "side": hw.side, "transport": hw.transport, **result,
+                          "drives": drives}))
     else:
         print(_line(result))
+        for name, ident in drives.items():
+            if ident["device_name"] is not None or ident["software_version"] is not None:
+                print(f"{name}: {ident['device_name'] or '(no device name)'}, software "
+                      f"{ident['software_version'] or '(not given)'}")
         print(f"{result['cycles']} cycles, {result['fresh_cycles']} with every joint new"
               + ("" if result["ok"] else "; FAILED: check the named device's power, cable and address (node id, "
                                          "bus, board port) against the config"),
