@@ -290,9 +290,12 @@ def floor_of_wake(cycles: int, period_ns: int, make_realtime=None) -> dict:
             restore_normal_scheduling(rt)
 
 
-def run(backend_names: list[str], cycles: int, hw_dir: Path = HW_DIR, realtime: bool = True) -> list[dict]:
+def run(backend_names: list[str], cycles: int, hw_dir: Path = HW_DIR, realtime: bool = True,
+        dma_latency: bool = False) -> list[dict]:
     """One result object per backend (the JSON keys of README). With `realtime`, the host loop runs as the
-    node's does: SCHED_FIFO, memory locked, pinned to the last CPU (each where permitted; reported).
+    node's does: SCHED_FIFO, memory locked, pinned to the last CPU (each where permitted; reported). With
+    `dma_latency`, /dev/cpu_dma_latency is held at 0 over the whole run (no idle state deeper than polling: a
+    node may ask for it with realtime.cpu_dma_latency_us = 0).
 
     `<side>_read_write_us_p50/p99` are the budget's figures: read + write in the 1 kHz loop that sleeps to each
     deadline. `<side>_read_write_busy_us_*` are the same cycles with a busy-wait to each deadline (the CPU never
@@ -300,47 +303,56 @@ def run(backend_names: list[str], cycles: int, hw_dir: Path = HW_DIR, realtime: 
     in the same sleeping loop (`wake_floor_busy_us_*` busy-waiting), and `<side>_read_write_net_us_p50` the
     median read + write minus the floor's median: what the HAL adds to the least any cycle on this machine costs.
     """
-    from teleop.rt.realtime import apply_realtime
-
     from teleop.rt.bench_control import platform_jitter
+    from teleop.rt.realtime import CpuDmaLatency, apply_realtime
 
     def make_realtime():
         return apply_realtime(cpus=(max(os.sched_getaffinity(0)),))
 
-    results = []
-    for name in backend_names:
-        fixed_work = platform_jitter(500)  # the machine's speed now: compare runs by it (README)
-        sides = {}
-        for side in ("slave", "master"):
-            # the simulator process is started before the host takes its CPU, so it is not pinned with it
-            sides[side] = bench_side(BACKENDS[name], side, cycles, hw_dir, make_realtime if realtime else None)
-        period = load_hardware_config(hw_dir / "slave_io_board.toml").period_ns
-        floor = floor_of_wake(cycles, period, make_realtime if realtime else None)
-        r = {"backend": name, "cycles": cycles,
-             "budget_figure": "<side>_read_write_us_p50/p99: read + write in a 1 kHz loop that sleeps to each deadline"}
-        for side, v in sides.items():
-            r[f"{side}_read_write_us_p50"] = round(v["p50"], 1)
-            r[f"{side}_read_write_us_p99"] = round(v["p99"], 1)
-            r[f"{side}_read_write_us_max"] = round(v["max"], 1)
-            r[f"{side}_read_write_busy_us_p50"] = round(v["busy"]["p50"], 1)
-            r[f"{side}_read_write_busy_us_p99"] = round(v["busy"]["p99"], 1)
-            r[f"{side}_read_write_net_us_p50"] = round(v["p50"] - floor["abstime"][0], 1)
-        r.update({
-            "wake_floor_us_p50": round(floor["abstime"][0], 1), "wake_floor_us_p99": round(floor["abstime"][1], 1),
-            "wake_floor_busy_us_p50": round(floor["spin"][0], 1),
-            "wake_floor_busy_us_p99": round(floor["spin"][1], 1),
-            "frames_per_cycle": round((sides["slave"]["frames_per_cycle"] + sides["master"]["frames_per_cycle"]) / 2, 2),
-            "frames_per_cycle_by_side": {s: round(v["frames_per_cycle"], 2) for s, v in sides.items()},
-            "transport_read_us_p50_by_side": {s: round(v["transport_read_p50"], 1) for s, v in sides.items()},
-            "transport_read_busy_us_p50_by_side": {s: round(v["busy"]["transport_read_p50"], 1)
-                                                   for s, v in sides.items()},
-            "hardware_state": {s: v["state"] for s, v in sides.items()},
-            "hardware_error": {s: v["error"] for s, v in sides.items()},
-            "budget_p50_us": BUDGET_P50_US, "budget_p99_us": BUDGET_P99_US,
-            "within_budget": all(v["p50"] <= BUDGET_P50_US and v["p99"] <= BUDGET_P99_US for v in sides.values()),
-            "cpus": os.cpu_count(),
-            "platform_fixed_work_us_p50": round(fixed_work.p50_us, 1),
-            "realtime": sides["slave"]["realtime"],
-        })
-        results.append(r)
-    return results
+    latency = CpuDmaLatency(0) if dma_latency else None
+    try:
+        return [_run_backend(name, cycles, hw_dir, make_realtime if realtime else None,
+                             latency is not None and latency.fd is not None, platform_jitter)
+                for name in backend_names]
+    finally:
+        if latency is not None:
+            latency.close()
+
+
+def _run_backend(name: str, cycles: int, hw_dir: Path, make_realtime, dma_held: bool, platform_jitter) -> dict:
+    """The result object of one backend: both sides, then the wake floor, in the same minutes."""
+    fixed_work = platform_jitter(500)  # the machine's speed now: compare runs by it (README)
+    sides = {}
+    for side in ("slave", "master"):
+        # the simulator process is started before the host takes its CPU, so it is not pinned with it
+        sides[side] = bench_side(BACKENDS[name], side, cycles, hw_dir, make_realtime)
+    period = load_hardware_config(hw_dir / "slave_io_board.toml").period_ns
+    floor = floor_of_wake(cycles, period, make_realtime)
+    r = {"backend": name, "cycles": cycles,
+         "budget_figure": "<side>_read_write_us_p50/p99: read + write in a 1 kHz loop that sleeps to each deadline"}
+    for side, v in sides.items():
+        r[f"{side}_read_write_us_p50"] = round(v["p50"], 1)
+        r[f"{side}_read_write_us_p99"] = round(v["p99"], 1)
+        r[f"{side}_read_write_us_max"] = round(v["max"], 1)
+        r[f"{side}_read_write_busy_us_p50"] = round(v["busy"]["p50"], 1)
+        r[f"{side}_read_write_busy_us_p99"] = round(v["busy"]["p99"], 1)
+        r[f"{side}_read_write_net_us_p50"] = round(v["p50"] - floor["abstime"][0], 1)
+    r.update({
+        "wake_floor_us_p50": round(floor["abstime"][0], 1), "wake_floor_us_p99": round(floor["abstime"][1], 1),
+        "wake_floor_busy_us_p50": round(floor["spin"][0], 1),
+        "wake_floor_busy_us_p99": round(floor["spin"][1], 1),
+        "frames_per_cycle": round((sides["slave"]["frames_per_cycle"] + sides["master"]["frames_per_cycle"]) / 2, 2),
+        "frames_per_cycle_by_side": {s: round(v["frames_per_cycle"], 2) for s, v in sides.items()},
+        "transport_read_us_p50_by_side": {s: round(v["transport_read_p50"], 1) for s, v in sides.items()},
+        "transport_read_busy_us_p50_by_side": {s: round(v["busy"]["transport_read_p50"], 1)
+                                               for s, v in sides.items()},
+        "hardware_state": {s: v["state"] for s, v in sides.items()},
+        "hardware_error": {s: v["error"] for s, v in sides.items()},
+        "budget_p50_us": BUDGET_P50_US, "budget_p99_us": BUDGET_P99_US,
+        "within_budget": all(v["p50"] <= BUDGET_P50_US and v["p99"] <= BUDGET_P99_US for v in sides.values()),
+        "cpus": os.cpu_count(),
+        "platform_fixed_work_us_p50": round(fixed_work.p50_us, 1),
+        "realtime": None if sides["slave"]["realtime"] is None else {**sides["slave"]["realtime"],
+                                                                    "cpu_dma_latency_held": dma_held},
+    })
+    return r

@@ -29,6 +29,9 @@ def register(which) -> None:
     h.add_argument("--hardware-dir", type=Path, default=Path("config/hardware"),
                    help="where the side_transport.toml hardware files are (default config/hardware)")
     h.add_argument("--no-rt", action="store_true", help="time under normal scheduling, no SCHED_FIFO or mlockall (default: real-time scheduling)")
+    h.add_argument("--hold-dma-latency", action="store_true",
+                   help="hold /dev/cpu_dma_latency at 0 during the run, as cyclictest does and a node may "
+                        "(realtime.cpu_dma_latency_us = 0): no idle state deeper than polling (default: off)")
     h.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
 
 
@@ -44,7 +47,8 @@ def run(args) -> int:
         names = [args.backend]
     else:
         names = [n for n, why in available.items() if not why]
-    results = bench_hal.run(names, args.cycles, args.hardware_dir, realtime=not args.no_rt)
+    results = bench_hal.run(names, args.cycles, args.hardware_dir, realtime=not args.no_rt,
+                            dma_latency=args.hold_dma_latency)
     if args.json:
         if args.backend is not None:
             print(json.dumps(results[0]))
