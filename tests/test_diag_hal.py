@@ -313,7 +313,13 @@ def test_encoders_over_can_name_each_drive_by_what_it_reports(tmp_path):
     from teleop.rt.sim_hw_child import SimHwChild
     from teleop.sim_hw.cia402_drive_sim import DEVICE_NAME, SOFTWARE_VERSION
 
-    path = ROOT / "config/hardware/slave_can.toml"
+    # a shared machine stalls processes for tens of ms: supervision as wide as the bench's
+    _, doc = hardware_table("slave", "can", position_timeout_ms=500, jr3_timeout_ms=500,
+                            host_heartbeat_timeout_ms=1000)
+    for d in doc["hardware"]["devices"]:
+        if d.get("role", "drive") == "drive":
+            d["heartbeat_ms"] = 200
+    path = write_hardware_file(tmp_path, doc)
     hw = load_hardware_config(path)
     env = dict(os.environ, TELEOP_CAN_IPC_DIR=str(tmp_path / "can"))
     can_options = ("--can-interface", "teleop_ipc", "--can-channel-prefix", "ident-")
@@ -322,8 +328,9 @@ def test_encoders_over_can_name_each_drive_by_what_it_reports(tmp_path):
         r = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "diag", "encoders", "--config", str(path),
                             *can_options, "--samples", "20", "--json"], capture_output=True, text=True, cwd=ROOT,
                            env=env, timeout=60)
-        assert r.returncode == 0, r
-        drives = json.loads(r.stdout)["drives"]
+        out = json.loads(r.stdout)
+        assert r.returncode == 0, out["errors"]
+        drives = out["drives"]
         assert sorted(drives) == sorted(d.name for d in hw.drives())
         for ident in drives.values():
             assert ident == {"device_name": DEVICE_NAME.decode(), "software_version": SOFTWARE_VERSION.decode()}
