@@ -81,7 +81,8 @@ class IoBoardTransport:
 
     # --- set-up (not real-time) --------------------------------------------------------------------------
     def configure(self) -> None:
-        """Open the socket and wait (up to 1 s) for the board to answer a disabled command."""
+        """Open the socket, wait (up to 1 s) for the board to answer a disabled command, then STOP and START the
+        JR3 with the configured cut-off and take its full scales from the board's answer."""
         if self._sock is not None:
             return
         b = self.cfg.io_board
