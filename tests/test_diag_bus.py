@@ -54,6 +54,14 @@ def test_emcy_heartbeat_rpdo_sdo_nmt_sync_of_a_drive(can2):
     assert sdo.name == "SDO request" and sdo.fields["index"] == 0x1017 and sdo.fields["value"] == 50
     abort = can2.decode(co.COB_SDO_RESPONSE + 1, co.pack_sdo_abort(0x1234, 0, co.SDO_ABORT_NO_OBJECT))
     assert abort.fields["abort_code"] == co.SDO_ABORT_NO_OBJECT
+    # a segmented upload (the drive's name at set-up): the initiate answer's size, then segments without index
+    start = can2.decode(co.COB_SDO_RESPONSE + 1, co.pack_sdo_upload_response_bytes(co.OD_DEVICE_NAME, 0, b"x" * 20))
+    assert start.fields["index"] == co.OD_DEVICE_NAME and start.fields["size"] == 20
+    ask = can2.decode(co.COB_SDO_REQUEST + 1, co.pack_sdo_upload_segment_request(1))
+    assert ask.fields == {"command": 0x70, "segment_request": True, "toggle": 1}
+    seg = can2.decode(co.COB_SDO_RESPONSE + 1, co.pack_sdo_upload_segment(1, b"drive", True))
+    assert seg.fields["segment"] and seg.fields["text"] == "drive" and seg.fields["last"] and "index" not in seg.fields
+    assert "error" in can2.decode(co.COB_SDO_RESPONSE + 1, b"\x00\x01").fields  # short: named, not raised
     nmt = can2.decode(co.COB_NMT, co.NMT.pack(co.NMT_START, 0))
     assert nmt.name == "NMT" and nmt.fields["command"] == "start" and nmt.fields["target"] == "every node"
     assert can2.decode(co.COB_SYNC, b"").name == "SYNC"

@@ -102,9 +102,19 @@ class BusDecoder:
         if function == co.COB_HEARTBEAT:
             (state,) = co.HEARTBEAT.unpack(data)
             return Decoded(name, device, {"nmt_state": NMT_STATES.get(state, f"0x{state:02x}")})
+        if len(data) == co.SDO.size:  # another length: SDO.unpack below names it
+            cs = data[0]
+            if function == co.COB_SDO_REQUEST and cs & 0xE0 == co.SDO_UPLOAD_SEGMENT_REQUEST:
+                return Decoded(name, device, {"command": cs, "segment_request": True, "toggle": (cs >> 4) & 1})
+            if function == co.COB_SDO_RESPONSE and cs & 0xE0 == 0x00:  # a segment of an upload: no index
+                toggle, chunk, last = co.unpack_sdo_upload_segment(data)
+                return Decoded(name, device, {"command": cs, "segment": True, "toggle": toggle, "data": chunk.hex(),
+                                              "text": chunk.decode("ascii", "replace"), "last": last})
         cs, index, sub, payload = co.SDO.unpack(data)
         fields = {"command": cs, "index": index, "subindex": sub}
-        if cs == co.SDO_ABORT:
+        if cs == co.SDO_UPLOAD_SEGMENTED:
+            fields["size"] = int.from_bytes(payload, "little")  # the segments follow
+        elif cs == co.SDO_ABORT:
             fields["abort_code"] = int.from_bytes(payload, "little")
         elif cs & 0xE0 in (0x20, 0x40) and cs & 0x02:  # expedited download request / upload response
             fields["value"] = co.sdo_data(cs, payload)[0]
