@@ -178,7 +178,11 @@ def _hold_gains(model, q0):
     return w * w * m, 2 * 0.9 * w * m
 
 
-def _timed_cycles(hw, backend, model, target, kp, kd, cycles: int, clock, t0_ns: int, period: int, last_read):
+PROGRESS_EVERY = 250  # cycles between two progress updates (outside the timed part)
+
+
+def _timed_cycles(hw, backend, model, target, kp, kd, cycles: int, clock, t0_ns: int, period: int, last_read,
+                  progress):
     """read + write [ns] and the transport's share of read [ns] of each cycle (warm-up included), on the grid
     t0 + k period of `clock`. Each cycle gets its deadline as its time, as the fixed-rate loop gives the node
     (the encoder's common-cycle path expects samples one period apart)."""
@@ -200,14 +204,18 @@ def _timed_cycles(hw, backend, model, target, kp, kd, cycles: int, clock, t0_ns:
         d = time.perf_counter_ns()
         times[k] = (b - a) + (d - c)
         transport_read[k] = last_read[0]
+        if k % PROGRESS_EVERY == PROGRESS_EVERY - 1:
+            progress(PROGRESS_EVERY)
+    progress((cycles + WARMUP_CYCLES) % PROGRESS_EVERY)
     return times, transport_read, deadline
 
 
-def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=None) -> dict:
+def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=None, progress=None) -> dict:
     """Time `cycles` cycles of read + write of one side in a 1 kHz loop that sleeps to each deadline (the
     node's loop: the budget's figure), then as many with a loop that busy-waits to each deadline instead (the
     same cycles, the CPU never idle: the cost back to back); returns p50/p99 [us] of both and frames per cycle.
-    make_realtime: called once the devices run, before the timed loops; returns a RealtimeReport."""
+    make_realtime: called once the devices run, before the timed loops; returns a RealtimeReport.
+    progress(n): told every PROGRESS_EVERY cycles done."""
     from teleop.rt.clocks import MonotonicClock
     from teleop.rt.realtime import restore_normal_scheduling
 
@@ -251,7 +259,7 @@ def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=
             for wait in ("abstime", "spin"):
                 clock = MonotonicClock(wait, period if wait == "spin" else 0)
                 times, transport, t = _timed_cycles(hw, backend, model, target, kp, kd, cycles, clock, t, period,
-                                                    last)
+                                                    last, progress or (lambda n: None))
                 us = times[WARMUP_CYCLES:] / 1e3
                 out[wait] = {"p50": float(np.percentile(us, 50)), "p99": float(np.percentile(us, 99)),
                              "max": float(us.max()),
@@ -273,7 +281,7 @@ def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=
         backend.close()
 
 
-def floor_of_wake(cycles: int, period_ns: int, make_realtime=None) -> dict:
+def floor_of_wake(cycles: int, period_ns: int, make_realtime=None, progress=None) -> dict:
     """The bare sleep + recv + send of one datagram from another process (bench_wake.py), slept and busy."""
     from teleop.rt.bench_wake import wake_floor
     from teleop.rt.realtime import restore_normal_scheduling
@@ -284,6 +292,8 @@ def floor_of_wake(cycles: int, period_ns: int, make_realtime=None) -> dict:
         for wait in ("abstime", "spin"):
             us = wake_floor(cycles, period_ns, wait) / 1e3
             out[wait] = (float(np.percentile(us, 50)), float(np.percentile(us, 99)))
+            if progress is not None:
+                progress(cycles + WARMUP_CYCLES)
         return out
     finally:
         if rt is not None:
@@ -291,11 +301,12 @@ def floor_of_wake(cycles: int, period_ns: int, make_realtime=None) -> dict:
 
 
 def run(backend_names: list[str], cycles: int, hw_dir: Path = HW_DIR, realtime: bool = True,
-        dma_latency: bool = False) -> list[dict]:
+        dma_latency: bool = False, progress_stream=None) -> list[dict]:
     """One result object per backend (the JSON keys of README). With `realtime`, the host loop runs as the
     node's does: SCHED_FIFO, memory locked, pinned to the last CPU (each where permitted; reported). With
     `dma_latency`, /dev/cpu_dma_latency is held at 0 over the whole run (no idle state deeper than polling: a
-    node may ask for it with realtime.cpu_dma_latency_us = 0).
+    node may ask for it with realtime.cpu_dma_latency_us = 0). A progress line goes to `progress_stream` (default
+    stderr) when it is a terminal.
 
     `<side>_read_write_us_p50/p99` are the budget's figures: read + write in the 1 kHz loop that sleeps to each
     deadline. `<side>_read_write_busy_us_*` are the same cycles with a busy-wait to each deadline (the CPU never
@@ -309,25 +320,39 @@ def run(backend_names: list[str], cycles: int, hw_dir: Path = HW_DIR, realtime: 
     def make_realtime():
         return apply_realtime(cpus=(max(os.sched_getaffinity(0)),))
 
+    from teleop.rt.progress import ProgressBar
+
     latency = CpuDmaLatency(0) if dma_latency else None
+    # per backend: two sides of two timed runs, and the floor's two; redrawn at most once a second, so that a
+    # cycle the drawing disturbs stays well beyond the p99 (1 in 1000)
+    bar = ProgressBar("bench hal", stream=progress_stream, min_interval_s=1.0)
+    total = len(backend_names) * 6 * (cycles + WARMUP_CYCLES)
+    done = [0]
+
+    def progress(n: int) -> None:
+        done[0] += n
+        bar.update(min(done[0], total), total)
+
     try:
         return [_run_backend(name, cycles, hw_dir, make_realtime if realtime else None,
-                             latency is not None and latency.fd is not None, platform_jitter)
+                             latency is not None and latency.fd is not None, platform_jitter, progress)
                 for name in backend_names]
     finally:
+        bar.close()
         if latency is not None:
             latency.close()
 
 
-def _run_backend(name: str, cycles: int, hw_dir: Path, make_realtime, dma_held: bool, platform_jitter) -> dict:
+def _run_backend(name: str, cycles: int, hw_dir: Path, make_realtime, dma_held: bool, platform_jitter,
+                 progress) -> dict:
     """The result object of one backend: both sides, then the wake floor, in the same minutes."""
     fixed_work = platform_jitter(500)  # the machine's speed now: compare runs by it (README)
     sides = {}
     for side in ("slave", "master"):
         # the simulator process is started before the host takes its CPU, so it is not pinned with it
-        sides[side] = bench_side(BACKENDS[name], side, cycles, hw_dir, make_realtime)
+        sides[side] = bench_side(BACKENDS[name], side, cycles, hw_dir, make_realtime, progress)
     period = load_hardware_config(hw_dir / "slave_io_board.toml").period_ns
-    floor = floor_of_wake(cycles, period, make_realtime)
+    floor = floor_of_wake(cycles, period, make_realtime, progress)
     r = {"backend": name, "cycles": cycles,
          "budget_figure": "<side>_read_write_us_p50/p99: read + write in a 1 kHz loop that sleeps to each deadline"}
     for side, v in sides.items():
