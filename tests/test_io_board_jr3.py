@@ -158,8 +158,8 @@ def test_board_drops_and_counts_a_corrupt_jr3_command(client):
     client.rig.board.step(0)
     assert client.rig.board.counters["dropped_bad_crc"] == 1
     assert client.rig.board.counters["jr3_commands"] == 0
-    with pytest.raises(socket.timeout):
-        client.sock.settimeout(0.05)
+    client.sock.settimeout(0.05)
+    with pytest.raises(socket.timeout):  # no answer to a command the board could not read
         client.sock.recv(2048)
 
 
