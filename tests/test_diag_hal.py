@@ -209,7 +209,9 @@ def test_against_sim_hw_process(tmp_path):
     cfg = write_hardware_file(tmp_path, doc)
     hw = load_hardware_config(cfg)
     model, q0 = side_model_and_home(hw, cfg)
-    sim = SimHwChild("slave", cfg, cwd=ROOT)
+    # real-time where permitted (a warning otherwise): on a loaded machine a normal-priority simulator falls
+    # seconds behind its plant and answers in bursts, and a 50-cycle readout then sees no JR3 sample at all
+    sim = SimHwChild("slave", cfg, ("--rt-priority", "70"), cwd=ROOT)
     try:
         r = _cli("encoders", "--config", str(cfg), "--samples", "50", "--json")
         assert r.returncode == 0, r
@@ -323,7 +325,7 @@ def test_encoders_over_can_name_each_drive_by_what_it_reports(tmp_path):
     hw = load_hardware_config(path)
     env = dict(os.environ, TELEOP_CAN_IPC_DIR=str(tmp_path / "can"))
     can_options = ("--can-interface", "teleop_ipc", "--can-channel-prefix", "ident-")
-    sim = SimHwChild("slave", path, can_options, cwd=ROOT, env=env)
+    sim = SimHwChild("slave", path, (*can_options, "--rt-priority", "70"), cwd=ROOT, env=env)  # as above
     try:
         r = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "diag", "encoders", "--config", str(path),
                             *can_options, "--samples", "20", "--json"], capture_output=True, text=True, cwd=ROOT,
