@@ -209,7 +209,9 @@ def test_against_sim_hw_process(tmp_path):
     cfg = write_hardware_file(tmp_path, doc)
     hw = load_hardware_config(cfg)
     model, q0 = side_model_and_home(hw, cfg)
-    sim = SimHwChild("slave", cfg, cwd=ROOT)
+    # real-time where permitted (a warning otherwise): on a loaded machine a normal-priority simulator falls
+    # seconds behind its plant and answers in bursts, and a 50-cycle readout then sees no JR3 sample at all
+    sim = SimHwChild("slave", cfg, ("--rt-priority", "70"), cwd=ROOT)
     try:
         r = _cli("encoders", "--config", str(cfg), "--samples", "50", "--json")
         assert r.returncode == 0, r
@@ -230,6 +232,11 @@ def test_against_sim_hw_process(tmp_path):
         force = np.array([out["wrench"][k] for k in WRENCH_KEYS[:3]])
         assert np.linalg.norm(force) == pytest.approx(9.81 * hw.jr3.tool_mass_kg, abs=0.3)
         assert out["errors"] == [] and not out["tool_gravity_removed"]
+        r = _cli("jr3", "--config", str(cfg), "--raw", "--zero", "--samples", "50", "--json")  # ZERO on the board
+        assert r.returncode == 0, r
+        out = json.loads(r.stdout)
+        assert out["zeroed"] and out["errors"] == []
+        assert np.linalg.norm([out["wrench"][k] for k in WRENCH_KEYS[:3]]) < 0.3  # the tool's weight taken off
         _live_readout_until_ctrl_c(cfg, [j.name for j in hw.joints])
     finally:
         sim.close()
@@ -296,5 +303,38 @@ def test_jr3_over_can_without_answering_drives_reads_the_jr3_alone(tmp_path):
                            env=env, timeout=60)
         assert r.returncode == 1, r  # the drives on can0 do not answer: a failed check, naming the drive
         assert "drive_q1" in json.loads(r.stdout)["errors"][0]
+    finally:
+        sim.close()
+
+
+def test_encoders_over_can_name_each_drive_by_what_it_reports(tmp_path):
+    """`teleop diag encoders` over the cross-process CAN stand-in: every drive of `teleop sim-hw` answered the
+    set-up's segmented SDO uploads of its device name (0x1008) and software version (0x100A)."""
+    import os
+
+    from teleop.rt.sim_hw_child import SimHwChild
+    from teleop.sim_hw.cia402_drive_sim import DEVICE_NAME, SOFTWARE_VERSION
+
+    # a shared machine stalls processes for tens of ms: supervision as wide as the bench's
+    _, doc = hardware_table("slave", "can", position_timeout_ms=500, jr3_timeout_ms=500,
+                            host_heartbeat_timeout_ms=1000)
+    for d in doc["hardware"]["devices"]:
+        if d.get("role", "drive") == "drive":
+            d["heartbeat_ms"] = 200
+    path = write_hardware_file(tmp_path, doc)
+    hw = load_hardware_config(path)
+    env = dict(os.environ, TELEOP_CAN_IPC_DIR=str(tmp_path / "can"))
+    can_options = ("--can-interface", "teleop_ipc", "--can-channel-prefix", "ident-")
+    sim = SimHwChild("slave", path, (*can_options, "--rt-priority", "70"), cwd=ROOT, env=env)  # as above
+    try:
+        r = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "diag", "encoders", "--config", str(path),
+                            *can_options, "--samples", "20", "--json"], capture_output=True, text=True, cwd=ROOT,
+                           env=env, timeout=60)
+        out = json.loads(r.stdout)
+        assert r.returncode == 0, out["errors"]
+        drives = out["drives"]
+        assert sorted(drives) == sorted(d.name for d in hw.drives())
+        for ident in drives.values():
+            assert ident == {"device_name": DEVICE_NAME.decode(), "software_version": SOFTWARE_VERSION.decode()}
     finally:
         sim.close()
