@@ -23,6 +23,7 @@ def test_every_field_is_one_preallocated_column_of_its_documented_shape():
         "slave_psi_desired_rad": (N,), "slave_wrench_measured": (N, 6), "slave_wrench_true": (N, 6),
         "link_command_age_cycles": (N,), "link_feedback_age_cycles": (N,), "link_lost_command": (N,),
         "link_lost_feedback": (N,), "env_in_contact": (N,), "env_screw_turns": (N,),
+            "master_state": (N,), "slave_state": (N,),
     }
     assert {f.name: getattr(rec, f.name).shape for f in FIELDS} == expected
     assert rec.phase.dtype == np.int8 and rec.engaged.dtype == np.bool_

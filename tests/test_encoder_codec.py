@@ -1,5 +1,5 @@
 """Encoder counts <-> joint angle: 4096 N counts per joint revolution, nearest-count quantisation, a signed
-32-bit counter that wraps, multi-turn unwrapping of successive readings, and the filtered-difference velocity."""
+32-bit counter that wraps, multi-turn unwrapping of successive readings."""
 
 import math
 from pathlib import Path
@@ -10,10 +10,7 @@ import pytest
 from teleop.drivers.encoder_codec import (
     EncoderCodec,
     MultiTurnDecoder,
-    VelocityEstimator,
     counts_per_joint_rev,
-    filtered_velocity,
-    velocity_filter_coefficient,
     wrap_int32,
 )
 from teleop.rt.config import load_slave_config
@@ -107,42 +104,3 @@ def test_bad_codec_parameters_are_refused_with_what_was_wrong():
         EncoderCodec([4096.0, 4096.0], [1])
     with pytest.raises(ValueError, match="offset_counts"):
         EncoderCodec([4096.0], [0.5])
-
-
-def test_the_velocity_filter_is_the_exact_first_order_lowpass_of_the_difference():
-    period, cutoff = 1e-3, 200.0
-    alpha = velocity_filter_coefficient(cutoff, period)
-    assert alpha == pytest.approx(math.exp(-2 * math.pi * cutoff * period))
-    # a ramp q = v t from rest: the difference is v every sample, the estimate rises as v (1 - alpha^k)
-    v_true = np.array([0.7, -1.3])
-    est = VelocityEstimator(np.zeros(2), period, cutoff)
-    for k in range(1, 30):
-        v = est.update(v_true * k * period)
-        np.testing.assert_allclose(v, v_true * (1 - alpha**k), rtol=1e-12)
-    # the pure function is the same law
-    np.testing.assert_allclose(
-        filtered_velocity(np.array([1.0]), np.array([0.003]), np.array([0.001]), period, alpha),
-        alpha * 1.0 + (1 - alpha) * 2.0,
-    )
-
-
-def test_the_velocity_of_quantised_angles_stays_within_the_count_noise():
-    codec = EncoderCodec([4096.0 * 160])
-    period = 1e-3
-    decoder = MultiTurnDecoder(codec, codec.encode(np.zeros(1)))
-    est = VelocityEstimator(np.zeros(1), period)
-    v_true, errors = 0.0123, []  # 1.28 counts per sample: the raw difference is one count or two
-    for k in range(1, 2000):
-        v = est.update(decoder.update(codec.encode(np.array([v_true * k * period]))))
-        if k > 100:
-            errors.append(v[0] - v_true)
-    one_count_per_sample = codec.resolution_rad[0] / period
-    assert abs(np.mean(errors)) < 0.01 * v_true
-    assert np.max(np.abs(errors)) < one_count_per_sample
-
-
-def test_velocity_filter_parameters_are_checked():
-    with pytest.raises(ValueError, match="cutoff_hz"):
-        velocity_filter_coefficient(0.0, 1e-3)
-    with pytest.raises(ValueError, match="period_s"):
-        velocity_filter_coefficient(100.0, -1e-3)

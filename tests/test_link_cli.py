@@ -118,6 +118,8 @@ def test_config_check_link_validates_addresses_and_key(tmp_path, capsys):
                                                                      'peer = "192.168.50.2"'))
     assert cli.main(["config", "check", "link", str(bad)]) == 2
     assert "master.peer = '192.168.50.2': expected HOST:PORT" in capsys.readouterr().err
-    bad.write_text((ROOT / "config/link.toml").read_text().replace("stop_after_ms = 20.0", "stop_after_ms = 5.0"))
-    assert cli.main(["config", "check", "link", str(bad)]) == 2
+    # the loss policy is each side's: a bad one is refused in the side's config
+    bad = tmp_path / "slave.toml"
+    bad.write_text((ROOT / "config/slave.toml").read_text().replace("stop_after_ms = 20.0", "stop_after_ms = 5.0"))
+    assert cli.main(["config", "check", "slave", str(bad)]) == 2
     assert "damping_after_ms = 10.0: allowed <= stop_after_ms" in capsys.readouterr().err

@@ -16,8 +16,7 @@ def test_shipped_link_config_resolves_both_sides_to_a_crc_link():
     cfg = load_link_config(ROOT / "config/link.toml")
     master, slave = resolve_side(cfg, "master"), resolve_side(cfg, "slave")
     assert master.peer == ("192.168.50.2", 47111) and slave.bind == ("0.0.0.0", 47111)
-    assert not master.tagger.keyed and master.loss.stop_after_ms == 20.0
-    assert master.loss.freshness(1_000_000).stop_cycles == 20
+    assert not master.tagger.keyed
 
 
 def test_a_key_file_beside_the_config_gives_hmac_tags_and_must_be_private(tmp_path):
@@ -36,13 +35,14 @@ def test_a_key_file_beside_the_config_gives_hmac_tags_and_must_be_private(tmp_pa
 @pytest.mark.parametrize("change, message", [
     (("master", "bind", "0.0.0.0:99999"), "master.bind = '0.0.0.0:99999': port 99999: allowed 0-65535"),
     (("slave", "peer", "no.such.host.invalid:1"), "slave.peer = 'no.such.host.invalid:1': cannot resolve host"),
-    (("loss", "fade_ms", -1.0), "loss.fade_ms = -1.0: allowed > 0"),
-    (("loss", "hold_ms", 1.0), "unknown key loss.hold_ms"),
+    (("master", "hold_ms", 1.0), "unknown key master.hold_ms"),
+    # the loss policy is each side's own now ([link_loss] of config/master.toml and config/slave.toml)
+    (("loss", "fade_ms", 20.0), "unknown key loss"),
 ])
 def test_bad_link_config_names_key_value_and_allowed(change, message):
     table = read_toml(ROOT / "config/link.toml")
     section, key, value = change
-    table[section] = dict(table[section], **{key: value})
+    table[section] = dict(table.get(section, {}), **{key: value})
     with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)").replace(".", r"\.")):
         build_link_config(table, "link.toml")
     with pytest.raises(ConfigError, match="allowed 'master', 'slave'"):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from teleop.errors import ConfigError
-from teleop.link.freshness import DAMPING, HOLDING, LOST, OK, LinkFreshness, LossPolicy
+from teleop.controllers.link_loss import DAMPING, HOLDING, LOST, OK, LinkFreshness, LossPolicy
 from teleop.sim_hw.memory_link import MemoryLink
 
 

@@ -15,7 +15,7 @@ import pytest
 from teleop.controllers.engagement import Clutch
 from teleop.controllers.slave_params import EngagementParams
 from teleop.link.endpoint import LinkEndpoint
-from teleop.link.freshness import DAMPING, HOLDING, LOST, OK, STATE_CODES, LossPolicy
+from teleop.controllers.link_loss import DAMPING, HOLDING, LOST, OK, STATE_CODES, LossPolicy
 from teleop.link.packets import TYPE_COMMAND, TYPE_FEEDBACK
 from teleop.link.session import LinkSession
 

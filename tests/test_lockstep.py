@@ -12,7 +12,7 @@ from teleop.rt import cli
 from teleop.rt.config import load_master_config, load_slave_config, read_toml
 from teleop.rt.recording import read_summary
 from teleop.schema import build
-from teleop.sim_hw.lockstep import LockstepSimulation, cycles_for
+from teleop.rt.lockstep import LockstepSimulation, cycles_for
 from teleop.sim_hw.metrics import summarize
 from teleop.sim_hw.scenarios import exploration, free_space, screwing
 from teleop.sim_hw.sim_config import SimConfig
@@ -178,7 +178,7 @@ def test_the_hand_weighs_nothing_on_the_master_at_rest():
 def test_two_processes_give_the_same_record_bit_for_bit():
     """Master and slave halves on two cores, meeting through shared memory: the single-process result,
     with packet loss and a two-cycle delay exercising the link."""
-    from teleop.sim_hw.lockstep_parallel import run_parallel
+    from teleop.rt.lockstep_parallel import run_parallel
 
     sim = dataclasses.replace(SIM, seed=5, link=dataclasses.replace(SIM.link, loss_probability=0.05, delay_cycles=2))
     scenario = exploration(presses=1)
@@ -192,7 +192,7 @@ def test_two_processes_give_the_same_record_bit_for_bit():
 
 def test_a_side_that_dies_ends_the_parallel_run_with_an_error_not_a_hang():
     from teleop.errors import SimulationError
-    from teleop.sim_hw.lockstep_parallel import run_parallel
+    from teleop.rt.lockstep_parallel import run_parallel
 
     simulation = LockstepSimulation(MASTER, SLAVE, SIM, exploration(presses=1))
     healthy = simulation.slave_half
@@ -209,7 +209,7 @@ def test_a_side_that_dies_ends_the_parallel_run_with_an_error_not_a_hang():
 
 def test_a_slave_that_dies_after_its_last_cycle_is_reported_with_its_exit_code():
     from teleop.errors import SimulationError
-    from teleop.sim_hw.lockstep_parallel import run_parallel
+    from teleop.rt.lockstep_parallel import run_parallel
 
     simulation = LockstepSimulation(MASTER, SLAVE, SIM, exploration(presses=1))
     healthy = simulation.slave_half
@@ -228,7 +228,7 @@ def test_a_slave_that_dies_after_its_last_cycle_is_reported_with_its_exit_code()
 def test_the_broad_phase_changes_nothing_the_record_is_the_same_as_evaluating_contact_every_sub_step(monkeypatch):
     """Skipping the environment in steps where the tool cannot reach an object is exact: with the arming
     distance so large that every step evaluates it, the record is the same bit for bit (approach, sponge press)."""
-    import teleop.sim_hw.lockstep as lockstep
+    import teleop.rt.lockstep as lockstep
 
     scenario = exploration(presses=1)
     cheap, _ = run(scenario, duration=4.5)

@@ -11,7 +11,7 @@ from teleop.controllers.master_pipeline import MasterPipeline
 from teleop.controllers.models import master_model
 from teleop.rt.config import load_master_config, load_slave_config, read_toml
 from teleop.schema import build
-from teleop.sim_hw.lockstep import LockstepSimulation
+from teleop.rt.lockstep import LockstepSimulation
 from teleop.sim_hw.scenarios import Scenario, Waypoint
 from teleop.sim_hw.sim_config import SimConfig
 

@@ -308,10 +308,11 @@ def test_an_array_of_the_wrong_length_is_one_line_with_both_lengths(change, mess
 
 def test_damping_too_large_for_a_light_wrist_is_warned_and_the_run_it_warns_of_diverges():
     """The iiwa-like test arm has no rotor inertia: with the default gains its wrist's D T / M is 4.65 and the
-    simulated arm diverges into a joint limit; with a fifth of the damping it is 0.93, not warned, and tracks."""
+    simulated arm diverges into a joint limit (the slave faults there); with a fifth of the damping it is 0.93, not
+    warned, and tracks."""
     from teleop.errors import RunAborted
     from teleop.schema import build
-    from teleop.sim_hw.lockstep import LockstepSimulation
+    from teleop.rt.lockstep import LockstepSimulation
     from teleop.sim_hw.scenarios import free_space
     from teleop.sim_hw.sim_config import SimConfig
 
@@ -326,12 +327,14 @@ def test_damping_too_large_for_a_light_wrist_is_warned_and_the_run_it_warns_of_d
         cfg = load_slave_config(iiwa, table, warnings)
         simulation = LockstepSimulation(master, cfg, sim, free_space())
         try:
-            rec, aborted = simulation.run(800), None
-        except RunAborted as exc:
-            rec, aborted = exc.record, exc
-        error_m = np.linalg.norm(rec.slave_p_tool_m - rec.slave_p_desired_m, axis=1).max()
-        results[scale] = ([w for w in warnings if w.startswith("stiffness_control.damping")], aborted, error_m)
-    (warned,), aborted, error_m = results[1.0]
+            rec = simulation.run(800)
+        except RunAborted as exc:  # the plant itself diverged after the fault
+            rec = exc.record
+        faults = simulation.faults()
+        running = rec.slave_state == 3  # ENGAGED: before any fault
+        error_m = np.linalg.norm(rec.slave_p_tool_m - rec.slave_p_desired_m, axis=1)[running].max()
+        results[scale] = ([w for w in warnings if w.startswith("stiffness_control.damping")], faults, error_m)
+    (warned,), faults, error_m = results[1.0]
     assert "D T / M = 4.65 at the home pose, mostly joint a7" in warned
-    assert aborted is not None and "outside" in aborted.reason and error_m > 0.1
-    assert results[0.2][0] == [] and results[0.2][1] is None and results[0.2][2] < 1e-3
+    assert faults and faults[0]["side"] == "slave" and "outside" in faults[0]["message"] and error_m > 0.1
+    assert results[0.2][0] == [] and results[0.2][1] == [] and results[0.2][2] < 1e-3

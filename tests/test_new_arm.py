@@ -7,7 +7,7 @@ import numpy as np
 
 from teleop.rt.config import load_master_config, load_slave_config, read_toml
 from teleop.schema import build
-from teleop.sim_hw.lockstep import LockstepSimulation
+from teleop.rt.lockstep import LockstepSimulation
 from teleop.sim_hw.metrics import summarize
 from teleop.sim_hw.scenarios import free_space
 from teleop.sim_hw.sim_config import SimConfig

@@ -1,6 +1,7 @@
-"""Runs that die: a side that refuses to go on ends the run with the same one line in one and two processes
-(side, cycle, time, and the cause: joint, value, limit), the recording, plots and report up to the failure are
-kept, the exit code is non-zero; a scenario that does not fit the arm is refused before it runs."""
+"""Runs that fault or die: a side whose core refuses its input (a joint past its limit) goes to its safe state and
+the run goes on, with the same one line in one and two processes (side, time, and the cause: joint, value,
+limit), the whole recording, plots and report, and a non-zero exit code; a simulated device that cannot go on ends
+the run there, keeping the cycles before; a scenario that does not fit the arm is refused before it runs."""
 
 import json
 import re
@@ -8,13 +9,13 @@ from pathlib import Path
 
 import pytest
 
-from teleop.errors import RunAborted, UnsafeCommand
+from teleop.errors import RunAborted, SimulationError
 from teleop.rt import cli
 from teleop.rt.config import load_master_config, load_slave_config, read_toml
 from teleop.rt.recording import read_summary
 from teleop.schema import build
-from teleop.sim_hw.lockstep import LockstepSimulation
-from teleop.sim_hw.lockstep_parallel import run_parallel
+from teleop.rt.lockstep import LockstepSimulation
+from teleop.rt.lockstep_parallel import run_parallel
 from teleop.sim_hw.reachability import first_unreachable
 from teleop.sim_hw.scenarios import SCENARIOS, Scenario, Waypoint, free_space
 from teleop.sim_hw.sim_config import SimConfig
@@ -24,8 +25,8 @@ MODELS = ROOT / "tests" / "models"
 SHIPPED_SLAVE = ROOT / "config" / "slave.toml"
 MASTER = load_master_config(ROOT / "config" / "master.toml")
 SIM = build(SimConfig, read_toml(ROOT / "config" / "sim.toml"), "config/sim.toml")
-ONE_LINE = re.compile(r"teleop sim: error: slave stopped at cycle (\d+) \(t = ([0-9.]+) s\): q of joint shoulder_2 = "
-                      r"([0-9.]+) outside \[-2, 0\.7\] \(tolerance 0\.05\); the run up to it is in (.+)/$")
+ONE_LINE = re.compile(r"teleop sim: error: slave faulted at t = ([0-9.]+) s and held its safe state: q of joint "
+                      r"shoulder_2 = ([0-9.]+) outside \[-2, 0\.7\] \(tolerance 0\.05\); the run is in (.+)/$")
 
 
 def weak_shoulder_config(tmp_path) -> Path:
@@ -69,36 +70,38 @@ def test_a_slave_failure_is_the_same_one_line_in_one_and_two_processes(aborted_r
         assert len(errors) == 1 and "Traceback" not in err, err
         m = ONE_LINE.match(errors[0])
         assert m, errors[0]
-        assert m.group(4) == str(out) and float(m.group(3)) > 0.75  # past the limit and its tolerance
+        assert m.group(3) == str(out) and float(m.group(2)) > 0.75  # past the limit and its tolerance
         lines[processes] = errors[0].replace(str(out), "OUT")
     assert lines[1] == lines[2]
 
 
-def test_an_aborted_run_keeps_its_recording_report_and_plots_up_to_the_failure(aborted_runs):
+def test_a_faulted_run_keeps_its_recording_report_and_plots(aborted_runs):
     for processes, (_, stdout, _, out) in aborted_runs.items():
         report = json.loads(stdout)  # still exactly one JSON object on stdout
         assert report == json.loads((out / "report.json").read_text())
-        failed = report["failed"]
-        assert set(failed) >= {"cycle", "t_s", "reason"} and failed["side"] == "slave"
-        assert failed["t_s"] == pytest.approx(failed["cycle"] * 1e-3)
-        assert failed["reason"].startswith("q of joint shoulder_2 = ")
-        assert report["sim_time_s"] == pytest.approx(failed["cycle"] * 1e-3)  # what ran, not what was asked
+        assert "failed" not in report  # no abort: the slave held its safe state to the end
+        (fault,) = report["faults"]
+        assert fault["side"] == "slave" and 0.0 < fault["t_s"] < 1.0
+        assert fault["message"].startswith("q of joint shoulder_2 = ")
+        assert report["sim_time_s"] == pytest.approx(1.0)  # the whole run
         summary = read_summary(out / "recording.mcap")
-        assert summary.n_cycles == failed["cycle"] and not summary.missing
+        assert summary.n_cycles == 1000 and not summary.missing
         for plot in ("position_tracking.png", "force_tracking.png", "torque_tracking.png"):
             assert (out / plot).stat().st_size > 10_000
         assert report["processes"] == processes
     reports = [json.loads(stdout) for _, stdout, _, _ in aborted_runs.values()]
-    assert reports[0]["link_lost"] == reports[1]["link_lost"] > 0  # both sides' losses, up to the failure
+    assert reports[0]["link_lost"] == reports[1]["link_lost"] > 0  # both sides' losses
+    assert reports[0]["faults"] == reports[1]["faults"]
 
 
 def test_a_master_side_failure_in_two_processes_stops_the_slave_and_keeps_the_cycles_before():
+    """A TeleopError out of a side's half (its simulated hardware: a plant that became non-finite) ends the run."""
     simulation = LockstepSimulation(MASTER, load_slave_config(SHIPPED_SLAVE), SIM, free_space())
     healthy = simulation.master_half
 
     def failing(k, rec=None, row=0):
         if k == 120:
-            raise UnsafeCommand("joint reference[3] = nan is not finite")
+            raise SimulationError("joint reference[3] = nan is not finite")
         return healthy(k, rec, row)
 
     simulation.master_half = failing
@@ -117,7 +120,7 @@ def test_a_slave_failure_in_one_process_keeps_the_cycles_before():
 
     def failing(k, rec=None, row=0):
         if k == 50:
-            raise UnsafeCommand("dq[1] = inf is not finite")
+            raise SimulationError("dq[1] = inf is not finite")
         return healthy(k, rec, row)
 
     simulation.slave_half = failing

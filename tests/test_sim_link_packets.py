@@ -9,8 +9,8 @@ import numpy as np
 from link_helpers import make_pair
 from teleop.rt.config import load_master_config, load_slave_config, read_toml
 from teleop.schema import build
-from teleop.sim_hw.lockstep import LockstepSimulation
-from teleop.sim_hw.lockstep_parallel import SharedLink
+from teleop.rt.lockstep import LockstepSimulation
+from teleop.rt.lockstep_parallel import SharedLink
 from teleop.sim_hw.memory_link import MemoryLink
 from teleop.sim_hw.scenarios import free_space
 from teleop.sim_hw.sim_config import SimConfig

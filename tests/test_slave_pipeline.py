@@ -7,7 +7,8 @@ import pytest
 
 from teleop.controllers import quaternion as quat
 from teleop.controllers.models import slave_model
-from teleop.controllers.slave_pipeline import SlaveCommand, SlavePipeline
+from teleop.controllers.messages import CommandMessage
+from teleop.controllers.slave_pipeline import SlavePipeline
 from teleop.errors import UnsafeCommand
 from teleop.rt.config import load_slave_config
 
@@ -23,8 +24,8 @@ def pipe(request):
 
 
 def command(p, q=quat.IDENTITY, engage=True, psi=None):
-    return SlaveCommand(p_master_m=np.asarray(p, dtype=float), quat_master=np.asarray(q, dtype=float),
-                        psi_rad=psi, engage=engage)
+    return CommandMessage(np.asarray(p, dtype=float), np.asarray(q, dtype=float), psi, engage, np.zeros(6), None,
+                          np.zeros(6))
 
 
 def run(pipe, commands, wrench_sensor=ZERO6):

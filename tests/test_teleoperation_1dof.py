@@ -27,7 +27,7 @@ from teleop.controllers.teleoperation_1dof_analysis import (
     spectral_radius,
     stable_env_stiffness_range,
 )
-from teleop.drivers.encoder_codec import DEFAULT_VELOCITY_CUTOFF_HZ
+from teleop.controllers.velocity_estimate import DEFAULT_VELOCITY_CUTOFF_HZ
 from teleop.errors import ConfigError
 from teleop.rt.config import load_master_config, load_slave_config
 

@@ -13,7 +13,7 @@ from teleop.errors import ConfigError
 from teleop.rt.config import load_master_config, load_slave_config, read_toml
 from teleop.schema import build
 from teleop.sim_hw.sim_config import SimConfig
-from teleop.sim_hw.wall_press import measure_displayed_stiffness, measure_displayed_stiffnesses
+from teleop.rt.wall_press import measure_displayed_stiffness, measure_displayed_stiffnesses
 
 ROOT = Path(__file__).resolve().parents[1]
 MASTER = load_master_config(ROOT / "config/master.toml")

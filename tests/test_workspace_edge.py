@@ -7,13 +7,14 @@ import numpy as np
 import pytest
 
 from teleop.controllers.master_pipeline import MasterPipeline
+from teleop.controllers.node_state import NodeState
 from teleop.controllers.slave_pipeline import SlavePipeline
 from teleop.errors import RunAborted, UnsafeCommand
 from teleop.rt import cli
 from teleop.rt.config import load_master_config, load_slave_config, read_toml
 from teleop.schema import build
-from teleop.sim_hw.lockstep import LockstepSimulation, cycles_for
-from teleop.sim_hw.lockstep_parallel import run_parallel
+from teleop.rt.lockstep import LockstepSimulation, cycles_for
+from teleop.rt.lockstep_parallel import run_parallel
 from teleop.sim_hw.scenarios import WALL_TARGETS_M, exploration, workspace_edge
 from teleop.sim_hw.sim_config import SimConfig
 from teleop.sim_hw.wall_metrics import summarize_walls
@@ -98,16 +99,25 @@ def refusing(method, cycle):
 
 @pytest.mark.parametrize("processes", [1, 2])
 @pytest.mark.parametrize("side, pipeline", [("master", MasterPipeline), ("slave", SlavePipeline)])
-def test_a_fault_ends_the_run_at_its_cycle_and_is_reported(monkeypatch, processes, side, pipeline):
+def test_a_fault_moves_the_side_to_its_safe_state_in_its_cycle_and_the_run_goes_on(monkeypatch, processes, side,
+                                                                                   pipeline):
     monkeypatch.setattr(pipeline, "step", refusing(pipeline.step, 150))
     simulation = LockstepSimulation(MASTER, SLAVE, SIM, exploration(presses=1))
-    with pytest.raises(RunAborted) as aborted:
-        simulation.run(400) if processes == 1 else run_parallel(simulation, 400)
-    fault, rec = aborted.value, aborted.value.record
-    assert (fault.side, fault.cycle, fault.t_s) == (side, 150, 0.15)
-    assert fault.reason == "q of joint q4 = -0.1 outside [-6.1, -0.2] (tolerance 0.05)"
-    assert len(rec) == 150
-    # the cycles before the fault are complete on both sides
+    rec = simulation.run(400) if processes == 1 else run_parallel(simulation, 400)
+    assert len(rec) == 400
+    reason = "q of joint q4 = -0.1 outside [-6.1, -0.2] (tolerance 0.05)"
+    assert simulation.faults() == [{"side": side, "t_s": 0.15, "message": reason}]
+    assert (150, side, f"{side}: ENGAGED -> FAULT: {reason}") in simulation.events
+    state = getattr(rec, f"{side}_state")
+    assert np.all(state[:150] != NodeState.FAULT) and np.all(state[150:] == NodeState.FAULT)
+    # the other side lets go: the slave's clutch opens when the master's engage goes off; the master displays
+    # nothing of a faulted slave
+    other = rec.slave_state if side == "master" else rec.master_state
+    assert np.all(other != NodeState.FAULT)
+    if side == "master":
+        assert np.all(rec.slave_state[160:] == NodeState.READY)
+    else:
+        assert not rec.master_wrench_displayed[160:].any()
     assert np.all(np.isfinite(rec.master_p_ref_m)) and np.all(np.isfinite(rec.slave_p_tool_m))
 
 
@@ -118,4 +128,5 @@ def test_cli_exits_1_on_a_fault_and_lists_it(monkeypatch, tmp_path, capsys):
     report = json.loads(capsys.readouterr().out)
     assert code == 1
     assert [(f["side"], f["t_s"]) for f in report["faults"]] == [("master", 0.3)]
-    assert report["sim_time_s"] == 0.3  # the cycles before the fault
+    assert report["faults"][0]["message"].startswith("q of joint q4 = -0.1 outside")
+    assert report["sim_time_s"] == 1.0  # the run went on, the master in its safe state

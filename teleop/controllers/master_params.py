@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from teleop.controllers.link_loss import LossPolicy
 from teleop.controllers.robot_spec import JointSpec, LockedJoint
+from teleop.controllers.safe_state import MasterSafeStateParams
 from teleop.schema import spec
 
 Vec3 = tuple[float, float, float]
@@ -81,3 +83,5 @@ class MasterConfig:
     inverse_kinematics: MasterIKParams = field(default_factory=MasterIKParams)
     joint_control: JointControlParams = field(default_factory=JointControlParams)
     loop: LoopParams = field(default_factory=LoopParams)
+    link_loss: LossPolicy = field(default_factory=LossPolicy)
+    safe_state: MasterSafeStateParams = field(default_factory=MasterSafeStateParams)

@@ -1,5 +1,7 @@
 """The channels every node records besides its pipeline's: joint state, wrench, loop timing, link statistics,
-HAL status and node state, as a TelemetrySchema a side's core extends with its own channels."""
+HAL status and node state, as a TelemetrySchema a side's core extends with its own channels. The core fills the
+joint state, wrench and state channels; the wrapper the loop, link and HAL ones. Joint state and wrench are
+float64: the simulation's reports read them as the core computed them."""
 
 from __future__ import annotations
 
@@ -10,12 +12,13 @@ def node_channels(side: str, n_joints: int) -> tuple[TelemetryChannel, ...]:
     n = (n_joints,)
     return (
         TelemetryChannel(f"/{side}/joint_state", "teleop.JointState", (
-            TelemetryField("q_rad", "float32", n, "rad", "measured joint positions"),
-            TelemetryField("qd_rad_per_s", "float32", n, "rad/s", "joint velocity estimate"),
-            TelemetryField("current_a", "float32", n, "A", "motor current setpoints"))),
+            TelemetryField("q_rad", "float64", n, "rad", "measured joint positions"),
+            TelemetryField("qd_rad_per_s", "float64", n, "rad/s", "joint velocity estimate"),
+            TelemetryField("current_a", "float64", n, "A", "motor current setpoints"))),
         TelemetryChannel(f"/{side}/wrench", "teleop.Wrench", (
-            TelemetryField("force_n", "float32", (3,), "N", "JR3 force, base frame"),
-            TelemetryField("torque_nm", "float32", (3,), "N m", "JR3 torque, base frame"))),
+            TelemetryField("force_n", "float64", (3,), "N", "JR3 wrench in the base frame: the hand's on the handle "
+                           "(master), the tool's on its environment (slave)"),
+            TelemetryField("torque_nm", "float64", (3,), "N m", "the same wrench's moment"))),
         TelemetryChannel(f"/{side}/loop", "teleop.LoopTiming", (
             TelemetryField("lateness_ns", "int64", (), "ns", "wake-up after the cycle's deadline"),
             TelemetryField("work_ns", "int64", (), "ns", "deadline to the recorder hand-off"),

@@ -5,8 +5,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from teleop.controllers.link_loss import LossPolicy
 from teleop.controllers.master_params import LoopParams
 from teleop.controllers.robot_spec import FrameOffset, JointSpec, LockedJoint
+from teleop.controllers.safe_state import SlaveSafeStateParams
+from teleop.controllers.velocity_estimate import DEFAULT_VELOCITY_CUTOFF_HZ
 from teleop.schema import spec
 
 Vec3 = tuple[float, float, float]
@@ -75,6 +78,8 @@ class StiffnessControlParams:
         doc="D_k diagonal: [N s/m]x3, [N m s/rad]x3, psi [N m s/rad]",
     )
     friction_compensation: float = spec(1.0, ge=0, le=1, doc="fraction of the configured friction fed forward")
+    velocity_cutoff_hz: float = spec(
+        DEFAULT_VELOCITY_CUTOFF_HZ, gt=0, doc="cut-off of the joint velocity estimate q' (filtered encoder difference) [Hz]")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -104,3 +109,5 @@ class SlaveConfig:
     configuration_control: ConfigurationControlParams = field(default_factory=ConfigurationControlParams)
     engagement: EngagementParams = field(default_factory=EngagementParams)
     loop: LoopParams = field(default_factory=LoopParams)
+    link_loss: LossPolicy = field(default_factory=LossPolicy)
+    safe_state: SlaveSafeStateParams = field(default_factory=SlaveSafeStateParams)

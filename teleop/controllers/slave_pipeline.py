@@ -21,6 +21,7 @@ import pinocchio as pin
 from teleop.controllers.configuration_control import ConfigurationControl
 from teleop.controllers.engagement import Clutch
 from teleop.controllers.impedance import PositionBasedImpedance
+from teleop.controllers.messages import CommandMessage
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.safety import limit_joint_reference, require_finite, require_within, shape_torque
 from teleop.controllers.slave_kinematics import SlaveKinematics
@@ -29,16 +30,6 @@ from teleop.controllers.stiffness_control import StiffnessController
 from teleop.controllers.wrench import rotate_wrench, sensor_wrench_to_world
 
 POSITION_TOLERANCE_RAD = 0.05  # measured q may exceed its configured limits by this before it is refused
-
-
-@dataclass(frozen=True, slots=True)
-class SlaveCommand:
-    """What the slave needs from the master each cycle (decoded from the link's command packet)."""
-
-    p_master_m: np.ndarray  # (3,) handle position, master base frame
-    quat_master: np.ndarray  # (4,) handle orientation [w, x, y, z]
-    psi_rad: float | None  # elbow swivel command, or None: keep the swivel angle held since engaging
-    engage: bool
 
 
 @dataclass(slots=True)
@@ -99,12 +90,12 @@ class SlavePipeline:
         self.tau = self.model.gravity_torque(q)  # the torque a held arm already carries: no slew at start
 
     def step(self, q: np.ndarray, dq: np.ndarray, wrench_sensor: np.ndarray,
-             command: SlaveCommand | None, damping_n_m_s_per_rad: float = 0.0) -> SlaveOutput:
+             command: CommandMessage | None, damping_n_m_s_per_rad: float = 0.0) -> SlaveOutput:
         """One control period.
 
         q [rad], dq [rad/s] (7,): measured joints. wrench_sensor (6,): the wrench the tool applies to the
         environment, JR3 frame (as the driver reports it, tool gravity removed). command: the newest valid
-        command from the master, or None (no valid command: hold the desired pose; the next engage flag
+        command from the master (its pose, psi and engage flag are read), or None (no valid command: hold the desired pose; the next engage flag
         re-anchors the clutch). damping_n_m_s_per_rad: joint damping added to the law (the link-loss
         reaction's, 0 normally). Raises UnsafeCommand on non-finite input or a measured q outside its limits.
         """
@@ -160,6 +151,13 @@ class SlavePipeline:
             ik_converged=ik.converged,
             clipped=clipped_ref | (clipped_tau << 7) | (clipped_cur << 14),
         )
+
+    def measured(self, q: np.ndarray, wrench_sensor: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+        """(p_tool_m (3,), quat_tool (4,), psi_rad, wrench_tool_world (6,)) at the measured q: the step's first
+        stage alone, for a cycle without control (the safe state's telemetry and message)."""
+        p_tool, quat_tool, psi = self.kinematics.forward(q)
+        wrench = sensor_wrench_to_world(self._R_world_sensor, self._p_world_sensor - p_tool, wrench_sensor)
+        return p_tool, quat_tool, psi, wrench
 
     def pinocchio_floor_call(self, q: np.ndarray, dq: np.ndarray):
         """A callable making the Pinocchio calls of one step: the tool Jacobian at q, Jacobians per IK iteration,

@@ -52,15 +52,15 @@ from teleop.controllers.models import slave_model
 from teleop.controllers.operational_inertia import operational_space_inertia
 from teleop.controllers.second_order import SecondOrderZOH, expm
 from teleop.controllers.slave_params import SlaveConfig
+from teleop.controllers.velocity_estimate import DEFAULT_VELOCITY_CUTOFF_HZ
 from teleop.errors import ConfigError
 from teleop.schema import spec, validate_instance
 
 INPUT_NAMES = ("x_intent_m", "v_intent_m_per_s")
 OUTPUT_NAMES = ("x_m_m", "f_h_n", "x_s_m", "f_e_n")
 AXIS_NAMES = ("x", "y", "z", "rx", "ry", "rz")
-# the velocity estimator's cut-off the drivers use (encoder_codec.DEFAULT_VELOCITY_CUTOFF_HZ; controllers do not
-# import drivers, and a test keeps the two equal)
-VELOCITY_CUTOFF_HZ = 200.0
+# the cut-off of the cores' joint velocity estimate
+VELOCITY_CUTOFF_HZ = DEFAULT_VELOCITY_CUTOFF_HZ
 
 
 @dataclass(frozen=True)

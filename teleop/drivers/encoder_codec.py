@@ -1,4 +1,4 @@
-"""Joint encoder counts <-> joint angle, and the joint velocity estimated from successive readings.
+"""Joint encoder counts <-> joint angle.
 
 One codec for the simulated encoder (which produces counts) and the driver (which decodes them), so both
 quantise and wrap alike.
@@ -11,6 +11,8 @@ quantise and wrap alike.
 - Multi-turn unwrapping: successive readings are joined by the shortest step modulo 2^32, which is right as long
   as a joint moves less than 2^31 counts between two readings (for N = 160 that is 3276 joint revolutions).
   The first reading is taken as the one within 2^31 counts of the offset, i.e. of the calibrated zero.
+
+The joint velocity estimated from successive angles is the cores' (teleop/controllers/velocity_estimate.py).
 
 Real-time safe after construction: a few numpy operations on arrays of shape (n,), no allocation but the
 results'.
@@ -27,11 +29,6 @@ from teleop.controllers.robot_spec import JointSpec
 
 _HALF_RANGE = 1 << 31
 _MASK_32 = (1 << 32) - 1
-
-# Default cut-off of the velocity estimate: above the 1 kHz loops' bandwidth of interest (<= 50 Hz), low enough
-# to damp the count quantisation (one slave count per 1 ms cycle is ~0.01 rad/s of raw difference).
-DEFAULT_VELOCITY_CUTOFF_HZ = 200.0
-
 
 def wrap_int32(counts):
     """Counts modulo 2^32 as a signed 32-bit value in [-2^31, 2^31): Python int, or int64 ndarray for an array."""
@@ -139,44 +136,3 @@ class MultiTurnDecoder:
         self._last_raw = raw
         self._from_offset = self._from_offset + step
         return self._from_offset * self.codec.resolution_rad
-
-
-def velocity_filter_coefficient(cutoff_hz: float, period_s: float) -> float:
-    """alpha = exp(-2 pi f_c T) of the first-order low-pass at cut-off f_c [Hz] sampled every T [s]."""
-    if not (cutoff_hz > 0 and period_s > 0 and math.isfinite(cutoff_hz) and math.isfinite(period_s)):
-        raise ValueError(f"need cutoff_hz > 0 and period_s > 0, got cutoff_hz={cutoff_hz}, period_s={period_s}")
-    return math.exp(-2.0 * math.pi * cutoff_hz * period_s)
-
-
-def filtered_velocity(v_prev: np.ndarray, q: np.ndarray, q_prev: np.ndarray, period_s: float, alpha: float) -> np.ndarray:
-    """Velocity [rad/s] (n,): the backward difference (q - q_prev) / T through a first-order low-pass.
-
-    v = alpha v_prev + (1 - alpha) (q - q_prev) / T, with alpha from velocity_filter_coefficient (exact
-    discretisation of the low-pass for a difference held over the period). Pure: arrays in, array out.
-    """
-    return alpha * v_prev + ((1.0 - alpha) / period_s) * (q - q_prev)
-
-
-class VelocityEstimator:
-    """filtered_velocity with its state: decoded angles [rad] (n,) in, every period T [s], velocity [rad/s] out.
-
-    cutoff_hz: the low-pass cut-off (DEFAULT_VELOCITY_CUTOFF_HZ = 200 Hz: at 1 kHz it lags ~0.8 ms).
-    """
-
-    def __init__(self, q0: np.ndarray, period_s: float, cutoff_hz: float = DEFAULT_VELOCITY_CUTOFF_HZ):
-        self.period_s = float(period_s)
-        self.cutoff_hz = float(cutoff_hz)
-        self.alpha = velocity_filter_coefficient(self.cutoff_hz, self.period_s)
-        self.reset(q0)
-
-    def reset(self, q: np.ndarray) -> None:
-        """Start from angles q [rad] at rest."""
-        self.q_prev = np.array(q, dtype=float)
-        self.v = np.zeros_like(self.q_prev)
-
-    def update(self, q: np.ndarray) -> np.ndarray:
-        """Velocity [rad/s] (n,) after the angles q [rad] of the next sample: a fresh array each call (the
-        estimator never writes into it), which the caller may keep."""
-        self.v = filtered_velocity(self.v, q, self.q_prev, self.period_s, self.alpha)
-        self.q_prev = np.array(q, dtype=float)
-        return self.v

@@ -1,15 +1,16 @@
-"""The link's configuration (config/link.toml): each side's address and its peer's, the key file, the loss
-policy. Validated once at load; addresses are resolved and the key file's mode checked then, not later."""
+"""The link's configuration (config/link.toml): each side's address and its peer's, the key file. Validated once
+at load; addresses are resolved and the key file's mode checked then, not later. The graded reaction to loss is
+each side's own (the `[link_loss]` section of config/master.toml and config/slave.toml): it is a side's behaviour,
+which its core runs."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from teleop.errors import ConfigError
 from teleop.link.address import parse_address
 from teleop.link.auth import Tagger, load_key
-from teleop.link.freshness import LossPolicy
 from teleop.schema import build, spec
 
 
@@ -24,7 +25,6 @@ class LinkConfig:
     master: LinkSideAddresses = spec(doc="the master's addresses")
     slave: LinkSideAddresses = spec(doc="the slave's addresses")
     key_file: str | None = spec(None, doc="pre-shared key (mode 0600 or stricter): HMAC-SHA256 tags; none: CRC-32")
-    loss: LossPolicy = field(default_factory=LossPolicy)
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,6 @@ class ResolvedSide:
     bind: tuple[str, int]
     peer: tuple[str, int]
     tagger: Tagger
-    loss: LossPolicy
 
 
 def build_link_config(table: dict, path: Path | str) -> LinkConfig:
@@ -58,7 +57,7 @@ def resolve_side(cfg: LinkConfig, side: str, path: Path | str = ".") -> Resolved
     addresses = getattr(cfg, side)
     key = load_key(_relative(cfg.key_file, Path(path))) if cfg.key_file is not None else None
     return ResolvedSide(parse_address(addresses.bind, f"{side}.bind", allow_port_zero=True),
-                        parse_address(addresses.peer, f"{side}.peer"), Tagger(key), cfg.loss)
+                        parse_address(addresses.peer, f"{side}.peer"), Tagger(key))
 
 
 def _relative(key_file: str, config_path: Path) -> Path:

@@ -32,6 +32,15 @@ from typing import NamedTuple
 
 import numpy as np
 
+from teleop.controllers.messages import (  # noqa: F401  (the status bits are part of this wire format)
+    STATUS_CLIPPED,
+    STATUS_ENGAGED,
+    STATUS_FAULT,
+    STATUS_IK_CONVERGED,
+    CommandMessage,
+    FeedbackMessage,
+)
+
 MAGIC = b"TL"
 VERSION = 2
 TYPE_COMMAND = 1
@@ -52,35 +61,9 @@ SIZES = {TYPE_COMMAND: COMMAND_SIZE, TYPE_FEEDBACK: FEEDBACK_SIZE}
 ECHO_AGE_MAX_NS = 2**32 - 1
 QUAT_NORM_TOLERANCE = 1e-6  # |q|^2 of a sent orientation is 1 within this, else the packet is malformed
 
-# the feedback's status bits
-STATUS_ENGAGED = 0x1
-STATUS_IK_CONVERGED = 0x2
-STATUS_CLIPPED = 0x4
-
-
-class Command(NamedTuple):
-    """A decoded command: SlaveCommand's fields (what SlavePipeline.step reads), plus the master's twist.
-    (A named tuple, not a frozen dataclass: it is made every cycle, and its construction costs a tenth.)"""
-
-    p_master_m: np.ndarray  # (3,) handle position, master base frame
-    quat_master: np.ndarray  # (4,) handle orientation [w, x, y, z]
-    psi_rad: float | None  # elbow swivel command, or None: the slave keeps its own
-    engage: bool
-    twist_master: np.ndarray  # (6,) [v m/s, w rad/s], master base frame
-    quat_head: np.ndarray | None  # (4,) the operator's head orientation [w, x, y, z], master base; None: not tracked
-    energy_in_j: np.ndarray  # (6,) the master's cumulative input energy per axis [J] (passivity observer)
-
-
-class Feedback(NamedTuple):
-    """A decoded feedback payload."""
-
-    wrench_n: np.ndarray  # (6,) h_r [N, N m], master base frame
-    p_tool_m: np.ndarray  # (3,) measured tool position, slave base frame
-    quat_tool: np.ndarray  # (4,)
-    p_compliant_m: np.ndarray  # (3,) compliant tool position, slave base frame
-    quat_compliant: np.ndarray  # (4,)
-    status: int  # STATUS_* bits
-    energy_in_j: np.ndarray  # (6,) the slave's cumulative input energy per axis [J] (passivity observer)
+# the payloads are the cores' messages, defined once in teleop/controllers/messages.py
+Command = CommandMessage
+Feedback = FeedbackMessage
 
 
 class Header(NamedTuple):

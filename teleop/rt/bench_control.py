@@ -21,11 +21,13 @@ from teleop.controllers.master_params import MasterConfig
 from teleop.controllers.master_pipeline import MasterPipeline
 from teleop.controllers.models import master_model, slave_model
 from teleop.controllers.slave_params import SlaveConfig
-from teleop.controllers.slave_pipeline import SlaveCommand, SlavePipeline
+from teleop.controllers.messages import CommandMessage
+from teleop.controllers.slave_pipeline import SlavePipeline
 from teleop.controllers.wrench import world_wrench_to_sensor
 from teleop.rt.realtime import RealtimeReport, apply_realtime, restore_normal_scheduling
 
 BUDGET_P50_US = 100.0
+ZERO6 = np.zeros(6)
 BUDGET_P99_US = 250.0
 
 
@@ -145,7 +147,7 @@ def bench_slave(cfg: SlaveConfig, steps: int, master_poses) -> tuple[StepTimes, 
     model = slave_model(cfg)
     pipe = SlavePipeline(cfg, model)
     dt = pipe.dt
-    commands = [SlaveCommand(p_master_m=p, quat_master=qm, psi_rad=None, engage=True) for p, qm in master_poses]
+    commands = [CommandMessage(p, qm, None, True, ZERO6, None, ZERO6) for p, qm in master_poses]
     wrenches = [contact_wrench(k, dt) for k in range(WARMUP_STEPS + steps)]
     state = {"q": pipe.q_d.copy(), "dq": np.zeros(model.n)}
 

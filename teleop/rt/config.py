@@ -110,7 +110,7 @@ def _check_home_pose(cfg: SlaveConfig, model, path: Path) -> list[str]:
 
 
 def load_link_config(path: Path | str):
-    """Validated link config (addresses, key file, loss policy) from `path`."""
+    """Validated link config (addresses, key file) from `path`."""
     from teleop.link.config import build_link_config
 
     return build_link_config(read_toml(Path(path)), path)

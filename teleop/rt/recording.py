@@ -84,7 +84,7 @@ class _Channel(NamedTuple):
 CHANNELS: tuple[_Channel, ...] = (
     _Channel("/run/state", "teleop.RunState", {
         "timestamp": _TIME, "cycle": _CYCLE, "t_s": _Leaf("t_s"), "phase": _Leaf("phase"),
-        "engaged": _Leaf("engaged")}),
+        "engaged": _Leaf("engaged"), "master_state": _Leaf("master_state"), "slave_state": _Leaf("slave_state")}),
     _Channel("/master/joint_state", "teleop.MasterJointState", {
         "timestamp": _TIME, "q_rad": _Row("master_q_rad"), "q_ref_rad": _Row("master_q_ref_rad"),
         "current_a": _Row("master_current_a")}),

@@ -39,6 +39,8 @@ FIELDS: tuple[Field, ...] = (
     Field("t_s", 1, np.float64, "cycle time on the virtual clock [s]"),
     Field("phase", 1, np.int8, "0 free space, 1 contact (set by the runner)"),
     Field("engaged", 1, np.bool_, "the clutch couples the slave to the master"),
+    Field("master_state", 1, np.int8, "the master core's node state (teleop.controllers.node_state.NodeState)"),
+    Field("slave_state", 1, np.int8, "the slave core's node state"),
     # master, master base frame
     Field("master_q_rad", MASTER_JOINTS, np.float64, "measured joint positions [rad]"),
     Field("master_q_ref_rad", MASTER_JOINTS, np.float64, "joint references of the partitioned IK [rad]"),

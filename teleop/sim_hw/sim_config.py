@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
-from teleop.link.freshness import LossPolicy
+from teleop.controllers.link_loss import LossPolicy
 from teleop.schema import spec
 from teleop.sim_hw.environment_cone import ConeParams
 from teleop.sim_hw.environment_screw import ScrewParams
@@ -16,32 +16,37 @@ from teleop.sim_hw.robot_plant import PlantParams
 
 @dataclass(frozen=True, kw_only=True)
 class SimLinkParams:
-    """The in-memory link between the two sides, and the graded reaction to its loss (DESIGN.md section 7)."""
+    """The in-memory link between the two sides, and overrides of the graded reaction to its loss (DESIGN.md
+    section 7), which is each side's own (its config's [link_loss]): a key left out keeps the side's value."""
 
     delay_cycles: int = spec(1, ge=1, le=1000, doc="one-way delay, each direction [control cycles]")
     loss_probability: float = spec(0.0, ge=0, lt=1, doc="independent loss of each packet")
-    damping_after_ms: float = spec(10.0, gt=0, doc="newest command held this long, then the slave adds damping")
-    hold_ms: float = spec(20.0, gt=0, doc="newest command used this long, then the safe stop: the slave holds (link lost)")
-    fade_ms: float = spec(50.0, gt=0, doc="the master fades the displayed force to zero over this, from damping_after_ms")
-    damping_n_m_s_per_rad: float = spec(5.0, ge=0, doc="joint damping the slave adds from damping_after_ms")
+    damping_after_ms: float | None = spec(
+        None, gt=0, doc="both sides' link_loss.damping_after_ms (default: each side's config)")
+    hold_ms: float | None = spec(None, gt=0, doc="both sides' link_loss.stop_after_ms (default: each side's config)")
+    fade_ms: float | None = spec(None, gt=0, doc="both sides' link_loss.fade_ms (default: each side's config)")
+    damping_n_m_s_per_rad: float | None = spec(
+        None, ge=0, doc="both sides' link_loss.damping_n_m_s_per_rad (default: each side's config)")
 
-    def __post_init__(self):
-        if self.damping_after_ms > self.hold_ms:
-            raise ValueError(f"link.damping_after_ms = {self.damping_after_ms}: allowed <= link.hold_ms ({self.hold_ms})")
-
-    def policy(self) -> LossPolicy:
-        """The graded reaction these settings describe (the nodes read theirs from config/link.toml)."""
-        return LossPolicy(damping_after_ms=self.damping_after_ms, stop_after_ms=self.hold_ms, fade_ms=self.fade_ms,
-                          damping_n_m_s_per_rad=self.damping_n_m_s_per_rad)
+    def policy(self, side: LossPolicy) -> LossPolicy:
+        """A side's policy `side` with these overrides (ValueError when they make it inconsistent)."""
+        changes = {name: value for name, value in (("damping_after_ms", self.damping_after_ms),
+                                                    ("stop_after_ms", self.hold_ms), ("fade_ms", self.fade_ms),
+                                                    ("damping_n_m_s_per_rad", self.damping_n_m_s_per_rad))
+                   if value is not None}
+        try:
+            return replace(side, **changes)
+        except ValueError as exc:
+            raise ValueError(f"link (with the side's link_loss): {exc}") from None
 
 
 @dataclass(frozen=True, kw_only=True)
 class SimConfig:
     substeps: int = spec(10, ge=1, le=100, doc="plant sub-steps per control cycle")
     seed: int = spec(0, ge=0, doc="seed of every random source (noise, loss)")
-    velocity_cutoff_hz: float = spec(
-        200.0, gt=0, doc="slave's joint velocity estimate: filtered encoder difference (the master's: its "
-        "joint_control.velocity_cutoff_hz)")
+    velocity_cutoff_hz: float | None = spec(
+        None, gt=0, doc="the slave's joint velocity estimate (default: its stiffness_control.velocity_cutoff_hz; "
+        "the master's: its joint_control.velocity_cutoff_hz)")
     plant: PlantParams = field(default_factory=PlantParams)
     link: SimLinkParams = field(default_factory=SimLinkParams)
     operator: ArmImpedance = field(default_factory=ArmImpedance)
@@ -51,3 +56,4 @@ class SimConfig:
     sponge: SpongeParams = field(default_factory=SpongeParams)
     cone: ConeParams = field(default_factory=ConeParams)
     screw: ScrewParams = field(default_factory=ScrewParams)
+

@@ -10,7 +10,7 @@ JSON: `stable` (the loop is stable in free space, so the stable range [0, k_env_
 `displayed_stiffness_limit_n_per_m` (K_k K_s / (K_k + K_s): what an infinitely stiff wall is displayed as),
 `rows` (one per --k-env: k_env, k_displayed, k_displayed_analytic [N/m], spectral_radius, stable),
 `displayed_stiffness` (one per --k-env: k_e, analysis_n_per_m, simulation_n_per_m: the same stiffness measured
-by pressing the simulated slave into a wall, teleop/sim_hw/wall_press.py; null with --no-simulation, for a
+by pressing the simulated slave into a wall, teleop/rt/wall_press.py; null with --no-simulation, for a
 rotational axis, or where the analysis finds the loop unstable), `gains`, `scenario`, `plot`.
 Axes x, y, z are translational; rx, ry, rz the rotational analogue (the rotational gains, the arm's inertia
 about the axis; stiffnesses in N m/rad, the human flags' defaults those of a wrist).
@@ -212,7 +212,7 @@ def _simulate(args, master, slave, sim, scenario, rows) -> dict[float, float]:
     """k_e -> the displayed stiffness measured by a wall press in the simulation, for each stable row."""
     import os
 
-    from teleop.sim_hw.wall_press import measure_displayed_stiffnesses
+    from teleop.rt.wall_press import measure_displayed_stiffnesses
 
     stable = [r for r in rows if r.stable and r.k_env_n_per_m > 0]
     if not stable:

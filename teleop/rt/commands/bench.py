@@ -148,7 +148,7 @@ def run_sim(args) -> int:
     from teleop.errors import ConfigError
     from teleop.rt.config import read_toml
     from teleop.schema import build
-    from teleop.sim_hw.lockstep import LockstepSimulation, cycles_for
+    from teleop.rt.lockstep import LockstepSimulation, cycles_for
     from teleop.sim_hw.scenarios import SCENARIOS
     from teleop.sim_hw.sim_config import SimConfig
 
@@ -158,7 +158,7 @@ def run_sim(args) -> int:
     sim = build(SimConfig, read_toml(args.sim), str(args.sim))
     result = {"seconds_per_scenario": args.seconds, "substeps": sim.substeps, "repeat": args.repeat, "scenarios": {}}
     from teleop.rt.bench_control import platform_jitter
-    from teleop.sim_hw.lockstep_parallel import run_parallel
+    from teleop.rt.lockstep_parallel import run_parallel
 
     for name, scenario in sorted(SCENARIOS.items()):
         entry = {}

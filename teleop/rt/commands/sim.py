@@ -2,7 +2,9 @@
 
 Writes into DIR (default runs/<scenario>-<time>/): recording.mcap (every cycle, Foxglove-readable), PNG plots
 in the style of the paper's Figs. 11-14, report.json; prints a short summary or, with --json, one JSON object.
-Exit code 1 when a side faulted (the run ends there; `faults` lists it: side, time, message), else 0.
+Exit code 1 when a side faulted, else 0. A core's fault (its UnsafeCommand, a device fault) moves that side to
+its safe state and the run goes on, as a node stays in FAULT; a simulated device that cannot go on (a plant that
+became non-finite) ends the run there (`failed`). `faults` lists both: side, time, message.
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ def run(args) -> int:
     from teleop.rt.config import load_master_config, load_slave_config, read_toml
     from teleop.rt.overrides import apply_overrides
     from teleop.schema import build
-    from teleop.sim_hw.lockstep import LockstepSimulation, cycles_for
+    from teleop.rt.lockstep import LockstepSimulation, cycles_for
     from teleop.sim_hw.metrics import summarize
     from teleop.sim_hw.scenarios import SCENARIOS
     from teleop.sim_hw.sim_config import SimConfig
@@ -109,7 +111,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     try:
         if processes == 2:
-            from teleop.sim_hw.lockstep_parallel import run_parallel
+            from teleop.rt.lockstep_parallel import run_parallel
 
             record = run_parallel(simulation, n, progress)
         else:
@@ -133,9 +135,9 @@ def run(args) -> int:
         report.update(summarize(record, simulation.R_slave_master, simulation.period_s,
                                 simulation.link_ms.lost + simulation.link_sm.lost))
         report.update(summarize_walls(record, simulation.master.lo, simulation.master.hi, simulation.period_s))
-    # the fault that ended the run, as a list (a node's fault log reads the same)
-    report["faults"] = [] if failed is None else [{"side": failed.side, "t_s": round(failed.t_s, 6),
-                                                   "message": failed.reason}]
+    # every core's fault, and the abort that ended the run, as a list (a node's fault log reads the same)
+    report["faults"] = simulation.faults() + ([] if failed is None else [
+        {"side": failed.side, "t_s": round(failed.t_s, 6), "message": failed.reason, "ended_run": True}])
     report["out"] = str(out)
     report["warnings"] = warnings
     files = []
@@ -156,6 +158,11 @@ def run(args) -> int:
         _print_summary(report, sys.stdout)
     if failed is not None:  # the one line, after the report is safe on disk
         print(f"teleop sim: error: {failed}; the run up to it is in {out}/", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    if report["faults"]:
+        first = report["faults"][0]
+        print(f"teleop sim: error: {first['side']} faulted at t = {first['t_s']:.3f} s and held its safe state: "
+              f"{first['message']}; the run is in {out}/", file=sys.stderr)
         return EXIT_RUN_FAILED
     return 0
 
@@ -194,6 +201,6 @@ def _print_summary(r: dict, stream) -> None:
           f"({len(r['walls'])} wall contacts), off its reference by at most {r['handle_tracking_max_mm']:.2f} mm",
           file=stream)
     for fault in r["faults"]:
-        print(f"  FAULT ({fault['side']}, t = {fault['t_s']:.3f} s, the run ended there): {fault['message']}",
-              file=stream)
+        what = "the run ended there" if fault.get("ended_run") else "safe state held from then on"
+        print(f"  FAULT ({fault['side']}, t = {fault['t_s']:.3f} s, {what}): {fault['message']}", file=stream)
     print(f"  wrote {r['out']}/ (report.json, {len(r['files'])} files)", file=stream)

@@ -9,8 +9,9 @@ Each cycle the receiver reports whether a new valid packet arrived. By the age o
             the pose) with the damping kept; the master displays no force. A packet that comes back is used
             again, and the slave re-engages only through the clutch, which re-anchors at the master's pose
             of that moment: no jump (teleop/controllers/engagement.py).
-`LossPolicy` is the configured form (milliseconds), shared by the nodes and the simulation. Pure: no clock;
-the caller's cycle is the time base.
+`LossPolicy` is the configured form (milliseconds): each side's `[link_loss]` (MasterConfig.link_loss,
+SlaveConfig.link_loss), which its core runs in the node and in the simulation alike. Pure: no clock; the caller's
+cycle is the time base.
 """
 
 from __future__ import annotations

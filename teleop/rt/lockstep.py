@@ -1,12 +1,12 @@
-"""The whole telemanipulation system in one process on a virtual clock: both pipelines, both plants, the
+"""The whole telemanipulation system in one process on a virtual clock: both sides' cores, both plants, the
 operator, the environment, both JR3s and the link, stepped in lockstep, bit-for-bit repeatable for a seed.
 
 One control cycle k (t = k T), as the two nodes run it (DESIGN.md section 3):
-  master: encoders -> q, q' (filtered difference); JR3 -> the hand's wrench; newest feedback from the link;
-          MasterPipeline.step -> currents; the reference pose goes to the link
-  slave:  encoders -> q, q'; JR3 -> the tool's wrench on the environment; newest command from the link (held,
-          damped from damping_after_ms, dropped after hold_ms: the clutch holds the pose); SlavePipeline.step ->
-          currents; the measured wrench, tool and compliant poses go to the link
+  master: encoders -> q; JR3 -> the hand's wrench; newest feedback from the link; MasterCore.step (velocity
+          estimate, loss policy, state machine, MasterPipeline) -> torques -> currents; its command to the link
+  slave:  encoders -> q; JR3 -> the tool's wrench on the environment; newest command from the link; SlaveCore.step
+          (the loss policy holds, damps and drops the command; SlavePipeline) -> torques -> currents; its
+          feedback (measured wrench, tool and compliant poses, status) to the link
   link:   each direction carries the encoded packets of teleop/link/packets.py, and each side checks what it
           receives with the LinkSession a node runs (tag, sequence, statistics)
   plants: `substeps` sub-steps each with the currents held; the operator's wrench on the handle is evaluated
@@ -26,16 +26,16 @@ import numpy as np
 import pinocchio as pin
 
 from teleop.controllers import quaternion as quat
+from teleop.controllers.master_core import MasterCore
 from teleop.controllers.master_params import MasterConfig
-from teleop.controllers.master_pipeline import MasterPipeline
 from teleop.controllers.models import master_model, slave_model
+from teleop.controllers.side_io import CoreRequests, SideSensing
+from teleop.controllers.slave_core import SlaveCore
 from teleop.controllers.slave_params import SlaveConfig
-from teleop.controllers.slave_pipeline import SlaveCommand, SlavePipeline
+from teleop.controllers.vector_ops import clip
 from teleop.controllers.wrench import world_wrench_to_sensor
-from teleop.drivers.encoder_codec import VelocityEstimator
 from teleop.errors import ConfigError, RunAborted, TeleopError
-from teleop.link.freshness import LOST
-from teleop.link.packets import STATUS_CLIPPED, STATUS_ENGAGED, STATUS_IK_CONVERGED, TYPE_COMMAND, TYPE_FEEDBACK
+from teleop.link.packets import TYPE_COMMAND, TYPE_FEEDBACK
 from teleop.link.session import LinkSession
 from teleop.sim_hw.cycle_record import PHASE_CONTACT, PHASE_FREE_SPACE, CycleRecord
 from teleop.sim_hw.environment_base import Environment, FreeSpace
@@ -55,13 +55,23 @@ ZERO6.setflags(write=False)
 # the environment is evaluated in a step when the tool is within |v| T + this of an object (see
 # Environment.prepare_step): covering a further 5 mm within 1 ms would take 1e4 m/s^2, far beyond the slave's drives
 CONTACT_ARMING_DISTANCE_M = 0.005
-# the float columns each side records per cycle, in the order _record_master / _record_slave concatenate them
+# the float columns each side records per cycle, in the order _record_master / _record_slave concatenate them,
+# and the core's telemetry they come from (the slave's true wrench and screw turns are the runner's)
 MASTER_PACKED = ("master_q_rad", "master_q_ref_rad", "master_current_a", "master_p_handle_m", "master_quat_handle",
                  "master_p_ref_m", "master_quat_ref", "master_wrench_operator", "master_wrench_displayed", "t_s")
 SLAVE_PACKED = ("slave_q_rad", "slave_q_d_rad", "slave_current_a", "slave_p_tool_m", "slave_quat_tool",
                 "slave_p_desired_m", "slave_quat_desired", "slave_p_compliant_m", "slave_quat_compliant",
                 "slave_wrench_measured", "slave_wrench_true", "slave_psi_rad", "slave_psi_desired_rad",
                 "env_screw_turns")
+MASTER_FROM_CORE = ("/master/joint_state:q_rad", "/master/reference:q_ref_rad", "/master/joint_state:current_a",
+                    "/master/handle:p_m", "/master/handle:quat", "/master/reference:p_ref_m",
+                    "/master/reference:quat_ref", "/master/wrench:force_n", "/master/wrench:torque_nm",
+                    "/master/displayed:wrench_n")
+SLAVE_FROM_CORE = ("/slave/joint_state:q_rad", "/slave/reference:q_d_rad", "/slave/joint_state:current_a",
+                   "/slave/tool:p_m", "/slave/tool:quat", "/slave/desired:p_m", "/slave/desired:quat",
+                   "/slave/compliant:p_m", "/slave/compliant:quat", "/slave/wrench:force_n", "/slave/wrench:torque_nm",
+                   "/slave/tool:psi_rad", "/slave/desired:psi_rad")
+_NO_REQUESTS = CoreRequests()  # the slave's wrapper asks nothing in a normal cycle
 
 
 @dataclass(frozen=True)
@@ -118,7 +128,12 @@ def operator_waypoints(scenario: Scenario, start: StartPoses, R_slave_master: np
 
 
 class LockstepSimulation:
-    """Both sides and their hardware stand-ins; `run(n_cycles)` fills and returns a CycleRecord."""
+    """Both sides' cores and their hardware stand-ins; `run(n_cycles)` fills and returns a CycleRecord.
+
+    Nothing of a side's behaviour is here: each half reads its hardware into a SideSensing, hands it with the
+    newest valid packet's payload to its core (MasterCore, SlaveCore) and writes the core's torques to the plant
+    and its message to the link. A core's state changes (faults above all) are collected in `events` as
+    (cycle, side, line); the run goes on in the state the core chose, as a node does."""
 
     def __init__(self, master_cfg: MasterConfig, slave_cfg: SlaveConfig, sim: SimConfig, scenario: Scenario):
         if master_cfg.loop.period_ns != slave_cfg.loop.period_ns:
@@ -126,12 +141,20 @@ class LockstepSimulation:
                               f"{slave_cfg.loop.period_ns} differ; the lockstep simulation runs both on one clock")
         self.scenario = scenario
         self.sim = sim
-        self.period_s = master_cfg.loop.period_ns * 1e-9
+        self.period_ns = master_cfg.loop.period_ns
+        self.period_s = self.period_ns * 1e-9
         self.dt_sub = self.period_s / sim.substeps
         rng = np.random.default_rng(sim.seed)
 
-        self.master = MasterPipeline(master_cfg, master_model(master_cfg))
-        self.slave = SlavePipeline(slave_cfg, slave_model(slave_cfg))
+        link = sim.link
+        try:  # the simulation's [link] overrides each side's loss policy for an experiment
+            loss_master, loss_slave = link.policy(master_cfg.link_loss), link.policy(slave_cfg.link_loss)
+        except ValueError as exc:
+            raise ConfigError(f"sim {exc}") from None
+        self.master_core = MasterCore(master_cfg, master_model(master_cfg), loss_master)
+        self.slave_core = SlaveCore(slave_cfg, slave_model(slave_cfg), loss_slave, sim.velocity_cutoff_hz)
+        self.master = self.master_core.pipeline
+        self.slave = self.slave_core.pipeline
         q_m0 = self.master.q_ref.copy()
         q_s0 = self.slave.home_q()
         self.master.reset(q_m0)
@@ -143,9 +166,9 @@ class LockstepSimulation:
         # the drives start carrying gravity, as they do after the nodes' start-up
         for plant, pipe, q0 in ((self.master_plant, self.master, q_m0), (self.slave_plant, self.slave, q_s0)):
             plant.reset(q0, None, pipe.tau / pipe.model.limits.torque_per_amp_nm)
-        self.vel_master = VelocityEstimator(self.master_plant.q_measured, self.period_s,
-                                            master_cfg.joint_control.velocity_cutoff_hz)
-        self.vel_slave = VelocityEstimator(self.slave_plant.q_measured, self.period_s, sim.velocity_cutoff_hz)
+        # each core starts at the pose its encoders read (INIT -> CONFIGURED), then runs once powered
+        self.master_core.configure(SideSensing(0, self.master_plant.q_measured, ZERO6, True))
+        self.slave_core.configure(SideSensing(0, self.slave_plant.q_measured, ZERO6, True))
 
         p_h0, q_rot0 = self.master.kinematics.split(q_m0)
         p_t0, quat_t0, _ = self.slave.kinematics.forward(q_s0)
@@ -159,16 +182,12 @@ class LockstepSimulation:
         seeds = rng.integers(0, 2**31, size=4)
         self.jr3_master = Jr3Model(replace(sim.jr3_master, seed=int(seeds[0])))
         self.jr3_slave = Jr3Model(replace(sim.jr3_slave, seed=int(seeds[1])))
-        link = sim.link
         self.link_ms = MemoryLink(link.delay_cycles, link.loss_probability, np.random.default_rng(seeds[2]))
         self.link_sm = MemoryLink(link.delay_cycles, link.loss_probability, np.random.default_rng(seeds[3]))
         # both links carry the encoded packets; each side runs the link session a node runs
         self.session_master = LinkSession(TYPE_COMMAND, TYPE_FEEDBACK)
         self.session_slave = LinkSession(TYPE_FEEDBACK, TYPE_COMMAND)
-        self.period_ns = master_cfg.loop.period_ns
-        self.loss_policy = link.policy()
-        self.fresh_master = self.loss_policy.freshness(self.period_ns)  # feedback at the master
-        self.fresh_slave = self.loss_policy.freshness(self.period_ns)  # commands at the slave
+        self.events: list[tuple[int, str, str]] = []  # (cycle, side, the core's line)
 
         self._sensor_in_handle = self._fixed_offset(self.master.model, "handle", "sensor", q_m0)
         self._sensor_in_tool = self._fixed_offset(self.slave.model, "tool", "sensor", q_s0)
@@ -181,9 +200,14 @@ class LockstepSimulation:
         self._hand_support = np.concatenate((-arm.mass_kg * gravity, np.zeros(3)))
         self._v_handle_prev = (0.0, 0.0, 0.0)
         self._w_handle_prev = (0.0, 0.0, 0.0)
-        self._last_command: SlaveCommand | None = None
-        self._last_feedback = ZERO6
         self._true_tool_wrench = ZERO6
+        # each side's record columns, as views of its core's telemetry record (float64, so the figures are the
+        # core's values exactly)
+        mc, sc = self.master_core, self.slave_core
+        self._master_columns = [mc.floats(name) for name in MASTER_FROM_CORE]
+        self._slave_columns = [sc.floats(name) for name in SLAVE_FROM_CORE]
+        self._master_link = (mc.record["/master/link_loss:age_cycles"],)
+        self._slave_link = (sc.record["/slave/link_loss:age_cycles"],)
 
     @staticmethod
     def _fixed_offset(model, frame_role: str, sensor_role: str, q) -> tuple[np.ndarray, np.ndarray]:
@@ -244,86 +268,84 @@ class LockstepSimulation:
         """Cycle k of the master node and its hardware. It depends on the slave only through the link, whose
         delay is at least one cycle, so the two halves of a cycle may run in either order, or at once."""
         t = k * self.period_s
-        engaged = self.scenario.engaged(t)
-        q_m = self.master_plant.q_measured
-        dq_m = self.vel_master.update(q_m)
-        w_hand_sensor = self.jr3_master.read().wrench
         t_ns = k * self.period_ns
+        engaged = self.scenario.engaged(t)
+        sensing = SideSensing(t_ns, self.master_plant.q_measured, self.jr3_master.read().wrench, True)
         session = self.session_master
         data = self.link_sm.receive(k)
         feedback = session.receive(data, t_ns) if data is not None else None
         session.end_cycle()
-        fresh = self.fresh_master
-        fresh.update(feedback is not None)
-        if feedback is not None:
-            self._last_feedback = feedback.payload.wrench_n
-        gain = fresh.gain if engaged else 0.0
-        out_m = self.master.step(q_m, dq_m, w_hand_sensor, self._last_feedback, gain)
-        self.link_ms.send(k, bytes(session.encode_command(t_ns, fresh.code, out_m.p_ref_m, out_m.quat_ref,
-                                                          out_m.v_ref_m_s, out_m.omega_ref_rad_s, None, engaged)))
+        out = self.master_core.step(sensing, None if feedback is None else feedback.payload,
+                                    CoreRequests(engage=engaged))
+        m = out.message
+        twist = m.twist_master
+        self.link_ms.send(k, bytes(session.encode_command(t_ns, out.link_code, m.p_master_m, m.quat_master, twist[:3],
+                                                          twist[3:], m.psi_rad, m.engage, m.quat_head,
+                                                          m.energy_in_j)))
         self._t_sub = t
-        self.master_plant.step(out_m.current_a, self.sim.substeps, self.dt_sub, external=self._hand,
-                               hold_external=True)
+        self.master_plant.step(self._currents(out, self.master.model.limits), self.sim.substeps, self.dt_sub,
+                               external=self._hand, hold_external=True)
+        if out.event:
+            self.events.append((k, "master", out.event))
         if record is not None:
-            self._record_master(record, row, t, engaged, q_m, out_m, feedback, gain)
+            self._record_master(record, row, t, engaged, feedback is None)
 
     def slave_half(self, k: int, record: CycleRecord | None = None, row: int = 0) -> None:
         """Cycle k of the slave node and its hardware (see master_half)."""
-        q_s = self.slave_plant.q_measured
-        dq_s = self.vel_slave.update(q_s)
-        w_tool_sensor = self.jr3_slave.read().wrench
         t_ns = k * self.period_ns
+        sensing = SideSensing(t_ns, self.slave_plant.q_measured, self.jr3_slave.read().wrench, True)
         session = self.session_slave
         data = self.link_ms.receive(k)
         command = session.receive(data, t_ns) if data is not None else None
         session.end_cycle()
-        fresh = self.fresh_slave
-        fresh.update(command is not None)
-        if command is not None:
-            self._last_command = command.payload
-        use = self._last_command if fresh.state != LOST else None
-        damping = self.loss_policy.damping_n_m_s_per_rad * fresh.damping_gain
-        out_s = self.slave.step(q_s, dq_s, w_tool_sensor, use, damping)
-        status = ((STATUS_ENGAGED if self.slave.clutch.engaged else 0)
-                  | (STATUS_IK_CONVERGED if out_s.ik_converged else 0) | (STATUS_CLIPPED if out_s.clipped else 0))
-        self.link_sm.send(k, bytes(session.encode_feedback(t_ns, fresh.code, out_s.wrench_feedback, out_s.p_tool_m,
-                                                           out_s.quat_tool, out_s.p_compliant_m, out_s.quat_compliant,
-                                                           status)))
+        out = self.slave_core.step(sensing, None if command is None else command.payload, _NO_REQUESTS)
+        m = out.message
+        self.link_sm.send(k, bytes(session.encode_feedback(t_ns, out.link_code, m.wrench_n, m.p_tool_m, m.quat_tool,
+                                                           m.p_compliant_m, m.quat_compliant, out.status,
+                                                           m.energy_in_j)))
+        current = self._currents(out, self.slave.model.limits)
         plant = self.slave_plant
         p_tool, _, v_tool, _ = plant.frame_motion()
         reach = math.sqrt(float(v_tool.dot(v_tool))) * self.period_s + CONTACT_ARMING_DISTANCE_M
         env = self.environment
         if env.prepare_step(p_tool, reach):  # the environment on the tool every sub-step, logged for the JR3
-            plant.step(out_s.current_a, self.sim.substeps, self.dt_sub, external=env, log_external=True)
+            plant.step(current, self.sim.substeps, self.dt_sub, external=env, log_external=True)
             self._feed_slave_jr3()
         else:  # nothing within reach this step: no wrench, the sensor reads its noise
-            plant.step(out_s.current_a, self.sim.substeps, self.dt_sub)
+            plant.step(current, self.sim.substeps, self.dt_sub)
             self.jr3_slave.step(ZERO6, self.period_s)
             self._true_tool_wrench = ZERO6
+        if out.event:
+            self.events.append((k, "slave", out.event))
         if record is not None:
-            self._record_slave(record, row, q_s, out_s, command)
+            self._record_slave(record, row, command is None)
 
-    def _record_master(self, rec, k, t, engaged, q_m, out_m, feedback, gain):
-        # the pose the encoders gave at the start of this cycle
-        p_h, q_rot = self.master.kinematics.split(q_m)
-        np.concatenate((q_m, out_m.q_ref_rad, out_m.current_a, p_h, self.master.kinematics.handle_quaternion(q_rot),
-                        out_m.p_ref_m, out_m.quat_ref, out_m.wrench_operator, self._last_feedback * gain, (t,)),
-                       out=self._packed_row(rec, "master", MASTER_PACKED, k))
+    @staticmethod
+    def _currents(out, limits) -> np.ndarray:
+        """The motor currents [A] of the core's torques, as the HAL computes them (i = tau / (N eta kt), clipped
+        to each joint's limit); none with the amplifiers off."""
+        if not out.power:
+            return np.zeros_like(out.tau_nm)
+        return clip(out.tau_nm * limits.amp_per_torque_nm, -limits.current_a, limits.current_a)
+
+    def _record_master(self, rec, k, t, engaged, lost):
+        np.concatenate((*self._master_columns, (t,)), out=self._packed_row(rec, "master", MASTER_PACKED, k))
         rec.engaged[k] = engaged
-        rec.link_feedback_age_cycles[k] = self.fresh_master.age_cycles
-        rec.link_lost_feedback[k] = feedback is None
+        rec.link_feedback_age_cycles[k] = self._master_link[0]
+        rec.link_lost_feedback[k] = lost
+        rec.master_state[k] = self.master_core.state
 
-    def _record_slave(self, rec, k, q_s, out_s, command):
+    def _record_slave(self, rec, k, lost):
         contact = self.environment.in_contact
         turns = self.environment.turns if isinstance(self.environment, Screw) else 0.0
-        np.concatenate((q_s, out_s.q_d_rad, out_s.current_a, out_s.p_tool_m, out_s.quat_tool, out_s.p_desired_m,
-                        out_s.quat_desired, out_s.p_compliant_m, out_s.quat_compliant, out_s.wrench_tool_world,
-                        self._true_tool_wrench, (out_s.psi_rad, out_s.psi_desired_rad, turns)),
+        c = self._slave_columns
+        np.concatenate((*c[:11], self._true_tool_wrench, *c[11:], (turns,)),
                        out=self._packed_row(rec, "slave", SLAVE_PACKED, k))
-        rec.link_command_age_cycles[k] = self.fresh_slave.age_cycles
-        rec.link_lost_command[k] = command is None
+        rec.link_command_age_cycles[k] = self._slave_link[0]
+        rec.link_lost_command[k] = lost
         rec.env_in_contact[k] = contact
         rec.phase[k] = PHASE_CONTACT if contact else PHASE_FREE_SPACE
+        rec.slave_state[k] = self.slave_core.state
 
     @staticmethod
     def _packed_row(rec: CycleRecord, group: str, names: tuple[str, ...], k: int) -> np.ndarray:
@@ -346,7 +368,8 @@ class LockstepSimulation:
 
     def run(self, n_cycles: int, progress=None) -> CycleRecord:
         """Run n_cycles, recording every one; progress(done, total) is called every 100 cycles if given.
-        A side that refuses to go on raises RunAborted with the record of the cycles before."""
+        A simulated device that cannot go on (SimulationError: a plant's state became non-finite) raises
+        RunAborted with the record of the cycles before; a core's fault is no abort (see `events`)."""
         rec = self.new_record(n_cycles)
         for i in range(n_cycles):
             side = "master"
@@ -362,6 +385,11 @@ class LockstepSimulation:
         if progress is not None:
             progress(n_cycles, n_cycles)
         return rec
+
+    def faults(self) -> list[dict]:
+        """Every transition of a core into FAULT so far: side, t_s and the cause the core named."""
+        return [{"side": side, "t_s": round(k * self.period_s, 6), "message": line.split("-> FAULT: ", 1)[1]}
+                for k, side, line in self.events if "-> FAULT: " in line]
 
 
 def cycles_for(duration_s: float, period_s: float) -> int:

@@ -29,7 +29,7 @@ from teleop.controllers.slave_params import SlaveConfig
 from teleop.errors import ConfigError
 from teleop.schema import spec, validate_instance
 from teleop.sim_hw.environment_sponge import Sponge, SpongeParams
-from teleop.sim_hw.lockstep import LockstepSimulation, cycles_for
+from teleop.rt.lockstep import LockstepSimulation, cycles_for
 from teleop.sim_hw.scenarios import ZERO, Scenario, Waypoint
 from teleop.sim_hw.sim_config import SimConfig
 
@@ -102,7 +102,7 @@ def measure_displayed_stiffness(master_cfg: MasterConfig, slave_cfg: SlaveConfig
     for k in range(n):
         travel = speed * max(0.0, k * period - press.start_s)
         # the master's packet, as its half encodes it; it arrives d cycles later
-        packet = runner.session_master.encode_command(k * runner.period_ns, runner.fresh_master.code,
+        packet = runner.session_master.encode_command(k * runner.period_ns, runner.master_core.freshness.code,
                                                       p_handle0 + R_ms @ (direction * travel), quat0, zero3, zero3,
                                                       None, True)
         runner.link_ms.send(k, bytes(packet))

@@ -8,9 +8,11 @@ sends right after its control step, before its hardware is stepped, so a side ma
 d cycles plus a plant step: the jitter of one side stalls the other less often. The shared link
 keeps MemoryLink's semantics -- the same seeded loss drawn by the sender, the newest arrived packet -- so a
 parallel run gives the same record, bit for bit, as the single-process run of the same seed (tested).
-A side that refuses to go on (a TeleopError: a joint past its limit, a non-finite command) ends the run as
+A side that cannot go on (a TeleopError of its simulated hardware: a plant that became non-finite) ends the run as
 RunAborted naming the side, the cycle and the reason, exactly as the single-process run does: the slave reports
-its failure through the pipe instead of printing a traceback, and the record keeps the cycles before it.
+its failure through the pipe instead of printing a traceback, and the record keeps the cycles before it. A core's
+fault is no such end: the slave's state changes come back through the pipe into `events`, in the order of the
+single-process run.
 No threads; fork start method (Linux).
 """
 
@@ -25,8 +27,8 @@ import numpy as np
 
 from teleop.errors import RunAborted, SimulationError, TeleopError
 from teleop.link.packets import COMMAND_SIZE, FEEDBACK_SIZE
+from teleop.rt.lockstep import LockstepSimulation
 from teleop.sim_hw.cycle_record import CycleRecord
-from teleop.sim_hw.lockstep import LockstepSimulation
 from teleop.sim_hw.memory_link import MemoryLink
 
 
@@ -111,7 +113,8 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
             except PeerStopped:
                 report = _report(parent_end, REPORT_TIMEOUT_S)
                 if report is not None and report[0] == "failed":
-                    _, cycle, reason, sim.link_sm.lost = report
+                    _, cycle, reason, sim.link_sm.lost, events = report
+                    _merge_events(sim, events)
                     raise RunAborted("slave", cycle, cycle * sim.period_s, reason, rec.trim(cycle)) from None
                 raise
             except TeleopError as exc:  # the master side refused: once the slave has recorded the cycles
@@ -130,21 +133,27 @@ def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> Cycle
             slave.kill()
             slave.join()
     if report is not None and report[0] == "failed":  # the slave failed after the master's last cycle
-        _, cycle, reason, sim.link_sm.lost = report
+        _, cycle, reason, sim.link_sm.lost, events = report
+        _merge_events(sim, events)
         raise RunAborted("slave", cycle, cycle * sim.period_s, reason, rec.trim(cycle))
     if slave.exitcode not in (0, None) or report is None:
         raise SimulationError(f"the slave side of the parallel simulation failed (exit code {slave.exitcode})")
-    lost = report[1]
-    sim.link_sm.lost = lost
+    _, sim.link_sm.lost, events = report
+    _merge_events(sim, events)
     sim.cycle = n_cycles
     if progress is not None:
         progress(n_cycles, n_cycles)
     return rec
 
 
+def _merge_events(sim: LockstepSimulation, slave_events: list) -> None:
+    """The slave process's state changes among the master's, ordered as the single-process run records them."""
+    sim.events = sorted(sim.events + list(slave_events), key=lambda e: (e[0], e[1] != "master"))
+
+
 def _report(pipe, timeout_s: float | None):
-    """The slave's ('ok', packets lost) or ('failed', cycle, reason, packets lost), or None when it ended
-    without one."""
+    """The slave's ('ok', packets lost, events) or ('failed', cycle, reason, packets lost, events), or None when
+    it ended without one."""
     try:
         if timeout_s is not None and not pipe.poll(timeout_s):
             return None
@@ -165,15 +174,15 @@ def _slave_caught_up(sim: LockstepSimulation, slave, cycle: int, timeout_s: floa
 
 
 def _slave_side(sim: LockstepSimulation, n_cycles: int, rec: CycleRecord, pipe) -> None:
-    """The slave's cycles; a refusal (TeleopError) is reported as ('failed', cycle, reason, packets lost), not
-    as a traceback."""
+    """The slave's cycles; a refusal (TeleopError) is reported as ('failed', cycle, reason, packets lost, events),
+    not as a traceback."""
     k = 0
     try:
         for k in range(n_cycles):
             sim.slave_half(k, rec, k)
     except TeleopError as exc:
-        pipe.send(("failed", k, str(exc), sim.link_sm.lost))
+        pipe.send(("failed", k, str(exc), sim.link_sm.lost, sim.events))
     else:
-        pipe.send(("ok", sim.link_sm.lost))
+        pipe.send(("ok", sim.link_sm.lost, sim.events))
     finally:
         pipe.close()

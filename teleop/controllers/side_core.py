@@ -1,0 +1,203 @@
+"""What both sides' cores share: the node state machine of DESIGN.md section 8 around a side's pipeline, the link's
+loss policy, the velocity estimate, the last valid peer message, the safe state and the telemetry record.
+
+A side (master_core.py, slave_core.py) supplies its pipeline step (`_run`), its safe-state message
+(`_safe_message`), the re-anchoring at the measured pose (`_anchor`) and its telemetry channels. Each cycle, in
+this order:
+  1. the velocity estimate from q and t_ns (kept, not updated, when q is not finite);
+  2. the loss policy advances by whether a valid peer message came, which becomes the last valid one;
+  3. the state machine: stop -> STOPPING; a fault (the hardware's, the wrapper's, non-finite q, amplifiers that
+     went off while running) -> FAULT; reset in FAULT -> READY re-anchored (refused while the cause persists);
+     CONFIGURED -> READY once powered, re-anchored;
+  4. READY/ENGAGED: the pipeline; an UnsafeCommand from it (non-finite input, measured q outside its limits) is
+     a fault of this same cycle, never an exception out of step();
+  5. every other state: the safe state (safe_state.py), holding the pose measured when it began.
+Pure: no clock, no I/O, no logging; `event` is the one log line a wrapper prints.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from teleop.controllers.link_loss import LossPolicy
+from teleop.controllers.node_state import RUNNING, TRANSITIONS, NodeState
+from teleop.controllers.node_telemetry import node_channels
+from teleop.controllers.robot_model import RobotModel
+from teleop.controllers.safe_state import hold_torque
+from teleop.controllers.safety import shape_torque
+from teleop.controllers.side_io import CoreOutput, CoreRequests, SideSensing
+from teleop.controllers.telemetry_schema import HEADER_FIELDS, TelemetryChannel, TelemetrySchema, key
+from teleop.controllers.velocity_estimate import VelocityEstimator
+from teleop.errors import TeleopError, UnsafeCommand
+
+ZERO6 = np.zeros(6)
+ZERO6.setflags(write=False)
+NODE_FLOAT_TOPICS = ("joint_state", "wrench")  # the node channels the core fills (all float64)
+
+
+class CoreOrderError(TeleopError):
+    """A wrapper called the core out of order (step before configure, configure twice)."""
+
+
+class SideCore:
+    """The shared part of MasterCore and SlaveCore. Not thread-safe; step() is real-time safe."""
+
+    side = ""
+
+    def __init__(self, model: RobotModel, period_ns: int, loss: LossPolicy, velocity_cutoff_hz: float,
+                 float_channels: tuple[TelemetryChannel, ...], other_channels: tuple[TelemetryChannel, ...],
+                 hold_stiffness: float, hold_damping: float):
+        self.model = model
+        self.n = model.n
+        self.period_ns = int(period_ns)
+        self.dt = self.period_ns * 1e-9
+        self.loss = loss
+        self.freshness = loss.freshness(self.period_ns)
+        self.velocity = VelocityEstimator(np.zeros(self.n), self.dt, velocity_cutoff_hz)
+        self.state = NodeState.INIT
+        self.peer = None  # the last valid message of the peer
+        self.cycle = 0
+        self._limits = model.limits
+        self._hold_stiffness, self._hold_damping = float(hold_stiffness), float(hold_damping)
+        # amplifiers off in the safe state only when every joint has a brake: the HAL switches them together
+        self._braked = all(j.has_brake for j in model.joints)
+        self._tau = np.zeros(self.n)  # the last torque commanded (the safe state slews from it)
+        self.q_hold = np.zeros(self.n)
+
+        node = {c.topic.rsplit("/", 1)[-1]: c for c in node_channels(self.side, self.n)}
+        first = tuple(node[name] for name in NODE_FLOAT_TOPICS)
+        rest = tuple(c for name, c in node.items() if name not in NODE_FLOAT_TOPICS)
+        # the side's float channels and the node's joint state and wrench lead the record: one contiguous float64
+        # block after the header, which one concatenate fills each cycle
+        self.schema = TelemetrySchema(self.side, float_channels + first + other_channels + rest)
+        self.record = self.schema.new_record()
+        floats = [(c, f) for c in float_channels + first for f in c.fields]
+        if any(f.dtype != "float64" for _, f in floats):
+            raise ValueError(f"{self.side} core: the leading telemetry channels must be float64")
+        width = sum(int(np.prod(f.shape, dtype=int)) for _, f in floats)
+        offset = sum(np.dtype(t).itemsize for _, t in HEADER_FIELDS)
+        raw = self.record.reshape(1).view(np.uint8)
+        self._floats = raw[offset:offset + 8 * width].view(np.float64)  # the block, a view of the record
+        self._views = {name: self.record[name] for name in self.record.dtype.names}
+        self._float_slices = {}
+        i = 0
+        for c, f in floats:
+            w = int(np.prod(f.shape, dtype=int))
+            self._float_slices[key(c, f)] = slice(i, i + w)
+            i += w
+
+    # --- what a side supplies -----------------------------------------------------------------------------
+    def _anchor(self, q: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _run(self, sensing: SideSensing, q: np.ndarray, dq: np.ndarray, requests: CoreRequests):
+        """The pipeline's cycle: (tau, message, status, engaged, cause of an engagement change); fills the record's
+        float block and the side's other channels. May raise UnsafeCommand."""
+        raise NotImplementedError
+
+    def _safe_message(self, q: np.ndarray, tau: np.ndarray, dq: np.ndarray):
+        """The message to the peer in a safe state, and its status; fills the record's float block."""
+        raise NotImplementedError
+
+    # --- the state machine --------------------------------------------------------------------------------
+    def configure(self, sensing: SideSensing) -> None:
+        """INIT -> CONFIGURED: the hardware is readable; the pipeline and the velocity estimate start at rest at the
+        measured pose, which the safe state holds until power comes."""
+        if self.state != NodeState.INIT:
+            raise CoreOrderError(f"{self.side} core: configure in {self.state.name}; allowed only in INIT")
+        q = np.asarray(sensing.q_rad, dtype=float)
+        if q.shape != (self.n,) or not np.isfinite(q).all():
+            raise CoreOrderError(f"{self.side} core: configure needs {self.n} finite joint positions, got {q.tolist()}")
+        self.velocity.reset(q, sensing.t_ns)
+        self._anchor(q)
+        self.q_hold = q.copy()
+        self._tau = self.model.gravity_torque(q)
+        self.state = NodeState.CONFIGURED
+
+    def step(self, sensing: SideSensing, peer, requests: CoreRequests) -> CoreOutput:
+        """One cycle. peer: the newest valid message decoded this cycle, or None. Never raises on bad data: it
+        becomes a fault of this cycle (CoreOrderError only for a step before configure)."""
+        before = self.state
+        if before == NodeState.INIT:
+            raise CoreOrderError(f"{self.side} core: step before configure")
+        q = sensing.q_rad
+        finite = q.shape == (self.n,) and bool(np.isfinite(q.dot(q)))
+        dq = self.velocity.update_at(q, sensing.t_ns) if finite else self.velocity.v
+        received = peer is not None
+        self.freshness.update(received)
+        if received:
+            self.peer = peer
+        state, cause, event = before, "", ""
+        if before != NodeState.STOPPING:
+            if requests.stop:
+                state, cause = NodeState.STOPPING, "stop requested"
+            else:
+                fault = sensing.fault or requests.fault
+                if not fault and not finite:
+                    fault = f"joint positions not {self.n} finite values: {np.asarray(q).tolist()}"
+                if not fault and not sensing.powered and before in RUNNING:
+                    fault = "amplifiers off while running"
+                if fault and before != NodeState.FAULT:
+                    state, cause = NodeState.FAULT, fault
+                elif requests.reset:
+                    if before != NodeState.FAULT:
+                        event = f"{self.side}: reset refused in {before.name} (only FAULT resets)"
+                    elif fault:
+                        event = f"{self.side}: reset refused, the fault persists: {fault}"
+                    else:
+                        self._anchor(q)
+                        state = NodeState.READY if sensing.powered else NodeState.CONFIGURED
+                        cause = "reset, re-anchored at the measured pose"
+                if state == NodeState.CONFIGURED and sensing.powered and not fault:
+                    if before == NodeState.CONFIGURED:
+                        self._anchor(q)
+                    state, cause = NodeState.READY, cause or "amplifiers on"
+        out = None
+        mid, second = state, ""  # the pipeline's engagement may take a second arrow in the same cycle
+        if state in RUNNING:
+            try:
+                tau, message, status, engaged, why = self._run(sensing, q, dq, requests)
+            except UnsafeCommand as exc:
+                state, second = NodeState.FAULT, str(exc)
+            else:
+                state = NodeState.ENGAGED if engaged else NodeState.READY
+                second = why
+                self._tau = tau
+                out = (tau, True, message, status)
+        if out is None:
+            if state != before:  # a safe state begins: it holds the pose of this moment
+                self.q_hold = (q if finite else self.velocity.q_prev).copy()
+            out = self._safe(q if finite else self.q_hold, dq)
+        if state != before:
+            lines = []
+            for a, b, why in ((before, mid, cause), (mid, state, second)):
+                if a == b:
+                    continue
+                if (a, b) not in TRANSITIONS:  # a programming error of this class, never of the data
+                    raise CoreOrderError(f"{self.side} core: {a.name} -> {b.name} is no transition")
+                lines.append(f"{a.name} -> {b.name}: {why}")
+            event = f"{self.side}: " + "; ".join(lines)
+        self.state = state
+        tau, power, message, status = out
+        self._fill_common(sensing, q, dq, tau, state)
+        self.cycle += 1
+        return CoreOutput(state, tau, power, message, self.freshness.code, status, self.record, event)
+
+    def _safe(self, q: np.ndarray, dq: np.ndarray):
+        """The safe state's torque (hold the pose q_hold, gravity compensated, damped), power and message."""
+        tau = hold_torque(self.model.gravity_torque(q), q, dq, self.q_hold, self._hold_stiffness, self._hold_damping)
+        tau, _, _, _ = shape_torque(tau, self._tau, self.dt, self._limits)
+        self._tau = tau
+        message, status = self._safe_message(q, tau, dq)
+        return tau, not self._braked, message, status
+
+    def _fill_common(self, sensing: SideSensing, q, dq, tau, state: NodeState) -> None:
+        v = self._views
+        v["cycle"][...] = self.cycle
+        v["t_ns"][...] = sensing.t_ns
+        v[f"/{self.side}/state:state"][...] = int(state)
+        v[f"/{self.side}/state:engaged"][...] = state == NodeState.ENGAGED
+
+    def floats(self, name: str) -> np.ndarray:
+        """The record's float64 values of `name` ("topic:field", a leading channel) as a view of the block."""
+        return self._floats[self._float_slices[name]]

@@ -1,0 +1,136 @@
+"""The slave's core: its whole per-cycle behaviour around SlavePipeline (DESIGN.md section 2, section 8).
+
+Each cycle (besides side_core.py's state machine): the newest valid command is kept and used as the loss policy
+says -- as it is while fresh or held, with added joint damping from damping_after_ms, dropped from the safe stop
+on (the clutch then holds the pose, and re-anchors at the master's pose when commands and the engage flag come
+back: no jump). ENGAGED while the clutch couples the arm to the master. The feedback carries the measured wrench
+in the master's base frame, the measured and compliant tool poses and the STATUS_* bits. The safe state holds the
+measured joint positions with gravity compensation and high damping (safe_state.py) and sends a zero wrench with
+STATUS_FAULT, so that the master displays nothing of it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from teleop.controllers.link_loss import LOST, LossPolicy
+from teleop.controllers.messages import (
+    STATUS_CLIPPED,
+    STATUS_ENGAGED,
+    STATUS_FAULT,
+    STATUS_IK_CONVERGED,
+    CommandMessage,
+    FeedbackMessage,
+)
+from teleop.controllers.robot_model import RobotModel
+from teleop.controllers.side_core import ZERO6, SideCore
+from teleop.controllers.side_io import CoreOutput, CoreRequests, SideSensing
+from teleop.controllers.slave_params import SlaveConfig
+from teleop.controllers.slave_pipeline import SlavePipeline
+from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField
+
+__all__ = ["SlaveCore", "CoreOutput"]
+
+
+def slave_channels(n: int) -> tuple[tuple[TelemetryChannel, ...], tuple[TelemetryChannel, ...]]:
+    """(float64 channels, other channels) of the slave's own telemetry."""
+    f8 = "float64"
+
+    def pose(topic: str, schema: str, what: str, psi: bool) -> TelemetryChannel:
+        fields = (TelemetryField("p_m", f8, (3,), "m", f"{what} position, slave base"),
+                  TelemetryField("quat", f8, (4,), "", f"{what} orientation [w, x, y, z], slave base"))
+        if psi:
+            fields += (TelemetryField("psi_rad", f8, (), "rad", f"{what} elbow swivel angle"),)
+        return TelemetryChannel(topic, schema, fields)
+
+    floats = (
+        TelemetryChannel("/slave/reference", "teleop.SlaveReference", (
+            TelemetryField("q_d_rad", f8, (n,), "rad", "joint positions of configuration control"),)),
+        pose("/slave/tool", "teleop.PoseSwivel", "measured tool", True),
+        pose("/slave/desired", "teleop.PoseSwivel", "desired tool (the master's pose through the clutch)", True),
+        pose("/slave/compliant", "teleop.Pose", "compliant tool (impedance)", False),
+        TelemetryChannel("/slave/feedback", "teleop.FeedbackWrench", (
+            TelemetryField("wrench_n", f8, (6,), "N, N m", "h_r sent to the master, master base"),)),
+    )
+    other = (
+        TelemetryChannel("/slave/link_loss", "teleop.LinkLoss", (
+            TelemetryField("age_cycles", "int32", (), "cycles", "age of the newest valid command"),
+            TelemetryField("code", "uint8", (), "", "freshness code: 0 ok, 1 holding, 2 damping, 3 lost"),
+            TelemetryField("fresh", "bool", (), "", "a valid command arrived this cycle"),
+            TelemetryField("damping_n_m_s_per_rad", f8, (), "N m s/rad", "joint damping added by the loss policy"))),
+        TelemetryChannel("/slave/status", "teleop.SlaveStatus", (
+            TelemetryField("status", "uint32", (), "", "STATUS_* bits of the feedback"),
+            TelemetryField("clipped", "uint32", (), "", "SlaveOutput.clipped bits"))),
+    )
+    return floats, other
+
+
+class SlaveCore(SideCore):
+    """SlavePipeline with the state machine, the loss policy and the feedback, one object. loss: the graded
+    reaction to lost commands (default: cfg.link_loss)."""
+
+    side = "slave"
+
+    def __init__(self, cfg: SlaveConfig, model: RobotModel, loss: LossPolicy | None = None,
+                 velocity_cutoff_hz: float | None = None):
+        self.cfg = cfg
+        self.pipeline = SlavePipeline(cfg, model)
+        floats, other = slave_channels(model.n)
+        s = cfg.safe_state
+        cutoff = cfg.stiffness_control.velocity_cutoff_hz if velocity_cutoff_hz is None else velocity_cutoff_hz
+        super().__init__(model, cfg.loop.period_ns, cfg.link_loss if loss is None else loss, cutoff, floats, other,
+                         s.stiffness_n_m_per_rad, s.damping_n_m_s_per_rad)
+        v = self._views
+        self._age, self._code, self._fresh, self._damping = (
+            v["/slave/link_loss:age_cycles"], v["/slave/link_loss:code"], v["/slave/link_loss:fresh"],
+            v["/slave/link_loss:damping_n_m_s_per_rad"])
+        self._status, self._clipped = v["/slave/status:status"], v["/slave/status:clipped"]
+        self._amp = model.limits.amp_per_torque_nm
+        self._current_limit = model.limits.current_a
+
+    def _anchor(self, q: np.ndarray) -> None:
+        self.pipeline.reset(q)
+
+    def _run(self, sensing: SideSensing, q, dq, requests: CoreRequests):
+        fresh = self.freshness
+        command = self.peer if fresh.state != LOST else None
+        damping = self.loss.damping_n_m_s_per_rad * fresh.damping_gain
+        out = self.pipeline.step(q, dq, sensing.wrench_sensor, command, damping)
+        engaged = self.pipeline.clutch.engaged
+        status = ((STATUS_ENGAGED if engaged else 0) | (STATUS_IK_CONVERGED if out.ik_converged else 0)
+                  | (STATUS_CLIPPED if out.clipped else 0))
+        np.concatenate((out.q_d_rad, out.p_tool_m, out.quat_tool, (out.psi_rad,), out.p_desired_m, out.quat_desired,
+                        (out.psi_desired_rad,), out.p_compliant_m, out.quat_compliant, out.wrench_feedback, q, dq,
+                        out.current_a, out.wrench_tool_world), out=self._floats)
+        self._fill_link(damping, status)
+        self._clipped[...] = out.clipped
+        message = FeedbackMessage(out.wrench_feedback, out.p_tool_m, out.quat_tool, out.p_compliant_m,
+                                  out.quat_compliant, status, ZERO6)
+        if engaged:
+            why = "engaged by the master"
+        else:
+            why = "command link lost" if fresh.state == LOST else "master released"
+        return out.torque_nm, message, status, engaged, why
+
+    def _fill_link(self, damping: float, status: int) -> None:
+        fresh = self.freshness
+        self._age[...] = fresh.age_cycles
+        self._code[...] = fresh.code
+        self._fresh[...] = fresh.age_cycles == 0
+        self._damping[...] = damping
+        self._status[...] = status
+
+    def _safe_message(self, q, tau, dq):
+        p, quat_tool, psi, wrench = self.pipeline.measured(q, self._wrench_sensor if self._wrench_ok else ZERO6)
+        current = np.clip(tau * self._amp, -self._current_limit, self._current_limit)
+        np.concatenate((self.q_hold, p, quat_tool, (psi,), p, quat_tool, (psi,), p, quat_tool, ZERO6, q, dq, current,
+                        wrench), out=self._floats)
+        self._fill_link(0.0, STATUS_FAULT)
+        self._clipped[...] = 0
+        return FeedbackMessage(ZERO6, p, quat_tool, p, quat_tool, STATUS_FAULT, ZERO6), STATUS_FAULT
+
+    def step(self, sensing: SideSensing, peer: CommandMessage | None, requests: CoreRequests) -> CoreOutput:
+        """One slave cycle (side_core.SideCore.step). peer: the newest valid command of this cycle, or None."""
+        w = sensing.wrench_sensor
+        self._wrench_sensor, self._wrench_ok = w, bool(np.isfinite(w.dot(w)))
+        return super().step(sensing, peer, requests)
