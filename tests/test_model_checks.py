@@ -338,3 +338,21 @@ def test_damping_too_large_for_a_light_wrist_is_warned_and_the_run_it_warns_of_d
     assert "D T / M = 4.65 at the home pose, mostly joint a7" in warned
     assert faults and faults[0]["side"] == "slave" and "outside" in faults[0]["message"] and error_m > 0.1
     assert results[0.2][0] == [] and results[0.2][1] == [] and results[0.2][2] < 1e-3
+
+
+def test_a_safe_state_damping_the_lightest_joint_cannot_take_is_warned():
+    """The safe state's joint damping through the same sampled-damping check: the shipped arm takes its 8 N m s/rad
+    (D T / M = 0.73 on its wrist), 20 would be 1.82; the iiwa-like arm without rotor inertia cannot take 8."""
+    shipped = ROOT / "config" / "slave.toml"
+    warnings = []
+    load_slave_config(shipped, None, warnings)
+    assert not [w for w in warnings if w.startswith("safe_state")]
+    table = slave_table(shipped)
+    table["safe_state"] = {"damping_n_m_s_per_rad": 20.0}
+    warnings = []
+    load_slave_config(shipped, table, warnings)
+    (line,) = [w for w in warnings if w.startswith("safe_state")]
+    assert "D T / M = 1.82" in line and "wrist_3" in line
+    warnings = []
+    load_slave_config(MODELS / "iiwa_like7.toml", None, warnings)
+    assert any(w.startswith("safe_state.damping_n_m_s_per_rad gives D T / M = ") for w in warnings)

@@ -250,3 +250,42 @@ def test_a_recorder_that_cannot_open_its_file_fails_to_start_and_leaves_no_proce
     with pytest.raises(RecorderError, match="did not start"):
         recorder.start(timeout_s=20)
     assert not recorder._process.is_alive()
+
+
+def test_each_cores_own_record_goes_through_the_recorder_on_its_schema(tmp_path):
+    """The cores' schemas (node channels and their own) as the recorder process writes them: a lockstep run's
+    records, pushed as a node pushes them, come back on every channel with the cores' values."""
+    from teleop.rt.config import load_master_config, load_slave_config, read_toml
+    from teleop.rt.lockstep import LockstepSimulation
+    from teleop.schema import build
+    from teleop.sim_hw.scenarios import free_space
+    from teleop.sim_hw.sim_config import SimConfig
+    from core_helpers import ROOT
+
+    sim = LockstepSimulation(load_master_config(ROOT / "config/master.toml"),
+                             load_slave_config(ROOT / "config/slave.toml"),
+                             build(SimConfig, read_toml(ROOT / "config/sim.toml"), "sim.toml"), free_space())
+    cores = (sim.master_core, sim.slave_core)
+    n = 120
+    kept = {core.side: [] for core in cores}
+    recorders = [Recorder(core.schema, tmp_path / f"{core.side}.mcap").start() for core in cores]
+    try:
+        for k in range(n):
+            sim.step()
+            for core, recorder in zip(cores, recorders):
+                assert recorder.push(core.record)
+                kept[core.side].append(core.record.copy())
+    finally:
+        stats = [r.stop() for r in recorders]
+    assert [(s.records, s.cycles, s.dropped) for s in stats] == [(n, n, 0)] * 2
+    for core in cores:
+        by_topic, _ = decoded(tmp_path / f"{core.side}.mcap")
+        assert set(by_topic) >= {c.topic for c in core.schema.channels}
+        for ch in core.schema.channels:
+            got = sorted(by_topic[ch.topic], key=lambda mb: mb[0].sequence)
+            assert [m.sequence for m, _ in got] == list(range(n)), ch.topic
+            for message, body in got[::17]:
+                want = kept[core.side][message.sequence]
+                for f in ch.fields:
+                    value = getattr(body, f.name)
+                    assert (list(value) if f.shape else value) == want[f"{ch.topic}:{f.name}"].tolist()

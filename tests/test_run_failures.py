@@ -25,7 +25,7 @@ MODELS = ROOT / "tests" / "models"
 SHIPPED_SLAVE = ROOT / "config" / "slave.toml"
 MASTER = load_master_config(ROOT / "config" / "master.toml")
 SIM = build(SimConfig, read_toml(ROOT / "config" / "sim.toml"), "config/sim.toml")
-ONE_LINE = re.compile(r"teleop sim: error: slave faulted at t = ([0-9.]+) s and held its safe state: q of joint "
+ONE_LINE = re.compile(r"teleop sim: error: slave faulted at t = ([0-9.]+) s and went to its safe state: q of joint "
                       r"shoulder_2 = ([0-9.]+) outside \[-2, 0\.7\] \(tolerance 0\.05\); the run is in (.+)/$")
 
 

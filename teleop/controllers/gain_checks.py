@@ -40,3 +40,16 @@ def damping_step_warning(model: pin.Model, q: np.ndarray, jacobian: np.ndarray, 
             f"{joint_names[joint]} (needs <= {DAMPING_STEP_LIMIT:g}; above 2 the sampled damping diverges): its "
             "inertia is too small for these gains at this period; give the drives' rotor_inertia_kg_m2 or lower "
             "stiffness_control.damping")
+
+
+def safe_state_damping_warning(model: pin.Model, q: np.ndarray, damping_n_m_s_per_rad: float, period_s: float,
+                               joint_names: tuple[str, ...]) -> str | None:
+    """The same check for the safe state's joint damping D I (teleop/controllers/safe_state.py): one line when
+    lambda_max(M^-1 D) T is above DAMPING_STEP_LIMIT at q, else None."""
+    n = len(joint_names)
+    step, joint = damping_step(model, q, np.eye(n), np.full(n, damping_n_m_s_per_rad), period_s)
+    if step <= DAMPING_STEP_LIMIT:
+        return None
+    return (f"safe_state.damping_n_m_s_per_rad gives D T / M = {step:.3g} at the home pose, mostly joint "
+            f"{joint_names[joint]} (needs <= {DAMPING_STEP_LIMIT:g}; above 2 the sampled damping diverges): the "
+            "safe state would shake that joint; give the drives' rotor_inertia_kg_m2 or lower the damping")

@@ -34,7 +34,7 @@ def master_channels(n: int) -> tuple[tuple[TelemetryChannel, ...], tuple[Telemet
             TelemetryField("quat_ref", f8, (4,), "", "admittance reference orientation [w, x, y, z], master base"),
             TelemetryField("twist_ref", f8, (6,), "m/s, rad/s", "reference twist [v, w], master base"),
             TelemetryField("step_fraction", f8, (), "", "the fraction of the admittance's step the reference took"))),
-        TelemetryChannel("/master/handle", "teleop.Pose", (
+        TelemetryChannel("/master/handle", "teleop.MasterPose", (
             TelemetryField("p_m", f8, (3,), "m", "handle position from the measured joints, master base"),
             TelemetryField("quat", f8, (4,), "", "handle orientation [w, x, y, z], master base"))),
         TelemetryChannel("/master/displayed", "teleop.DisplayedWrench", (
@@ -42,7 +42,7 @@ def master_channels(n: int) -> tuple[tuple[TelemetryChannel, ...], tuple[Telemet
             TelemetryField("gain", f8, (), "", "the loss policy's display gain (0 while not engaged)"))),
     )
     other = (
-        TelemetryChannel("/master/link_loss", "teleop.LinkLoss", (
+        TelemetryChannel("/master/link_loss", "teleop.MasterLinkLoss", (
             TelemetryField("age_cycles", "int32", (), "cycles", "age of the newest valid feedback"),
             TelemetryField("code", "uint8", (), "", "freshness code: 0 ok, 1 holding, 2 damping, 3 lost"),
             TelemetryField("fresh", "bool", (), "", "a valid feedback arrived this cycle"))),

@@ -48,12 +48,12 @@ def slave_channels(n: int) -> tuple[tuple[TelemetryChannel, ...], tuple[Telemetr
             TelemetryField("q_d_rad", f8, (n,), "rad", "joint positions of configuration control"),)),
         pose("/slave/tool", "teleop.PoseSwivel", "measured tool", True),
         pose("/slave/desired", "teleop.PoseSwivel", "desired tool (the master's pose through the clutch)", True),
-        pose("/slave/compliant", "teleop.Pose", "compliant tool (impedance)", False),
+        pose("/slave/compliant", "teleop.SlavePose", "compliant tool (impedance)", False),
         TelemetryChannel("/slave/feedback", "teleop.FeedbackWrench", (
             TelemetryField("wrench_n", f8, (6,), "N, N m", "h_r sent to the master, master base"),)),
     )
     other = (
-        TelemetryChannel("/slave/link_loss", "teleop.LinkLoss", (
+        TelemetryChannel("/slave/link_loss", "teleop.SlaveLinkLoss", (
             TelemetryField("age_cycles", "int32", (), "cycles", "age of the newest valid command"),
             TelemetryField("code", "uint8", (), "", "freshness code: 0 ok, 1 holding, 2 damping, 3 lost"),
             TelemetryField("fresh", "bool", (), "", "a valid command arrived this cycle"),

@@ -88,7 +88,7 @@ def _model_or_config_error(make, cfg, path: Path):
 def _check_home_pose(cfg: SlaveConfig, model, path: Path) -> list[str]:
     """ConfigError, in one line with what to set, when the home pose (given or default) is singular; else the
     warnings about the gains at that pose (teleop.controllers.gain_checks)."""
-    from teleop.controllers.gain_checks import damping_step_warning
+    from teleop.controllers.gain_checks import damping_step_warning, safe_state_damping_warning
     from teleop.controllers.home_pose import default_home_q, home_pose_problem, suggest_home_q
     from teleop.controllers.slave_kinematics import SlaveKinematics
 
@@ -98,9 +98,12 @@ def _check_home_pose(cfg: SlaveConfig, model, path: Path) -> list[str]:
     threshold = cfg.configuration_control.singular_value_threshold
     why = home_pose_problem(kin, q, threshold)
     if why is None:
+        names = tuple(j.name for j in cfg.robot.joints)
+        period_s = cfg.loop.period_ns * 1e-9
         gains = damping_step_warning(model.model, q, kin.evaluate(q).jacobian, cfg.stiffness_control.damping,
-                                     cfg.loop.period_ns * 1e-9, tuple(j.name for j in cfg.robot.joints))
-        return [] if gains is None else [gains]
+                                     period_s, names)
+        safe = safe_state_damping_warning(model.model, q, cfg.safe_state.damping_n_m_s_per_rad, period_s, names)
+        return [w for w in (gains, safe) if w is not None]
     which = "robot.home_q_rad" if given else "the default home pose (no robot.home_q_rad: the middle of every joint range)"
     suggestion = suggest_home_q(kin, q, threshold)
     hint = (f"set robot.home_q_rad = [{', '.join(f'{v:.4g}' for v in suggestion)}] or another pose with the elbow bent"

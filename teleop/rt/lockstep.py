@@ -48,6 +48,7 @@ from teleop.sim_hw.memory_link import MemoryLink
 from teleop.sim_hw.operator import Operator, OperatorParams, Waypoint
 from teleop.sim_hw.robot_plant import RobotPlant
 from teleop.sim_hw.scenarios import CONE_APEX_OFFSET_M, SCREW_HEAD_OFFSET_M, SPONGE_OFFSET_M, Scenario
+from teleop.rt.lockstep_hardware import BRING_UP_CYCLES, HalSide, hardware_path, side_hardware
 from teleop.sim_hw.sim_config import SimConfig
 
 ZERO6 = np.zeros(6)
@@ -160,15 +161,22 @@ class LockstepSimulation:
         self.master.reset(q_m0)
         self.slave.reset(q_s0)
         arm = sim.operator
+        hal = sim.hardware != "plant"
+        hw_m, sock_m = side_hardware("master", sim.hardware, sim.master_faults) if hal else (None, None)
+        hw_s, sock_s = side_hardware("slave", sim.hardware, sim.slave_faults) if hal else (None, None)
+        for hw, core in ((hw_m, self.master_core), (hw_s, self.slave_core)):
+            if hw is not None and tuple(j.name for j in hw.joints) != tuple(j.name for j in core.model.joints):
+                raise ConfigError(f"sim.hardware = {sim.hardware!r}: the {hw.side}'s hardware file "
+                                  f"{hardware_path(hw.side, sim.hardware)} has other joints than its config")
+        offsets = lambda hw: (hw.calibration.encoder_offset_counts or None) if hw is not None else None  # noqa: E731
         self.master_plant = RobotPlant(self.master.model, q_m0, wrench_frame="handle", params=sim.plant,
-                                       payload=("handle", arm.mass_kg, arm.inertia_kg_m2))
-        self.slave_plant = RobotPlant(self.slave.model, q_s0, wrench_frame="tool", params=sim.plant)
+                                       payload=("handle", arm.mass_kg, arm.inertia_kg_m2),
+                                       encoder_offset_counts=offsets(hw_m))
+        self.slave_plant = RobotPlant(self.slave.model, q_s0, wrench_frame="tool", params=sim.plant,
+                                      encoder_offset_counts=offsets(hw_s))
         # the drives start carrying gravity, as they do after the nodes' start-up
         for plant, pipe, q0 in ((self.master_plant, self.master, q_m0), (self.slave_plant, self.slave, q_s0)):
             plant.reset(q0, None, pipe.tau / pipe.model.limits.torque_per_amp_nm)
-        # each core starts at the pose its encoders read (INIT -> CONFIGURED), then runs once powered
-        self.master_core.configure(SideSensing(0, self.master_plant.q_measured, ZERO6, True))
-        self.slave_core.configure(SideSensing(0, self.slave_plant.q_measured, ZERO6, True))
 
         p_h0, q_rot0 = self.master.kinematics.split(q_m0)
         p_t0, quat_t0, _ = self.slave.kinematics.forward(q_s0)
@@ -180,14 +188,16 @@ class LockstepSimulation:
         self.environment = build_environment(scenario, sim, p_t0)
 
         seeds = rng.integers(0, 2**31, size=4)
-        self.jr3_master = Jr3Model(replace(sim.jr3_master, seed=int(seeds[0])))
-        self.jr3_slave = Jr3Model(replace(sim.jr3_slave, seed=int(seeds[1])))
+        self.jr3_master = Jr3Model(_jr3_params(sim.jr3_master, int(seeds[0]), hw_m))
+        self.jr3_slave = Jr3Model(_jr3_params(sim.jr3_slave, int(seeds[1]), hw_s))
         self.link_ms = MemoryLink(link.delay_cycles, link.loss_probability, np.random.default_rng(seeds[2]))
         self.link_sm = MemoryLink(link.delay_cycles, link.loss_probability, np.random.default_rng(seeds[3]))
         # both links carry the encoded packets; each side runs the link session a node runs
         self.session_master = LinkSession(TYPE_COMMAND, TYPE_FEEDBACK)
         self.session_slave = LinkSession(TYPE_FEEDBACK, TYPE_COMMAND)
         self.events: list[tuple[int, str, str]] = []  # (cycle, side, the core's line)
+        self.core_records: dict[str, np.ndarray] | None = None  # per side, the cores' records (new_record)
+        self._core_records_of = None
 
         self._sensor_in_handle = self._fixed_offset(self.master.model, "handle", "sensor", q_m0)
         self._sensor_in_tool = self._fixed_offset(self.slave.model, "tool", "sensor", q_s0)
@@ -201,6 +211,30 @@ class LockstepSimulation:
         self._v_handle_prev = (0.0, 0.0, 0.0)
         self._w_handle_prev = (0.0, 0.0, 0.0)
         self._true_tool_wrench = ZERO6
+        self._weight_master = self._weight_slave = None  # the tool's weight on each JR3 (HAL mode only)
+        # the whole HAL against the device simulators, or the plants read directly
+        self.hal_master = self.hal_slave = None
+        if hal:
+            try:
+                self.hal_master = HalSide(hw_m, sock_m, self.master.model, q_m0, self.master_plant, self.jr3_master,
+                                          self._master_period, sim.seed)
+                self.hal_slave = HalSide(hw_s, sock_s, self.slave.model, q_s0, self.slave_plant, self.jr3_slave,
+                                         self._slave_period, sim.seed)
+            except BaseException:
+                self.close()
+                for sock in (sock_m, sock_s):
+                    if sock is not None:
+                        sock.close()
+                raise
+            self._master_sensing, self._slave_sensing = self.hal_master.read, self.hal_slave.read
+        else:
+            self._master_sensing = lambda t_ns, period_ns: SideSensing(t_ns, self.master_plant.q_measured,
+                                                                       self.jr3_master.read().wrench, True)
+            self._slave_sensing = lambda t_ns, period_ns: SideSensing(t_ns, self.slave_plant.q_measured,
+                                                                      self.jr3_slave.read().wrench, True)
+        # each core starts at the pose its encoders read (INIT -> CONFIGURED), then runs once powered
+        self.master_core.configure(self._master_sensing(0, self.period_ns))
+        self.slave_core.configure(self._slave_sensing(0, self.period_ns))
         # each side's record columns, as views of its core's telemetry record (float64, so the figures are the
         # core's values exactly)
         mc, sc = self.master_core, self.slave_core
@@ -239,7 +273,10 @@ class LockstepSimulation:
         self._v_handle_prev, self._w_handle_prev = (vx, vy, vz), (wx, wy, wz)
         measured = pull - inertial
         R_hs, r_hs = self._sensor_in_handle
-        self.jr3_master.step(world_wrench_to_sensor(R.dot(R_hs), R.dot(r_hs), measured), self.period_s)
+        in_sensor = world_wrench_to_sensor(R.dot(R_hs), R.dot(r_hs), measured)
+        if self._weight_master is not None:  # the real sensor carries the tool's weight too
+            in_sensor = in_sensor + self._weight_master
+        self.jr3_master.step(in_sensor, self.period_s)
         # the hand's mass rides on the handle body, so the plant weighs it; the arm carries that weight itself
         # (it is no force between hand and handle, and the sensor does not see it)
         return pull + self._hand_support
@@ -252,7 +289,10 @@ class LockstepSimulation:
         frame by the fixed map of tool to sensor (the sensor sits on the tool's body)."""
         wrenches, rotations = self.slave_plant.external_log
         tool = np.matmul(wrenches.reshape(-1, 2, 3), rotations)  # rows [R^T f, R^T m]
-        self.jr3_slave.step_block(tool.reshape(-1, 6) @ self._tool_to_sensor_t, self.dt_sub)
+        in_sensor = tool.reshape(-1, 6) @ self._tool_to_sensor_t
+        if self._weight_slave is not None:
+            in_sensor += self._weight_slave
+        self.jr3_slave.step_block(in_sensor, self.dt_sub)
         self._true_tool_wrench = -wrenches[-1] if self.environment.in_contact else ZERO6
 
     # --- one control cycle ---------------------------------------------------------------------------------
@@ -270,7 +310,7 @@ class LockstepSimulation:
         t = k * self.period_s
         t_ns = k * self.period_ns
         engaged = self.scenario.engaged(t)
-        sensing = SideSensing(t_ns, self.master_plant.q_measured, self.jr3_master.read().wrench, True)
+        sensing = self._master_sensing(t_ns, self.period_ns)
         session = self.session_master
         data = self.link_sm.receive(k)
         feedback = session.receive(data, t_ns) if data is not None else None
@@ -282,9 +322,11 @@ class LockstepSimulation:
         self.link_ms.send(k, bytes(session.encode_command(t_ns, out.link_code, m.p_master_m, m.quat_master, twist[:3],
                                                           twist[3:], m.psi_rad, m.engage, m.quat_head,
                                                           m.energy_in_j)))
-        self._t_sub = t
-        self.master_plant.step(self._currents(out, self.master.model.limits), self.sim.substeps, self.dt_sub,
-                               external=self._hand, hold_external=True)
+        if self.hal_master is not None:  # the plant steps when the devices next advance (begin of cycle k + 1)
+            self.hal_master.write(t_ns, self.period_ns, out.tau_nm, out.power)
+        else:
+            self._t_sub = t
+            self._step_master_plant(self._currents(out, self.master.model.limits))
         if out.event:
             self.events.append((k, "master", out.event))
         if record is not None:
@@ -293,7 +335,7 @@ class LockstepSimulation:
     def slave_half(self, k: int, record: CycleRecord | None = None, row: int = 0) -> None:
         """Cycle k of the slave node and its hardware (see master_half)."""
         t_ns = k * self.period_ns
-        sensing = SideSensing(t_ns, self.slave_plant.q_measured, self.jr3_slave.read().wrench, True)
+        sensing = self._slave_sensing(t_ns, self.period_ns)
         session = self.session_slave
         data = self.link_ms.receive(k)
         command = session.receive(data, t_ns) if data is not None else None
@@ -303,7 +345,21 @@ class LockstepSimulation:
         self.link_sm.send(k, bytes(session.encode_feedback(t_ns, out.link_code, m.wrench_n, m.p_tool_m, m.quat_tool,
                                                            m.p_compliant_m, m.quat_compliant, out.status,
                                                            m.energy_in_j)))
-        current = self._currents(out, self.slave.model.limits)
+        if self.hal_slave is not None:
+            self.hal_slave.write(t_ns, self.period_ns, out.tau_nm, out.power)
+        else:
+            self._step_slave_plant(self._currents(out, self.slave.model.limits))
+        if out.event:
+            self.events.append((k, "slave", out.event))
+        if record is not None:
+            self._record_slave(record, row, command is None)
+
+    def _step_master_plant(self, current: np.ndarray) -> None:
+        """One control period of the master's plant with the currents held, the operator on the handle."""
+        self.master_plant.step(current, self.sim.substeps, self.dt_sub, external=self._hand, hold_external=True)
+
+    def _step_slave_plant(self, current: np.ndarray) -> None:
+        """One control period of the slave's plant with the currents held, the environment on the tool."""
         plant = self.slave_plant
         p_tool, _, v_tool, _ = plant.frame_motion()
         reach = math.sqrt(float(v_tool.dot(v_tool))) * self.period_s + CONTACT_ARMING_DISTANCE_M
@@ -313,12 +369,34 @@ class LockstepSimulation:
             self._feed_slave_jr3()
         else:  # nothing within reach this step: no wrench, the sensor reads its noise
             plant.step(current, self.sim.substeps, self.dt_sub)
-            self.jr3_slave.step(ZERO6, self.period_s)
+            self.jr3_slave.step(ZERO6 if self._weight_slave is None else self._weight_slave, self.period_s)
             self._true_tool_wrench = ZERO6
-        if out.event:
-            self.events.append((k, "slave", out.event))
-        if record is not None:
-            self._record_slave(record, row, command is None)
+
+    # the device simulators' period hooks (PlantRobotIO.step): the currents the amplifiers hold, the tool's weight
+    # (t_ns on the devices' clock; before the run's start, the HAL's bring-up, the plants rest and the JR3s read
+    # the tool's weight)
+    def _master_period(self, current: np.ndarray, weight_sensor: np.ndarray, t_ns: int) -> None:
+        self._weight_master = weight_sensor
+        t_run_ns = t_ns - BRING_UP_CYCLES * self.period_ns
+        if t_run_ns < 0:
+            self.jr3_master.step(weight_sensor, self.period_s)
+            return
+        self._t_sub = t_run_ns * 1e-9  # the period's start
+        self._step_master_plant(current)
+
+    def _slave_period(self, current: np.ndarray, weight_sensor: np.ndarray, t_ns: int) -> None:
+        self._weight_slave = weight_sensor
+        if t_ns < BRING_UP_CYCLES * self.period_ns:
+            self.jr3_slave.step(weight_sensor, self.period_s)
+            return
+        self._step_slave_plant(current)
+
+    def close(self) -> None:
+        """Release the HAL's sockets and buses (HAL mode); safe to call twice."""
+        for hal in (self.hal_master, self.hal_slave):
+            if hal is not None:
+                hal.close()
+        self.hal_master = self.hal_slave = None
 
     @staticmethod
     def _currents(out, limits) -> np.ndarray:
@@ -334,6 +412,8 @@ class LockstepSimulation:
         rec.link_feedback_age_cycles[k] = self._master_link[0]
         rec.link_lost_feedback[k] = lost
         rec.master_state[k] = self.master_core.state
+        if rec is self._core_records_of:
+            self.core_records["master"][k] = self.master_core.record
 
     def _record_slave(self, rec, k, lost):
         contact = self.environment.in_contact
@@ -346,6 +426,8 @@ class LockstepSimulation:
         rec.env_in_contact[k] = contact
         rec.phase[k] = PHASE_CONTACT if contact else PHASE_FREE_SPACE
         rec.slave_state[k] = self.slave_core.state
+        if rec is self._core_records_of:
+            self.core_records["slave"][k] = self.slave_core.record
 
     @staticmethod
     def _packed_row(rec: CycleRecord, group: str, names: tuple[str, ...], k: int) -> np.ndarray:
@@ -364,6 +446,10 @@ class LockstepSimulation:
                                     "period_s": self.period_s, "substeps": self.sim.substeps}, allocate=allocate)
         rec.pack("master", MASTER_PACKED)
         rec.pack("slave", SLAVE_PACKED)
+        # each core's own telemetry of every cycle, as a node's recorder receives it (core.schema)
+        self.core_records = {core.side: allocate((n_cycles,), core.schema.record_dtype)
+                             for core in (self.master_core, self.slave_core)}
+        self._core_records_of = rec
         return rec
 
     def run(self, n_cycles: int, progress=None) -> CycleRecord:
@@ -390,6 +476,14 @@ class LockstepSimulation:
         """Every transition of a core into FAULT so far: side, t_s and the cause the core named."""
         return [{"side": side, "t_s": round(k * self.period_s, 6), "message": line.split("-> FAULT: ", 1)[1]}
                 for k, side, line in self.events if "-> FAULT: " in line]
+
+
+def _jr3_params(params, seed: int, hw):
+    """The simulation's JR3 parameters, with the hardware's full scales when the HAL reads it."""
+    if hw is None:
+        return replace(params, seed=seed)
+    return replace(params, seed=seed, full_scale_force_n=tuple(int(v) for v in hw.jr3.full_scale_force_n),
+                   full_scale_moment_dnm=tuple(int(v) for v in hw.jr3.full_scale_moment_dnm))
 
 
 def cycles_for(duration_s: float, period_s: float) -> int:

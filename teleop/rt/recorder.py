@@ -147,6 +147,22 @@ def _metadata(schema: TelemetrySchema) -> dict[str, str]:
                                                        for c in schema.channels for f in c.fields})}
 
 
+def write_records(schema: TelemetrySchema, records: np.ndarray, path: Path | str) -> int:
+    """Records of `schema` (a structured array, one per cycle) to an MCAP file as the recorder process writes
+    them, in this process (for runs with no loop to protect: the lockstep simulation); returns the records."""
+    classes = {ch.topic: message_class(ch) for ch in schema.channels}
+    path = Path(path)
+    tmp = path.with_name(path.name + ".part")
+    with tmp.open("wb") as stream:
+        encoder = _Encoder(schema, classes, _blackbox_class(), stream, _metadata(schema))
+        for b0 in range(0, len(records), _BATCH):
+            encoder.write(records[b0:b0 + _BATCH])
+        n = str(len(records))
+        encoder.finish({"records": n, "cycles": n, "dropped": "0"})
+    os.replace(tmp, path)
+    return len(records)
+
+
 # ---- the process ----------------------------------------------------------------------------------------------
 
 def _run(schema: TelemetrySchema, ring: RecordRing, path: str, black_box_cycles: int, live, conn) -> None:

@@ -30,19 +30,26 @@ class PlantRobotIO:
 
     def __init__(self, hw: HardwareConfig, model: RobotModel, q0, *, jr3: Jr3Params | None = None,
                  plant: PlantParams = PlantParams(), substeps: int = 10, faults: FaultSchedule | None = None,
-                 seed: int = 0):
+                 seed: int = 0, plant_instance: RobotPlant | None = None, jr3_instance: Jr3Model | None = None,
+                 period_step=None):
+        """plant_instance, jr3_instance: a plant and a JR3 model to serve instead of new ones in free space (the
+        lockstep simulation's, with the operator or the environment on them); period_step(current_a,
+        weight_sensor, t_ns): steps them over the control period from t_ns with the held currents (A, (n,)) and
+        the tool's weight in the sensor frame ((6,), what the JR3 carries besides the contact), instead of the
+        free-space step."""
         self.hw = hw
         self.n = hw.n_joints
         self.period_ns = hw.period_ns
         self.substeps = substeps
         self.dt_sub = hw.period_ns * 1e-9 / substeps
         offsets = hw.calibration.encoder_offset_counts or None
-        self.plant = RobotPlant(model, q0, params=plant, encoder_offset_counts=offsets)
+        self.plant = plant_instance or RobotPlant(model, q0, params=plant, encoder_offset_counts=offsets)
+        self._period_step = period_step
         self._direction = np.array(hw.calibration.encoder_direction or (1,) * self.n, dtype=np.int64)
         self._offset = np.array(offsets or (0,) * self.n, dtype=np.int64)
         params = jr3 or Jr3Params(full_scale_force_n=tuple(hw.jr3.full_scale_force_n),
                                   full_scale_moment_dnm=tuple(hw.jr3.full_scale_moment_dnm), seed=seed)
-        self.jr3 = Jr3Model(params)
+        self.jr3 = jr3_instance or Jr3Model(params)
         self._model = model
         self._data = model.model.createData()
         self._sensor_id = model.frame_id("sensor")
@@ -53,7 +60,8 @@ class PlantRobotIO:
         self._command_a = np.zeros(self.n)
         self.t_ns: int | None = None
         self.t0_ns: int | None = None
-        self.jr3.reset(self._weight_sensor())
+        if jr3_instance is None:
+            self.jr3.reset(self._weight_sensor())
 
     # --- SimulatedRobotIO --------------------------------------------------------------------------------
     def encoder_counts(self) -> np.ndarray:
@@ -101,8 +109,11 @@ class PlantRobotIO:
             n = MAX_CATCH_UP_STEPS
         period_s = self.period_ns * 1e-9
         for _ in range(n):
-            self.plant.step(self._command_a, self.substeps, self.dt_sub)
-            self.jr3.step(self._weight_sensor(), period_s)
+            if self._period_step is not None:
+                self._period_step(self._command_a, self._weight_sensor(), self.t_ns)
+            else:
+                self.plant.step(self._command_a, self.substeps, self.dt_sub)
+                self.jr3.step(self._weight_sensor(), period_s)
             self.t_ns += self.period_ns
         return n
 

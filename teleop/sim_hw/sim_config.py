@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Literal
 
 from teleop.controllers.link_loss import LossPolicy
+from teleop.drivers.hardware_config import FaultConfig
 from teleop.schema import spec
 from teleop.sim_hw.environment_cone import ConeParams
 from teleop.sim_hw.environment_screw import ScrewParams
@@ -47,6 +49,11 @@ class SimConfig:
     velocity_cutoff_hz: float | None = spec(
         None, gt=0, doc="the slave's joint velocity estimate (default: its stiffness_control.velocity_cutoff_hz; "
         "the master's: its joint_control.velocity_cutoff_hz)")
+    hardware: Literal["plant", "io_board", "can"] = spec(
+        "plant", doc="how the cores read their hardware: the plants directly (fast), or the whole HAL (RobotHardware "
+        "over the I/O board on loopback UDP, or CAN on python-can's virtual bus) against the device simulators")
+    master_faults: tuple[FaultConfig, ...] = spec((), doc="faults the master's device simulators inject, at_s from the run's start (not with 'plant')")
+    slave_faults: tuple[FaultConfig, ...] = spec((), doc="faults the slave's device simulators inject, at_s from the run's start (not with 'plant')")
     plant: PlantParams = field(default_factory=PlantParams)
     link: SimLinkParams = field(default_factory=SimLinkParams)
     operator: ArmImpedance = field(default_factory=ArmImpedance)
@@ -57,3 +64,7 @@ class SimConfig:
     cone: ConeParams = field(default_factory=ConeParams)
     screw: ScrewParams = field(default_factory=ScrewParams)
 
+    def __post_init__(self):
+        if self.hardware == "plant" and (self.master_faults or self.slave_faults):
+            raise ValueError("master_faults, slave_faults: the device simulators inject them; allowed only with "
+                             "hardware = 'io_board' or 'can' (hardware = 'plant')")

@@ -1,6 +1,7 @@
 """`teleop sim SCENARIO`: the paper's experiments on the simulated hardware, in lockstep on a virtual clock.
 
-Writes into DIR (default runs/<scenario>-<time>/): recording.mcap (every cycle, Foxglove-readable), PNG plots
+Writes into DIR (default runs/<scenario>-<time>/): recording.mcap (every cycle, Foxglove-readable), master.mcap and
+slave.mcap (each core's own telemetry record of every cycle, on its schema, as a node's recorder writes it), PNG plots
 in the style of the paper's Figs. 11-14, report.json; prints a short summary or, with --json, one JSON object.
 Exit code 1 when a side faulted, else 0. A core's fault (its UnsafeCommand, a device fault) moves that side to
 its safe state and the run goes on, as a node stays in FAULT; a simulated device that cannot go on (a plant that
@@ -88,6 +89,17 @@ def run(args) -> int:
     duration = scenario.duration_s if args.duration is None else args.duration
 
     simulation = LockstepSimulation(master, slave, sim, scenario)
+    try:
+        return _run(args, simulation, master, slave, sim, scenario, duration, warnings)
+    finally:
+        simulation.close()  # the HAL's sockets and buses, with sim.hardware = "io_board" or "can"
+
+
+def _run(args, simulation, master, slave, sim, scenario, duration, warnings) -> int:
+    from teleop.rt.lockstep import cycles_for
+    from teleop.sim_hw.metrics import summarize
+    from teleop.sim_hw.wall_metrics import summarize_walls
+
     if not args.no_reach_check:
         from teleop.sim_hw.reachability import first_unreachable
 
@@ -145,6 +157,12 @@ def run(args) -> int:
         from teleop.rt.recording import write_recording
 
         files.append(str(write_recording(record, out / "recording.mcap").path))
+        from teleop.rt.recorder import write_records
+
+        for core in (simulation.master_core, simulation.slave_core):  # each node's own channels, as a node records
+            path = out / f"{core.side}.mcap"
+            write_records(core.schema, simulation.core_records[core.side][:record.n_cycles], path)
+            files.append(str(path))
     if plottable:
         from teleop.rt.sim_plots import plot_run
 
@@ -161,7 +179,7 @@ def run(args) -> int:
         return EXIT_RUN_FAILED
     if report["faults"]:
         first = report["faults"][0]
-        print(f"teleop sim: error: {first['side']} faulted at t = {first['t_s']:.3f} s and held its safe state: "
+        print(f"teleop sim: error: {first['side']} faulted at t = {first['t_s']:.3f} s and went to its safe state: "
               f"{first['message']}; the run is in {out}/", file=sys.stderr)
         return EXIT_RUN_FAILED
     return 0
@@ -201,6 +219,6 @@ def _print_summary(r: dict, stream) -> None:
           f"({len(r['walls'])} wall contacts), off its reference by at most {r['handle_tracking_max_mm']:.2f} mm",
           file=stream)
     for fault in r["faults"]:
-        what = "the run ended there" if fault.get("ended_run") else "safe state held from then on"
+        what = "the run ended there" if fault.get("ended_run") else "its safe state from then on"
         print(f"  FAULT ({fault['side']}, t = {fault['t_s']:.3f} s, {what}): {fault['message']}", file=stream)
     print(f"  wrote {r['out']}/ (report.json, {len(r['files'])} files)", file=stream)
