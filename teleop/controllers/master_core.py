@@ -10,6 +10,8 @@ the measured handle pose with engage off, so that the slave holds.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from teleop.controllers.link_loss import LOST, LossPolicy
@@ -125,5 +127,5 @@ class MasterCore(SideCore):
     def step(self, sensing: SideSensing, peer: FeedbackMessage | None, requests: CoreRequests) -> CoreOutput:
         """One master cycle (side_core.SideCore.step). peer: the newest valid feedback of this cycle, or None."""
         w = sensing.wrench_sensor
-        self._wrench_sensor, self._wrench_ok = w, bool(np.isfinite(w.dot(w)))
+        self._wrench_sensor, self._wrench_ok = w, math.isfinite(w.dot(w))
         return super().step(sensing, peer, requests)

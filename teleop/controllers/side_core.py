@@ -17,6 +17,8 @@ Pure: no clock, no I/O, no logging; `event` is the one log line a wrapper prints
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from teleop.controllers.link_loss import LossPolicy
@@ -121,7 +123,7 @@ class SideCore:
         if before == NodeState.INIT:
             raise CoreOrderError(f"{self.side} core: step before configure")
         q = sensing.q_rad
-        finite = q.shape == (self.n,) and bool(np.isfinite(q.dot(q)))
+        finite = q.shape == (self.n,) and math.isfinite(q.dot(q))  # a nan or inf anywhere makes the sum not finite
         dq = self.velocity.update_at(q, sensing.t_ns) if finite else self.velocity.v
         received = peer is not None
         self.freshness.update(received)

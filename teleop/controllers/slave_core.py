@@ -11,6 +11,8 @@ STATUS_FAULT, so that the master displays nothing of it.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from teleop.controllers.link_loss import LOST, LossPolicy
@@ -132,5 +134,5 @@ class SlaveCore(SideCore):
     def step(self, sensing: SideSensing, peer: CommandMessage | None, requests: CoreRequests) -> CoreOutput:
         """One slave cycle (side_core.SideCore.step). peer: the newest valid command of this cycle, or None."""
         w = sensing.wrench_sensor
-        self._wrench_sensor, self._wrench_ok = w, bool(np.isfinite(w.dot(w)))
+        self._wrench_sensor, self._wrench_ok = w, math.isfinite(w.dot(w))
         return super().step(sensing, peer, requests)
