@@ -49,8 +49,9 @@ def main() -> None:
     sim.run(args.cycles)
     for side, (core_ns, pipe_ns) in samples.items():
         core_us, pipe_us = np.array(core_ns[100:]) / 1e3, np.array(pipe_ns[100:]) / 1e3
+        added = core_us - pipe_us
         print(f"{side}: core step p50 {np.median(core_us):.1f} us; its pipeline step p50 {np.median(pipe_us):.1f} us; "
-              f"the core adds p50 {np.median(core_us - pipe_us):.1f} us, p90 {np.percentile(core_us - pipe_us, 90):.1f} us")
+              f"the core adds p50 {np.median(added):.1f} us, p90 {np.percentile(added, 90):.1f} us")
 
 
 if __name__ == "__main__":

@@ -22,7 +22,8 @@ class SlaveSafeStateParams:
     """The slave's hold in FAULT, STOPPING and before power (per joint, joint side)."""
 
     stiffness_n_m_per_rad: float = spec(300.0, ge=0, doc="joint stiffness toward the pose held [N m/rad]")
-    damping_n_m_s_per_rad: float = spec(8.0, ge=0, doc="joint damping [N m s/rad] (gain_checks warns when the lightest joint cannot take it at the loop period)")
+    damping_n_m_s_per_rad: float = spec(
+        8.0, ge=0, doc="joint damping [N m s/rad] (a warning when the lightest joint cannot take it at the period)")
 
 
 @dataclass(frozen=True, kw_only=True)

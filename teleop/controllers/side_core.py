@@ -81,6 +81,8 @@ class SideCore:
         raw = self.record.reshape(1).view(np.uint8)
         self._floats = raw[offset:offset + 8 * width].view(np.float64)  # the block, a view of the record
         self._views = {name: self.record[name] for name in self.record.dtype.names}
+        self._common_views = tuple(self._views[name] for name in (
+            "cycle", "t_ns", f"/{self.side}/state:state", f"/{self.side}/state:engaged"))
         self._float_slices = {}
         i = 0
         for c, f in floats:
@@ -194,11 +196,11 @@ class SideCore:
         return tau, not self._braked, message, status
 
     def _fill_common(self, sensing: SideSensing, q, dq, tau, state: NodeState) -> None:
-        v = self._views
-        v["cycle"][...] = self.cycle
-        v["t_ns"][...] = sensing.t_ns
-        v[f"/{self.side}/state:state"][...] = int(state)
-        v[f"/{self.side}/state:engaged"][...] = state == NodeState.ENGAGED
+        cycle, t_ns, node_state, engaged = self._common_views
+        cycle[...] = self.cycle
+        t_ns[...] = sensing.t_ns
+        node_state[...] = int(state)
+        engaged[...] = state == NodeState.ENGAGED
 
     def floats(self, name: str) -> np.ndarray:
         """The record's float64 values of `name` ("topic:field", a leading channel) as a view of the block."""

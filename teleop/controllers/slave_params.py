@@ -78,8 +78,8 @@ class StiffnessControlParams:
         doc="D_k diagonal: [N s/m]x3, [N m s/rad]x3, psi [N m s/rad]",
     )
     friction_compensation: float = spec(1.0, ge=0, le=1, doc="fraction of the configured friction fed forward")
-    velocity_cutoff_hz: float = spec(
-        DEFAULT_VELOCITY_CUTOFF_HZ, gt=0, doc="cut-off of the joint velocity estimate q' (filtered encoder difference) [Hz]")
+    velocity_cutoff_hz: float = spec(DEFAULT_VELOCITY_CUTOFF_HZ, gt=0,
+                                     doc="cut-off of the joint velocity estimate q' (filtered encoder difference) [Hz]")
 
 
 @dataclass(frozen=True, kw_only=True)

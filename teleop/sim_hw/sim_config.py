@@ -52,8 +52,10 @@ class SimConfig:
     hardware: Literal["plant", "io_board", "can"] = spec(
         "plant", doc="how the cores read their hardware: the plants directly (fast), or the whole HAL (RobotHardware "
         "over the I/O board on loopback UDP, or CAN on python-can's virtual bus) against the device simulators")
-    master_faults: tuple[FaultConfig, ...] = spec((), doc="faults the master's device simulators inject, at_s from the run's start (not with 'plant')")
-    slave_faults: tuple[FaultConfig, ...] = spec((), doc="faults the slave's device simulators inject, at_s from the run's start (not with 'plant')")
+    master_faults: tuple[FaultConfig, ...] = spec(
+        (), doc="faults the master's device simulators inject, at_s from the run's start (not with 'plant')")
+    slave_faults: tuple[FaultConfig, ...] = spec(
+        (), doc="faults the slave's device simulators inject, at_s from the run's start (not with 'plant')")
     plant: PlantParams = field(default_factory=PlantParams)
     link: SimLinkParams = field(default_factory=SimLinkParams)
     operator: ArmImpedance = field(default_factory=ArmImpedance)

@@ -170,10 +170,13 @@ def run_sim(args) -> int:
                 simulation = LockstepSimulation(master, slave, sim, scenario)
                 n = cycles_for(args.seconds, simulation.period_s)
                 t0 = time.perf_counter()
-                if processes == 1:
-                    simulation.run(n)
-                else:
-                    run_parallel(simulation, n)
+                try:
+                    if processes == 1:
+                        simulation.run(n)
+                    else:
+                        run_parallel(simulation, n)
+                finally:
+                    simulation.close()  # the HAL's sockets and buses when sim.hardware is not "plant"
                 walls.append(time.perf_counter() - t0)
             wall, best = statistics.median(walls), min(walls)
             sim_s = n * simulation.period_s
