@@ -308,10 +308,11 @@ def test_an_array_of_the_wrong_length_is_one_line_with_both_lengths(change, mess
 
 def test_damping_too_large_for_a_light_wrist_is_warned_and_the_run_it_warns_of_diverges():
     """The iiwa-like test arm has no rotor inertia: with the default gains its wrist's D T / M is 4.65 and the
-    simulated arm diverges into a joint limit; with a fifth of the damping it is 0.93, not warned, and tracks."""
+    simulated arm diverges into a joint limit (the slave faults there); with a fifth of the damping it is 0.93, not
+    warned, and tracks."""
     from teleop.errors import RunAborted
     from teleop.schema import build
-    from teleop.sim_hw.lockstep import LockstepSimulation
+    from teleop.rt.lockstep import LockstepSimulation
     from teleop.sim_hw.scenarios import free_space
     from teleop.sim_hw.sim_config import SimConfig
 
@@ -326,12 +327,32 @@ def test_damping_too_large_for_a_light_wrist_is_warned_and_the_run_it_warns_of_d
         cfg = load_slave_config(iiwa, table, warnings)
         simulation = LockstepSimulation(master, cfg, sim, free_space())
         try:
-            rec, aborted = simulation.run(800), None
-        except RunAborted as exc:
-            rec, aborted = exc.record, exc
-        error_m = np.linalg.norm(rec.slave_p_tool_m - rec.slave_p_desired_m, axis=1).max()
-        results[scale] = ([w for w in warnings if w.startswith("stiffness_control.damping")], aborted, error_m)
-    (warned,), aborted, error_m = results[1.0]
+            rec = simulation.run(800)
+        except RunAborted as exc:  # the plant itself diverged after the fault
+            rec = exc.record
+        faults = simulation.faults()
+        running = rec.slave_state == 3  # ENGAGED: before any fault
+        error_m = np.linalg.norm(rec.slave_p_tool_m - rec.slave_p_desired_m, axis=1)[running].max()
+        results[scale] = ([w for w in warnings if w.startswith("stiffness_control.damping")], faults, error_m)
+    (warned,), faults, error_m = results[1.0]
     assert "D T / M = 4.65 at the home pose, mostly joint a7" in warned
-    assert aborted is not None and "outside" in aborted.reason and error_m > 0.1
-    assert results[0.2][0] == [] and results[0.2][1] is None and results[0.2][2] < 1e-3
+    assert faults and faults[0]["side"] == "slave" and "outside" in faults[0]["message"] and error_m > 0.1
+    assert results[0.2][0] == [] and results[0.2][1] == [] and results[0.2][2] < 1e-3
+
+
+def test_a_safe_state_damping_the_lightest_joint_cannot_take_is_warned():
+    """The safe state's joint damping through the same sampled-damping check: the shipped arm takes its 8 N m s/rad
+    (D T / M = 0.73 on its wrist), 20 would be 1.82; the iiwa-like arm without rotor inertia cannot take 8."""
+    shipped = ROOT / "config" / "slave.toml"
+    warnings = []
+    load_slave_config(shipped, None, warnings)
+    assert not [w for w in warnings if w.startswith("safe_state")]
+    table = slave_table(shipped)
+    table["safe_state"] = {"damping_n_m_s_per_rad": 20.0}
+    warnings = []
+    load_slave_config(shipped, table, warnings)
+    (line,) = [w for w in warnings if w.startswith("safe_state")]
+    assert "D T / M = 1.82" in line and "wrist_3" in line
+    warnings = []
+    load_slave_config(MODELS / "iiwa_like7.toml", None, warnings)
+    assert any(w.startswith("safe_state.damping_n_m_s_per_rad gives D T / M = ") for w in warnings)
