@@ -117,6 +117,7 @@ class RobotHardware:
             self._R_world_sensor = self._data.oMf[model.frame_id("sensor")].rotation  # follows every FK on _data
         self._gravity_at_zero = np.zeros(6)
         self._lsb = None
+        self.jr3_frame_counter = 0  # the JR3's frame counter of the newest read (u16), for telemetry
         self._unwrapped: np.ndarray | None = None
         self._last_raw = np.zeros(n, dtype=np.int64)
         self._last_fresh_ns = np.zeros(n, dtype=np.int64)  # host time of each joint's last new position
@@ -225,6 +226,7 @@ class RobotHardware:
         The arrays of the reading are the hardware's newest values, never written into afterwards (each read
         makes new ones); `counters` is a live view of the transport's and the hardware's counters."""
         raw = self.transport.read(t_ns, period_ns)
+        self.jr3_frame_counter = raw.jr3_frame_counter
         faults = [f for f in raw.faults if self._first(f)] if raw.faults else []
         fresh = raw.joints_fresh
         n_fresh = _count(fresh)  # np.count_nonzero: ndarray.any/all cost a Python-level wrapper each

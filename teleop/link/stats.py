@@ -47,6 +47,11 @@ class LinkStats:
         self._rtt_ns[self.rtt_count % RTT_SAMPLES] = rtt_ns
         self.rtt_count += 1
 
+    @property
+    def newest_rtt_ns(self) -> int:
+        """The newest round trip [ns] (0: none yet)."""
+        return self._rtt_ns[(self.rtt_count - 1) % RTT_SAMPLES] if self.rtt_count else 0
+
     def sequence(self, first_seq: int, top_seq: int, unique: int) -> None:
         self._first_seq, self._top_seq, self._unique = first_seq, top_seq, unique
 

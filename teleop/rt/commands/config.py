@@ -25,12 +25,12 @@ def register(sub) -> None:
     p = sub.add_parser("config", help="check a config file, describe the keys of a side, or find a URDF's frames")
     verbs = p.add_subparsers(dest="verb", required=True)
     check = verbs.add_parser("check", help="load and validate a config (and its URDF); exit 2 if invalid")
-    check.add_argument("side", choices=sorted(SIDES) + ["link"], help="which schema the file follows")
+    check.add_argument("side", choices=sorted(SIDES) + ["link", "node"], help="which schema the file follows")
     check.add_argument("path", type=Path, help="the TOML config file")
     check.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     check.add_argument("--strict", action="store_true", help="exit 1 when the check has warnings (default: warnings do not fail)")
-    desc = verbs.add_parser("describe", help="every key of a config (master, slave, sim, link, hardware) with its type, range and default")
-    desc.add_argument("side", choices=sorted(SIDES) + ["sim", "link", "hardware"], help="which config to describe")
+    desc = verbs.add_parser("describe", help="every key of a config (master, slave, sim, link, hardware, node) with its type, range and default")
+    desc.add_argument("side", choices=sorted(SIDES) + ["sim", "link", "hardware", "node"], help="which config to describe")
     desc.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     frames = verbs.add_parser("frames",  help="a 7-DoF URDF's frames at the home pose, the joint axes they lie on, and a "
                                    "suggested shoulder/elbow/wrist/sensor/tool frame set")
@@ -71,6 +71,8 @@ def run(args) -> int:
         return _frames(args)
     if args.side == "link":
         return _check_link(args)
+    if args.side == "node":
+        return _check_node(args)
     _, loader = SIDES[args.side]
     warnings: list[str] = []
     cfg = loader(args.path, warnings=warnings)
@@ -110,6 +112,10 @@ def _describe(args) -> int:
         from teleop.drivers.hardware_config import HardwareConfig
 
         cls = HardwareConfig
+    elif args.side == "node":
+        from teleop.rt.node_config import NodeConfig
+
+        cls = NodeConfig
     else:
         cls = SIDES[args.side][0]
     rows = describe(cls)
@@ -197,4 +203,22 @@ def _check_link(args) -> int:
     else:
         print(f"{args.path}: valid link config, master {cfg.master.bind} -> {cfg.master.peer}, slave "
               f"{cfg.slave.bind} -> {cfg.slave.peer}, tag {summary['tag']}")
+    return 0
+
+
+def _check_node(args) -> int:
+    """A node file and everything it names (side config and model, hardware file, link file)."""
+    from teleop.rt.node_config import load_node_setup
+
+    setup = load_node_setup(args.path)
+    hw = setup.hardware
+    summary = {"side": "node", "node_side": setup.node.side, "path": str(args.path), "valid": True,
+               "hardware": str(setup.hardware_path), "transport": hw.transport, "joints": hw.n_joints,
+               "link": str(setup.link_path), "bind": "%s:%d" % setup.link.bind, "peer": "%s:%d" % setup.link.peer,
+               "recording": str(setup.recording_path), "duration_s": setup.duration_s}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{args.path}: valid {setup.node.side} node, {hw.n_joints} joints over {hw.transport} "
+              f"({setup.hardware_path}), link {summary['bind']} -> {summary['peer']}, recording {setup.recording_path}")
     return 0

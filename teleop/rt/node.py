@@ -1,0 +1,308 @@
+"""The real-time node of one side: the side's core (teleop/controllers/master_core.py, slave_core.py) wrapped
+with the HAL, the UDP link endpoint, the fixed-rate loop on CLOCK_MONOTONIC, the recorder process and systemd's
+notify protocol (DESIGN.md sections 2, 3, 8, 10). Composition only: what the side does lives in its core.
+
+Start-up: the core and its telemetry schema; the recorder process (forked first, so it inherits no socket or
+bus); the link endpoint; the hardware configured, read until every joint has a position, the core configured at
+that pose, the hardware activated, then READY=1; the real-time set-up last (the gc is frozen with everything
+start-up made). One cycle, at each deadline:
+
+    reading = hw.read(t, T); packet = endpoint.poll(t)
+    out = core.step(SideSensing(...), packet's payload or None, CoreRequests(engage, stop, fault))
+    hw.write(t, T, out.tau_nm) (the amplifiers switched off when not out.power)
+    the message to the peer encoded by the link session and sent
+    out.record's loop/link/HAL fields filled; recorder.push(out.record)
+    out.event logged (one line), STATUS= sent; at FAULT the recorder writes the black box with the reason
+
+A device fault (from the HAL), an exception of the HAL, or a run of missed deadlines longer than
+node.overrun_fault_cycles is handed to the core as a fault: it takes its safe state in that cycle. SIGTERM and
+SIGINT (or the end of node.duration_s) ask the core to stop: it holds its safe state (STOPPING) for
+node.stop_hold_ms, then the amplifiers are switched off, the hardware shut down and the recorder finished.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+
+import numpy as np
+
+from teleop.drivers.robot_hardware import RobotHardware
+from teleop.link.packets import TYPE_COMMAND, TYPE_FEEDBACK
+from teleop.link.session import LinkSession
+from teleop.rt.clocks import MonotonicClock
+from teleop.rt.fixed_rate_loop import FixedRateLoop
+from teleop.rt.node_config import NodeSetup
+from teleop.rt.node_hardware import apply_power, bring_up, fault_text, power_down
+from teleop.rt.node_report import NodeRun
+from teleop.rt.sd_notify import Notifier
+
+# the counters of the transports that are bus or datagram errors (the HAL channel's bus_errors)
+_ERROR_COUNTERS = ("error_frames", "bus_error_passive", "bus_off", "rx_errors", "tx_errors", "recv_errors",
+                   "send_errors", "bad_length", "dropped_crc", "dropped_short", "dropped_magic", "dropped_version",
+                   "dropped_type", "dropped_size", "dropped_length")
+
+
+def build_core(setup: NodeSetup):
+    """The side's core and its model (Pinocchio), from the setup's side config and the link's loss policy."""
+    from teleop.controllers.models import master_model, slave_model
+
+    cfg = setup.side_config
+    if setup.node.side == "master":
+        from teleop.controllers.master_core import MasterCore
+
+        model = master_model(cfg)
+        return MasterCore(cfg, model, setup.link.loss), model
+    from teleop.controllers.slave_core import SlaveCore
+
+    model = slave_model(cfg)
+    return SlaveCore(cfg, model, setup.link.loss), model
+
+
+class _RecordFields:
+    """Views into the core's record of the fields the wrapper owns (node_telemetry's loop, link and HAL
+    channels), made once: assigning through a view costs a third of a lookup by name every cycle."""
+
+    def __init__(self, record: np.ndarray, side: str):
+        names = record.dtype.names
+        view = lambda channel, name: record[f"/{side}/{channel}:{name}"]  # noqa: E731
+        missing = [f"/{side}/{c}:{n}" for c, n in self.FIELDS if f"/{side}/{c}:{n}" not in names]
+        if missing:
+            raise RuntimeError(f"the {side} core's telemetry schema lacks the node fields {missing}")
+        self.record = record
+        (self.lateness, self.work, self.overruns, self.rtt, self.received, self.lost, self.rejected,
+         self.drive_status, self.bus_errors, self.sensor_frame, self.current) = (view(c, n) for c, n in self.FIELDS)
+        self.cycle, self.t_ns = record["cycle"], record["t_ns"]
+
+    FIELDS = (("loop", "lateness_ns"), ("loop", "work_ns"), ("loop", "overruns"), ("link", "rtt_ns"),
+              ("link", "received"), ("link", "lost"), ("link", "rejected"), ("hal", "drive_status"),
+              ("hal", "bus_errors"), ("hal", "sensor_frame"), ("joint_state", "current_a"))
+
+
+class Node:
+    """One side's node, built from a loaded NodeSetup; `run()` until stopped, then the NodeRun report."""
+
+    def __init__(self, setup: NodeSetup, *, clock=None, environ=None, log=None):
+        from teleop.controllers.side_io import CoreRequests, SideSensing
+
+        self.setup = setup
+        self.side = setup.node.side
+        self.period_ns = setup.period_ns
+        self.clock = clock or MonotonicClock()
+        self.log = log or sys.stderr
+        self.notifier = Notifier(os.environ if environ is None else environ)
+        self.core, self.model = build_core(setup)
+        self.state_enum = type(self.core.state)
+        self.requests = CoreRequests()
+        self._sensing_cls = SideSensing
+        self._engage = self.side == "master" and setup.node.engage == "auto"
+        self._stop_requested = False
+        self._stop_cycles_left: int | None = None
+        self._stop_hold_cycles = max(1, round(setup.node.stop_hold_ms * 1e6 / self.period_ns))
+        self._overrun_bound = setup.node.overrun_fault_cycles
+        self._overrun_reported = False
+        self._hal_fault_reported = ""
+        self.run_report = NodeRun(self.side, str(setup.recording_path))
+        self.recorder = None
+        self.endpoint = None
+        self.hw: RobotHardware | None = None
+        self.loop: FixedRateLoop | None = None
+        self._cycle = 0
+        self._fields: _RecordFields | None = None
+        self._sensing = None
+        self._state = None
+        self._previous_signals = {}
+
+    # --- signals ---------------------------------------------------------------------------------------
+    def request_stop(self, *_):
+        """SIGTERM/SIGINT: the core goes to STOPPING at the next cycle (safe from a signal handler)."""
+        self._stop_requested = True
+
+    def _install_signals(self):
+        for s in (signal.SIGTERM, signal.SIGINT):
+            self._previous_signals[s] = signal.signal(s, self.request_stop)
+
+    def _restore_signals(self):
+        for s, h in self._previous_signals.items():
+            signal.signal(s, h)
+        self._previous_signals.clear()
+
+    # --- start-up ------------------------------------------------------------------------------------
+    def _say(self, line: str) -> None:
+        print(f"teleop {self.side}: {line}", file=self.log, flush=True)
+
+    def _start(self):
+        from teleop.link.endpoint import LinkEndpoint
+        from teleop.rt.recorder import Recorder
+
+        setup = self.setup
+        rec = setup.node.recording
+        setup.recording_path.parent.mkdir(parents=True, exist_ok=True)
+        self.recorder = Recorder(self.core.schema, setup.recording_path, capacity=rec.ring_cycles,
+                                 black_box_cycles=rec.black_box_cycles, live=setup.live).start()
+        if self.recorder.live_port is not None:
+            self._say(f"live view on ws://{setup.live.rpartition(':')[0]}:{self.recorder.live_port}")
+        tx, rx = (TYPE_COMMAND, TYPE_FEEDBACK) if self.side == "master" else (TYPE_FEEDBACK, TYPE_COMMAND)
+        link = setup.link
+        self.endpoint = LinkEndpoint(link.bind, link.peer, LinkSession(tx, rx, link.tagger))
+        self.session = self.endpoint.session
+        self.hw = RobotHardware.from_config(setup.hardware, self.model,
+                                            jump_slack_s=setup.node.encoder_jump_slack_ms * 1e-3)
+        reading = bring_up(self.hw, self.clock, self.period_ns, int(setup.node.startup_timeout_ms * 1e6),
+                           lambda: self._stop_requested)
+        self._sensing = self._sensing_cls(t_ns=reading.t_ns, q_rad=reading.q_rad,
+                                          wrench_sensor=reading.wrench_sensor, powered=reading.powered)
+        self.core.configure(self._sensing)
+        self._state = self.core.state
+        self.run_report.state_change(0, reading.t_ns, self._state.name, "hardware active, core configured")
+        self.notifier.ready(f"{self._state.name}: hardware active ({self.hw.cfg.transport}), link "
+                            f"{link.bind[0]}:{self.endpoint.local[1]} -> {link.peer[0]}:{link.peer[1]}")
+        self._say(f"hardware active ({self.hw.cfg.transport}, {self.hw.n} joints), link {link.bind[0]}:"
+                  f"{self.endpoint.local[1]} -> {link.peer[0]}:{link.peer[1]}, recording {setup.recording_path}")
+
+    # --- one cycle -----------------------------------------------------------------------------------
+    def _step(self, deadline_ns: int, wake_ns: int) -> None:
+        t, period, hw, req = wake_ns, self.period_ns, self.hw, self.requests
+        sensing = self._sensing
+        try:
+            reading = hw.read(t, period)
+        except Exception as exc:  # noqa: BLE001 - a driver that raises is a fault, never a crash (DESIGN.md 8)
+            reading = None
+            req.fault = f"HAL read raised {type(exc).__name__}: {exc}"
+            sensing.t_ns = t
+        else:
+            sensing.t_ns, sensing.q_rad, sensing.wrench_sensor = t, reading.q_rad, reading.wrench_sensor
+            sensing.powered = reading.powered
+            if hw.error is not None:
+                sensing.fault = fault_text(hw)
+        packet = self.endpoint.poll(t)
+        miss = self.loop.stats.miss_run
+        if miss > self._overrun_bound and not self._overrun_reported:
+            self._overrun_reported = True
+            req.fault = f"overrun: {miss} deadlines missed in a row (node.overrun_fault_cycles = {self._overrun_bound})"
+        if self._stop_requested:
+            req.stop = True
+        req.engage = self._engage
+        out = self.core.step(sensing, None if packet is None else packet.payload, req)
+        req.fault = ""
+        try:
+            apply_power(hw, out.power)
+            hw.write(t, period, out.tau_nm)
+        except Exception as exc:  # noqa: BLE001 - handed to the core next cycle; the write commanded nothing
+            req.fault = f"HAL write raised {type(exc).__name__}: {exc}"
+        self._send(t, out)
+        self._record(deadline_ns, t, out, reading)
+        if out.event or out.state != self._state:
+            self._state_changed(t, out)
+        self.notifier.watchdog_due(t)
+        if out.state == self.state_enum.STOPPING or self._stop_cycles_left is not None:
+            if self._stop_cycles_left is None:
+                self._stop_cycles_left = self._stop_hold_cycles
+            self._stop_cycles_left -= 1
+            if self._stop_cycles_left <= 0:
+                self.loop.stop()
+        self._cycle += 1
+
+    def _send(self, t: int, out) -> None:
+        m, session = out.message, self.session
+        if self.side == "master":
+            v = m.twist_master
+            buf = session.encode_command(t, out.link_code, m.p_master_m, m.quat_master, v[:3], v[3:], m.psi_rad,
+                                         m.engage, m.quat_head, m.energy_in_j)
+        else:
+            buf = session.encode_feedback(t, out.link_code, m.wrench_n, m.p_tool_m, m.quat_tool, m.p_compliant_m,
+                                          m.quat_compliant, out.status, m.energy_in_j)
+        self.endpoint.send_bytes(buf)
+
+    def _record(self, deadline_ns: int, t: int, out, reading) -> None:
+        f = self._fields
+        if f is None or f.record is not out.record:  # the core's record buffer: views made once
+            f = self._fields = _RecordFields(out.record, self.side)
+        stats = self.session.stats
+        f.cycle[...] = self._cycle
+        f.t_ns[...] = t
+        f.lateness[...] = t - deadline_ns
+        f.overruns[...] = self.loop.stats.overruns
+        f.rtt[...] = stats.newest_rtt_ns
+        f.received[...] = stats.accepted
+        f.lost[...] = stats.lost
+        f.rejected[...] = sum(stats.rejected.values())
+        if reading is not None:
+            f.drive_status[...] = reading.amp_status
+            counters = reading.counters
+            f.bus_errors[...] = sum(counters.get(k, 0) for k in _ERROR_COUNTERS)
+            f.sensor_frame[...] = self.hw.jr3_frame_counter
+            f.current[...] = self.hw.current_command_a
+        f.work[...] = self.clock.now_ns() - deadline_ns
+        self.recorder.push(out.record)
+
+    def _state_changed(self, t: int, out) -> None:
+        state = out.state
+        event = out.event or f"{self._state.name} -> {state.name}"
+        self._state = state
+        self.run_report.state_change(self._cycle, t, state.name, event)
+        self._say(event)
+        self.notifier.status(f"{state.name}: {event}"[:400])
+        if state == self.state_enum.FAULT:
+            self.recorder.fault(event, self._cycle)
+        elif state == self.state_enum.STOPPING:
+            self.notifier.stopping(f"STOPPING: {event}"[:400])
+
+    # --- the whole run -------------------------------------------------------------------------------
+    def run(self) -> NodeRun:
+        """Start up, run until stopped (signal, duration), stop safely; the report. HardwareError when the
+        hardware does not come up (the recorder and sockets are released all the same)."""
+        from teleop.rt.realtime import restore_normal_scheduling, setup_realtime
+
+        self._install_signals()
+        rt = None
+        try:
+            self._start()
+            self.loop = FixedRateLoop(self._step, self.period_ns, self.clock)
+            rt = setup_realtime(self.setup.realtime)
+            self.run_report.realtime = rt.as_dict()
+            if rt.warning_line():
+                self._say(f"warning: {rt.warning_line()}")
+            cycles = None
+            if self.setup.duration_s is not None:
+                cycles = max(1, round(self.setup.duration_s * 1e9 / self.period_ns))
+            if not self._stop_requested:
+                self._run_loop(cycles)
+        finally:
+            self._shutdown(rt, restore_normal_scheduling)
+        return self.run_report
+
+    def _run_loop(self, cycles: int | None) -> None:
+        loop = self.loop
+        if cycles is not None:
+            loop.run(cycles)
+            if self._stop_cycles_left is None or self._stop_cycles_left > 0:
+                self._stop_requested = True  # the duration is over: the same safe stop as SIGTERM
+                loop.run()  # returns at once if the stop's hold has ended
+        else:
+            loop.run()
+
+    def _shutdown(self, rt, restore) -> None:
+        report = self.run_report
+        if self._state is not None and self._state != self.state_enum.STOPPING and self.loop is not None:
+            self.notifier.stopping(f"STOPPING: loop ended in {self._state.name}")
+        if self.hw is not None:
+            report.hardware = {"state_at_stop": self.hw.state.value, "error": fault_text(self.hw) or None,
+                               "counters": dict(self.hw.counters)}
+            power_down(self.hw)
+        if self.endpoint is not None:
+            report.link = self.session.stats.summary()
+            self.endpoint.close()
+        if self.loop is not None:
+            report.loop = self.loop.stats.as_dict()
+        if self.recorder is not None:
+            report.recording = self.recorder.stop()
+        if rt is not None:
+            restore(rt)
+        self.notifier.close()
+        self._restore_signals()
+        report.final_state = None if self._state is None else self._state.name
+        report.stop_requested = self._stop_requested
+        report.ended_ns = time.monotonic_ns()
