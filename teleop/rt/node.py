@@ -3,9 +3,9 @@ with the HAL, the UDP link endpoint, the fixed-rate loop on CLOCK_MONOTONIC, the
 notify protocol (DESIGN.md sections 2, 3, 8, 10). Composition only: what the side does lives in its core.
 
 Start-up: the core and its telemetry schema; the recorder process (forked first, so it inherits no socket or
-bus); the link endpoint; the hardware configured, read until every joint has a position, the core configured at
-that pose, the hardware activated, then READY=1; the real-time set-up last (the gc is frozen with everything
-start-up made). One cycle, at each deadline:
+bus); the link endpoint; the hardware configured and read until every joint has a position; the real-time
+set-up (the gc is frozen with everything start-up made); then the core configured at the pose measured now, the
+hardware activated, READY=1, and the loop's first cycle one period later. One cycle, at each deadline:
 
     reading = hw.read(t, T); packet = endpoint.poll(t)
     out = core.step(SideSensing(...), packet's payload or None, CoreRequests(engage, stop, fault))
@@ -35,14 +35,14 @@ from teleop.link.session import LinkSession
 from teleop.rt.clocks import MonotonicClock
 from teleop.rt.fixed_rate_loop import FixedRateLoop
 from teleop.rt.node_config import NodeSetup
-from teleop.rt.node_hardware import apply_power, bring_up, fault_text, power_down
+from teleop.rt.node_hardware import apply_power, fault_text, power_down, wait_for_positions
 from teleop.rt.node_report import NodeRun
 from teleop.rt.sd_notify import Notifier
 
 # the counters of the transports that are bus or datagram errors (the HAL channel's bus_errors)
-_ERROR_COUNTERS = ("error_frames", "bus_error_passive", "bus_off", "rx_errors", "tx_errors", "recv_errors",
-                   "send_errors", "bad_length", "dropped_crc", "dropped_short", "dropped_magic", "dropped_version",
-                   "dropped_type", "dropped_size", "dropped_length")
+_ERROR_COUNTERS = ("error_frames", "bus_error_passive", "bus_off", "rx_errors", "tx_errors", "bad_length",
+                   "unknown_id", "recv_errors", "send_errors", "dropped_truncated", "dropped_oversized",
+                   "dropped_bad_magic", "dropped_bad_version", "dropped_bad_type", "dropped_bad_crc")
 
 
 def build_core(setup: NodeSetup):
@@ -111,6 +111,7 @@ class Node:
         self.loop: FixedRateLoop | None = None
         self._cycle = 0
         self._fields: _RecordFields | None = None
+        self._error_keys: tuple[str, ...] | None = None
         self._sensing = None
         self._state = None
         self._previous_signals = {}
@@ -150,17 +151,35 @@ class Node:
         self.session = self.endpoint.session
         self.hw = RobotHardware.from_config(setup.hardware, self.model,
                                             jump_slack_s=setup.node.encoder_jump_slack_ms * 1e-3)
-        reading = bring_up(self.hw, self.clock, self.period_ns, int(setup.node.startup_timeout_ms * 1e6),
+        wait_for_positions(self.hw, self.clock, self.period_ns, int(setup.node.startup_timeout_ms * 1e6),
                            lambda: self._stop_requested)
+
+    def _activate(self) -> None:
+        """The core configured at the pose measured now, the hardware activated, READY=1: the loop's first
+        cycle follows within one period."""
+        hw, link, period = self.hw, self.setup.link, self.period_ns
+        zeros = np.zeros(hw.n)
+        t = self.clock.now_ns()
+        for _ in range(5):  # off commands first: they feed (and re-arm) a device watchdog the set-up outlasted
+            hw.write(t, period, zeros)
+            t += period
+            self.clock.sleep_until(t)
+            t = self.clock.now_ns()
+            reading = hw.read(t, period)
+        if hw.error is not None:
+            from teleop.errors import HardwareError
+
+            raise HardwareError(f"hardware fault during start-up: {fault_text(hw)}")
         self._sensing = self._sensing_cls(t_ns=reading.t_ns, q_rad=reading.q_rad,
                                           wrench_sensor=reading.wrench_sensor, powered=reading.powered)
         self.core.configure(self._sensing)
+        hw.activate()
         self._state = self.core.state
         self.run_report.state_change(0, reading.t_ns, self._state.name, "hardware active, core configured")
-        self.notifier.ready(f"{self._state.name}: hardware active ({self.hw.cfg.transport}), link "
+        self.notifier.ready(f"{self._state.name}: hardware active ({hw.cfg.transport}), link "
                             f"{link.bind[0]}:{self.endpoint.local[1]} -> {link.peer[0]}:{link.peer[1]}")
-        self._say(f"hardware active ({self.hw.cfg.transport}, {self.hw.n} joints), link {link.bind[0]}:"
-                  f"{self.endpoint.local[1]} -> {link.peer[0]}:{link.peer[1]}, recording {setup.recording_path}")
+        self._say(f"hardware active ({hw.cfg.transport}, {hw.n} joints), link {link.bind[0]}:"
+                  f"{self.endpoint.local[1]} -> {link.peer[0]}:{link.peer[1]}, recording {self.setup.recording_path}")
 
     # --- one cycle -----------------------------------------------------------------------------------
     def _step(self, deadline_ns: int, wake_ns: int) -> None:
@@ -231,8 +250,11 @@ class Node:
         f.rejected[...] = sum(stats.rejected.values())
         if reading is not None:
             f.drive_status[...] = reading.amp_status
-            counters = reading.counters
-            f.bus_errors[...] = sum(counters.get(k, 0) for k in _ERROR_COUNTERS)
+            counters = reading.counters.maps[-1]  # the transport's own dict (a ChainMap lookup costs 3 us a key)
+            keys = self._error_keys
+            if keys is None:
+                keys = self._error_keys = tuple(k for k in _ERROR_COUNTERS if k in counters)
+            f.bus_errors[...] = sum([counters[k] for k in keys])
             f.sensor_frame[...] = self.hw.jr3_frame_counter
             f.current[...] = self.hw.current_command_a
         f.work[...] = self.clock.now_ns() - deadline_ns
@@ -261,10 +283,13 @@ class Node:
         try:
             self._start()
             self.loop = FixedRateLoop(self._step, self.period_ns, self.clock)
-            rt = setup_realtime(self.setup.realtime)
+            rt = setup_realtime(self.setup.realtime)  # before power: its gc.collect and mlockall take a while
             self.run_report.realtime = rt.as_dict()
             if rt.warning_line():
                 self._say(f"warning: {rt.warning_line()}")
+            if self._stop_requested:
+                return self.run_report
+            self._activate()
             cycles = None
             if self.setup.duration_s is not None:
                 cycles = max(1, round(self.setup.duration_s * 1e9 / self.period_ns))

@@ -173,7 +173,11 @@ def _side_config(node: NodeConfig, path: Path, hw, hw_path: Path):
 
     robot_path = (_relative(node.robot_config, path.parent) if node.robot_config is not None
                   else robot_config_path(hw_path, hw))
-    cfg = (load_master_config if node.side == "master" else load_slave_config)(robot_path)
+    try:
+        cfg = (load_master_config if node.side == "master" else load_slave_config)(robot_path)
+    except ConfigError as exc:
+        key = "node.robot_config" if node.robot_config is not None else f"node.hardware's robot_config"
+        raise ConfigError(f"{path}: {key} = {str(robot_path)!r}: {exc}") from None
     names, hw_names = [j.name for j in cfg.robot.joints], [j.name for j in hw.joints]
     if names != hw_names:
         raise ConfigError(f"{path}: node.robot_config = {node.robot_config!r} has joints {names}, the hardware "

@@ -1,7 +1,8 @@
 """A node's hardware start-up and power, around RobotHardware's lifecycle (teleop/drivers/robot_hardware.py).
 
 Start-up (not real-time): configure, then cycles with the amplifiers commanded off until every joint has
-reported a position (the core is configured at that measured pose), then activate. Each cycle the core says
+reported a position; the node then configures its core at the measured pose and activates the hardware just
+before its loop's first cycle, so that nothing slow (the real-time set-up) falls between power and control. Each cycle the core says
 whether it wants power; the node switches the amplifiers to match (`apply_power`): off is immediate, on again
 (after a reset) goes through activate. A device fault moves the hardware to ERROR by itself.
 """
@@ -20,9 +21,10 @@ def fault_text(hw: RobotHardware) -> str:
     return "" if e is None else f"{e.device}: {e.reason}"
 
 
-def bring_up(hw: RobotHardware, clock, period_ns: int, timeout_ns: int, stopping=lambda: False) -> HardwareReading:
-    """configure(), read with the amplifiers off until every joint is fresh, then activate(); the reading the
-    core is configured from. HardwareError when the devices do not answer in time or report a fault."""
+def wait_for_positions(hw: RobotHardware, clock, period_ns: int, timeout_ns: int,
+                       stopping=lambda: False) -> HardwareReading:
+    """configure(), then read each period with the amplifiers commanded off until every joint has reported a
+    position; the last reading. HardwareError when the devices do not answer in time or report a fault."""
     hw.configure()
     zeros = np.zeros(hw.n)
     t0 = clock.now_ns()
@@ -45,7 +47,6 @@ def bring_up(hw: RobotHardware, clock, period_ns: int, timeout_ns: int, stopping
         hw.write(t, period_ns, zeros)
         deadline += period_ns
         clock.sleep_until(deadline)
-    hw.activate()
     return reading
 
 

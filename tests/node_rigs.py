@@ -1,0 +1,197 @@
+"""Rigs for the node tests: a real `teleop master|slave` process against `teleop sim-hw` on loopback, with the
+link's other end played by a responder in the test process, and a systemd notify socket the node reports to.
+
+Everything binds to 127.0.0.1 (the responder's port, the node's link on port 0: the responder answers whoever
+speaks), every process is stopped and every socket closed in close().
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from teleop.link.endpoint import LinkEndpoint
+from teleop.link.packets import STATUS_ENGAGED, TYPE_COMMAND, TYPE_FEEDBACK
+from teleop.link.session import LinkSession
+from tests.hil_rigs import ROOT, free_udp_port, hardware_table, write_hardware_file
+
+WATCHDOG_USEC = 200_000  # the node pings every 100 ms
+
+
+class LinkResponder:
+    """The peer of a node: sends the other side's packets at 1 kHz from the test's own loop (no thread).
+    A master's peer sends feedback (no wrench, engaged); a slave's peer sends a constant command with engage."""
+
+    def __init__(self, node_side: str, every_100_cycles=None):
+        self.node_side = node_side
+        self.every_100_cycles = every_100_cycles
+        tx, rx = (TYPE_FEEDBACK, TYPE_COMMAND) if node_side == "master" else (TYPE_COMMAND, TYPE_FEEDBACK)
+        self.endpoint = LinkEndpoint(("127.0.0.1", 0), None, LinkSession(tx, rx))
+        self.port = self.endpoint.local[1]
+        self.received = 0
+        self.last_payload = None
+
+    def _send(self, t: int) -> None:
+        s, z3, q = self.endpoint.session, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
+        if self.node_side == "master":
+            buf = s.encode_feedback(t, 0, np.zeros(6), z3, q, z3, q, STATUS_ENGAGED, np.zeros(6))
+        else:
+            buf = s.encode_command(t, 0, np.array([0.1, 0.0, 0.0]), q, z3, z3, None, True, None, np.zeros(6))
+        self.endpoint.send_bytes(buf)
+
+    def run(self, seconds: float, send: bool = True, until=None) -> None:
+        """Answer for `seconds` (sending only if `send`); stops early when until() is true."""
+        period = 1_000_000
+        t = time.monotonic_ns()
+        end = t + int(seconds * 1e9)
+        k = 0
+        while t < end and (until is None or not until()):
+            k += 1
+            if self.every_100_cycles is not None and k % 100 == 0:
+                self.every_100_cycles()
+            packet = self.endpoint.poll(t)
+            if packet is not None:
+                self.received += 1
+                self.last_payload = packet.payload
+            if send:
+                self._send(t)
+            t += period
+            delay = t - time.monotonic_ns()
+            if delay > 0:
+                time.sleep(delay * 1e-9)
+
+    def close(self) -> None:
+        self.endpoint.close()
+
+
+class NotifySocket:
+    """A systemd notify socket (AF_UNIX datagrams) in a test folder; messages() returns what came so far."""
+
+    def __init__(self, path: Path):
+        self.path = str(path)
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self.sock.bind(self.path)
+        self.sock.setblocking(False)
+        self.received: list[str] = []
+
+    def messages(self) -> list[str]:
+        while True:
+            try:
+                self.received.append(self.sock.recv(4096).decode())
+            except BlockingIOError:
+                return self.received
+
+    def wait_for(self, field: str, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if any(field in m.split("\n") for m in self.messages()):
+                return True
+            select.select([self.sock], [], [], 0.05)
+        return False
+
+    def close(self) -> None:
+        self.sock.close()
+        os.unlink(self.path)
+
+
+def node_files(tmp_path: Path, side: str, responder_port: int, board_port: int, *, faults=(), loss=None,
+               node: dict | None = None) -> tuple[Path, Path]:
+    """(node file, hardware file) in tmp_path: the shipped I/O board hardware of `side` on board_port with
+    supervision times for a shared machine, a link from port 0 to the responder, and the node's table."""
+    _, doc = hardware_table(side, "io_board", faults, position_timeout_ms=500, jr3_timeout_ms=500)
+    doc["hardware"]["io_board"].update(port=board_port, watchdog_ms=500)
+    hw_path = write_hardware_file(tmp_path, doc)
+    loss = loss or {"damping_after_ms": 100.0, "stop_after_ms": 200.0, "fade_ms": 100.0}
+    (tmp_path / "link.toml").write_text(
+        f'[{side}]\nbind = "127.0.0.1:0"\npeer = "127.0.0.1:{responder_port}"\n'
+        f'[{"slave" if side == "master" else "master"}]\nbind = "127.0.0.1:0"\npeer = "127.0.0.1:1"\n'
+        "[loss]\n" + "".join(f"{k} = {v!r}\n" for k, v in loss.items()))
+    table = {"side": side, "hardware": hw_path.name, "link": "link.toml", "overrun_fault_cycles": 1000,
+             "stop_hold_ms": 200.0, "encoder_jump_slack_ms": 100.0,
+             "startup_timeout_ms": 30000.0} | (node or {})
+    lines = ["[node]"] + [f"{k} = {json.dumps(v)}" for k, v in table.items()]
+    lines += ["[node.realtime]", "fifo_priority = 70", "lock_on_fault = true",
+              "[node.recording]", 'folder = "."', f'file = "{side}.mcap"', "black_box_cycles = 500"]
+    path = tmp_path / f"node_{side}.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path, hw_path
+
+
+class NodeRig:
+    """`teleop sim-hw SIDE` and `teleop SIDE --config` as processes, a LinkResponder and a NotifySocket."""
+
+    def __init__(self, tmp_path: Path, side: str, *, faults=(), loss=None, node: dict | None = None,
+                 sim_extra=()):
+        from teleop.rt.sim_hw_child import SimHwChild
+
+        self.side, self.tmp = side, tmp_path
+        self.notify = NotifySocket(tmp_path / "notify.sock")
+        # the notify socket's queue holds 10 datagrams (net.unix.max_dgram_qlen): drained while answering
+        self.responder = LinkResponder(side, self.notify.messages)
+        self.node_path, hw_path = node_files(tmp_path, side, self.responder.port, free_udp_port(), faults=faults,
+                                             loss=loss, node=node)
+        # the node first: it waits for its devices (node.startup_timeout_ms), so the simulator's clock, which
+        # times its injected faults, starts with the node's hardware coming up
+        env = dict(os.environ, NOTIFY_SOCKET=self.notify.path, WATCHDOG_USEC=str(WATCHDOG_USEC))
+        self.proc = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", side, "--config", str(self.node_path),
+                                      "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     cwd=ROOT, env=env)
+        self.sim = None
+        self.sim = SimHwChild(side, hw_path, ("--rt-priority", "60", *sim_extra), cwd=ROOT)
+        self.report: dict | None = None
+        self.log = ""
+
+    @property
+    def recording(self) -> Path:
+        return self.tmp / f"{self.side}.mcap"
+
+    def wait_ready(self, timeout_s: float = 30.0) -> None:
+        if not self.notify.wait_for("READY=1", timeout_s):
+            self.stop()
+            raise AssertionError(f"the {self.side} node sent no READY=1 in {timeout_s} s; its log:\n{self.log}")
+
+    def stop(self, sig=signal.SIGTERM, timeout_s: float = 20.0) -> int:
+        """Signal the node, answer its last cycles while it stops, and collect its report and log."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            self.responder.run(timeout_s, until=lambda: self.proc.poll() is not None)
+        try:
+            out, self.log = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, self.log = self.proc.communicate()
+        lines = [line for line in out.splitlines() if line.strip()]
+        self.report = json.loads(lines[-1]) if lines else None
+        return self.proc.returncode
+
+    def close(self) -> None:
+        try:
+            if self.proc is not None and self.proc.poll() is None:
+                self.stop(signal.SIGKILL, 5.0)
+        finally:
+            if self.sim is not None:
+                self.sim.close()
+            self.responder.close()
+            self.notify.close()
+
+
+def read_records(path: Path) -> dict[str, list[dict]]:
+    """topic -> the decoded messages of a node's recording, in order (teleop/rt/log_decode.py)."""
+    from teleop.rt.log_decode import decoder
+    from teleop.rt.mcap_log import load_all
+
+    contents, messages = load_all(path)
+    decoders = {cid: decoder(ch) for cid, ch in contents.channels.items()}
+    out: dict[str, list[dict]] = {}
+    for m in messages:
+        out.setdefault(contents.channels[m.channel_id].topic, []).append(decoders[m.channel_id](m.data))
+    return out

@@ -1,0 +1,130 @@
+"""The node file ([node] table): the shipped ones load with everything they name, paths relative to the file;
+a bad one is refused naming the file, the key, the value and what is allowed, by the loader and by
+`teleop master|slave --config` (exit 2) and `teleop config check node`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from teleop.errors import ConfigError
+from teleop.rt import cli
+from teleop.rt.node_config import load_node_setup
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ["config/node_master.toml", "config/node_slave.toml", "config/demo/node_master.toml",
+           "config/demo/node_slave.toml", "config/demo/node_master_can.toml", "config/demo/node_slave_can.toml"]
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_node_files_load_with_their_hardware_link_and_side(name):
+    setup = load_node_setup(ROOT / name, now=0.0)
+    side = setup.node.side
+    assert name.split("node_")[1].startswith(side)
+    assert setup.hardware.side == side and setup.hardware.n_joints == (10 if side == "master" else 7)
+    assert setup.side_config.loop.period_ns == setup.hardware.period_ns == setup.period_ns
+    assert setup.link.bind[1] != setup.link.peer[1]
+    # relative paths are the node file's: the hardware file sits where the node file says
+    assert setup.hardware_path == (ROOT / name).parent / setup.node.hardware or \
+        setup.hardware_path.resolve() == ((ROOT / name).parent / setup.node.hardware).resolve()
+    assert setup.recording_path.suffix == ".mcap"
+    if "can" in name and "demo" in name:
+        assert {b.interface for b in setup.hardware.buses} == {"teleop_ipc"}
+        assert all(b.channel.startswith("demo-") for b in setup.hardware.buses)
+
+
+def test_the_demo_pair_talks_to_each_other_on_loopback():
+    master = load_node_setup(ROOT / "config/demo/node_master.toml")
+    slave = load_node_setup(ROOT / "config/demo/node_slave.toml")
+    assert master.link.peer == slave.link.bind and slave.link.peer == master.link.bind
+    assert master.link.bind[0] == "127.0.0.1"
+    assert master.hardware.io_board.port != slave.hardware.io_board.port
+
+
+def test_the_recording_file_name_gets_the_side_and_the_start_time(tmp_path):
+    path = _write(tmp_path, {})
+    setup = load_node_setup(path, now=0.0)
+    assert setup.recording_path == tmp_path / "runs" / "slave-19700101T000000Z.mcap"
+    assert load_node_setup(path, recording=tmp_path / "x.mcap").recording_path == tmp_path / "x.mcap"
+
+
+def test_command_line_overrides_win_over_the_file(tmp_path):
+    path = _write(tmp_path, {"duration_s": 5.0})
+    assert load_node_setup(path).duration_s == 5.0
+    assert load_node_setup(path, duration_s=1.5).duration_s == 1.5
+    setup = load_node_setup(path, live="127.0.0.1:0", require_rt=True)
+    assert setup.live == "127.0.0.1:0" and setup.realtime.require
+
+
+def _write(tmp_path: Path, node: dict, side: str = "slave", extra: str = "") -> Path:
+    table = {"side": side, "hardware": str(ROOT / f"config/demo/hardware/{side}_io_board.toml"),
+             "link": str(ROOT / "config/demo/link.toml")} | node
+    lines = ["[node]"] + [f"{k} = {json.dumps(v)}" for k, v in table.items() if v is not None]
+    path = tmp_path / "node.toml"
+    path.write_text("\n".join(lines) + "\n" + extra)
+    return path
+
+
+BAD = [
+    ({"side": "arm"}, "", ["node.side = 'arm'", "allowed 'master', 'slave'"]),
+    ({"overrun_fault_cycles": 0}, "", ["node.overrun_fault_cycles = 0", "allowed >= 1"]),
+    ({"duration_s": -1.0}, "", ["node.duration_s = -1.0", "allowed > 0"]),
+    ({"engage": "auto"}, "", ["node.engage = 'auto'", "allowed only for the master"]),
+    ({"spin": True}, "", ["unknown key node.spin", "allowed keys in [node]"]),
+    ({"stop_hold_ms": "long"}, "", ["node.stop_hold_ms = 'long'", "expected a number"]),
+    ({}, "[node.realtime]\nfifo_priority = 120\n", ["node.realtime.fifo_priority = 120", "allowed >= 0 and <= 99"]),
+    ({}, "[node.realtime]\ncpus = [0, 0]\n", ["realtime.cpus = [0, 0]", "distinct"]),
+    ({}, '[node.recording]\nfile = "x.txt"\n', ["recording.file = 'x.txt'", "ending in .mcap"]),
+    ({}, '[node.recording]\nfile = "{host}.mcap"\n', ["recording.file = '{host}.mcap'", "{side} and {utc}"]),
+    ({}, '[node.recording]\nlive = "nowhere"\n', ["--live 'nowhere'", "HOST:PORT"]),
+    ({"can_interface": "teleop_ipc"}, "", ["node.can_interface = 'teleop_ipc'", "allowed only with 'can'"]),
+    ({"can_channel_prefix": "x-"}, "", ["can_channel_prefix = 'x-'", "only with can_interface"]),
+    ({"hardware": str(ROOT / "config/demo/hardware/master_io_board.toml")}, "",
+     ["is for the master (hardware.side)", "node.side = 'slave'"]),
+    ({"robot_config": str(ROOT / "config/master.toml")}, "", ["node.robot_config", "unknown key admittance"]),
+    ({"robot_config": str(ROOT / "tests/models/iiwa_like7.toml")}, "", ["node.robot_config", "allowed: the same robot"]),
+    ({"link": "missing.toml"}, "", ["missing.toml", "no such config file"]),
+]
+
+
+@pytest.mark.parametrize("node, extra, fragments", BAD, ids=[f[2][0][:40] for f in BAD])
+def test_a_bad_node_file_names_key_value_and_what_is_allowed(tmp_path, node, extra, fragments):
+    path = _write(tmp_path, node, extra=extra)
+    with pytest.raises(ConfigError) as err:
+        load_node_setup(path)
+    text = str(err.value)
+    assert str(path) in text or "--live" in text
+    for fragment in fragments:
+        assert fragment in text, text
+
+
+def test_an_unknown_table_is_refused(tmp_path):
+    path = _write(tmp_path, {}, extra="[nodes]\nx = 1\n")
+    with pytest.raises(ConfigError, match=r"unknown table \[nodes\]; a node file holds one \[node\] table"):
+        load_node_setup(path)
+
+
+@pytest.mark.parametrize("side", ["master", "slave"])
+def test_the_node_command_exits_2_with_one_line_for_a_bad_file(tmp_path, capsys, side):
+    path = _write(tmp_path, {"side": side, "overrun_fault_cycles": -3,
+                             "hardware": str(ROOT / f"config/demo/hardware/{side}_io_board.toml")})
+    assert cli.main([side, "--config", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "node.overrun_fault_cycles = -3" in err[0] and "allowed >= 1" in err[0]
+
+
+def test_the_node_command_refuses_the_other_sides_file(capsys):
+    assert cli.main(["master", "--config", str(ROOT / "config/demo/node_slave.toml")]) == 2
+    assert "node.side = 'slave', but this is `teleop master`" in capsys.readouterr().err
+
+
+def test_config_check_accepts_a_node_file_and_describes_its_keys(capsys):
+    assert cli.main(["config", "check", "node", str(ROOT / "config/demo/node_master.toml"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["valid"] and out["node_side"] == "master" and out["joints"] == 10 and out["transport"] == "io_board"
+    assert cli.main(["config", "describe", "node", "--json"]) == 0
+    keys = {k["key"] for k in json.loads(capsys.readouterr().out)["keys"]}
+    assert {"side", "hardware", "link", "engage", "duration_s", "overrun_fault_cycles", "realtime.fifo_priority",
+            "recording.black_box_cycles", "recording.live"} <= keys

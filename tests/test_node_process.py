@@ -1,0 +1,119 @@
+"""`teleop master|slave --config FILE` as real processes against `teleop sim-hw` on loopback, with the link's
+other end in the test: the node engages, records every cycle, tells systemd READY=1 (once its hardware is
+active), WATCHDOG=1 and STOPPING=1, stops safely on SIGTERM with the arm held, rides out a stalled peer within
+its loss policy, and answers a device fault with FAULT, one log line naming the cause and a black box."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.node_rigs import NodeRig, read_records
+
+ENGAGED, FAULT, STOPPING = "ENGAGED", "FAULT", "STOPPING"
+STATE_CODES = {"INIT": 0, "CONFIGURED": 1, "READY": 2, "ENGAGED": 3, "FAULT": 4, "STOPPING": 5}
+
+
+@pytest.fixture
+def rig_factory(tmp_path):
+    rigs = []
+
+    def make(side, **kw):
+        rig = NodeRig(tmp_path, side, **kw)
+        rigs.append(rig)
+        return rig
+
+    yield make
+    for rig in rigs:
+        rig.close()
+
+
+def _states(records, side):
+    return np.array([m["state"] for m in records[f"/{side}/state"]])
+
+
+def _q(records, side):
+    return np.array([m["q_rad"] for m in records[f"/{side}/joint_state"]])
+
+
+@pytest.mark.parametrize("side", ["master", "slave"])
+def test_node_engages_records_every_cycle_and_stops_safely_on_sigterm(rig_factory, side):
+    rig = rig_factory(side)
+    rig.wait_ready()
+    rig.responder.run(1.5)
+    code = rig.stop()
+    report = rig.report
+    assert code == 0, rig.log
+    states = [c["state"] for c in report["state_changes"]]
+    assert ENGAGED in states and states[-1] == STOPPING, states
+    assert report["faults"] == [] and report["final_state"] == STOPPING
+    rec = report["recording"]
+    assert rec["records"] == rec["cycles"] == report["loop"]["cycles"] > 1000 and rec["dropped"] == 0
+    assert rig.responder.received > 500  # the node's packets reached its peer
+    assert report["link"]["accepted"] > 500
+
+    records = read_records(rig.recording)
+    codes = _states(records, side)
+    assert len(codes) == rec["cycles"]
+    assert [m["cycle"] for m in records[f"/{side}/state"]] == list(range(rec["cycles"]))
+    assert (codes == STATE_CODES[ENGAGED]).any()
+    stopping = np.flatnonzero(codes == STATE_CODES[STOPPING])
+    # STOPPING is the run's last state, held for node.stop_hold_ms (200 cycles) before power off
+    assert stopping[0] > 0 and stopping[-1] == len(codes) - 1 and len(stopping) >= 200
+    q = _q(records, side)
+    held = q[stopping] - q[stopping[0]]
+    assert np.abs(held).max() < 0.02, "the arm moved while the node held it at the stop"
+
+    messages = rig.notify.messages()
+    fields = [f for m in messages for f in m.split("\n")]
+    ready = fields.index("READY=1")
+    assert "STOPPING=1" in fields[ready:]
+    assert fields.count("WATCHDOG=1") >= 5  # every 100 ms of a run of over 1.5 s
+    assert any(f.startswith("STATUS=ENGAGED") for f in fields)
+    # READY=1 comes with the state the core reached once the hardware was active
+    ready_message = next(m for m in messages if "READY=1" in m.split("\n"))
+    assert "hardware active" in ready_message
+
+
+def test_slave_holds_then_stops_when_the_peer_stalls_and_reengages_without_a_jump(rig_factory):
+    loss = {"damping_after_ms": 50.0, "stop_after_ms": 100.0, "fade_ms": 50.0}
+    rig = rig_factory("slave", loss=loss)
+    rig.wait_ready()
+    rig.responder.run(1.0)
+    rig.responder.run(0.6, send=False)  # the master stalls: no command for 600 ms
+    rig.responder.run(1.0)
+    assert rig.stop() == 0, rig.log
+    records = read_records(rig.recording)
+    codes = _states(records, "slave")
+    codes = codes[:np.flatnonzero(codes == STATE_CODES[STOPPING])[0]]  # up to the stop at the end
+    engaged = codes == STATE_CODES[ENGAGED]
+    first = np.flatnonzero(engaged)[0]
+    gap = np.flatnonzero(~engaged[first:])  # the cycles after engaging without the clutch
+    assert len(gap) > 0, "the slave never left ENGAGED while its master was silent"
+    assert len(gap) >= 0.6e3 - 100 - 300  # most of the stall, less the loss policy's 100 ms and scheduling noise
+    assert engaged[first + gap[-1] + 1:].any(), "the slave did not re-engage when its master came back"
+    assert not (codes == STATE_CODES[FAULT]).any()
+    q = _q(records, "slave")
+    assert np.abs(np.diff(q, axis=0)).max() < 0.005, "a joint jumped (more than 5 mrad in one cycle)"
+    assert rig.report["link"]["restarts"] == 0
+
+
+def test_an_injected_device_fault_gives_fault_one_log_line_and_a_black_box(rig_factory):
+    rig = rig_factory("slave", faults=[{"kind": "amplifier_fault", "target": "elbow", "at_s": 1.5}])
+    rig.wait_ready()
+    rig.responder.run(8.0, until=lambda: any("STATUS=FAULT" in m for m in rig.notify.messages()))
+    rig.responder.run(0.2)
+    code = rig.stop()
+    report = rig.report
+    assert code == 1, rig.log  # the run had a fault
+    assert len(report["faults"]) == 1
+    reason = report["faults"][0]
+    assert "elbow" in reason and "amplifier fault" in reason
+    lines = [line for line in rig.log.splitlines() if "FAULT" in line]
+    assert len(lines) == 1 and "elbow" in lines[0], rig.log
+    boxes = report["recording"]["black_boxes"]
+    assert len(boxes) == 1
+    box = read_records(boxes[0])
+    assert box["/blackbox"][0]["reason"] == reason
+    assert 0 < len(box["/slave/state"]) <= 500
+    assert report["recording"]["records"] == report["recording"]["cycles"]
