@@ -103,12 +103,20 @@ class NotifySocket:
         os.unlink(self.path)
 
 
-def node_files(tmp_path: Path, side: str, responder_port: int, board_port: int, *, faults=(), loss=None,
-               node: dict | None = None) -> tuple[Path, Path]:
-    """(node file, hardware file) in tmp_path: the shipped I/O board hardware of `side` on board_port with
-    supervision times for a shared machine, a link from port 0 to the responder, and the node's table."""
-    _, doc = hardware_table(side, "io_board", faults, position_timeout_ms=500, jr3_timeout_ms=500)
-    doc["hardware"]["io_board"].update(port=board_port, watchdog_ms=500)
+def node_files(tmp_path: Path, side: str, responder_port: int, board_port: int, *, transport: str = "io_board",
+               faults=(), loss=None, node: dict | None = None) -> tuple[Path, Path]:
+    """(node file, hardware file) in tmp_path: the shipped hardware of `side` (the I/O board on board_port, or
+    CAN on the node's can_interface teleop_ipc) with supervision times for a shared machine, a link from port
+    0 to the responder, and the node's table."""
+    _, doc = hardware_table(side, transport, faults, position_timeout_ms=500, jr3_timeout_ms=500)
+    if transport == "io_board":
+        doc["hardware"]["io_board"].update(port=board_port, watchdog_ms=500)
+    else:  # drive heartbeats every 200 ms, as `teleop bench hal` sets them for a shared machine
+        doc["hardware"]["host_heartbeat_timeout_ms"] = 1000
+        for d in doc["hardware"]["devices"]:
+            if d["role"] == "drive":
+                d["heartbeat_ms"] = 200
+        node = {"can_interface": "teleop_ipc", "can_channel_prefix": "node-test-"} | (node or {})
     hw_path = write_hardware_file(tmp_path, doc)
     loss = loss or {"damping_after_ms": 100.0, "stop_after_ms": 200.0, "fade_ms": 100.0}
     (tmp_path / "link.toml").write_text(
@@ -129,24 +137,28 @@ def node_files(tmp_path: Path, side: str, responder_port: int, board_port: int, 
 class NodeRig:
     """`teleop sim-hw SIDE` and `teleop SIDE --config` as processes, a LinkResponder and a NotifySocket."""
 
-    def __init__(self, tmp_path: Path, side: str, *, faults=(), loss=None, node: dict | None = None,
-                 sim_extra=()):
+    def __init__(self, tmp_path: Path, side: str, *, transport: str = "io_board", faults=(), loss=None,
+                 node: dict | None = None, sim_extra=()):
         from teleop.rt.sim_hw_child import SimHwChild
 
         self.side, self.tmp = side, tmp_path
         self.notify = NotifySocket(tmp_path / "notify.sock")
         # the notify socket's queue holds 10 datagrams (net.unix.max_dgram_qlen): drained while answering
         self.responder = LinkResponder(side, self.notify.messages)
-        self.node_path, hw_path = node_files(tmp_path, side, self.responder.port, free_udp_port(), faults=faults,
-                                             loss=loss, node=node)
+        self.node_path, _ = node_files(tmp_path, side, self.responder.port, free_udp_port(), transport=transport,
+                                       faults=faults, loss=loss, node=node)
         # the node first: it waits for its devices (node.startup_timeout_ms), so the simulator's clock, which
         # times its injected faults, starts with the node's hardware coming up
-        env = dict(os.environ, NOTIFY_SOCKET=self.notify.path, WATCHDOG_USEC=str(WATCHDOG_USEC))
+        # this test's CAN buses (teleop_ipc) meet no other's
+        env = dict(os.environ, NOTIFY_SOCKET=self.notify.path, WATCHDOG_USEC=str(WATCHDOG_USEC),
+                   TELEOP_CAN_IPC_DIR=str(tmp_path / "can"))
         self.proc = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", side, "--config", str(self.node_path),
                                       "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                      cwd=ROOT, env=env)
         self.sim = None
-        self.sim = SimHwChild(side, hw_path, ("--rt-priority", "60", *sim_extra), cwd=ROOT)
+        # sim-hw is given the node file: it serves the hardware the node names, with the node's overrides
+        self.sim = SimHwChild(side, self.node_path, ("--rt-priority", "60", *sim_extra), cwd=ROOT,
+                              env={k: v for k, v in env.items() if k not in ("NOTIFY_SOCKET", "WATCHDOG_USEC")})
         self.report: dict | None = None
         self.log = ""
 

@@ -36,9 +36,9 @@ def _q(records, side):
     return np.array([m["q_rad"] for m in records[f"/{side}/joint_state"]])
 
 
-@pytest.mark.parametrize("side", ["master", "slave"])
-def test_node_engages_records_every_cycle_and_stops_safely_on_sigterm(rig_factory, side):
-    rig = rig_factory(side)
+@pytest.mark.parametrize("side, transport", [("master", "io_board"), ("slave", "io_board"), ("slave", "can")])
+def test_node_engages_records_every_cycle_and_stops_safely_on_sigterm(rig_factory, side, transport):
+    rig = rig_factory(side, transport=transport)
     rig.wait_ready()
     rig.responder.run(1.5)
     code = rig.stop()
@@ -94,7 +94,11 @@ def test_slave_holds_then_stops_when_the_peer_stalls_and_reengages_without_a_jum
     assert engaged[first + gap[-1] + 1:].any(), "the slave did not re-engage when its master came back"
     assert not (codes == STATE_CODES[FAULT]).any()
     q = _q(records, "slave")
-    assert np.abs(np.diff(q, axis=0)).max() < 0.005, "a joint jumped (more than 5 mrad in one cycle)"
+    # no jump: the clutch re-anchors at the master's pose of the moment (a re-engagement at the responder's
+    # absolute pose would move the arm by tenths of a radian); sagging or settling is millirad per cycle
+    assert np.abs(np.diff(q, axis=0)).max() < 0.02, "a joint jumped (more than 20 mrad in one cycle)"
+    back = first + gap[-1] + 1
+    assert np.abs(q[back:back + 300] - q[first + gap[0] - 1]).max() < 0.05
     assert rig.report["link"]["restarts"] == 0
 
 

@@ -143,10 +143,15 @@ def read_node_config(path: Path | str, doc: dict | None = None) -> NodeConfig:
     return build(NodeConfig, table, str(path), "node")
 
 
+def hardware_path(node: NodeConfig, path: Path | str) -> Path:
+    """The hardware file a node file names (for `teleop sim-hw SIDE --config NODE_FILE`)."""
+    return _relative(node.hardware, Path(path).parent)
+
+
 def _hardware(node: NodeConfig, path: Path):
     from teleop.drivers.hardware_config import load_hardware_config, with_can_buses
 
-    hw_path = _relative(node.hardware, path.parent)
+    hw_path = hardware_path(node, path)
     try:
         hw = load_hardware_config(hw_path)
     except ConfigError as exc:

@@ -14,6 +14,8 @@ import numpy as np
 from teleop.drivers.robot_hardware import HardwareReading, HardwareState, RobotHardware
 from teleop.errors import HardwareError
 
+CONFIGURE_RETRY_NS = 200_000_000  # between two attempts to reach devices that did not answer
+
 
 def fault_text(hw: RobotHardware) -> str:
     """The hardware's fault as one line ('' when none): the device and the reason."""
@@ -23,11 +25,19 @@ def fault_text(hw: RobotHardware) -> str:
 
 def wait_for_positions(hw: RobotHardware, clock, period_ns: int, timeout_ns: int,
                        stopping=lambda: False) -> HardwareReading:
-    """configure(), then read each period with the amplifiers commanded off until every joint has reported a
+    """configure() (again every 0.2 s while the devices do not answer), then read each period with the amplifiers commanded off until every joint has reported a
     position; the last reading. HardwareError when the devices do not answer in time or report a fault."""
-    hw.configure()
-    zeros = np.zeros(hw.n)
     t0 = clock.now_ns()
+    while True:  # the devices may come up after the node (a simulator started next, a board booting)
+        try:
+            hw.configure()
+            break
+        except HardwareError as exc:
+            if clock.now_ns() - t0 > timeout_ns or stopping():
+                raise HardwareError(f"the hardware did not come up within {timeout_ns / 1e6:g} ms of start-up "
+                                    f"(node.startup_timeout_ms): {exc}") from None
+            clock.sleep_until(clock.now_ns() + CONFIGURE_RETRY_NS)
+    zeros = np.zeros(hw.n)
     deadline = t0
     seen = np.zeros(hw.n, dtype=bool)
     while True:

@@ -73,6 +73,9 @@ def register(sub) -> None:
     from teleop.rt.commands import bench_canbus_command
 
     bench_canbus_command.register(which)
+    y = which.add_parser("cycle", help="each node's whole cycle (HAL, link, core, recorder) against the simulators")
+    y.add_argument("--seconds", type=float, default=10.0, help="seconds both nodes run (> 0; default: 10)")
+    y.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     p.set_defaults(func=run)
 
 
@@ -92,6 +95,22 @@ def run_recorder(args) -> int:
               f"push p50 {result['push_ns_p50'] / 1e3:.1f} us, p99 {result['push_ns_p99'] / 1e3:.1f} us, "
               f"max {result['push_ns_max'] / 1e3:.1f} us; records {result['records']} of {result['cycles']}, "
               f"dropped {result['dropped']}")
+    return 0 if result["ok"] else 1
+
+
+def run_cycle(args) -> int:
+    import math
+
+    from teleop.errors import ConfigError
+    from teleop.rt import bench_cycle
+    from teleop.rt.progress import ProgressBar
+
+    if not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise ConfigError(f"--seconds = {args.seconds!r}: allowed a finite number > 0")
+    with ProgressBar("bench cycle", period_s=0.1) as bar:  # units of 0.1 s of the run
+        result = bench_cycle.run(args.seconds, progress=lambda done, total: bar.update(round(done * 10),
+                                                                                     round(total * 10)))
+    print(json.dumps(result) if args.json else bench_cycle.text(result))
     return 0 if result["ok"] else 1
 
 
@@ -116,6 +135,8 @@ def run(args) -> int:
         return bench_loop.main(args)
     if args.bench == "recorder":
         return run_recorder(args)
+    if args.bench == "cycle":
+        return run_cycle(args)
     from teleop.rt import bench_control
 
     result = bench_control.run(load_master_config(args.master), load_slave_config(args.slave), args.steps,

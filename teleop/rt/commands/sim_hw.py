@@ -16,7 +16,9 @@ FAULT_HELP = ("inject a fault: KIND[,target=NAME][,at_s=S][,rate=R][,jump_counts
 def register(sub) -> None:
     p = sub.add_parser("sim-hw", help="serve a side's simulated robot on its configured wire until SIGTERM")
     p.add_argument("side", choices=("master", "slave"), help="which robot: master (ViSHaRD10) or slave")
-    p.add_argument("--config", type=Path, required=True, help="the side's hardware file, e.g. config/hardware/slave_can.toml (default: none, required)")
+    p.add_argument("--config", type=Path, required=True,
+                   help="the side's hardware file, e.g. config/hardware/slave_can.toml, or a node file whose "
+                        "hardware (with its can_interface or board_port) is served (default: none, required)")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
     p.add_argument("--board-port", type=int, default=None, metavar="PORT",
                    help="serve the I/O board on this UDP port instead of hardware.io_board.port (default: the file's)")
@@ -66,6 +68,16 @@ def run(args) -> int:
     from teleop.rt.sim_hw_runner import SimHwProcess
 
     doc = read_toml_file(args.config)
+    if "node" in doc:  # a node file: serve the devices its node will talk to
+        from teleop.rt.node_config import hardware_path, read_node_config
+
+        node = read_node_config(args.config, doc)
+        args.config = hardware_path(node, args.config)
+        doc = read_toml_file(args.config)
+        if args.board_port is None:
+            args.board_port = node.board_port
+        if args.can_interface is None and node.can_interface is not None:
+            args.can_interface, args.can_channel_prefix = node.can_interface, node.can_channel_prefix or ""
     if args.fault and isinstance(doc.get("hardware"), dict):
         doc["hardware"].setdefault("faults", [])
         doc["hardware"]["faults"] = list(doc["hardware"]["faults"]) + [parse_fault(f) for f in args.fault]

@@ -1,0 +1,145 @@
+"""`teleop bench cycle`: each node's whole cycle (HAL read, link poll, the core's state machine and pipeline, HAL
+write, link send, recorder hand-off) as the real processes run it, against the device simulators.
+
+Four processes on this machine, all on loopback: `teleop sim-hw master` and `teleop sim-hw slave` (the I/O
+board simulators of config/demo/hardware/, each on a free port) and the two nodes, `teleop master` and
+`teleop slave`, each the other's link peer, for S seconds. The cycle time is the loop's execution time of each
+cycle (from its wake-up to the end of the recorder hand-off: the node's own work), read from the nodes' reports;
+their lateness, overruns, link round trip and records are reported beside it. Budget (DESIGN.md section 11):
+p99 <= 400 us per node.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from teleop.errors import TeleopError
+from teleop.rt.config import SHIPPED_CONFIG_DIR
+
+BUDGET_P99_US = 400.0
+DEMO_DIR = SHIPPED_CONFIG_DIR / "demo"
+SIM_RT_PRIORITY = 70  # the simulated devices below the nodes' 80, as in `teleop bench hal`
+SIDES = ("master", "slave")
+
+
+def _free_udp_ports(n: int) -> list[int]:
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def write_pair(folder: Path, seconds: float) -> dict[str, tuple[Path, Path]]:
+    """side -> (node file, hardware file) of the demo's pair in `folder`, on free loopback ports."""
+    from teleop.drivers.hardware_config import read_toml_file
+
+    board_m, board_s, link_m, link_s = _free_udp_ports(4)
+    (folder / "link.toml").write_text(
+        f'[master]\nbind = "127.0.0.1:{link_m}"\npeer = "127.0.0.1:{link_s}"\n'
+        f'[slave]\nbind = "127.0.0.1:{link_s}"\npeer = "127.0.0.1:{link_m}"\n')
+    out = {}
+    for side, port in (("master", board_m), ("slave", board_s)):
+        hw_src = DEMO_DIR / "hardware" / f"{side}_io_board.toml"
+        robot = (hw_src.parent / read_toml_file(hw_src)["hardware"]["robot_config"]).resolve()
+        text = hw_src.read_text().replace(f'robot_config = "../../{side}.toml"', f"robot_config = {json.dumps(str(robot))}")
+        text = text.replace(f"port = {47300 if side == 'master' else 47301}", f"port = {port}", 1)
+        hw = folder / f"{side}_io_board.toml"
+        hw.write_text(text)
+        node = folder / f"node_{side}.toml"
+        node.write_text("[node]\n" f'side = "{side}"\nhardware = "{hw.name}"\nlink = "link.toml"\n'
+                        f"duration_s = {seconds!r}\noverrun_fault_cycles = 100000\nencoder_jump_slack_ms = 100.0\n"
+                        "startup_timeout_ms = 60000.0\n"
+                        "[node.realtime]\nlock_on_fault = true\n"
+                        f'[node.recording]\nfolder = "."\nfile = "{side}.mcap"\n')
+        out[side] = (node, hw)
+    return out
+
+
+def run(seconds: float, progress=None) -> dict:
+    """Run the four processes for `seconds`; the result object (README's keys)."""
+    from teleop.rt.sim_hw_child import SimHwChild
+
+    with tempfile.TemporaryDirectory(prefix="teleop-bench-cycle-") as tmp:
+        folder = Path(tmp)
+        files = write_pair(folder, seconds)
+        nodes, sims = {}, []
+        try:
+            for side in SIDES:  # the nodes first: they wait for their devices
+                nodes[side] = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", side, "--config",
+                                                str(files[side][0]), "--json"], stdout=subprocess.PIPE,
+                                               stderr=subprocess.PIPE, text=True)
+            for side in SIDES:
+                sims.append(SimHwChild(side, files[side][1], ("--rt-priority", str(SIM_RT_PRIORITY))))
+            t0 = time.monotonic()
+            limit = seconds + 60.0
+            while any(p.poll() is None for p in nodes.values()) and time.monotonic() - t0 < limit:
+                if progress is not None:
+                    progress(min(time.monotonic() - t0, seconds), seconds)
+                time.sleep(0.1)
+            reports, logs = {}, {}
+            for side, p in nodes.items():
+                if p.poll() is None:
+                    p.send_signal(signal.SIGTERM)
+                out, logs[side] = p.communicate(timeout=30)
+                lines = [line for line in out.splitlines() if line.strip()]
+                if not lines:
+                    raise TeleopError(f"bench cycle: the {side} node gave no report (exit code {p.returncode}): "
+                                      f"{logs[side].strip()[-2000:]}")
+                reports[side] = json.loads(lines[-1])
+        finally:
+            for p in nodes.values():
+                if p.poll() is None:
+                    p.kill()
+                    p.communicate()
+            for s in sims:
+                s.close()
+    result = {"seconds": seconds, "budget_p99_us": BUDGET_P99_US, "cpus": os.cpu_count()}
+    ok = True
+    for side in SIDES:
+        r = reports[side]
+        loop, link, rec = r["loop"], r["link"], r["recording"]
+        result[f"{side}_cycle_us_p50"] = loop["cycle_us_p50"]
+        result[f"{side}_cycle_us_p99"] = loop["cycle_us_p99"]
+        result[f"{side}_cycle_us_max"] = loop["cycle_us_max"]
+        result[f"{side}_lateness_us_p99"] = loop["lateness_p99_us"]
+        result[f"{side}_overruns"] = loop["overruns"]
+        result[f"{side}_cycles"] = loop["cycles"]
+        result[f"{side}_records"] = rec["records"]
+        result[f"{side}_rtt_us_p50"] = link["rtt_p50_us"]
+        result[f"{side}_states"] = [c["state"] for c in r["state_changes"]]
+        result[f"{side}_faults"] = r["faults"]
+        result[f"{side}_realtime"] = r["realtime"]
+        ok &= rec["records"] == rec["cycles"] and not r["faults"]
+    result["within_budget"] = all(result[f"{s}_cycle_us_p99"] is not None and
+                                  result[f"{s}_cycle_us_p99"] <= BUDGET_P99_US for s in SIDES)
+    result["ok"] = bool(ok and result["within_budget"])
+    return result
+
+
+def text(result: dict) -> str:
+    lines = [f"whole node cycle over {result['seconds']:g} s, both nodes against `teleop sim-hw` on loopback "
+             f"(budget p99 <= {result['budget_p99_us']:.0f} us):"]
+    for side in SIDES:
+        g = lambda k: result[f"{side}_{k}"]  # noqa: E731
+        lines.append(f"  {side:6s}  cycle p50 {g('cycle_us_p50'):6.0f} us  p99 {g('cycle_us_p99'):6.0f} us  max "
+                     f"{g('cycle_us_max'):7.0f} us   lateness p99 {g('lateness_us_p99'):5.0f} us   overruns "
+                     f"{g('overruns')}   records {g('records')} of {g('cycles')}   states {' -> '.join(g('states'))}")
+        for f in g("faults"):
+            lines.append(f"          fault: {f}")
+    rt = result["slave_realtime"]
+    lines.append(f"  scheduling: SCHED_FIFO {rt.get('fifo_priority')}, memory locked {rt.get('memory_locked')}"
+                 if rt.get("fifo_priority") else "  scheduling: normal (no SCHED_FIFO)")
+    lines.append("  within budget" if result["within_budget"] else "  OVER BUDGET")
+    return "\n".join(lines)
