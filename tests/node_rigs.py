@@ -138,7 +138,7 @@ class NodeRig:
     """`teleop sim-hw SIDE` and `teleop SIDE --config` as processes, a LinkResponder and a NotifySocket."""
 
     def __init__(self, tmp_path: Path, side: str, *, transport: str = "io_board", faults=(), loss=None,
-                 node: dict | None = None, sim_extra=()):
+                 node: dict | None = None, sim_extra=(), node_args=()):
         from teleop.rt.sim_hw_child import SimHwChild
 
         self.side, self.tmp = side, tmp_path
@@ -153,7 +153,7 @@ class NodeRig:
         env = dict(os.environ, NOTIFY_SOCKET=self.notify.path, WATCHDOG_USEC=str(WATCHDOG_USEC),
                    TELEOP_CAN_IPC_DIR=str(tmp_path / "can"))
         self.proc = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", side, "--config", str(self.node_path),
-                                      "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                      "--json", *node_args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                      cwd=ROOT, env=env)
         self.sim = None
         # sim-hw is given the node file: it serves the hardware the node names, with the node's overrides

@@ -8,6 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+pytest.importorskip("teleop.controllers.master_core", reason="the per-side cores (teleop/controllers/*_core.py)")
+
 from tests.node_rigs import NodeRig, read_records
 
 ENGAGED, FAULT, STOPPING = "ENGAGED", "FAULT", "STOPPING"
@@ -121,3 +123,40 @@ def test_an_injected_device_fault_gives_fault_one_log_line_and_a_black_box(rig_f
     assert box["/blackbox"][0]["reason"] == reason
     assert 0 < len(box["/slave/state"]) <= 500
     assert report["recording"]["records"] == report["recording"]["cycles"]
+
+
+def test_the_live_view_serves_the_nodes_channels_to_a_websocket_client(rig_factory):
+    """--live HOST:PORT (port 0: any free one, named in the READY status): a Foxglove WebSocket client is
+    advertised the node's channels and receives its state messages while the node runs."""
+    import json
+    import re
+    import struct
+
+    from websockets.sync.client import connect
+
+    rig = rig_factory("slave", node_args=("--live", "127.0.0.1:0"))
+    rig.wait_ready()
+    ready = next(m for m in rig.notify.messages() if "READY=1" in m.split("\n"))
+    port = int(re.search(r"live view ws://127\.0\.0\.1:(\d+)", ready).group(1))
+    with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"],
+                 open_timeout=10) as ws:
+        advertised = {}
+        while "/slave/state" not in advertised:
+            msg = json.loads(ws.recv(timeout=5))
+            if msg["op"] == "advertise":
+                advertised |= {c["topic"]: c for c in msg["channels"]}
+        assert {"/slave/joint_state", "/slave/loop", "/slave/link", "/slave/hal"} <= advertised.keys()
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 3, "channelId": advertised["/slave/state"]["id"]}]}))
+        frames = 0
+        for _ in range(2000):  # bounded: answer the node's link while waiting for its messages
+            rig.responder.run(0.002)
+            try:
+                frame = ws.recv(timeout=0.001)
+            except TimeoutError:
+                continue
+            if isinstance(frame, bytes) and frame[0] == 1 and struct.unpack_from("<I", frame, 1)[0] == 3:
+                frames += 1
+                if frames >= 10:
+                    break
+        assert frames >= 10
+    assert rig.stop() == 0, rig.log

@@ -93,3 +93,13 @@ def test_the_simulators_and_the_nodes_do_not_share_a_cpu():
     sim = parse_unit(UNITS / "teleop-sim-hw@.service")[("Service", "CPUAffinity")]
     for node in ("teleop-master.service", "teleop-slave.service"):
         assert parse_unit(UNITS / node)[("Service", "CPUAffinity")] != sim
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_each_unit_runs_a_command_this_cli_has_with_a_node_file(name):
+    from teleop.rt import cli
+
+    argv = COMMANDS[name].replace("${TELEOP_CONFIG}", str(ROOT / "config" / "node_master.toml"))
+    argv = argv.replace("%i", "master").split()[1:]
+    args = cli.build_parser().parse_args(argv)
+    assert args.command == argv[0] and callable(args.func) and args.config.exists()

@@ -176,8 +176,10 @@ class Node:
         hw.activate()
         self._state = self.core.state
         self.run_report.state_change(0, reading.t_ns, self._state.name, "hardware active, core configured")
+        live = self.recorder.live_port
         self.notifier.ready(f"{self._state.name}: hardware active ({hw.cfg.transport}), link "
-                            f"{link.bind[0]}:{self.endpoint.local[1]} -> {link.peer[0]}:{link.peer[1]}")
+                            f"{link.bind[0]}:{self.endpoint.local[1]} -> {link.peer[0]}:{link.peer[1]}"
+                            + (f", live view ws://{self.setup.live.rpartition(':')[0]}:{live}" if live else ""))
         self._say(f"hardware active ({hw.cfg.transport}, {hw.n} joints), link {link.bind[0]}:"
                   f"{self.endpoint.local[1]} -> {link.peer[0]}:{link.peer[1]}, recording {self.setup.recording_path}")
 
