@@ -94,6 +94,13 @@ def test_slave_holds_then_stops_when_the_peer_stalls_and_reengages_without_a_jum
     assert len(gap) > 0, "the slave never left ENGAGED while its master was silent"
     assert len(gap) >= 0.6e3 - 100 - 300  # most of the stall, less the loss policy's 100 ms and scheduling noise
     assert engaged[first + gap[-1] + 1:].any(), "the slave did not re-engage when its master came back"
+    # it held the last command, then stopped at the loss policy's time: stop_after_ms = 100 cycles after the
+    # last command that arrived (give or take two cycles, DESIGN.md section 8; a lower bound loose for cycles a
+    # loaded machine skips)
+    received = np.array([m["received"] for m in records["/slave/link"]])
+    leave = first + gap[0]
+    last_rx = np.flatnonzero(np.diff(received[:leave + 1]) > 0)[-1] + 1
+    assert 50 <= leave - last_rx <= 100 + 2, (leave, last_rx)
     assert not (codes == STATE_CODES[FAULT]).any()
     q = _q(records, "slave")
     # no jump: the clutch re-anchors at the master's pose of the moment (a re-engagement at the responder's

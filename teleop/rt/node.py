@@ -296,10 +296,26 @@ class Node:
             if self.setup.duration_s is not None:
                 cycles = max(1, round(self.setup.duration_s * 1e9 / self.period_ns))
             if not self._stop_requested:
-                self._run_loop(cycles)
+                try:
+                    self._run_loop(cycles)
+                except Exception as exc:  # noqa: BLE001 - the runner's boundary: a fault, never a dropped arm
+                    self._loop_raised(exc)
         finally:
             self._shutdown(rt, restore_normal_scheduling)
         return self.run_report
+
+    def _loop_raised(self, exc: Exception) -> None:
+        """A cycle raised (a bug, not a device): the amplifiers go off at once (_shutdown), the reason is the
+        run's fault, logged in one line with the traceback after it, and the black box is written."""
+        import traceback
+
+        reason = f"the {self.side} cycle raised {type(exc).__name__}: {exc}"
+        self._state = self.state_enum.FAULT
+        self.run_report.state_change(self._cycle, self.clock.now_ns(), "FAULT", reason)
+        self._say(f"FAULT: {reason}")
+        traceback.print_exc(file=self.log)
+        self.notifier.status(f"FAULT: {reason}"[:400])
+        self.recorder.fault(reason, max(0, self._cycle - 1))
 
     def _run_loop(self, cycles: int | None) -> None:
         loop = self.loop

@@ -29,7 +29,7 @@ def register(sub) -> None:
         p = sub.add_parser(side, help=f"run the {side} node ({robot}) at its loop rate until SIGTERM",
                            epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
         p.add_argument("--config", type=Path, required=True, metavar="FILE",
-                       help=f"the node file with its [node] table, e.g. config/node_{side}.toml (required)")
+                       help=f"the node file with its [node] table, e.g. config/node_{side}.toml (default: none, required)")
         p.add_argument("--duration", type=float, default=None, metavar="S",
                        help="run S seconds, then stop safely (default: node.duration_s, else until SIGTERM)")
         p.add_argument("--record", type=Path, default=None, metavar="FILE",
