@@ -170,38 +170,51 @@ def test_the_live_view_serves_the_nodes_channels_to_a_websocket_client(rig_facto
 
 
 class StallingClock:
-    """CLOCK_MONOTONIC whose sleep before cycle `at` lasts `stall_ns` longer: a stall of the loop's process."""
+    """CLOCK_MONOTONIC whose sleep before cycle `at` lasts `stall_ns` longer: a stall of the loop's process; at
+    sleep `reset_at` an operator's `kill -USR1` arrives."""
 
-    def __init__(self, at: int, stall_ns: int):
+    def __init__(self, at: int, stall_ns: int, reset_at: int | None = None):
         from teleop.rt.clocks import MonotonicClock
 
         self._clock, self.at, self.stall_ns, self.sleeps = MonotonicClock(), at, stall_ns, 0
+        self.reset_at = reset_at
 
     def now_ns(self) -> int:
         return self._clock.now_ns()
 
     def sleep_until(self, deadline_ns: int) -> None:
         self.sleeps += 1
+        if self.sleeps == self.reset_at:
+            import os
+            import signal
+
+            os.kill(os.getpid(), signal.SIGUSR1)
         self._clock.sleep_until(deadline_ns + (self.stall_ns if self.sleeps == self.at else 0))
 
 
-def test_a_run_of_missed_deadlines_beyond_the_bound_is_a_fault_with_a_black_box(tmp_path):
-    """The node in this process on a clock that stalls once for 30 ms: 30 deadlines missed in a row, bound 10."""
+def test_a_run_of_missed_deadlines_beyond_the_bound_is_a_fault_and_sigusr1_resets_it(tmp_path):
+    """The node in this process on a clock that stalls once for 80 ms (80 deadlines missed in a row, bound 40; this machine alone stalls a process for 10-30 ms at times),
+    then SIGUSR1: FAULT with its black box, then READY again."""
     from teleop.rt.node import Node
     from teleop.rt.node_config import load_node_setup
     from teleop.rt.sim_hw_child import SimHwChild
     from tests.hil_rigs import ROOT, free_udp_port
     from tests.node_rigs import node_files
 
-    path, _ = node_files(tmp_path, "slave", free_udp_port(), free_udp_port(), node={"overrun_fault_cycles": 10})
-    text = path.read_text().replace("fifo_priority = 70", "fifo_priority = 0\nlock_memory = false\nfreeze_gc = false")
-    path.write_text(text)  # this is the test's own process: no real-time set-up
+    path, _ = node_files(tmp_path, "slave", free_udp_port(), free_udp_port(), node={"overrun_fault_cycles": 40, "encoder_jump_slack_ms": 500.0})
+    # this is the test's own process: SCHED_FIFO (where permitted; undone when the node ends, so that the machine's
+    # own stalls stay below the bound), but neither locked memory nor a frozen gc
+    path.write_text(path.read_text().replace("lock_on_fault = true", "lock_memory = false\nfreeze_gc = false"))
     with SimHwChild("slave", path, cwd=ROOT):
-        node = Node(load_node_setup(path, duration_s=1.5), clock=StallingClock(at=700, stall_ns=30_000_000))
+        node = Node(load_node_setup(path, duration_s=1.5), clock=StallingClock(at=700, stall_ns=80_000_000,
+                                                                              reset_at=1100))
         report = node.run().as_dict()
-    assert len(report["faults"]) == 1 and "overrun: " in report["faults"][0], report["faults"]
-    assert "deadlines missed in a row" in report["faults"][0] and "node.overrun_fault_cycles = 10" in report["faults"][0]
-    assert report["loop"]["longest_miss_run"] >= 11
+    assert len(report["faults"]) == 1 and "overrun: " in report["faults"][0], (report["state_changes"], report["loop"])
+    assert "deadlines missed in a row" in report["faults"][0] and "node.overrun_fault_cycles = 40" in report["faults"][0]
+    assert report["loop"]["longest_miss_run"] >= 41
     rec = report["recording"]
     assert rec["records"] == rec["cycles"] and len(rec["black_boxes"]) == 1
     assert read_records(rec["black_boxes"][0])["/blackbox"][0]["reason"] == report["faults"][0]
+    states = [c["state"] for c in report["state_changes"]]
+    assert states[states.index("FAULT") + 1] == "READY" and states[-1] == "STOPPING", states
+    assert report["exit_code"] == 1  # the run had a fault, reset or not

@@ -15,7 +15,8 @@ hardware activated, READY=1, and the loop's first cycle one period later. One cy
     out.event logged (one line), STATUS= sent; at FAULT the recorder writes the black box with the reason
 
 A device fault (from the HAL), an exception of the HAL, or a run of missed deadlines longer than
-node.overrun_fault_cycles is handed to the core as a fault: it takes its safe state in that cycle. SIGTERM and
+node.overrun_fault_cycles is handed to the core as a fault: it takes its safe state in that cycle; SIGUSR1 asks
+for the reset (FAULT -> READY, the hardware's ERROR cleared; a fault that persists comes back). SIGTERM and
 SIGINT (or the end of node.duration_s) ask the core to stop: it holds its safe state (STOPPING) for
 node.stop_hold_ms, then the amplifiers are switched off, the hardware shut down and the recorder finished.
 """
@@ -99,6 +100,7 @@ class Node:
         self._sensing_cls = SideSensing
         self._engage = self.side == "master" and setup.node.engage == "auto"
         self._stop_requested = False
+        self._reset_requested = False
         self._stop_cycles_left: int | None = None
         self._stop_hold_cycles = max(1, round(setup.node.stop_hold_ms * 1e6 / self.period_ns))
         self._overrun_bound = setup.node.overrun_fault_cycles
@@ -121,9 +123,14 @@ class Node:
         """SIGTERM/SIGINT: the core goes to STOPPING at the next cycle (safe from a signal handler)."""
         self._stop_requested = True
 
+    def request_reset(self, *_):
+        """SIGUSR1: leave FAULT for READY at the next cycle (the hardware's faults are cleared with it)."""
+        self._reset_requested = True
+
     def _install_signals(self):
         for s in (signal.SIGTERM, signal.SIGINT):
             self._previous_signals[s] = signal.signal(s, self.request_stop)
+        self._previous_signals[signal.SIGUSR1] = signal.signal(signal.SIGUSR1, self.request_reset)
 
     def _restore_signals(self):
         for s, h in self._previous_signals.items():
@@ -196,8 +203,7 @@ class Node:
         else:
             sensing.t_ns, sensing.q_rad, sensing.wrench_sensor = t, reading.q_rad, reading.wrench_sensor
             sensing.powered = reading.powered
-            if hw.error is not None:
-                sensing.fault = fault_text(hw)
+            sensing.fault = fault_text(hw) if hw.error is not None else ""
         packet = self.endpoint.poll(t)
         miss = self.loop.stats.miss_run
         if miss > self._overrun_bound and not self._overrun_reported:
@@ -205,9 +211,13 @@ class Node:
             req.fault = f"overrun: {miss} deadlines missed in a row (node.overrun_fault_cycles = {self._overrun_bound})"
         if self._stop_requested:
             req.stop = True
+        elif self._reset_requested:
+            self._reset_requested = False
+            self._reset(req)
         req.engage = self._engage
         out = self.core.step(sensing, None if packet is None else packet.payload, req)
         req.fault = ""
+        req.reset = False
         try:
             apply_power(hw, out.power)
             hw.write(t, period, out.tau_nm)
@@ -225,6 +235,18 @@ class Node:
             if self._stop_cycles_left <= 0:
                 self.loop.stop()
         self._cycle += 1
+
+    def _reset(self, req) -> None:
+        """A reset asked for (SIGUSR1): the core leaves FAULT, the hardware its ERROR, the overrun bound is armed
+        again; a fault that persists comes back in the next reads (not real-time: rare, and asked for)."""
+        from teleop.drivers.robot_hardware import HardwareState
+
+        req.reset = True
+        if self.hw.state == HardwareState.ERROR:
+            self.hw.reset()
+        self._sensing.fault = ""
+        self._overrun_reported = False
+        self._say("reset requested (SIGUSR1)")
 
     def _send(self, t: int, out) -> None:
         m, session = out.message, self.session
