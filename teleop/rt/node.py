@@ -105,7 +105,6 @@ class Node:
         self._stop_hold_cycles = max(1, round(setup.node.stop_hold_ms * 1e6 / self.period_ns))
         self._overrun_bound = setup.node.overrun_fault_cycles
         self._overrun_reported = False
-        self._hal_fault_reported = ""
         self.run_report = NodeRun(self.side, str(setup.recording_path))
         self.recorder = None
         self.endpoint = None
@@ -228,7 +227,7 @@ class Node:
         if out.event or out.state != self._state:
             self._state_changed(t, out)
         self.notifier.watchdog_due(t)
-        if out.state == self.state_enum.STOPPING or self._stop_cycles_left is not None:
+        if req.stop:  # the hold counts from the request, whatever state the core stops from
             if self._stop_cycles_left is None:
                 self._stop_cycles_left = self._stop_hold_cycles
             self._stop_cycles_left -= 1
