@@ -103,6 +103,18 @@ class NotifySocket:
         os.unlink(self.path)
 
 
+def side_config_with_loss(tmp_path: Path, side: str, loss: dict) -> Path:
+    """The shipped config of `side` with its [link_loss] keys replaced, in tmp_path."""
+    text = (ROOT / "config" / f"{side}.toml").read_text()
+    start = text.index("[link_loss]")
+    end = text.find("\n[", start + 1)
+    table = "[link_loss]\n" + "".join(f"{k} = {v!r}\n" for k, v in ({"damping_after_ms": 10.0, "stop_after_ms": 20.0,
+                                                                       "fade_ms": 20.0} | loss).items())
+    path = tmp_path / f"{side}.toml"
+    path.write_text(text[:start] + table + (text[end:] if end >= 0 else ""))
+    return path
+
+
 def node_files(tmp_path: Path, side: str, responder_port: int, board_port: int, *, transport: str = "io_board",
                faults=(), loss=None, node: dict | None = None) -> tuple[Path, Path]:
     """(node file, hardware file) in tmp_path: the shipped hardware of `side` (the I/O board on board_port, or
@@ -118,12 +130,14 @@ def node_files(tmp_path: Path, side: str, responder_port: int, board_port: int, 
                 d["heartbeat_ms"] = 200
         node = {"can_interface": "teleop_ipc", "can_channel_prefix": "node-test-"} | (node or {})
     hw_path = write_hardware_file(tmp_path, doc)
+    # a loss policy that rides out this machine's stalls unless a test sets its own
     loss = loss or {"damping_after_ms": 100.0, "stop_after_ms": 200.0, "fade_ms": 100.0}
+    robot = side_config_with_loss(tmp_path, side, loss)
     (tmp_path / "link.toml").write_text(
         f'[{side}]\nbind = "127.0.0.1:0"\npeer = "127.0.0.1:{responder_port}"\n'
-        f'[{"slave" if side == "master" else "master"}]\nbind = "127.0.0.1:0"\npeer = "127.0.0.1:1"\n'
-        "[loss]\n" + "".join(f"{k} = {v!r}\n" for k, v in loss.items()))
-    table = {"side": side, "hardware": hw_path.name, "link": "link.toml", "overrun_fault_cycles": 1000,
+        f'[{"slave" if side == "master" else "master"}]\nbind = "127.0.0.1:0"\npeer = "127.0.0.1:1"\n')
+    table = {"side": side, "hardware": hw_path.name, "link": "link.toml", "robot_config": robot.name,
+             "overrun_fault_cycles": 1000,
              "stop_hold_ms": 200.0, "encoder_jump_slack_ms": 100.0,
              "startup_timeout_ms": 30000.0} | (node or {})
     lines = ["[node]"] + [f"{k} = {json.dumps(v)}" for k, v in table.items()]

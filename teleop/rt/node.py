@@ -3,9 +3,10 @@ with the HAL, the UDP link endpoint, the fixed-rate loop on CLOCK_MONOTONIC, the
 notify protocol (DESIGN.md sections 2, 3, 8, 10). Composition only: what the side does lives in its core.
 
 Start-up: the core and its telemetry schema; the recorder process (forked first, so it inherits no socket or
-bus); the link endpoint; the hardware configured and read until every joint has a position; the real-time
-set-up (the gc is frozen with everything start-up made); then the core configured at the pose measured now, the
-hardware activated, READY=1, and the loop's first cycle one period later. One cycle, at each deadline:
+bus); the link endpoint; the real-time set-up (the gc frozen with what start-up made; slow, so before the
+devices are reached); the hardware configured and read until every joint has a position; then the core
+configured at the pose measured now, the hardware activated, READY=1, and the loop's first cycle one period
+later: between the first reading and power only a few periods pass, so an arm without brakes does not sag. One cycle, at each deadline:
 
     reading = hw.read(t, T); packet = endpoint.poll(t)
     out = core.step(SideSensing(...), packet's payload or None, CoreRequests(engage, stop, fault))
@@ -47,7 +48,7 @@ _ERROR_COUNTERS = ("error_frames", "bus_error_passive", "bus_off", "rx_errors", 
 
 
 def build_core(setup: NodeSetup):
-    """The side's core and its model (Pinocchio), from the setup's side config and the link's loss policy."""
+    """The side's core and its model (Pinocchio), from the setup's side config (its [link_loss] included)."""
     from teleop.controllers.models import master_model, slave_model
 
     cfg = setup.side_config
@@ -55,11 +56,11 @@ def build_core(setup: NodeSetup):
         from teleop.controllers.master_core import MasterCore
 
         model = master_model(cfg)
-        return MasterCore(cfg, model, setup.link.loss), model
+        return MasterCore(cfg, model), model
     from teleop.controllers.slave_core import SlaveCore
 
     model = slave_model(cfg)
-    return SlaveCore(cfg, model, setup.link.loss), model
+    return SlaveCore(cfg, model), model
 
 
 class _RecordFields:
@@ -157,8 +158,6 @@ class Node:
         self.session = self.endpoint.session
         self.hw = RobotHardware.from_config(setup.hardware, self.model,
                                             jump_slack_s=setup.node.encoder_jump_slack_ms * 1e-3)
-        wait_for_positions(self.hw, self.clock, self.period_ns, int(setup.node.startup_timeout_ms * 1e6),
-                           lambda: self._stop_requested)
 
     def _activate(self) -> None:
         """The core configured at the pose measured now, the hardware activated, READY=1: the loop's first
@@ -166,7 +165,7 @@ class Node:
         hw, link, period = self.hw, self.setup.link, self.period_ns
         zeros = np.zeros(hw.n)
         t = self.clock.now_ns()
-        for _ in range(5):  # off commands first: they feed (and re-arm) a device watchdog the set-up outlasted
+        for _ in range(2):  # off commands first: they feed (and re-arm) a device watchdog
             hw.write(t, period, zeros)
             t += period
             self.clock.sleep_until(t)
@@ -306,10 +305,14 @@ class Node:
         try:
             self._start()
             self.loop = FixedRateLoop(self._step, self.period_ns, self.clock)
-            rt = setup_realtime(self.setup.realtime)  # before power: its gc.collect and mlockall take a while
+            # before the devices are reached: its gc.collect and mlockall take long enough (hundreds of ms) for
+            # an arm whose amplifiers are off to sag between its first reading and power
+            rt = setup_realtime(self.setup.realtime)
             self.run_report.realtime = rt.as_dict()
             if rt.warning_line():
                 self._say(f"warning: {rt.warning_line()}")
+            wait_for_positions(self.hw, self.clock, self.period_ns, int(self.setup.node.startup_timeout_ms * 1e6),
+                               lambda: self._stop_requested)
             if self._stop_requested:
                 return self.run_report
             self._activate()

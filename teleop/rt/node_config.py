@@ -75,7 +75,7 @@ class NodeConfig:
 
     side: Literal["master", "slave"] = spec(doc="which node: master (ViSHaRD10) or slave (7-DoF arm)")
     hardware: str = spec(doc="the side's hardware file (config/hardware/*.toml), relative to this file")
-    link: str = spec(doc="the link file (addresses, key, loss policy), relative to this file")
+    link: str = spec(doc="the link file (addresses, key), relative to this file; the loss policy is the side config's [link_loss]")
     robot_config: str | None = spec(None, doc="the side's robot config; default: the hardware file's robot_config")
     engage: Literal[ENGAGE_POLICIES] = spec("auto", doc="master only: 'auto' engages once READY with a fresh "
                                                         "link, 'never' stays READY (the slave follows the master)")

@@ -73,8 +73,10 @@ class SimHwProcess:
         self.hw = hw
         model, q0 = side_model_and_home(hw, hw_path)
         self.faults = FaultSchedule(hw.faults, seed)
-        self.io = PlantRobotIO(hw, model, q0, faults=self.faults, seed=seed)
-        # the drives start carrying gravity as after a host's start-up: the arm rests where it is until commanded
+        # the arm rests where it is until a host powers it (parked on its gravity currents), as a robot on its
+        # brakes waits for its node: the node's first reading is the home pose, whenever it starts
+        park = model.gravity_torque(q0) * model.limits.amp_per_torque_nm
+        self.io = PlantRobotIO(hw, model, q0, faults=self.faults, seed=seed, park_current_a=park)
         self.server = device_server(hw, self.io, self.faults)
         self.stats = SimHwStats()
         self._running = False

@@ -30,7 +30,7 @@ class PlantRobotIO:
 
     def __init__(self, hw: HardwareConfig, model: RobotModel, q0, *, jr3: Jr3Params | None = None,
                  plant: PlantParams = PlantParams(), substeps: int = 10, faults: FaultSchedule | None = None,
-                 seed: int = 0):
+                 seed: int = 0, park_current_a=None):
         self.hw = hw
         self.n = hw.n_joints
         self.period_ns = hw.period_ns
@@ -51,6 +51,11 @@ class PlantRobotIO:
         self.faults = faults if faults is not None else FaultSchedule(hw.faults, seed)
         self._joint_names = [j.name for j in hw.joints]
         self._command_a = np.zeros(self.n)
+        # parked: these currents hold the arm where it rests until a host first enables an amplifier (a robot
+        # waiting on its brakes for its controller); None: zero current until commanded
+        self._park = None if park_current_a is None else np.array(park_current_a, dtype=float)
+        if self._park is not None:
+            self._command_a[:] = self._park
         self.t_ns: int | None = None
         self.t0_ns: int | None = None
         self.jr3.reset(self._weight_sensor())
@@ -70,7 +75,12 @@ class PlantRobotIO:
         return ((raw + (1 << 31)) & 0xFFFFFFFF) - (1 << 31)
 
     def apply(self, current_a: np.ndarray, enabled: np.ndarray) -> None:
-        """Hold the motor currents [A] (n,) of the enabled amplifiers, zero on the others, until the next call."""
+        """Hold the motor currents [A] (n,) of the enabled amplifiers, zero on the others, until the next call
+        (while parked, the park currents until the first enabled amplifier)."""
+        if self._park is not None:
+            if not np.any(enabled):
+                return
+            self._park = None
         np.multiply(current_a, enabled, out=self._command_a)
 
     def jr3_sample(self) -> tuple[np.ndarray, int, int]:
