@@ -142,7 +142,8 @@ def node_files(tmp_path: Path, side: str, responder_port: int, board_port: int, 
              "startup_timeout_ms": 30000.0} | (node or {})
     lines = ["[node]"] + [f"{k} = {json.dumps(v)}" for k, v in table.items()]
     lines += ["[node.realtime]", "fifo_priority = 70", "lock_on_fault = true",
-              "[node.recording]", 'folder = "."', f'file = "{side}.mcap"', "black_box_cycles = 500"]
+              "[node.recording]", 'folder = "."', f'file = "{side}.mcap"', "black_box_cycles = 500",
+              "ring_cycles = 16384"]  # 16 s: the recorder process catches up at the stop on this loaded machine
     path = tmp_path / f"node_{side}.toml"
     path.write_text("\n".join(lines) + "\n")
     return path, hw_path

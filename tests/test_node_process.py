@@ -38,7 +38,8 @@ def _q(records, side):
     return np.array([m["q_rad"] for m in records[f"/{side}/joint_state"]])
 
 
-@pytest.mark.parametrize("side, transport", [("master", "io_board"), ("slave", "io_board"), ("slave", "can")])
+@pytest.mark.parametrize("side, transport", [("master", "io_board"), ("slave", "io_board"),
+                                             pytest.param("slave", "can", marks=pytest.mark.slow)])
 def test_node_engages_records_every_cycle_and_stops_safely_on_sigterm(rig_factory, side, transport):
     rig = rig_factory(side, transport=transport)
     rig.wait_ready()
@@ -77,6 +78,7 @@ def test_node_engages_records_every_cycle_and_stops_safely_on_sigterm(rig_factor
     assert "hardware active" in ready_message
 
 
+@pytest.mark.slow
 def test_slave_holds_then_stops_when_the_peer_stalls_and_reengages_without_a_jump(rig_factory):
     loss = {"damping_after_ms": 50.0, "stop_after_ms": 100.0, "fade_ms": 50.0}
     rig = rig_factory("slave", loss=loss)
@@ -132,6 +134,7 @@ def test_an_injected_device_fault_gives_fault_one_log_line_and_a_black_box(rig_f
     assert report["recording"]["records"] == report["recording"]["cycles"]
 
 
+@pytest.mark.slow
 def test_the_live_view_serves_the_nodes_channels_to_a_websocket_client(rig_factory):
     """--live HOST:PORT (port 0: any free one, named in the READY status): a Foxglove WebSocket client is
     advertised the node's channels and receives its state messages while the node runs."""
