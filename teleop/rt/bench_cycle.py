@@ -62,7 +62,10 @@ def write_pair(folder: Path, seconds: float) -> dict[str, tuple[Path, Path]]:
                         f"duration_s = {seconds!r}\noverrun_fault_cycles = 100000\nencoder_jump_slack_ms = 100.0\n"
                         "startup_timeout_ms = 60000.0\n"
                         "[node.realtime]\nlock_on_fault = true\n"
-                        f'[node.recording]\nfolder = "."\nfile = "{side}.mcap"\n')
+                        f'[node.recording]\nfolder = "."\nfile = "{side}.mcap"\n'
+                        # the whole run fits: the recorder process may fall behind on a loaded machine and
+                        # catch up at the stop (records == cycles is checked)
+                        f"ring_cycles = {min(1 << 20, int(seconds * 1000) + 2000)}\n")
         out[side] = (node, hw)
     return out
 
@@ -118,6 +121,8 @@ def run(seconds: float, progress=None) -> dict:
         result[f"{side}_cycles"] = loop["cycles"]
         result[f"{side}_records"] = rec["records"]
         result[f"{side}_rtt_us_p50"] = link["rtt_p50_us"]
+        result[f"{side}_link_accepted"] = link["accepted"]
+        result[f"{side}_dropped_records"] = rec["dropped"]
         result[f"{side}_states"] = [c["state"] for c in r["state_changes"]]
         result[f"{side}_faults"] = r["faults"]
         result[f"{side}_realtime"] = r["realtime"]
