@@ -3,7 +3,8 @@ write, link send, recorder hand-off) as the real processes run it, against the d
 
 Four processes on this machine, all on loopback: `teleop sim-hw master` and `teleop sim-hw slave` (the I/O
 board simulators of config/demo/hardware/, each on a free port) and the two nodes, `teleop master` and
-`teleop slave`, each the other's link peer, for S seconds. The cycle time is the loop's execution time of each
+`teleop slave`, each the other's link peer; once both nodes have sent READY=1 (on their own notify sockets)
+they run S seconds together, then get SIGTERM. The node that came up first has also run its cycles before. The cycle time is the loop's execution time of each
 cycle (from its wake-up to the end of the recorder hand-off: the node's own work), read from the nodes' reports;
 their lateness, overruns, link round trip and records are reported beside it. Budget (DESIGN.md section 11):
 p99 <= 400 us per node.
@@ -59,43 +60,69 @@ def write_pair(folder: Path, seconds: float) -> dict[str, tuple[Path, Path]]:
         hw.write_text(text)
         node = folder / f"node_{side}.toml"
         node.write_text("[node]\n" f'side = "{side}"\nhardware = "{hw.name}"\nlink = "link.toml"\n'
-                        f"duration_s = {seconds!r}\noverrun_fault_cycles = 100000\nencoder_jump_slack_ms = 100.0\n"
+                        "overrun_fault_cycles = 100000\nencoder_jump_slack_ms = 100.0\n"
                         "startup_timeout_ms = 60000.0\n"
                         "[node.realtime]\nlock_on_fault = true\n"
                         f'[node.recording]\nfolder = "."\nfile = "{side}.mcap"\n'
-                        # the whole run fits: the recorder process may fall behind on a loaded machine and
-                        # catch up at the stop (records == cycles is checked)
-                        f"ring_cycles = {min(1 << 20, int(seconds * 1000) + 2000)}\n")
+                        # the whole run and a minute of start-up fit: the recorder process may fall behind on a
+                        # loaded machine and catch up at the stop (records == cycles is checked)
+                        f"ring_cycles = {min(1 << 20, int(seconds * 1000) + 60_000)}\n")
         out[side] = (node, hw)
     return out
 
 
+def _wait_ready(notify: dict, nodes: dict, timeout_s: float) -> None:
+    """Until every node has sent READY=1 on its notify socket (its hardware active, its loop starting)."""
+    ready: set[str] = set()
+    deadline = time.monotonic() + timeout_s
+    while ready != set(notify) and time.monotonic() < deadline:
+        for side, sock in notify.items():
+            try:
+                if "READY=1" in sock.recv(4096).decode().split("\n"):
+                    ready.add(side)
+            except BlockingIOError:
+                pass
+        if any(p.poll() is not None for p in nodes.values()):
+            break
+        time.sleep(0.01)
+    if ready != set(notify):
+        raise TeleopError(f"bench cycle: the node(s) {sorted(set(notify) - ready)} did not get ready in "
+                          f"{timeout_s:g} s")
+
+
 def run(seconds: float, progress=None) -> dict:
-    """Run the four processes for `seconds`; the result object (README's keys)."""
+    """Run the four processes; once both nodes are READY, `seconds` more, then SIGTERM; the result object."""
     from teleop.rt.sim_hw_child import SimHwChild
 
     with tempfile.TemporaryDirectory(prefix="teleop-bench-cycle-") as tmp:
         folder = Path(tmp)
         files = write_pair(folder, seconds)
-        nodes, sims = {}, []
+        nodes, sims, notify = {}, [], {}
         try:
             for side in SIDES:  # the nodes first: they wait for their devices
+                sock = notify[side] = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+                sock.bind(str(folder / f"notify-{side}"))
+                sock.setblocking(False)
+                env = dict(os.environ, NOTIFY_SOCKET=str(folder / f"notify-{side}"))
                 nodes[side] = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", side, "--config",
                                                 str(files[side][0]), "--json"], stdout=subprocess.PIPE,
-                                               stderr=subprocess.PIPE, text=True)
+                                               stderr=subprocess.PIPE, text=True, env=env)
             for side in SIDES:
                 sims.append(SimHwChild(side, files[side][1], ("--rt-priority", str(SIM_RT_PRIORITY))))
+            _wait_ready(notify, nodes, 120.0)  # the two loops overlap from here on
             t0 = time.monotonic()
-            limit = seconds + 60.0
-            while any(p.poll() is None for p in nodes.values()) and time.monotonic() - t0 < limit:
+            while time.monotonic() - t0 < seconds and all(p.poll() is None for p in nodes.values()):
                 if progress is not None:
-                    progress(min(time.monotonic() - t0, seconds), seconds)
+                    progress(time.monotonic() - t0, seconds)
                 time.sleep(0.1)
+            for p in nodes.values():
+                if p.poll() is None:
+                    p.send_signal(signal.SIGTERM)
             reports, logs = {}, {}
             for side, p in nodes.items():
                 if p.poll() is None:
                     p.send_signal(signal.SIGTERM)
-                out, logs[side] = p.communicate(timeout=30)
+                out, logs[side] = p.communicate(timeout=300)  # a recorder behind on a loaded machine catches up
                 lines = [line for line in out.splitlines() if line.strip()]
                 if not lines:
                     raise TeleopError(f"bench cycle: the {side} node gave no report (exit code {p.returncode}): "
@@ -108,6 +135,8 @@ def run(seconds: float, progress=None) -> dict:
                     p.communicate()
             for s in sims:
                 s.close()
+            for sock in notify.values():
+                sock.close()
     result = {"seconds": seconds, "budget_p99_us": BUDGET_P99_US, "cpus": os.cpu_count()}
     ok = True
     for side in SIDES:
@@ -122,11 +151,12 @@ def run(seconds: float, progress=None) -> dict:
         result[f"{side}_records"] = rec["records"]
         result[f"{side}_rtt_us_p50"] = link["rtt_p50_us"]
         result[f"{side}_link_accepted"] = link["accepted"]
+        result[f"{side}_link_rejected"] = link["rejected"]
         result[f"{side}_dropped_records"] = rec["dropped"]
         result[f"{side}_states"] = [c["state"] for c in r["state_changes"]]
         result[f"{side}_faults"] = r["faults"]
         result[f"{side}_realtime"] = r["realtime"]
-        ok &= rec["records"] == rec["cycles"] and not r["faults"]
+        ok &= rec["records"] == rec["cycles"]  # a fault (the handle has no operator here) is reported, not failed
     result["within_budget"] = all(result[f"{s}_cycle_us_p99"] is not None and
                                   result[f"{s}_cycle_us_p99"] <= BUDGET_P99_US for s in SIDES)
     result["ok"] = bool(ok and result["within_budget"])

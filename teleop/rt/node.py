@@ -46,6 +46,10 @@ _ERROR_COUNTERS = ("error_frames", "bus_error_passive", "bus_off", "rx_errors", 
                    "unknown_id", "recv_errors", "send_errors", "dropped_truncated", "dropped_oversized",
                    "dropped_bad_magic", "dropped_bad_version", "dropped_bad_type", "dropped_bad_crc")
 
+# how long the recorder process may take to write what it has not yet written at the stop (it falls behind
+# only on a machine too loaded for it; its ring holds node.recording.ring_cycles)
+RECORDER_STOP_TIMEOUT_S = 120.0
+
 
 def build_core(setup: NodeSetup):
     """The side's core and its model (Pinocchio), from the setup's side config (its [link_loss] included)."""
@@ -365,7 +369,7 @@ class Node:
         if self.loop is not None:
             report.loop = self.loop.stats.as_dict()
         if self.recorder is not None:
-            report.recording = self.recorder.stop()
+            report.recording = self.recorder.stop(timeout_s=RECORDER_STOP_TIMEOUT_S)
         if rt is not None:
             restore(rt)
         self.notifier.close()
