@@ -17,6 +17,8 @@ Pure: no clock, no I/O, no logging; `event` is the one log line a wrapper prints
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from teleop.controllers.link_loss import LossPolicy
@@ -79,6 +81,8 @@ class SideCore:
         raw = self.record.reshape(1).view(np.uint8)
         self._floats = raw[offset:offset + 8 * width].view(np.float64)  # the block, a view of the record
         self._views = {name: self.record[name] for name in self.record.dtype.names}
+        self._common_views = tuple(self._views[name] for name in (
+            "cycle", "t_ns", f"/{self.side}/state:state", f"/{self.side}/state:engaged"))
         self._float_slices = {}
         i = 0
         for c, f in floats:
@@ -121,7 +125,7 @@ class SideCore:
         if before == NodeState.INIT:
             raise CoreOrderError(f"{self.side} core: step before configure")
         q = sensing.q_rad
-        finite = q.shape == (self.n,) and bool(np.isfinite(q.dot(q)))
+        finite = q.shape == (self.n,) and math.isfinite(q.dot(q))  # a nan or inf anywhere makes the sum not finite
         dq = self.velocity.update_at(q, sensing.t_ns) if finite else self.velocity.v
         received = peer is not None
         self.freshness.update(received)
@@ -192,11 +196,11 @@ class SideCore:
         return tau, not self._braked, message, status
 
     def _fill_common(self, sensing: SideSensing, q, dq, tau, state: NodeState) -> None:
-        v = self._views
-        v["cycle"][...] = self.cycle
-        v["t_ns"][...] = sensing.t_ns
-        v[f"/{self.side}/state:state"][...] = int(state)
-        v[f"/{self.side}/state:engaged"][...] = state == NodeState.ENGAGED
+        cycle, t_ns, node_state, engaged = self._common_views
+        cycle[...] = self.cycle
+        t_ns[...] = sensing.t_ns
+        node_state[...] = int(state)
+        engaged[...] = state == NodeState.ENGAGED
 
     def floats(self, name: str) -> np.ndarray:
         """The record's float64 values of `name` ("topic:field", a leading channel) as a view of the block."""
