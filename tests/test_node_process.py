@@ -8,8 +8,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("teleop.controllers.master_core", reason="the per-side cores (teleop/controllers/*_core.py)")
-
 from tests.node_rigs import NodeRig, read_records
 
 ENGAGED, FAULT, STOPPING = "ENGAGED", "FAULT", "STOPPING"
