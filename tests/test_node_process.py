@@ -36,8 +36,7 @@ def _q(records, side):
     return np.array([m["q_rad"] for m in records[f"/{side}/joint_state"]])
 
 
-@pytest.mark.parametrize("side, transport", [("master", "io_board"), ("slave", "io_board"),
-                                             pytest.param("slave", "can", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("side, transport", [("master", "io_board"), ("slave", "io_board"), ("slave", "can")])
 def test_node_engages_records_every_cycle_and_stops_safely_on_sigterm(rig_factory, side, transport):
     rig = rig_factory(side, transport=transport)
     rig.wait_ready()
@@ -76,7 +75,6 @@ def test_node_engages_records_every_cycle_and_stops_safely_on_sigterm(rig_factor
     assert "hardware active" in ready_message
 
 
-@pytest.mark.slow
 def test_slave_holds_then_stops_when_the_peer_stalls_and_reengages_without_a_jump(rig_factory):
     loss = {"damping_after_ms": 50.0, "stop_after_ms": 100.0, "fade_ms": 50.0}
     rig = rig_factory("slave", loss=loss)
