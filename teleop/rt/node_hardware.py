@@ -1,0 +1,81 @@
+"""A node's hardware start-up and power, around RobotHardware's lifecycle (teleop/drivers/robot_hardware.py).
+
+Start-up (not real-time): configure, then cycles with the amplifiers commanded off until every joint has
+reported a position; the node then configures its core at the measured pose and activates the hardware just
+before its loop's first cycle, so that nothing slow (the real-time set-up) falls between power and control. Each cycle the core says
+whether it wants power; the node switches the amplifiers to match (`apply_power`): off is immediate, on again
+(after a reset) goes through activate. A device fault moves the hardware to ERROR by itself.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from teleop.drivers.robot_hardware import HardwareReading, HardwareState, RobotHardware
+from teleop.errors import HardwareError
+
+CONFIGURE_RETRY_NS = 200_000_000  # between two attempts to reach devices that did not answer
+
+
+def fault_text(hw: RobotHardware) -> str:
+    """The hardware's fault as one line ('' when none): the device and the reason."""
+    e = hw.error
+    return "" if e is None else f"{e.device}: {e.reason}"
+
+
+def wait_for_positions(hw: RobotHardware, clock, period_ns: int, timeout_ns: int,
+                       stopping=lambda: False) -> HardwareReading:
+    """configure() (again every 0.2 s while the devices do not answer), then read each period with the amplifiers commanded off until every joint has reported a
+    position; the last reading. HardwareError when the devices do not answer in time or report a fault."""
+    t0 = clock.now_ns()
+    while True:  # the devices may come up after the node (a simulator started next, a board booting)
+        try:
+            hw.configure()
+            break
+        except HardwareError as exc:
+            if clock.now_ns() - t0 > timeout_ns or stopping():
+                raise HardwareError(f"the hardware did not come up within {timeout_ns / 1e6:g} ms of start-up "
+                                    f"(node.startup_timeout_ms): {exc}") from None
+            clock.sleep_until(clock.now_ns() + CONFIGURE_RETRY_NS)
+    zeros = np.zeros(hw.n)
+    deadline = t0
+    seen = np.zeros(hw.n, dtype=bool)
+    while True:
+        t = clock.now_ns()
+        reading = hw.read(t, period_ns)
+        seen |= reading.joints_fresh
+        if hw.state == HardwareState.ERROR:
+            raise HardwareError(f"hardware fault during start-up: {fault_text(hw)}")
+        if seen.all():
+            break
+        if stopping():
+            raise HardwareError("stopped during start-up (SIGTERM or SIGINT) before the hardware was active")
+        if t - t0 > timeout_ns:
+            silent = [name for name, ok in zip(hw.names, seen) if not ok]
+            raise HardwareError(f"no position from joint(s) {silent} within {timeout_ns / 1e6:g} ms of start-up "
+                                f"({hw.cfg.transport}); are the devices (or `teleop sim-hw {hw.cfg.side}`) running?")
+        hw.write(t, period_ns, zeros)
+        deadline += period_ns
+        clock.sleep_until(deadline)
+    return reading
+
+
+def apply_power(hw: RobotHardware, want_power: bool) -> None:
+    """Match the amplifiers to what the core wants this cycle (not every call is real-time: activate sends the
+    devices' enable sequence, which happens only when power comes back)."""
+    state = hw.state
+    if want_power:
+        if state == HardwareState.INACTIVE:
+            hw.activate()
+    elif state == HardwareState.ACTIVE:
+        hw.deactivate()
+
+
+def power_down(hw: RobotHardware) -> None:
+    """At the end of a run: amplifiers off, transport released (idempotent, never raises on a dead device)."""
+    try:
+        if hw.state == HardwareState.ACTIVE:
+            hw.deactivate()
+    except Exception:  # noqa: BLE001 - the transport's close below still runs; the fault is already logged
+        pass
+    hw.shutdown()
