@@ -1,0 +1,67 @@
+"""The master's passivity observer and controller, on the force channel of the position-force link.
+
+Port variables, master base frame, handle centre, per axis (translation, then rotation):
+  v_m  the admittance's reference twist at the start of the cycle: the motion the link's position channel
+       is given (the pose sent to the slave is its integral, master_pipeline.py), so P_m = h_r . v_m is the
+       power the operator puts into the link;
+  h_r  the slave's wrench as the master displays it (after the loss policy's fade): what the link's force
+       channel outputs.
+The force channel carries energy from the slave's port to the master's. The master observes
+  W_m = E_in_slave - E_out_master + E_dissipated_master
+with E_in_slave from the slave's feedback packets. Where W_m would go negative, the controller adds a damper
+on the displayed wrench, h_r + alpha v_m (passivity_controller.py), which the admittance feels as extra
+damping: the operator feels resistance instead of the energy a delayed force would inject. The controller
+modifies the displayed force only, never the pose sent (Artigas, Ryu, Preusche et al., "Time domain
+passivity control for position-force multi-DOF haptic devices with time delay", and the position-force
+case of Ryu, Artigas, Preusche 2010, "A passive bilateral control scheme for a teleoperator with
+time-varying communication delay", Mechatronics 20).
+
+With no delay and a passive slave the slave's input energy always covers the master's output, W_m stays
+>= 0 and alpha stays 0: the layer costs no transparency. Pure, real-time safe.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from teleop.controllers.passivity_controller import dissipating_gain
+from teleop.controllers.passivity_observer import N_AXES, PortObserver
+from teleop.controllers.passivity_params import PassivityParams
+
+
+class MasterPassivity:
+    """Force-channel observer and damper. One owner; `receive` the slave's energies, then `step` once a cycle."""
+
+    def __init__(self, params: PassivityParams, dt_s: float):
+        self.params = params
+        self.enabled = params.enabled
+        self.dt_s = float(dt_s)
+        self.observer = PortObserver(N_AXES)
+        self._max = params.upper_bounds(params.max_damping_n_s_per_m, params.max_damping_n_m_s_per_rad)
+        self._min = params.upper_bounds(params.min_speed_m_s, params.min_speed_rad_s)
+        self.damping = [0.0] * N_AXES  # alpha of the last cycle per axis [N s/m, N m s/rad]
+        self.dissipated_power_w = 0.0  # the last cycle's, all axes
+
+    def receive(self, slave_energy_in_j) -> None:
+        """The slave's cumulative input energy (6,) from its newest feedback packet."""
+        self.observer.receive(slave_energy_in_j)
+
+    def step(self, wrench_displayed: np.ndarray, twist_handle: np.ndarray) -> np.ndarray:
+        """The wrench to display (6,) [N, N m] for the slave's wrench h_r (6,) and the handle's reference twist
+        v_m (6,) [m/s, rad/s] at the start of the cycle, both master base frame. Accounts the port's power;
+        with the layer enabled adds the damper that keeps W_m >= 0."""
+        obs, dt = self.observer, self.dt_s
+        h = wrench_displayed.tolist()
+        v = twist_handle.tolist()
+        power = 0.0
+        for i in range(N_AXES):
+            w = obs.add_power(i, h[i] * v[i], dt)
+            alpha = dissipating_gain(w, v[i], dt, self._max[i], self._min[i]) if self.enabled else 0.0
+            self.damping[i] = alpha
+            if alpha:
+                h[i] += alpha * v[i]
+                p = alpha * v[i] * v[i]
+                obs.dissipated_j[i] += p * dt
+                power += p
+        self.dissipated_power_w = power
+        return np.array(h)

@@ -1,0 +1,39 @@
+"""Parameters of the two-port time-domain passivity layer (passivity_master.py, passivity_slave.py).
+
+One `[passivity]` table in each side's config; the master reads the force channel's keys, the slave the
+position channel's and the drift compensation's. Bounds per axis: translation first, then rotation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from teleop.schema import spec
+
+
+@dataclass(frozen=True, kw_only=True)
+class PassivityParams:
+    enabled: bool = spec(False, doc="the controller acts; off: the observer still runs, reports and sends energies")
+    # master, force channel: a damper alpha added to the displayed wrench, h_r + alpha v_m
+    max_damping_n_s_per_m: float = spec(
+        400.0, gt=0, doc="the master's damper bound, translation (keep alpha T below the admittance mass)")
+    max_damping_n_m_s_per_rad: float = spec(
+        5.0, gt=0, doc="the master's damper bound, rotation (keep alpha T below the admittance inertia)")
+    min_speed_m_s: float = spec(1e-5, gt=0, doc="below this handle speed the master's damper does not act")
+    min_speed_rad_s: float = spec(1e-4, gt=0, doc="below this handle rate the master's damper does not act")
+    # slave, position channel: a series admittance beta taking v_d - beta f from the commanded motion
+    max_admittance_m_per_n_s: float = spec(
+        0.05, gt=0, doc="the slave's admittance bound, translation (keep beta T times the contact stiffness < 1)")
+    max_admittance_rad_per_n_m_s: float = spec(
+        2.0, gt=0, doc="the slave's admittance bound, rotation")
+    min_force_n: float = spec(0.05, gt=0, doc="below this measured force the slave's admittance does not act")
+    min_torque_nm: float = spec(0.005, gt=0, doc="below this measured torque the slave's admittance does not act")
+    # slave, drift compensation (Chawda, Van Quang, O'Malley, Ryu 2014): pull the drift back with the energy left
+    drift_time_constant_s: float = spec(0.2, gt=0, doc="the drift's return time constant where energy allows")
+    drift_max_speed_m_s: float = spec(0.05, ge=0, doc="the drift compensation's speed bound, translation")
+    drift_max_speed_rad_s: float = spec(0.2, ge=0, doc="the drift compensation's speed bound, rotation")
+    drift_energy_fraction: float = spec(
+        0.5, gt=0, le=1, doc="the share of the observed energy per cycle the drift compensation may spend")
+
+    def upper_bounds(self, translation: float, rotation: float) -> tuple[float, ...]:
+        return (translation,) * 3 + (rotation,) * 3

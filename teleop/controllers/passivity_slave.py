@@ -1,0 +1,155 @@
+"""The slave's passivity observer and controller, on the position channel, with the drift compensation.
+
+Port variables, per axis of the master's base frame (the frame of the feedback wrench, so that the two ports
+compare the same axes; the slave's frame maps in through the clutch's R_sm and scale s):
+  v_d  the motion the link commands this cycle: the change of the clutch's desired tool pose over the
+       cycle (R_sm^T dp / s, R_sm^T dtheta), the delayed master motion as it arrives, held poses included;
+  f    the measured wrench of the tool on the environment at the tool point (R_sm^T f_world, the h_r sent
+       to the master): what the link receives at this port.
+The power into the link at the slave is P_s = -f . v. The position channel carries energy from the
+master's port to the slave's; the slave observes
+  W_s = E_in_master - E_out_slave + E_dissipated_slave
+with E_in_master from the master's command packets. Where W_s would go negative, the controller takes
+beta f out of the commanded velocity (an admittance in series: the commanded motion yields to the measured
+wrench, passivity_controller.py), so the slave does not push on the environment with the energy a
+delayed position command would inject. It modifies the commanded motion only; the desired pose handed
+to the impedance is the clutch's plus the accumulated modification, the drift.
+
+Drift: an admittance-type controller integrates into a position offset between master and slave, which
+nothing would bring back. The drift compensation of Chawda, Van Quang, O'Malley and Ryu ("Compensating
+position drift in time domain passivity approach based teleoperation", IEEE Haptics Symposium 2014)
+adds a velocity back toward zero drift, v_c = -drift / tau (bounded), whenever the observer has energy
+to spare: its power -f . v_c is charged to the port as output energy, and where it would output more
+than a share of the observed energy W_s in the sample it is scaled down to that share, so W_s stays
+>= 0. In free space (f ~ 0) it costs nothing and the drift decays with tau; in contact it spends only
+what the passive margin allows.
+
+Pure, real-time safe (floats; the output arrays are new each cycle).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from teleop.controllers import quaternion as quat
+from teleop.controllers.passivity_controller import dissipating_gain
+from teleop.controllers.passivity_observer import N_AXES, PortObserver
+from teleop.controllers.passivity_params import PassivityParams
+
+
+def _rotate(R: tuple, a: float, b: float, c: float) -> tuple[float, float, float]:
+    return (R[0] * a + R[1] * b + R[2] * c, R[3] * a + R[4] * b + R[5] * c, R[6] * a + R[7] * b + R[8] * c)
+
+
+class SlavePassivity:
+    """Position-channel observer, series admittance and drift compensation. One owner; `receive` the master's
+    energies, then `step` once a cycle between the clutch and the impedance."""
+
+    def __init__(self, params: PassivityParams, dt_s: float, R_slave_master: np.ndarray | None = None,
+                 position_scale: float = 1.0):
+        self.params = params
+        self.enabled = params.enabled
+        self.dt_s = float(dt_s)
+        self.observer = PortObserver(N_AXES)
+        R = np.eye(3) if R_slave_master is None else np.asarray(R_slave_master, dtype=float)
+        self._R_sm = tuple(R.ravel().tolist())
+        self._R_ms = tuple(R.T.ravel().tolist())
+        self._scale = float(position_scale)
+        self._max = params.upper_bounds(params.max_admittance_m_per_n_s, params.max_admittance_rad_per_n_m_s)
+        self._min = params.upper_bounds(params.min_force_n, params.min_torque_nm)
+        self._drift_speed = params.upper_bounds(params.drift_max_speed_m_s, params.drift_max_speed_rad_s)
+        self._drift_rate = 1.0 / params.drift_time_constant_s
+        self._share = params.drift_energy_fraction
+        self.offset = [0.0] * N_AXES  # the drift per axis, master frame [m, rad]
+        self.admittance = [0.0] * N_AXES  # beta of the last cycle per axis [m/(N s), rad/(N m s)]
+        self.dissipated_power_w = 0.0  # the last cycle's, all axes
+        self.drift_power_w = 0.0  # the last cycle's power spent by the drift compensation, all axes
+        self._last_p: tuple | None = None
+        self._last_q: tuple | None = None
+
+    def receive(self, master_energy_in_j) -> None:
+        """The master's cumulative input energy (6,) from its newest command packet."""
+        self.observer.receive(master_energy_in_j)
+
+    @property
+    def drift_m(self) -> float:
+        """The translational drift's length [m], master frame."""
+        x, y, z = self.offset[:3]
+        return math.sqrt(x * x + y * y + z * z)
+
+    def commanded(self, p_desired: np.ndarray, quat_desired: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The clutch's desired pose with the drift applied (slave base frame)."""
+        s, o = self._scale, self.offset
+        dx, dy, dz = _rotate(self._R_sm, o[0], o[1], o[2])
+        p = np.array((p_desired[0] + s * dx, p_desired[1] + s * dy, p_desired[2] + s * dz))
+        if not (o[3] or o[4] or o[5]):
+            return p, quat_desired
+        r = quat.quaternion_of(*_rotate(self._R_sm, o[3], o[4], o[5]))
+        return p, np.array(quat.hamilton(*r, *quat_desired.tolist()))
+
+    def fold(self, p_desired: np.ndarray, quat_desired: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The commanded pose for a held desired pose, and the drift zeroed: the clutch anchors at the pose the
+        slave is commanded to (engaging does not jump by the drift)."""
+        p, q = self.commanded(p_desired, quat_desired)
+        self.offset = [0.0] * N_AXES
+        self._last_p, self._last_q = tuple(p.tolist()), tuple(q.tolist())
+        return p, q
+
+    def reset(self) -> None:
+        """Drift zeroed, no previous pose (the pipeline re-anchored); the energies stay (they are cumulative)."""
+        self.offset = [0.0] * N_AXES
+        self._last_p = self._last_q = None
+
+    def step(self, p_desired: np.ndarray, quat_desired: np.ndarray, wrench_world: np.ndarray,
+             engaged: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The desired pose to give the impedance (p (3,) [m], Q (4,), slave base frame) for the clutch's
+        desired pose and the measured wrench (6,) [N, N m], tool on environment, slave base frame, tool point.
+        Accounts the port's power; with the layer enabled takes the series admittance that keeps W_s >= 0 out
+        of the motion and, while engaged, pulls the drift back with the energy left."""
+        obs, dt, s = self.observer, self.dt_s, self._scale
+        p_now, q_now = tuple(p_desired.tolist()), tuple(quat_desired.tolist())
+        if self._last_p is None:
+            self._last_p, self._last_q = p_now, q_now
+        lp, lq = self._last_p, self._last_q
+        dp = _rotate(self._R_ms, (p_now[0] - lp[0]) / s, (p_now[1] - lp[1]) / s, (p_now[2] - lp[2]) / s)
+        dth = _rotate(self._R_ms, *quat.rotation_vector_of(*quat.hamilton(*q_now, lq[0], -lq[1], -lq[2], -lq[3])))
+        self._last_p, self._last_q = p_now, q_now
+        w_ = wrench_world.tolist()
+        f = _rotate(self._R_ms, w_[0], w_[1], w_[2]) + _rotate(self._R_ms, w_[3], w_[4], w_[5])
+        v_d = (dp[0] / dt, dp[1] / dt, dp[2] / dt, dth[0] / dt, dth[1] / dt, dth[2] / dt)
+        offset, rate = self.offset, self._drift_rate
+        diss = drift_power = 0.0
+        for i in range(N_AXES):
+            fi = f[i]
+            w = obs.add_power(i, -fi * v_d[i], dt)
+            if not self.enabled:
+                self.admittance[i] = 0.0
+                continue
+            beta = dissipating_gain(w, fi, dt, self._max[i], self._min[i])
+            self.admittance[i] = beta
+            u = 0.0
+            if beta:
+                u = -beta * fi
+                p = beta * fi * fi
+                obs.dissipated_j[i] += p * dt
+                w += p * dt
+                diss += p
+            if engaged and offset[i]:
+                v_c = -offset[i] * rate
+                bound = self._drift_speed[i]
+                v_c = bound if v_c > bound else (-bound if v_c < -bound else v_c)
+                cost_w = fi * v_c  # the power the link gives out through v_c (-P of the port)
+                if cost_w > 0.0:
+                    budget_w = self._share * w / dt if w > 0.0 else 0.0
+                    if cost_w > budget_w:
+                        v_c *= budget_w / cost_w
+                        cost_w = budget_w
+                    obs.energy_out_j[i] += cost_w * dt
+                    drift_power += cost_w
+                u += v_c
+            offset[i] += u * dt
+        self.dissipated_power_w = diss
+        self.drift_power_w = drift_power
+        return self.commanded(p_desired, quat_desired)

@@ -1,0 +1,167 @@
+"""The two-port time-domain passivity layer: observer, controller, drift compensation (issue 14's tests)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from passivity_loop import DT, QUAT, run_loop, wall
+from teleop.controllers.passivity_controller import dissipating_gain
+from teleop.controllers.passivity_master import MasterPassivity
+from teleop.controllers.passivity_observer import PortObserver
+from teleop.controllers.passivity_params import PassivityParams
+from teleop.controllers.passivity_slave import SlavePassivity
+
+ON = PassivityParams(enabled=True)
+OFF = PassivityParams(enabled=False)
+
+
+def test_observer_energy_is_the_hand_computed_sum_of_a_known_power_signal():
+    # P(t) = sin(2 pi t): the input energy is the integral of the positive half-waves, the output of the negative
+    obs = PortObserver(1)
+    n = 1000
+    power = [math.sin(2 * math.pi * k / n) for k in range(n)]
+    for p in power:
+        obs.add_power(0, p, DT)
+    assert obs.energy_in_j[0] == pytest.approx(sum(p * DT for p in power if p > 0), rel=1e-12)
+    assert obs.energy_out_j[0] == pytest.approx(-sum(p * DT for p in power if p < 0), rel=1e-12)
+    assert obs.energy_in_j[0] == pytest.approx(1.0 / math.pi * n * DT / 1.0, rel=1e-4)  # int_0^{1/2} sin = 1/pi
+    obs.receive([0.25])
+    assert obs.energy_j()[0] == pytest.approx(0.25 - obs.energy_out_j[0], rel=1e-12)
+
+
+def test_dissipating_gain_takes_out_exactly_the_deficit_within_its_bound():
+    g = dissipating_gain(-0.002, 0.5, DT, 100.0, 1e-6)
+    assert g * 0.5 ** 2 * DT == pytest.approx(0.002)
+    assert dissipating_gain(0.001, 0.5, DT, 100.0, 1e-6) == 0.0
+    assert dissipating_gain(-1.0, 0.5, DT, 100.0, 1e-6) == 100.0
+    assert dissipating_gain(-1.0, 1e-7, DT, 100.0, 1e-6) == 0.0
+
+
+@pytest.mark.parametrize("params", [ON, OFF], ids=["on", "off"])
+def test_passive_environment_with_no_delay_keeps_the_controller_idle(params):
+    # an instantaneous link and a passive wall: every joule the slave gives the wall the master put in, so the
+    # observers never see a deficit worth a damper, and the controllers stay idle
+    def wall_now(x, v):
+        return 2000.0 * (x - 0.01) if x > 0.01 else 0.0
+
+    master, slave = MasterPassivity(params, DT), SlavePassivity(params, DT)
+    x = v = 0.0
+    dissipated_m = dissipated_s = 0.0
+    for k in range(3000):
+        x_i = 0.02 * math.sin(2 * math.pi * k * DT)
+        f = wall_now(x, v)
+        p_cmd, _ = slave.step(np.array((x, 0.0, 0.0)), QUAT, np.r_[f, np.zeros(5)], engaged=True)
+        master.receive(slave.observer.energy_in_array())
+        h = master.step(np.r_[f, np.zeros(5)], np.r_[v, np.zeros(5)])
+        v += DT * (500.0 * (x_i - x) - 20.0 * v - h[0]) / 3.0
+        x += v * DT
+        slave.receive(master.observer.energy_in_array())
+        dissipated_m += master.dissipated_power_w * DT
+        dissipated_s += slave.dissipated_power_w * DT
+    exchanged = master.observer.energy_in_j[0] + slave.observer.energy_in_j[0]
+    assert exchanged > 0.01  # the wall was pressed and released
+    assert dissipated_m + dissipated_s < 0.02 * exchanged
+    assert slave.drift_m < 1e-4
+
+
+def test_active_environment_is_made_passive():
+    # a wall with negative damping injects energy; the plain link passes it on to the operator
+    def active(x, v):
+        return max(3000.0 * (x - 0.01) - 40.0 * v, 0.0) if x > 0.01 else 0.0
+
+    plain = run_loop(active, OFF, 5, 4000)
+    layer = run_loop(active, ON, 5, 4000)
+    assert min(plain.energy_master) < -0.5 and max(np.abs(plain.force)) > 40.0  # grows: unstable
+    assert min(layer.energy_master) > -2e-3 and min(layer.energy_slave) > -2e-3
+    assert max(np.abs(layer.force)) < 20.0  # bounded: the operator gets no more than the wall was given
+
+
+@pytest.mark.parametrize("delay", [10, 50, 200])
+def test_delayed_stiff_wall_is_stable_with_the_layer_and_not_without(delay):
+    plain = run_loop(wall(5000.0, 5.0, 0.01), OFF, delay, 3000)
+    layer = run_loop(wall(5000.0, 5.0, 0.01), ON, delay, 3000)
+    assert max(plain.force) > 50.0  # the plain loop bounces ever harder
+    assert max(layer.force) < 15.0  # the hand pushes with ~5 N
+    assert min(layer.energy_slave) > -2e-3 and min(layer.energy_master) > -2e-3
+
+
+def test_drift_is_compensated_once_the_contact_ends():
+    run = run_loop(wall(5000.0, 5.0, 0.01), ON, 50, 2000)
+    assert run.slave.drift_m > 1e-3  # the admittance let the slave yield in contact
+    # free space afterwards: the intent leaves the wall; the drift compensation costs nothing there
+    slave = run.slave
+    p = np.array((0.0, 0.0, 0.0))
+    for _ in range(3000):
+        slave.step(p, QUAT, np.zeros(6), engaged=True)
+    assert slave.drift_m < 1e-5
+
+
+def test_energy_packets_lost_or_reordered_keep_the_check_conservative():
+    # packet j leaves at sample j and arrives 1-20 samples later (so packets overtake each other), 30 % never
+    rng = np.random.default_rng(3)
+    n = 600
+    truth = np.cumsum(rng.uniform(0, 1e-3, size=(n, 6)), axis=0)  # the peer's monotone input energies
+    arrival = np.arange(n) + rng.integers(1, 21, size=n)
+    delivered = rng.random(n) > 0.3
+    received_by = {}
+    for j in np.flatnonzero(delivered):
+        received_by.setdefault(int(arrival[j]), []).append(int(j))
+    ideal, lossy = PortObserver(), PortObserver()
+    newest = -1
+    for k in range(n + 21):
+        ideal.receive(truth[min(k, n - 1)])  # no delay, no loss
+        for j in received_by.get(k, []):
+            lossy.receive(truth[j])
+            newest = max(newest, j)
+        assert np.all(lossy.energy_j() <= ideal.energy_j())  # never more than the peer really put in
+        if newest >= 0:  # and exactly the newest sent of those that arrived: an overtaken packet changes nothing
+            assert np.array_equal(lossy.energy_j(), truth[newest])
+
+
+def test_bad_remote_energy_is_dropped_and_counted():
+    obs = PortObserver()
+    obs.receive(np.full(6, 1.0))
+    obs.receive(np.r_[np.nan, np.ones(5)])
+    obs.receive(np.r_[-1.0, np.ones(5)])
+    obs.receive(np.ones(3))
+    assert obs.dropped_remote == 3
+    assert obs.remote_in_j == [1.0] * 6
+
+
+def test_lossy_link_with_the_layer_stays_stable_and_passive():
+    rng = np.random.default_rng(0)
+    run = run_loop(wall(5000.0, 5.0, 0.01), ON, 50, 3000, loss=lambda k: rng.random() < 0.1)
+    assert max(run.force) < 15.0
+    assert min(run.energy_slave) > -2e-3 and min(run.energy_master) > -2e-3
+
+
+def test_disabled_layer_observes_but_never_modifies():
+    run = run_loop(wall(5000.0, 5.0, 0.01), OFF, 10, 1500)
+    assert run.master.observer.dissipated_j == [0.0] * 6 and run.slave.observer.dissipated_j == [0.0] * 6
+    assert run.slave.drift_m == 0.0
+    assert run.master.observer.energy_in_j[0] > 0.0 and run.slave.observer.energy_out_j[0] > 0.0
+
+
+def test_slave_port_reads_the_clutch_frames():
+    # R_sm rotates the master's x onto the slave's y: a slave motion along y with a force along y is power on
+    # the master's x axis, and the drift applies back along the slave's y
+    R = np.array(((0.0, -1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)))
+    slave = SlavePassivity(ON, DT, R, position_scale=2.0)
+    slave.step(np.zeros(3), QUAT, np.zeros(6), engaged=True)
+    slave.step(np.array((0.0, 0.002, 0.0)), QUAT, np.r_[0.0, 5.0, 0.0, np.zeros(3)], engaged=True)
+    assert slave.observer.energy_out_j[0] == pytest.approx(5.0 * 0.001)  # f . dx / s on the master's x
+    assert slave.observer.energy_out_j[1] == 0.0
+    p, _ = slave.step(np.array((0.0, 0.002, 0.0)), QUAT, np.r_[0.0, 5.0, 0.0, np.zeros(3)], engaged=True)
+    assert slave.offset[0] < 0.0 and p[1] < 0.002 and p[0] == pytest.approx(0.0)
+
+
+def test_engaging_folds_the_drift_into_the_held_pose():
+    slave = SlavePassivity(ON, DT)
+    slave.offset = [0.001, 0.0, 0.0, 0.0, 0.0, 0.01]
+    p, q = slave.fold(np.array((0.1, 0.2, 0.3)), QUAT)
+    assert p[0] == pytest.approx(0.101)
+    assert q[3] == pytest.approx(math.sin(0.005))
+    assert slave.offset == [0.0] * 6
