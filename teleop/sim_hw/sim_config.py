@@ -18,7 +18,9 @@ from teleop.sim_hw.robot_plant import PlantParams
 class SimLinkParams:
     """The in-memory link between the two sides, and the graded reaction to its loss (DESIGN.md section 7)."""
 
-    delay_cycles: int = spec(1, ge=1, le=1000, doc="one-way delay, each direction [control cycles]")
+    delay_cycles: int = spec(1, ge=1, le=1000, doc="one-way delay of the exchange itself, each direction [control cycles]")
+    delay_ms: float = spec(0.0, ge=0, le=1000, doc="the network's one-way latency on top, each direction [ms]")
+    jitter_ms: float = spec(0.0, ge=0, le=1000, doc="each packet's extra latency, uniform in [0, jitter_ms] (reorders)")
     loss_probability: float = spec(0.0, ge=0, lt=1, doc="independent loss of each packet")
     damping_after_ms: float = spec(10.0, gt=0, doc="newest command held this long, then the slave adds damping")
     hold_ms: float = spec(20.0, gt=0, doc="newest command used this long, then the safe stop: the slave holds (link lost)")
