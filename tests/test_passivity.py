@@ -24,7 +24,7 @@ def test_observer_energy_is_the_hand_computed_sum_of_a_known_power_signal():
     n = 1000
     power = [math.sin(2 * math.pi * k / n) for k in range(n)]
     for p in power:
-        obs.add_power(0, p, DT)
+        obs.add_power([p], DT)
     assert obs.energy_in_j[0] == pytest.approx(sum(p * DT for p in power if p > 0), rel=1e-12)
     assert obs.energy_out_j[0] == pytest.approx(-sum(p * DT for p in power if p < 0), rel=1e-12)
     assert obs.energy_in_j[0] == pytest.approx(1.0 / math.pi * n * DT / 1.0, rel=1e-4)  # int_0^{1/2} sin = 1/pi

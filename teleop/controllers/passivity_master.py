@@ -53,15 +53,20 @@ class MasterPassivity:
         obs, dt = self.observer, self.dt_s
         h = wrench_displayed.tolist()
         v = twist_handle.tolist()
+        w = obs.add_power([h[i] * v[i] for i in range(N_AXES)], dt)
         power = 0.0
+        if not self.enabled:
+            self.dissipated_power_w = 0.0
+            return np.array(h)
+        max_gain, min_speed, dissipated, gains = self._max, self._min, obs.dissipated_j, self.damping
         for i in range(N_AXES):
-            w = obs.add_power(i, h[i] * v[i], dt)
-            alpha = dissipating_gain(w, v[i], dt, self._max[i], self._min[i]) if self.enabled else 0.0
-            self.damping[i] = alpha
+            vi = v[i]
+            alpha = dissipating_gain(w[i], vi, dt, max_gain[i], min_speed[i]) if w[i] < 0.0 else 0.0
+            gains[i] = alpha
             if alpha:
-                h[i] += alpha * v[i]
-                p = alpha * v[i] * v[i]
-                obs.dissipated_j[i] += p * dt
+                h[i] += alpha * vi
+                p = alpha * vi * vi
+                dissipated[i] += p * dt
                 power += p
         self.dissipated_power_w = power
         return np.array(h)

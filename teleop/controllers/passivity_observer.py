@@ -45,23 +45,29 @@ class PortObserver:
         """Take the peer's cumulative input energy (n,) from its newest packet. Monotone: a smaller value (an
         older packet, a reordering) leaves the observer as it is; a non-finite or negative one is dropped and
         counted."""
-        values = [float(v) for v in remote_in_j]
-        if len(values) != self.n or not all(math.isfinite(v) and v >= 0.0 for v in values):
+        values = remote_in_j.tolist() if isinstance(remote_in_j, np.ndarray) else [float(v) for v in remote_in_j]
+        # one NaN makes the sum NaN, one inf makes it inf: two builtins instead of a check per element
+        if len(values) != self.n or not min(values) >= 0.0 or not math.isfinite(sum(values)):
             self.dropped_remote += 1
             return
         kept = self.remote_in_j
-        for i, v in enumerate(values):
-            if v > kept[i]:
-                kept[i] = v
+        for i in range(self.n):
+            if values[i] > kept[i]:
+                kept[i] = values[i]
 
-    def add_power(self, i: int, power_w: float, dt_s: float) -> float:
-        """Account one sample of the port's power [W] on axis i (positive: into the link) and return the
-        observed energy W [J] of that axis afterwards."""
-        if power_w >= 0.0:
-            self.energy_in_j[i] += power_w * dt_s
-        else:
-            self.energy_out_j[i] -= power_w * dt_s
-        return self.remote_in_j[i] - self.energy_out_j[i] + self.dissipated_j[i]
+    def add_power(self, power_w: list, dt_s: float) -> list:
+        """Account one sample of the port's power [W] per axis (n floats, positive: into the link) and return
+        the observed energy W [J] of every axis afterwards (n floats)."""
+        e_in, e_out, remote, diss = self.energy_in_j, self.energy_out_j, self.remote_in_j, self.dissipated_j
+        w = [0.0] * self.n
+        for i in range(self.n):
+            p = power_w[i]
+            if p >= 0.0:
+                e_in[i] += p * dt_s
+            else:
+                e_out[i] -= p * dt_s
+            w[i] = remote[i] - e_out[i] + diss[i]
+        return w
 
     def energy_j(self) -> np.ndarray:
         """W per axis (n,) [J]: the link's energy as this port sees it (>= 0: passive so far)."""

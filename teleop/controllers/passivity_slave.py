@@ -54,6 +54,7 @@ class SlavePassivity:
         self.dt_s = float(dt_s)
         self.observer = PortObserver(N_AXES)
         R = np.eye(3) if R_slave_master is None else np.asarray(R_slave_master, dtype=float)
+        self._rotated = not np.array_equal(R, np.eye(3))  # most set-ups: skip the rotations
         self._R_sm = tuple(R.ravel().tolist())
         self._R_ms = tuple(R.T.ravel().tolist())
         self._scale = float(position_scale)
@@ -82,11 +83,12 @@ class SlavePassivity:
     def commanded(self, p_desired: np.ndarray, quat_desired: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The clutch's desired pose with the drift applied (slave base frame)."""
         s, o = self._scale, self.offset
-        dx, dy, dz = _rotate(self._R_sm, o[0], o[1], o[2])
-        p = np.array((p_desired[0] + s * dx, p_desired[1] + s * dy, p_desired[2] + s * dz))
+        dx, dy, dz = _rotate(self._R_sm, o[0], o[1], o[2]) if self._rotated else o[:3]
+        px, py, pz = p_desired.tolist()
+        p = np.array((px + s * dx, py + s * dy, pz + s * dz))
         if not (o[3] or o[4] or o[5]):
             return p, quat_desired
-        r = quat.quaternion_of(*_rotate(self._R_sm, o[3], o[4], o[5]))
+        r = quat.quaternion_of(*(_rotate(self._R_sm, o[3], o[4], o[5]) if self._rotated else o[3:]))
         return p, np.array(quat.hamilton(*r, *quat_desired.tolist()))
 
     def fold(self, p_desired: np.ndarray, quat_desired: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -113,43 +115,50 @@ class SlavePassivity:
         if self._last_p is None:
             self._last_p, self._last_q = p_now, q_now
         lp, lq = self._last_p, self._last_q
-        dp = _rotate(self._R_ms, (p_now[0] - lp[0]) / s, (p_now[1] - lp[1]) / s, (p_now[2] - lp[2]) / s)
-        dth = _rotate(self._R_ms, *quat.rotation_vector_of(*quat.hamilton(*q_now, lq[0], -lq[1], -lq[2], -lq[3])))
+        dp = ((p_now[0] - lp[0]) / s, (p_now[1] - lp[1]) / s, (p_now[2] - lp[2]) / s)
+        dth = quat.rotation_vector_of(*quat.hamilton(*q_now, lq[0], -lq[1], -lq[2], -lq[3]))
         self._last_p, self._last_q = p_now, q_now
-        w_ = wrench_world.tolist()
-        f = _rotate(self._R_ms, w_[0], w_[1], w_[2]) + _rotate(self._R_ms, w_[3], w_[4], w_[5])
+        f = wrench_world.tolist()
+        if self._rotated:
+            R = self._R_ms
+            dp, dth = _rotate(R, *dp), _rotate(R, *dth)
+            f = _rotate(R, f[0], f[1], f[2]) + _rotate(R, f[3], f[4], f[5])
         v_d = (dp[0] / dt, dp[1] / dt, dp[2] / dt, dth[0] / dt, dth[1] / dt, dth[2] / dt)
         offset, rate = self.offset, self._drift_rate
+        energy = obs.add_power([-f[i] * v_d[i] for i in range(N_AXES)], dt)
         diss = drift_power = 0.0
+        if not self.enabled:
+            self.dissipated_power_w = self.drift_power_w = 0.0
+            return self.commanded(p_desired, quat_desired)
+        max_gain, min_force, speed, share = self._max, self._min, self._drift_speed, self._share
+        dissipated, out, gains = obs.dissipated_j, obs.energy_out_j, self.admittance
         for i in range(N_AXES):
-            fi = f[i]
-            w = obs.add_power(i, -fi * v_d[i], dt)
-            if not self.enabled:
-                self.admittance[i] = 0.0
-                continue
-            beta = dissipating_gain(w, fi, dt, self._max[i], self._min[i])
-            self.admittance[i] = beta
+            fi, w = f[i], energy[i]
+            beta = dissipating_gain(w, fi, dt, max_gain[i], min_force[i]) if w < 0.0 else 0.0
+            gains[i] = beta
             u = 0.0
             if beta:
                 u = -beta * fi
                 p = beta * fi * fi
-                obs.dissipated_j[i] += p * dt
+                dissipated[i] += p * dt
                 w += p * dt
                 diss += p
-            if engaged and offset[i]:
-                v_c = -offset[i] * rate
-                bound = self._drift_speed[i]
+            o = offset[i]
+            if engaged and o:
+                v_c = -o * rate
+                bound = speed[i]
                 v_c = bound if v_c > bound else (-bound if v_c < -bound else v_c)
                 cost_w = fi * v_c  # the power the link gives out through v_c (-P of the port)
                 if cost_w > 0.0:
-                    budget_w = self._share * w / dt if w > 0.0 else 0.0
+                    budget_w = share * w / dt if w > 0.0 else 0.0
                     if cost_w > budget_w:
                         v_c *= budget_w / cost_w
                         cost_w = budget_w
-                    obs.energy_out_j[i] += cost_w * dt
+                    out[i] += cost_w * dt
                     drift_power += cost_w
                 u += v_c
-            offset[i] += u * dt
+            if u:
+                offset[i] = o + u * dt
         self.dissipated_power_w = diss
         self.drift_power_w = drift_power
         return self.commanded(p_desired, quat_desired)
