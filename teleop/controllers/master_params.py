@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from teleop.controllers.passivity_params import PassivityParams
 from teleop.controllers.robot_spec import JointSpec, LockedJoint
 from teleop.schema import spec
 
@@ -81,3 +82,15 @@ class MasterConfig:
     inverse_kinematics: MasterIKParams = field(default_factory=MasterIKParams)
     joint_control: JointControlParams = field(default_factory=JointControlParams)
     loop: LoopParams = field(default_factory=LoopParams)
+    passivity: PassivityParams = field(default_factory=PassivityParams)
+
+    def __post_init__(self):
+        # the passivity damper acts on the twist at the cycle's start, explicitly: alpha T beyond the
+        # admittance's mass would overshoot the velocity's zero in one step
+        period_s = self.loop.period_ns * 1e-9
+        p, a = self.passivity, self.admittance
+        for key, bound, masses in (("max_damping_n_s_per_m", p.max_damping_n_s_per_m, a.mass_kg),
+                                   ("max_damping_n_m_s_per_rad", p.max_damping_n_m_s_per_rad, a.inertia_kg_m2)):
+            if bound * period_s >= min(masses):
+                raise ValueError(f"passivity.{key} = {bound:g}: allowed < {min(masses) / period_s:g} (the "
+                                 "admittance's smallest mass or inertia over the loop period)")

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 from teleop.controllers.master_params import LoopParams
+from teleop.controllers.passivity_params import PassivityParams
 from teleop.controllers.robot_spec import FrameOffset, JointSpec, LockedJoint
 from teleop.schema import spec
 
@@ -104,3 +105,4 @@ class SlaveConfig:
     configuration_control: ConfigurationControlParams = field(default_factory=ConfigurationControlParams)
     engagement: EngagementParams = field(default_factory=EngagementParams)
     loop: LoopParams = field(default_factory=LoopParams)
+    passivity: PassivityParams = field(default_factory=PassivityParams)

@@ -38,6 +38,13 @@ class SimLinkParams:
 
 
 @dataclass(frozen=True, kw_only=True)
+class SimPassivityParams:
+    """The switch of the two-port passivity layer for the simulation (the rest of its settings: the sides')."""
+
+    enabled: bool = spec(False, doc="the layer on both sides in the simulation, whatever the sides' configs say")
+
+
+@dataclass(frozen=True, kw_only=True)
 class SimConfig:
     substeps: int = spec(10, ge=1, le=100, doc="plant sub-steps per control cycle")
     seed: int = spec(0, ge=0, doc="seed of every random source (noise, loss)")
@@ -46,6 +53,7 @@ class SimConfig:
         "joint_control.velocity_cutoff_hz)")
     plant: PlantParams = field(default_factory=PlantParams)
     link: SimLinkParams = field(default_factory=SimLinkParams)
+    passivity: SimPassivityParams = field(default_factory=SimPassivityParams)
     operator: ArmImpedance = field(default_factory=ArmImpedance)
     jr3_master: Jr3Params = field(default_factory=Jr3Params)
     jr3_slave: Jr3Params = field(default_factory=Jr3Params)
