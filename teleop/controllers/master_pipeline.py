@@ -10,7 +10,9 @@ One cycle (DESIGN.md section 3, step 4):
     step, in task space), so q_r is always the partitioned IK of a handle pose; measured q checked against
     its limits
   computed torque on the Pinocchio model -> tau; torque limits and slew; currents with their limits
-g in [0, 1] fades the displayed force (the link layer lowers it on link loss). The pose sent to the slave is
+g in [0, 1] fades the displayed force (the link layer lowers it on link loss); the passivity layer's
+observer sees g h_r and, with the layer on, adds a damper to it where the link's energy would go negative
+(passivity_master.py). The pose sent to the slave is
 the admittance reference x_r, which is the handle pose under perfect position tracking (the paper's x_m = x_r).
 """
 
@@ -24,6 +26,7 @@ import pinocchio as pin
 from teleop.controllers.admittance import Admittance
 from teleop.controllers.computed_torque import ComputedTorque
 from teleop.controllers.master_params import MasterConfig
+from teleop.controllers.passivity_master import MasterPassivity
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.reference_limits import ColumnScaledSpeedLimits, step_scale, wall_approach_bounds
 from teleop.controllers.rotational_ik import RotationalIK
@@ -77,6 +80,7 @@ class MasterPipeline:
         self.admittance = Admittance(cfg.admittance, cfg.workspace, self.lo, self.hi, self.dt)
         self.rotational_ik = RotationalIK(cfg.inverse_kinematics)
         self.joint_control = ComputedTorque(cfg.joint_control, model)
+        self.passivity = MasterPassivity(cfg.passivity, self.dt)
         # placements that follow every kinematics update (RobotModel.placement): no accessor call per cycle
         sensor = model.placement("sensor")
         self._R_world_sensor, self._p_world_sensor = sensor.rotation, sensor.translation
@@ -164,7 +168,8 @@ class MasterPipeline:
         # the speed the inverse function's Jacobian at the reference allows, and braking toward the walls
         v_min, v_max = wall_approach_bounds(p_start.tolist(), self._lo_f, self._hi_f, self._approach_deceleration,
                                             self._approach_speed, self._speed_limits(self._jac))
-        adm.step(h_ext - feedback_gain * wrench_feedback, v_min, v_max)
+        h_r = self.passivity.step(feedback_gain * wrench_feedback, np.concatenate((adm.v_ref, adm.omega_ref)))
+        adm.step(h_ext - h_r, v_min, v_max)
         fraction = 1.0
         (x, y, z), (x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi) = adm.p_ref.tolist(), self._ik_lo_f, self._ik_hi_f
         if not (x_lo < x < x_hi and y_lo < y < y_hi and z_lo < z < z_hi):

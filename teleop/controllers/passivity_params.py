@@ -16,14 +16,14 @@ class PassivityParams:
     enabled: bool = spec(False, doc="the controller acts; off: the observer still runs, reports and sends energies")
     # master, force channel: a damper alpha added to the displayed wrench, h_r + alpha v_m
     max_damping_n_s_per_m: float = spec(
-        400.0, gt=0, doc="the master's damper bound, translation (keep alpha T below the admittance mass)")
+        2000.0, gt=0, doc="the master's damper bound, translation (keep alpha T below the admittance mass)")
     max_damping_n_m_s_per_rad: float = spec(
         5.0, gt=0, doc="the master's damper bound, rotation (keep alpha T below the admittance inertia)")
     min_speed_m_s: float = spec(1e-5, gt=0, doc="below this handle speed the master's damper does not act")
     min_speed_rad_s: float = spec(1e-4, gt=0, doc="below this handle rate the master's damper does not act")
     # slave, position channel: a series admittance beta taking v_d - beta f from the commanded motion
     max_admittance_m_per_n_s: float = spec(
-        0.05, gt=0, doc="the slave's admittance bound, translation (keep beta T times the contact stiffness < 1)")
+        0.1, gt=0, doc="the slave's admittance bound, translation (keep beta T times the contact stiffness < 1)")
     max_admittance_rad_per_n_m_s: float = spec(
         2.0, gt=0, doc="the slave's admittance bound, rotation")
     min_force_n: float = spec(0.05, gt=0, doc="below this measured force the slave's admittance does not act")

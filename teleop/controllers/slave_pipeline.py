@@ -4,6 +4,8 @@ One cycle (DESIGN.md section 3, step 4):
   forward kinematics at the measured q: tool pose, psi, the sensor frame
   measured wrench (JR3, sensor frame) -> world frame at the tool point
   clutch: master pose -> desired tool pose (offsets captured at engage; held while disengaged)
+  passivity (passivity_slave.py): the position channel's observer; with the layer on, the commanded motion
+    yields where the link's energy would go negative, and the drift this leaves is pulled back
   impedance (8)-(15): desired -> compliant frame
   configuration control: Newton on x_E = [compliant pose, psi_d], warm-started at the last q_d
   safety: q_d clipped to the joint limits and rate limited
@@ -21,6 +23,7 @@ import pinocchio as pin
 from teleop.controllers.configuration_control import ConfigurationControl
 from teleop.controllers.engagement import Clutch
 from teleop.controllers.impedance import PositionBasedImpedance
+from teleop.controllers.passivity_slave import SlavePassivity
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.safety import limit_joint_reference, require_finite, require_within, shape_torque
 from teleop.controllers.slave_kinematics import SlaveKinematics
@@ -75,6 +78,7 @@ class SlavePipeline:
         self.stiffness = StiffnessController(cfg.stiffness_control, model)
         self.clutch = Clutch(cfg.engagement)
         self.R_master_slave = self.clutch.R_sm.T.copy()
+        self.passivity = SlavePassivity(cfg.passivity, self.dt, self.clutch.R_sm, self.clutch.scale)
         sensor = model.placement("sensor")  # follows each kinematics update (RobotModel.placement)
         self._R_world_sensor, self._p_world_sensor = sensor.rotation, sensor.translation
         self._names = tuple(j.name for j in model.joints)
@@ -92,6 +96,7 @@ class SlavePipeline:
         q = np.array(q_measured, dtype=float)
         p, quat_tool, psi = self.kinematics.forward(q)
         self.clutch.hold(p, quat_tool)
+        self.passivity.reset()
         self.impedance.reset()
         self.psi_hold = psi
         self.q_d = q.copy()
@@ -123,10 +128,13 @@ class SlavePipeline:
             require_finite("command orientation", command.quat_master)
             if command.engage and not self.clutch.engaged:
                 self.psi_hold = psi if command.psi_rad is None else self.psi_hold
+                # anchor at the pose the slave is commanded to: engaging does not jump by the drift
+                self.clutch.hold(*self.passivity.fold(self.clutch.p_hold, self.clutch.quat_hold))
             p_des, quat_des = self.clutch.update(command.engage, command.p_master_m, command.quat_master)
             if command.psi_rad is not None and command.engage:
                 self.psi_hold = float(command.psi_rad)
-        p_c, quat_c = self.impedance.step(p_des, quat_des, wrench)
+        p_cmd, quat_cmd = self.passivity.step(p_des, quat_des, wrench, self.clutch.engaged)
+        p_c, quat_c = self.impedance.step(p_cmd, quat_cmd, wrench)
 
         ik = self.configuration_control.step(self.q_d, p_c, quat_c, self.psi_hold)
         q_d, clipped_ref = limit_joint_reference(ik.q, self.q_d, self.dt, limits)
