@@ -178,6 +178,9 @@ def run(master_cfg: MasterConfig, slave_cfg: SlaveConfig, steps: int = 10000, re
         master_times, master_floor, poses = bench_master(master_cfg, steps)
         slave_times, slave_floor, _ = bench_slave(slave_cfg, steps, poses)
         jitter = platform_jitter(steps)
+        from teleop.rt import bench_passivity  # it times with this module's helpers
+
+        passivity = bench_passivity.run(master_cfg.passivity, slave_cfg.passivity, master_cfg.loop.period_ns, steps)
     finally:
         if realtime:
             restore_normal_scheduling(rt)
@@ -193,6 +196,7 @@ def run(master_cfg: MasterConfig, slave_cfg: SlaveConfig, steps: int = 10000, re
         "master_pinocchio_floor_us": round(master_floor.p50_us, 2),
         "platform_fixed_work_us_p50": round(jitter.p50_us, 2),
         "platform_fixed_work_us_p99": round(jitter.p99_us, 2),
+        **passivity,
         "slave_ik_iterations_per_cycle": slave_cfg.configuration_control.iterations_per_cycle,
         "realtime": rt.as_dict(),
         "budget_p50_us": BUDGET_P50_US,

@@ -29,14 +29,15 @@ def _motion(k: int, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(x[:3]), quat.from_rotation_vector(np.array(x[3:])), np.array(v)
 
 
-def run(params: PassivityParams, period_ns: int, steps: int = 10000) -> dict:
+def run(master_params: PassivityParams, slave_params: PassivityParams, period_ns: int, steps: int = 10000) -> dict:
+    """Each side's layer (its own config's bounds, switched on) timed over `steps` steps after the warm-up."""
     dt = period_ns * 1e-9
-    params = replace(params, enabled=True)
     n = WARMUP_STEPS + steps
     motion = [_motion(k, dt) for k in range(n)]
     wrenches = [contact_wrench(k, dt) for k in range(n)]
     zeros = np.zeros(6)
-    master, slave = MasterPassivity(params, dt), SlavePassivity(params, dt)
+    master = MasterPassivity(replace(master_params, enabled=True), dt)
+    slave = SlavePassivity(replace(slave_params, enabled=True), dt)
 
     def master_step(k):
         master.receive(zeros)

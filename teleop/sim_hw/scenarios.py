@@ -139,4 +139,15 @@ def workspace_edge(push_n: float = 10.0, walls: tuple[str, ...] = tuple(WALL_TAR
                     "turn, clutch released", t, (), tuple(w), released=((0.0, t + 1.0),), intent_frame="master")
 
 
-SCENARIOS = {s.name: s for s in (free_space(), exploration(), screwing(), workspace_edge())}
+def cone_touch(push_n: float = 12.0) -> Scenario:
+    """One press on the aluminium cone's tip, as in exploration but alone (5.5 s): the short contact with stiff
+    material that a delayed link's stability is judged on (teleop stability-map, the passivity tests)."""
+    x, y, z = CONE_APEX_OFFSET_M
+    hover = (x, y, z + 0.01)
+    w = (Waypoint(0.0, ZERO), Waypoint(0.5, ZERO), Waypoint(1.5, hover),
+         Waypoint(3.0, (x, y, z - 0.02), push_n=push_n), Waypoint(4.0, (x, y, z - 0.02), push_n=push_n),
+         Waypoint(5.0, hover), Waypoint(5.5, hover))
+    return Scenario("cone-touch", "one press on the stiff aluminium cone's tip", 5.5, ("cone",), w)
+
+
+SCENARIOS = {s.name: s for s in (free_space(), exploration(), screwing(), workspace_edge(), cone_touch())}

@@ -130,6 +130,10 @@ def run(args) -> int:
               f"   max {result[f'{side}_step_us_max']:7.1f} us   Pinocchio floor {result[f'{side}_pinocchio_floor_us']:5.1f} us")
     print(f"  fixed work  p50 {result['platform_fixed_work_us_p50']:7.1f} us   p99 "
           f"{result['platform_fixed_work_us_p99']:7.1f} us   (the machine's own tail on constant work)")
+    print(f"  passivity layer (in the steps above; its worst case alone, budget p50 <= "
+          f"{result['passivity_budget_us']:.0f} us): master p50 {result['master_passivity_us_p50']:.1f} us, p99 "
+          f"{result['master_passivity_us_p99']:.1f} us; slave p50 {result['slave_passivity_us_p50']:.1f} us, p99 "
+          f"{result['slave_passivity_us_p99']:.1f} us")
     rt = result["realtime"]
     print(f"  scheduling: SCHED_FIFO {rt['fifo_priority']}, memory locked {rt['memory_locked']}, CPUs {rt['cpus']}"
           if rt["fifo_priority"] else "  scheduling: normal (no SCHED_FIFO)")

@@ -27,7 +27,7 @@ def register(sub) -> None:
     from teleop.sim_hw.scenarios import SCENARIOS
 
     p = sub.add_parser("sim", help="run one of the paper's experiments in the lockstep simulation")
-    p.add_argument("scenario", choices=sorted(SCENARIOS), help="free-space, exploration, screwing or workspace-edge")
+    p.add_argument("scenario", choices=sorted(SCENARIOS), help="free-space, exploration, screwing, workspace-edge or cone-touch")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the whole script)")
     p.add_argument("--seed", type=int, default=None, help="seed of every random source (default: sim.toml's seed)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE",
