@@ -23,6 +23,8 @@ def test_bench_control_prints_the_step_figures(capsys):
         assert result[key] > 0
     for side in ("slave", "master"):  # a p99 below its own p50 would be a mislabelled or mis-sorted figure
         assert 0 < result[f"{side}_step_us_p50"] <= result[f"{side}_step_us_p99"]
+        assert 0 < result[f"{side}_passivity_us_p50"] <= result[f"{side}_passivity_us_p99"]
+    assert result["passivity_budget_us"] == 10.0 and isinstance(result["passivity_within_budget"], bool)
     assert result["platform_fixed_work_us_p50"] <= result["platform_fixed_work_us_p99"]
     assert result["steps"] == 10000
 
