@@ -29,7 +29,7 @@ class PassivityParams:
     min_force_n: float = spec(0.05, gt=0, doc="below this measured force the slave's admittance does not act")
     min_torque_nm: float = spec(0.005, gt=0, doc="below this measured torque the slave's admittance does not act")
     # slave, drift compensation (Chawda, Van Quang, O'Malley, Ryu 2014): pull the drift back with the energy left
-    drift_time_constant_s: float = spec(0.2, gt=0, doc="the drift's return time constant where energy allows")
+    drift_time_constant_s: float = spec(0.05, gt=0, doc="the drift's return time constant where energy allows")
     drift_max_speed_m_s: float = spec(0.05, ge=0, doc="the drift compensation's speed bound, translation")
     drift_max_speed_rad_s: float = spec(0.2, ge=0, doc="the drift compensation's speed bound, rotation")
     drift_energy_fraction: float = spec(

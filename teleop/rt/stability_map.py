@@ -71,3 +71,34 @@ def plot(rows: list[dict], delays_ms: list[float], stiffnesses: list[float], pat
     fig.suptitle("cone touch in the lockstep simulation: contact stability over delay and stiffness")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
+
+
+def run_cell(master, slave, sim, cell: Cell, duration_s: float, push_n: float) -> dict:
+    """One short cone-touch run for `cell`: its verdict and the figures it rests on."""
+    from dataclasses import replace
+
+    from teleop.errors import RunAborted
+    from teleop.rt.lockstep import LockstepSimulation, cycles_for
+    from teleop.sim_hw.metrics import summarize
+    from teleop.sim_hw.passivity_metrics import summarize_passivity
+    from teleop.sim_hw.scenarios import cone_touch
+
+    sim = replace(sim, link=replace(sim.link, delay_ms=cell.delay_ms),
+                  cone=replace(sim.cone, stiffness_n_per_m=cell.stiffness_n_per_m),
+                  passivity=replace(sim.passivity, enabled=cell.passivity))
+    simulation = LockstepSimulation(master, slave, sim, cone_touch(push_n))
+    failed = None
+    try:
+        rec = simulation.run(cycles_for(duration_s, simulation.period_s))
+    except RunAborted as exc:
+        rec, failed = exc.record, exc.reason
+    report = {"failed": failed}
+    if rec.n_cycles >= 2:
+        report.update(summarize(rec, simulation.R_slave_master, simulation.period_s,
+                                simulation.link_ms.lost + simulation.link_sm.lost))
+        report.update(summarize_passivity(rec, simulation.period_s))
+    return {"delay_ms": cell.delay_ms, "stiffness_n_per_m": cell.stiffness_n_per_m, "passivity": cell.passivity,
+            "verdict": verdict(report, push_n), "contact_stable": report.get("contact_stable"),
+            "peak_contact_force_n": report.get("peak_contact_force_n"),
+            "passivity_energy_min_j": report.get("passivity_energy_min_j"),
+            "position_drift_end_mm": report.get("position_drift_end_mm"), "failed": failed}

@@ -64,6 +64,12 @@ FIELDS: tuple[Field, ...] = (
     Field("slave_psi_desired_rad", 1, np.float64, "desired elbow swivel angle [rad]"),
     Field("slave_wrench_measured", 6, np.float64, "tool on the environment from the JR3, slave base [N, N m]"),
     Field("slave_wrench_true", 6, np.float64, "true contact wrench, tool on the environment, slave base [N, N m]"),
+    # the passivity layer's observers (per axis of the master base: translation, rotation), either way on or off
+    Field("master_passivity_energy_j", 6, np.float64, "the master's observed energy W_m of the force channel [J]"),
+    Field("master_passivity_dissipated_w", 1, np.float64, "power the master's damper took out this cycle [W]"),
+    Field("slave_passivity_energy_j", 6, np.float64, "the slave's observed energy W_s of the position channel [J]"),
+    Field("slave_passivity_dissipated_w", 1, np.float64, "power the slave's admittance took out this cycle [W]"),
+    Field("slave_passivity_drift", 6, np.float64, "the slave's commanded pose minus the clutch's, master base [m, rad]"),
     # link
     Field("link_command_age_cycles", 1, np.int32, "cycles since the slave's newest command was sent"),
     Field("link_feedback_age_cycles", 1, np.int32, "cycles since the master's newest feedback was sent"),

@@ -1,0 +1,46 @@
+"""The passivity layer's telemetry channel, one per side: the observer's energies per axis (master base frame,
+translation then rotation), what the controller dissipated, and the peer's energy as the link delivered it.
+A core lists the channel and fills it each cycle from its layer (real-time safe: copies into the record)."""
+
+from __future__ import annotations
+
+from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField
+
+F8 = "float64"
+
+
+def passivity_channel(side: str) -> TelemetryChannel:
+    gain = (TelemetryField("damping", F8, (6,), "N s/m, N m s/rad", "the damper alpha on the displayed wrench")
+            if side == "master" else
+            TelemetryField("admittance", F8, (6,), "m/(N s), rad/(N m s)", "the series admittance beta on the motion"))
+    fields = (
+        TelemetryField("observed_j", F8, (6,), "J", "W = E_in_peer - E_out + E_dissipated: >= 0 is passive"),
+        TelemetryField("energy_in_j", F8, (6,), "J", "this port's cumulative input energy (sent to the peer)"),
+        TelemetryField("energy_out_j", F8, (6,), "J", "this port's cumulative output energy"),
+        TelemetryField("peer_energy_in_j", F8, (6,), "J", "the peer's input energy, the largest the link delivered"),
+        TelemetryField("dissipated_j", F8, (6,), "J", "cumulative energy the controller took out"),
+        TelemetryField("dissipated_power_w", F8, (), "W", "power the controller took out this cycle"),
+        gain,
+    )
+    if side == "slave":
+        fields += (TelemetryField("drift", F8, (6,), "m, rad", "commanded pose minus the clutch's, master base"),)
+    return TelemetryChannel(f"/{side}/passivity", "teleop.Passivity", fields)
+
+
+def fill_passivity(views: dict, side: str, layer) -> None:
+    """Copy the layer's state (MasterPassivity or SlavePassivity) into the record's views of the channel."""
+    obs = layer.observer
+    t = f"/{side}/passivity:"
+    views[t + "observed_j"][...] = obs.energy_j()
+    views[t + "energy_in_j"][...] = obs.energy_in_j
+    views[t + "energy_out_j"][...] = obs.energy_out_j
+    views[t + "peer_energy_in_j"][...] = obs.remote_in_j
+    views[t + "dissipated_j"][...] = obs.dissipated_j
+    views[t + "dissipated_power_w"][...] = layer.dissipated_power_w
+    if side == "master":
+        views[t + "damping"][...] = layer.damping
+    else:
+        views[t + "admittance"][...] = layer.admittance
+        views[t + "drift"][...] = layer.offset
+
+
