@@ -1,6 +1,7 @@
 """The passivity layer's telemetry channel, one per side: the observer's energies per axis (master base frame,
-translation then rotation), what the controller dissipated, and the peer's energy as the link delivered it.
-A core lists the channel and fills it each cycle from its layer (real-time safe: copies into the record)."""
+translation then rotation), what the controller dissipated, and the peer's energy as the link delivered it (the
+link's energy statistics). A core lists the channel among its float channels and concatenates its values each
+cycle (real-time safe: copies into the record)."""
 
 from __future__ import annotations
 
@@ -27,20 +28,11 @@ def passivity_channel(side: str) -> TelemetryChannel:
     return TelemetryChannel(f"/{side}/passivity", "teleop.Passivity", fields)
 
 
-def fill_passivity(views: dict, side: str, layer) -> None:
-    """Copy the layer's state (MasterPassivity or SlavePassivity) into the record's views of the channel."""
+def passivity_values(side: str, layer) -> tuple:
+    """The channel's values from the layer (MasterPassivity or SlavePassivity), in field order: the pieces a
+    core's one concatenate of its float block takes."""
     obs = layer.observer
-    t = f"/{side}/passivity:"
-    views[t + "observed_j"][...] = obs.energy_j()
-    views[t + "energy_in_j"][...] = obs.energy_in_j
-    views[t + "energy_out_j"][...] = obs.energy_out_j
-    views[t + "peer_energy_in_j"][...] = obs.remote_in_j
-    views[t + "dissipated_j"][...] = obs.dissipated_j
-    views[t + "dissipated_power_w"][...] = layer.dissipated_power_w
-    if side == "master":
-        views[t + "damping"][...] = layer.damping
-    else:
-        views[t + "admittance"][...] = layer.admittance
-        views[t + "drift"][...] = layer.offset
-
-
+    gain = layer.damping if side == "master" else layer.admittance
+    values = (obs.energy_j(), obs.energy_in_j, obs.energy_out_j, obs.remote_in_j, obs.dissipated_j,
+              (layer.dissipated_power_w,), gain)
+    return values if side == "master" else values + (layer.offset,)
