@@ -25,7 +25,7 @@ def passivity_channel(side: str) -> TelemetryChannel:
     )
     if side == "slave":
         fields += (TelemetryField("drift", F8, (6,), "m, rad", "commanded pose minus the clutch's, master base"),)
-    return TelemetryChannel(f"/{side}/passivity", "teleop.Passivity", fields)
+    return TelemetryChannel(f"/{side}/passivity", f"teleop.{side.capitalize()}Passivity", fields)
 
 
 def passivity_values(side: str, layer) -> tuple:
