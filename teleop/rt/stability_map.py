@@ -63,13 +63,13 @@ def plot(rows: list[dict], delays_ms: list[float], stiffnesses: list[float], pat
         ax.set_title("with the passivity layer" if on else "without the passivity layer")
         ax.grid(True, alpha=0.3)
     axes[0].set_ylabel("environment stiffness k_e [N/m]")
-    handles, labels = {}, {}
+    handles = {}
     for ax in axes:
         for h, lab in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(lab, h)
-    axes[1].legend(handles.values(), handles.keys(), loc="lower right", fontsize=8)
     fig.suptitle("cone touch in the lockstep simulation: contact stability over delay and stiffness")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    fig.legend(handles.values(), handles.keys(), loc="lower center", ncol=len(handles), fontsize=9)
     fig.savefig(path, dpi=100)
 
 
