@@ -75,7 +75,7 @@ def test_active_environment_is_made_passive():
     plain = run_loop(active, OFF, 5, 4000)
     layer = run_loop(active, ON, 5, 4000)
     assert min(plain.energy_master) < -0.5 and max(np.abs(plain.force)) > 40.0  # grows: unstable
-    assert min(layer.energy_master) > -2e-3 and min(layer.energy_slave) > -2e-3
+    assert min(layer.energy_master) > -5e-4 and min(layer.energy_slave) > -5e-4
     assert max(np.abs(layer.force)) < 20.0  # bounded: the operator gets no more than the wall was given
 
 
@@ -85,7 +85,7 @@ def test_delayed_stiff_wall_is_stable_with_the_layer_and_not_without(delay):
     layer = run_loop(wall(5000.0, 5.0, 0.01), ON, delay, 3000)
     assert max(plain.force) > 50.0  # the plain loop bounces ever harder
     assert max(layer.force) < 15.0  # the hand pushes with ~5 N
-    assert min(layer.energy_slave) > -2e-3 and min(layer.energy_master) > -2e-3
+    assert min(layer.energy_slave) > -5e-4 and min(layer.energy_master) > -5e-4
 
 
 def test_drift_is_compensated_once_the_contact_ends():
@@ -135,7 +135,7 @@ def test_lossy_link_with_the_layer_stays_stable_and_passive():
     rng = np.random.default_rng(0)
     run = run_loop(wall(5000.0, 5.0, 0.01), ON, 50, 3000, loss=lambda k: rng.random() < 0.1)
     assert max(run.force) < 15.0
-    assert min(run.energy_slave) > -2e-3 and min(run.energy_master) > -2e-3
+    assert min(run.energy_slave) > -5e-4 and min(run.energy_master) > -5e-4
 
 
 def test_disabled_layer_observes_but_never_modifies():
