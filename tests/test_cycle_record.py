@@ -21,6 +21,8 @@ def test_every_field_is_one_preallocated_column_of_its_documented_shape():
         "slave_quat_tool": (N, 4), "slave_p_desired_m": (N, 3), "slave_quat_desired": (N, 4),
         "slave_p_compliant_m": (N, 3), "slave_quat_compliant": (N, 4), "slave_psi_rad": (N,),
         "slave_psi_desired_rad": (N,), "slave_wrench_measured": (N, 6), "slave_wrench_true": (N, 6),
+        "master_passivity_energy_j": (N, 6), "master_passivity_dissipated_w": (N,),
+        "slave_passivity_energy_j": (N, 6), "slave_passivity_dissipated_w": (N,), "slave_passivity_drift": (N, 6),
         "link_command_age_cycles": (N,), "link_feedback_age_cycles": (N,), "link_lost_command": (N,),
         "link_lost_feedback": (N,), "env_in_contact": (N,), "env_screw_turns": (N,),
             "master_state": (N,), "slave_state": (N,),

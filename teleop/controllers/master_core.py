@@ -16,6 +16,7 @@ from teleop.controllers.link_loss import LOST, LossPolicy
 from teleop.controllers.master_params import MasterConfig
 from teleop.controllers.master_pipeline import MasterPipeline
 from teleop.controllers.messages import CommandMessage, FeedbackMessage
+from teleop.controllers.passivity_telemetry import passivity_channel, passivity_values
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.side_core import ZERO6, SideCore
 from teleop.controllers.side_io import CoreOutput, CoreRequests, SideSensing
@@ -40,6 +41,7 @@ def master_channels(n: int) -> tuple[tuple[TelemetryChannel, ...], tuple[Telemet
         TelemetryChannel("/master/displayed", "teleop.DisplayedWrench", (
             TelemetryField("wrench_n", f8, (6,), "N, N m", "feedback wrench h_r displayed, master base"),
             TelemetryField("gain", f8, (), "", "the loss policy's display gain (0 while not engaged)"))),
+        passivity_channel("master"),
     )
     other = (
         TelemetryChannel("/master/link_loss", "teleop.LinkLoss", (
@@ -92,15 +94,18 @@ class MasterCore(SideCore):
         gain = fresh.gain if engage else 0.0
         feedback = self.displayed_feedback
         out = self.pipeline.step(q, dq, sensing.wrench_sensor, feedback, gain)
+        layer = self.pipeline.passivity
         p_h, quat_h = self._handle(q)
         np.concatenate((out.q_ref_rad, out.p_ref_m, out.quat_ref, out.v_ref_m_s, out.omega_ref_rad_s,
-                        (out.step_fraction,), p_h, quat_h, feedback * gain, (gain,), q, dq, out.current_a,
+                        (out.step_fraction,), p_h, quat_h, feedback * gain, (gain,), *passivity_values("master", layer),
+                        q, dq, out.current_a,
                         out.wrench_operator), out=self._floats)
         self._fill_link(sensing)
         self._in_wall[...] = out.in_wall
         self._clipped[...] = out.clipped
         message = CommandMessage(out.p_ref_m, out.quat_ref, requests.psi_rad, engage,
-                                 np.concatenate((out.v_ref_m_s, out.omega_ref_rad_s)), requests.quat_head, ZERO6)
+                                 np.concatenate((out.v_ref_m_s, out.omega_ref_rad_s)), requests.quat_head,
+                                 layer.observer.energy_in_array())
         engaged = engage and fresh.state != LOST
         why = "engaged" if engaged else ("feedback link lost" if engage else "operator released")
         return out.torque_nm, message, 0, engaged, why
@@ -115,15 +120,20 @@ class MasterCore(SideCore):
         p_h, quat_h = self._handle(q)
         current = np.clip(tau * self._amp, -self._current_limit, self._current_limit)
         wrench = self.pipeline.sensor_wrench_to_world(q, self._wrench_sensor) if self._wrench_ok else ZERO6
-        np.concatenate((q, p_h, quat_h, ZERO6, (0.0,), p_h, quat_h, ZERO6, (0.0,), q, dq, current, wrench),
-                       out=self._floats)
+        layer = self.pipeline.passivity  # idle in the safe state: no force displayed, no power at the port
+        layer.damping[:] = [0.0] * 6
+        layer.dissipated_power_w = 0.0
+        np.concatenate((q, p_h, quat_h, ZERO6, (0.0,), p_h, quat_h, ZERO6, (0.0,), *passivity_values("master", layer),
+                        q, dq, current, wrench), out=self._floats)
         self._fill_link(None)
         self._in_wall[...] = 0
         self._clipped[...] = 0
-        return CommandMessage(p_h, quat_h, None, False, ZERO6, None, ZERO6), 0
+        return CommandMessage(p_h, quat_h, None, False, ZERO6, None, layer.observer.energy_in_array()), 0
 
     def step(self, sensing: SideSensing, peer: FeedbackMessage | None, requests: CoreRequests) -> CoreOutput:
         """One master cycle (side_core.SideCore.step). peer: the newest valid feedback of this cycle, or None."""
         w = sensing.wrench_sensor
         self._wrench_sensor, self._wrench_ok = w, bool(np.isfinite(w.dot(w)))
+        if peer is not None:  # the slave's input energy for the force channel's observer, in any state
+            self.pipeline.passivity.receive(peer.energy_in_j)
         return super().step(sensing, peer, requests)

@@ -22,6 +22,7 @@ from teleop.controllers.messages import (
     CommandMessage,
     FeedbackMessage,
 )
+from teleop.controllers.passivity_telemetry import passivity_channel, passivity_values
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.side_core import ZERO6, SideCore
 from teleop.controllers.side_io import CoreOutput, CoreRequests, SideSensing
@@ -51,6 +52,7 @@ def slave_channels(n: int) -> tuple[tuple[TelemetryChannel, ...], tuple[Telemetr
         pose("/slave/compliant", "teleop.Pose", "compliant tool (impedance)", False),
         TelemetryChannel("/slave/feedback", "teleop.FeedbackWrench", (
             TelemetryField("wrench_n", f8, (6,), "N, N m", "h_r sent to the master, master base"),)),
+        passivity_channel("slave"),
     )
     other = (
         TelemetryChannel("/slave/link_loss", "teleop.LinkLoss", (
@@ -100,12 +102,13 @@ class SlaveCore(SideCore):
         status = ((STATUS_ENGAGED if engaged else 0) | (STATUS_IK_CONVERGED if out.ik_converged else 0)
                   | (STATUS_CLIPPED if out.clipped else 0))
         np.concatenate((out.q_d_rad, out.p_tool_m, out.quat_tool, (out.psi_rad,), out.p_desired_m, out.quat_desired,
-                        (out.psi_desired_rad,), out.p_compliant_m, out.quat_compliant, out.wrench_feedback, q, dq,
+                        (out.psi_desired_rad,), out.p_compliant_m, out.quat_compliant, out.wrench_feedback,
+                        *passivity_values("slave", self.pipeline.passivity), q, dq,
                         out.current_a, out.wrench_tool_world), out=self._floats)
         self._fill_link(damping, status)
         self._clipped[...] = out.clipped
         message = FeedbackMessage(out.wrench_feedback, out.p_tool_m, out.quat_tool, out.p_compliant_m,
-                                  out.quat_compliant, status, ZERO6)
+                                  out.quat_compliant, status, self.pipeline.passivity.observer.energy_in_array())
         if engaged:
             why = "engaged by the master"
         else:
@@ -123,14 +126,20 @@ class SlaveCore(SideCore):
     def _safe_message(self, q, tau, dq):
         p, quat_tool, psi, wrench = self.pipeline.measured(q, self._wrench_sensor if self._wrench_ok else ZERO6)
         current = np.clip(tau * self._amp, -self._current_limit, self._current_limit)
-        np.concatenate((self.q_hold, p, quat_tool, (psi,), p, quat_tool, (psi,), p, quat_tool, ZERO6, q, dq, current,
-                        wrench), out=self._floats)
+        layer = self.pipeline.passivity  # idle in the safe state: the slave holds, no command at the port
+        layer.admittance[:] = [0.0] * 6
+        layer.dissipated_power_w = 0.0
+        np.concatenate((self.q_hold, p, quat_tool, (psi,), p, quat_tool, (psi,), p, quat_tool, ZERO6,
+                        *passivity_values("slave", layer), q, dq, current, wrench), out=self._floats)
         self._fill_link(0.0, STATUS_FAULT)
         self._clipped[...] = 0
-        return FeedbackMessage(ZERO6, p, quat_tool, p, quat_tool, STATUS_FAULT, ZERO6), STATUS_FAULT
+        return (FeedbackMessage(ZERO6, p, quat_tool, p, quat_tool, STATUS_FAULT, layer.observer.energy_in_array()),
+                STATUS_FAULT)
 
     def step(self, sensing: SideSensing, peer: CommandMessage | None, requests: CoreRequests) -> CoreOutput:
         """One slave cycle (side_core.SideCore.step). peer: the newest valid command of this cycle, or None."""
         w = sensing.wrench_sensor
         self._wrench_sensor, self._wrench_ok = w, bool(np.isfinite(w.dot(w)))
+        if peer is not None:  # the master's input energy for the position channel's observer, in any state
+            self.pipeline.passivity.receive(peer.energy_in_j)
         return super().step(sensing, peer, requests)

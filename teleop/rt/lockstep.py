@@ -58,19 +58,22 @@ CONTACT_ARMING_DISTANCE_M = 0.005
 # the float columns each side records per cycle, in the order _record_master / _record_slave concatenate them,
 # and the core's telemetry they come from (the slave's true wrench and screw turns are the runner's)
 MASTER_PACKED = ("master_q_rad", "master_q_ref_rad", "master_current_a", "master_p_handle_m", "master_quat_handle",
-                 "master_p_ref_m", "master_quat_ref", "master_wrench_operator", "master_wrench_displayed", "t_s")
+                 "master_p_ref_m", "master_quat_ref", "master_wrench_operator", "master_wrench_displayed",
+                 "master_passivity_energy_j", "master_passivity_dissipated_w", "t_s")
 SLAVE_PACKED = ("slave_q_rad", "slave_q_d_rad", "slave_current_a", "slave_p_tool_m", "slave_quat_tool",
                 "slave_p_desired_m", "slave_quat_desired", "slave_p_compliant_m", "slave_quat_compliant",
                 "slave_wrench_measured", "slave_wrench_true", "slave_psi_rad", "slave_psi_desired_rad",
-                "env_screw_turns")
+                "slave_passivity_energy_j", "slave_passivity_dissipated_w", "slave_passivity_drift", "env_screw_turns")
 MASTER_FROM_CORE = ("/master/joint_state:q_rad", "/master/reference:q_ref_rad", "/master/joint_state:current_a",
                     "/master/handle:p_m", "/master/handle:quat", "/master/reference:p_ref_m",
                     "/master/reference:quat_ref", "/master/wrench:force_n", "/master/wrench:torque_nm",
-                    "/master/displayed:wrench_n")
+                    "/master/displayed:wrench_n", "/master/passivity:observed_j",
+                    "/master/passivity:dissipated_power_w")
 SLAVE_FROM_CORE = ("/slave/joint_state:q_rad", "/slave/reference:q_d_rad", "/slave/joint_state:current_a",
                    "/slave/tool:p_m", "/slave/tool:quat", "/slave/desired:p_m", "/slave/desired:quat",
                    "/slave/compliant:p_m", "/slave/compliant:quat", "/slave/wrench:force_n", "/slave/wrench:torque_nm",
-                   "/slave/tool:psi_rad", "/slave/desired:psi_rad")
+                   "/slave/tool:psi_rad", "/slave/desired:psi_rad", "/slave/passivity:observed_j",
+                   "/slave/passivity:dissipated_power_w", "/slave/passivity:drift")
 _NO_REQUESTS = CoreRequests()  # the slave's wrapper asks nothing in a normal cycle
 
 
@@ -147,6 +150,9 @@ class LockstepSimulation:
         rng = np.random.default_rng(sim.seed)
 
         link = sim.link
+        # config/sim.toml's passivity.enabled switches the layer on both sides, whatever their configs say
+        master_cfg = replace(master_cfg, passivity=replace(master_cfg.passivity, enabled=sim.passivity.enabled))
+        slave_cfg = replace(slave_cfg, passivity=replace(slave_cfg.passivity, enabled=sim.passivity.enabled))
         try:  # the simulation's [link] overrides each side's loss policy for an experiment
             loss_master, loss_slave = link.policy(master_cfg.link_loss), link.policy(slave_cfg.link_loss)
         except ValueError as exc:
@@ -182,8 +188,9 @@ class LockstepSimulation:
         seeds = rng.integers(0, 2**31, size=4)
         self.jr3_master = Jr3Model(replace(sim.jr3_master, seed=int(seeds[0])))
         self.jr3_slave = Jr3Model(replace(sim.jr3_slave, seed=int(seeds[1])))
-        self.link_ms = MemoryLink(link.delay_cycles, link.loss_probability, np.random.default_rng(seeds[2]))
-        self.link_sm = MemoryLink(link.delay_cycles, link.loss_probability, np.random.default_rng(seeds[3]))
+        latency = {"delay_ms": link.delay_ms, "jitter_ms": link.jitter_ms, "period_ns": self.period_ns}
+        self.link_ms = MemoryLink(link.delay_cycles, link.loss_probability, np.random.default_rng(seeds[2]), **latency)
+        self.link_sm = MemoryLink(link.delay_cycles, link.loss_probability, np.random.default_rng(seeds[3]), **latency)
         # both links carry the encoded packets; each side runs the link session a node runs
         self.session_master = LinkSession(TYPE_COMMAND, TYPE_FEEDBACK)
         self.session_slave = LinkSession(TYPE_FEEDBACK, TYPE_COMMAND)

@@ -52,25 +52,29 @@ def _shared(shape: tuple[int, ...], dtype) -> np.ndarray:
 
 class SharedLink:
     """MemoryLink's send/receive over a shared buffer of one row per cycle: the packet's bytes (the link's
-    packets, as on the wire) and a sent flag."""
+    packets, as on the wire), a sent flag and the cycle it arrives in (MemoryLink's seeded draws)."""
 
     def __init__(self, link: MemoryLink, n_cycles: int, packet_size: int):
-        self.delay_cycles = link.delay_cycles
+        self.delay_cycles = link.min_cycles  # the fewest cycles a packet takes, latency included
+        self.max_cycles = link.max_cycles  # the most, with jitter
         self.loss_probability = link.loss_probability
-        self._rng = link._rng
+        self._link = link  # its draws: the loss, then the jitter
         self._size = packet_size
         self._rows = _shared((n_cycles, packet_size + 1), np.uint8)
+        self._arrival = _shared((n_cycles,), np.int64)
         self._sent_cycles = _shared((1,), np.int64)  # cycles whose send is complete (delivered or lost)
         self.peer_alive = lambda: True  # set by the runner: a dead peer must end the wait, not hang it
         self.sent = self.lost = self.delivered = 0
 
     def send(self, cycle: int, packet) -> None:
         self.sent += 1
-        if self.loss_probability and self._rng.random() < self.loss_probability:  # the draw MemoryLink makes
+        arrival = self._link.draw(cycle)  # the draws MemoryLink makes
+        if arrival is None:
             self.lost += 1
             self._rows[cycle, -1] = 0
         else:
             self._rows[cycle, :-1] = np.frombuffer(packet, dtype=np.uint8, count=self._size)
+            self._arrival[cycle] = arrival
             self._rows[cycle, -1] = 1
         self._sent_cycles[0] = cycle + 1  # after the row: the reader checks this first (x86 keeps store order)
 
@@ -85,10 +89,17 @@ class SharedLink:
             spins += 1
             if spins % 20000 == 0 and not self.peer_alive():
                 raise PeerStopped(f"the other side of the parallel simulation stopped before cycle {j}")
-        if self._rows[j, -1] == 0:
-            return None
-        self.delivered += 1
-        return self._rows[j, :-1].tobytes()
+        if self.max_cycles == self.delay_cycles:  # no jitter: the packet of cycle j arrives now, or never
+            if self._rows[j, -1] == 0:
+                return None
+            self.delivered += 1
+            return self._rows[j, :-1].tobytes()
+        newest = -1  # with jitter: of the packets arriving now, the one sent last (MemoryLink.receive)
+        for i in range(max(0, cycle - self.max_cycles), j + 1):
+            if self._rows[i, -1] and self._arrival[i] == cycle:
+                self.delivered += 1
+                newest = i
+        return None if newest < 0 else self._rows[newest, :-1].tobytes()
 
 
 def run_parallel(sim: LockstepSimulation, n_cycles: int, progress=None) -> CycleRecord:

@@ -92,6 +92,9 @@ def run_cell(master, slave, sim, cell: Cell, duration_s: float, push_n: float) -
         rec = simulation.run(cycles_for(duration_s, simulation.period_s))
     except RunAborted as exc:
         rec, failed = exc.record, exc.reason
+    faults = simulation.faults()
+    if failed is None and faults:  # a core that went to its safe state: the contact drove it there
+        failed = f"{faults[0]['side']}: {faults[0]['message']}"
     report = {"failed": failed}
     if rec.n_cycles >= 2:
         report.update(summarize(rec, simulation.R_slave_master, simulation.period_s,

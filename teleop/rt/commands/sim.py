@@ -64,6 +64,7 @@ def run(args) -> int:
     from teleop.schema import build
     from teleop.rt.lockstep import LockstepSimulation, cycles_for
     from teleop.sim_hw.metrics import summarize
+    from teleop.sim_hw.passivity_metrics import summarize_passivity
     from teleop.sim_hw.scenarios import SCENARIOS
     from teleop.sim_hw.sim_config import SimConfig
     from teleop.sim_hw.wall_metrics import summarize_walls
@@ -135,6 +136,8 @@ def run(args) -> int:
         report.update(summarize(record, simulation.R_slave_master, simulation.period_s,
                                 simulation.link_ms.lost + simulation.link_sm.lost))
         report.update(summarize_walls(record, simulation.master.lo, simulation.master.hi, simulation.period_s))
+        report.update(summarize_passivity(record, simulation.period_s))
+        report["passivity_enabled"] = sim.passivity.enabled
     # every core's fault, and the abort that ended the run, as a list (a node's fault log reads the same)
     report["faults"] = simulation.faults() + ([] if failed is None else [
         {"side": failed.side, "t_s": round(failed.t_s, 6), "message": failed.reason, "ended_run": True}])
@@ -195,6 +198,9 @@ def _print_summary(r: dict, stream) -> None:
           f"peak {_xyz(r['free_space_torque_peak_nm'], 'N m')}", file=stream)
     print(f"  slave in contact (x/y/z): torque rms {_xyz(r['contact_torque_rms_nm'], 'N m')}, "
           f"peak {_xyz(r['contact_torque_peak_nm'], 'N m')}", file=stream)
+    print(f"  passivity layer {'on' if r['passivity_enabled'] else 'off (observers only)'}: observed energy min "
+          f"{_fmt(r['passivity_energy_min_j'], ' J', 4)}, drift max {_fmt(r['position_drift_max_mm'], ' mm')}, at "
+          f"the end {_fmt(r['position_drift_end_mm'], ' mm')}", file=stream)
     print(f"  elbow psi rms {_fmt(r['elbow_rms_deg'], ' deg', 3)}; screw turns {r['screw_turns']:.2f}; "
           f"link lost {r['link_lost']}", file=stream)
     print(f"  master: handle beyond a wall by at most {r['wall_penetration_max_mm']:.2f} mm "
