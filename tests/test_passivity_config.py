@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import dataclasses
 import re
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from teleop.errors import ConfigError
@@ -24,7 +22,6 @@ ROOT = Path(__file__).resolve().parents[1]
 def _master_with(tmp_path, passivity: str) -> Path:
     text = (ROOT / "config/master.toml").read_text()
     text = re.sub(r"\[passivity\][^\[]*", "[passivity]\n" + passivity + "\n\n", text)
-    text = text.replace('"package://', '"package://')
     path = tmp_path / "master.toml"
     path.write_text(text)
     return path

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from teleop.rt.config import load_master_config, load_slave_config, read_toml
-from teleop.schema import build
 from teleop.rt.lockstep import LockstepSimulation, cycles_for
+from teleop.schema import build
 from teleop.sim_hw.metrics import summarize
 from teleop.sim_hw.passivity_metrics import summarize_passivity
 from teleop.sim_hw.scenarios import cone_touch
