@@ -110,6 +110,10 @@ CHANNELS: tuple[_Channel, ...] = (
         "timestamp": _TIME, "command_age_cycles": _Leaf("link_command_age_cycles"),
         "feedback_age_cycles": _Leaf("link_feedback_age_cycles"), "lost_command": _Leaf("link_lost_command"),
         "lost_feedback": _Leaf("link_lost_feedback")}),
+    _Channel("/passivity/state", "teleop.PassivityState", {
+        "timestamp": _TIME, "master_energy_j": _Row("master_passivity_energy_j"),
+        "master_dissipated_w": _Leaf("master_passivity_dissipated_w"), "slave_energy_j": _Row("slave_passivity_energy_j"),
+        "slave_dissipated_w": _Leaf("slave_passivity_dissipated_w"), "slave_drift": _Row("slave_passivity_drift")}),
     _Channel("/environment/state", "teleop.EnvironmentState", {
         "timestamp": _TIME, "in_contact": _Leaf("env_in_contact"), "screw_turns": _Leaf("env_screw_turns")}),
 )
