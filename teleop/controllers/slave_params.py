@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 from teleop.controllers.link_loss import LossPolicy
 from teleop.controllers.master_params import LoopParams
+from teleop.controllers.passivity_params import PassivityParams
 from teleop.controllers.robot_spec import FrameOffset, JointSpec, LockedJoint
 from teleop.controllers.safe_state import SlaveSafeStateParams
 from teleop.controllers.velocity_estimate import DEFAULT_VELOCITY_CUTOFF_HZ
@@ -111,3 +112,4 @@ class SlaveConfig:
     loop: LoopParams = field(default_factory=LoopParams)
     link_loss: LossPolicy = field(default_factory=LossPolicy)
     safe_state: SlaveSafeStateParams = field(default_factory=SlaveSafeStateParams)
+    passivity: PassivityParams = field(default_factory=PassivityParams)

@@ -21,7 +21,9 @@ class SimLinkParams:
     """The in-memory link between the two sides, and overrides of the graded reaction to its loss (DESIGN.md
     section 7), which is each side's own (its config's [link_loss]): a key left out keeps the side's value."""
 
-    delay_cycles: int = spec(1, ge=1, le=1000, doc="one-way delay, each direction [control cycles]")
+    delay_cycles: int = spec(1, ge=1, le=1000, doc="one-way delay of the exchange itself, each direction [control cycles]")
+    delay_ms: float = spec(0.0, ge=0, le=1000, doc="the network's one-way latency on top, each direction [ms]")
+    jitter_ms: float = spec(0.0, ge=0, le=1000, doc="each packet's extra latency, uniform in [0, jitter_ms] (reorders)")
     loss_probability: float = spec(0.0, ge=0, lt=1, doc="independent loss of each packet")
     damping_after_ms: float | None = spec(
         None, gt=0, doc="both sides' link_loss.damping_after_ms (default: each side's config)")
@@ -43,6 +45,13 @@ class SimLinkParams:
 
 
 @dataclass(frozen=True, kw_only=True)
+class SimPassivityParams:
+    """The switch of the two-port passivity layer for the simulation (the rest of its settings: the sides')."""
+
+    enabled: bool = spec(False, doc="the layer on both sides in the simulation, whatever the sides' configs say")
+
+
+@dataclass(frozen=True, kw_only=True)
 class SimConfig:
     substeps: int = spec(10, ge=1, le=100, doc="plant sub-steps per control cycle")
     seed: int = spec(0, ge=0, doc="seed of every random source (noise, loss)")
@@ -58,6 +67,7 @@ class SimConfig:
         (), doc="faults the slave's device simulators inject, at_s from the run's start (not with 'plant')")
     plant: PlantParams = field(default_factory=PlantParams)
     link: SimLinkParams = field(default_factory=SimLinkParams)
+    passivity: SimPassivityParams = field(default_factory=SimPassivityParams)
     operator: ArmImpedance = field(default_factory=ArmImpedance)
     jr3_master: Jr3Params = field(default_factory=Jr3Params)
     jr3_slave: Jr3Params = field(default_factory=Jr3Params)
