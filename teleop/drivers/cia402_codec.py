@@ -7,10 +7,13 @@ the tests. Classic CAN, 11-bit ids, little-endian payloads (DESIGN.md §4):
     SYNC      0x080           empty
     EMCY      0x080 + node    [error code u16, error register u8, 5 bytes manufacturer]
     TPDO1     0x180 + node    [statusword 0x6041 u16, position actual 0x6064 i32]     (6 bytes)
-    RPDO1     0x200 + node    [controlword 0x6040 u16, target torque 0x6071 i16]      (4 bytes)
+    RPDO1     0x200 + node    [controlword 0x6040 u16, target torque 0x6071 i16]      (4 bytes, CST)
+                              [controlword 0x6040 u16, target position 0x607A i32]    (6 bytes, CSP)
     SDO       0x600 + node request, 0x580 + node response: expedited transfers only (objects <= 4 bytes)
     heartbeat 0x700 + node    [NMT state u8]
 
+The arm's joints run cyclic synchronous torque (CST, 0x6060 = 10); the camera head's drives cyclic synchronous
+position (CSP, 0x6060 = 8), whose target position is in the same encoder counts as the position actual.
 Target torque is in per mille of the rated torque 0x6076 (u32, mN m), as CiA 402 defines it.
 The host produces its own heartbeat as node HOST_NODE_ID; each drive's consumer 0x1016 watches it.
 All functions are real-time safe: struct.Struct compiled once, fixed sizes, no allocation beyond the result.
@@ -36,6 +39,7 @@ COB_HEARTBEAT = 0x700
 
 TPDO1 = struct.Struct("<Hi")  # statusword, position actual [counts]
 RPDO1 = struct.Struct("<Hh")  # controlword, target torque [per mille of rated torque]
+RPDO1_CSP = struct.Struct("<Hi")  # controlword, target position [counts]
 EMCY = struct.Struct("<HB5s")  # error code, error register, manufacturer bytes
 NMT = struct.Struct("<BB")  # command, node
 HEARTBEAT = struct.Struct("<B")  # NMT state
@@ -57,15 +61,18 @@ OD_MODES_OF_OPERATION = 0x6060
 OD_MODES_DISPLAY = 0x6061
 OD_POSITION_ACTUAL = 0x6064
 OD_TARGET_TORQUE = 0x6071
+OD_TARGET_POSITION = 0x607A  # i32 [counts]
 OD_RATED_TORQUE = 0x6076  # u32 [mN m]
 
 MODE_CYCLIC_SYNC_TORQUE = 10
+MODE_CYCLIC_SYNC_POSITION = 8
 DEVICE_TYPE_SERVO = 0x00020192  # CiA 402, servo drive
 PDO_TRANSMISSION_SYNC = 1  # transmission type: on every SYNC
 
 # PDO mapping entries: index << 16 | sub << 8 | bit length
 MAP_CONTROLWORD = OD_CONTROLWORD << 16 | 16
 MAP_TARGET_TORQUE = OD_TARGET_TORQUE << 16 | 16
+MAP_TARGET_POSITION = OD_TARGET_POSITION << 16 | 32
 MAP_STATUSWORD = OD_STATUSWORD << 16 | 16
 MAP_POSITION_ACTUAL = OD_POSITION_ACTUAL << 16 | 32
 

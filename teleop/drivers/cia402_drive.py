@@ -1,4 +1,5 @@
-"""Host side of one CiA 402 drive in cyclic synchronous torque mode: set-up by SDO/NMT, then the cycle.
+"""Host side of one CiA 402 drive in cyclic synchronous torque (the arms' joints) or position mode (the camera
+head): set-up by SDO/NMT, then the cycle.
 
 Set-up (not real-time, `setup()`): check the device type is a CiA 402 drive; mode 0x6060 = 10 (CST); rated
 torque 0x6076; RPDO1 = controlword + target torque and TPDO1 = statusword + position actual, both on SYNC
@@ -7,7 +8,9 @@ consumer 0x1016 on the host's heartbeat, so a silent host faults the drive by it
 
 Cycle (real-time safe, no waiting): `on_frame()` takes TPDO1, EMCY and heartbeat frames; `controlword()`
 steps the statusword state machine one step toward the wanted state; `rpdo()` packs controlword and target
-torque [per mille of rated torque] from a motor current [A] through the torque constant. Heartbeat
+torque [per mille of rated torque] from a motor current [A] through the torque constant (CST);
+`rpdo_position()` packs controlword and target position [counts] (CSP, mode=MODE_CYCLIC_SYNC_POSITION: set-up
+writes 0x6060 = 8 and maps RPDO1 = controlword + target position 0x607A). Heartbeat
 supervision: a drive silent for more than `consumer_ns` (2.5 producer periods) or reporting a state other
 than OPERATIONAL is a fault. Faults go to `faults` as (reason) strings; the transport names the device.
 """
@@ -30,7 +33,11 @@ class Cia402Drive:
     """One drive: its configured name, node, rated torque [N m] and motor torque constant [N m / A]."""
 
     def __init__(self, name: str, node: int, rated_torque_nm: float, torque_constant_nm_per_a: float,
-                 heartbeat_ms: int):
+                 heartbeat_ms: int, mode: int = co.MODE_CYCLIC_SYNC_TORQUE):
+        if mode not in (co.MODE_CYCLIC_SYNC_TORQUE, co.MODE_CYCLIC_SYNC_POSITION):
+            raise ValueError(f"drive {name}: mode {mode!r}: allowed {co.MODE_CYCLIC_SYNC_TORQUE} (CST) or "
+                             f"{co.MODE_CYCLIC_SYNC_POSITION} (CSP)")
+        self.mode = mode
         self.name = name
         self.node = node
         self.rated_torque_mnm = max(1, round(rated_torque_nm * 1000.0))
@@ -64,9 +71,10 @@ class Cia402Drive:
             raise HardwareError(f"{d}: device type 0x{device_type:08x} is not a CiA 402 drive (profile "
                                 f"{device_type & 0xFFFF}, need 402)")
         self._set_rated_torque(bus, idle)
-        writes = [(co.OD_MODES_OF_OPERATION, 0, co.MODE_CYCLIC_SYNC_TORQUE, 1)]
+        writes = [(co.OD_MODES_OF_OPERATION, 0, self.mode, 1)]
+        target = co.MAP_TARGET_TORQUE if self.mode == co.MODE_CYCLIC_SYNC_TORQUE else co.MAP_TARGET_POSITION
         for comm, mapping, cob, entries in ((co.OD_RPDO1_COMM, co.OD_RPDO1_MAP, self.rpdo_id,
-                                             (co.MAP_CONTROLWORD, co.MAP_TARGET_TORQUE)),
+                                             (co.MAP_CONTROLWORD, target)),
                                             (co.OD_TPDO1_COMM, co.OD_TPDO1_MAP, self.tpdo_id,
                                              (co.MAP_STATUSWORD, co.MAP_POSITION_ACTUAL))):
             writes += [(comm, 1, 0x80000000 | cob, 4), (mapping, 0, 0, 1)]
@@ -164,3 +172,14 @@ class Cia402Drive:
             x = current_a * self.permille_per_amp
             torque = 32767 if x >= 32767 else -32768 if x <= -32768 else round(x) if x == x else 0  # NaN: none
         return co.RPDO1.pack(cw, torque)
+
+    def rpdo_position(self, enable: bool, target_counts: int) -> bytes:
+        """RPDO1 payload of a CSP drive: one state-machine step toward enabled (or not) and the target position
+        [counts] (the caller sends the position actual while not enabled: CSP takes the target at once)."""
+        cw = co.host_controlword(self.state, enable, self.last_controlword, self.fault_reset)
+        self.fault_reset = False
+        if cw == co.CW_FAULT_RESET:
+            self.emcy_code = 0
+        self.last_controlword = cw
+        target = 2147483647 if target_counts > 2147483647 else -2147483648 if target_counts < -2147483648 else target_counts
+        return co.RPDO1_CSP.pack(cw, target)

@@ -9,6 +9,8 @@ limits; the loaded HardwareConfig carries those joints (`joints`), so nothing pa
 CAN: `[[hardware.buses]]` (python-can interface and channel each) and `[[hardware.devices]]` (role "drive" per
 joint, role "jr3" once), each on a bus at a node id; node ids are unique per bus across drives and JR3
 bridges, and no bus may exceed MAX_BUS_LOAD worst case (bus_load.py). I/O board: `[hardware.io_board]`.
+Either transport: the master's HMD tracker `[hardware.hmd]` (hmd_config.py), the slave's camera head on a CAN
+bus of its own `[hardware.camera_head]` (camera_head_config.py).
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from typing import Literal
 from teleop.controllers.master_params import MasterConfig
 from teleop.controllers.robot_spec import JointSpec
 from teleop.controllers.slave_params import SlaveConfig
+from teleop.drivers.camera_head_config import CameraHeadConfig
+from teleop.drivers.hmd_config import HmdConfig
 from teleop.errors import ConfigError
 from teleop.schema import build, spec
 
@@ -182,6 +186,8 @@ class HardwareConfig:
     jr3: Jr3Config = spec(Jr3Config(), doc="the JR3's calibration and tool")
     calibration: CalibrationConfig = spec(CalibrationConfig(), doc="encoder calibration")
     faults: tuple[FaultConfig, ...] = spec((), doc="faults the simulators inject")
+    hmd: HmdConfig | None = spec(None, doc="master only: the operator's HMD tracker")
+    camera_head: CameraHeadConfig | None = spec(None, doc="slave only: the camera head on its own CAN bus")
     joints: tuple[JointSpec, ...] = spec((), doc="not a key: filled from robot_config by the loader")
 
     def __post_init__(self):
@@ -198,6 +204,7 @@ class HardwareConfig:
         elif self.buses or self.devices:
             raise ValueError("buses/devices: not allowed with transport 'io_board'")
         _check_can_topology(self)
+        _check_vision(self)
         for i, f in enumerate(self.faults):
             not_here = _CAN_ONLY_FAULTS if self.transport == "io_board" else _BOARD_ONLY_FAULTS
             if f.kind in not_here:
@@ -253,6 +260,25 @@ def _check_can_topology(cfg: HardwareConfig) -> None:
     jr3s = [d.name for d in cfg.devices if d.role == "jr3"]
     if cfg.transport == "can" and len(jr3s) != 1:
         raise ValueError(f"devices: need exactly one device of role 'jr3', got {len(jr3s)} ({jr3s})")
+
+
+def _check_vision(cfg: HardwareConfig) -> None:
+    if cfg.hmd is not None and cfg.side != "master":
+        raise ValueError("hmd: the HMD tracker is a device of the master side, not of side 'slave'")
+    head = cfg.camera_head
+    if head is None:
+        return
+    if cfg.side != "slave":
+        raise ValueError("camera_head: the camera head is a device of the slave side, not of side 'master'")
+    for b in cfg.buses:
+        if (b.interface, b.channel) == (head.interface, head.channel):
+            raise ValueError(f"camera_head.channel = {head.channel!r}: bus {b.name!r} is on it; the camera head "
+                             "has a bus of its own")
+    load = head.bus_load_worst(cfg.period_ns)
+    if load > MAX_BUS_LOAD:
+        raise ValueError(f"camera_head.cycle_divider = {head.cycle_divider}: its bus would carry {100 * load:.1f} % "
+                         f"worst case at period_ns = {cfg.period_ns}, allowed <= {100 * MAX_BUS_LOAD:.0f} %; raise "
+                         "cycle_divider")
 
 
 def _check_against_joints(cfg: HardwareConfig, where: str) -> None:

@@ -1,4 +1,5 @@
-"""A simulated CiA 402 drive in cyclic synchronous torque mode, speaking the frames of drivers/cia402_codec.
+"""A simulated CiA 402 drive in cyclic synchronous torque or position mode, speaking the frames of
+drivers/cia402_codec.
 
 What it does, as a real drive does:
 - NMT: boots into PRE-OPERATIONAL (boot-up heartbeat first); START, STOP, PRE-OPERATIONAL, RESET NODE and
@@ -9,7 +10,9 @@ What it does, as a real drive does:
 - RPDO1 (controlword + target torque) is buffered and takes effect on the next SYNC (synchronous RPDO); on
   SYNC, in OPERATIONAL, it applies the controlword (one CiA 402 transition), then sends TPDO1 (statusword +
   position actual); the motor current is target torque / 1000 * rated torque / torque constant while
-  OPERATION ENABLED, else 0 with the amplifier off;
+  OPERATION ENABLED, else 0 with the amplifier off. With RPDO1 mapped to target position 0x607A (CSP, 0x6060
+  = 8) it buffers controlword + target position instead; the position loop of such a drive is its owner's
+  (sim_hw/camera_head_sim.py), which reads `target_position_counts`;
 - heartbeat producer at 0x1017 ms; heartbeat consumer 0x1016: once it has heard the watched node, silence
   longer than the consumer time faults the drive (EMCY 0x8130), so a dead host stops the motors;
 - faults (injected): FAULT with an EMCY naming the error; fault reset on a rising edge of controlword bit 7
@@ -59,12 +62,14 @@ def default_object_dictionary(node_id: int) -> dict[tuple[int, int], list]:
         (co.OD_MODES_DISPLAY, 0): [0, 1, True, _RO],
         (co.OD_POSITION_ACTUAL, 0): [0, 4, True, _RO],
         (co.OD_TARGET_TORQUE, 0): [0, 2, True, _RW],
+        (co.OD_TARGET_POSITION, 0): [0, 4, True, _RW],
         (co.OD_RATED_TORQUE, 0): [1000, 4, False, _RW],
     }
 
 
 # the only PDO layouts this drive implements (what cia402_codec packs): other mappings are refused
-_FIXED_MAPS = {(co.OD_RPDO1_MAP, 1): co.MAP_CONTROLWORD, (co.OD_RPDO1_MAP, 2): co.MAP_TARGET_TORQUE,
+_FIXED_MAPS = {(co.OD_RPDO1_MAP, 1): co.MAP_CONTROLWORD, (co.OD_RPDO1_MAP, 2): (co.MAP_TARGET_TORQUE,
+                                                                                co.MAP_TARGET_POSITION),
                (co.OD_TPDO1_MAP, 1): co.MAP_STATUSWORD, (co.OD_TPDO1_MAP, 2): co.MAP_POSITION_ACTUAL}
 
 
@@ -106,6 +111,21 @@ class Cia402DriveSim:
     def enabled(self) -> bool:
         """The amplifier is on (OPERATION ENABLED in NMT OPERATIONAL)."""
         return self.state == State.OPERATION_ENABLED and self.nmt == co.HB_OPERATIONAL
+
+    @property
+    def position_mapped(self) -> bool:
+        """RPDO1 carries target position (CSP) rather than target torque."""
+        return self._get(co.OD_RPDO1_MAP, 2) == co.MAP_TARGET_POSITION
+
+    @property
+    def mode(self) -> int:
+        """Modes of operation display 0x6061."""
+        return self._get(co.OD_MODES_DISPLAY)
+
+    @property
+    def target_position_counts(self) -> int:
+        """The CSP target of the last applied RPDO [counts]."""
+        return self._get(co.OD_TARGET_POSITION)
 
     @property
     def current_a(self) -> float:
@@ -151,8 +171,9 @@ class Cia402DriveSim:
             if self.nmt != co.HB_STOPPED and len(data) == 8:
                 self._sdo(data)
         elif can_id == co.COB_RPDO1 + self.node_id:
-            if self.nmt == co.HB_OPERATIONAL and len(data) == co.RPDO1.size:
-                self._rpdo = co.RPDO1.unpack(data)
+            layout = co.RPDO1_CSP if self.position_mapped else co.RPDO1
+            if self.nmt == co.HB_OPERATIONAL and len(data) == layout.size:
+                self._rpdo = layout.unpack(data)
         else:
             watched = self._get(co.OD_HEARTBEAT_CONSUMER, 1)
             if watched and can_id == co.COB_HEARTBEAT + ((watched >> 16) & 0x7F) and len(data) == 1:
@@ -164,9 +185,9 @@ class Cia402DriveSim:
         if self.nmt != co.HB_OPERATIONAL:
             return
         if self._rpdo is not None:
-            cw, torque = self._rpdo
+            cw, target = self._rpdo
             self._rpdo = None
-            self._set(co.OD_TARGET_TORQUE, 0, torque)
+            self._set(co.OD_TARGET_POSITION if self.position_mapped else co.OD_TARGET_TORQUE, 0, target)
             self._apply_controlword(cw)
         self._set(co.OD_POSITION_ACTUAL, 0, position_counts)
         self.outbox.append((co.COB_TPDO1 + self.node_id,
@@ -233,11 +254,12 @@ class Cia402DriveSim:
 
     def _acceptable(self, index: int, sub: int, value: int) -> bool:
         if (index, sub) in _FIXED_MAPS:
-            return value == _FIXED_MAPS[(index, sub)]
+            allowed = _FIXED_MAPS[(index, sub)]
+            return value in allowed if isinstance(allowed, tuple) else value == allowed
         if index in (co.OD_RPDO1_MAP, co.OD_TPDO1_MAP) and sub == 0:
             return value in (0, 2)
         if index == co.OD_MODES_OF_OPERATION:
-            return value in (0, co.MODE_CYCLIC_SYNC_TORQUE)
+            return value in (0, co.MODE_CYCLIC_SYNC_TORQUE, co.MODE_CYCLIC_SYNC_POSITION)
         if index == co.OD_RATED_TORQUE:
             return value > 0
         if index in (co.OD_RPDO1_COMM, co.OD_TPDO1_COMM) and sub == 1:

@@ -1,0 +1,73 @@
+"""The slave's camera-head core: the operator's head orientation from the command -> the three drives' position
+targets, one step per cycle.
+
+It runs beside the SlaveCore, not inside it, because the camera head is a device of its own: its drives
+faulting or its head orientation missing must not fault or stop the arm, and the arm's FAULT must not blind
+the operator (the cameras keep their last pose at rest). It reads the same decoded command the SlaveCore
+gets (CommandMessage.quat_head, engage) and the camera head's measured angles, and gives the drives' targets:
+
+- drives not enabled: the trajectory sits at the measured angles, so the target a drive sees when it enables
+  is where it stands (CSP takes the target at once: any other value would be a jump);
+- enabled, the command engaged and carrying a head orientation: the rate-limited trajectory
+  (camera_head.AxisTrajectory) toward the head's angles within the limits;
+- enabled otherwise (not engaged, no head tracked, link lost): the trajectory comes to rest where it is.
+Engaging, losing and regaining the head or the link therefore never make a jump in position or velocity.
+The pointing error (operator's head vs. the cameras as measured) is reported whenever a head orientation is
+known, NaN otherwise.
+
+Pure: t_ns passed in (dt from it), no I/O, no clocks, no logging.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from teleop.controllers.camera_head import AxisTrajectory, CameraHeadLimits, head_angles, pointing_error_rad
+
+MAX_DT_S = 0.05
+"""A gap between two steps longer than this (a stalled wrapper) is taken as this long: the trajectory never
+jumps by a long dt times its velocity."""
+
+
+@dataclass(slots=True)
+class CameraHeadOutput:
+    target_rad: np.ndarray  # (3,) pan, tilt, roll position targets for the CSP drives (the core's own array)
+    velocity_rad_s: np.ndarray  # (3,) the trajectory's velocity
+    following: bool  # moving toward the operator's head this cycle
+    error_deg: float  # geodesic angle between the operator's head and the cameras as measured; NaN: no head
+
+
+class CameraHeadCore:
+    """One camera head with `limits`; period_ns: the nominal cycle (the first step's dt)."""
+
+    def __init__(self, limits: CameraHeadLimits, period_ns: int):
+        if period_ns <= 0:
+            raise ValueError(f"period_ns {period_ns!r}: allowed > 0")
+        self.limits = limits
+        self.trajectory = AxisTrajectory(limits)
+        self._period_ns = period_ns
+        self._last_t_ns: int | None = None
+        self._target = np.zeros(3)
+
+    def step(self, t_ns: int, measured_rad: np.ndarray, enabled: bool, quat_head: np.ndarray | None,
+             engaged: bool) -> CameraHeadOutput:
+        """One cycle at t_ns: measured_rad (3,) the drives' position actual [rad], enabled every drive in
+        OPERATION ENABLED, quat_head the command's head orientation (None: not carried or no fresh command),
+        engaged the command's engage flag."""
+        dt_ns = self._period_ns if self._last_t_ns is None else t_ns - self._last_t_ns
+        self._last_t_ns = t_ns
+        dt_s = min(max(dt_ns, 1) * 1e-9, MAX_DT_S)
+        traj = self.trajectory
+        following = False
+        if not enabled:
+            traj.reset(measured_rad)
+        else:
+            following = engaged and quat_head is not None
+            goal = np.array(head_angles(quat_head, float(traj.position_rad[0]))) if following else None
+            traj.step(goal, dt_s)
+        self._target[:] = traj.position_rad
+        error = math.degrees(pointing_error_rad(quat_head, measured_rad)) if quat_head is not None else math.nan
+        return CameraHeadOutput(self._target, traj.velocity_rad_s, following, error)
