@@ -8,8 +8,8 @@ camera-head base is taken as the same frame, so the mapping is the ZYX angles of
 1. `head_angles`: ZYX (yaw, pitch, roll) of the head quaternion, the yaw taken on the branch nearest the current
    pan (no 360 deg swing when the head turns through +-180 deg), then clipped to the head's joint limits;
 2. `AxisTrajectory` per axis: a rate-limited trajectory toward that target, |v| <= v_max and |a| <= a_max,
-   braking so that it stops on the target (v = sqrt(2 a_max d) at distance d) and never passes a joint
-   limit: at engage it starts from the measured angles at rest, so neither engaging nor a target at a limit
+   braking so that it stops on the target (relative speed sqrt(2 a_max d) at distance d, the target's own
+   velocity fed forward) and never passes a joint limit: at engage it starts from the measured angles at rest, so neither engaging nor a target at a limit
    makes a jump in position or velocity;
 3. `pointing_error_rad`: the geodesic angle between the operator's head and the cameras (full orientation,
    roll included), the figure a user judges the camera head by.
@@ -38,9 +38,9 @@ class CameraHeadLimits:
                                         doc="lower joint limits pan, tilt, roll [deg]")
     upper_deg: tuple[float, ...] = spec((170.0, 60.0, 30.0), length=3, ge=-180.0, le=180.0,
                                         doc="upper joint limits pan, tilt, roll [deg]")
-    velocity_deg_s: tuple[float, ...] = spec((360.0, 360.0, 240.0), length=3, gt=0.0, le=3600.0,
+    velocity_deg_s: tuple[float, ...] = spec((600.0, 400.0, 300.0), length=3, gt=0.0, le=3600.0,
                                              doc="velocity limits of the trajectory [deg/s]")
-    acceleration_deg_s2: tuple[float, ...] = spec((3000.0, 3000.0, 2000.0), length=3, gt=0.0, le=100000.0,
+    acceleration_deg_s2: tuple[float, ...] = spec((6000.0, 5000.0, 4000.0), length=3, gt=0.0, le=100000.0,
                                                   doc="acceleration limits of the trajectory [deg/s^2]")
 
     def __post_init__(self):
@@ -103,16 +103,24 @@ class AxisTrajectory:
         self.position_rad = np.array(angles_rad, dtype=float)
         self.velocity_rad_s = np.zeros(3)
 
-    def step(self, target_rad: np.ndarray | None, dt_s: float) -> np.ndarray:
-        """The next position (3,) [rad]; the arrays returned are the object's own (copy what is kept)."""
+    def step(self, target_rad: np.ndarray | None, dt_s: float, target_velocity_rad_s: np.ndarray | None = None
+             ) -> np.ndarray:
+        """The next position (3,) [rad]; the arrays returned are the object's own (copy what is kept).
+
+        target_velocity_rad_s: how fast the target moves (feed-forward; None: at rest). The braking law then
+        acts on the speed relative to the target, so a moving target is followed without the lag
+        v^2 / (2 a_max) a pure braking law has."""
         v, a_max, v_max = self.velocity_rad_s, self.a_max, self.v_max
         p = self.position_rad
         if target_rad is None:
             v_want = np.zeros(3)
         else:
             target = np.clip(target_rad, self.lower, self.upper)
+            v_ff = np.zeros(3) if target_velocity_rad_s is None else np.clip(target_velocity_rad_s, -v_max, v_max)
+            v_ff = np.where(target == target_rad, v_ff, 0.0)  # a target held at a limit does not move
             e = target - p
-            v_want = np.sign(e) * np.minimum(v_max, _stopping_speed(np.abs(e), np.sign(e) * v, a_max, dt_s))
+            s = np.sign(e)
+            v_want = np.clip(v_ff + s * _stopping_speed(np.abs(e), s * (v - v_ff), a_max, dt_s), -v_max, v_max)
         # never faster toward a limit than it can still stop at it: the limits are never passed, whatever the
         # target does
         v_want = np.minimum(v_want, _stopping_speed(np.maximum(self.upper - p, 0.0), v, a_max, dt_s))

@@ -9,7 +9,8 @@ gets (CommandMessage.quat_head, engage) and the camera head's measured angles, a
 - drives not enabled: the trajectory sits at the measured angles, so the target a drive sees when it enables
   is where it stands (CSP takes the target at once: any other value would be a jump);
 - enabled, the command engaged and carrying a head orientation: the rate-limited trajectory
-  (camera_head.AxisTrajectory) toward the head's angles within the limits;
+  (camera_head.AxisTrajectory) toward the head's angles within the limits, the head's velocity (from the last
+  two distinct orientations) fed forward and the angles extrapolated at it for up to PREDICT_MAX_S;
 - enabled otherwise (not engaged, no head tracked, link lost): the trajectory comes to rest where it is.
 Engaging, losing and regaining the head or the link therefore never make a jump in position or velocity.
 The pointing error (operator's head vs. the cameras as measured) is reported whenever a head orientation is
@@ -27,6 +28,10 @@ import numpy as np
 
 from teleop.controllers.camera_head import AxisTrajectory, CameraHeadLimits, head_angles, pointing_error_rad
 
+PREDICT_MAX_S = 0.03
+"""The head's angles come at the tracker's rate (60-120 Hz) and are held in between: the core extrapolates the
+last two at their velocity for at most this long after the newer one (a stalled tracker is not followed
+further), which takes the sample-and-hold delay out of the following."""
 MAX_DT_S = 0.05
 """A gap between two steps longer than this (a stalled wrapper) is taken as this long: the trajectory never
 jumps by a long dt times its velocity."""
@@ -51,6 +56,9 @@ class CameraHeadCore:
         self._period_ns = period_ns
         self._last_t_ns: int | None = None
         self._target = np.zeros(3)
+        self._head = None  # the last distinct head angles (3,) and when they came
+        self._head_t_ns = 0
+        self._head_velocity = np.zeros(3)
 
     def step(self, t_ns: int, measured_rad: np.ndarray, enabled: bool, quat_head: np.ndarray | None,
              engaged: bool) -> CameraHeadOutput:
@@ -66,8 +74,26 @@ class CameraHeadCore:
             traj.reset(measured_rad)
         else:
             following = engaged and quat_head is not None
-            goal = np.array(head_angles(quat_head, float(traj.position_rad[0]))) if following else None
-            traj.step(goal, dt_s)
+            if following:
+                goal, velocity = self._predict(t_ns, np.array(head_angles(quat_head, float(traj.position_rad[0]))))
+                traj.step(goal, dt_s, velocity)
+            else:
+                self._head = None
+                traj.step(None, dt_s)
         self._target[:] = traj.position_rad
         error = math.degrees(pointing_error_rad(quat_head, measured_rad)) if quat_head is not None else math.nan
         return CameraHeadOutput(self._target, traj.velocity_rad_s, following, error)
+
+    def _predict(self, t_ns: int, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The head's angles extrapolated to t_ns and their velocity, from the last two distinct samples."""
+        if self._head is None:
+            self._head, self._head_t_ns = angles, t_ns
+            self._head_velocity[:] = 0.0
+        elif not np.array_equal(angles, self._head):
+            gap_s = (t_ns - self._head_t_ns) * 1e-9
+            self._head_velocity = (angles - self._head) / gap_s if 0.0 < gap_s <= PREDICT_MAX_S else np.zeros(3)
+            self._head, self._head_t_ns = angles, t_ns
+        age_s = (t_ns - self._head_t_ns) * 1e-9
+        if age_s > PREDICT_MAX_S:
+            return self._head, np.zeros(3)
+        return self._head + self._head_velocity * age_s, self._head_velocity

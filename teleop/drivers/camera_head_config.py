@@ -22,7 +22,7 @@ from teleop.schema import spec
 
 def _joint(name: str, limit_rad: float, torque_nm: float) -> JointSpec:
     return JointSpec(name=name, gear_ratio=100.0, torque_constant_nm_per_a=0.025, current_limit_a=4.0,
-                     torque_limit_nm=torque_nm, torque_rate_limit_nm_per_s=1.0e4, velocity_limit_rad_s=8.0,
+                     torque_limit_nm=torque_nm, torque_rate_limit_nm_per_s=1.0e4, velocity_limit_rad_s=12.0,
                      position_min_rad=-limit_rad, position_max_rad=limit_rad, rotor_inertia_kg_m2=1.0e-7,
                      coulomb_friction_nm=0.05, viscous_friction_nm_s_per_rad=0.02, encoder_counts_per_motor_rev=4096)
 

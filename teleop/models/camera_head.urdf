@@ -10,7 +10,7 @@
     <child link="pan_link"/>
     <origin xyz="0 0 0.10" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.0" upper="3.0" velocity="10.0" effort="20.0"/>
+    <limit lower="-3.0" upper="3.0" velocity="12.0" effort="20.0"/>
   </joint>
   <link name="pan_link">
     <inertial>
@@ -24,7 +24,7 @@
     <child link="tilt_link"/>
     <origin xyz="0 0 0.06" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-1.2" upper="1.2" velocity="10.0" effort="10.0"/>
+    <limit lower="-1.2" upper="1.2" velocity="12.0" effort="10.0"/>
   </joint>
   <link name="tilt_link">
     <inertial>
@@ -38,7 +38,7 @@
     <child link="cameras"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.7" upper="0.7" velocity="10.0" effort="5.0"/>
+    <limit lower="-0.7" upper="0.7" velocity="12.0" effort="5.0"/>
   </joint>
   <!-- the camera bar: two cameras at y = +-0.06 m, centre of mass 1 cm before the roll axis -->
   <link name="cameras">

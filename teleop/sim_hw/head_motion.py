@@ -2,9 +2,10 @@
 
 A HeadMotion is a function of time: `orientation(t_s) -> (4,)` [w, x, y, z], head in the master's base
 (x forward, z up; R = Rz(yaw) Ry(pitch) Rx(roll)). Scripts:
-- "look-around": a slow scan, yaw +-60 deg at 0.25 Hz with pitch +-20 deg at 0.4 Hz and roll +-10 deg;
-- "quick-turns": rest, then minimum-jerk turns of the head (60 deg in 0.25 s, peak 360 deg/s, as a person
-  glancing aside) left, right, back to centre, and a nod (30 deg down and up), each followed by a hold;
+- "quick-turns": rest, then minimum-jerk turns of the head (60 deg in 0.25 s, peak 450 deg/s, as a person
+  glancing aside) left, right, back to centre, and a nod (30 deg down and up), each followed by a hold (6 s);
+- "look-around": a slow scan for 8 s (yaw +-60 deg at 0.25 Hz, pitch +-20 deg at 0.4 Hz, roll +-10 deg at
+  0.3 Hz, faded in and out over 1 s), then the quick turns from 8.5 s (14.5 s in all);
 - a CSV recording (`from_csv`): columns t_s, w, x, y, z (a header line allowed), linear interpolation between
   rows, renormalised; before the first row and after the last the end rows hold.
 Pure: no clocks, no I/O past loading the CSV.
@@ -27,6 +28,24 @@ SCRIPTS = ("look-around", "quick-turns")
 def _min_jerk(s: float) -> float:
     s = 0.0 if s < 0.0 else 1.0 if s > 1.0 else s
     return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+
+
+def _scan(t_s: float) -> np.ndarray:
+    fade = _min_jerk(t_s / 1.0) * _min_jerk(8.0 - t_s)  # at rest, looking ahead, at both ends
+    w = 2.0 * math.pi
+    return fade * np.radians([60.0 * math.sin(w * 0.25 * t_s), 20.0 * math.sin(w * 0.4 * t_s),
+                              10.0 * math.sin(w * 0.3 * t_s)])
+
+
+def _quick_turns(t_s: float) -> np.ndarray:
+    # (start time [s], yaw step, pitch step [deg]), each over 0.25 s
+    yaw = pitch = 0.0
+    for start, dyaw, dpitch in ((0.5, 60.0, 0.0), (1.5, -120.0, 0.0), (2.5, 60.0, 0.0), (3.5, 0.0, 30.0),
+                                (4.5, 0.0, -30.0)):
+        s = _min_jerk((t_s - start) / 0.25)
+        yaw += dyaw * s
+        pitch += dpitch * s
+    return np.radians([yaw, pitch, 0.0])
 
 
 class HeadMotion:
@@ -76,23 +95,13 @@ class HeadMotion:
     def duration_s(self) -> float:
         if self._t is not None:
             return float(self._t[-1])
-        return 8.0 if self.name == "look-around" else 6.0
+        return 14.5 if self.name == "look-around" else 6.0
 
     def angles(self, t_s: float) -> np.ndarray:
         """Scripted (yaw, pitch, roll) [rad] at t_s (scripts only)."""
         if self.name == "look-around":
-            ramp = _min_jerk(t_s / 1.0)  # starts at rest, looking ahead
-            return ramp * np.radians([60.0 * math.sin(2 * math.pi * 0.25 * t_s),
-                                      20.0 * math.sin(2 * math.pi * 0.4 * t_s),
-                                      10.0 * math.sin(2 * math.pi * 0.3 * t_s)])
-        # quick turns: (start time [s], yaw step, pitch step [deg]), each over 0.25 s
-        yaw = pitch = 0.0
-        for start, dyaw, dpitch in ((0.5, 60.0, 0.0), (1.5, -120.0, 0.0), (2.5, 60.0, 0.0), (3.5, 0.0, 30.0),
-                                    (4.5, 0.0, -30.0)):
-            s = _min_jerk((t_s - start) / 0.25)
-            yaw += dyaw * s
-            pitch += dpitch * s
-        return np.radians([yaw, pitch, 0.0])
+            return _scan(t_s) + _quick_turns(t_s - 8.5)
+        return _quick_turns(t_s)
 
     def orientation(self, t_s: float) -> np.ndarray:
         """The head's orientation (4,) [w, x, y, z] at t_s."""

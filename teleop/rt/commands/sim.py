@@ -24,10 +24,13 @@ EXIT_RUN_FAILED = 1  # the run started and a side stopped it (a check failed); 2
 
 
 def register(sub) -> None:
+    from teleop.rt import look_around_run
     from teleop.sim_hw.scenarios import SCENARIOS
 
     p = sub.add_parser("sim", help="run one of the paper's experiments in the lockstep simulation")
-    p.add_argument("scenario", choices=sorted(SCENARIOS), help="free-space, exploration, screwing or workspace-edge")
+    p.add_argument("scenario", choices=sorted((*SCENARIOS, look_around_run.SCENARIO)),
+                   help="free-space, exploration, screwing, workspace-edge, or look-around (the camera head "
+                        "following the operator's head)")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the whole script)")
     p.add_argument("--seed", type=int, default=None, help="seed of every random source (default: sim.toml's seed)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -47,6 +50,7 @@ def register(sub) -> None:
                    help="2: master and slave sides on two cores, the same record bit for bit "
                         "(default: 2 where there are two CPUs, else 1)")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
+    look_around_run.add_options(p)
     p.set_defaults(func=run)
 
 
@@ -57,6 +61,10 @@ def _finite_or_none(value):
 
 
 def run(args) -> int:
+    if args.scenario == "look-around":
+        from teleop.rt.look_around_run import run as run_look_around
+
+        return run_look_around(args)
     from teleop.rt.config import load_master_config, load_slave_config, read_toml
     from teleop.rt.overrides import apply_overrides
     from teleop.schema import build

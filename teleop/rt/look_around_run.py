@@ -1,0 +1,155 @@
+"""`teleop sim look-around`: the camera head following the operator's head (teleop/rt/look_around.py), its
+report (report.json, and --json: one object) and a plot of the head's and the cameras' angles.
+
+The camera head and the HMD tracker come from the slave's and the master's hardware files
+(`[hardware.camera_head]`, `[hardware.hmd]`); the link's delay and loss and the seed from the simulation's
+config (--sim, --set link.delay_cycles=3). Exit 0 when the run completed, 1 when the camera head faulted
+(the report says why), 2 for a usage or config error.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+
+from teleop.errors import ConfigError, SimulationError
+
+SCENARIO = "look-around"
+_SUMMARY_KEYS = ("camera_head_error_deg_rms", "camera_head_error_deg_max", "camera_head_latency_ms_p50",
+                 "camera_head_latency_ms_p99")
+
+
+def add_options(p) -> None:
+    """The options only look-around reads (on the `teleop sim` parser)."""
+    from teleop.rt.config import SHIPPED_CONFIG_DIR
+
+    p.add_argument("--slave-hardware", type=Path, default=SHIPPED_CONFIG_DIR / "hardware" / "slave_can.toml",
+                   help="look-around: the slave's hardware file with [hardware.camera_head] (default: "
+                        "config/hardware/slave_can.toml)")
+    p.add_argument("--master-hardware", type=Path, default=SHIPPED_CONFIG_DIR / "hardware" / "master_can.toml",
+                   help="look-around: the master's hardware file with [hardware.hmd] (default: "
+                        "config/hardware/master_can.toml)")
+    p.add_argument("--head-motion", default=SCENARIO, metavar="SCRIPT|FILE.csv",
+                   help="look-around: the operator's head, 'look-around' (scan, then quick turns), 'quick-turns', "
+                        "or a CSV recording t_s,w,x,y,z (default: look-around)")
+
+
+def _device(path: Path, key: str):
+    from teleop.drivers.hardware_config import load_hardware_config
+
+    cfg = getattr(load_hardware_config(path), key)
+    if cfg is None:
+        raise ConfigError(f"{path}: no [hardware.{key}] table; look-around needs one")
+    return cfg
+
+
+def run(args) -> int:
+    from teleop.rt.config import read_toml
+    from teleop.rt.look_around import LookAround
+    from teleop.rt.overrides import apply_overrides
+    from teleop.schema import build
+    from teleop.sim_hw.head_motion import SCRIPTS, HeadMotion
+    from teleop.sim_hw.lockstep import cycles_for
+    from teleop.sim_hw.sim_config import SimConfig
+
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ConfigError(f"--duration = {args.duration!r}: allowed a finite number of seconds > 0")
+    if args.seed is not None and args.seed < 0:
+        raise ConfigError(f"--seed = {args.seed}: allowed an integer >= 0")
+    sets = list(args.sets) + ([f"seed={args.seed}"] if args.seed is not None else [])
+    table = apply_overrides({"sim": read_toml(args.sim) if args.sim.exists() else {}}, sets)["sim"]
+    sim = build(SimConfig, table, str(args.sim))
+    head = _device(args.slave_hardware, "camera_head")
+    hmd = _device(args.master_hardware, "hmd")
+    motion = HeadMotion(args.head_motion) if args.head_motion in SCRIPTS else HeadMotion.from_csv(args.head_motion)
+    duration = motion.duration_s if args.duration is None else args.duration
+    period_ns = 1_000_000
+    n = cycles_for(duration, period_ns * 1e-9)
+    out = args.out or Path("runs") / f"{SCENARIO}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
+    out.mkdir(parents=True, exist_ok=True)
+    bar = None
+    if not args.json and duration > 3.0:
+        from teleop.rt.progress import ProgressBar
+
+        bar = ProgressBar(SCENARIO, period_s=period_ns * 1e-9)
+    failed = None
+    t0 = time.perf_counter()
+    with LookAround(motion, head, hmd, period_ns=period_ns, delay_cycles=sim.link.delay_cycles,
+                    loss_probability=sim.link.loss_probability, policy=sim.link.policy(), seed=sim.seed,
+                    substeps=sim.substeps) as look:
+        try:
+            record = look.run(n, bar.update if bar is not None else None)
+        except SimulationError as exc:
+            failed, record = str(exc), None
+        counters = {"hmd": dict(look.hmd.counters), "camera_head": dict(look.drives.counters),
+                    "link_lost": look.link.lost}
+    wall = time.perf_counter() - t0
+    if bar is not None:
+        bar.close()
+    report = {"scenario": SCENARIO, "head_motion": motion.name, "seed": sim.seed, "sim_time_s": round(n * 1e-3, 6),
+              "wall_time_s": round(wall, 3), "realtime_factor": round(n * 1e-3 / wall, 3) if wall > 0 else None,
+              "link_delay_cycles": sim.link.delay_cycles, "hmd_rate_hz": hmd.rate_hz,
+              "camera_head_cycle_divider": head.cycle_divider}
+    files = []
+    if record is not None:
+        report.update(record.summary())
+        files.append(str(_plot(record, out / "camera_head.png")))
+    report["faults"] = [] if failed is None else [{"side": "slave", "message": failed}]
+    report["counters"] = counters
+    report["out"] = str(out)
+    report["files"] = files
+    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(report))
+    else:
+        _print_summary(report)
+    if failed is not None:
+        print(f"teleop sim: error: {failed}; the report is in {out}/", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _fmt(v, unit: str) -> str:
+    return "n/a" if v is None else f"{v:g} {unit}"
+
+
+def _print_summary(r: dict) -> None:
+    print(f"{r['scenario']} ({r['head_motion']}): {r['sim_time_s']:.1f} s simulated in {r['wall_time_s']:.1f} s "
+          f"({r['realtime_factor']}x real time), seed {r['seed']}")
+    if "camera_head_error_deg_rms" in r:
+        print(f"  pointing error (operator's head vs. cameras) rms {_fmt(r['camera_head_error_deg_rms'], 'deg')}, "
+              f"max {_fmt(r['camera_head_error_deg_max'], 'deg')}")
+        print(f"  head-motion-to-camera latency p50 {_fmt(r['camera_head_latency_ms_p50'], 'ms')}, "
+              f"p99 {_fmt(r['camera_head_latency_ms_p99'], 'ms')} ({r['camera_head_latency_samples']} samples)")
+        print(f"  trajectory peaks: velocity {r['camera_head_target_velocity_max_deg_s']} deg/s, acceleration "
+              f"{r['camera_head_target_acceleration_max_deg_s2']} deg/s^2 (pan, tilt, roll)")
+    for f in r["faults"]:
+        print(f"  FAULT ({f['side']}): {f['message']}")
+    print(f"  wrote {r['out']}/ (report.json, {len(r['files'])} files)")
+
+
+def _plot(record, path: Path) -> Path:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 7))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(4, 1, sharex=True)
+    for i, name in enumerate(("pan", "tilt", "roll")):
+        ax = axes[i]
+        ax.plot(record.t_s, np.degrees(record.head_rad[:, i]), label="operator's head", lw=1.0)
+        ax.plot(record.t_s, np.degrees(record.camera_rad[:, i]), label="camera head (measured)", lw=1.0)
+        ax.set_ylabel(f"{name} [deg]")
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[3].plot(record.t_s, record.error_deg, lw=1.0, color="k")
+    axes[3].set_ylabel("pointing error [deg]")
+    axes[3].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    return path
