@@ -77,31 +77,40 @@ def camera_quaternion(angles_rad: np.ndarray) -> np.ndarray:
                      cp * st * cr + sp * ct * sr, sp * ct * cr - cp * st * sr])
 
 
-def pointing_error_rad(quat_head: np.ndarray, angles_rad: np.ndarray) -> float:
+def pointing_error_rad(quat_head, angles_rad) -> float:
     """Geodesic angle [rad] in [0, pi] between the operator's head and the cameras at angles_rad."""
-    q = camera_quaternion(angles_rad)
-    dot = abs(float(np.dot(q, quat_head)) / float(np.linalg.norm(quat_head)))
+    hp, ht, hr = 0.5 * float(angles_rad[0]), 0.5 * float(angles_rad[1]), 0.5 * float(angles_rad[2])
+    cp, sp, ct, st, cr, sr = math.cos(hp), math.sin(hp), math.cos(ht), math.sin(ht), math.cos(hr), math.sin(hr)
+    w, x, y, z = (float(v) for v in quat_head)
+    dot = (w * (cp * ct * cr + sp * st * sr) + x * (cp * ct * sr - sp * st * cr)
+           + y * (cp * st * cr + sp * ct * sr) + z * (sp * ct * cr - cp * st * sr))
+    dot = abs(dot) / math.sqrt(w * w + x * x + y * y + z * z)
     return 2.0 * math.acos(1.0 if dot > 1.0 else dot)
 
 
 class AxisTrajectory:
     """Rate-limited trajectories of the three axes toward their targets, inside [lower, upper] [rad].
 
-    `step(target, dt_s)` advances one cycle: the velocity moves toward the braking-limited velocity
-    sign(e) min(v_max, sqrt(2 a_max |e|)) by at most a_max dt, so the trajectory stops on the target without
-    overshooting it (up to one cycle's a_max dt^2), and every target is clipped to the limits first, so it
-    never passes a limit. target None decelerates to rest at a_max. `reset(angles)` starts at rest at the
-    measured angles (engage)."""
+    `step(target, dt_s, target_velocity)` advances one cycle: the velocity moves by at most a_max dt toward
+    v_ff + sign(e) s(|e|), s the speed relative to the target from which a_max still stops on it (see
+    _stopping_speed), capped by v_max, so the trajectory stops on a still target without overshooting it and
+    follows a moving one without lag; every target is clipped to the limits first, and the speed toward a limit
+    is never more than stops at it, so the trajectory never passes a limit. target None decelerates to rest at
+    a_max. `reset(angles)` starts at rest at the measured angles (engage).
+
+    On floats, axis by axis: a dozen numpy calls on (3,) arrays cost ten times as much as the arithmetic."""
 
     def __init__(self, limits: CameraHeadLimits):
-        self.lower, self.upper, self.v_max, self.a_max = limits.arrays_rad()
+        lower, upper, v_max, a_max = limits.arrays_rad()
+        self._axes = tuple(zip(lower.tolist(), upper.tolist(), v_max.tolist(), a_max.tolist()))
+        self.lower, self.upper, self.v_max, self.a_max = lower, upper, v_max, a_max
         self.position_rad = np.zeros(3)
         self.velocity_rad_s = np.zeros(3)
 
     def reset(self, angles_rad: np.ndarray) -> None:
         """At rest at angles_rad, as measured (a head beyond a limit comes back inside at the rate limits)."""
-        self.position_rad = np.array(angles_rad, dtype=float)
-        self.velocity_rad_s = np.zeros(3)
+        self.position_rad[:] = angles_rad
+        self.velocity_rad_s[:] = 0.0
 
     def step(self, target_rad: np.ndarray | None, dt_s: float, target_velocity_rad_s: np.ndarray | None = None
              ) -> np.ndarray:
@@ -110,38 +119,59 @@ class AxisTrajectory:
         target_velocity_rad_s: how fast the target moves (feed-forward; None: at rest). The braking law then
         acts on the speed relative to the target, so a moving target is followed without the lag
         v^2 / (2 a_max) a pure braking law has."""
-        v, a_max, v_max = self.velocity_rad_s, self.a_max, self.v_max
-        p = self.position_rad
-        if target_rad is None:
-            v_want = np.zeros(3)
-        else:
-            target = np.clip(target_rad, self.lower, self.upper)
-            v_ff = np.zeros(3) if target_velocity_rad_s is None else np.clip(target_velocity_rad_s, -v_max, v_max)
-            v_ff = np.where(target == target_rad, v_ff, 0.0)  # a target held at a limit does not move
-            e = target - p
-            s = np.sign(e)
-            v_want = np.clip(v_ff + s * _stopping_speed(np.abs(e), s * (v - v_ff), a_max, dt_s), -v_max, v_max)
-        # never faster toward a limit than it can still stop at it: the limits are never passed, whatever the
-        # target does
-        v_want = np.minimum(v_want, _stopping_speed(np.maximum(self.upper - p, 0.0), v, a_max, dt_s))
-        v_want = np.maximum(v_want, -_stopping_speed(np.maximum(p - self.lower, 0.0), -v, a_max, dt_s))
-        dv = np.clip(v_want - v, -a_max * dt_s, a_max * dt_s)
-        v_new = v + dv
-        p_new = p + 0.5 * (v + v_new) * dt_s
-        # the limits are a last guard that never moves the trajectory: it may not go further out than the limit
-        # or than where it is (a head measured beyond a limit at engage comes back at the rate limit)
-        lower = np.minimum(self.lower, p)
-        upper = np.maximum(self.upper, p)
-        clipped = np.clip(p_new, lower, upper)
-        v_new = np.where(clipped != p_new, 0.0, v_new)
-        self.position_rad, self.velocity_rad_s = clipped, v_new
-        return self.position_rad
+        pos, vel = self.position_rad, self.velocity_rad_s
+        for i, (lo, hi, v_max, a_max) in enumerate(self._axes):
+            p, v = float(pos[i]), float(vel[i])
+            a_dt = a_max * dt_s
+            if target_rad is None:
+                v_want = 0.0
+                target = v_ff = 0.0
+            else:
+                raw = float(target_rad[i])
+                target = lo if raw < lo else hi if raw > hi else raw
+                v_ff = 0.0 if target_velocity_rad_s is None or target != raw else float(target_velocity_rad_s[i])
+                v_ff = v_max if v_ff > v_max else -v_max if v_ff < -v_max else v_ff
+                e = target - p
+                sgn = 1.0 if e > 0.0 else -1.0 if e < 0.0 else 0.0
+                v_want = v_ff + sgn * _stopping_speed(abs(e), sgn * (v - v_ff), a_max, dt_s)
+                v_want = v_max if v_want > v_max else -v_max if v_want < -v_max else v_want
+                # and no faster toward the target than stops where the target would stop braking at a_max
+                # from now: a target that brakes harder (a head ending a quick turn) is not overshot far
+                if sgn * v_want > 0.0:
+                    ahead = v_ff * v_ff / (2.0 * a_max) if sgn * v_ff > 0.0 else 0.0
+                    cap = _stopping_speed(abs(e) + ahead, sgn * v, a_max, dt_s)
+                    if sgn * v_want > cap:
+                        v_want = sgn * cap
+            # never faster toward a limit than it can still stop at it: the limits are never passed
+            up = _stopping_speed(hi - p if hi > p else 0.0, v, a_max, dt_s)
+            down = _stopping_speed(p - lo if p > lo else 0.0, -v, a_max, dt_s)
+            v_want = up if v_want > up else -down if v_want < -down else v_want
+            dv = v_want - v
+            v_new = v + (a_dt if dv > a_dt else -a_dt if dv < -a_dt else dv)
+            p_new = p + 0.5 * (v + v_new) * dt_s
+            # the last step lands on the target at its velocity when that is within this step's acceleration:
+            # the discrete braking law alone would circle the target by ever smaller steps
+            if (target_rad is not None and abs(target - p - 0.5 * (v + v_ff) * dt_s) <= 0.5 * a_dt * dt_s
+                    and abs(v - v_ff) <= a_dt):
+                p_new, v_new = target, v_ff
+            # the limits are a last guard that never moves the trajectory: not further out than the limit or
+            # than where it is (a head measured beyond a limit at engage comes back at the rate limits)
+            lo_g = lo if lo < p else p
+            hi_g = hi if hi > p else p
+            if p_new > hi_g:
+                p_new, v_new = hi_g, 0.0
+            elif p_new < lo_g:
+                p_new, v_new = lo_g, 0.0
+            pos[i], vel[i] = p_new, v_new
+        return pos
 
 
-def _stopping_speed(distance: np.ndarray, v_toward: np.ndarray, a_max: np.ndarray, dt_s: float) -> np.ndarray:
+def _stopping_speed(distance: float, v_toward: float, a_max: float, dt_s: float) -> float:
     """The largest speed toward a point `distance` away that this step may end at and still stop on the point
     at a_max (trapezoidal integration: the step moves (v + v_new) dt / 2, stopping from v_new takes
     v_new^2 / (2 a_max)); v_toward: the speed toward it now."""
-    room = np.maximum(distance - 0.5 * v_toward * dt_s, 0.0)
+    room = distance - 0.5 * v_toward * dt_s
+    if room < 0.0:
+        room = 0.0
     a_dt = a_max * dt_s
-    return 0.5 * (np.sqrt(a_dt * a_dt + 8.0 * a_max * room) - a_dt)
+    return 0.5 * (math.sqrt(a_dt * a_dt + 8.0 * a_max * room) - a_dt)

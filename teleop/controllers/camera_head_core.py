@@ -10,7 +10,7 @@ gets (CommandMessage.quat_head, engage) and the camera head's measured angles, a
   is where it stands (CSP takes the target at once: any other value would be a jump);
 - enabled, the command engaged and carrying a head orientation: the rate-limited trajectory
   (camera_head.AxisTrajectory) toward the head's angles within the limits, the head's velocity (from the last
-  two distinct orientations) fed forward and the angles extrapolated at it for up to PREDICT_MAX_S;
+  two distinct orientations) fed forward and the angles extrapolated at it for up to one sample interval;
 - enabled otherwise (not engaged, no head tracked, link lost): the trajectory comes to rest where it is.
 Engaging, losing and regaining the head or the link therefore never make a jump in position or velocity.
 The pointing error (operator's head vs. the cameras as measured) is reported whenever a head orientation is
@@ -30,8 +30,8 @@ from teleop.controllers.camera_head import AxisTrajectory, CameraHeadLimits, hea
 
 PREDICT_MAX_S = 0.03
 """The head's angles come at the tracker's rate (60-120 Hz) and are held in between: the core extrapolates the
-last two at their velocity for at most this long after the newer one (a stalled tracker is not followed
-further), which takes the sample-and-hold delay out of the following."""
+last two at their velocity for up to one sample interval, which takes the sample-and-hold delay out of the
+following; samples further apart than this are not taken as a velocity (a stalled tracker, a lost link)."""
 MAX_DT_S = 0.05
 """A gap between two steps longer than this (a stalled wrapper) is taken as this long: the trajectory never
 jumps by a long dt times its velocity."""
@@ -58,7 +58,8 @@ class CameraHeadCore:
         self._target = np.zeros(3)
         self._head = None  # the last distinct head angles (3,) and when they came
         self._head_t_ns = 0
-        self._head_velocity = np.zeros(3)
+        self._head_velocity = _STILL
+        self._interval_ns = 0  # between the last two distinct head samples (0: none known)
 
     def step(self, t_ns: int, measured_rad: np.ndarray, enabled: bool, quat_head: np.ndarray | None,
              engaged: bool) -> CameraHeadOutput:
@@ -70,30 +71,45 @@ class CameraHeadCore:
         dt_s = min(max(dt_ns, 1) * 1e-9, MAX_DT_S)
         traj = self.trajectory
         following = False
+        if quat_head is not None and not math.isfinite(sum(float(v) * float(v) for v in quat_head)):
+            quat_head = None  # never a motion from a bad value (the link's decoder refuses these already)
         if not enabled:
             traj.reset(measured_rad)
         else:
             following = engaged and quat_head is not None
             if following:
-                goal, velocity = self._predict(t_ns, np.array(head_angles(quat_head, float(traj.position_rad[0]))))
+                goal, velocity = self._predict(t_ns, head_angles(quat_head, float(traj.position_rad[0])))
                 traj.step(goal, dt_s, velocity)
             else:
                 self._head = None
                 traj.step(None, dt_s)
-        self._target[:] = traj.position_rad
+        self._target[:] = traj.position_rad  # the output is the core's own array, the trajectory's stays private
         error = math.degrees(pointing_error_rad(quat_head, measured_rad)) if quat_head is not None else math.nan
         return CameraHeadOutput(self._target, traj.velocity_rad_s, following, error)
 
-    def _predict(self, t_ns: int, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The head's angles extrapolated to t_ns and their velocity, from the last two distinct samples."""
+    def _predict(self, t_ns: int, angles: tuple[float, float, float]) -> tuple[tuple, tuple]:
+        """The head's angles extrapolated to t_ns and their velocity, from the last two distinct samples.
+
+        A sample equal to the last one is no news (the command repeats the newest orientation every cycle):
+        the head counts as still once no new angles came for 1.5 sample intervals, so a head that stops is
+        not extrapolated past where it stopped by more than one interval's motion."""
         if self._head is None:
-            self._head, self._head_t_ns = angles, t_ns
-            self._head_velocity[:] = 0.0
-        elif not np.array_equal(angles, self._head):
-            gap_s = (t_ns - self._head_t_ns) * 1e-9
-            self._head_velocity = (angles - self._head) / gap_s if 0.0 < gap_s <= PREDICT_MAX_S else np.zeros(3)
-            self._head, self._head_t_ns = angles, t_ns
-        age_s = (t_ns - self._head_t_ns) * 1e-9
-        if age_s > PREDICT_MAX_S:
-            return self._head, np.zeros(3)
-        return self._head + self._head_velocity * age_s, self._head_velocity
+            self._head, self._head_t_ns, self._interval_ns = angles, t_ns, 0
+            self._head_velocity = _STILL
+        elif angles != self._head:
+            gap_ns = t_ns - self._head_t_ns
+            moving = 0 < gap_ns <= PREDICT_MAX_S * 1e9
+            if moving:
+                g = 1e9 / gap_ns
+                self._head_velocity = tuple((a - b) * g for a, b in zip(angles, self._head))
+            else:
+                self._head_velocity = _STILL
+            self._head, self._head_t_ns, self._interval_ns = angles, t_ns, gap_ns if moving else 0
+        age_ns = t_ns - self._head_t_ns
+        if not self._interval_ns or 2 * age_ns > 3 * self._interval_ns:
+            return self._head, _STILL
+        ahead_s = min(age_ns, self._interval_ns) * 1e-9
+        return tuple(a + v * ahead_s for a, v in zip(self._head, self._head_velocity)), self._head_velocity
+
+
+_STILL = (0.0, 0.0, 0.0)
