@@ -8,7 +8,8 @@ Hot path (real-time safe, never raises on bad wire data, no waiting):
 - read(t_ns) drains the bus: TPDO1 -> each axis's position [rad] (counts through counts_per_rad), EMCY and
   heartbeats supervised, frames of the wrong length or of no drive of ours counted; a drive without a new
   position for position_timeout_ms, or faulted, makes `fault` the one-line reason (device, cause), and the
-  head is then written disabled until reset();
+  head is then written disabled until reset(); a non-finite target is never sent (the last one is held,
+  counted in bad_targets);
 - write(t_ns, target_rad) every cycle_divider-th call sends the three RPDOs (one state-machine step toward
   OPERATION ENABLED while active, the target in counts), then the SYNC that makes the drives apply them and
   answer with their TPDOs, and the host's heartbeat when due. A drive that is not enabled is sent its own
@@ -66,7 +67,8 @@ class CameraHeadDrives:
         self._active = False
         self._next_heartbeat_ns: int | None = None
         self.fault = ""
-        self.counters = {"tpdos": 0, "bad_length": 0, "unknown_id": 0, "error_frames": 0, "rx_errors": 0,
+        self._last_target = [0, 0, 0]
+        self.counters = {"tpdos": 0, "bad_targets": 0, "bad_length": 0, "unknown_id": 0, "error_frames": 0, "rx_errors": 0,
                          "tx_errors": 0, "head_cycles": 0}
         self._routes: dict[int, tuple[Callable, int | None]] = {}
 
@@ -181,10 +183,14 @@ class CameraHeadDrives:
         burst = []
         for i, d in enumerate(self.drives):
             x = float(target_rad[i]) * self._counts_per_rad[i]
-            if on and d.state == State.OPERATION_ENABLED and x == x and abs(x) < 2.0e9:
+            if not (on and d.state == State.OPERATION_ENABLED):
+                target = d.position_counts  # CSP takes the target at once: enabling must find it where it is
+            elif x == x and abs(x) < 2.0e9:
                 target = int(round(x))
-            else:  # not enabled, or a non-finite target (refused here, never sent): the drive holds where it is
-                target = d.position_counts
+            else:  # a non-finite or absurd target is never sent: the last one is held (counted)
+                target = self._last_target[i]
+                self.counters["bad_targets"] += 1
+            self._last_target[i] = target
             burst.append((d.rpdo_id, d.rpdo_position(on, target)))
         burst.append(_SYNC)
         if self._next_heartbeat_ns is None or t_ns >= self._next_heartbeat_ns:

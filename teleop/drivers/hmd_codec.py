@@ -1,7 +1,7 @@
 """The HMD tracker's UDP datagram: one head pose per datagram, at the tracker's own rate. Defined once for the
 host driver (hmd_tracker.py), the simulated tracker (sim_hw/hmd_tracker_sim.py) and the tests.
 
-Little-endian, fixed size (HEAD_POSE_SIZE = 56 bytes):
+Little-endian, fixed size (HEAD_POSE_SIZE = 68 bytes):
 
     u16 magic 0x4448 ("HD" on the wire), u8 version, u8 status (STATUS_* bits), u32 seq (+1 per pose, wraps),
     u64 tracker time [ns] (the tracker's own clock, when the pose was sampled),

@@ -59,13 +59,14 @@ class LookAroundRecord:
     head_rad: np.ndarray  # (k, 3) the operator's head, ZYX angles (what the operator did)
     camera_rad: np.ndarray  # (k, 3) the camera head as its drives report it
     target_rad: np.ndarray  # (k, 3) the trajectory sent to the drives
+    target_velocity_rad_s: np.ndarray  # (k, 3) its velocity
     error_deg: np.ndarray  # (k,) pointing error the slave computes (NaN: no head known)
     following: np.ndarray  # (k,) bool
     enabled: np.ndarray  # (k,) bool: every drive in OPERATION ENABLED
 
     def summary(self) -> dict:
-        return summarize_camera_head(self.t_s, self.head_rad, self.camera_rad, self.target_rad, self.error_deg,
-                                     self.following, self.enabled)
+        return summarize_camera_head(self.t_s, self.head_rad, self.camera_rad, self.target_velocity_rad_s,
+                                     self.error_deg, self.following, self.enabled)
 
 
 class LookAround:
@@ -115,7 +116,7 @@ class LookAround:
         t0 = self._t_ns + T
         tracker = HmdTrackerSim(self.motion, self.hmd_cfg.rate_hz, start_ns=t0)
         rec = LookAroundRecord(np.zeros(n_cycles), np.zeros((n_cycles, 3)), np.zeros((n_cycles, 3)),
-                               np.zeros((n_cycles, 3)), np.full(n_cycles, math.nan), np.zeros(n_cycles, dtype=bool),
+                               np.zeros((n_cycles, 3)), np.zeros((n_cycles, 3)), np.full(n_cycles, math.nan), np.zeros(n_cycles, dtype=bool),
                                np.zeros(n_cycles, dtype=bool))
         command = None
         pan_near = 0.0
@@ -149,6 +150,7 @@ class LookAround:
             pan_near = rec.head_rad[k, 0]
             rec.camera_rad[k] = reading.q_rad
             rec.target_rad[k] = out.target_rad
+            rec.target_velocity_rad_s[k] = out.velocity_rad_s
             rec.error_deg[k] = out.error_deg
             rec.following[k] = out.following
             rec.enabled[k] = reading.enabled

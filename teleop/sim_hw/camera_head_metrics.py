@@ -42,19 +42,19 @@ def motion_latencies_s(t_s: np.ndarray, head: np.ndarray, camera: np.ndarray) ->
     return np.array(out)
 
 
-def summarize_camera_head(t_s: np.ndarray, head_rad: np.ndarray, camera_rad: np.ndarray, target_rad: np.ndarray,
-                          error_deg: np.ndarray, following: np.ndarray, enabled: np.ndarray) -> dict:
-    """The report's camera_head_* figures: head_rad, camera_rad, target_rad (k, 3) pan/tilt/roll of the head's
-    angles, the measured camera head and the trajectory sent to the drives, error_deg (k,) (NaN where no head was
+def summarize_camera_head(t_s: np.ndarray, head_rad: np.ndarray, camera_rad: np.ndarray,
+                          target_velocity_rad_s: np.ndarray, error_deg: np.ndarray, following: np.ndarray,
+                          enabled: np.ndarray) -> dict:
+    """The report's camera_head_* figures: head_rad, camera_rad, target_velocity_rad_s (k, 3) pan/tilt/roll of the
+    head's angles, the measured camera head and the velocity of the trajectory sent to the drives, error_deg (k,) (NaN where no head was
     known), following (k,) bool, enabled (k,) bool: the drives were enabled (the target is theirs). The velocity and acceleration maxima are the trajectory's (the measured angles
     are sampled at the head's CAN cycle and quantised: their second difference is noise)."""
     lat = np.concatenate([motion_latencies_s(t_s, head_rad[:, i], camera_rad[:, i]) for i in (0, 1)])
     err = error_deg[following & np.isfinite(error_deg)]
     dt = float(t_s[1] - t_s[0])
     both = enabled[1:] & enabled[:-1]
-    v = np.diff(target_rad, axis=0) / dt
-    a = (np.diff(v, axis=0) / dt)[both[1:] & both[:-1]]
-    v = v[both]
+    v = target_velocity_rad_s[1:][both]
+    a = (np.diff(target_velocity_rad_s, axis=0) / dt)[both]
     v = v if v.size else np.zeros((1, 3))
     a = a if a.size else np.zeros((1, 3))
     pct = (lambda q: round(float(np.percentile(lat, q)) * 1e3, 2)) if lat.size else (lambda q: None)
