@@ -216,3 +216,22 @@ def test_core_ignores_a_non_finite_head_and_reports_no_error_without_a_head():
         out = core.step(k * PERIOD_NS, np.zeros(3), True, np.array([np.nan, 0, 0, 0]), True)
         assert not out.following and np.all(out.target_rad == 0.0)
     assert math.isnan(out.error_deg)
+
+
+def test_core_fills_its_telemetry_channel():
+    from teleop.controllers.camera_head_core import CAMERA_HEAD_CHANNEL
+    from teleop.controllers.node_telemetry import node_channels
+    from teleop.controllers.telemetry_schema import TelemetrySchema
+
+    schema = TelemetrySchema("slave", (*node_channels("slave", 7), CAMERA_HEAD_CHANNEL))
+    record = schema.new_record()
+    core = CameraHeadCore(LIMITS, PERIOD_NS)
+    head = camera_quaternion(np.radians([30.0, 0.0, 0.0]))
+    measured = np.radians([1.0, 2.0, 3.0])
+    for k in range(50):
+        out = core.step(k * PERIOD_NS, measured, True, head, True)
+        core.record_into(record, out)
+    np.testing.assert_allclose(record["/slave/camera_head:target_rad"], out.target_rad, rtol=1e-6)
+    np.testing.assert_allclose(record["/slave/camera_head:measured_rad"], measured, rtol=1e-6)
+    assert record["/slave/camera_head:error_deg"] == pytest.approx(out.error_deg, rel=1e-6)
+    assert record["/slave/camera_head:following"] and record["/slave/camera_head:enabled"]

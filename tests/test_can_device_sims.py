@@ -44,7 +44,7 @@ def test_sdo_reads_what_it_wrote_and_aborts_name_the_reason():
     for request, code in ((co.pack_sdo_download(co.OD_STATUSWORD, 0, 0, 2), co.SDO_ABORT_READ_ONLY),
                           (co.pack_sdo_upload_request(0x2000, 0), co.SDO_ABORT_NO_OBJECT),
                           (co.pack_sdo_upload_request(co.OD_TPDO1_COMM, 9), co.SDO_ABORT_NO_SUBINDEX),
-                          (co.pack_sdo_download(co.OD_MODES_OF_OPERATION, 0, 8, 1), co.SDO_ABORT_VALUE_RANGE),
+                          (co.pack_sdo_download(co.OD_MODES_OF_OPERATION, 0, 9, 1), co.SDO_ABORT_VALUE_RANGE),  # CSV: not implemented
                           (co.pack_sdo_download(co.OD_TPDO1_MAP, 1, co.OD_TARGET_TORQUE << 16 | 16, 4),
                            co.SDO_ABORT_VALUE_RANGE)):
         cs, _, _, data = _sdo(d, request)

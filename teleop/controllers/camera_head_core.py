@@ -27,6 +27,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from teleop.controllers.camera_head import AxisTrajectory, CameraHeadLimits, head_angles, pointing_error_rad
+from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField, key
+
+CAMERA_HEAD_CHANNEL = TelemetryChannel("/slave/camera_head", "teleop.CameraHead", (
+    TelemetryField("target_rad", "float32", (3,), "rad", "pan, tilt, roll targets sent to the CSP drives"),
+    TelemetryField("velocity_rad_s", "float32", (3,), "rad/s", "the trajectory's velocity"),
+    TelemetryField("measured_rad", "float32", (3,), "rad", "pan, tilt, roll as the drives report them"),
+    TelemetryField("error_deg", "float32", (), "deg", "operator's head vs. the cameras (NaN: no head)"),
+    TelemetryField("following", "bool", (), "", "moving toward the operator's head"),
+    TelemetryField("enabled", "bool", (), "", "every drive in OPERATION ENABLED")))
+"""The camera head's channel, for the slave's TelemetrySchema (the node adds it when the head is configured)."""
+_KEYS = {f.name: key(CAMERA_HEAD_CHANNEL, f) for f in CAMERA_HEAD_CHANNEL.fields}
 
 PREDICT_MAX_S = 0.03
 """The head's angles come at the tracker's rate (60-120 Hz) and are held in between: the core extrapolates the
@@ -56,6 +67,8 @@ class CameraHeadCore:
         self._period_ns = period_ns
         self._last_t_ns: int | None = None
         self._target = np.zeros(3)
+        self._measured = np.zeros(3)
+        self._enabled = False
         self._head = None  # the last distinct head angles (3,) and when they came
         self._head_t_ns = 0
         self._head_velocity = _STILL
@@ -85,7 +98,18 @@ class CameraHeadCore:
                 traj.step(None, dt_s)
         self._target[:] = traj.position_rad  # the output is the core's own array, the trajectory's stays private
         error = math.degrees(pointing_error_rad(quat_head, measured_rad)) if quat_head is not None else math.nan
+        self._measured, self._enabled = measured_rad, enabled
         return CameraHeadOutput(self._target, traj.velocity_rad_s, following, error)
+
+    def record_into(self, record: np.ndarray, out: CameraHeadOutput) -> None:
+        """Write this cycle's CAMERA_HEAD_CHANNEL fields into `record` (a record of a schema that has it)."""
+        k = _KEYS
+        record[k["target_rad"]] = out.target_rad
+        record[k["velocity_rad_s"]] = out.velocity_rad_s
+        record[k["measured_rad"]] = self._measured
+        record[k["error_deg"]] = out.error_deg
+        record[k["following"]] = out.following
+        record[k["enabled"]] = self._enabled
 
     def _predict(self, t_ns: int, angles: tuple[float, float, float]) -> tuple[tuple, tuple]:
         """The head's angles extrapolated to t_ns and their velocity, from the last two distinct samples.

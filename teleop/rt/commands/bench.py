@@ -37,7 +37,8 @@ _repeats = _integer_option("--repeat", "1 to 20", lambda n: 1 <= n <= 20)
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop, recorder, hal, canbus")
+    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop, recorder, hal, canbus, "
+                                          "camera-head")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG,
@@ -73,6 +74,9 @@ def register(sub) -> None:
     from teleop.rt.commands import bench_canbus_command
 
     bench_canbus_command.register(which)
+    from teleop.rt.commands import bench_camera_head_command
+
+    bench_camera_head_command.register(which)
     p.set_defaults(func=run)
 
 
@@ -104,6 +108,10 @@ def run(args) -> int:
         from teleop.rt.commands import bench_canbus_command
 
         return bench_canbus_command.run(args)
+    if args.bench == "camera-head":
+        from teleop.rt.commands import bench_camera_head_command
+
+        return bench_camera_head_command.run(args)
     if args.bench == "sim":
         return run_sim(args)
     if args.bench == "link":
