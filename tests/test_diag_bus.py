@@ -50,6 +50,8 @@ def test_emcy_heartbeat_rpdo_sdo_nmt_sync_of_a_drive(can2):
     assert (host.name, host.device) == ("heartbeat", "host")
     assert can2.decode(co.COB_RPDO1 + 1, co.RPDO1.pack(co.CW_ENABLE_OPERATION, -250)).fields == \
         {"controlword": 0x0F, "target_torque_permille": -250}
+    assert can2.decode(co.COB_RPDO1 + 1, co.RPDO1_CSP.pack(co.CW_ENABLE_OPERATION, -70000)).fields == \
+        {"controlword": 0x0F, "target_position_counts": -70000}  # a CSP drive's RPDO (the camera head's)
     sdo = can2.decode(co.COB_SDO_REQUEST + 1, co.pack_sdo_download(co.OD_HEARTBEAT_PRODUCER, 0, 50, 2))
     assert sdo.name == "SDO request" and sdo.fields["index"] == 0x1017 and sdo.fields["value"] == 50
     abort = can2.decode(co.COB_SDO_RESPONSE + 1, co.pack_sdo_abort(0x1234, 0, co.SDO_ABORT_NO_OBJECT))

@@ -90,6 +90,9 @@ class BusDecoder:
             return Decoded(name, device, {"statusword": statusword, "cia402_state": co.state_of(statusword).name,
                                           "position_counts": position})
         if function == co.COB_RPDO1:
+            if len(data) == co.RPDO1_CSP.size:  # a drive in cyclic synchronous position mode (the camera head)
+                controlword, target = co.RPDO1_CSP.unpack(data)
+                return Decoded(name, device, {"controlword": controlword, "target_position_counts": target})
             controlword, torque = co.RPDO1.unpack(data)
             return Decoded(name, device, {"controlword": controlword, "target_torque_permille": torque})
         if function == co.COB_EMCY:
