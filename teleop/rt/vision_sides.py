@@ -1,0 +1,111 @@
+"""The camera head's part of each side on a virtual clock: what a lockstep runner adds to the master and to the
+slave so that the simulated head motion reaches the simulated camera head through the production code.
+
+- `MasterVision.step(t_ns)`: the simulated HMD tracker's datagrams of the cycle go to the HMD driver (in
+  memory, the same path its read() feeds from its socket); the head orientation (or None: stale, untracked)
+  for the command (CoreRequests.quat_head, then the packet's FLAG_HEAD field).
+- `SlaveVision.step(t_ns, command)`: command is the newest valid command decoded this cycle or None; the
+  link's freshness (the configured LossPolicy) keeps the last one until LOST; then the drives' read, the
+  camera-head core beside the slave's core, the drives' write, and the simulated head's step (its drives
+  answer the SYNC within the cycle, as on a bus). A fault of the camera head raises SimulationError naming it.
+The camera head's bus is python-can's in-process `virtual` interface on a channel of its own.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from teleop.controllers.camera_head_core import CameraHeadCore, CameraHeadOutput
+from teleop.drivers.camera_head_config import CameraHeadConfig
+from teleop.drivers.camera_head_drives import CameraHeadDrives, CameraHeadReading
+from teleop.drivers.hmd_config import HmdConfig
+from teleop.drivers.hmd_tracker import HmdTracker
+from teleop.errors import SimulationError
+from teleop.link.freshness import LOST, LossPolicy
+from teleop.sim_hw.camera_head_sim import CameraHeadSim
+from teleop.sim_hw.head_motion import HeadMotion
+from teleop.sim_hw.hmd_tracker_sim import HmdTrackerSim
+
+TRACKER_HOST = "127.0.0.1"
+_channels = itertools.count()
+
+
+class MasterVision:
+    """The operator's head: `motion` sampled by a simulated tracker of `hmd`, read by the HMD driver."""
+
+    def __init__(self, motion: HeadMotion, hmd: HmdConfig, start_ns: int):
+        self.motion = motion
+        self.cfg = replace(hmd, tracker_host=TRACKER_HOST)
+        self.hmd = HmdTracker(self.cfg)
+        self.tracker = HmdTrackerSim(motion, self.cfg.rate_hz, start_ns=start_ns)
+        self.start_ns = start_ns
+
+    def step(self, t_ns: int) -> np.ndarray | None:
+        for datagram in self.tracker.step(t_ns):
+            self.hmd.receive(datagram, TRACKER_HOST, t_ns)
+        return self.hmd.reading(t_ns).quat_head
+
+    def true_orientation(self, t_ns: int) -> np.ndarray:
+        """Where the head really is at t_ns (what the operator did)."""
+        return self.motion.orientation((t_ns - self.start_ns) * 1e-9)
+
+
+@dataclass(slots=True)
+class SlaveVisionCycle:
+    reading: CameraHeadReading
+    out: CameraHeadOutput
+
+
+class SlaveVision:
+    """The camera head of `camera_head`, parked at q0_rad, on a virtual clock that set-up advances (set-up runs
+    the drives' SDO exchanges against the simulator, a cycle of simulated time per wait)."""
+
+    def __init__(self, camera_head: CameraHeadConfig, period_ns: int, policy: LossPolicy, q0_rad=(0.0, 0.0, 0.0),
+                 substeps: int = 10):
+        head = replace(camera_head, interface="virtual", channel=f"teleop-camera-head-{next(_channels)}")
+        self.cfg = head
+        self.period_ns = period_ns
+        self.sim = CameraHeadSim(head, period_ns, q0_rad, substeps=substeps)
+        try:
+            self.drives = CameraHeadDrives(head, period_ns)
+        except Exception:
+            self.sim.close()
+            raise
+        self.core = CameraHeadCore(head.limits, period_ns)
+        self.freshness = policy.freshness(period_ns)
+        self.t_ns = 0
+        self._command = None
+
+    def configure(self) -> int:
+        """Set the drives up and ask for power; the virtual time set-up took [ns]."""
+        def idle():
+            self.t_ns += self.period_ns
+            self.sim.step(self.t_ns)
+
+        self.drives.configure(idle)
+        self.drives.activate()
+        return self.t_ns
+
+    def step(self, t_ns: int, command) -> SlaveVisionCycle:
+        """One slave cycle of the camera head; command: a decoded CommandMessage received this cycle, or None."""
+        if command is not None:
+            self._command = command
+        if self.freshness.update(command is not None) == LOST:
+            self._command = None
+        c = self._command
+        reading = self.drives.read(t_ns)
+        if reading.fault:
+            raise SimulationError(f"camera head at t = {t_ns * 1e-9:.3f} s: {reading.fault}")
+        out = self.core.step(t_ns, reading.q_rad, reading.enabled, c.quat_head if c is not None else None,
+                             c is not None and bool(c.engage))
+        self.drives.write(t_ns, out.target_rad)
+        self.sim.step(t_ns)
+        self.t_ns = t_ns
+        return SlaveVisionCycle(reading, out)
+
+    def close(self) -> None:
+        self.drives.close()
+        self.sim.close()
