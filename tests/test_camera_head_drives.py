@@ -186,3 +186,16 @@ def test_cst_drives_are_unchanged_by_the_csp_mode():
     with pytest.raises(ValueError, match="mode 9"):
         Cia402Drive("x", 1, 1.0, 0.1, 50, mode=9)
     assert Cia402Drive("x", 1, 1.0, 0.1, 50).mode == co.MODE_CYCLIC_SYNC_TORQUE
+
+
+def test_a_drive_that_never_answers_is_a_fault():
+    r = Rig()
+    try:
+        r.host.configure(r.idle)
+        r.host.activate()
+        r.sim.drives[2].sync = lambda t_ns, counts: None  # the roll drive never sends a TPDO
+        for _ in range(r.cfg.position_timeout_ms + 5):
+            reading = r.cycle()
+        assert reading.fault.startswith("camera_roll: no position") and not reading.enabled
+    finally:
+        r.close()

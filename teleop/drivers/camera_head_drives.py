@@ -62,7 +62,8 @@ class CameraHeadDrives:
         self._period_ns = period_ns
         self.bus: can.BusABC | None = None
         self._q = np.zeros(3)
-        self._last_fresh_ns = np.zeros(3, dtype=np.int64)
+        self._last_fresh_ns = [0, 0, 0]
+        self._supervised = [False, False, False]
         self._cycle = 0
         self._active = False
         self._next_heartbeat_ns: int | None = None
@@ -104,7 +105,7 @@ class CameraHeadDrives:
             d.fault_reset = True
             d.faults.clear()
             d.last_heartbeat_ns = None
-        self._last_fresh_ns[:] = 0
+        self._supervised = [False, False, False]
 
     def close(self) -> None:
         """Release the bus (safe twice)."""
@@ -161,12 +162,15 @@ class CameraHeadDrives:
         fresh_all = True
         for i, d in enumerate(self.drives):
             d.supervise(t_ns)
+            if not self._supervised[i]:  # supervision starts with the first read (or the first after reset())
+                self._supervised[i] = True
+                self._last_fresh_ns[i] = t_ns
             if d.fresh:
                 self._q[i] = d.position_counts / self._counts_per_rad[i]
                 self._last_fresh_ns[i] = t_ns
             else:
                 fresh_all = False
-                if self._last_fresh_ns[i] and t_ns - self._last_fresh_ns[i] > self._timeout_ns and not self.fault:
+                if t_ns - self._last_fresh_ns[i] > self._timeout_ns and not self.fault:
                     self.fault = (f"{d.name}: no position for more than {self.cfg.position_timeout_ms} ms")
             if d.faults and not self.fault:
                 self.fault = f"{d.name}: {d.faults[0]}"
