@@ -3,8 +3,10 @@ targets, one step per cycle.
 
 It runs beside the SlaveCore, not inside it, because the camera head is a device of its own: its drives
 faulting or its head orientation missing must not fault or stop the arm, and the arm's FAULT must not blind
-the operator (the cameras keep their last pose at rest). It reads the same decoded command the SlaveCore
-gets (CommandMessage.quat_head, engage) and the camera head's measured angles, and gives the drives' targets:
+the operator (the cameras keep their last pose at rest). `follow()` takes what the SlaveCore takes, the newest
+valid CommandMessage decoded this cycle or None, keeps the last one while the link's LossPolicy says it may be
+used (until LOST), and its quat_head and engage; with the camera head's measured angles it gives the drives'
+targets (`step()` is the same with the head orientation and engage given directly):
 
 - drives not enabled: the trajectory sits at the measured angles, so the target a drive sees when it enables
   is where it stands (CSP takes the target at once: any other value would be a jump);
@@ -27,6 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from teleop.controllers.camera_head import AxisTrajectory, CameraHeadLimits, head_angles, pointing_error_rad
+from teleop.controllers.link_loss import LOST, LossPolicy
+from teleop.controllers.messages import CommandMessage
 from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField, key
 
 CAMERA_HEAD_CHANNEL = TelemetryChannel("/slave/camera_head", "teleop.CameraHead", (
@@ -57,12 +61,16 @@ class CameraHeadOutput:
 
 
 class CameraHeadCore:
-    """One camera head with `limits`; period_ns: the nominal cycle (the first step's dt)."""
+    """One camera head with `limits`; period_ns: the nominal cycle (the first step's dt); loss: the slave's
+    reaction to link loss (its [link_loss]), of which the camera head uses the stop: a command older than
+    stop_after_ms is not followed."""
 
-    def __init__(self, limits: CameraHeadLimits, period_ns: int):
+    def __init__(self, limits: CameraHeadLimits, period_ns: int, loss: LossPolicy = LossPolicy()):
         if period_ns <= 0:
             raise ValueError(f"period_ns {period_ns!r}: allowed > 0")
         self.limits = limits
+        self.freshness = loss.freshness(period_ns)
+        self._command: CommandMessage | None = None
         self.trajectory = AxisTrajectory(limits)
         self._period_ns = period_ns
         self._last_t_ns: int | None = None
@@ -73,6 +81,18 @@ class CameraHeadCore:
         self._head_t_ns = 0
         self._head_velocity = _STILL
         self._interval_ns = 0  # between the last two distinct head samples (0: none known)
+
+    def follow(self, t_ns: int, measured_rad: np.ndarray, enabled: bool,
+               peer: CommandMessage | None) -> CameraHeadOutput:
+        """One cycle with peer the newest valid command decoded this cycle (None: none came)."""
+        if peer is not None:
+            self._command = peer
+        if self.freshness.update(peer is not None) == LOST:
+            self._command = None
+        c = self._command
+        if c is None:
+            return self.step(t_ns, measured_rad, enabled, None, False)
+        return self.step(t_ns, measured_rad, enabled, c.quat_head, bool(c.engage))
 
     def step(self, t_ns: int, measured_rad: np.ndarray, enabled: bool, quat_head: np.ndarray | None,
              engaged: bool) -> CameraHeadOutput:

@@ -26,9 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from teleop.controllers.camera_head import head_angles
+from teleop.controllers.link_loss import LossPolicy
 from teleop.drivers.camera_head_config import CameraHeadConfig
 from teleop.drivers.hmd_config import HmdConfig
-from teleop.link.freshness import LossPolicy
 from teleop.link.packets import TYPE_COMMAND, TYPE_FEEDBACK
 from teleop.link.session import LinkSession
 from teleop.rt.vision_sides import MasterVision, SlaveVision

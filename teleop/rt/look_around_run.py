@@ -50,12 +50,12 @@ def _device(path: Path, key: str):
 
 
 def run(args) -> int:
-    from teleop.rt.config import read_toml
+    from teleop.rt.config import load_slave_config, read_toml
     from teleop.rt.look_around import LookAround
     from teleop.rt.overrides import apply_overrides
     from teleop.schema import build
     from teleop.sim_hw.head_motion import SCRIPTS, HeadMotion
-    from teleop.sim_hw.lockstep import cycles_for
+    from teleop.rt.lockstep import cycles_for
     from teleop.sim_hw.sim_config import SimConfig
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -65,6 +65,7 @@ def run(args) -> int:
     sets = list(args.sets) + ([f"seed={args.seed}"] if args.seed is not None else [])
     table = apply_overrides({"sim": read_toml(args.sim) if args.sim.exists() else {}}, sets)["sim"]
     sim = build(SimConfig, table, str(args.sim))
+    slave = load_slave_config(args.slave)  # its [link_loss]: the camera head follows the slave's loss policy
     head = _device(args.slave_hardware, "camera_head")
     hmd = _device(args.master_hardware, "hmd")
     motion = HeadMotion(args.head_motion) if args.head_motion in SCRIPTS else HeadMotion.from_csv(args.head_motion)
@@ -81,7 +82,7 @@ def run(args) -> int:
     failed = None
     t0 = time.perf_counter()
     with LookAround(motion, head, hmd, period_ns=period_ns, delay_cycles=sim.link.delay_cycles,
-                    loss_probability=sim.link.loss_probability, policy=sim.link.policy(), seed=sim.seed,
+                    loss_probability=sim.link.loss_probability, policy=sim.link.policy(slave.link_loss), seed=sim.seed,
                     substeps=sim.substeps) as look:
         try:
             record = look.run(n, bar.update if bar is not None else None)

@@ -4,10 +4,10 @@ slave so that the simulated head motion reaches the simulated camera head throug
 - `MasterVision.step(t_ns)`: the simulated HMD tracker's datagrams of the cycle go to the HMD driver (in
   memory, the same path its read() feeds from its socket); the head orientation (or None: stale, untracked)
   for the command (CoreRequests.quat_head, then the packet's FLAG_HEAD field).
-- `SlaveVision.step(t_ns, command)`: command is the newest valid command decoded this cycle or None; the
-  link's freshness (the configured LossPolicy) keeps the last one until LOST; then the drives' read, the
-  camera-head core beside the slave's core, the drives' write, and the simulated head's step (its drives
-  answer the SYNC within the cycle, as on a bus). A fault of the camera head raises SimulationError naming it.
+- `SlaveVision.step(t_ns, command)`: command is the newest valid command decoded this cycle or None (what
+  the SlaveCore gets); the drives' read, the camera-head core beside the slave's core (it keeps the last
+  command until the slave's LossPolicy says LOST), the drives' write, and the simulated head's step (its
+  drives answer the SYNC within the cycle, as on a bus). A fault of the camera head raises SimulationError naming it.
 The camera head's bus is python-can's in-process `virtual` interface on a channel of its own.
 """
 
@@ -19,12 +19,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from teleop.controllers.camera_head_core import CameraHeadCore, CameraHeadOutput
+from teleop.controllers.link_loss import LossPolicy
 from teleop.drivers.camera_head_config import CameraHeadConfig
 from teleop.drivers.camera_head_drives import CameraHeadDrives, CameraHeadReading
 from teleop.drivers.hmd_config import HmdConfig
 from teleop.drivers.hmd_tracker import HmdTracker
 from teleop.errors import SimulationError
-from teleop.link.freshness import LOST, LossPolicy
 from teleop.sim_hw.camera_head_sim import CameraHeadSim
 from teleop.sim_hw.head_motion import HeadMotion
 from teleop.sim_hw.hmd_tracker_sim import HmdTrackerSim
@@ -74,10 +74,9 @@ class SlaveVision:
         except Exception:
             self.sim.close()
             raise
-        self.core = CameraHeadCore(head.limits, period_ns)
-        self.freshness = policy.freshness(period_ns)
+        self.core = CameraHeadCore(head.limits, period_ns, policy)
+        self.freshness = self.core.freshness
         self.t_ns = 0
-        self._command = None
 
     def configure(self) -> int:
         """Set the drives up and ask for power; the virtual time set-up took [ns]."""
@@ -91,16 +90,10 @@ class SlaveVision:
 
     def step(self, t_ns: int, command) -> SlaveVisionCycle:
         """One slave cycle of the camera head; command: a decoded CommandMessage received this cycle, or None."""
-        if command is not None:
-            self._command = command
-        if self.freshness.update(command is not None) == LOST:
-            self._command = None
-        c = self._command
         reading = self.drives.read(t_ns)
         if reading.fault:
             raise SimulationError(f"camera head at t = {t_ns * 1e-9:.3f} s: {reading.fault}")
-        out = self.core.step(t_ns, reading.q_rad, reading.enabled, c.quat_head if c is not None else None,
-                             c is not None and bool(c.engage))
+        out = self.core.follow(t_ns, reading.q_rad, reading.enabled, command)
         self.drives.write(t_ns, out.target_rad)
         self.sim.step(t_ns)
         self.t_ns = t_ns
