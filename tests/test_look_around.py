@@ -1,6 +1,7 @@
-"""The camera head following a scripted head motion in the lockstep simulation (HMD tracker datagrams ->
-command packets -> the camera-head core -> CSP drives over python-can -> the simulated head), its figures,
-and `teleop sim look-around`."""
+"""The camera head following a scripted head motion: the vision halves on a virtual clock (HMD tracker
+datagrams -> the head orientation -> the camera-head core -> CSP drives over python-can -> the simulated head),
+and the same halves in the lockstep simulation of the whole system (the command packet through MasterCore and
+the link), with its figures, and `teleop sim look-around`."""
 
 from __future__ import annotations
 
@@ -12,9 +13,12 @@ import sys
 import numpy as np
 import pytest
 
+from teleop.controllers.link_loss import LossPolicy
+from teleop.controllers.messages import CommandMessage
 from teleop.drivers.camera_head_config import CameraHeadConfig
 from teleop.drivers.hmd_config import HmdConfig
-from teleop.rt.look_around import CAMERA_START_DEG, ENGAGE_AT_S, LookAround
+from teleop.rt.look_around import CAMERA_START_DEG, ENGAGE_AT_S
+from teleop.rt.vision_sides import VisionSides
 from teleop.sim_hw.camera_head_metrics import motion_latencies_s
 from teleop.sim_hw.head_motion import HeadMotion
 
@@ -22,11 +26,25 @@ from conftest import ROOT
 
 HEAD = CameraHeadConfig(interface="virtual", channel="unused")
 HMD = HmdConfig(tracker_host="127.0.0.1")
+PERIOD_NS = 1_000_000
+_Z3, _Z6, _Q1 = np.zeros(3), np.zeros(6), np.array([1.0, 0.0, 0.0, 0.0])
 
 
-def _run(motion: str, seconds: float, **kw):
-    with LookAround(HeadMotion(motion), HEAD, HMD, **kw) as look:
-        return look.run(int(seconds * 1000)), look
+def _run(motion: str, seconds: float, delay_cycles: int = 1, lost_from_s: float | None = None):
+    """The two vision halves joined by the command message (delayed by delay_cycles, none from lost_from_s)."""
+    n = int(seconds * 1000)
+    vision = VisionSides(HeadMotion(motion), HEAD, HMD, PERIOD_NS, LossPolicy(), n, np.radians(CAMERA_START_DEG))
+    in_flight = []
+    with vision:
+        for k in range(n):
+            t_ns = k * PERIOD_NS
+            quat_head = vision.master.step(t_ns)
+            in_flight.append(CommandMessage(_Z3, _Q1, None, k * 1e-3 >= ENGAGE_AT_S, _Z6, quat_head, _Z6))
+            command = in_flight[k - delay_cycles] if k >= delay_cycles else None
+            if lost_from_s is not None and k * 1e-3 >= lost_from_s:
+                command = None
+            vision.slave_cycle(k, t_ns, command)
+    return vision.record, vision
 
 
 def test_latency_of_a_delayed_copy_is_its_delay():
@@ -40,11 +58,11 @@ def test_latency_of_a_delayed_copy_is_its_delay():
 
 
 def test_the_camera_head_follows_quick_turns():
-    rec, look = _run("quick-turns", 2.3)  # the 60 deg turn and the 120 deg turn back, and their holds
+    rec, vision = _run("quick-turns", 2.3)  # the 60 deg turn and the 120 deg turn back, and their holds
     s = rec.summary()
     limits = HEAD.limits
     # engage: from its parked pose to the head, at the rate limits, no jump
-    assert not rec.following[rec.t_s < ENGAGE_AT_S - 0.002].any() and rec.following[rec.t_s > ENGAGE_AT_S + 0.01].all()
+    assert not rec.following[rec.t_s < ENGAGE_AT_S].any() and rec.following[rec.t_s > ENGAGE_AT_S + 0.01].all()
     np.testing.assert_allclose(np.degrees(rec.camera_rad[5]), CAMERA_START_DEG, atol=1.0)
     assert s["camera_head_target_velocity_max_deg_s"][0] == pytest.approx(limits.velocity_deg_s[0], rel=1e-6)
     for i in range(3):
@@ -58,8 +76,8 @@ def test_the_camera_head_follows_quick_turns():
     assert 10.0 < s["camera_head_error_deg_max"] < 60.0
     assert 0.5 < s["camera_head_latency_ms_p50"] < 40.0
     assert s["camera_head_latency_ms_p50"] <= s["camera_head_latency_ms_p99"] < 300.0
-    assert look.hmd.counters["poses"] == pytest.approx(2.3 * HMD.rate_hz, abs=2)
-    assert look.drives.counters["bad_length"] == 0 and look.link.lost == 0
+    assert vision.master.hmd.counters["poses"] == pytest.approx(2.3 * HMD.rate_hz, abs=2)
+    assert vision.slave.drives.counters["bad_length"] == 0
 
 
 def test_a_slow_scan_is_followed_within_a_degree_and_a_few_milliseconds():
@@ -70,9 +88,9 @@ def test_a_slow_scan_is_followed_within_a_degree_and_a_few_milliseconds():
     assert s["camera_head_latency_ms_p50"] < 15.0 and s["camera_head_latency_ms_p99"] < 40.0
 
 
-def test_the_run_is_repeatable_and_link_delay_adds_latency():
-    a, _ = _run("look-around", 1.2, delay_cycles=1)
-    b, _ = _run("look-around", 1.2, delay_cycles=1)
+def test_the_run_is_repeatable_and_delay_adds_latency():
+    a, _ = _run("look-around", 1.2)
+    b, _ = _run("look-around", 1.2)
     np.testing.assert_array_equal(a.camera_rad, b.camera_rad)
     np.testing.assert_array_equal(a.target_rad, b.target_rad)
     c, _ = _run("look-around", 1.2, delay_cycles=21)
@@ -80,17 +98,35 @@ def test_the_run_is_repeatable_and_link_delay_adds_latency():
 
 
 def test_a_lost_link_brings_the_camera_head_to_rest():
-    with LookAround(HeadMotion("look-around"), HEAD, HMD) as look:
-        first = look.run(1000)
-        assert first.following[-1] and np.any(np.abs(first.target_velocity_rad_s[-1]) > 0.1)
-        look.link.loss_probability = 1.0 - 1e-12  # the link goes dead
-        rec = look.run(800)
-    assert look.link.lost >= 799
-    stop = look.freshness.stop_cycles + 1  # LOST after stop_after_ms: the command is dropped
+    rec, vision = _run("look-around", 1.8, lost_from_s=1.0)
+    k0 = 1000
+    assert rec.following[k0 - 1] and np.any(np.abs(rec.target_velocity_rad_s[k0 - 1]) > 0.1)
+    stop = k0 + vision.slave.freshness.stop_cycles + 1  # LOST after stop_after_ms: the command is dropped
     assert not rec.following[stop:].any()
     v = rec.target_velocity_rad_s
-    assert np.all(np.abs(np.diff(v, axis=0)) <= np.radians(HEAD.limits.acceleration_deg_s2) * 1e-3 * (1 + 1e-9))
+    assert np.all(np.abs(np.diff(v[k0 - 1:], axis=0)) <= np.radians(HEAD.limits.acceleration_deg_s2) * 1e-3 * (1 + 1e-9))
     assert np.all(v[stop + 300:] == 0.0)  # at rest, decelerated at the limit
+
+
+def test_the_whole_lockstep_carries_the_head_through_the_cores_and_the_link():
+    from teleop.rt.config import DEFAULT_MASTER_CONFIG, DEFAULT_SLAVE_CONFIG, load_master_config, load_slave_config
+    from teleop.rt.look_around import build_look_around
+    from teleop.sim_hw.sim_config import SimConfig
+
+    master, slave = load_master_config(DEFAULT_MASTER_CONFIG), load_slave_config(DEFAULT_SLAVE_CONFIG)
+    n = 700
+    simulation, vision = build_look_around(master, slave, SimConfig(), HeadMotion("quick-turns"), HEAD, HMD, 0.7, n)
+    with vision:
+        record = simulation.run(n)
+    assert simulation.faults() == [] and simulation.link_ms.lost == 0
+    rec = vision.record
+    # the same chain as the halves alone, now through MasterCore's command packets: the same cameras, bit for bit
+    alone, _ = _run("quick-turns", 0.7)
+    np.testing.assert_array_equal(rec.camera_rad, alone.camera_rad)
+    assert rec.following[rec.t_s > ENGAGE_AT_S + 0.01].all()
+    assert np.degrees(rec.camera_rad[-1, 0]) > 45.0  # turning with the head (60 deg from 0.5 s to 0.75 s)
+    p = record.slave_p_tool_m
+    assert np.max(np.linalg.norm(p - p[0], axis=1)) < 1e-3  # the arm held still meanwhile
 
 
 def _teleop(*args):
@@ -99,7 +135,7 @@ def _teleop(*args):
 
 
 def test_cli_look_around_prints_one_json_object(tmp_path):
-    r = _teleop("sim", "look-around", "--duration", "0.8", "--json", "--out", str(tmp_path / "run"))
+    r = _teleop("sim", "look-around", "--duration", "0.5", "--json", "--out", str(tmp_path / "run"))
     assert r.returncode == 0, r.stderr
     report = json.loads(r.stdout)
     for key in ("camera_head_error_deg_rms", "camera_head_latency_ms_p50", "camera_head_latency_ms_p99"):

@@ -135,7 +135,9 @@ class LockstepSimulation:
     and its message to the link. A core's state changes (faults above all) are collected in `events` as
     (cycle, side, line); the run goes on in the state the core chose, as a node does."""
 
-    def __init__(self, master_cfg: MasterConfig, slave_cfg: SlaveConfig, sim: SimConfig, scenario: Scenario):
+    def __init__(self, master_cfg: MasterConfig, slave_cfg: SlaveConfig, sim: SimConfig, scenario: Scenario,
+                 vision=None):
+        """vision: a rt/vision_sides.py VisionSides (the operator's head and the camera head), or None."""
         if master_cfg.loop.period_ns != slave_cfg.loop.period_ns:
             raise ConfigError(f"master loop.period_ns = {master_cfg.loop.period_ns} and slave loop.period_ns = "
                               f"{slave_cfg.loop.period_ns} differ; the lockstep simulation runs both on one clock")
@@ -188,6 +190,7 @@ class LockstepSimulation:
         self.session_master = LinkSession(TYPE_COMMAND, TYPE_FEEDBACK)
         self.session_slave = LinkSession(TYPE_FEEDBACK, TYPE_COMMAND)
         self.events: list[tuple[int, str, str]] = []  # (cycle, side, the core's line)
+        self.vision = vision  # its master half gives the head orientation, its slave half runs beside the core
 
         self._sensor_in_handle = self._fixed_offset(self.master.model, "handle", "sensor", q_m0)
         self._sensor_in_tool = self._fixed_offset(self.slave.model, "tool", "sensor", q_s0)
@@ -275,8 +278,9 @@ class LockstepSimulation:
         data = self.link_sm.receive(k)
         feedback = session.receive(data, t_ns) if data is not None else None
         session.end_cycle()
+        quat_head = self.vision.master.step(t_ns) if self.vision is not None else None
         out = self.master_core.step(sensing, None if feedback is None else feedback.payload,
-                                    CoreRequests(engage=engaged))
+                                    CoreRequests(engage=engaged, quat_head=quat_head))
         m = out.message
         twist = m.twist_master
         self.link_ms.send(k, bytes(session.encode_command(t_ns, out.link_code, m.p_master_m, m.quat_master, twist[:3],
@@ -299,6 +303,8 @@ class LockstepSimulation:
         command = session.receive(data, t_ns) if data is not None else None
         session.end_cycle()
         out = self.slave_core.step(sensing, None if command is None else command.payload, _NO_REQUESTS)
+        if self.vision is not None:
+            self.vision.slave_cycle(k, t_ns, None if command is None else command.payload)
         m = out.message
         self.link_sm.send(k, bytes(session.encode_feedback(t_ns, out.link_code, m.wrench_n, m.p_tool_m, m.quat_tool,
                                                            m.p_compliant_m, m.quat_compliant, out.status,

@@ -1,10 +1,10 @@
 """`teleop sim look-around`: the camera head following the operator's head (teleop/rt/look_around.py), its
 report (report.json, and --json: one object) and a plot of the head's and the cameras' angles.
 
-The camera head and the HMD tracker come from the slave's and the master's hardware files
-(`[hardware.camera_head]`, `[hardware.hmd]`); the link's delay and loss and the seed from the simulation's
-config (--sim, --set link.delay_cycles=3). Exit 0 when the run completed, 1 when the camera head faulted
-(the report says why), 2 for a usage or config error.
+The arms are the whole lockstep simulation's (--master, --slave, --sim, --set as for the other scenarios); the
+camera head and the HMD tracker come from the slave's and the master's hardware files (`[hardware.camera_head]`,
+`[hardware.hmd]`). Exit 0 when the run completed, 1 when a side or the camera head faulted (the report says
+why), 2 for a usage or config error.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from teleop.errors import ConfigError, SimulationError
+from teleop.errors import ConfigError, RunAborted, SimulationError
 
 SCENARIO = "look-around"
 _SUMMARY_KEYS = ("camera_head_error_deg_rms", "camera_head_error_deg_max", "camera_head_latency_ms_p50",
@@ -50,70 +50,90 @@ def _device(path: Path, key: str):
 
 
 def run(args) -> int:
-    from teleop.rt.config import load_slave_config, read_toml
-    from teleop.rt.look_around import LookAround
+    from teleop.rt.config import load_master_config, load_slave_config, read_toml
+    from teleop.rt.lockstep import cycles_for
+    from teleop.rt.look_around import build_look_around
     from teleop.rt.overrides import apply_overrides
     from teleop.schema import build
     from teleop.sim_hw.head_motion import SCRIPTS, HeadMotion
-    from teleop.rt.lockstep import cycles_for
     from teleop.sim_hw.sim_config import SimConfig
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ConfigError(f"--duration = {args.duration!r}: allowed a finite number of seconds > 0")
     if args.seed is not None and args.seed < 0:
         raise ConfigError(f"--seed = {args.seed}: allowed an integer >= 0")
+    tables = {"master": read_toml(args.master), "slave": read_toml(args.slave),
+              "sim": read_toml(args.sim) if args.sim.exists() else {}}
     sets = list(args.sets) + ([f"seed={args.seed}"] if args.seed is not None else [])
-    table = apply_overrides({"sim": read_toml(args.sim) if args.sim.exists() else {}}, sets)["sim"]
-    sim = build(SimConfig, table, str(args.sim))
-    slave = load_slave_config(args.slave)  # its [link_loss]: the camera head follows the slave's loss policy
+    tables = apply_overrides(tables, sets)
+    warnings: list[str] = []
+    master = load_master_config(args.master, tables["master"], warnings)
+    slave = load_slave_config(args.slave, tables["slave"], warnings)
+    sim = build(SimConfig, tables["sim"], str(args.sim))
     head = _device(args.slave_hardware, "camera_head")
     hmd = _device(args.master_hardware, "hmd")
     motion = HeadMotion(args.head_motion) if args.head_motion in SCRIPTS else HeadMotion.from_csv(args.head_motion)
     duration = motion.duration_s if args.duration is None else args.duration
-    period_ns = 1_000_000
-    n = cycles_for(duration, period_ns * 1e-9)
+    period_s = slave.loop.period_ns * 1e-9
+    n = cycles_for(duration, period_s)
     out = args.out or Path("runs") / f"{SCENARIO}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
     out.mkdir(parents=True, exist_ok=True)
     bar = None
     if not args.json and duration > 3.0:
         from teleop.rt.progress import ProgressBar
 
-        bar = ProgressBar(SCENARIO, period_s=period_ns * 1e-9)
+        bar = ProgressBar(SCENARIO, period_s=period_s)
     failed = None
     t0 = time.perf_counter()
-    with LookAround(motion, head, hmd, period_ns=period_ns, delay_cycles=sim.link.delay_cycles,
-                    loss_probability=sim.link.loss_probability, policy=sim.link.policy(slave.link_loss), seed=sim.seed,
-                    substeps=sim.substeps) as look:
+    simulation, vision = build_look_around(master, slave, sim, motion, head, hmd, duration, n)
+    with vision:
         try:
-            record = look.run(n, bar.update if bar is not None else None)
-        except SimulationError as exc:
-            failed, record = str(exc), None
-        counters = {"hmd": dict(look.hmd.counters), "camera_head": dict(look.drives.counters),
-                    "link_lost": look.link.lost}
+            record = simulation.run(n, bar.update if bar is not None else None)
+        except (RunAborted, SimulationError) as exc:  # the arms' plants or the camera head could not go on
+            failed, record = str(exc), getattr(exc, "record", None)
+        counters = {"hmd": dict(vision.master.hmd.counters), "camera_head": dict(vision.slave.drives.counters),
+                    "link_lost": simulation.link_ms.lost + simulation.link_sm.lost}
     wall = time.perf_counter() - t0
     if bar is not None:
         bar.close()
-    report = {"scenario": SCENARIO, "head_motion": motion.name, "seed": sim.seed, "sim_time_s": round(n * 1e-3, 6),
-              "wall_time_s": round(wall, 3), "realtime_factor": round(n * 1e-3 / wall, 3) if wall > 0 else None,
+    ran = vision.cycles
+    report = {"scenario": SCENARIO, "head_motion": motion.name, "seed": sim.seed, "processes": 1,
+              "sim_time_s": round(ran * period_s, 6), "wall_time_s": round(wall, 3),
+              "realtime_factor": round(ran * period_s / wall, 3) if wall > 0 else None,
               "link_delay_cycles": sim.link.delay_cycles, "hmd_rate_hz": hmd.rate_hz,
               "camera_head_cycle_divider": head.cycle_divider}
     files = []
-    if record is not None:
-        report.update(record.summary())
-        files.append(str(_plot(record, out / "camera_head.png")))
-    report["faults"] = [] if failed is None else [{"side": "slave", "message": failed}]
+    if ran >= 2:
+        vision_record = vision.record.trim(ran)
+        report.update(vision_record.summary())
+        files.append(str(_plot(vision_record, out / "camera_head.png")))
+    if record is not None and record.n_cycles >= 2:
+        report["tool_motion_max_mm"] = _tool_motion_max_mm(record)
+    faults = simulation.faults()
+    if failed is not None:
+        faults.append({"side": "slave", "t_s": round(ran * period_s, 6), "message": failed})
+    report["faults"] = faults
     report["counters"] = counters
     report["out"] = str(out)
+    report["warnings"] = warnings
     report["files"] = files
+    report = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in report.items()}
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     if args.json:
         print(json.dumps(report))
     else:
         _print_summary(report)
-    if failed is not None:
-        print(f"teleop sim: error: {failed}; the report is in {out}/", file=sys.stderr)
+    if faults:
+        print(f"teleop sim: error: {faults[0]['side']}: {faults[0]['message']}; the report is in {out}/",
+              file=sys.stderr)
         return 1
     return 0
+
+
+def _tool_motion_max_mm(record) -> float:
+    """How far the slave's tool moved from its first pose [mm]: the arms hold still while the head looks around."""
+    p = record.slave_p_tool_m
+    return round(float(np.max(np.linalg.norm(p - p[0], axis=1))) * 1e3, 3)
 
 
 def _fmt(v, unit: str) -> str:
@@ -123,6 +143,8 @@ def _fmt(v, unit: str) -> str:
 def _print_summary(r: dict) -> None:
     print(f"{r['scenario']} ({r['head_motion']}): {r['sim_time_s']:.1f} s simulated in {r['wall_time_s']:.1f} s "
           f"({r['realtime_factor']}x real time), seed {r['seed']}")
+    if r.get("tool_motion_max_mm") is not None:
+        print(f"  the arms, the hand holding still: slave tool moved at most {r['tool_motion_max_mm']:g} mm")
     if "camera_head_error_deg_rms" in r:
         print(f"  pointing error (operator's head vs. cameras) rms {_fmt(r['camera_head_error_deg_rms'], 'deg')}, "
               f"max {_fmt(r['camera_head_error_deg_max'], 'deg')}")

@@ -1,5 +1,6 @@
-"""The camera head's part of each side on a virtual clock: what a lockstep runner adds to the master and to the
-slave so that the simulated head motion reaches the simulated camera head through the production code.
+"""The camera head's part of each side on a virtual clock: what the lockstep runner (rt/lockstep.py, its
+`vision`) adds to the master and to the slave so that the simulated head motion reaches the simulated camera
+head through the production code, and the record of it (`VisionSides`).
 
 - `MasterVision.step(t_ns)`: the simulated HMD tracker's datagrams of the cycle go to the HMD driver (in
   memory, the same path its read() feeds from its socket); the head orientation (or None: stale, untracked)
@@ -14,10 +15,12 @@ The camera head's bus is python-can's in-process `virtual` interface on a channe
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 
+from teleop.controllers.camera_head import head_angles
 from teleop.controllers.camera_head_core import CameraHeadCore, CameraHeadOutput
 from teleop.controllers.link_loss import LossPolicy
 from teleop.drivers.camera_head_config import CameraHeadConfig
@@ -25,6 +28,7 @@ from teleop.drivers.camera_head_drives import CameraHeadDrives, CameraHeadReadin
 from teleop.drivers.hmd_config import HmdConfig
 from teleop.drivers.hmd_tracker import HmdTracker
 from teleop.errors import SimulationError
+from teleop.sim_hw.camera_head_metrics import summarize_camera_head
 from teleop.sim_hw.camera_head_sim import CameraHeadSim
 from teleop.sim_hw.head_motion import HeadMotion
 from teleop.sim_hw.hmd_tracker_sim import HmdTrackerSim
@@ -102,3 +106,72 @@ class SlaveVision:
     def close(self) -> None:
         self.drives.close()
         self.sim.close()
+
+
+@dataclass
+class VisionRecord:
+    """One row per cycle of the camera head beside the arms."""
+
+    t_s: np.ndarray  # (k,)
+    head_rad: np.ndarray  # (k, 3) the operator's head, ZYX angles (what the operator did)
+    camera_rad: np.ndarray  # (k, 3) the camera head as its drives report it
+    target_rad: np.ndarray  # (k, 3) the trajectory sent to the drives
+    target_velocity_rad_s: np.ndarray  # (k, 3) its velocity
+    error_deg: np.ndarray  # (k,) pointing error the slave computes (NaN: no head known)
+    following: np.ndarray  # (k,) bool
+    enabled: np.ndarray  # (k,) bool: every drive in OPERATION ENABLED
+
+    @classmethod
+    def empty(cls, n: int) -> VisionRecord:
+        return cls(np.zeros(n), *(np.zeros((n, 3)) for _ in range(4)), np.full(n, math.nan),
+                   np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
+
+    def trim(self, n: int) -> VisionRecord:
+        return VisionRecord(*(getattr(self, f)[:n] for f in self.__dataclass_fields__))
+
+    def summary(self) -> dict:
+        return summarize_camera_head(self.t_s, self.head_rad, self.camera_rad, self.target_velocity_rad_s,
+                                     self.error_deg, self.following, self.enabled)
+
+
+class VisionSides:
+    """Both halves for a lockstep run of n_cycles from t = 0: the master's (its `master.step(t_ns)` gives
+    CoreRequests.quat_head) and the slave's (`slave_cycle(k, t_ns, command)` beside the SlaveCore). The camera
+    head's set-up runs first on its own clock; its cycles then run at that clock's end plus the run's t_ns."""
+
+    def __init__(self, motion: HeadMotion, camera_head: CameraHeadConfig, hmd: HmdConfig, period_ns: int,
+                 policy: LossPolicy, n_cycles: int, q0_rad=(0.0, 0.0, 0.0), substeps: int = 10):
+        self.master = MasterVision(motion, hmd, start_ns=0)
+        self.slave = SlaveVision(camera_head, period_ns, policy, q0_rad, substeps)
+        try:
+            self._offset_ns = self.slave.configure() + period_ns
+        except Exception:
+            self.slave.close()
+            raise
+        self.record = VisionRecord.empty(n_cycles)
+        self.cycles = 0
+        self._pan_near = 0.0
+
+    def slave_cycle(self, k: int, t_ns: int, command) -> None:
+        cycle = self.slave.step(self._offset_ns + t_ns, command)
+        rec = self.record
+        if k < len(rec.t_s):
+            rec.t_s[k] = t_ns * 1e-9
+            rec.head_rad[k] = head_angles(self.master.true_orientation(t_ns), self._pan_near)
+            self._pan_near = rec.head_rad[k, 0]
+            rec.camera_rad[k] = cycle.reading.q_rad
+            rec.target_rad[k] = cycle.out.target_rad
+            rec.target_velocity_rad_s[k] = cycle.out.velocity_rad_s
+            rec.error_deg[k] = cycle.out.error_deg
+            rec.following[k] = cycle.out.following
+            rec.enabled[k] = cycle.reading.enabled
+            self.cycles = k + 1
+
+    def close(self) -> None:
+        self.slave.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
