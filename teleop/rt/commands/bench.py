@@ -37,7 +37,8 @@ _repeats = _integer_option("--repeat", "1 to 20", lambda n: 1 <= n <= 20)
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop, recorder, hal, canbus")
+    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop, recorder, hal, canbus, "
+                                          "camera-head")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG,
@@ -76,6 +77,9 @@ def register(sub) -> None:
     y = which.add_parser("cycle", help="each node's whole cycle (HAL, link, core, recorder) against the simulators")
     y.add_argument("--seconds", type=float, default=10.0, help="seconds both nodes run (> 0; default: 10)")
     y.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
+    from teleop.rt.commands import bench_camera_head_command
+
+    bench_camera_head_command.register(which)
     p.set_defaults(func=run)
 
 
@@ -123,6 +127,10 @@ def run(args) -> int:
         from teleop.rt.commands import bench_canbus_command
 
         return bench_canbus_command.run(args)
+    if args.bench == "camera-head":
+        from teleop.rt.commands import bench_camera_head_command
+
+        return bench_camera_head_command.run(args)
     if args.bench == "sim":
         return run_sim(args)
     if args.bench == "link":
