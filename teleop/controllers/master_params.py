@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from teleop.controllers.operator_swivel import ElbowParams
 from teleop.controllers.robot_spec import JointSpec, LockedJoint
 from teleop.schema import spec
 
@@ -81,3 +82,4 @@ class MasterConfig:
     inverse_kinematics: MasterIKParams = field(default_factory=MasterIKParams)
     joint_control: JointControlParams = field(default_factory=JointControlParams)
     loop: LoopParams = field(default_factory=LoopParams)
+    elbow: ElbowParams = field(default_factory=ElbowParams)

@@ -131,3 +131,14 @@ def swivel_terms(d: Vec3, w: Vec3, v: Vec3) -> SwivelTerms:
         at * wz + an * cz - b * (vd2 * wz - wd * vz - vw * dz),
     )
     return SwivelTerms(psi, gd, gw, elbow_offset, wrist_offset)
+
+
+def slew_angle(current: float, target: float, max_step: float) -> float:
+    """current [rad] moved toward target [rad] the shorter way round by at most max_step [rad] (>= 0), wrapped
+    to (-pi, pi]: the rate limit both sides put on psi so that a step of the target never becomes a jump."""
+    error = wrap_angle(target - current)
+    if error > max_step:
+        error = max_step
+    elif error < -max_step:
+        error = -max_step
+    return wrap_angle(current + error)

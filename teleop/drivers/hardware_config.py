@@ -22,6 +22,7 @@ from typing import Literal
 from teleop.controllers.master_params import MasterConfig
 from teleop.controllers.robot_spec import JointSpec
 from teleop.controllers.slave_params import SlaveConfig
+from teleop.drivers.elbow_tracker_config import ElbowTrackerConfig
 from teleop.errors import ConfigError
 from teleop.schema import build, spec
 
@@ -182,6 +183,7 @@ class HardwareConfig:
     jr3: Jr3Config = spec(Jr3Config(), doc="the JR3's calibration and tool")
     calibration: CalibrationConfig = spec(CalibrationConfig(), doc="encoder calibration")
     faults: tuple[FaultConfig, ...] = spec((), doc="faults the simulators inject")
+    elbow_tracker: ElbowTrackerConfig | None = spec(None, doc="master only: the operator's arm tracker for psi")
     joints: tuple[JointSpec, ...] = spec((), doc="not a key: filled from robot_config by the loader")
 
     def __post_init__(self):
@@ -198,6 +200,8 @@ class HardwareConfig:
         elif self.buses or self.devices:
             raise ValueError("buses/devices: not allowed with transport 'io_board'")
         _check_can_topology(self)
+        if self.elbow_tracker is not None and self.side != "master":
+            raise ValueError("elbow_tracker: only the master side has an elbow tracker")
         for i, f in enumerate(self.faults):
             not_here = _CAN_ONLY_FAULTS if self.transport == "io_board" else _BOARD_ONLY_FAULTS
             if f.kind in not_here:
