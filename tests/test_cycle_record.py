@@ -20,7 +20,8 @@ def test_every_field_is_one_preallocated_column_of_its_documented_shape():
         "slave_q_rad": (N, 7), "slave_q_d_rad": (N, 7), "slave_current_a": (N, 7), "slave_p_tool_m": (N, 3),
         "slave_quat_tool": (N, 4), "slave_p_desired_m": (N, 3), "slave_quat_desired": (N, 4),
         "slave_p_compliant_m": (N, 3), "slave_quat_compliant": (N, 4), "slave_psi_rad": (N,),
-        "slave_psi_desired_rad": (N,), "slave_wrench_measured": (N, 6), "slave_wrench_true": (N, 6),
+        "slave_psi_desired_rad": (N,), "operator_psi_rad": (N,), "master_psi_sent_rad": (N,),
+        "master_psi_held": (N,), "operator_swivel_distance_m": (N,), "slave_wrench_measured": (N, 6), "slave_wrench_true": (N, 6),
         "link_command_age_cycles": (N,), "link_feedback_age_cycles": (N,), "link_lost_command": (N,),
         "link_lost_feedback": (N,), "env_in_contact": (N,), "env_screw_turns": (N,),
     }

@@ -98,6 +98,9 @@ CHANNELS: tuple[_Channel, ...] = (
         "timestamp": _TIME, "q_rad": _Row("slave_q_rad"), "q_d_rad": _Row("slave_q_d_rad"),
         "current_a": _Row("slave_current_a"), "psi_rad": _Leaf("slave_psi_rad"),
         "psi_desired_rad": _Leaf("slave_psi_desired_rad")}),
+    _Channel("/master/elbow", "teleop.MasterElbow", {
+        "timestamp": _TIME, "operator_psi_rad": _Leaf("operator_psi_rad"), "psi_sent_rad": _Leaf("master_psi_sent_rad"),
+        "psi_held": _Leaf("master_psi_held"), "swivel_distance_m": _Leaf("operator_swivel_distance_m")}),
     _Channel("/slave/tool_pose", "foxglove.PoseInFrame", _pose("slave_p_tool_m", "slave_quat_tool", SLAVE_FRAME)),
     _Channel("/slave/desired_pose", "foxglove.PoseInFrame",
              _pose("slave_p_desired_m", "slave_quat_desired", SLAVE_FRAME)),

@@ -62,6 +62,13 @@ FIELDS: tuple[Field, ...] = (
     Field("slave_quat_compliant", 4, np.float64, "compliant orientation of the impedance [w, x, y, z]"),
     Field("slave_psi_rad", 1, np.float64, "elbow swivel angle [rad]"),
     Field("slave_psi_desired_rad", 1, np.float64, "desired elbow swivel angle [rad]"),
+    Field("operator_psi_rad", 1, np.float64, "the operator's own swivel angle, slave definition (scenarios with "
+                                             "an elbow; NaN otherwise) [rad]"),
+    Field("master_psi_sent_rad", 1, np.float64, "psi the master sent (NaN: none) [rad]"),
+    Field("master_psi_held", 1, np.bool_, "the master held psi (operator near the swivel singularity, or no "
+                                          "fresh tracker sample)"),
+    Field("operator_swivel_distance_m", 1, np.float64, "the operator's arm's distance to the swivel "
+                                                      "singularity [m]"),
     Field("slave_wrench_measured", 6, np.float64, "tool on the environment from the JR3, slave base [N, N m]"),
     Field("slave_wrench_true", 6, np.float64, "true contact wrench, tool on the environment, slave base [N, N m]"),
     # link

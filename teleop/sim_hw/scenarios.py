@@ -6,7 +6,8 @@ the same script works whatever the robots' absolute poses. Waypoints are reached
 the operator model; a `push_n` limits the force the operator builds up toward an unreachable (blocked) target,
 which is how contact stops the hand. `released` lists the intervals in which the operator releases the clutch
 (the slave holds; the master displays no force). A scenario whose `intent_frame` is "master" gives its offsets
-as handle offsets in the master's base frame instead (for tests of the master itself, such as its walls).
+as handle offsets in the master's base frame instead (for tests of the master itself, such as its walls). A scenario with an `elbow` has the operator's arm tracked:
+the master sends the operator's psi, which the slave follows; without one psi stays held, as in the paper.
 """
 
 from __future__ import annotations
@@ -27,6 +28,22 @@ class Waypoint:
 
 
 @dataclass(frozen=True)
+class ElbowScript:
+    """The operator's arm above the hand, for scenarios with an elbow tracker (sim_hw/operator_arm.py).
+
+    The shoulder is fixed at shoulder_offset_m from the handle's start (master base frame); the wrist is at the
+    handle. swivel gives (t_s, offset_rad) waypoints of the arm's own swivel phi, relative to the phi at which
+    the operator's psi equals the slave's psi at the start: with the hand still, an offset is the same change
+    of the operator's psi. swing_window_s is the interval over which the elbow swings with the hand still (the
+    window of elbow_rms_deg and tool_motion_max_mm)."""
+
+    shoulder_offset_m: Vec3
+    swivel: tuple[tuple[float, float], ...]
+    swing_window_s: tuple[float, float]
+    anatomical_reference: Vec3 = (1.0, 0.0, 0.0)  # phi = 0 in the plane of S-W and this (master base)
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     description: str
@@ -35,6 +52,7 @@ class Scenario:
     waypoints: tuple[Waypoint, ...]
     released: tuple[tuple[float, float], ...] = ()  # clutch released in [t0, t1)
     intent_frame: str = "slave"  # "slave": tool offsets, slave base frame; "master": handle offsets, master base
+    elbow: ElbowScript | None = None  # the operator's arm and its tracker: the master sends psi
 
     def engaged(self, t: float) -> bool:
         return not any(t0 <= t < t1 for t0, t1 in self.released)
@@ -139,4 +157,27 @@ def workspace_edge(push_n: float = 10.0, walls: tuple[str, ...] = tuple(WALL_TAR
                     "turn, clutch released", t, (), tuple(w), released=((0.0, t + 1.0),), intent_frame="master")
 
 
-SCENARIOS = {s.name: s for s in (free_space(), exploration(), screwing(), workspace_edge())}
+# the operator's shoulder from the handle's start: 10 cm behind the vertical through the hand and 40 cm above
+# it, so that moving the hand 8.5 cm back brings the wrist within 1.5 cm of that vertical, which is where
+# psi's reference vector (z) is parallel to shoulder-wrist (the swivel singularity of the operator's arm)
+ELBOW_SHOULDER_OFFSET_M: Vec3 = (-0.10, 0.0, 0.40)
+
+
+def elbow_swing() -> Scenario:
+    """The hand held still while the operator swings the elbow (+-40 deg about shoulder-wrist): the slave's elbow
+    follows through configuration control, its tool stays put. The operator's psi starts 10 deg off the slave's,
+    so engaging slews the slave's psi. Then the hand moves back until the wrist is 1.5 cm from the vertical
+    through the shoulder (the operator's swivel singularity), the elbow still swinging, and returns: the master
+    holds psi there, nothing jumps or faults."""
+    deg = math.pi / 180.0
+    near = (-0.085, 0.0, 0.0)  # the hand 1.5 cm from under the shoulder
+    w = (Waypoint(0.0, ZERO), Waypoint(9.0, ZERO), Waypoint(11.0, near), Waypoint(12.5, near), Waypoint(14.5, ZERO),
+         Waypoint(16.0, ZERO))
+    swivel = ((0.0, 10 * deg), (1.5, 10 * deg), (3.5, 50 * deg), (6.0, -30 * deg), (8.0, 10 * deg),
+              (11.5, 10 * deg), (12.0, 25 * deg), (12.5, 10 * deg))
+    elbow = ElbowScript(ELBOW_SHOULDER_OFFSET_M, swivel, swing_window_s=(1.0, 9.0))
+    return Scenario("elbow-swing", "the elbow swings +-40 deg with the hand held still, then the wrist goes near the "
+                    "operator's swivel singularity and back", 16.0, (), w, elbow=elbow)
+
+
+SCENARIOS = {s.name: s for s in (free_space(), exploration(), screwing(), workspace_edge(), elbow_swing())}
