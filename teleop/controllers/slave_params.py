@@ -40,8 +40,12 @@ class SlaveRobot:
 class SwivelParams:
     reference_vector: Vec3 = spec((0.0, 0.0, 1.0), doc="psi = 0 where the elbow lies in the plane of S-W and this")
     singular_distance_m: float = spec(0.02, gt=0, doc="elbow offset from S-W below which psi is damped")
-    max_rate_rad_s: float = spec(1.0, gt=0, le=50.0, doc="a commanded psi (elbow tracker) is followed at most "
+    max_rate_rad_s: float = spec(1.5, gt=0, le=50.0, doc="a commanded psi (elbow tracker) is followed at most "
                                                           "this fast, so a step at engage is no jump [rad/s]")
+    max_acceleration_rad_s2: float = spec(10.0, gt=0, le=1000.0, doc="and with at most this acceleration "
+                                                                     "[rad/s^2]")
+    follow_bandwidth_hz: float = spec(4.0, gt=0, le=50.0, doc="bandwidth of the critically damped filter through "
+                                                              "which the target follows a commanded psi [Hz]")
 
     def __post_init__(self):
         if sum(c * c for c in self.reference_vector) < 1e-18:
