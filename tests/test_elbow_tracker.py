@@ -171,3 +171,15 @@ def test_shipped_elbow_tracker_example_loads_and_bad_values_name_the_key(tmp_pat
     good.write_text(text.replace("local_port = 47210", "local_port = 47210\nrate_hz = 3"))
     with pytest.raises(ConfigError, match=r"rate_hz"):
         load_hardware_config(good)
+
+
+def test_a_slave_hardware_file_with_an_elbow_tracker_is_refused(tmp_path):
+    from pathlib import Path
+
+    base = Path(__file__).resolve().parents[1] / "config" / "hardware"
+    text = (base / "slave_io_board.toml").read_text().replace(
+        'robot_config = "../slave.toml"', f'robot_config = "{(base.parent / "slave.toml").resolve()}"')
+    bad = tmp_path / "slave.toml"
+    bad.write_text(text + '\n[hardware.elbow_tracker]\ntracker_host = "127.0.0.1"\nlocal_port = 47210\n')
+    with pytest.raises(ConfigError, match=r"elbow_tracker: only the master side"):
+        load_hardware_config(bad)
