@@ -155,3 +155,15 @@ def test_psi_alone_equals_psi_of_the_full_terms():
     for _ in range(500):
         d, w, v = rng.normal(size=(3, 3))
         assert swivel_psi(d, w, v) == pytest.approx(swivel_terms(d, w, v).psi, abs=1e-14)
+
+
+def test_psi_and_distance_without_the_gradient_agree_with_swivel_terms():
+    from teleop.controllers.swivel import swivel_psi_distance
+
+    rng = np.random.default_rng(12)
+    for _ in range(300):
+        d, w, v = rng.normal(size=(3, 3))
+        t = swivel_terms(tuple(d), tuple(w), tuple(v))
+        psi, distance = swivel_psi_distance(tuple(d), tuple(w), tuple(v))
+        assert psi == t.psi and distance == pytest.approx(t.singular_distance_m, rel=1e-12, abs=1e-15)
+    assert swivel_psi_distance((0.0, 0.0, 0.3), (0.0, 0.0, 0.6), (0.0, 0.0, 1.0)) == (0.0, 0.0)  # both singular

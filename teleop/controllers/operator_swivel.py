@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from teleop.controllers.swivel import slew_angle, swivel_terms
+from teleop.controllers.swivel import slew_angle, swivel_psi_distance
 from teleop.schema import spec
 
 Vec3 = tuple[float, float, float]
@@ -89,17 +89,17 @@ class OperatorSwivel:
         sx, sy, sz = p_shoulder_m
         ex, ey, ez = p_elbow_m
         wx, wy, wz = p_wrist_m
-        terms = swivel_terms((ex - sx, ey - sy, ez - sz), (wx - sx, wy - sy, wz - sz), self.reference_vector_master)
-        distance = terms.singular_distance_m
+        psi, distance = swivel_psi_distance((ex - sx, ey - sy, ez - sz), (wx - sx, wy - sy, wz - sz),
+                                            self.reference_vector_master)
         self.singular_distance_m = distance
         if not distance >= self._threshold:  # also catches a nan from degenerate points
             self.held = True
             self.measured_psi_rad = math.nan
             return self.psi_rad
         self.held = False
-        self.measured_psi_rad = terms.psi
+        self.measured_psi_rad = psi
         if self.psi_rad is None:
-            self.psi_rad = terms.psi
+            self.psi_rad = psi
         else:
-            self.psi_rad = slew_angle(self.psi_rad, terms.psi, self._rate * period_ns * 1e-9)
+            self.psi_rad = slew_angle(self.psi_rad, psi, self._rate * period_ns * 1e-9)
         return self.psi_rad

@@ -73,6 +73,24 @@ def swivel_psi(d: Vec3, w: Vec3, v: Vec3) -> float:
     return math.pi if psi == -math.pi else psi
 
 
+def swivel_psi_distance(d: Vec3, w: Vec3, v: Vec3) -> tuple[float, float]:
+    """(psi [rad], singular distance [m]) as swivel_terms gives them, without the gradient: for callers that
+    only need to know whether psi is defined well enough to use (the operator's swivel on the master)."""
+    dx, dy, dz = d
+    wx, wy, wz = w
+    vx, vy, vz = v
+    n2 = wx * wx + wy * wy + wz * wz
+    t = wx * (vy * dz - vz * dy) + wy * (vz * dx - vx * dz) + wz * (vx * dy - vy * dx)  # w.(v x d)
+    x = n2 * (vx * dx + vy * dy + vz * dz) - (vx * wx + vy * wy + vz * wz) * (wx * dx + wy * dy + wz * dz)
+    n = math.sqrt(n2)
+    psi = math.atan2(n * t, x)
+    mx, my, mz = dy * wz - dz * wy, dz * wx - dx * wz, dx * wy - dy * wx  # d x w
+    elbow_offset = math.sqrt(mx * mx + my * my + mz * mz) / n if n > 0.0 else math.sqrt(dx * dx + dy * dy + dz * dz)
+    ux, uy, uz = wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx  # w x v
+    wrist_offset = math.sqrt((ux * ux + uy * uy + uz * uz) / (vx * vx + vy * vy + vz * vz))
+    return (math.pi if psi == -math.pi else psi), min(elbow_offset, wrist_offset)
+
+
 def swivel_terms(d: Vec3, w: Vec3, v: Vec3) -> SwivelTerms:
     """psi and its gradient w.r.t. d = E - S and w = W - S (closed form), plus both singularity distances.
 
