@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import importlib
 
-DIAG_COMMANDS = ("bus", "busload", "encoders", "jr3", "link", "rt")
+DIAG_COMMANDS = ("bus", "busload", "elbow", "encoders", "jr3", "link", "rt")
 
 
 def register(sub) -> None:
