@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from teleop.controllers.link_loss import LossPolicy
 from teleop.controllers.operator_swivel import ElbowParams
 from teleop.controllers.robot_spec import JointSpec, LockedJoint
+from teleop.controllers.safe_state import MasterSafeStateParams
 from teleop.schema import spec
 
 Vec3 = tuple[float, float, float]
@@ -82,4 +84,6 @@ class MasterConfig:
     inverse_kinematics: MasterIKParams = field(default_factory=MasterIKParams)
     joint_control: JointControlParams = field(default_factory=JointControlParams)
     loop: LoopParams = field(default_factory=LoopParams)
+    link_loss: LossPolicy = field(default_factory=LossPolicy)
+    safe_state: MasterSafeStateParams = field(default_factory=MasterSafeStateParams)
     elbow: ElbowParams = field(default_factory=ElbowParams)
