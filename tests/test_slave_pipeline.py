@@ -138,3 +138,28 @@ def test_forward_with_tool_jacobian_is_forward_and_the_tool_rows_of_evaluate(pip
     np.testing.assert_allclose(quat_tool, quat_f, atol=1e-15)
     assert psi == pytest.approx(psi_f, abs=1e-15)
     np.testing.assert_allclose(jac_tool, state.jacobian[:6], atol=1e-15)
+
+
+def test_a_psi_step_at_engage_is_approached_within_the_configured_rate_and_acceleration(pipe):
+    """The operator's psi 0.5 rad from the arm's at engage: the target starts at the arm's own psi and moves
+    within swivel.max_rate_rad_s and max_acceleration_rad_s2 (psi_reference.py), so the joint reference never
+    jumps; the tool stays put and psi gets there."""
+    _, _, psi0 = pipe.kinematics.forward(pipe.q_d)
+    p0 = pipe.kinematics.forward(pipe.q_d)[0]
+    sw = pipe.cfg.swivel
+    target = psi0 + 0.5
+    outs = run(pipe, [command(np.zeros(3), psi=target)] * 2000)
+    rate = np.diff(np.array([psi0] + [o.psi_desired_rad for o in outs])) / pipe.dt
+    assert np.max(np.abs(rate)) <= sw.max_rate_rad_s + 1e-9
+    assert np.max(np.abs(np.diff(np.concatenate(([0.0], rate))))) <= sw.max_acceleration_rad_s2 * pipe.dt + 1e-9
+    q_d = np.array([pipe.home_q()] + [o.q_d_rad for o in outs])
+    assert np.max(np.abs(np.diff(q_d, axis=0))) < 5 * sw.max_rate_rad_s * pipe.dt  # no joint jumps to the new psi
+    assert outs[-1].psi_desired_rad == pytest.approx(target, abs=1e-6)
+    assert outs[-1].psi_rad == pytest.approx(target, abs=1e-6)
+    np.testing.assert_allclose(outs[-1].p_tool_m, p0, atol=1e-6)
+
+
+def test_without_psi_the_swivel_stays_where_it_was_at_engage(pipe):
+    _, _, psi0 = pipe.kinematics.forward(pipe.q_d)
+    outs = run(pipe, [command((0.02, 0.0, 0.01))] * 300)
+    assert all(o.psi_desired_rad == psi0 for o in outs)

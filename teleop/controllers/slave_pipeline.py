@@ -22,6 +22,7 @@ from teleop.controllers.configuration_control import ConfigurationControl
 from teleop.controllers.engagement import Clutch
 from teleop.controllers.impedance import PositionBasedImpedance
 from teleop.controllers.messages import CommandMessage
+from teleop.controllers.psi_reference import PsiReference
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.safety import limit_joint_reference, require_finite, require_within, shape_torque
 from teleop.controllers.slave_kinematics import SlaveKinematics
@@ -65,6 +66,8 @@ class SlavePipeline:
         self.impedance = PositionBasedImpedance(cfg.impedance, self.dt)
         self.stiffness = StiffnessController(cfg.stiffness_control, model)
         self.clutch = Clutch(cfg.engagement)
+        sw = cfg.swivel
+        self.psi_reference = PsiReference(sw.follow_bandwidth_hz, sw.max_rate_rad_s, sw.max_acceleration_rad_s2, self.dt)
         self.R_master_slave = self.clutch.R_sm.T.copy()
         sensor = model.placement("sensor")  # follows each kinematics update (RobotModel.placement)
         self._R_world_sensor, self._p_world_sensor = sensor.rotation, sensor.translation
@@ -113,10 +116,14 @@ class SlavePipeline:
             require_finite("command position", command.p_master_m)
             require_finite("command orientation", command.quat_master)
             if command.engage and not self.clutch.engaged:
-                self.psi_hold = psi if command.psi_rad is None else self.psi_hold
+                self.psi_hold = psi  # engaging starts from the arm's own psi, as the clutch from its pose
+                self.psi_reference.reset(psi)
             p_des, quat_des = self.clutch.update(command.engage, command.p_master_m, command.quat_master)
-            if command.psi_rad is not None and command.engage:
-                self.psi_hold = float(command.psi_rad)
+            if command.engage:
+                if command.psi_rad is not None:  # the operator's psi, approached smoothly (psi_reference.py)
+                    self.psi_hold = self.psi_reference.step(float(command.psi_rad))
+                else:  # none (any more): hold where the target is, at rest
+                    self.psi_reference.reset(self.psi_hold)
         p_c, quat_c = self.impedance.step(p_des, quat_des, wrench)
 
         ik = self.configuration_control.step(self.q_d, p_c, quat_c, self.psi_hold)

@@ -37,6 +37,7 @@ from teleop.controllers.wrench import world_wrench_to_sensor
 from teleop.errors import ConfigError, RunAborted, TeleopError
 from teleop.link.packets import TYPE_COMMAND, TYPE_FEEDBACK
 from teleop.link.session import LinkSession
+from teleop.rt.lockstep_elbow import OperatorElbow
 from teleop.sim_hw.cycle_record import PHASE_CONTACT, PHASE_FREE_SPACE, CycleRecord
 from teleop.sim_hw.environment_base import Environment, FreeSpace
 from teleop.sim_hw.environment_composite import Composite
@@ -171,13 +172,15 @@ class LockstepSimulation:
         self.slave_core.configure(SideSensing(0, self.slave_plant.q_measured, ZERO6, True))
 
         p_h0, q_rot0 = self.master.kinematics.split(q_m0)
-        p_t0, quat_t0, _ = self.slave.kinematics.forward(q_s0)
+        p_t0, quat_t0, psi_s0 = self.slave.kinematics.forward(q_s0)
         self.start = StartPoses(p_h0, self.master.kinematics.handle_quaternion(q_rot0), p_t0, quat_t0)
         clutch = self.slave.clutch
         self.R_slave_master = clutch.R_sm.copy()
         waypoints = operator_waypoints(scenario, self.start, clutch.R_sm, clutch.scale, clutch.quat_sm)
         self.operator = Operator(OperatorParams(arm=arm, waypoints=waypoints))
         self.environment = build_environment(scenario, sim, p_t0)
+        self.elbow = None if scenario.elbow is None else OperatorElbow(scenario, master_cfg, slave_cfg, self.start,
+                                                                        psi_s0, sim.seed)
 
         seeds = rng.integers(0, 2**31, size=4)
         self.jr3_master = Jr3Model(replace(sim.jr3_master, seed=int(seeds[0])))
@@ -275,8 +278,10 @@ class LockstepSimulation:
         data = self.link_sm.receive(k)
         feedback = session.receive(data, t_ns) if data is not None else None
         session.end_cycle()
+        # the operator's arm: the tracker's datagrams to the master's driver, its psi to the core
+        psi = None if self.elbow is None else self.elbow.step(t_ns, self.master_plant.frame_motion()[0])
         out = self.master_core.step(sensing, None if feedback is None else feedback.payload,
-                                    CoreRequests(engage=engaged))
+                                    CoreRequests(engage=engaged, psi_rad=psi))
         m = out.message
         twist = m.twist_master
         self.link_ms.send(k, bytes(session.encode_command(t_ns, out.link_code, m.p_master_m, m.quat_master, twist[:3],
@@ -334,6 +339,8 @@ class LockstepSimulation:
         rec.link_feedback_age_cycles[k] = self._master_link[0]
         rec.link_lost_feedback[k] = lost
         rec.master_state[k] = self.master_core.state
+        if self.elbow is not None:
+            self.elbow.record(rec, k)
 
     def _record_slave(self, rec, k, lost):
         contact = self.environment.in_contact

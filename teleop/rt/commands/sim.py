@@ -63,6 +63,7 @@ def run(args) -> int:
     from teleop.rt.overrides import apply_overrides
     from teleop.schema import build
     from teleop.rt.lockstep import LockstepSimulation, cycles_for
+    from teleop.sim_hw.elbow_metrics import summarize_elbow
     from teleop.sim_hw.metrics import summarize
     from teleop.sim_hw.scenarios import SCENARIOS
     from teleop.sim_hw.sim_config import SimConfig
@@ -135,6 +136,7 @@ def run(args) -> int:
         report.update(summarize(record, simulation.R_slave_master, simulation.period_s,
                                 simulation.link_ms.lost + simulation.link_sm.lost))
         report.update(summarize_walls(record, simulation.master.lo, simulation.master.hi, simulation.period_s))
+        report.update(summarize_elbow(record, scenario, simulation.period_s))
     # every core's fault, and the abort that ended the run, as a list (a node's fault log reads the same)
     report["faults"] = simulation.faults() + ([] if failed is None else [
         {"side": failed.side, "t_s": round(failed.t_s, 6), "message": failed.reason, "ended_run": True}])
@@ -197,6 +199,12 @@ def _print_summary(r: dict, stream) -> None:
           f"peak {_xyz(r['contact_torque_peak_nm'], 'N m')}", file=stream)
     print(f"  elbow psi rms {_fmt(r['elbow_rms_deg'], ' deg', 3)}; screw turns {r['screw_turns']:.2f}; "
           f"link lost {r['link_lost']}", file=stream)
+    if "tool_motion_max_mm" in r:  # a scenario with the operator's elbow tracked
+        print(f"  operator's elbow followed: psi rms {_fmt(r['elbow_rms_deg'], ' deg')}, max "
+              f"{_fmt(r['elbow_max_deg'], ' deg')}; tool moved at most {_fmt(r['tool_motion_max_mm'], ' mm', 3)} "
+              f"meanwhile; psi held {r['psi_held_s']:.2f} s near the operator's swivel singularity (closest "
+              f"{_fmt(r['operator_swivel_distance_min_mm'], ' mm', 1)}); largest psi step per cycle: target "
+              f"{r['psi_target_step_max_deg']:.3f} deg, sent {r['psi_sent_step_max_deg']:.3f} deg", file=stream)
     print(f"  master: handle beyond a wall by at most {r['wall_penetration_max_mm']:.2f} mm "
           f"({len(r['walls'])} wall contacts), off its reference by at most {r['handle_tracking_max_mm']:.2f} mm",
           file=stream)
