@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 from teleop.controllers.link_loss import LossPolicy
 from teleop.controllers.passivity_params import PassivityParams
+from teleop.controllers.operator_swivel import ElbowParams
 from teleop.controllers.robot_spec import JointSpec, LockedJoint
 from teleop.controllers.safe_state import MasterSafeStateParams
 from teleop.schema import spec
@@ -87,6 +88,7 @@ class MasterConfig:
     link_loss: LossPolicy = field(default_factory=LossPolicy)
     safe_state: MasterSafeStateParams = field(default_factory=MasterSafeStateParams)
     passivity: PassivityParams = field(default_factory=PassivityParams)
+    elbow: ElbowParams = field(default_factory=ElbowParams)
 
     def __post_init__(self):
         # the passivity damper acts on the twist at the cycle's start, explicitly: alpha T beyond the

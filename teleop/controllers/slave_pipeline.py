@@ -25,6 +25,7 @@ from teleop.controllers.engagement import Clutch
 from teleop.controllers.impedance import PositionBasedImpedance
 from teleop.controllers.messages import CommandMessage
 from teleop.controllers.passivity_slave import SlavePassivity
+from teleop.controllers.psi_reference import PsiReference
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.safety import limit_joint_reference, require_finite, require_within, shape_torque
 from teleop.controllers.slave_kinematics import SlaveKinematics
@@ -68,6 +69,8 @@ class SlavePipeline:
         self.impedance = PositionBasedImpedance(cfg.impedance, self.dt)
         self.stiffness = StiffnessController(cfg.stiffness_control, model)
         self.clutch = Clutch(cfg.engagement)
+        sw = cfg.swivel
+        self.psi_reference = PsiReference(sw.follow_bandwidth_hz, sw.max_rate_rad_s, sw.max_acceleration_rad_s2, self.dt)
         self.R_master_slave = self.clutch.R_sm.T.copy()
         self.passivity = SlavePassivity(cfg.passivity, self.dt, self.clutch.R_sm, self.clutch.scale)
         sensor = model.placement("sensor")  # follows each kinematics update (RobotModel.placement)
@@ -118,12 +121,16 @@ class SlavePipeline:
             require_finite("command position", command.p_master_m)
             require_finite("command orientation", command.quat_master)
             if command.engage and not self.clutch.engaged:
-                self.psi_hold = psi if command.psi_rad is None else self.psi_hold
+                self.psi_hold = psi  # engaging starts from the arm's own psi, as the clutch from its pose
+                self.psi_reference.reset(psi)
                 # anchor at the pose the slave is commanded to: engaging does not jump by the drift
                 self.clutch.hold(*self.passivity.fold(self.clutch.p_hold, self.clutch.quat_hold))
             p_des, quat_des = self.clutch.update(command.engage, command.p_master_m, command.quat_master)
-            if command.psi_rad is not None and command.engage:
-                self.psi_hold = float(command.psi_rad)
+            if command.engage:
+                if command.psi_rad is not None:  # the operator's psi, approached smoothly (psi_reference.py)
+                    self.psi_hold = self.psi_reference.step(float(command.psi_rad))
+                else:  # none (any more): hold where the target is, at rest
+                    self.psi_reference.reset(self.psi_hold)
         p_cmd, quat_cmd = self.passivity.step(p_des, quat_des, wrench, self.clutch.engaged)
         p_c, quat_c = self.impedance.step(p_cmd, quat_cmd, wrench)
 

@@ -26,6 +26,7 @@ from teleop.controllers.robot_spec import JointSpec
 from teleop.controllers.slave_params import SlaveConfig
 from teleop.drivers.camera_head_config import CameraHeadConfig
 from teleop.drivers.hmd_config import HmdConfig
+from teleop.drivers.elbow_tracker_config import ElbowTrackerConfig
 from teleop.errors import ConfigError
 from teleop.schema import build, spec
 
@@ -188,6 +189,7 @@ class HardwareConfig:
     faults: tuple[FaultConfig, ...] = spec((), doc="faults the simulators inject")
     hmd: HmdConfig | None = spec(None, doc="master only: the operator's HMD tracker")
     camera_head: CameraHeadConfig | None = spec(None, doc="slave only: the camera head on its own CAN bus")
+    elbow_tracker: ElbowTrackerConfig | None = spec(None, doc="master only: the operator's arm tracker for psi")
     joints: tuple[JointSpec, ...] = spec((), doc="not a key: filled from robot_config by the loader")
 
     def __post_init__(self):
@@ -205,6 +207,8 @@ class HardwareConfig:
             raise ValueError("buses/devices: not allowed with transport 'io_board'")
         _check_can_topology(self)
         _check_vision(self)
+        if self.elbow_tracker is not None and self.side != "master":
+            raise ValueError("elbow_tracker: only the master side has an elbow tracker")
         for i, f in enumerate(self.faults):
             not_here = _CAN_ONLY_FAULTS if self.transport == "io_board" else _BOARD_ONLY_FAULTS
             if f.kind in not_here:
