@@ -26,8 +26,10 @@ def percentile(sorted_values, q: float):
 
 
 class StreamMonitor:
-    def __init__(self, name: str, fps: int):
-        self.name, self.fps = name, fps
+    def __init__(self, name: str, fps: int, warmup_frames: int = 0):
+        """`warmup_frames`: the first frames shown are counted but left out of the latency (the encoder's and
+        decoder's start-up, for a benchmark of the steady state)."""
+        self.name, self.fps, self.warmup_frames = name, fps, warmup_frames
         self.packets = 0
         self.packets_lost = 0  # sequence gaps (a loss after the last packet received is not seen)
         self.packets_late = 0  # older than the newest (reordered past the jitter buffer, or repeated)
@@ -75,7 +77,8 @@ class StreamMonitor:
             self.frames_lost += frames_skipped(self._last_shown, timestamp, self.fps)
         self._last_shown = timestamp
         latency = age_ns(timestamp, now_realtime_ns)
-        self._latency_ns.append(latency)
+        if self.frames > self.warmup_frames:
+            self._latency_ns.append(latency)
         return latency
 
     def report(self) -> dict:

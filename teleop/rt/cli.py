@@ -13,7 +13,7 @@ import sys
 
 from teleop.errors import TeleopError
 
-COMMANDS = ("analyze", "bench", "config", "demo", "diag", "link_proxy", "log", "sim", "sim_hw")
+COMMANDS = ("analyze", "bench", "config", "demo", "diag", "link_proxy", "log", "sim", "sim_hw", "video")
 
 EXIT_USAGE = 2
 

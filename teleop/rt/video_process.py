@@ -4,8 +4,8 @@ GStreamer pipeline run by a GLib main loop until SIGTERM/SIGINT, `seconds`, an e
 GStreamer's own threads move the frames; the Python side only counts them in pad probes (the receiver's
 StreamMonitor per stream, the sender's packets and frames per stream) and, on the main loop, reports. The
 sender's pipeline runs on CLOCK_REALTIME with base time 0, so each frame's RTP timestamp is its capture time
-(teleop.drivers.video_timestamp). With `events` it writes one JSON line per event on that stream, for the
-supervising process (teleop.rt.video_manager): `ready` once playing, `status` every `status_interval_s`,
+(teleop.drivers.video_timestamp). It reports events to `on_event` (`teleop video` prints them, as JSON lines for
+the supervising process, teleop.rt.video_manager): `ready` once playing, `status` every `status_interval_s`,
 `stopped` at the end with the exit code and GStreamer's error text. Under systemd it sends READY=1, STATUS=...,
 WATCHDOG=1 while healthy (the sender: every stream sent frames since the last status), STOPPING=1.
 
@@ -15,11 +15,10 @@ A missing element or a description GStreamer refuses is a HardwareError before a
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import time
-from typing import TextIO
+from collections.abc import Callable
 
 from teleop.drivers.video_config import VideoConfig
 from teleop.drivers.video_monitor import StreamMonitor
@@ -47,11 +46,12 @@ class SenderCounts:
 
 class VideoProcess:
     def __init__(self, cfg: VideoConfig, role: str, *, host: str | None = None, display: str | None = None,
-                 events: TextIO | None = None, status_interval_s: float = 1.0, notifier: Notifier | None = None):
+                 on_event: Callable[[dict], None] | None = None, status_interval_s: float = 1.0,
+                 warmup_s: float = 0.0, notifier: Notifier | None = None):
         if role not in ROLES:
             raise ValueError(f"role = {role!r}: allowed {', '.join(ROLES)}")
         self.cfg, self.role = cfg, role
-        self.events = events
+        self.on_event = on_event
         self.status_interval_s = status_interval_s
         self.notifier = notifier if notifier is not None else Notifier()
         self.Gst = gst()
@@ -65,7 +65,8 @@ class VideoProcess:
         except self.GLib.Error as exc:
             raise HardwareError(f"GStreamer refused the {role} pipeline: {exc.message}") from None
         self.description = desc.text
-        self.monitors = {s.name: StreamMonitor(s.name, s.fps) for s in cfg.streams} if role == "receiver" else {}
+        self.monitors = ({s.name: StreamMonitor(s.name, s.fps, round(warmup_s * s.fps)) for s in cfg.streams}
+                         if role == "receiver" else {})
         self.sent = {s.name: SenderCounts() for s in cfg.streams} if role == "sender" else {}
         self.error: str | None = None
         self.exit_code = 0
@@ -122,11 +123,9 @@ class VideoProcess:
         return {name: part.report() for name, part in parts.items()}
 
     def _emit(self, event: str, **fields) -> None:
-        if self.events is not None:
-            line = {"event": event, "role": self.role, "pid": os.getpid(),
-                    "t_s": round(time.monotonic() - self._t0, 3), **fields}
-            self.events.write(json.dumps(line) + "\n")
-            self.events.flush()
+        if self.on_event is not None:
+            self.on_event({"event": event, "role": self.role, "pid": os.getpid(),
+                           "t_s": round(time.monotonic() - self._t0, 3), **fields})
 
     def _healthy(self) -> bool:
         if self.error is not None:

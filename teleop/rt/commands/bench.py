@@ -37,7 +37,7 @@ _repeats = _integer_option("--repeat", "1 to 20", lambda n: 1 <= n <= 20)
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop, recorder, hal, canbus")
+    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop, recorder, hal, canbus, video")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG,
@@ -73,6 +73,9 @@ def register(sub) -> None:
     from teleop.rt.commands import bench_canbus_command
 
     bench_canbus_command.register(which)
+    from teleop.rt.commands import bench_video_command
+
+    bench_video_command.register(which)
     p.set_defaults(func=run)
 
 
@@ -96,6 +99,10 @@ def run_recorder(args) -> int:
 
 
 def run(args) -> int:
+    if args.bench == "video":
+        from teleop.rt.commands import bench_video_command
+
+        return bench_video_command.run(args)
     if args.bench == "hal":
         from teleop.rt.commands import bench_hal_command
 
