@@ -34,7 +34,7 @@ DEBIAN_PACKAGE = {
     "jpegenc": "gstreamer1.0-plugins-good", "jpegdec": "gstreamer1.0-plugins-good",
     "autovideosink": "gstreamer1.0-plugins-good", "x264enc": "gstreamer1.0-plugins-ugly",
     "avdec_h264": "gstreamer1.0-libav", "waylandsink": "gstreamer1.0-plugins-bad", "kmssink": "gstreamer1.0-plugins-bad",
-    "fakesink": "libgstreamer1.0-0", "identity": "libgstreamer1.0-0",
+    "fakesink": "libgstreamer1.0-0", "identity": "libgstreamer1.0-0", "capsfilter": "libgstreamer1.0-0",
 }
 
 
@@ -56,6 +56,12 @@ class _Builder:
         if factory not in self.elements:
             self.elements.append(factory)
         return " ".join([factory, *(f"{k.rstrip('_').replace('_', '-')}={_value(v)}" for k, v in props.items())])
+
+    def caps(self, text: str) -> str:
+        """A caps filter (`a ! video/x-raw,... ! b` in the description is a capsfilter element)."""
+        if "capsfilter" not in self.elements:
+            self.elements.append("capsfilter")
+        return text
 
     def done(self, branches: list[str]) -> PipelineDescription:
         return PipelineDescription("  ".join(branches), tuple(self.elements))
@@ -84,13 +90,13 @@ def sender_description(cfg: VideoConfig, host: str | None = None) -> PipelineDes
         if s.codec == "h264":
             enc = (b.el("x264enc", tune="zerolatency", speed_preset="ultrafast", bitrate=s.bitrate_kbps,
                         key_int_max=s.key_int_frames, bframes=0)
-                   + " ! video/x-h264,profile=constrained-baseline ! "
+                   + " ! " + b.caps("video/x-h264,profile=constrained-baseline") + " ! "
                    + b.el("rtph264pay", pt=PAYLOAD_TYPE["h264"], mtu=MTU_BYTES, config_interval=-1,
                           timestamp_offset=0))
         else:
             enc = b.el("jpegenc", quality=s.jpeg_quality) + " ! " + b.el(
                 "rtpjpegpay", pt=PAYLOAD_TYPE["mjpeg"], mtu=MTU_BYTES, timestamp_offset=0)
-        branches.append(f"{src} ! {_raw_caps(s)} ! {b.el('videoconvert')} ! video/x-raw,format=I420 ! {enc} ! "
+        branches.append(f"{src} ! {b.caps(_raw_caps(s))} ! {b.el('videoconvert')} ! {b.caps('video/x-raw,format=I420')} ! {enc} ! "
                         + b.el("udpsink", name=f"udpsink_{s.name}", host=host, port=s.port, sync=False, async_=False))
     return b.done(branches)
 

@@ -1,0 +1,133 @@
+"""The video pipeline end to end with GStreamer's test sources: a VideoSender and a VideoReceiver as processes on
+loopback, frames arriving with their capture times, packets dropped on purpose (the link's impairment proxy)
+counted as lost packets and frames, a clean stop on SIGTERM, a missing plugin named, and `teleop bench video`."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from teleop.errors import HardwareError
+from teleop.rt.bench_video import free_udp_ports
+from teleop.rt.video_manager import VideoReceiver, VideoSender
+from tests.video_helpers import gst_or_skip, loopback_config, write_config
+
+RUN_S = 3.0
+
+
+@pytest.fixture(autouse=True)
+def gstreamer():
+    gst_or_skip()
+
+
+def run_pair(sender_cfg, receiver_cfg, seconds=RUN_S):
+    """Receiver first, then sender; both stopped with SIGTERM (the sender first, then the frames in flight)."""
+    receiver, sender = VideoReceiver(receiver_cfg, warmup_s=0.5), VideoSender(sender_cfg)
+    health = []
+    try:
+        receiver.start()
+        sender.start()
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            time.sleep(0.25)
+            health.append((sender.health(), receiver.health()))
+    finally:
+        codes = (sender.stop(), time.sleep(0.5), receiver.stop())
+    return sender, receiver, (codes[0], codes[2]), health
+
+
+def test_two_streams_arrive_with_their_capture_times_and_both_stop_cleanly_on_sigterm(tmp_path):
+    cfg = loopback_config(free_udp_ports(2), ("h264", "mjpeg"))
+    path = write_config(cfg, tmp_path / "video.toml")
+    sender, receiver, codes, health = run_pair(path, path)
+    assert codes == (0, 0), sender.stderr_text + receiver.stderr_text
+    assert all(s.ok and r.ok for s, r in health), health
+    sent, shown = sender.report(), receiver.report()
+    for s in cfg.streams:
+        got, out = shown[s.name], sent[s.name]
+        assert out["frames"] >= 0.5 * RUN_S * s.fps  # the sources ran at about their rate
+        assert got["frames"] >= 0.5 * out["frames"] and got["frames_unmatched"] == 0
+        assert 0 < got["latency_ms_p50"] <= got["latency_ms_p99"] < 1000  # finite, positive, loosely bounded
+        assert got["packets"] > got["frames"] and got["dropped_not_rtp"] == 0
+
+
+def test_packets_dropped_on_purpose_are_counted_as_lost_packets_and_frames(tmp_path):
+    receive_port, proxy_port = free_udp_ports(2)
+    cfg = loopback_config([receive_port], ("mjpeg",))
+    receiver_cfg = write_config(cfg, tmp_path / "receiver.toml")
+    sender_cfg = write_config(loopback_config([proxy_port], ("mjpeg",)), tmp_path / "sender.toml")
+    proxy = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", "link-proxy", "--listen",
+                              f"127.0.0.1:{proxy_port}", "--forward", f"127.0.0.1:{receive_port}", "--loss", "0.1",
+                              "--seed", "3", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(0.5)  # the proxy binds its port
+        sender, receiver, codes, _ = run_pair(sender_cfg, receiver_cfg)
+    finally:
+        proxy.send_signal(signal.SIGTERM)
+        out, err = proxy.communicate(timeout=10)
+    dropped = json.loads(out)["to_server"]["lost"]
+    got, sent = receiver.report()["left"], sender.report()["left"]
+    assert codes == (0, 0)
+    assert dropped > 10
+    # every gap in the sequence numbers is a packet the proxy dropped (a loss after the last packet is not seen)
+    assert dropped - 3 <= got["packets_lost"] <= dropped + 0.05 * got["packets"]
+    # an MJPEG frame stands alone: it is lost when one of its packets is, 1 - 0.9^(packets per frame) of them
+    packets_per_frame = sent["packets"] / sent["frames"]
+    expected = sent["frames"] * (1 - 0.9 ** packets_per_frame)
+    assert 0.5 * expected <= got["frames_lost"] <= got["packets_lost"]
+    assert sent["frames"] - got["frames"] >= got["frames_lost"]
+    assert got["frames"] > 0
+
+
+def test_a_missing_gstreamer_plugin_is_an_error_that_names_it_and_its_debian_package(tmp_path):
+    cfg = loopback_config(free_udp_ports(1), ("h264",))
+    path = write_config(cfg, tmp_path / "video.toml")
+    (tmp_path / "no-plugins").mkdir()
+    env = {**os.environ, "GST_PLUGIN_SYSTEM_PATH_1_0": str(tmp_path / "no-plugins"), "GST_PLUGIN_PATH_1_0": "",
+           "GST_REGISTRY_1_0": str(tmp_path / "registry.bin")}
+    with pytest.raises(HardwareError) as err:
+        VideoSender(path, env=env).start()
+    text = str(err.value)
+    assert "exited with 2" in text
+    assert "videotestsrc (gstreamer1.0-plugins-base)" in text and "x264enc (gstreamer1.0-plugins-ugly)" in text
+    assert "apt-get install" in text
+
+
+def test_health_reports_a_video_process_that_died(tmp_path):
+    path = write_config(loopback_config(free_udp_ports(1), ("mjpeg",)), tmp_path / "video.toml")
+    receiver = VideoReceiver(path)
+    receiver.start()
+    try:
+        assert receiver.health().ok
+        receiver.proc.kill()
+        receiver.proc.wait()
+        health = receiver.health()
+        assert not health.ok and "exited with -9" in health.reason
+    finally:
+        assert receiver.stop() == -signal.SIGKILL
+
+
+def test_a_bad_config_is_exit_2_naming_the_key(tmp_path):
+    bad = tmp_path / "video.toml"
+    bad.write_text('receiver_host = "127.0.0.1"\n[[streams]]\nname = "left"\nport = 47000\ncodec = "vp9"\n')
+    out = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "video", "send", "--config", str(bad)],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert "streams[0].codec = 'vp9': allowed 'h264', 'mjpeg'" in out.stderr
+
+
+def test_bench_video_json_reports_every_stream(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "bench", "video", "--seconds", "2", "--json"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode in (0, 1), out.stderr  # 1: over budget on a starved machine, still one JSON object
+    result = json.loads(out.stdout)
+    assert set(result["streams"]) == {"left", "right"}
+    for s in result["streams"].values():
+        assert {"latency_ms_p50", "latency_ms_p99", "frames_lost", "fps"} <= set(s)
+        assert s["frames"] > 0 and 0 < s["latency_ms_p50"] <= s["latency_ms_p99"] < 1000 and s["fps"] > 10
+    assert result["exit_codes"] == {"sender": 0, "receiver": 0}
+    assert result["within_budget"] == (out.returncode == 0)
