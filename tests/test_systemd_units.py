@@ -16,7 +16,10 @@ COMMANDS = {
     "teleop-master.service": "teleop master --config ${TELEOP_CONFIG}",
     "teleop-slave.service": "teleop slave --config ${TELEOP_CONFIG}",
     "teleop-sim-hw@.service": "teleop sim-hw %i --config ${TELEOP_CONFIG}",
+    "teleop-video-sender.service": "teleop video send --config ${TELEOP_VIDEO_CONFIG}",
+    "teleop-video-receiver.service": "teleop video receive --config ${TELEOP_VIDEO_CONFIG}",
 }
+VIDEO_UNITS = ("teleop-video-sender.service", "teleop-video-receiver.service")  # not real-time: no RT limits
 
 
 def parse_unit(path: Path) -> dict[tuple[str, str], list[str]]:
@@ -72,7 +75,7 @@ def test_the_units_are_the_three_this_page_names():
     assert sorted(p.name for p in UNITS.glob("*.service")) == sorted(COMMANDS)
 
 
-@pytest.mark.parametrize("name", sorted(COMMANDS))
+@pytest.mark.parametrize("name", sorted(set(COMMANDS) - set(VIDEO_UNITS)))
 def test_each_unit_is_a_notify_service_with_watchdog_cpu_rt_limits_and_restart(name):
     unit = parse_unit(UNITS / name)
     one = {k: v[-1] for k, v in unit.items()}
@@ -93,3 +96,14 @@ def test_the_simulators_and_the_nodes_do_not_share_a_cpu():
     sim = parse_unit(UNITS / "teleop-sim-hw@.service")[("Service", "CPUAffinity")]
     for node in ("teleop-master.service", "teleop-slave.service"):
         assert parse_unit(UNITS / node)[("Service", "CPUAffinity")] != sim
+
+
+@pytest.mark.parametrize("name", VIDEO_UNITS)
+def test_the_video_units_are_notify_services_with_a_watchdog_off_the_nodes_cpu(name):
+    one = {k: v[-1] for k, v in parse_unit(UNITS / name).items()}
+    assert one[("Service", "Type")] == "notify" and one[("Service", "NotifyAccess")] == "main"
+    assert one[("Service", "WatchdogSec")].endswith("s") and one[("Service", "Restart")] == "on-failure"
+    assert one[("Service", "EnvironmentFile")].startswith("/etc/teleop/")
+    assert one[("Service", "ExecStart")] == INSTALLED_TELEOP.rsplit("/", 1)[0] + "/" + COMMANDS[name]
+    for node in ("teleop-master.service", "teleop-slave.service"):
+        assert parse_unit(UNITS / node)[("Service", "CPUAffinity")] != [one[("Service", "CPUAffinity")]]

@@ -4,6 +4,7 @@ counted as lost packets and frames, a clean stop on SIGTERM, a missing plugin na
 
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -131,3 +132,34 @@ def test_bench_video_json_reports_every_stream(tmp_path):
         assert s["frames"] > 0 and 0 < s["latency_ms_p50"] <= s["latency_ms_p99"] < 1000 and s["fps"] > 10
     assert result["exit_codes"] == {"sender": 0, "receiver": 0}
     assert result["within_budget"] == (out.returncode == 0)
+
+
+def test_under_systemd_the_receiver_says_ready_pings_the_watchdog_and_says_stopping(tmp_path):
+    import socket
+
+    path = write_config(loopback_config(free_udp_ports(1), ("mjpeg",)), tmp_path / "video.toml")
+    notify_path = tmp_path / "notify.sock"
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    try:
+        sock.bind(str(notify_path))
+        env = {**os.environ, "NOTIFY_SOCKET": str(notify_path), "WATCHDOG_USEC": "600000"}
+        proc = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", "video", "receive", "--config", str(path),
+                                 "--seconds", "2", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, env=env)
+        messages = []  # read as systemd does, while it runs: the socket's queue is short
+        while True:
+            readable, _, _ = select.select([sock], [], [], 0.05)
+            if readable:
+                messages.append(sock.recv(4096).decode())
+            elif proc.poll() is not None:
+                break
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        sock.close()
+    assert proc.returncode == 0, stderr
+    assert json.loads(stdout)["exit"] == 0  # exactly one JSON object
+    fields = [f for m in messages for f in m.split("\n")]
+    assert "READY=1" in fields and "STOPPING=1" in fields, "|".join(fields)
+    assert fields.index("READY=1") < fields.index("STOPPING=1")
+    assert fields.count("WATCHDOG=1") >= 4  # 2 s at a third of 0.6 s
+    assert any(f.startswith("STATUS=receiving left") for f in fields)

@@ -65,7 +65,7 @@ def test_datagrams_that_are_not_rtp_are_counted_and_change_nothing():
 
 def test_a_frame_no_packet_announced_is_counted_unmatched_not_measured():
     m = StreamMonitor("left", FPS)
-    assert m.on_frame(42, T0_NS) is None
+    assert m.on_frame(42, T0_NS) is True  # shown, though not measured
     r = m.report()
     assert r["frames_unmatched"] == 1 and r["frames"] == 0 and r["latency_ms_p50"] is None
 
@@ -85,3 +85,15 @@ def test_a_late_packet_is_counted_late_not_as_a_loss():
         m.on_packet(encode_rtp_header(RtpHeader(False, 96, seq, ts, 1)), 5)
     r = m.report()
     assert r["packets_late"] == 1 and r["packets_lost"] == 1
+
+
+def test_frames_older_than_the_age_limit_are_not_shown_and_counted_lost():
+    m = StreamMonitor("left", FPS, max_age_ns=100_000_000)
+    feed(m, range(10), latency_ns=20_000_000)
+    ts = rtp_timestamp(T0_NS + 10 * PERIOD_NS)
+    m.on_packet(encode_rtp_header(RtpHeader(True, 96, 65030, ts, 7)), 77)
+    assert m.on_frame(77, T0_NS + 10 * PERIOD_NS + 300_000_000) is False  # a stall: 300 ms old
+    feed(m, range(11, 20), latency_ns=20_000_000, seq0=65031)
+    r = m.report()
+    assert r["frames_too_old"] == 1 and r["frames"] == 19 and r["frames_lost"] == 1
+    assert r["latency_ms_max"] < 20.1  # what was shown

@@ -22,11 +22,13 @@ def gst_or_skip():
 
 
 def loopback_config(ports, codecs=("h264", "mjpeg"), **stream_fields) -> VideoConfig:
-    """Small test-source streams ('left', 'right', ...) to 127.0.0.1 on `ports`, decoded without a window."""
+    """Small test-source streams ("left", "right", ...) to 127.0.0.1 on `ports`, decoded without a window, every
+    frame shown however late (the counts are then the pipeline's)."""
     names = ["left", "right", "third"]
     streams = tuple(StreamConfig(name=names[i], codec=c, port=p, width=320, height=240, fps=30, **stream_fields)
                     for i, (c, p) in enumerate(zip(codecs, ports)))
-    return VideoConfig(receiver_host="127.0.0.1", bind_host="127.0.0.1", display="none", streams=streams)
+    return VideoConfig(receiver_host="127.0.0.1", bind_host="127.0.0.1", display="none", max_frame_age_ms=0,
+                       streams=streams)
 
 
 def write_config(cfg: VideoConfig, path: Path, **changes) -> Path:

@@ -41,6 +41,9 @@ class VideoConfig:
     bind_host: str = spec("0.0.0.0", doc="address the receiver listens on (0.0.0.0: every interface)")
     jitter_latency_ms: int = spec(20, ge=0, le=1000,
                                   doc="the receiver's RTP jitter buffer [ms]: late packets beyond it are dropped")
+    max_frame_age_ms: int = spec(250, ge=0, le=10000,
+                                 doc="frames older than this at the display are dropped (counted): after a stall the "
+                                     "operator sees the present, not a burst of the past [ms]; 0: show every frame")
     display: Literal["none", "window", "side_by_side"] = spec(
         "side_by_side", doc="'window': one per stream (eye); 'side_by_side': one window, streams left to right "
                             "(an HMD's extended desktop); 'none': decode only (tests, benchmarks)")
@@ -80,7 +83,7 @@ def video_config_toml(cfg: VideoConfig) -> str:
         return f'"{v}"' if isinstance(v, str) else str(v)
 
     lines = [f"{k} = {value(getattr(cfg, k))}"
-             for k in ("receiver_host", "bind_host", "jitter_latency_ms", "display", "video_sink")]
+             for k in ("receiver_host", "bind_host", "jitter_latency_ms", "max_frame_age_ms", "display", "video_sink")]
     for s in cfg.streams:
         lines += ["", "[[streams]]", *(f"{k} = {value(getattr(s, k))}" for k in StreamConfig.__dataclass_fields__)]
     return "\n".join(lines) + "\n"

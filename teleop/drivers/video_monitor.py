@@ -26,16 +26,18 @@ def percentile(sorted_values, q: float):
 
 
 class StreamMonitor:
-    def __init__(self, name: str, fps: int, warmup_frames: int = 0):
+    def __init__(self, name: str, fps: int, warmup_frames: int = 0, max_age_ns: int = 0):
         """`warmup_frames`: the first frames shown are counted but left out of the latency (the encoder's and
-        decoder's start-up, for a benchmark of the steady state)."""
-        self.name, self.fps, self.warmup_frames = name, fps, warmup_frames
+        decoder's start-up, for a benchmark of the steady state). `max_age_ns` > 0: a frame older than that is
+        not to be shown (on_frame says so), counted in frames_too_old and not in the latency."""
+        self.name, self.fps, self.warmup_frames, self.max_age_ns = name, fps, warmup_frames, max_age_ns
+        self.frames_too_old = 0
         self.packets = 0
         self.packets_lost = 0  # sequence gaps (a loss after the last packet received is not seen)
         self.packets_late = 0  # older than the newest (reordered past the jitter buffer, or repeated)
         self.dropped_not_rtp = 0
         self.frames = 0
-        self.frames_lost = 0  # capture times skipped between frames shown
+        self.frames_lost = 0  # capture times skipped between frames shown (too old ones included)
         self.frames_unmatched = 0  # a frame whose PTS no packet had (counted, not measured)
         self.first_frame_ns: int | None = None
         self.last_frame_ns: int | None = None
@@ -63,12 +65,17 @@ class StreamMonitor:
                 del self._timestamp_of_pts[next(iter(self._timestamp_of_pts))]
             self._timestamp_of_pts[pts_ns] = header.timestamp
 
-    def on_frame(self, pts_ns: int, now_realtime_ns: int) -> int | None:
-        """A decoded frame with `pts_ns` reaching the display at `now_realtime_ns`: its latency [ns], or None."""
+    def on_frame(self, pts_ns: int, now_realtime_ns: int) -> bool:
+        """A decoded frame with `pts_ns` reaching the display at `now_realtime_ns`: whether to show it (False only
+        for a frame older than max_age_ns; a frame without a capture time is shown, counted unmatched)."""
         timestamp = self._timestamp_of_pts.pop(pts_ns, None)
         if timestamp is None:
             self.frames_unmatched += 1
-            return None
+            return True
+        latency = age_ns(timestamp, now_realtime_ns)
+        if self.max_age_ns and latency > self.max_age_ns:
+            self.frames_too_old += 1
+            return False
         self.frames += 1
         if self.first_frame_ns is None:
             self.first_frame_ns = now_realtime_ns
@@ -76,10 +83,9 @@ class StreamMonitor:
         if self._last_shown is not None:
             self.frames_lost += frames_skipped(self._last_shown, timestamp, self.fps)
         self._last_shown = timestamp
-        latency = age_ns(timestamp, now_realtime_ns)
         if self.frames > self.warmup_frames:
             self._latency_ns.append(latency)
-        return latency
+        return True
 
     def report(self) -> dict:
         """Counts, latency p50/p99/max [ms] (None before the first frame) over the last LATENCY_WINDOW frames, and the frame rate shown."""
@@ -88,6 +94,7 @@ class StreamMonitor:
         return {
             "frames": self.frames,
             "frames_lost": self.frames_lost,
+            "frames_too_old": self.frames_too_old,
             "fps": round((self.frames - 1) / span_s, 2) if span_s > 0 else 0.0,
             "latency_ms_p50": _ms(percentile(lat, 0.5)),
             "latency_ms_p99": _ms(percentile(lat, 0.99)),

@@ -41,11 +41,14 @@ def free_udp_ports(n: int, host: str = "127.0.0.1") -> list[int]:
 
 
 def loopback_config(cfg: VideoConfig, codec: str | None = None) -> VideoConfig:
-    """`cfg` with test sources, on 127.0.0.1 and free ports, decoded without a window (optionally one codec)."""
+    """`cfg` with test sources, on 127.0.0.1 and free ports, decoded without a window, no frame dropped for its
+    age (optionally one codec for all)."""
     ports = free_udp_ports(len(cfg.streams))
     streams = tuple(dataclasses.replace(s, source="test", port=p, codec=codec or s.codec)
                     for s, p in zip(cfg.streams, ports))
-    return dataclasses.replace(cfg, receiver_host="127.0.0.1", bind_host="127.0.0.1", display="none", streams=streams)
+    # every frame shown, however late: the benchmark measures the pipeline, not the receiver's age limit
+    return dataclasses.replace(cfg, receiver_host="127.0.0.1", bind_host="127.0.0.1", display="none",
+                               max_frame_age_ms=0, streams=streams)
 
 
 def run(cfg: VideoConfig, seconds: float, codec: str | None = None, progress: bool = True) -> dict:

@@ -65,8 +65,9 @@ class VideoProcess:
         except self.GLib.Error as exc:
             raise HardwareError(f"GStreamer refused the {role} pipeline: {exc.message}") from None
         self.description = desc.text
-        self.monitors = ({s.name: StreamMonitor(s.name, s.fps, round(warmup_s * s.fps)) for s in cfg.streams}
-                         if role == "receiver" else {})
+        max_age_ns = cfg.max_frame_age_ms * 1_000_000
+        self.monitors = ({s.name: StreamMonitor(s.name, s.fps, round(warmup_s * s.fps), max_age_ns)
+                          for s in cfg.streams} if role == "receiver" else {})
         self.sent = {s.name: SenderCounts() for s in cfg.streams} if role == "sender" else {}
         self.error: str | None = None
         self.exit_code = 0
@@ -113,8 +114,8 @@ class VideoProcess:
         return self.Gst.PadProbeReturn.OK
 
     def _on_frame(self, pad, info, monitor: StreamMonitor):
-        monitor.on_frame(info.get_buffer().pts, time.clock_gettime_ns(time.CLOCK_REALTIME))
-        return self.Gst.PadProbeReturn.OK
+        show = monitor.on_frame(info.get_buffer().pts, time.clock_gettime_ns(time.CLOCK_REALTIME))
+        return self.Gst.PadProbeReturn.OK if show else self.Gst.PadProbeReturn.DROP
 
     # --- the main loop ---------------------------------------------------------------------------------------
 

@@ -65,7 +65,7 @@ def _human(event: dict) -> None:
         if role == "sender":
             text = f"{s['frames']} frames, {s['packets']} packets sent"
         else:
-            text = (f"{s['frames']} frames at {s['fps']} fps, {s['frames_lost']} lost, latency p50 "
+            text = (f"{s['frames']} frames at {s['fps']} fps, {s['frames_lost']} lost ({s['frames_too_old']} too old), latency p50 "
                     f"{s['latency_ms_p50']} p99 {s['latency_ms_p99']} max {s['latency_ms_max']} ms, "
                     f"{s['packets_lost']} packets lost")
         print(f"video {role} {kind} t={event['t_s']:.1f} s  {name}: {text}", flush=True)
