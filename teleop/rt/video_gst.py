@@ -6,13 +6,19 @@ from source and needs Debian's libgirepository1.0-dev, libcairo2-dev and pkg-con
 packages), else from Debian's python3-gi, which a venv does not see: only its `gi` package is imported from
 /usr/lib/python3/dist-packages (nothing else of that directory joins sys.path), and only when its compiled
 module was built for this interpreter's ABI (Debian 12's python3 is 3.11: a venv made from it matches). Either
-way GStreamer and its typelibs come from Debian (gir1.2-gstreamer-1.0, gir1.2-gst-plugins-base-1.0). Imported
-only by the video processes, never by a 1 kHz node.
+way GStreamer and its typelibs come from Debian (gir1.2-gstreamer-1.0, gir1.2-gst-plugins-base-1.0).
+
+Loaded only in the video processes, never in a 1 kHz node nor in any process that does other work: with
+GStreamer loaded first, importing matplotlib afterwards crashes the interpreter here (a segmentation fault in
+matplotlib's font module, which bundles its own FreeType). So whoever only asks what is installed asks a child
+(`find_missing_elements`, `python -m teleop.rt.video_gst ELEMENT...`).
 """
 
 from __future__ import annotations
 
 import importlib.util
+import json
+import subprocess
 import sys
 import sysconfig
 from pathlib import Path
@@ -82,3 +88,33 @@ def missing_elements_error(missing: list[str], packages: dict[str, str]) -> Hard
     return HardwareError(f"GStreamer element{'s' if len(missing) > 1 else ''} missing: {named}"
                          + (f"; apt-get install {' '.join(wanted)}" if wanted else "")
                          + " (gst-inspect-1.0 ELEMENT shows what is found)")
+
+
+def find_missing_elements(names, env: dict | None = None, timeout_s: float = 60.0) -> list[str]:
+    """The GStreamer elements of `names` not installed, asked of a child process (see the module's doc).
+    HardwareError when GStreamer or its bindings cannot be loaded, with what to install."""
+    out = subprocess.run([sys.executable, "-m", "teleop.rt.video_gst", *names], capture_output=True, text=True,
+                         timeout=timeout_s, env=env)
+    try:
+        answer = json.loads(out.stdout)
+    except ValueError:
+        raise HardwareError(f"GStreamer's element lookup failed (exit {out.returncode}): "
+                            f"{out.stderr.strip()[-500:] or 'no output'}") from None
+    if answer.get("error"):
+        raise HardwareError(answer["error"])
+    return answer["missing"]
+
+
+def _main(names: list[str]) -> int:
+    try:
+        Gst = gst()
+    except HardwareError as exc:
+        print(json.dumps({"error": str(exc)}))
+        return 0
+    print(json.dumps({"gstreamer": Gst.version_string(),
+                      "missing": [n for n in names if Gst.ElementFactory.find(n) is None]}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))

@@ -180,8 +180,6 @@ class VideoProcess:
         timers = [GLib.timeout_add(max(1, int(self.status_interval_s * 1000)), self._on_status)]
         if self.notifier.watchdog_ns:  # ping at least twice per watchdog interval, whatever the status interval
             timers.append(GLib.timeout_add(max(1, self.notifier.watchdog_ns // 3_000_000), self._on_watchdog))
-        if seconds is not None:
-            timers.append(GLib.timeout_add(max(1, int(seconds * 1000)), self._on_signal))
         try:
             self.pipeline.set_state(Gst.State.PLAYING)
             change, _, _ = self.pipeline.get_state(int(STATE_TIMEOUT_S * Gst.SECOND))
@@ -190,6 +188,8 @@ class VideoProcess:
                 self.exit_code = 1
                 self.error = self.error or f"the {self.role} pipeline did not start"
             else:
+                if seconds is not None:  # counted from playing, not from the start-up
+                    timers.append(GLib.timeout_add(max(1, int(seconds * 1000)), self._on_signal))
                 self._emit("ready", streams=[s.name for s in self.cfg.streams])
                 self.notifier.ready(f"{self.role} playing {len(self.cfg.streams)} streams")
                 self._loop.run()

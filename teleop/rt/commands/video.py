@@ -1,5 +1,6 @@
 """`teleop video send|receive --config FILE`: the slave's camera streams to the master's HMD (the processes the
-systemd units teleop-video-sender/-receiver run), and `teleop video describe`: every key of config/video.toml."""
+systemd units teleop-video-sender/-receiver run); `teleop video check`: a config valid and its GStreamer elements
+installed; `teleop video describe`: every key of config/video.toml."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ with the Debian package to install)."""
 
 
 def register(sub) -> None:
-    p = sub.add_parser("video", help="camera streams slave -> master over RTP/UDP (GStreamer): send, receive, describe")
+    p = sub.add_parser("video", help="camera streams slave -> master over RTP/UDP (GStreamer): send, receive, check, describe")
     which = p.add_subparsers(dest="video", required=True)
     for name, role, what in (("send", "sender", "the cameras (or test sources) to the receiver, until SIGTERM"),
                              ("receive", "receiver", "the streams to the display, with latency and lost frames")):
@@ -44,6 +45,13 @@ def register(sub) -> None:
                          help="print one JSON line per event (ready, status, stopped) for a supervising process "
                               "(default: human-readable)")
         c.set_defaults(func=run, role=role)
+    k = which.add_parser("check", help="load and validate a video config and look for every GStreamer element it needs",
+                         epilog="exit codes: 0 valid and every element found; 1 an element or GStreamer's Python "
+                                "bindings missing (named, with the Debian package); 2 a bad config")
+    k.add_argument("--config", type=Path, default=DEFAULT_VIDEO_CONFIG,
+                   help=f"video config (default: {DEFAULT_VIDEO_CONFIG})")
+    k.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
+    k.set_defaults(func=run_check)
     d = which.add_parser("describe", help="every key of the video config with its type, range and default")
     d.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     d.set_defaults(func=run_describe)
@@ -94,6 +102,36 @@ def run(args) -> int:
     elif args.events and process.error:
         print(f"teleop video: GStreamer error: {process.error}", file=sys.stderr, flush=True)
     return code
+
+
+def run_check(args) -> int:
+    """The config loads (else exit 2 from the CLI); then each role's elements looked up in this GStreamer."""
+    from teleop.drivers.video_pipeline import DEBIAN_PACKAGE, receiver_description, sender_description
+    from teleop.errors import HardwareError
+    from teleop.rt.video_gst import find_missing_elements, missing_elements_error
+
+    cfg = load_video_config(args.config)
+    result = {"config": str(args.config), "valid": True,
+              "streams": {s.name: {"source": s.source, "codec": s.codec, "size": f"{s.width}x{s.height}",
+                                   "fps": s.fps, "port": s.port} for s in cfg.streams},
+              "missing": {}, "problem": None}
+    try:  # asked of a child: GStreamer must not load into this process (teleop.rt.video_gst)
+        for role, desc in (("sender", sender_description(cfg)), ("receiver", receiver_description(cfg))):
+            missing = find_missing_elements(desc.elements)
+            if missing:
+                result["missing"][role] = missing
+                result["problem"] = str(missing_elements_error(missing, DEBIAN_PACKAGE))
+    except HardwareError as exc:  # no bindings or no GStreamer: the config is still valid
+        result["problem"] = str(exc)
+    ok = result["problem"] is None
+    if args.json:
+        print(json.dumps(result))
+        return 0 if ok else 1
+    print(f"{args.config}: valid; " + ", ".join(f"{n} {v['source']} {v['codec']} {v['size']}@{v['fps']} -> port "
+                                              f"{v['port']}" for n, v in result["streams"].items()))
+    print("  every GStreamer element of the sender and the receiver is installed" if ok
+          else f"  {result['problem']}")
+    return 0 if ok else 1
 
 
 def run_describe(args) -> int:
