@@ -41,10 +41,12 @@ def run_pair(sender_cfg, receiver_cfg, seconds=RUN_S):
     return sender, receiver, (codes[0], codes[2]), health
 
 
-def test_two_streams_arrive_with_their_capture_times_and_both_stop_cleanly_on_sigterm(tmp_path):
+def test_two_streams_arrive_side_by_side_with_their_capture_times_and_both_stop_cleanly_on_sigterm(tmp_path):
     cfg = loopback_config(free_udp_ports(2), ("h264", "mjpeg"))
     path = write_config(cfg, tmp_path / "video.toml")
-    sender, receiver, codes, health = run_pair(path, path)
+    # the HMD's one window, left | right, through the compositor; fakesink stands in for the screen
+    shown_path = write_config(cfg, tmp_path / "receiver.toml", display="side_by_side", video_sink="fakesink")
+    sender, receiver, codes, health = run_pair(path, shown_path)
     assert codes == (0, 0), sender.stderr_text + receiver.stderr_text
     assert all(s.ok and r.ok for s, r in health), health
     sent, shown = sender.report(), receiver.report()

@@ -127,6 +127,6 @@ def receiver_description(cfg: VideoConfig, display: str | None = None) -> Pipeli
         else:
             branches.append(f"{head} ! " + b.el("fakesink", sync=False, async_=False))
     if display == "side_by_side":
-        branches.append(" ".join([b.el("compositor", name="mix", ignore_inactive_pads=True), *mixer_pads])
+        branches.append(" ".join([b.el("compositor", name="mix"), *mixer_pads])
                         + " ! " + b.el("videoconvert") + " ! " + b.el(cfg.video_sink, sync=False))
     return b.done(branches)
