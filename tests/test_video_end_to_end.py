@@ -165,3 +165,13 @@ def test_under_systemd_the_receiver_says_ready_pings_the_watchdog_and_says_stopp
     assert fields.index("READY=1") < fields.index("STOPPING=1")
     assert fields.count("WATCHDOG=1") >= 4  # 2 s at a third of 0.6 s
     assert any(f.startswith("STATUS=receiving left") for f in fields)
+
+
+def test_a_camera_that_is_not_there_is_exit_1_with_gstreamers_error_naming_the_device(tmp_path):
+    cfg = loopback_config(free_udp_ports(1), ("h264",), source="v4l2", device=str(tmp_path / "video-none"))
+    path = write_config(cfg, tmp_path / "video.toml")
+    sender = VideoSender(path)
+    with pytest.raises(HardwareError) as err:
+        sender.start()
+    assert sender.returncode == 1
+    assert "exited with 1" in str(err.value) and f"Cannot identify device '{tmp_path / 'video-none'}'" in str(err.value)
