@@ -5,12 +5,12 @@ stream's codec or port.
 
 from __future__ import annotations
 
+import socket
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
 from teleop.errors import ConfigError
-from teleop.link.address import parse_address
 from teleop.schema import build, spec
 
 
@@ -73,7 +73,12 @@ def build_video_config(table: dict, path: Path | str) -> VideoConfig:
     """The validated video config of `table`, read from `path`; hosts must resolve. ConfigError names the key."""
     cfg = build(VideoConfig, table, str(path))
     for key in ("receiver_host", "bind_host"):
-        parse_address(f"{getattr(cfg, key)}:1", f"{path}: {key}")
+        host = getattr(cfg, key)
+        try:
+            socket.getaddrinfo(host, None, socket.AF_INET, socket.SOCK_DGRAM)
+        except socket.gaierror as exc:
+            raise ConfigError(f"{path}: {key} = {host!r}: cannot resolve host ({exc.strerror}); allowed an IPv4 "
+                              "address or a name that resolves") from None
     return cfg
 
 
