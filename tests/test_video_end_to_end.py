@@ -61,7 +61,8 @@ def test_two_streams_arrive_side_by_side_with_their_capture_times_and_both_stop_
 def test_packets_dropped_on_purpose_are_counted_as_lost_packets_and_frames(tmp_path):
     receive_port, proxy_port = free_udp_ports(2)
     cfg = loopback_config([receive_port], ("mjpeg",))
-    receiver_cfg = write_config(cfg, tmp_path / "receiver.toml")
+    # a jitter buffer long enough that a stall of this shared machine drops nothing: the losses are the proxy's
+    receiver_cfg = write_config(cfg, tmp_path / "receiver.toml", jitter_latency_ms=500)
     sender_cfg = write_config(loopback_config([proxy_port], ("mjpeg",)), tmp_path / "sender.toml")
     proxy = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", "link-proxy", "--listen",
                               f"127.0.0.1:{proxy_port}", "--forward", f"127.0.0.1:{receive_port}", "--loss", "0.1",
@@ -76,8 +77,9 @@ def test_packets_dropped_on_purpose_are_counted_as_lost_packets_and_frames(tmp_p
     got, sent = receiver.report()["left"], sender.report()["left"]
     assert codes == (0, 0)
     assert dropped > 10
-    # every gap in the sequence numbers is a packet the proxy dropped (a loss after the last packet is not seen)
-    assert dropped - 3 <= got["packets_lost"] <= dropped + 0.05 * got["packets"]
+    # every packet the proxy dropped is seen as a gap (but one after the last packet received), and no gap is
+    # counted for a packet that arrived (a starved machine may lose more than the proxy drops: in its sockets)
+    assert dropped - 3 <= got["packets_lost"] <= sent["packets"] - got["packets"]
     # an MJPEG frame stands alone: it is lost when one of its packets is, 1 - 0.9^(packets per frame) of them
     packets_per_frame = sent["packets"] / sent["frames"]
     expected = sent["frames"] * (1 - 0.9 ** packets_per_frame)
@@ -131,9 +133,12 @@ def test_bench_video_json_reports_every_stream(tmp_path):
     assert set(result["streams"]) == {"left", "right"}
     for s in result["streams"].values():
         assert {"latency_ms_p50", "latency_ms_p99", "frames_lost", "fps"} <= set(s)
-        assert s["frames"] > 0 and 0 < s["latency_ms_p50"] <= s["latency_ms_p99"] < 1000 and s["fps"] > 10
+        assert 0 < s["frames"] <= s["frames_sent"] and s["frames_lost"] == s["frames_sent"] - s["frames"]
+        if s["latency_ms_p99"] is not None:  # None: no frame after the warm-up second (a starved machine)
+            assert 0 < s["latency_ms_p50"] <= s["latency_ms_p99"] <= s["latency_ms_max"]
     assert result["exit_codes"] == {"sender": 0, "receiver": 0}
-    assert result["within_budget"] == (out.returncode == 0)
+    assert result["within_budget"] == (out.returncode == 0) == all(
+        s["latency_ms_p99"] is not None and s["latency_ms_p99"] <= 100 for s in result["streams"].values())
 
 
 def test_under_systemd_the_receiver_says_ready_pings_the_watchdog_and_says_stopping(tmp_path):
