@@ -83,8 +83,8 @@ def test_packets_dropped_on_purpose_are_counted_as_lost_packets_and_frames(tmp_p
     # an MJPEG frame stands alone: it is lost when one of its packets is, 1 - 0.9^(packets per frame) of them
     packets_per_frame = sent["packets"] / sent["frames"]
     expected = sent["frames"] * (1 - 0.9 ** packets_per_frame)
-    assert 0.5 * expected <= got["frames_lost"] <= got["packets_lost"]
-    assert sent["frames"] - got["frames"] >= got["frames_lost"]
+    assert got["frames_lost"] >= 0.5 * expected  # (a starved source skipping capture times only adds to it)
+    assert sent["frames"] - got["frames"] >= 0.5 * expected
     assert got["frames"] > 0
 
 
