@@ -13,7 +13,8 @@ import sys
 
 from teleop.errors import TeleopError
 
-COMMANDS = ("analyze", "bench", "config", "demo", "diag", "link_proxy", "log", "node", "sim", "sim_hw", "stability_map")
+COMMANDS = ("analyze", "bench", "config", "demo", "diag", "link_proxy", "log", "node", "sim", "sim_hw", "stability_map",
+            "video")
 
 EXIT_USAGE = 2
 

@@ -38,7 +38,7 @@ _repeats = _integer_option("--repeat", "1 to 20", lambda n: 1 <= n <= 20)
 
 def register(sub) -> None:
     p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop, recorder, hal, canbus, "
-                                          "camera-head")
+                                          "cycle, camera-head, video")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG,
@@ -80,6 +80,9 @@ def register(sub) -> None:
     from teleop.rt.commands import bench_camera_head_command
 
     bench_camera_head_command.register(which)
+    from teleop.rt.commands import bench_video_command
+
+    bench_video_command.register(which)
     p.set_defaults(func=run)
 
 
@@ -119,6 +122,10 @@ def run_cycle(args) -> int:
 
 
 def run(args) -> int:
+    if args.bench == "video":
+        from teleop.rt.commands import bench_video_command
+
+        return bench_video_command.run(args)
     if args.bench == "hal":
         from teleop.rt.commands import bench_hal_command
 
