@@ -228,11 +228,11 @@ def test_a_slave_that_dies_after_its_last_cycle_is_reported_with_its_exit_code()
 def test_the_broad_phase_changes_nothing_the_record_is_the_same_as_evaluating_contact_every_sub_step(monkeypatch):
     """Skipping the environment in steps where the tool cannot reach an object is exact: with the arming
     distance so large that every step evaluates it, the record is the same bit for bit (approach, sponge press)."""
-    import teleop.sim_hw.lockstep as lockstep
+    import teleop.sim_hw.scenario_world as scenario_world
 
     scenario = exploration(presses=1)
     cheap, _ = run(scenario, duration=4.5)
-    monkeypatch.setattr(lockstep, "CONTACT_ARMING_DISTANCE_M", 1e9)
+    monkeypatch.setattr(scenario_world, "CONTACT_ARMING_DISTANCE_M", 1e9)
     always, _ = run(scenario, duration=4.5)
     assert cheap.env_in_contact.any() and not cheap.env_in_contact.all()  # both kinds of step were run
     assert cheap.equal(always), cheap.first_difference(always)

@@ -14,7 +14,8 @@ One control cycle k (t = k T), as the two nodes run it (DESIGN.md section 3):
           which the tool can reach an object (Environment.prepare_step; otherwise there is no wrench), and each
           JR3 model is fed the true wrench of each sub-step at its own 8 kHz (a cycle's samples at once).
 Nothing sleeps; nothing reads a clock. The hand's mass rides on the handle body of the master plant; its
-inertia enters the master JR3's reading (the sensor sits between hand and handle).
+inertia enters the master JR3's reading (the sensor sits between hand and handle). The hand and the objects are
+teleop/sim_hw/scenario_world.py, which `teleop sim-hw --scenario` steps the same way.
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-import pinocchio as pin
 
 from teleop.controllers import quaternion as quat
 from teleop.controllers.master_params import MasterConfig
@@ -31,7 +31,6 @@ from teleop.controllers.master_pipeline import MasterPipeline
 from teleop.controllers.models import master_model, slave_model
 from teleop.controllers.slave_params import SlaveConfig
 from teleop.controllers.slave_pipeline import SlaveCommand, SlavePipeline
-from teleop.controllers.wrench import world_wrench_to_sensor
 from teleop.drivers.encoder_codec import VelocityEstimator
 from teleop.errors import ConfigError, RunAborted, TeleopError
 from teleop.link.freshness import LOST
@@ -47,14 +46,10 @@ from teleop.sim_hw.jr3_model import Jr3Model
 from teleop.sim_hw.memory_link import MemoryLink
 from teleop.sim_hw.operator import Operator, OperatorParams, Waypoint
 from teleop.sim_hw.robot_plant import RobotPlant
+from teleop.sim_hw.scenario_world import ZERO6, EnvironmentAtTool, HandAtHandle, hand_payload
 from teleop.sim_hw.scenarios import CONE_APEX_OFFSET_M, SCREW_HEAD_OFFSET_M, SPONGE_OFFSET_M, Scenario
 from teleop.sim_hw.sim_config import SimConfig
 
-ZERO6 = np.zeros(6)
-ZERO6.setflags(write=False)
-# the environment is evaluated in a step when the tool is within |v| T + this of an object (see
-# Environment.prepare_step): covering a further 5 mm within 1 ms would take 1e4 m/s^2, far beyond the slave's drives
-CONTACT_ARMING_DISTANCE_M = 0.005
 # the float columns each side records per cycle, in the order _record_master / _record_slave concatenate them
 MASTER_PACKED = ("master_q_rad", "master_q_ref_rad", "master_current_a", "master_p_handle_m", "master_quat_handle",
                  "master_p_ref_m", "master_quat_ref", "master_wrench_operator", "master_wrench_displayed", "t_s")
@@ -138,7 +133,7 @@ class LockstepSimulation:
         self.slave.reset(q_s0)
         arm = sim.operator
         self.master_plant = RobotPlant(self.master.model, q_m0, wrench_frame="handle", params=sim.plant,
-                                       payload=("handle", arm.mass_kg, arm.inertia_kg_m2))
+                                       payload=hand_payload(arm))
         self.slave_plant = RobotPlant(self.slave.model, q_s0, wrench_frame="tool", params=sim.plant)
         # the drives start carrying gravity, as they do after the nodes' start-up
         for plant, pipe, q0 in ((self.master_plant, self.master, q_m0), (self.slave_plant, self.slave, q_s0)):
@@ -155,6 +150,8 @@ class LockstepSimulation:
         waypoints = operator_waypoints(scenario, self.start, clutch.R_sm, clutch.scale, clutch.quat_sm)
         self.operator = Operator(OperatorParams(arm=arm, waypoints=waypoints))
         self.environment = build_environment(scenario, sim, p_t0)
+        self.hand = HandAtHandle(self.operator, arm, self.master.model, q_m0, self.period_s)
+        self.tool = EnvironmentAtTool(self.environment, self.slave.model, q_s0, self.period_s)
 
         seeds = rng.integers(0, 2**31, size=4)
         self.jr3_master = Jr3Model(replace(sim.jr3_master, seed=int(seeds[0])))
@@ -170,66 +167,9 @@ class LockstepSimulation:
         self.fresh_master = self.loss_policy.freshness(self.period_ns)  # feedback at the master
         self.fresh_slave = self.loss_policy.freshness(self.period_ns)  # commands at the slave
 
-        self._sensor_in_handle = self._fixed_offset(self.master.model, "handle", "sensor", q_m0)
-        self._sensor_in_tool = self._fixed_offset(self.slave.model, "tool", "sensor", q_s0)
         self.cycle = 0
-        self._t_sub = 0.0
-        # the fixed map of a tool-frame wrench of the environment into the slave JR3's frame (transposed)
-        R_ts, r_ts = self._sensor_in_tool
-        self._tool_to_sensor_t = np.array([world_wrench_to_sensor(R_ts, r_ts, -e) for e in np.eye(6)])
-        gravity = np.array(self.master_plant.model.gravity.linear)
-        self._hand_support = np.concatenate((-arm.mass_kg * gravity, np.zeros(3)))
-        self._v_handle_prev = (0.0, 0.0, 0.0)
-        self._w_handle_prev = (0.0, 0.0, 0.0)
         self._last_command: SlaveCommand | None = None
         self._last_feedback = ZERO6
-        self._true_tool_wrench = ZERO6
-
-    @staticmethod
-    def _fixed_offset(model, frame_role: str, sensor_role: str, q) -> tuple[np.ndarray, np.ndarray]:
-        """(R_frame_sensor (3, 3), r_frame_sensor (3,) in the frame): the sensor's pose on the same body."""
-        data = model.model.createData()
-        pin.framesForwardKinematics(model.model, data, q)
-        a, b = data.oMf[model.frame_id(frame_role)], data.oMf[model.frame_id(sensor_role)]
-        return a.rotation.T @ b.rotation, a.rotation.T @ (b.translation - a.translation)
-
-    # --- the two external-wrench callbacks, once per plant sub-step --------------------------------------
-
-    def _hand(self, p, R, v, w, dt):
-        """The operator on the handle (spring-damper part; the hand's mass rides on the plant), and the master
-        JR3 fed with the full hand wrench including the hand's inertia.
-
-        The human is evaluated once per control cycle and held over its sub-steps (the plant's hold_external):
-        an arm of 100-1000 N/m and a few kg changes nothing within 1 ms, and the JR3 samples the held value at
-        its own rate."""
-        t = self._t_sub
-        arm = self.sim.operator
-        pull = self.operator.spring_damper_wrench(t, p, R, v, w)
-        vx, vy, vz = v.tolist()
-        wx, wy, wz = w.tolist()
-        pv, pw = self._v_handle_prev, self._w_handle_prev
-        m, inertia = arm.mass_kg / self.period_s, arm.inertia_kg_m2 / self.period_s
-        # what the sensor between hand and handle measures: the arm's pull minus the hand's inertia
-        inertial = np.array((m * (vx - pv[0]), m * (vy - pv[1]), m * (vz - pv[2]),
-                             inertia * (wx - pw[0]), inertia * (wy - pw[1]), inertia * (wz - pw[2])))
-        self._v_handle_prev, self._w_handle_prev = (vx, vy, vz), (wx, wy, wz)
-        measured = pull - inertial
-        R_hs, r_hs = self._sensor_in_handle
-        self.jr3_master.step(world_wrench_to_sensor(R.dot(R_hs), R.dot(r_hs), measured), self.period_s)
-        # the hand's mass rides on the handle body, so the plant weighs it; the arm carries that weight itself
-        # (it is no force between hand and handle, and the sensor does not see it)
-        return pull + self._hand_support
-
-    def _feed_slave_jr3(self) -> None:
-        """The slave JR3 over the step's sub-steps: the tool's wrench on the environment in the sensor frame.
-
-        The plant logged each sub-step's wrench of the environment (world frame, about the tip) and the tool's
-        rotation: into the tool frame with each rotation, [f, m] R (one stacked product), then into the sensor
-        frame by the fixed map of tool to sensor (the sensor sits on the tool's body)."""
-        wrenches, rotations = self.slave_plant.external_log
-        tool = np.matmul(wrenches.reshape(-1, 2, 3), rotations)  # rows [R^T f, R^T m]
-        self.jr3_slave.step_block(tool.reshape(-1, 6) @ self._tool_to_sensor_t, self.dt_sub)
-        self._true_tool_wrench = -wrenches[-1] if self.environment.in_contact else ZERO6
 
     # --- one control cycle ---------------------------------------------------------------------------------
 
@@ -261,9 +201,7 @@ class LockstepSimulation:
         out_m = self.master.step(q_m, dq_m, w_hand_sensor, self._last_feedback, gain)
         self.link_ms.send(k, bytes(session.encode_command(t_ns, fresh.code, out_m.p_ref_m, out_m.quat_ref,
                                                           out_m.v_ref_m_s, out_m.omega_ref_rad_s, None, engaged)))
-        self._t_sub = t
-        self.master_plant.step(out_m.current_a, self.sim.substeps, self.dt_sub, external=self._hand,
-                               hold_external=True)
+        self.hand.step(self.master_plant, self.jr3_master, out_m.current_a, self.sim.substeps, self.dt_sub, t)
         if record is not None:
             self._record_master(record, row, t, engaged, q_m, out_m, feedback, gain)
 
@@ -289,17 +227,7 @@ class LockstepSimulation:
         self.link_sm.send(k, bytes(session.encode_feedback(t_ns, fresh.code, out_s.wrench_feedback, out_s.p_tool_m,
                                                            out_s.quat_tool, out_s.p_compliant_m, out_s.quat_compliant,
                                                            status)))
-        plant = self.slave_plant
-        p_tool, _, v_tool, _ = plant.frame_motion()
-        reach = math.sqrt(float(v_tool.dot(v_tool))) * self.period_s + CONTACT_ARMING_DISTANCE_M
-        env = self.environment
-        if env.prepare_step(p_tool, reach):  # the environment on the tool every sub-step, logged for the JR3
-            plant.step(out_s.current_a, self.sim.substeps, self.dt_sub, external=env, log_external=True)
-            self._feed_slave_jr3()
-        else:  # nothing within reach this step: no wrench, the sensor reads its noise
-            plant.step(out_s.current_a, self.sim.substeps, self.dt_sub)
-            self.jr3_slave.step(ZERO6, self.period_s)
-            self._true_tool_wrench = ZERO6
+        self.tool.step(self.slave_plant, self.jr3_slave, out_s.current_a, self.sim.substeps, self.dt_sub)
         if record is not None:
             self._record_slave(record, row, q_s, out_s, command)
 
@@ -314,11 +242,11 @@ class LockstepSimulation:
         rec.link_lost_feedback[k] = feedback is None
 
     def _record_slave(self, rec, k, q_s, out_s, command):
-        contact = self.environment.in_contact
-        turns = self.environment.turns if isinstance(self.environment, Screw) else 0.0
+        contact = self.tool.in_contact
+        turns = self.tool.screw_turns
         np.concatenate((q_s, out_s.q_d_rad, out_s.current_a, out_s.p_tool_m, out_s.quat_tool, out_s.p_desired_m,
                         out_s.quat_desired, out_s.p_compliant_m, out_s.quat_compliant, out_s.wrench_tool_world,
-                        self._true_tool_wrench, (out_s.psi_rad, out_s.psi_desired_rad, turns)),
+                        self.tool.true_tool_wrench, (out_s.psi_rad, out_s.psi_desired_rad, turns)),
                        out=self._packed_row(rec, "slave", SLAVE_PACKED, k))
         rec.link_command_age_cycles[k] = self.fresh_slave.age_cycles
         rec.link_lost_command[k] = command is None
