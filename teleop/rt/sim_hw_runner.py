@@ -4,6 +4,8 @@ The plant steps on the wall clock (CLOCK_MONOTONIC) in whole control periods; th
 simulator, or the CanDeviceSet of drives and the JR3 bridge) answer as soon as their socket or
 bus has something, so a host sees the latency of a real device rather than of a polling loop. One thread:
 the loop waits in select() on the devices' file descriptors with a timeout to the next plant period.
+With a scenario's world (teleop.rt.sim_hw_scenario) the plant is stepped through it: the operator at the
+master's handle, the objects at the slave's tool, and a row of ground truth per period.
 """
 
 from __future__ import annotations
@@ -69,11 +71,13 @@ class SimHwStats:
 class SimHwProcess:
     """The loop of `teleop sim-hw`: build with the hardware config, then run() until stop() (or SIGTERM)."""
 
-    def __init__(self, hw: HardwareConfig, hw_path, seed: int = 0):
+    def __init__(self, hw: HardwareConfig, hw_path, seed: int = 0, make_world=None):
+        """make_world(model, q0) -> a scenario world (teleop.sim_hw.scenario_side), or None: free space."""
         self.hw = hw
         model, q0 = side_model_and_home(hw, hw_path)
         self.faults = FaultSchedule(hw.faults, seed)
-        self.io = PlantRobotIO(hw, model, q0, faults=self.faults, seed=seed)
+        self.world = None if make_world is None else make_world(model, q0)
+        self.io = PlantRobotIO(hw, model, q0, faults=self.faults, seed=seed, world=self.world)
         # the drives start carrying gravity as after a host's start-up: the arm rests where it is until commanded
         self.server = device_server(hw, self.io, self.faults)
         self.stats = SimHwStats()

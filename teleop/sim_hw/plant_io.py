@@ -6,6 +6,9 @@ loaded by the tool's weight (hardware.jr3 tool mass and centre of mass, the sens
 plant's joints), stepped in whole control periods up to the time it is given (`step(t_ns)`, no sleeping).
 Injected faults that belong to the robot rather than to a device: encoder_jump (the joint's reading steps by
 jump_counts) and jr3_saturation (the sensor reports every axis saturated).
+
+With a `world` (teleop.sim_hw.scenario_side: the scenario's operator at the master, its objects at the slave)
+each period steps the plant through it, and the JR3 measures the world's wrench on top of the tool's weight.
 """
 
 from __future__ import annotations
@@ -30,14 +33,16 @@ class PlantRobotIO:
 
     def __init__(self, hw: HardwareConfig, model: RobotModel, q0, *, jr3: Jr3Params | None = None,
                  plant: PlantParams = PlantParams(), substeps: int = 10, faults: FaultSchedule | None = None,
-                 seed: int = 0):
+                 seed: int = 0, world=None):
         self.hw = hw
         self.n = hw.n_joints
         self.period_ns = hw.period_ns
         self.substeps = substeps
         self.dt_sub = hw.period_ns * 1e-9 / substeps
         offsets = hw.calibration.encoder_offset_counts or None
-        self.plant = RobotPlant(model, q0, params=plant, encoder_offset_counts=offsets)
+        self.world = world
+        at = {} if world is None else {"wrench_frame": world.wrench_frame, "payload": world.payload}
+        self.plant = RobotPlant(model, q0, params=plant, encoder_offset_counts=offsets, **at)
         self._direction = np.array(hw.calibration.encoder_direction or (1,) * self.n, dtype=np.int64)
         self._offset = np.array(offsets or (0,) * self.n, dtype=np.int64)
         params = jr3 or Jr3Params(full_scale_force_n=tuple(hw.jr3.full_scale_force_n),
@@ -51,6 +56,7 @@ class PlantRobotIO:
         self.faults = faults if faults is not None else FaultSchedule(hw.faults, seed)
         self._joint_names = [j.name for j in hw.joints]
         self._command_a = np.zeros(self.n)
+        self._powered = False  # every amplifier enabled by the last apply()
         self.t_ns: int | None = None
         self.t0_ns: int | None = None
         self.jr3.reset(self._weight_sensor())
@@ -72,6 +78,7 @@ class PlantRobotIO:
     def apply(self, current_a: np.ndarray, enabled: np.ndarray) -> None:
         """Hold the motor currents [A] (n,) of the enabled amplifiers, zero on the others, until the next call."""
         np.multiply(current_a, enabled, out=self._command_a)
+        self._powered = bool(np.all(enabled))
 
     def jr3_sample(self) -> tuple[np.ndarray, int, int]:
         """(counts (6,) int16, frame counter u16, error word) of the sensor's latest frame."""
@@ -100,9 +107,14 @@ class PlantRobotIO:
             self.t_ns += (n - MAX_CATCH_UP_STEPS) * self.period_ns
             n = MAX_CATCH_UP_STEPS
         period_s = self.period_ns * 1e-9
+        world = self.world
         for _ in range(n):
-            self.plant.step(self._command_a, self.substeps, self.dt_sub)
-            self.jr3.step(self._weight_sensor(), period_s)
+            if world is None:
+                self.plant.step(self._command_a, self.substeps, self.dt_sub)
+                self.jr3.step(self._weight_sensor(), period_s)
+            else:
+                world.step(self.plant, self.jr3, self._command_a, self.substeps, self.dt_sub, self.t_ns,
+                           self._powered, self._weight_sensor())
             self.t_ns += self.period_ns
         return n
 

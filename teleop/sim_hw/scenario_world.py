@@ -67,7 +67,7 @@ class HandAtHandle:
         self._t_s = 0.0
         self._jr3: Jr3Model | None = None
         self._weight: np.ndarray | None = None
-        self.wrench_sensor = ZERO6  # what the JR3 was fed last period (hand only, sensor frame)
+        self.wrench_world = ZERO6  # the hand on the handle last period, world frame, at the handle [N, N m]
 
     def step(self, plant: RobotPlant, jr3: Jr3Model, current_a: np.ndarray, substeps: int, dt_sub: float,
              t_s: float, weight_sensor: np.ndarray | None = None) -> None:
@@ -92,7 +92,7 @@ class HandAtHandle:
         measured = pull - inertial
         R_hs, r_hs = self._sensor_in_handle
         sensed = world_wrench_to_sensor(R.dot(R_hs), R.dot(r_hs), measured)
-        self.wrench_sensor = sensed
+        self.wrench_world = measured
         self._jr3.step(sensed if self._weight is None else sensed + self._weight, self._period_s)
         # the hand's mass rides on the handle body, so the plant weighs it; the arm carries that weight itself
         # (it is no force between hand and handle, and the sensor does not see it)
@@ -109,6 +109,7 @@ class EnvironmentAtTool:
         # the fixed map of a tool-frame wrench of the environment into the JR3's frame (transposed)
         self._tool_to_sensor_t = np.array([world_wrench_to_sensor(R_ts, r_ts, -e) for e in np.eye(6)])
         self.true_tool_wrench = ZERO6  # the tool's wrench on the environment, world frame, at the tip [N, N m]
+        self.p_tool_m = np.zeros(3)  # the tool tip at the start of the last period, world frame [m]
 
     @property
     def in_contact(self) -> bool:
@@ -125,6 +126,7 @@ class EnvironmentAtTool:
         """One control period of the plant with the currents [A] held; the JR3 gets each sub-step's wrench
         (plus weight_sensor (6,) when given)."""
         p_tool, _, v_tool, _ = plant.frame_motion()
+        self.p_tool_m = p_tool
         reach = math.sqrt(float(v_tool.dot(v_tool))) * self._period_s + CONTACT_ARMING_DISTANCE_M
         env = self.environment
         if env.prepare_step(p_tool, reach):  # the environment on the tool every sub-step, logged for the JR3

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from teleop.errors import ConfigError
+from teleop.rt.config import DEFAULT_SIM_CONFIG, DEFAULT_SLAVE_CONFIG
 
 FAULT_HELP = ("inject a fault: KIND[,target=NAME][,at_s=S][,rate=R][,jump_counts=N], KIND one of "
               "amplifier_fault, encoder_jump, jr3_saturation, heartbeat_loss, frame_loss, bus_silence, "
@@ -31,6 +32,19 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and the loss draws (default 0)")
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many seconds of wall time (default: run until SIGTERM)")
+    p.add_argument("--scenario", default=None, metavar="NAME",
+                   help="the world of one of `teleop sim`'s scenarios (free-space, exploration, screwing, "
+                        "workspace-edge): master, the operator at the handle, its clock started once every "
+                        "amplifier is enabled; slave, the objects at the tool (default: none, free space)")
+    p.add_argument("--sim", type=Path, default=DEFAULT_SIM_CONFIG,
+                   help=f"with --scenario: the operator's arm and the objects (default: {DEFAULT_SIM_CONFIG})")
+    p.add_argument("--slave-robot", type=Path, default=DEFAULT_SLAVE_CONFIG,
+                   help="with --scenario on the master: the slave robot config whose [engagement] maps the "
+                        f"scenario's intent into the master's frame (default: {DEFAULT_SLAVE_CONFIG})")
+    p.add_argument("--truth", type=Path, default=None, metavar="FILE",
+                   help="with --scenario: write the ground truth (one row per plant period: the hand's wrench "
+                        "and intent, or the true tool wrench, contact and screw turns) to this .npz at the end "
+                        "(default: not written)")
     p.add_argument("--json", action="store_true",
                    help="the ready line as one JSON object; the summary at the end goes to stderr as text (default: text)")
     p.set_defaults(func=run)
@@ -87,7 +101,24 @@ def run(args) -> int:
         raise ConfigError(f"--duration = {args.duration!r}: allowed a number > 0 (or none: until SIGTERM)")
     if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
         raise ConfigError(f"--rt-priority = {args.rt_priority}: allowed 1..99")
-    proc = SimHwProcess(hw, args.config, seed=args.seed)
+    make_world = None
+    if args.scenario is not None:
+        from teleop.rt import sim_hw_scenario as world
+
+        scenario = world.scenario_by_name(args.scenario)
+        sim = world.load_sim(args.sim)
+        if hw.side == "master":
+            if not args.slave_robot.exists():
+                raise ConfigError(f"--slave-robot {args.slave_robot}: no such file")
+
+            def make_world(model, q0):
+                return world.master_world(scenario, sim, args.slave_robot, model, q0, hw.period_ns)
+        else:
+            def make_world(model, q0):
+                return world.slave_world(scenario, sim, model, q0, hw.period_ns)
+    elif args.truth is not None:
+        raise ConfigError(f"--truth {args.truth}: needs --scenario (free space has no ground truth to write)")
+    proc = SimHwProcess(hw, args.config, seed=args.seed, make_world=make_world)
     rt_warnings = []
     if args.rt_priority is not None:
         from teleop.rt.realtime import apply_realtime
@@ -97,15 +128,21 @@ def run(args) -> int:
     def ready():
         if args.json:
             print(json.dumps({"ready": True, "side": hw.side, "serving": proc.describe(), "joints": hw.n_joints,
+                              "scenario": args.scenario,
                               "faults": [f.kind for f in hw.faults], "rt_warnings": rt_warnings}), flush=True)
         else:
             print(f"sim-hw {hw.side} ready: {proc.describe()}, {hw.n_joints} joints + JR3"
+                  + (f", scenario {args.scenario}" if args.scenario else "")
                   + (f", faults {[f.kind for f in hw.faults]}" if hw.faults else "")
                   + "".join(f"; warning: {w}" for w in rt_warnings), flush=True)
 
     stats = proc.run(args.duration, ready)
+    if args.truth is not None:
+        proc.world.truth.save(args.truth)
     counters = getattr(proc.server, "counters", {})
     print(f"sim-hw {hw.side} stopped after {stats.plant_steps} plant periods ({stats.late_steps} caught up late, longest "
           f"plant step {stats.max_step_ns / 1e6:.2f} ms, longest loop gap {stats.max_gap_ns / 1e6:.2f} ms); "
-          f"device counters {counters}", file=sys.stderr)
+          f"device counters {counters}"
+          + (f"; ground truth {proc.world.truth.rows} rows to {args.truth}" if args.truth is not None else ""),
+          file=sys.stderr)
     return 0
