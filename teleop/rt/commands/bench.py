@@ -37,7 +37,7 @@ _repeats = _integer_option("--repeat", "1 to 20", lambda n: 1 <= n <= 20)
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop, recorder, hal, canbus")
+    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop, recorder, hal, canbus, soak")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG,
@@ -73,6 +73,9 @@ def register(sub) -> None:
     from teleop.rt.commands import bench_canbus_command
 
     bench_canbus_command.register(which)
+    from teleop.rt import bench_soak
+
+    bench_soak.add_parser(which)
     p.set_defaults(func=run)
 
 
@@ -116,6 +119,10 @@ def run(args) -> int:
         return bench_loop.main(args)
     if args.bench == "recorder":
         return run_recorder(args)
+    if args.bench == "soak":
+        from teleop.rt import bench_soak
+
+        return bench_soak.main(args)
     from teleop.rt import bench_control
 
     result = bench_control.run(load_master_config(args.master), load_slave_config(args.slave), args.steps,

@@ -1,47 +1,89 @@
-"""`teleop demo`: the most end-to-end job there is, run from a fresh clone by `make demo`.
+"""`teleop demo [SCENARIO]`: the system as a lab runs it, on this machine, in real time (`make demo`).
 
-It runs, in order and saying so: the config check of both sides (configs, URDFs, Pinocchio models), the
-Sec. 4 stability analysis for the configured gains (summary and plot), the control-step benchmark of both
-sides' full pipelines, and the lockstep simulation of the paper's exploration experiment.
+Four processes: `teleop sim-hw master` and `teleop sim-hw slave` (the simulated robots, with the scenario's
+operator at the master's handle and its objects at the slave's tool), `teleop master` and `teleop slave` (the
+real-time nodes on config/demo/, loopback link, free ports). It runs the scenario, stops everything cleanly,
+and writes into DIR both recordings (master.mcap, slave.mcap), the ground truth of the simulators
+(truth_*.npz), the logs, the plots and report.json / report.txt. `teleop sim` is the faster-than-real-time
+path for the same scenarios.
+
+Exit codes: 0 every process stopped cleanly and records == cycles on both nodes; 1 a check failed (a process
+failed or faulted, or a recording is short: the report names which); 2 a bad option.
 """
 
 from __future__ import annotations
 
+import json
+import math
+import sys
 from pathlib import Path
 
-from teleop.rt import cli
+from teleop.errors import ConfigError
 
-from teleop.rt.config import DEFAULT_MASTER_CONFIG
-
-CONFIG_DIR = DEFAULT_MASTER_CONFIG.parent
+EXIT_FAILED = 1
+STARTUP_NOTE = "the nodes' start-up (a few seconds) comes before this"
 
 
 def register(sub) -> None:
-    p = sub.add_parser("demo", help="run the end-to-end demo (config check, analysis, benchmark, simulation)")
-    p.add_argument("--config-dir", type=Path, default=CONFIG_DIR, help=f"folder with master.toml and slave.toml (default: {CONFIG_DIR})")
-    p.add_argument("--out", type=Path, default=Path("runs"), help="folder for the plots (default: runs)")
+    from teleop.sim_hw.scenarios import SCENARIOS
+
+    p = sub.add_parser("demo", help="run a scenario on the real-time nodes and simulated robots (four processes)")
+    p.add_argument("scenario", nargs="?", default="exploration", choices=sorted(SCENARIOS),
+                   help="the scenario the simulated operator and environment play (default: exploration)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help=f"seconds of the run from the master's engaging (default: the scenario's length; "
+                        f"{STARTUP_NOTE})")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="folder for the recordings, plots and report (default: runs/demo-SCENARIO/)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulated sensors' noise (default 0)")
+    p.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     p.set_defaults(func=run)
 
 
+def _check(args):
+    from teleop.sim_hw.scenarios import SCENARIOS
+
+    scenario = SCENARIOS[args.scenario]
+    duration = scenario.duration_s if args.duration is None else args.duration
+    if not (math.isfinite(duration) and 0 < duration <= 24 * 3600):
+        raise ConfigError(f"--duration = {args.duration!r}: allowed a number of seconds > 0 and <= 86400")
+    if args.seed < 0:
+        raise ConfigError(f"--seed = {args.seed}: allowed an integer >= 0")
+    return scenario, duration
+
+
 def run(args) -> int:
-    master, slave = args.config_dir / "master.toml", args.config_dir / "slave.toml"
-    jobs = [
-        ("config check of the master", ["config", "check", "master", str(master)]),
-        ("config check of the slave", ["config", "check", "slave", str(slave)]),
-        ("Sec. 4 stability analysis", ["analyze", "--master", str(master), "--slave", str(slave),
-                                       "--sim", str(args.config_dir / "sim.toml"),
-                                       "--out", str(args.out / "analysis.png")]),
-        ("control-step benchmark", ["bench", "control", "--master", str(master), "--slave", str(slave)]),
-        ("the paper's exploration experiment, simulated", ["sim", "exploration", "--master", str(master),
-                                                            "--slave", str(slave), "--sim", str(args.config_dir / "sim.toml"),
-                                                            "--out", str(args.out / "exploration")]),
-    ]
-    for i, (title, argv) in enumerate(jobs, 1):
-        print(f"\n== demo {i}/{len(jobs)}: {title}: teleop {' '.join(argv)}", flush=True)
-        code = cli.main(argv)
-        if code != 0:
-            print(f"demo: step {i} ({title}) failed with exit code {code}")
-            return code
-    print(f"\ndemo: done: checked the configs, ran the analysis and the control benchmark, and simulated the "
-          f"paper's exploration experiment (recording, plots and report in {args.out / 'exploration'}).")
+    from teleop.rt.demo_report import build_report, report_text
+    from teleop.rt.demo_run import run_demo
+    from teleop.rt.demo_setup import prepare
+
+    scenario, duration = _check(args)
+    out = args.out or Path("runs") / f"demo-{scenario.name}"
+    files = prepare(out)
+    bar = None
+    if not args.json:
+        from teleop.rt.progress import ProgressBar
+
+        print(f"teleop demo: {scenario.name} ({scenario.description}), {duration:g} s in real time; starting "
+              "sim-hw master, sim-hw slave, the slave node and the master node", flush=True)
+        bar = ProgressBar(f"demo {scenario.name}", period_s=0.1)
+    total = max(1, round(duration * 10))
+    tick = None if bar is None else (lambda elapsed, pids: bar.update(min(total, int(elapsed * 10)), total))
+    try:
+        result = run_demo(files, scenario.name, duration, seed=args.seed, on_tick=tick)
+    finally:
+        if bar is not None:
+            bar.close()
+    report = build_report(result, scenario, duration)
+    (files.out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    text = report_text(report)
+    (files.out / "report.txt").write_text(text + "\n")
+    if args.json:
+        print(json.dumps(report), flush=True)
+    else:
+        print(text, flush=True)
+    if report["failures"]:
+        if not args.json:
+            print(f"teleop demo: failed: {'; '.join(report['failures'])}", file=sys.stderr)
+        return EXIT_FAILED
     return 0

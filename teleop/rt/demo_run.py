@@ -1,0 +1,199 @@
+"""The real-time demo's four processes on this machine: `teleop sim-hw master|slave --scenario NAME` (the
+simulated robots, the operator at the master's handle, the objects at the slave's tool) and the two nodes
+`teleop master|slave --config FILE` on the demo's configs (teleop.rt.demo_setup: loopback, free ports).
+
+Order. The device simulators first (each waited for until its ready line), then the slave node, then the
+master node. The run lasts `duration_s` of wall time from the master's engaging (its log line naming
+ENGAGED; ENGAGE_TIMEOUT_S at most after the start); a process that ends before is a failure named in the
+result. The stop: SIGTERM to both nodes at once (each holds its safe state for
+node.stop_hold_ms, switches its amplifiers off and exits), then SIGTERM to the simulators once the nodes are
+gone (so no node sees its hardware vanish). Each exit code is reported; a process that does not exit within
+STOP_TIMEOUT_S is killed and named. Nothing here runs in a 1 kHz loop: this is the supervising process,
+which sleeps between its checks.
+
+Each node's stdout (its `--json` report) and stderr (its log lines) go to DIR/logs/<name>.json and .log.
+`on_tick(elapsed_s, pids)` is called about every TICK_S (the progress line, the soak's RSS samples).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from teleop.errors import HardwareError
+from teleop.rt.demo_setup import SIDES, DemoFiles
+from teleop.rt.sim_hw_child import SimHwChild
+
+STOP_TIMEOUT_S = 15.0
+ENGAGE_TIMEOUT_S = 60.0  # the nodes' start-up (imports, models, hardware up) on a loaded machine
+TICK_S = 0.1
+
+
+@dataclass
+class ProcessResult:
+    name: str  # "sim-hw master", "master", ...
+    argv: list[str]
+    pid: int
+    exit_code: int | None = None  # None: it had to be killed
+    failure: str = ""  # why this process counts as failed ("" if it did not)
+    log: str = ""  # its log file (nodes) or its stderr (simulators)
+
+
+@dataclass
+class DemoResult:
+    files: DemoFiles
+    wall_s: float = 0.0
+    processes: dict[str, ProcessResult] = field(default_factory=dict)
+    node_reports: dict[str, dict] = field(default_factory=dict)  # side -> the node's --json report
+    failures: list[str] = field(default_factory=list)  # one line per failure, naming the process
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+
+class _NodeChild:
+    """`teleop SIDE --config FILE --json`, its stdout and stderr into files."""
+
+    def __init__(self, side: str, config: Path, logs: Path, extra=()):
+        self.name = side
+        self.argv = [sys.executable, "-m", "teleop.rt.cli", side, "--config", str(config), "--json", *extra]
+        self.out_path, self.log_path = logs / f"{side}.json", logs / f"{side}.log"
+        with self.out_path.open("w") as out, self.log_path.open("w") as err:
+            self.proc = subprocess.Popen(self.argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL)
+
+    def report(self) -> dict | None:
+        try:
+            text = self.out_path.read_text().strip()
+            return json.loads(text) if text else None
+        except (OSError, json.JSONDecodeError):
+            return None
+
+    def last_log_line(self) -> str:
+        try:
+            lines = self.log_path.read_text().strip().splitlines()
+        except OSError:
+            return ""
+        return lines[-1] if lines else ""
+
+
+def _wait(proc: subprocess.Popen, timeout_s: float) -> int | None:
+    try:
+        return proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return None
+
+
+def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 0, on_tick=None,
+             sim_extra: dict[str, list[str]] | None = None, node_extra: dict[str, list[str]] | None = None,
+             ready_timeout_s: float = 60.0) -> DemoResult:
+    """Run the four processes for duration_s [s] of wall time and stop them (see the module docstring).
+    sim_extra / node_extra: further arguments per side (faults, for tests). Raises nothing for a process that
+    fails: the result names it."""
+    logs = files.out / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    result = DemoResult(files)
+    sims: dict[str, SimHwChild] = {}
+    nodes: dict[str, _NodeChild] = {}
+    t0 = time.monotonic()
+    try:
+        for side in SIDES:
+            extra = ["--board-port", str(files.board_port[side]), "--scenario", scenario,
+                     "--truth", str(files.truth[side]), "--seed", str(seed), *(sim_extra or {}).get(side, [])]
+            try:
+                sims[side] = SimHwChild(side, files.hardware_config[side], extra, timeout_s=ready_timeout_s)
+            except HardwareError as exc:
+                result.failures.append(f"sim-hw {side}: {exc}")
+                return result
+        for side in ("slave", "master"):
+            nodes[side] = _NodeChild(side, files.node_config[side], logs, (node_extra or {}).get(side, []))
+        if _wait_engaged(result, sims, nodes):
+            t0 = time.monotonic()
+            _supervise(result, sims, nodes, duration_s, on_tick, t0)
+    finally:
+        result.wall_s = time.monotonic() - t0
+        _stop_all(result, sims, nodes)
+    return result
+
+
+def _ended(sims, nodes, elapsed_s: float, duration_s: float) -> str:
+    for name, child in [*((f"sim-hw {s}", c) for s, c in sims.items()), *nodes.items()]:
+        code = child.proc.poll()
+        if code is not None:
+            detail = child.last_log_line() if isinstance(child, _NodeChild) else ""
+            return (f"{name} ended after {elapsed_s:.1f} s of {duration_s:g} s with exit code {code}"
+                    + (f": {detail}" if detail else ""))
+    return ""
+
+
+def _wait_engaged(result: DemoResult, sims, nodes) -> bool:
+    """Until the master node's log says ENGAGED (True), or a process ended or the time is up (a failure)."""
+    start = time.monotonic()
+    master = nodes["master"]
+    while time.monotonic() - start < ENGAGE_TIMEOUT_S:
+        ended = _ended(sims, nodes, 0.0, 0.0)
+        if ended:
+            result.failures.append(ended.replace(" after 0.0 s of 0 s", " before the master engaged"))
+            return False
+        try:
+            if "ENGAGED" in master.log_path.read_text():
+                return True
+        except OSError:
+            pass
+        time.sleep(TICK_S)
+    result.failures.append(f"master did not engage within {ENGAGE_TIMEOUT_S:g} s of its start "
+                           f"(last log line: {master.last_log_line() or 'none'})")
+    return False
+
+
+def _supervise(result: DemoResult, sims, nodes, duration_s: float, on_tick, t0: float) -> None:
+    """Until duration_s has passed or a process has ended early (a failure, named)."""
+    pids = {**{f"sim-hw {s}": c.proc.pid for s, c in sims.items()}, **{s: n.proc.pid for s, n in nodes.items()}}
+    while True:
+        elapsed = time.monotonic() - t0
+        ended = _ended(sims, nodes, elapsed, duration_s)
+        if ended:
+            result.failures.append(ended)
+            return
+        if on_tick is not None:
+            on_tick(elapsed, pids)
+        if elapsed >= duration_s:
+            return
+        time.sleep(min(TICK_S, max(0.0, duration_s - elapsed)))
+
+
+def _stop_all(result: DemoResult, sims, nodes) -> None:
+    for child in nodes.values():
+        if child.proc.poll() is None:
+            child.proc.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + STOP_TIMEOUT_S
+    for side, child in nodes.items():
+        code = _wait(child.proc, max(0.1, deadline - time.monotonic()))
+        pr = ProcessResult(side, child.argv, child.proc.pid, code, log=str(child.log_path))
+        report = child.report()
+        if report is not None:
+            result.node_reports[side] = report
+        if code is None:
+            pr.failure = f"{side} node did not exit within {STOP_TIMEOUT_S:g} s of SIGTERM (killed)"
+        elif code != 0:
+            faults = (report or {}).get("faults") or []
+            pr.failure = (f"{side} node exited with code {code}"
+                          + (f": {'; '.join(faults)}" if faults else f" ({child.last_log_line() or 'no log'})"))
+        result.processes[side] = pr
+    for side, sim in sims.items():
+        code = sim.close()
+        name = f"sim-hw {side}"
+        pr = ProcessResult(name, list(sim.proc.args), sim.proc.pid, code, log=sim.stderr_text.strip())
+        if code != 0:
+            pr.failure = f"{name} exited with code {code}" + (f": {pr.log.splitlines()[-1]}" if pr.log else "")
+        result.processes[name] = pr
+    for pr in result.processes.values():
+        if pr.failure and not any(f.startswith(pr.name) for f in result.failures):
+            result.failures.append(pr.failure)

@@ -1,0 +1,107 @@
+"""The files of one real-time demo run: the shipped demo configs (config/demo/) with free loopback ports and
+the run folder, written into DIR/config/ so that the run can be repeated from its folder alone.
+
+config/demo/ names fixed ports (the I/O boards 47300/47301, the link 47310/47311); a demo takes free ones so
+that two runs (or a test beside a run) never collide. The nodes' files point at the shipped hardware files
+(absolute paths) with node.board_port set, at the generated link file, and record into DIR.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+from dataclasses import dataclass
+from pathlib import Path
+
+from teleop.drivers.hardware_config import read_toml_file
+from teleop.rt.config import SHIPPED_CONFIG_DIR
+
+DEMO_CONFIG_DIR = SHIPPED_CONFIG_DIR / "demo"
+SIDES = ("master", "slave")
+
+
+@dataclass(frozen=True)
+class DemoFiles:
+    """What one run's processes are started with (every path absolute)."""
+
+    out: Path
+    node_config: dict[str, Path]  # side -> the node file
+    hardware_config: dict[str, Path]  # side -> the hardware file sim-hw serves
+    board_port: dict[str, int]  # side -> the simulated I/O board's UDP port
+    link_port: dict[str, int]  # side -> the node's link port
+    recording: dict[str, Path]  # side -> the node's MCAP file
+    truth: dict[str, Path]  # side -> sim-hw's ground truth (.npz)
+
+
+def free_udp_ports(n: int) -> list[int]:
+    """n distinct UDP ports on 127.0.0.1 that were free a moment ago (all bound at once, then released)."""
+    socks = []
+    try:
+        for _ in range(n):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.bind(("127.0.0.1", 0))
+            socks.append(s)
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)  # a TOML basic string: the same escapes as JSON
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"no TOML form for {v!r}")
+
+
+def toml_text(doc: dict, prefix: str = "") -> str:
+    """A nested dict of scalars and lists of scalars (what the node and link files hold) as TOML."""
+    scalars = [(k, v) for k, v in doc.items() if not isinstance(v, dict)]
+    tables = [(k, v) for k, v in doc.items() if isinstance(v, dict)]
+    out = [f"[{prefix}]"] if prefix and (scalars or not tables) else []
+    out += [f"{k} = {_toml_value(v)}" for k, v in scalars]
+    out += [toml_text(v, f"{prefix}.{k}" if prefix else k) for k, v in tables]
+    return "\n".join(out) + "\n"
+
+
+def prepare(out: Path, source: Path = DEMO_CONFIG_DIR) -> DemoFiles:
+    """Write DIR/config/{link,node_master,node_slave}.toml for a run into `out` (see the module docstring)."""
+    out = Path(out).resolve()
+    cfg_dir = out / "config"
+    cfg_dir.mkdir(parents=True, exist_ok=True)
+    board_m, board_s, link_m, link_s = free_udp_ports(4)
+    board, link_port = {"master": board_m, "slave": board_s}, {"master": link_m, "slave": link_s}
+
+    link = read_toml_file(source / "link.toml")
+    for side, peer in (("master", "slave"), ("slave", "master")):
+        link[side]["bind"] = f"127.0.0.1:{link_port[side]}"
+        link[side]["peer"] = f"127.0.0.1:{link_port[peer]}"
+    link_path = cfg_dir / "link.toml"
+    link_path.write_text(f"# {source / 'link.toml'} with free loopback ports, for this run\n" + toml_text(link))
+
+    node_paths, hw_paths, recordings = {}, {}, {}
+    for side in SIDES:
+        src = source / f"node_{side}.toml"
+        doc = read_toml_file(src)
+        node = doc["node"]
+        hw_paths[side] = (src.parent / node["hardware"]).resolve()
+        node["hardware"] = str(hw_paths[side])
+        node["link"] = str(link_path)
+        if "robot_config" in node:
+            node["robot_config"] = str((src.parent / node["robot_config"]).resolve())
+        node["board_port"] = board[side]
+        node.pop("duration_s", None)  # the demo stops both nodes itself, at the same time
+        recording = node.setdefault("recording", {})
+        recording["folder"] = str(out)
+        recording["file"] = f"{side}.mcap"
+        recordings[side] = out / f"{side}.mcap"
+        node_paths[side] = cfg_dir / f"node_{side}.toml"
+        node_paths[side].write_text(f"# {src} with this run's ports and folder\n" + toml_text(doc))
+    return DemoFiles(out=out, node_config=node_paths, hardware_config=hw_paths, board_port=board,
+                     link_port=link_port, recording=recordings,
+                     truth={side: out / f"truth_{side}.npz" for side in SIDES})

@@ -1,0 +1,44 @@
+"""The figures of a real-time demo run from its nodes' reports: `loop`, `link` and `recording` of the demo's
+report (and `teleop demo --json`).
+
+- loop: each node's lateness p50/p99/max [us] and overruns, as the node measured them.
+- link: the round trip as each side measures it (every packet echoes the peer's newest seq, so both sides get
+  it); the demo gives the worse side's p50 and p99, the lower success rate (over the last 100 cycles at the
+  end) and the packets lost by both together.
+- recording: the records written and the cycles run, summed over both nodes, with each node's own pair;
+  `mismatch` names the nodes whose records differ from their cycles (a normal run has none).
+"""
+
+from __future__ import annotations
+
+import math
+
+LOOP_KEYS = ("lateness_p50_us", "lateness_p99_us", "lateness_max_us", "overruns")
+
+
+def _num(v):
+    return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
+
+
+def loop_summary(reports: dict[str, dict]) -> dict:
+    return {side: {k: _num(r.get("loop", {}).get(k)) for k in LOOP_KEYS} for side, r in sorted(reports.items())}
+
+
+def link_summary(reports: dict[str, dict]) -> dict:
+    links = [r.get("link", {}) for r in reports.values()]
+    values = lambda key: [v for v in (_num(link.get(key)) for link in links) if v is not None]  # noqa: E731
+    p50, p99, rate, lost = values("rtt_p50_us"), values("rtt_p99_us"), values("success_rate"), values("lost")
+    return {"rtt_p50_us": max(p50) if p50 else None, "rtt_p99_us": max(p99) if p99 else None,
+            "success_rate": min(rate) if rate else None, "lost": int(sum(lost)) if lost else None}
+
+
+def recording_summary(reports: dict[str, dict]) -> dict:
+    per = {side: {"records": r.get("recording", {}).get("records"), "cycles": r.get("recording", {}).get("cycles"),
+                  "path": r.get("recording", {}).get("path"),
+                  "black_boxes": list(r.get("recording", {}).get("black_boxes") or [])}
+           for side, r in sorted(reports.items())}
+    complete = all(p["records"] is not None and p["cycles"] is not None for p in per.values()) and bool(per)
+    return {"records": sum(p["records"] for p in per.values()) if complete else None,
+            "cycles": sum(p["cycles"] for p in per.values()) if complete else None,
+            "mismatch": [s for s, p in per.items() if p["records"] is None or p["records"] != p["cycles"]],
+            **per}
