@@ -1,0 +1,43 @@
+"""The files of a real-time demo run: the shipped demo configs with free ports and the run's folder."""
+
+from __future__ import annotations
+
+import tomllib
+
+import pytest
+
+from teleop.rt.config import SHIPPED_CONFIG_DIR
+from teleop.rt.demo_setup import DEMO_CONFIG_DIR, free_udp_ports, prepare, toml_text
+from teleop.rt.node_config import load_node_setup
+
+
+@pytest.mark.parametrize("path", sorted(SHIPPED_CONFIG_DIR.glob("node_*.toml")) + sorted(DEMO_CONFIG_DIR.glob("*.toml")),
+                         ids=lambda p: str(p.relative_to(SHIPPED_CONFIG_DIR)))
+def test_toml_text_round_trips_the_shipped_node_and_link_files(path):
+    doc = tomllib.loads(path.read_text())
+    assert tomllib.loads(toml_text(doc)) == doc
+
+
+def test_toml_text_refuses_what_it_cannot_write():
+    with pytest.raises(TypeError, match="no TOML form"):
+        toml_text({"a": [{"b": 1}]})
+
+
+def test_free_udp_ports_are_distinct():
+    ports = free_udp_ports(6)
+    assert len(set(ports)) == 6 and all(1024 <= p <= 65535 for p in ports)
+
+
+def test_a_runs_node_files_load_with_its_ports_and_folder(tmp_path):
+    files = prepare(tmp_path / "run")
+    ports = [*files.board_port.values(), *files.link_port.values()]
+    assert len(set(ports)) == 4
+    for side, peer in (("master", "slave"), ("slave", "master")):
+        setup = load_node_setup(files.node_config[side])
+        assert setup.node.side == side
+        assert setup.hardware.io_board.port == files.board_port[side]
+        assert setup.link.bind == ("127.0.0.1", files.link_port[side])
+        assert setup.link.peer == ("127.0.0.1", files.link_port[peer])
+        assert setup.recording_path == files.recording[side] == (tmp_path / "run" / f"{side}.mcap").resolve()
+        assert setup.duration_s is None  # the demo stops the nodes itself
+        assert files.hardware_config[side].is_file()
