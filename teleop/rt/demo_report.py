@@ -1,10 +1,17 @@
 """The report of a real-time demo run (DIR/report.json, `teleop demo --json`) and its text (report.txt).
 
 Keys: scenario, duration_s, wall_s, out; processes (each process's exit code); failures (one line per failed
-check, naming the process or the node; empty for a good run); loop, link, recording (teleop.rt.demo_summary).
+check, naming the process or the node; empty for a good run); loop, link, recording (teleop.rt.demo_summary);
+metrics: the scenario's figures as `teleop sim` reports them (teleop.sim_hw.metrics.summarize, on the record
+teleop.rt.demo_metrics builds from the two recordings and the ground truth; NaN figures as null); files: the
+plots (teleop.rt.sim_plots, the paper's Figs. 11-14 style).
 """
 
 from __future__ import annotations
+
+import math
+
+import numpy as np
 
 from teleop.rt.demo_run import DemoResult
 from teleop.rt.demo_summary import link_summary, loop_summary, recording_summary
@@ -21,6 +28,12 @@ def build_report(result: DemoResult, scenario, duration_s: float) -> dict:
     for side in ("master", "slave"):
         if side not in reports and not any(f.startswith(side) for f in failures):
             failures.append(f"{side} node: no report (see {result.files.out / 'logs' / (side + '.log')})")
+    metrics, files = {}, []
+    if not result.failures or all(p.exists() for p in (*result.files.recording.values(), result.files.truth["slave"])):
+        try:
+            metrics, files = _metrics_and_plots(result, scenario, reports)
+        except (OSError, ValueError, KeyError) as exc:  # a run cut short may leave a recording unreadable
+            failures.append(f"metrics: the recordings of {result.files.out} could not be read ({exc})")
     return {
         "scenario": scenario.name,
         "duration_s": duration_s,
@@ -31,7 +44,45 @@ def build_report(result: DemoResult, scenario, duration_s: float) -> dict:
         "loop": loop_summary(reports),
         "link": link_summary(reports),
         "recording": recording,
+        "metrics": metrics,
+        "files": files,
     }
+
+
+def _clean(value):
+    """JSON-safe: NaN and infinities as null, numpy scalars and arrays as plain numbers and lists."""
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _clean(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _metrics_and_plots(result: DemoResult, scenario, reports: dict) -> tuple[dict, list[str]]:
+    from teleop.controllers.engagement import Clutch
+    from teleop.rt.demo_metrics import build_cycle_record
+    from teleop.rt.node_config import load_node_setup
+    from teleop.rt.sim_plots import plot_run
+    from teleop.sim_hw.metrics import summarize
+
+    files = result.files
+    setup = load_node_setup(files.node_config["slave"])
+    period_s = setup.period_ns * 1e-9
+    R_slave_master = Clutch(setup.side_config.engagement).R_sm
+    rec = build_cycle_record(files.recording, files.truth["slave"],
+                             {"scenario": scenario.name, "period_s": period_s, "source": "teleop demo"})
+    if rec.n_cycles < 2:
+        return {}, []
+    lost = sum(int((r.get("link") or {}).get("lost") or 0) for r in reports.values())
+    metrics = _clean(summarize(rec, R_slave_master, period_s, lost))
+    plots = plot_run(rec, files.out, R_slave_master, screw=scenario.name == "screwing")
+    return metrics, [str(p) for p in plots]
 
 
 def _us(v) -> str:
@@ -51,5 +102,15 @@ def report_text(report: dict) -> str:
                  f"{'-' if rate is None else f'{rate:.2f}'}, lost {link['lost']}")
     lines.append(f"  recording: {rec['records']} records of {rec['cycles']} cycles"
                  + (f" (short: {', '.join(rec['mismatch'])})" if rec["mismatch"] else ""))
+    m = report.get("metrics") or {}
+    if m:
+        num = lambda k, unit, d=2: "n/a" if m.get(k) is None else f"{m[k]:.{d}f}{unit}"  # noqa: E731
+        lines.append(f"  free space {num('free_space_s', ' s', 1)}: position rms {num('position_rms_mm', ' mm')}, "
+                     f"orientation rms {num('orientation_rms_deg', ' deg')}; contact {num('contact_s', ' s', 1)}: "
+                     f"peak force {num('peak_contact_force_n', ' N')}, force tracking rms "
+                     f"{num('force_tracking_rms_n', ' N')}, stable {m.get('contact_stable')}; screw turns "
+                     f"{num('screw_turns', '')}")
+    if report.get("files"):
+        lines.append(f"  plots: {', '.join(report['files'])}")
     lines += [f"  failed: {f}" for f in report["failures"]]
     return "\n".join(lines)

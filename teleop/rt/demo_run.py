@@ -93,10 +93,11 @@ def _wait(proc: subprocess.Popen, timeout_s: float) -> int | None:
 
 def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 0, on_tick=None,
              sim_extra: dict[str, list[str]] | None = None, node_extra: dict[str, list[str]] | None = None,
-             ready_timeout_s: float = 60.0) -> DemoResult:
+             ready_timeout_s: float = 60.0, stop_on_exit: bool = True) -> DemoResult:
     """Run the four processes for duration_s [s] of wall time and stop them (see the module docstring).
-    sim_extra / node_extra: further arguments per side (faults, for tests). Raises nothing for a process that
-    fails: the result names it."""
+    sim_extra / node_extra: further arguments per side (faults, for tests). stop_on_exit False: a process that
+    ends early is named but the others run on to the end (a fault test watching how they react). Raises
+    nothing for a process that fails: the result names it."""
     logs = files.out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     result = DemoResult(files)
@@ -116,17 +117,18 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
             nodes[side] = _NodeChild(side, files.node_config[side], logs, (node_extra or {}).get(side, []))
         if _wait_engaged(result, sims, nodes):
             t0 = time.monotonic()
-            _supervise(result, sims, nodes, duration_s, on_tick, t0)
+            _supervise(result, sims, nodes, duration_s, on_tick, t0, stop_on_exit)
     finally:
         result.wall_s = time.monotonic() - t0
         _stop_all(result, sims, nodes)
     return result
 
 
-def _ended(sims, nodes, elapsed_s: float, duration_s: float) -> str:
+def _ended(sims, nodes, elapsed_s: float, duration_s: float, known=frozenset()) -> str:
+    """The first process (not in `known`) that has ended, as a failure line naming it; "" if none."""
     for name, child in [*((f"sim-hw {s}", c) for s, c in sims.items()), *nodes.items()]:
         code = child.proc.poll()
-        if code is not None:
+        if code is not None and name not in known:
             detail = child.last_log_line() if isinstance(child, _NodeChild) else ""
             return (f"{name} ended after {elapsed_s:.1f} s of {duration_s:g} s with exit code {code}"
                     + (f": {detail}" if detail else ""))
@@ -153,15 +155,18 @@ def _wait_engaged(result: DemoResult, sims, nodes) -> bool:
     return False
 
 
-def _supervise(result: DemoResult, sims, nodes, duration_s: float, on_tick, t0: float) -> None:
-    """Until duration_s has passed or a process has ended early (a failure, named)."""
+def _supervise(result: DemoResult, sims, nodes, duration_s: float, on_tick, t0: float, stop_on_exit: bool) -> None:
+    """Until duration_s has passed or (stop_on_exit) a process has ended early (a failure, named)."""
     pids = {**{f"sim-hw {s}": c.proc.pid for s, c in sims.items()}, **{s: n.proc.pid for s, n in nodes.items()}}
+    known: set[str] = set()
     while True:
         elapsed = time.monotonic() - t0
-        ended = _ended(sims, nodes, elapsed, duration_s)
+        ended = _ended(sims, nodes, elapsed, duration_s, known)
         if ended:
             result.failures.append(ended)
-            return
+            known.add(next(n for n in pids if ended.startswith(n + " ended")))
+            if stop_on_exit:
+                return
         if on_tick is not None:
             on_tick(elapsed, pids)
         if elapsed >= duration_s:

@@ -1,0 +1,54 @@
+"""The four-process real-time demo, end to end: `teleop demo` starts the two device simulators and the two
+nodes on loopback, runs a scenario in real time, stops everything and reports. Loose bounds only (this
+machine is shared): the tight ones are the benchmarks' (`teleop bench soak`)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from tests.hil_rigs import ROOT
+
+DURATION_S = 6.0
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+@pytest.mark.slow
+def test_the_demo_runs_four_processes_records_every_cycle_and_stops_them_cleanly(tmp_path):
+    out = tmp_path / "demo"
+    proc = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "demo", "exploration", "--duration", str(DURATION_S),
+                           "--out", str(out), "--json"], capture_output=True, text=True, timeout=240, cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    lines = [line for line in proc.stdout.splitlines() if line.strip()]
+    assert len(lines) == 1  # exactly one JSON object
+    report = json.loads(lines[0])
+    assert report["failures"] == []
+    assert report["processes"] == {"master": 0, "slave": 0, "sim-hw master": 0, "sim-hw slave": 0}
+    for side in ("master", "slave"):
+        loop = report["loop"][side]
+        assert set(loop) == {"lateness_p50_us", "lateness_p99_us", "lateness_max_us", "overruns"}
+        assert all(_finite(v) for v in loop.values()), loop
+        assert 0 <= loop["lateness_p50_us"] <= loop["lateness_p99_us"] <= loop["lateness_max_us"]
+        rec = report["recording"][side]
+        assert rec["records"] == rec["cycles"] >= 0.8 * DURATION_S * 1000  # the nodes start before the run
+        assert (out / f"{side}.mcap").is_file() and (out / f"truth_{side}.npz").is_file()
+    rec = report["recording"]
+    assert rec["records"] == rec["cycles"] and rec["mismatch"] == []
+    link = report["link"]
+    assert set(link) == {"rtt_p50_us", "rtt_p99_us", "success_rate", "lost"}
+    assert all(_finite(v) for v in link.values()), link
+    assert 0 < link["rtt_p50_us"] <= link["rtt_p99_us"] and 0.5 < link["success_rate"] <= 1.0
+    metrics = report["metrics"]
+    for key in ("position_rms_mm", "free_space_s", "sim_time_s", "peak_contact_force_n"):
+        assert _finite(metrics[key]), (key, metrics[key])
+    assert metrics["free_space_s"] > 1.0 and metrics["position_rms_mm"] < 20.0  # the slave follows the hand
+    assert json.loads((out / "report.json").read_text())["recording"] == rec
+    assert (out / "report.txt").read_text().startswith("demo exploration")
+    assert any(out.glob("*.png"))
