@@ -30,6 +30,9 @@ from teleop.rt.demo_setup import SIDES, DemoFiles
 from teleop.rt.sim_hw_child import SimHwChild
 
 STOP_TIMEOUT_S = 15.0
+# the simulators' SCHED_FIFO priority (where permitted): below the nodes' (config/demo: 80), above everything
+# else, so that a busy machine delays the robots' answers no more than it delays the nodes
+SIM_PRIORITY = 60
 ENGAGE_TIMEOUT_S = 60.0  # the nodes' start-up (imports, models, hardware up) on a loaded machine
 TICK_S = 0.1
 
@@ -106,8 +109,9 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
     t0 = time.monotonic()
     try:
         for side in SIDES:
-            extra = ["--board-port", str(files.board_port[side]), "--scenario", scenario,
-                     "--truth", str(files.truth[side]), "--seed", str(seed), *(sim_extra or {}).get(side, [])]
+            extra = ["--board-port", str(files.board_port[side]), "--rt-priority", str(SIM_PRIORITY),
+                     "--scenario", scenario, "--truth", str(files.truth[side]), "--seed", str(seed),
+                     *(sim_extra or {}).get(side, [])]
             try:
                 sims[side] = SimHwChild(side, files.hardware_config[side], extra, timeout_s=ready_timeout_s)
             except HardwareError as exc:
