@@ -149,9 +149,8 @@ class LockstepSimulation:
         self.R_slave_master = clutch.R_sm.copy()
         waypoints = operator_waypoints(scenario, self.start, clutch.R_sm, clutch.scale, clutch.quat_sm)
         self.operator = Operator(OperatorParams(arm=arm, waypoints=waypoints))
-        self.environment = build_environment(scenario, sim, p_t0)
         self.hand = HandAtHandle(self.operator, arm, self.master.model, q_m0, self.period_s)
-        self.tool = EnvironmentAtTool(self.environment, self.slave.model, q_s0, self.period_s)
+        self.tool = EnvironmentAtTool(build_environment(scenario, sim, p_t0), self.slave.model, q_s0, self.period_s)
 
         seeds = rng.integers(0, 2**31, size=4)
         self.jr3_master = Jr3Model(replace(sim.jr3_master, seed=int(seeds[0])))
@@ -170,6 +169,15 @@ class LockstepSimulation:
         self.cycle = 0
         self._last_command: SlaveCommand | None = None
         self._last_feedback = ZERO6
+
+    @property
+    def environment(self) -> Environment:
+        """The objects at the slave's tool (assignable: a test or an experiment may place its own)."""
+        return self.tool.environment
+
+    @environment.setter
+    def environment(self, environment: Environment) -> None:
+        self.tool.environment = environment
 
     # --- one control cycle ---------------------------------------------------------------------------------
 
