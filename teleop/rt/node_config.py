@@ -143,10 +143,15 @@ def read_node_config(path: Path | str, doc: dict | None = None) -> NodeConfig:
     return build(NodeConfig, table, str(path), "node")
 
 
+def hardware_path(node: NodeConfig, path: Path | str) -> Path:
+    """The hardware file a node file names (for `teleop sim-hw SIDE --config NODE_FILE`)."""
+    return _relative(node.hardware, Path(path).parent)
+
+
 def _hardware(node: NodeConfig, path: Path):
     from teleop.drivers.hardware_config import load_hardware_config, with_can_buses
 
-    hw_path = _relative(node.hardware, path.parent)
+    hw_path = hardware_path(node, path)
     try:
         hw = load_hardware_config(hw_path)
     except ConfigError as exc:
@@ -173,7 +178,11 @@ def _side_config(node: NodeConfig, path: Path, hw, hw_path: Path):
 
     robot_path = (_relative(node.robot_config, path.parent) if node.robot_config is not None
                   else robot_config_path(hw_path, hw))
-    cfg = (load_master_config if node.side == "master" else load_slave_config)(robot_path)
+    try:
+        cfg = (load_master_config if node.side == "master" else load_slave_config)(robot_path)
+    except ConfigError as exc:
+        key = "node.robot_config" if node.robot_config is not None else f"node.hardware's robot_config"
+        raise ConfigError(f"{path}: {key} = {str(robot_path)!r}: {exc}") from None
     names, hw_names = [j.name for j in cfg.robot.joints], [j.name for j in hw.joints]
     if names != hw_names:
         raise ConfigError(f"{path}: node.robot_config = {node.robot_config!r} has joints {names}, the hardware "

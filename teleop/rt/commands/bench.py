@@ -37,7 +37,7 @@ _repeats = _integer_option("--repeat", "1 to 20", lambda n: 1 <= n <= 20)
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop, recorder, hal, canbus, soak")
+    p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop, recorder, hal, canbus, cycle, soak")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG,
@@ -76,6 +76,9 @@ def register(sub) -> None:
     from teleop.rt import bench_soak
 
     bench_soak.add_parser(which)
+    y = which.add_parser("cycle", help="each node's whole cycle (HAL, link, core, recorder) against the simulators")
+    y.add_argument("--seconds", type=float, default=10.0, help="seconds both nodes run (> 0; default: 10)")
+    y.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     p.set_defaults(func=run)
 
 
@@ -95,6 +98,22 @@ def run_recorder(args) -> int:
               f"push p50 {result['push_ns_p50'] / 1e3:.1f} us, p99 {result['push_ns_p99'] / 1e3:.1f} us, "
               f"max {result['push_ns_max'] / 1e3:.1f} us; records {result['records']} of {result['cycles']}, "
               f"dropped {result['dropped']}")
+    return 0 if result["ok"] else 1
+
+
+def run_cycle(args) -> int:
+    import math
+
+    from teleop.errors import ConfigError
+    from teleop.rt import bench_cycle
+    from teleop.rt.progress import ProgressBar
+
+    if not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise ConfigError(f"--seconds = {args.seconds!r}: allowed a finite number > 0")
+    with ProgressBar("bench cycle", period_s=0.1) as bar:  # units of 0.1 s of the run
+        result = bench_cycle.run(args.seconds, progress=lambda done, total: bar.update(round(done * 10),
+                                                                                     round(total * 10)))
+    print(json.dumps(result) if args.json else bench_cycle.text(result))
     return 0 if result["ok"] else 1
 
 
@@ -123,6 +142,8 @@ def run(args) -> int:
         from teleop.rt import bench_soak
 
         return bench_soak.main(args)
+    if args.bench == "cycle":
+        return run_cycle(args)
     from teleop.rt import bench_control
 
     result = bench_control.run(load_master_config(args.master), load_slave_config(args.slave), args.steps,

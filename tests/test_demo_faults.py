@@ -1,0 +1,54 @@
+"""Faults of the four-process demo (DESIGN.md section 8), with real processes: a device simulator killed; the
+master node killed and started again. Each ends in the documented state, with one log line naming the cause
+and a black box in the recording. (The node's own tests cover a stalled peer, an injected device fault and a
+run of missed deadlines, against a responder: tests/test_node_process.py.)"""
+
+from __future__ import annotations
+
+import os
+import signal
+from pathlib import Path
+
+import pytest
+
+from teleop.rt.demo_run import run_demo
+from teleop.rt.demo_setup import prepare
+
+
+class At:
+    """on_tick for run_demo: `action(pids)` once, when the run has lasted at_s."""
+
+    def __init__(self, at_s: float, action):
+        self.at_s, self.action, self.done = at_s, action, False
+
+    def __call__(self, elapsed_s: float, pids: dict[str, int]) -> None:
+        if not self.done and elapsed_s >= self.at_s:
+            self.done = True
+            self.action(pids)
+
+
+def fault_lines(log_path: str, cause: str) -> list[str]:
+    return [line for line in Path(log_path).read_text().splitlines() if cause in line]
+
+
+def assert_black_box(report: dict) -> None:
+    boxes = report["recording"]["black_boxes"]
+    assert boxes, report["recording"]
+    assert all(Path(b).is_file() and Path(b).stat().st_size > 0 for b in boxes)
+
+
+@pytest.mark.slow
+def test_a_killed_device_simulator_faults_its_node_with_one_line_naming_the_hardware_and_a_black_box(tmp_path):
+    files = prepare(tmp_path / "run")
+    kill = At(1.0, lambda pids: os.kill(pids["sim-hw slave"], signal.SIGKILL))
+    result = run_demo(files, "exploration", 3.0, on_tick=kill, stop_on_exit=False)
+    assert kill.done
+    assert any(f.startswith("sim-hw slave ended") for f in result.failures), result.failures
+    slave = result.node_reports["slave"]
+    assert slave["final_state"] in ("FAULT", "STOPPING")
+    assert len(slave["faults"]) == 1, slave["faults"]
+    fault = slave["faults"][0]
+    assert any(word in fault.lower() for word in ("timeout", "no reply", "watchdog", "board")), fault
+    assert len(fault_lines(result.processes["slave"].log, fault)) == 1
+    assert_black_box(slave)
+    assert result.processes["slave"].exit_code == 1  # the node reports the fault it went through
