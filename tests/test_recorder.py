@@ -250,3 +250,52 @@ def test_a_recorder_that_cannot_open_its_file_fails_to_start_and_leaves_no_proce
     with pytest.raises(RecorderError, match="did not start"):
         recorder.start(timeout_s=20)
     assert not recorder._process.is_alive()
+
+
+def test_a_recorder_whose_loop_process_dies_writes_what_it_got_finishes_the_file_and_exits(tmp_path):
+    """A node killed with SIGKILL never calls stop(): its orphaned recorder notices, keeps every pushed cycle in a
+    readable file and leaves no process behind."""
+    import multiprocessing
+    import os
+    import signal
+    import time
+
+    n = 500
+    path = tmp_path / "master.mcap"
+    ready = multiprocessing.get_context("fork").Event()
+
+    def loop_process():  # the node: starts its recorder, pushes, tells the test its recorder's pid, then hangs
+        recorder = Recorder(SCHEMA, path).start()
+        for k in range(n):
+            recorder.push(record_of(k))
+        (tmp_path / "recorder.pid").write_text(str(recorder._process.pid))
+        ready.set()
+        time.sleep(60)
+
+    node = multiprocessing.get_context("fork").Process(target=loop_process)
+    node.start()
+    try:
+        assert ready.wait(30)
+        recorder_pid = int((tmp_path / "recorder.pid").read_text())
+        os.kill(node.pid, signal.SIGKILL)
+        node.join(10)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and os.path.exists(f"/proc/{recorder_pid}") and not _zombie(recorder_pid):
+            time.sleep(0.05)
+        assert not os.path.exists(f"/proc/{recorder_pid}") or _zombie(recorder_pid), "the recorder is still running"
+    finally:
+        if node.is_alive():
+            node.kill()
+            node.join()
+    by_topic, meta = decoded(path)
+    check_cycles(by_topic, range(n))
+    assert meta["/recorder"]["records"] == str(n)
+    assert not list(tmp_path.glob("*.part"))
+
+
+def _zombie(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return False

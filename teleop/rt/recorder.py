@@ -6,7 +6,9 @@ the record and counts it). At a fault (`fault(reason, cycle)`) the recorder firs
 pushed before it, then the black box: the last `black_box_cycles` cycles on the same channels in their own file
 `<recording>.blackbox-<cycle>.mcap`, with a `/blackbox` message giving the reason and the cycle range, and the
 same `/blackbox` message in the recording. `stop()` drains the ring, finishes the file and returns the counts:
-after a normal run `records == cycles` and `dropped == 0`.
+after a normal run `records == cycles` and `dropped == 0`. When the loop's process dies without stopping it
+(SIGKILL, the OOM killer), the recorder sees it orphaned, writes what was pushed, finishes the file and exits,
+so that a crashed node leaves a readable recording and no process behind.
 
 Live view (off by default): with `live="HOST:PORT"` the recorder process also serves the same channels through
 the Foxglove SDK's WebSocket server (protocol foxglove.websocket.v1), which the Foxglove app connects to.
@@ -149,7 +151,8 @@ def _metadata(schema: TelemetrySchema) -> dict[str, str]:
 
 # ---- the process ----------------------------------------------------------------------------------------------
 
-def _run(schema: TelemetrySchema, ring: RecordRing, path: str, black_box_cycles: int, live, conn) -> None:
+def _run(schema: TelemetrySchema, ring: RecordRing, path: str, black_box_cycles: int, live, conn,
+         parent_pid: int | None = None) -> None:
     classes = {ch.topic: message_class(ch) for ch in schema.channels}
     bb_class = _blackbox_class()
     path = Path(path)
@@ -192,13 +195,20 @@ def _run(schema: TelemetrySchema, ring: RecordRing, path: str, black_box_cycles:
             if n == 0:
                 if ring.closed and ring.pending == 0:
                     break
+                if parent_pid is not None and os.getppid() != parent_pid:  # the loop's process is gone
+                    while drain(encoder):
+                        pass
+                    break
                 time.sleep(_IDLE_SLEEP_S)
         cycles = ring.written + ring.dropped
         encoder.finish({"records": str(encoder.records), "cycles": str(cycles), "dropped": str(ring.dropped)})
     os.replace(tmp, path)
     if server is not None:
         server.stop()
-    conn.send(("stats", encoder.records, cycles, ring.dropped, tuple(black_boxes)))
+    try:
+        conn.send(("stats", encoder.records, cycles, ring.dropped, tuple(black_boxes)))
+    except OSError:  # orphaned: nobody is left to tell
+        pass
     ring.release()
 
 
@@ -243,7 +253,7 @@ class Recorder:
         self._conn, self._child_conn = ctx.Pipe()
         self._process = ctx.Process(target=_run, name=f"teleop-recorder-{schema.side}",
                                     args=(schema, self._ring, str(self.path), black_box_cycles, live_address,
-                                          self._child_conn))
+                                          self._child_conn, os.getpid()))
         self.stats: RecorderStats | None = None
         self._stopped = False
 
