@@ -125,7 +125,7 @@ def slave_in_sponge(sim, depth_m: float):
     sx, sy, sz = SPONGE_OFFSET_M
     # place the sponge as if the tool had started above it, so that its top is depth_m above the tip now
     p_start = p_tip - np.array((sx, sy, sz)) + (0.0, 0.0, depth_m)
-    from teleop.sim_hw.lockstep import build_environment
+    from teleop.rt.lockstep import build_environment
     from teleop.sim_hw.scenario_side import EnvironmentWorld
 
     world = EnvironmentWorld(build_environment(scenario, sim, p_start), model, q0, PERIOD_NS)

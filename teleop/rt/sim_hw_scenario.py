@@ -18,7 +18,7 @@ from teleop.controllers import quaternion as quat
 from teleop.controllers.engagement import Clutch
 from teleop.controllers.robot_model import RobotModel
 from teleop.errors import ConfigError
-from teleop.sim_hw.lockstep import StartPoses, build_environment, operator_waypoints
+from teleop.rt.lockstep import StartPoses, build_environment, operator_waypoints
 from teleop.sim_hw.operator import Operator, OperatorParams
 from teleop.sim_hw.scenario_side import EnvironmentWorld, OperatorWorld
 from teleop.sim_hw.scenarios import SCENARIOS, Scenario
