@@ -109,8 +109,8 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
     t0 = time.monotonic()
     try:
         for side in SIDES:
-            extra = ["--board-port", str(files.board_port[side]), "--rt-priority", str(SIM_PRIORITY),
-                     "--scenario", scenario, "--truth", str(files.truth[side]), "--seed", str(seed),
+            extra = ["--board-port", str(files.board_port[side]),
+                     *(["--rt-priority", str(SIM_PRIORITY)] if SIM_PRIORITY else []), "--scenario", scenario, "--truth", str(files.truth[side]), "--seed", str(seed),
                      *(sim_extra or {}).get(side, [])]
             try:
                 sims[side] = SimHwChild(side, files.hardware_config[side], extra, timeout_s=ready_timeout_s)

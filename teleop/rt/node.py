@@ -55,11 +55,11 @@ def build_core(setup: NodeSetup):
         from teleop.controllers.master_core import MasterCore
 
         model = master_model(cfg)
-        return MasterCore(cfg, model, setup.link.loss), model
+        return MasterCore(cfg, model), model  # the loss policy: the side config's [link_loss]
     from teleop.controllers.slave_core import SlaveCore
 
     model = slave_model(cfg)
-    return SlaveCore(cfg, model, setup.link.loss), model
+    return SlaveCore(cfg, model), model
 
 
 class _RecordFields:

@@ -77,8 +77,8 @@ class SimHwProcess:
         model, q0 = side_model_and_home(hw, hw_path)
         self.faults = FaultSchedule(hw.faults, seed)
         self.world = None if make_world is None else make_world(model, q0)
-        self.io = PlantRobotIO(hw, model, q0, faults=self.faults, seed=seed, world=self.world)
-        # the drives start carrying gravity as after a host's start-up: the arm rests where it is until commanded
+        # the arm rests where it is until its node first enables an amplifier (it may start after this process)
+        self.io = PlantRobotIO(hw, model, q0, faults=self.faults, seed=seed, world=self.world, parked=True)
         self.server = device_server(hw, self.io, self.faults)
         self.stats = SimHwStats()
         self._running = False

@@ -7,6 +7,10 @@ plant's joints), stepped in whole control periods up to the time it is given (`s
 Injected faults that belong to the robot rather than to a device: encoder_jump (the joint's reading steps by
 jump_counts) and jr3_saturation (the sensor reports every axis saturated).
 
+With `parked` the robot rests where it is (as on its brakes, or carried by its drives after a controller's
+start-up) until an amplifier is first enabled: a device simulator started before its node does not let the arm
+fall while the node starts. After that an arm without power falls, as one without brakes does.
+
 With a `world` (teleop.sim_hw.scenario_side: the scenario's operator at the master, its objects at the slave)
 each period steps the plant through it, and the JR3 measures the world's wrench on top of the tool's weight.
 """
@@ -33,7 +37,7 @@ class PlantRobotIO:
 
     def __init__(self, hw: HardwareConfig, model: RobotModel, q0, *, jr3: Jr3Params | None = None,
                  plant: PlantParams = PlantParams(), substeps: int = 10, faults: FaultSchedule | None = None,
-                 seed: int = 0, world=None):
+                 seed: int = 0, world=None, parked: bool = False):
         self.hw = hw
         self.n = hw.n_joints
         self.period_ns = hw.period_ns
@@ -57,6 +61,7 @@ class PlantRobotIO:
         self._joint_names = [j.name for j in hw.joints]
         self._command_a = np.zeros(self.n)
         self._powered = False  # every amplifier enabled by the last apply()
+        self.parked = parked  # the plant rests until an amplifier is first enabled
         self.t_ns: int | None = None
         self.t0_ns: int | None = None
         self.jr3.reset(self._weight_sensor())
@@ -79,6 +84,8 @@ class PlantRobotIO:
         """Hold the motor currents [A] (n,) of the enabled amplifiers, zero on the others, until the next call."""
         np.multiply(current_a, enabled, out=self._command_a)
         self._powered = bool(np.all(enabled))
+        if self.parked and np.any(enabled):
+            self.parked = False
 
     def jr3_sample(self) -> tuple[np.ndarray, int, int]:
         """(counts (6,) int16, frame counter u16, error word) of the sensor's latest frame."""
@@ -109,7 +116,9 @@ class PlantRobotIO:
         period_s = self.period_ns * 1e-9
         world = self.world
         for _ in range(n):
-            if world is None:
+            if self.parked:  # at rest: only the sensor samples (the tool's weight)
+                self.jr3.step(self._weight_sensor(), period_s)
+            elif world is None:
                 self.plant.step(self._command_a, self.substeps, self.dt_sub)
                 self.jr3.step(self._weight_sensor(), period_s)
             else:
