@@ -57,7 +57,7 @@ def test_the_operators_clock_starts_when_every_amplifier_is_enabled_and_the_inte
     hw, model, q0 = side("master")
     scenario = exploration()
     world = sim_hw_scenario.master_world(scenario, sim, DEFAULT_SLAVE_CONFIG, model, q0, PERIOD_NS)
-    io = PlantRobotIO(hw, model, q0, world=world)
+    io = PlantRobotIO(hw, model, q0, world=world, parked=True)
     t = 5_000_000_000  # any monotonic time: the scenario's clock is relative to the power-on
     io.step(t)
     off, on = np.zeros(hw.n_joints, bool), np.ones(hw.n_joints, bool)
@@ -82,8 +82,11 @@ def test_the_operators_clock_starts_when_every_amplifier_is_enabled_and_the_inte
     # later it is the scenario's slave-frame offset through the inverse of the shipped clutch (identity, scale 1)
     sx, sy, sz = SPONGE_OFFSET_M
     np.testing.assert_allclose(world.operator.intent(2.5)[0], p_handle0 + (sx, sy, sz + 0.01), atol=1e-12)
-    # the hand is on the handle: it holds it against the fall of the unpowered arm, then steadies it
-    assert np.linalg.norm(truth["hand_wrench"][:60, :3], axis=1).max() > 1.0
+    # before any amplifier is on the arm rests (sim-hw's parked start): the hand holds it with no force; once
+    # powered the hand is on a handle that moves
+    np.testing.assert_array_equal(truth["hand_wrench"][:50], 0.0)
+    np.testing.assert_array_equal(truth["hand_intent_p_m"][:50], np.tile(p_handle0, (50, 1)))
+    assert np.linalg.norm(truth["hand_wrench"][50:, :3], axis=1).max() > 0.0
     assert np.isfinite(truth["hand_wrench"]).all()
 
 
@@ -215,3 +218,6 @@ def test_sim_hw_process_with_a_scenario_writes_its_ground_truth(tmp_path):
     n = len(data["t_ns"])
     assert 100 < n <= 500  # one row per plant period of the half second (a loaded machine catches up or skips)
     assert np.all(np.diff(data["t_ns"]) > 0)
+    # no node powers the arm: it rests where it started, nothing touches the tool
+    np.testing.assert_allclose(data["p_tool_m"], np.tile(data["p_tool_m"][0], (n, 1)), atol=1e-12)
+    assert not data["in_contact"].any()

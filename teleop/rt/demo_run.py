@@ -2,8 +2,8 @@
 simulated robots, the operator at the master's handle, the objects at the slave's tool) and the two nodes
 `teleop master|slave --config FILE` on the demo's configs (teleop.rt.demo_setup: loopback, free ports).
 
-Order. The device simulators first (each waited for until its ready line), then the slave node, then the
-master node. The run lasts `duration_s` of wall time from the master's engaging (its log line naming
+Order. The device simulators first (each waited for until its ready line; the arms rest until their nodes
+power them), then the slave node, then, once the slave is READY, the master node. The run lasts `duration_s` of wall time from the master's engaging (its log line naming
 ENGAGED; ENGAGE_TIMEOUT_S at most after the start); a process that ends before is a failure named in the
 result. The stop: SIGTERM to both nodes at once (each holds its safe state for
 node.stop_hold_ms, switches its amplifiers off and exits), then SIGTERM to the simulators once the nodes are
@@ -18,6 +18,7 @@ Each node's stdout (its `--json` report) and stderr (its log lines) go to DIR/lo
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -29,11 +30,15 @@ from teleop.errors import HardwareError
 from teleop.rt.demo_setup import SIDES, DemoFiles
 from teleop.rt.sim_hw_child import SimHwChild
 
-STOP_TIMEOUT_S = 15.0
+STOP_TIMEOUT_S = 45.0  # a node waits up to 30 s for its recorder to write what its ring holds
 # the simulators' SCHED_FIFO priority (where permitted): below the nodes' (config/demo: 80), above everything
 # else, so that a busy machine delays the robots' answers no more than it delays the nodes
 SIM_PRIORITY = 60
-ENGAGE_TIMEOUT_S = 60.0  # the nodes' start-up (imports, models, hardware up) on a loaded machine
+# the nodes' recorder processes run under normal scheduling; on a desktop busy with other work they fall behind
+# the nodes' 1 kHz and their rings fill. The demo raises their weight to the highest nice value (no real-time
+# class: a recorder must never delay a loop), where permitted.
+RECORDER_NICE = -20
+ENGAGE_TIMEOUT_S = 120.0  # a node's start-up (imports, models, hardware up) on a machine busy with other work
 TICK_S = 0.1
 
 
@@ -119,6 +124,9 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
                 return result
         for side in ("slave", "master"):
             nodes[side] = _NodeChild(side, files.node_config[side], logs, (node_extra or {}).get(side, []))
+            if not _wait_log(result, sims, nodes, side, "READY"):
+                return result
+            _renice_children(nodes[side].proc.pid, RECORDER_NICE)
         if _wait_engaged(result, sims, nodes):
             t0 = time.monotonic()
             _supervise(result, sims, nodes, duration_s, on_tick, t0, stop_on_exit)
@@ -139,23 +147,44 @@ def _ended(sims, nodes, elapsed_s: float, duration_s: float, known=frozenset()) 
     return ""
 
 
+def _renice_children(pid: int, nice: int) -> None:
+    """Give the child processes of `pid` (a node's recorder) the nice value `nice`, where permitted."""
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as f:
+            children = [int(c) for c in f.read().split()]
+    except OSError:
+        return
+    for child in children:
+        try:
+            os.setpriority(os.PRIO_PROCESS, child, nice)
+        except OSError:  # not permitted (no CAP_SYS_NICE) or already gone: it runs at its own
+            pass
+
+
 def _wait_engaged(result: DemoResult, sims, nodes) -> bool:
     """Until the master node's log says ENGAGED (True), or a process ended or the time is up (a failure)."""
+    return _wait_log(result, sims, nodes, "master", "ENGAGED")
+
+
+def _wait_log(result: DemoResult, sims, nodes, side: str, word: str) -> bool:
+    """Until the node's log names `word` (True), or a process ended or ENGAGE_TIMEOUT_S passed (a failure).
+    The nodes start one after the other: two start-ups at once (imports, models, memory locking) on a small
+    machine stall each other's first cycles."""
     start = time.monotonic()
-    master = nodes["master"]
+    node = nodes[side]
     while time.monotonic() - start < ENGAGE_TIMEOUT_S:
         ended = _ended(sims, nodes, 0.0, 0.0)
         if ended:
-            result.failures.append(ended.replace(" after 0.0 s of 0 s", " before the master engaged"))
+            result.failures.append(ended.replace(" after 0.0 s of 0 s", f" before the {side} was {word}"))
             return False
         try:
-            if "ENGAGED" in master.log_path.read_text():
+            if word in node.log_path.read_text():
                 return True
         except OSError:
             pass
         time.sleep(TICK_S)
-    result.failures.append(f"master did not engage within {ENGAGE_TIMEOUT_S:g} s of its start "
-                           f"(last log line: {master.last_log_line() or 'none'})")
+    result.failures.append(f"the {side} node was not {word} within {ENGAGE_TIMEOUT_S:g} s of its start "
+                           f"(last log line: {node.last_log_line() or 'none'})")
     return False
 
 

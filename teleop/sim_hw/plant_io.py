@@ -116,8 +116,10 @@ class PlantRobotIO:
         period_s = self.period_ns * 1e-9
         world = self.world
         for _ in range(n):
-            if self.parked:  # at rest: only the sensor samples (the tool's weight)
+            if self.parked:  # at rest: only the sensor samples (the tool's weight); the world logs the rest
                 self.jr3.step(self._weight_sensor(), period_s)
+                if world is not None:
+                    world.rest(self.plant, self.t_ns)
             elif world is None:
                 self.plant.step(self._command_a, self.substeps, self.dt_sub)
                 self.jr3.step(self._weight_sensor(), period_s)

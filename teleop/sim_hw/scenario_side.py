@@ -59,6 +59,13 @@ class OperatorWorld:
         row[7:10] = self.operator.intent(t_s)[0]
         self.truth.append(t_ns, row)
 
+    def rest(self, plant: RobotPlant, t_ns: int) -> None:
+        """A period with the robot at rest (PlantRobotIO.parked): the hand holds the handle still, no force."""
+        row = self._row
+        row[:] = 0.0
+        row[7:10] = self.operator.intent(0.0)[0]
+        self.truth.append(t_ns, row)
+
 
 class EnvironmentWorld:
     """The scenario's objects at a simulated slave's tool; see the module docstring."""
@@ -81,4 +88,12 @@ class EnvironmentWorld:
         row[6] = tool.in_contact
         row[7] = tool.screw_turns
         row[8:11] = tool.p_tool_m
+        self.truth.append(t_ns, row)
+
+    def rest(self, plant: RobotPlant, t_ns: int) -> None:
+        """A period with the robot at rest (PlantRobotIO.parked): nothing touches the tool."""
+        row = self._row
+        row[:] = 0.0
+        row[7] = self.tool.screw_turns
+        row[8:11] = plant.frame_motion()[0]
         self.truth.append(t_ns, row)
