@@ -2,8 +2,9 @@
 simulated robots, the operator at the master's handle, the objects at the slave's tool) and the two nodes
 `teleop master|slave --config FILE` on the demo's configs (teleop.rt.demo_setup: loopback, free ports).
 
-Order. The device simulators first (each waited for until its ready line; the arms rest until their nodes
-power them), then the slave node, then, once the slave is READY, the master node. The run lasts `duration_s` of wall time from the master's engaging (its log line naming
+Order. The two nodes first (their start-up, imports and models, runs before anything of the demo holds a
+real-time priority; each waits for its devices, node.startup_timeout_ms), then the device simulators (each
+waited for until its ready line; the arms rest until their nodes power them). The run lasts `duration_s` of wall time from the master's engaging (its log line naming
 ENGAGED; ENGAGE_TIMEOUT_S at most after the start); a process that ends before is a failure named in the
 result. The stop: SIGTERM to both nodes at once (each holds its safe state for
 node.stop_hold_ms, switches its amplifiers off and exits), then SIGTERM to the simulators once the nodes are
@@ -113,6 +114,10 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
     nodes: dict[str, _NodeChild] = {}
     t0 = time.monotonic()
     try:
+        # the nodes first: their start-up (imports, models) runs before anything of the demo holds a real-time
+        # priority, and they wait for their devices (node.startup_timeout_ms)
+        for side in ("slave", "master"):
+            nodes[side] = _NodeChild(side, files.node_config[side], logs, (node_extra or {}).get(side, []))
         for side in SIDES:
             extra = ["--board-port", str(files.board_port[side]),
                      *(["--rt-priority", str(SIM_PRIORITY)] if SIM_PRIORITY else []), "--scenario", scenario, "--truth", str(files.truth[side]), "--seed", str(seed),
@@ -123,7 +128,6 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
                 result.failures.append(f"sim-hw {side}: {exc}")
                 return result
         for side in ("slave", "master"):
-            nodes[side] = _NodeChild(side, files.node_config[side], logs, (node_extra or {}).get(side, []))
             if not _wait_log(result, sims, nodes, side, "READY"):
                 return result
             _renice_children(nodes[side].proc.pid, RECORDER_NICE)
@@ -167,9 +171,7 @@ def _wait_engaged(result: DemoResult, sims, nodes) -> bool:
 
 
 def _wait_log(result: DemoResult, sims, nodes, side: str, word: str) -> bool:
-    """Until the node's log names `word` (True), or a process ended or ENGAGE_TIMEOUT_S passed (a failure).
-    The nodes start one after the other: two start-ups at once (imports, models, memory locking) on a small
-    machine stall each other's first cycles."""
+    """Until the node's log names `word` (True), or a process ended or ENGAGE_TIMEOUT_S passed (a failure)."""
     start = time.monotonic()
     node = nodes[side]
     while time.monotonic() - start < ENGAGE_TIMEOUT_S:
