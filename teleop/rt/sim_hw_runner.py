@@ -77,8 +77,11 @@ class SimHwProcess:
         model, q0 = side_model_and_home(hw, hw_path)
         self.faults = FaultSchedule(hw.faults, seed)
         self.world = None if make_world is None else make_world(model, q0)
-        # the arm rests where it is until its node first enables an amplifier (it may start after this process)
-        self.io = PlantRobotIO(hw, model, q0, faults=self.faults, seed=seed, world=self.world, parked=True)
+        # the arm rests where it is until a host powers it (parked on its gravity currents), as a robot on its
+        # brakes waits for its node: the node's first reading is the home pose, whenever it starts
+        park = model.gravity_torque(q0) * model.limits.amp_per_torque_nm
+        self.io = PlantRobotIO(hw, model, q0, faults=self.faults, seed=seed, park_current_a=park,
+                                 world=self.world)
         self.server = device_server(hw, self.io, self.faults)
         self.stats = SimHwStats()
         self._running = False
