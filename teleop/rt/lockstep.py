@@ -23,7 +23,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-import pinocchio as pin
 
 from teleop.controllers import quaternion as quat
 from teleop.controllers.master_core import MasterCore
@@ -33,7 +32,6 @@ from teleop.controllers.side_io import CoreRequests, SideSensing
 from teleop.controllers.slave_core import SlaveCore
 from teleop.controllers.slave_params import SlaveConfig
 from teleop.controllers.vector_ops import clip
-from teleop.controllers.wrench import world_wrench_to_sensor
 from teleop.errors import ConfigError, RunAborted, TeleopError
 from teleop.link.packets import TYPE_COMMAND, TYPE_FEEDBACK
 from teleop.link.session import LinkSession
@@ -48,15 +46,11 @@ from teleop.sim_hw.jr3_model import Jr3Model
 from teleop.sim_hw.memory_link import MemoryLink
 from teleop.sim_hw.operator import Operator, OperatorParams, Waypoint
 from teleop.sim_hw.robot_plant import RobotPlant
+from teleop.sim_hw.scenario_world import EnvironmentAtTool, HandAtHandle, hand_payload
 from teleop.sim_hw.scenarios import CONE_APEX_OFFSET_M, SCREW_HEAD_OFFSET_M, SPONGE_OFFSET_M, Scenario
 from teleop.rt.lockstep_hardware import BRING_UP_CYCLES, HalSide, hardware_path, side_hardware
 from teleop.sim_hw.sim_config import SimConfig
 
-ZERO6 = np.zeros(6)
-ZERO6.setflags(write=False)
-# the environment is evaluated in a step when the tool is within |v| T + this of an object (see
-# Environment.prepare_step): covering a further 5 mm within 1 ms would take 1e4 m/s^2, far beyond the slave's drives
-CONTACT_ARMING_DISTANCE_M = 0.005
 # the float columns each side records per cycle, in the order _record_master / _record_slave concatenate them,
 # and the core's telemetry they come from (the slave's true wrench and screw turns are the runner's)
 MASTER_PACKED = ("master_q_rad", "master_q_ref_rad", "master_current_a", "master_p_handle_m", "master_quat_handle",
@@ -179,7 +173,7 @@ class LockstepSimulation:
                                   f"{hardware_path(hw.side, sim.hardware)} has other joints than its config")
         offsets = lambda hw: (hw.calibration.encoder_offset_counts or None) if hw is not None else None  # noqa: E731
         self.master_plant = RobotPlant(self.master.model, q_m0, wrench_frame="handle", params=sim.plant,
-                                       payload=("handle", arm.mass_kg, arm.inertia_kg_m2),
+                                       payload=hand_payload(arm),
                                        encoder_offset_counts=offsets(hw_m))
         self.slave_plant = RobotPlant(self.slave.model, q_s0, wrench_frame="tool", params=sim.plant,
                                       encoder_offset_counts=offsets(hw_s))
@@ -194,7 +188,8 @@ class LockstepSimulation:
         self.R_slave_master = clutch.R_sm.copy()
         waypoints = operator_waypoints(scenario, self.start, clutch.R_sm, clutch.scale, clutch.quat_sm)
         self.operator = Operator(OperatorParams(arm=arm, waypoints=waypoints))
-        self.environment = build_environment(scenario, sim, p_t0)
+        self.hand = HandAtHandle(self.operator, arm, self.master.model, q_m0, self.period_s)
+        self.tool = EnvironmentAtTool(build_environment(scenario, sim, p_t0), self.slave.model, q_s0, self.period_s)
         self.elbow = None if scenario.elbow is None else OperatorElbow(scenario, master_cfg, slave_cfg, self.start,
                                                                         psi_s0, sim.seed)
 
@@ -212,18 +207,7 @@ class LockstepSimulation:
         self._core_records_of = None
         self.vision = vision  # its master half gives the head orientation, its slave half runs beside the core
 
-        self._sensor_in_handle = self._fixed_offset(self.master.model, "handle", "sensor", q_m0)
-        self._sensor_in_tool = self._fixed_offset(self.slave.model, "tool", "sensor", q_s0)
-        self.cycle = 0
         self._t_sub = 0.0
-        # the fixed map of a tool-frame wrench of the environment into the slave JR3's frame (transposed)
-        R_ts, r_ts = self._sensor_in_tool
-        self._tool_to_sensor_t = np.array([world_wrench_to_sensor(R_ts, r_ts, -e) for e in np.eye(6)])
-        gravity = np.array(self.master_plant.model.gravity.linear)
-        self._hand_support = np.concatenate((-arm.mass_kg * gravity, np.zeros(3)))
-        self._v_handle_prev = (0.0, 0.0, 0.0)
-        self._w_handle_prev = (0.0, 0.0, 0.0)
-        self._true_tool_wrench = ZERO6
         self._weight_master = self._weight_slave = None  # the tool's weight on each JR3 (HAL mode only)
         # the whole HAL against the device simulators, or the plants read directly
         self.hal_master = self.hal_slave = None
@@ -256,57 +240,14 @@ class LockstepSimulation:
         self._master_link = (mc.record["/master/link_loss:age_cycles"],)
         self._slave_link = (sc.record["/slave/link_loss:age_cycles"],)
 
-    @staticmethod
-    def _fixed_offset(model, frame_role: str, sensor_role: str, q) -> tuple[np.ndarray, np.ndarray]:
-        """(R_frame_sensor (3, 3), r_frame_sensor (3,) in the frame): the sensor's pose on the same body."""
-        data = model.model.createData()
-        pin.framesForwardKinematics(model.model, data, q)
-        a, b = data.oMf[model.frame_id(frame_role)], data.oMf[model.frame_id(sensor_role)]
-        return a.rotation.T @ b.rotation, a.rotation.T @ (b.translation - a.translation)
+    @property
+    def environment(self) -> Environment:
+        """The objects at the slave's tool (assignable: a test or an experiment may place its own)."""
+        return self.tool.environment
 
-    # --- the two external-wrench callbacks, once per plant sub-step --------------------------------------
-
-    def _hand(self, p, R, v, w, dt):
-        """The operator on the handle (spring-damper part; the hand's mass rides on the plant), and the master
-        JR3 fed with the full hand wrench including the hand's inertia.
-
-        The human is evaluated once per control cycle and held over its sub-steps (the plant's hold_external):
-        an arm of 100-1000 N/m and a few kg changes nothing within 1 ms, and the JR3 samples the held value at
-        its own rate."""
-        t = self._t_sub
-        arm = self.sim.operator
-        pull = self.operator.spring_damper_wrench(t, p, R, v, w)
-        vx, vy, vz = v.tolist()
-        wx, wy, wz = w.tolist()
-        pv, pw = self._v_handle_prev, self._w_handle_prev
-        m, inertia = arm.mass_kg / self.period_s, arm.inertia_kg_m2 / self.period_s
-        # what the sensor between hand and handle measures: the arm's pull minus the hand's inertia
-        inertial = np.array((m * (vx - pv[0]), m * (vy - pv[1]), m * (vz - pv[2]),
-                             inertia * (wx - pw[0]), inertia * (wy - pw[1]), inertia * (wz - pw[2])))
-        self._v_handle_prev, self._w_handle_prev = (vx, vy, vz), (wx, wy, wz)
-        measured = pull - inertial
-        R_hs, r_hs = self._sensor_in_handle
-        in_sensor = world_wrench_to_sensor(R.dot(R_hs), R.dot(r_hs), measured)
-        if self._weight_master is not None:  # the real sensor carries the tool's weight too
-            in_sensor = in_sensor + self._weight_master
-        self.jr3_master.step(in_sensor, self.period_s)
-        # the hand's mass rides on the handle body, so the plant weighs it; the arm carries that weight itself
-        # (it is no force between hand and handle, and the sensor does not see it)
-        return pull + self._hand_support
-
-    def _feed_slave_jr3(self) -> None:
-        """The slave JR3 over the step's sub-steps: the tool's wrench on the environment in the sensor frame.
-
-        The plant logged each sub-step's wrench of the environment (world frame, about the tip) and the tool's
-        rotation: into the tool frame with each rotation, [f, m] R (one stacked product), then into the sensor
-        frame by the fixed map of tool to sensor (the sensor sits on the tool's body)."""
-        wrenches, rotations = self.slave_plant.external_log
-        tool = np.matmul(wrenches.reshape(-1, 2, 3), rotations)  # rows [R^T f, R^T m]
-        in_sensor = tool.reshape(-1, 6) @ self._tool_to_sensor_t
-        if self._weight_slave is not None:
-            in_sensor += self._weight_slave
-        self.jr3_slave.step_block(in_sensor, self.dt_sub)
-        self._true_tool_wrench = -wrenches[-1] if self.environment.in_contact else ZERO6
+    @environment.setter
+    def environment(self, environment: Environment) -> None:
+        self.tool.environment = environment
 
     # --- one control cycle ---------------------------------------------------------------------------------
 
@@ -373,22 +314,14 @@ class LockstepSimulation:
             self._record_slave(record, row, command is None)
 
     def _step_master_plant(self, current: np.ndarray) -> None:
-        """One control period of the master's plant with the currents held, the operator on the handle."""
-        self.master_plant.step(current, self.sim.substeps, self.dt_sub, external=self._hand, hold_external=True)
+        """One control period of the master's plant with the currents held, the operator on the handle (and the
+        tool's weight on its JR3 in HAL mode)."""
+        self.hand.step(self.master_plant, self.jr3_master, current, self.sim.substeps, self.dt_sub, self._t_sub,
+                       self._weight_master)
 
     def _step_slave_plant(self, current: np.ndarray) -> None:
         """One control period of the slave's plant with the currents held, the environment on the tool."""
-        plant = self.slave_plant
-        p_tool, _, v_tool, _ = plant.frame_motion()
-        reach = math.sqrt(float(v_tool.dot(v_tool))) * self.period_s + CONTACT_ARMING_DISTANCE_M
-        env = self.environment
-        if env.prepare_step(p_tool, reach):  # the environment on the tool every sub-step, logged for the JR3
-            plant.step(current, self.sim.substeps, self.dt_sub, external=env, log_external=True)
-            self._feed_slave_jr3()
-        else:  # nothing within reach this step: no wrench, the sensor reads its noise
-            plant.step(current, self.sim.substeps, self.dt_sub)
-            self.jr3_slave.step(ZERO6 if self._weight_slave is None else self._weight_slave, self.period_s)
-            self._true_tool_wrench = ZERO6
+        self.tool.step(self.slave_plant, self.jr3_slave, current, self.sim.substeps, self.dt_sub, self._weight_slave)
 
     # the device simulators' period hooks (PlantRobotIO.step): the currents the amplifiers hold, the tool's weight
     # (t_ns on the devices' clock; before the run's start, the HAL's bring-up, the plants rest and the JR3s read
@@ -436,10 +369,10 @@ class LockstepSimulation:
             self.elbow.record(rec, k)
 
     def _record_slave(self, rec, k, lost):
-        contact = self.environment.in_contact
-        turns = self.environment.turns if isinstance(self.environment, Screw) else 0.0
+        contact = self.tool.in_contact
+        turns = self.tool.screw_turns
         c = self._slave_columns
-        np.concatenate((*c[:11], self._true_tool_wrench, *c[11:], (turns,)),
+        np.concatenate((*c[:11], self.tool.true_tool_wrench, *c[11:], (turns,)),
                        out=self._packed_row(rec, "slave", SLAVE_PACKED, k))
         rec.link_command_age_cycles[k] = self._slave_link[0]
         rec.link_lost_command[k] = lost

@@ -6,6 +6,9 @@ loaded by the tool's weight (hardware.jr3 tool mass and centre of mass, the sens
 plant's joints), stepped in whole control periods up to the time it is given (`step(t_ns)`, no sleeping).
 Injected faults that belong to the robot rather than to a device: encoder_jump (the joint's reading steps by
 jump_counts) and jr3_saturation (the sensor reports every axis saturated).
+
+With a `world` (teleop.sim_hw.scenario_side: the scenario's operator at the master, its objects at the slave)
+each period steps the plant through it, and the JR3 measures the world's wrench on top of the tool's weight.
 """
 
 from __future__ import annotations
@@ -31,21 +34,27 @@ class PlantRobotIO:
     def __init__(self, hw: HardwareConfig, model: RobotModel, q0, *, jr3: Jr3Params | None = None,
                  plant: PlantParams = PlantParams(), substeps: int = 10, faults: FaultSchedule | None = None,
                  seed: int = 0, plant_instance: RobotPlant | None = None, jr3_instance: Jr3Model | None = None,
-                 period_step=None, park_current_a=None):
+                 period_step=None, world=None, park_current_a=None):
         """plant_instance, jr3_instance: a plant and a JR3 model to serve instead of new ones in free space (the
         lockstep simulation's, with the operator or the environment on them); period_step(current_a,
         weight_sensor, t_ns): steps them over the control period from t_ns with the held currents (A, (n,)) and
         the tool's weight in the sensor frame ((6,), what the JR3 carries besides the contact), instead of the
-        free-space step. park_current_a: currents (n,) [A] that hold the arm until a host first enables an
-        amplifier (teleop sim-hw: the arm rests where it is until its node powers it); none: zero until then."""
+        free-space step. world: a scenario's world on the plant (teleop/sim_hw/scenario_side.py: the operator at
+        the handle or the objects at the tool, `teleop sim-hw --scenario`), stepped each period instead of free
+        space. park_current_a: currents (n,) [A] that hold the arm until a host first enables an amplifier
+        (teleop sim-hw: the arm rests where it is until its node powers it); none: zero until then."""
+        if world is not None and (plant_instance is not None or period_step is not None):
+            raise ValueError("PlantRobotIO: world and plant_instance/period_step exclude each other")
         self.hw = hw
         self.n = hw.n_joints
         self.period_ns = hw.period_ns
         self.substeps = substeps
         self.dt_sub = hw.period_ns * 1e-9 / substeps
         offsets = hw.calibration.encoder_offset_counts or None
-        self.plant = plant_instance or RobotPlant(model, q0, params=plant, encoder_offset_counts=offsets)
         self._period_step = period_step
+        self.world = world
+        at = {} if world is None else {"wrench_frame": world.wrench_frame, "payload": world.payload}
+        self.plant = plant_instance or RobotPlant(model, q0, params=plant, encoder_offset_counts=offsets, **at)
         self._direction = np.array(hw.calibration.encoder_direction or (1,) * self.n, dtype=np.int64)
         self._offset = np.array(offsets or (0,) * self.n, dtype=np.int64)
         params = jr3 or Jr3Params(full_scale_force_n=tuple(hw.jr3.full_scale_force_n),
@@ -59,6 +68,7 @@ class PlantRobotIO:
         self.faults = faults if faults is not None else FaultSchedule(hw.faults, seed)
         self._joint_names = [j.name for j in hw.joints]
         self._command_a = np.zeros(self.n)
+        self._powered = False  # every amplifier enabled by the last apply()
         # parked: these currents hold the arm where it rests until a host first enables an amplifier (a robot
         # waiting on its brakes for its controller); None: zero current until commanded
         self._park = None if park_current_a is None else np.array(park_current_a, dtype=float)
@@ -91,6 +101,7 @@ class PlantRobotIO:
                 return
             self._park = None
         np.multiply(current_a, enabled, out=self._command_a)
+        self._powered = bool(np.all(enabled))
 
     def jr3_sample(self) -> tuple[np.ndarray, int, int]:
         """(counts (6,) int16, frame counter u16, error word) of the sensor's latest frame."""
@@ -119,12 +130,16 @@ class PlantRobotIO:
             self.t_ns += (n - MAX_CATCH_UP_STEPS) * self.period_ns
             n = MAX_CATCH_UP_STEPS
         period_s = self.period_ns * 1e-9
+        world = self.world
         for _ in range(n):
             if self._period_step is not None:
                 self._period_step(self._command_a, self._weight_sensor(), self.t_ns)
-            else:
+            elif world is None:
                 self.plant.step(self._command_a, self.substeps, self.dt_sub)
                 self.jr3.step(self._weight_sensor(), period_s)
+            else:
+                world.step(self.plant, self.jr3, self._command_a, self.substeps, self.dt_sub, self.t_ns,
+                           self._powered, self._weight_sensor())
             self.t_ns += self.period_ns
         return n
 

@@ -38,7 +38,7 @@ _repeats = _integer_option("--repeat", "1 to 20", lambda n: 1 <= n <= 20)
 
 def register(sub) -> None:
     p = sub.add_parser("bench", help="benchmarks (not timed tests): control, sim, link, loop, recorder, hal, canbus, "
-                                          "cycle, camera-head, video")
+                                          "cycle, soak, camera-head, video")
     which = p.add_subparsers(dest="bench", required=True)
     c = which.add_parser("control", help="master and slave control steps: p50/p99 and the Pinocchio floor")
     c.add_argument("--master", type=Path, default=DEFAULT_MASTER_CONFIG,
@@ -74,6 +74,9 @@ def register(sub) -> None:
     from teleop.rt.commands import bench_canbus_command
 
     bench_canbus_command.register(which)
+    from teleop.rt import bench_soak
+
+    bench_soak.add_parser(which)
     y = which.add_parser("cycle", help="each node's whole cycle (HAL, link, core, recorder) against the simulators")
     y.add_argument("--seconds", type=float, default=10.0, help="seconds both nodes run (> 0; default: 10)")
     y.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
@@ -150,6 +153,10 @@ def run(args) -> int:
         return bench_loop.main(args)
     if args.bench == "recorder":
         return run_recorder(args)
+    if args.bench == "soak":
+        from teleop.rt import bench_soak
+
+        return bench_soak.main(args)
     if args.bench == "cycle":
         return run_cycle(args)
     from teleop.rt import bench_control
