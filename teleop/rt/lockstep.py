@@ -207,6 +207,7 @@ class LockstepSimulation:
         self._core_records_of = None
         self.vision = vision  # its master half gives the head orientation, its slave half runs beside the core
 
+        self.cycle = 0
         self._t_sub = 0.0
         self._weight_master = self._weight_slave = None  # the tool's weight on each JR3 (HAL mode only)
         # the whole HAL against the device simulators, or the plants read directly

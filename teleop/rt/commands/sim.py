@@ -71,13 +71,9 @@ def run(args) -> int:
     from teleop.rt.config import load_master_config, load_slave_config, read_toml
     from teleop.rt.overrides import apply_overrides
     from teleop.schema import build
-    from teleop.rt.lockstep import LockstepSimulation, cycles_for
-    from teleop.sim_hw.elbow_metrics import summarize_elbow
-    from teleop.sim_hw.metrics import summarize
-    from teleop.sim_hw.passivity_metrics import summarize_passivity
+    from teleop.rt.lockstep import LockstepSimulation
     from teleop.sim_hw.scenarios import SCENARIOS
     from teleop.sim_hw.sim_config import SimConfig
-    from teleop.sim_hw.wall_metrics import summarize_walls
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ConfigError(f"--duration = {args.duration!r}: allowed a finite number of seconds > 0")
@@ -107,7 +103,9 @@ def run(args) -> int:
 
 def _run(args, simulation, master, slave, sim, scenario, duration, warnings) -> int:
     from teleop.rt.lockstep import cycles_for
+    from teleop.sim_hw.elbow_metrics import summarize_elbow
     from teleop.sim_hw.metrics import summarize
+    from teleop.sim_hw.passivity_metrics import summarize_passivity
     from teleop.sim_hw.wall_metrics import summarize_walls
 
     if not args.no_reach_check:
