@@ -8,13 +8,13 @@ opened (sockets, buses, processes) in close().
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import socket
 import time
 from pathlib import Path
 
 import numpy as np
+import tomli_w
 
 from teleop.drivers.hardware_config import load_hardware_config, read_toml_file
 from teleop.drivers.io_board_transport import IoBoardTransport
@@ -99,31 +99,8 @@ def write_hardware_file(tmp_path: Path, doc: dict) -> Path:
     """doc as a TOML file in tmp_path, its robot_config made absolute."""
     hw = doc["hardware"]
     hw["robot_config"] = str((HW_DIR / hw["robot_config"]).resolve())
-    lines = []
-
-    def value(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return json.dumps(v)
-        if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(value(x) for x in v) + "]"
-        return repr(v)
-
-    lines.append("[hardware]")
-    for k, v in hw.items():
-        if not isinstance(v, (dict, list)) or (isinstance(v, list) and v and not isinstance(v[0], dict)):
-            lines.append(f"{k} = {value(v)}")
-    for k, v in hw.items():
-        if isinstance(v, dict):
-            lines.append(f"[hardware.{k}]")
-            lines += [f"{kk} = {value(vv)}" for kk, vv in v.items()]
-        elif isinstance(v, list) and v and isinstance(v[0], dict):
-            for item in v:
-                lines.append(f"[[hardware.{k}]]")
-                lines += [f"{kk} = {value(vv)}" for kk, vv in item.items()]
     path = tmp_path / "hardware.toml"
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text(tomli_w.dumps(doc))
     return path
 
 

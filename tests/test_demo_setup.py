@@ -11,16 +11,12 @@ from teleop.rt.demo_setup import DEMO_CONFIG_DIR, free_udp_ports, prepare, toml_
 from teleop.rt.node_config import load_node_setup
 
 
-@pytest.mark.parametrize("path", sorted(SHIPPED_CONFIG_DIR.glob("node_*.toml")) + sorted(DEMO_CONFIG_DIR.glob("*.toml")),
+@pytest.mark.parametrize("path", sorted(SHIPPED_CONFIG_DIR.rglob("*.toml")),
                          ids=lambda p: str(p.relative_to(SHIPPED_CONFIG_DIR)))
-def test_toml_text_round_trips_the_shipped_node_and_link_files(path):
+def test_toml_text_round_trips_every_shipped_config_file(path):
+    """Node, link, side and hardware files alike: tables, arrays of tables, inline tables, arrays."""
     doc = tomllib.loads(path.read_text())
     assert tomllib.loads(toml_text(doc)) == doc
-
-
-def test_toml_text_refuses_what_it_cannot_write():
-    with pytest.raises(TypeError, match="no TOML form"):
-        toml_text({"a": [{"b": 1}]})
 
 
 def test_free_udp_ports_are_distinct():

@@ -8,10 +8,11 @@ that two runs (or a test beside a run) never collide. The nodes' files point at 
 
 from __future__ import annotations
 
-import json
 import socket
 from dataclasses import dataclass
 from pathlib import Path
+
+import tomli_w
 
 from teleop.drivers.hardware_config import read_toml_file
 from teleop.rt.config import SHIPPED_CONFIG_DIR
@@ -47,26 +48,9 @@ def free_udp_ports(n: int) -> list[int]:
             s.close()
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)  # a TOML basic string: the same escapes as JSON
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"no TOML form for {v!r}")
-
-
-def toml_text(doc: dict, prefix: str = "") -> str:
-    """A nested dict of scalars and lists of scalars (what the node and link files hold) as TOML."""
-    scalars = [(k, v) for k, v in doc.items() if not isinstance(v, dict)]
-    tables = [(k, v) for k, v in doc.items() if isinstance(v, dict)]
-    out = [f"[{prefix}]"] if prefix and (scalars or not tables) else []
-    out += [f"{k} = {_toml_value(v)}" for k, v in scalars]
-    out += [toml_text(v, f"{prefix}.{k}" if prefix else k) for k, v in tables]
-    return "\n".join(out) + "\n"
+def toml_text(doc: dict) -> str:
+    """A config document (nested dicts, arrays of tables, scalars) as TOML text."""
+    return tomli_w.dumps(doc)
 
 
 def prepare(out: Path, source: Path = DEMO_CONFIG_DIR) -> DemoFiles:
