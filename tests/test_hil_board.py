@@ -13,8 +13,9 @@ SIDES = ["slave", "master"]
 def rig_factory(tmp_path):
     made = []
 
-    def make(kind, side, faults=(), extra=()):
-        rig = LockstepBoardRig(side, faults) if kind == "lockstep" else ProcessBoardRig(side, tmp_path, faults, extra)
+    def make(kind, side, faults=(), extra=(), **hardware):
+        rig = (LockstepBoardRig(side, faults, **hardware) if kind == "lockstep"
+               else ProcessBoardRig(side, tmp_path, faults, extra))
         made.append(rig)
         return rig
 
@@ -64,7 +65,7 @@ FAULT_CASES = [
 
 @pytest.mark.parametrize("fault,device,words", FAULT_CASES, ids=[c[0]["kind"] for c in FAULT_CASES])
 def test_device_faults_reach_the_error_state_within_two_cycles(rig_factory, fault, device, words):
-    rig = rig_factory("lockstep", "slave", [fault])
+    rig = rig_factory("lockstep", "slave", [fault], fault_reaction="power_off")
     bring_up(rig)
     readings = run_cycles(rig, 120, start=1)
     k = _cycle_of_error(readings) + 1  # cycle number (readings start at cycle 1)
@@ -74,6 +75,35 @@ def test_device_faults_reach_the_error_state_within_two_cycles(rig_factory, faul
     # power is removed: the cycle after the fault the board's amplifiers are off
     assert not rig.board._enable.any()
     np.testing.assert_array_equal(rig.io._command_a, 0.0)
+
+
+# with fault_reaction "hold", the joints each fault leaves without current (the rest stay powered)
+UNPOWERED_BY_HOLD = {"amplifier_fault": ("elbow",), "encoder_jump": ("wrist_2",), "jr3_saturation": ()}
+
+
+@pytest.mark.parametrize("fault,device,words", FAULT_CASES, ids=[c[0]["kind"] for c in FAULT_CASES])
+def test_with_fault_reaction_hold_only_the_faulted_devices_joints_lose_their_current(rig_factory, fault, device,
+                                                                                      words):
+    rig = rig_factory("lockstep", "slave", [fault], fault_reaction="hold")
+    bring_up(rig)
+    readings = run_cycles(rig, 120, start=1)
+    k = _cycle_of_error(readings) + 1
+    assert 50 <= k <= 52, k
+    h = rig.hardware
+    assert h.state.value == "error" and h.holding and h.error.device == device and words in h.error.reason
+    names = [j.name for j in rig.hw.joints]
+    off = np.array([n in UNPOWERED_BY_HOLD[fault["kind"]] for n in names])
+    current = rig.io._command_a
+    np.testing.assert_array_equal(current[off], 0.0)
+    channels = np.array(rig.hw.io_board.amplifier_channel)
+    assert rig.board._enable[channels[~off]].all()  # the healthy joints stay powered
+    assert np.abs(current[~off]).max() > 0.1  # and the hold's gravity torques reach them
+    # the faulted joints' drive is off by itself or commanded to zero; the arm's other joints stay where they were
+    q_fault, q_end = readings[k].q_rad, readings[-1].q_rad
+    np.testing.assert_allclose(q_end[~off], q_fault[~off], atol=0.02)
+    # a reset ends the hold: power off, INACTIVE
+    h.reset()
+    assert h.state.value == "inactive" and not h.holding
 
 
 def test_a_board_that_loses_every_reply_is_a_fault_after_the_position_timeout(rig_factory):

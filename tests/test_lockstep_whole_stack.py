@@ -28,12 +28,14 @@ FAULT_JOINTS = {"io_board": "elbow", "can": "elbow"}
 FAULT_TEXT = {"io_board": "amplifier fault", "can": "EMCY 0x5000"}
 
 
-def run(kind: str, processes: int, seed: int = 4):
-    faults = (FaultConfig(kind="amplifier_fault", target=FAULT_JOINTS[kind], at_s=FAULT_S),)
+def run(kind: str, processes: int, seed: int = 4, faults=None):
+    if faults is None:
+        faults = (FaultConfig(kind="amplifier_fault", target=FAULT_JOINTS[kind], at_s=FAULT_S),)
     sim = replace(SIM, hardware=kind, seed=seed, slave_faults=faults)
     simulation = LockstepSimulation(MASTER, SLAVE, sim, free_space())
     try:
         rec = simulation.run(CYCLES) if processes == 1 else run_parallel(simulation, CYCLES)
+        simulation.slave_hardware_holding = simulation.hal_slave.hardware.holding  # before close() releases it
     finally:
         simulation.close()
     return simulation, rec
@@ -75,7 +77,40 @@ def test_an_injected_device_fault_moves_the_slave_to_fault_in_the_cycle_the_hal_
     # the run goes on; the master is not faulted, displays nothing of the faulted slave
     assert len(rec) == CYCLES and np.all(rec.master_state != NodeState.FAULT)
     assert not rec.master_wrench_displayed[k + 5:].any()
-    # the HAL removed power at the device fault (its documented reaction, drivers/robot_hardware.py): the slave's
-    # motor currents are off though its core asks for the hold
     assert simulation.slave_core.state == NodeState.FAULT
-    assert np.abs(simulation.slave_plant.current_a).max() < 1e-6 and np.abs(rec.slave_current_a[-1]).max() > 0.1
+
+
+def _tool_drop_after_fault_mm(rec) -> float:
+    k = int(FAULT_S * 1000)
+    return float(np.linalg.norm(rec.slave_p_tool_m[k:] - rec.slave_p_tool_m[k], axis=1).max() * 1e3)
+
+
+def test_with_fault_reaction_hold_the_healthy_joints_hold_the_arm_and_the_faulted_one_gets_no_current(runs):
+    """The shipped hardware files' reaction ("hold", DESIGN.md section 8): the slave's safe state reaches the arm
+    through the HAL; only the faulted drive's joint is without current."""
+    kind, (simulation, rec), _, _ = runs
+    names = [j.name for j in SLAVE.robot.joints]
+    faulted = names.index(FAULT_JOINTS[kind])
+    current = simulation.slave_plant.current_a
+    assert abs(current[faulted]) < 1e-6
+    assert np.abs(np.delete(current, faulted)).max() > 0.1  # gravity compensation on the others
+    assert simulation.slave_hardware_holding
+
+
+@pytest.mark.parametrize("kind", ["io_board"])
+def test_the_hold_keeps_the_arm_where_power_off_drops_it(kind, monkeypatch):
+    """A fault of the JR3 (saturation) leaves every drive healthy: with "hold" the arm stays where it was; with
+    "power_off" every current goes and the arm falls."""
+    from teleop.rt import lockstep_hardware
+
+    jr3 = (FaultConfig(kind="jr3_saturation", at_s=FAULT_S),)
+    simulation, held = run(kind, 1, faults=jr3)
+    assert simulation.faults() and "satur" in simulation.faults()[0]["message"].lower()
+    assert simulation.slave_hardware_holding
+    load = lockstep_hardware.load_hardware_config
+    monkeypatch.setattr(lockstep_hardware, "load_hardware_config",
+                        lambda path: replace(load(path), fault_reaction="power_off"))
+    simulation, dropped = run(kind, 1, faults=jr3)
+    assert np.abs(simulation.slave_plant.current_a).max() < 1e-6 and not simulation.slave_hardware_holding
+    held_mm, dropped_mm = _tool_drop_after_fault_mm(held), _tool_drop_after_fault_mm(dropped)
+    assert dropped_mm > 3 * held_mm and dropped_mm > 5.0, (held_mm, dropped_mm)

@@ -181,6 +181,10 @@ class HardwareConfig:
     position_timeout_ms: int = spec(20, ge=2, le=10_000, doc="a joint without a new position for this long is a "
                                                              "fault of its drive or board [ms]")
     jr3_timeout_ms: int = spec(50, ge=2, le=10_000, doc="the JR3 without a new sample for this long is a fault [ms]")
+    fault_reaction: Literal["power_off", "hold"] = spec(
+        "power_off", doc="at a device fault: power_off removes all power at once; hold keeps the healthy joints "
+                         "powered so the node's safe state can hold the arm (the faulted device's joints get no "
+                         "current) until a reset or deactivate")
     buses: tuple[BusConfig, ...] = spec((), doc="CAN buses")
     devices: tuple[DeviceConfig, ...] = spec((), doc="CAN devices")
     io_board: IoBoardConfig | None = spec(None, doc="the I/O board")

@@ -22,7 +22,11 @@ Hot path (real-time safe: no allocation beyond small arrays, no blocking, never 
 A device fault (the transport's DeviceFault, an amplifier's fault, over-current or watchdog bit, an encoder
 jump, the JR3's saturation bits, a joint without a new position for hardware.position_timeout_ms, the JR3 without
 a new sample for hardware.jr3_timeout_ms) moves the hardware to ERROR in the read that
-sees it: that cycle's write already commands the amplifiers off. `error` names the device and the reason.
+sees it; `error` names the device and the reason. What power does then is hardware.fault_reaction:
+- "power_off": that cycle's write already commands every amplifier off (joints with brakes, or a test rig).
+- "hold": the healthy joints stay powered and write() keeps taking torques (`holding`), so the node's safe state
+  holds the arm with gravity compensation instead of dropping it (DESIGN.md section 8); the joints of each faulted
+  device get no current. A non-finite torque still removes all power; deactivate() or reset() end the hold.
 """
 
 from __future__ import annotations
@@ -144,6 +148,9 @@ class RobotHardware:
         self._joint_device = self._joint_devices()
         self._jr3_device = cfg.jr3_device().name if cfg.transport == "can" else "jr3"
         self._jr3_timeout_ns = cfg.jr3_timeout_ms * 1_000_000
+        self._hold_on_fault = cfg.fault_reaction == "hold"
+        self.holding = False  # ERROR with the healthy joints still powered (fault_reaction "hold")
+        self._unpowered = np.zeros(n, dtype=bool)  # the joints of the faulted devices while holding
         self._position_timeout_ns = cfg.position_timeout_ms * 1_000_000
 
     @classmethod
@@ -185,14 +192,21 @@ class RobotHardware:
         self.state = HardwareState.ACTIVE
 
     def deactivate(self) -> None:
-        """ACTIVE -> INACTIVE: remove power."""
-        self._expect("deactivate", HardwareState.ACTIVE)
+        """ACTIVE -> INACTIVE: remove power. In ERROR while holding: remove power and stay in ERROR."""
+        self._expect("deactivate", HardwareState.ACTIVE, HardwareState.ERROR)
         self.transport.deactivate()
+        if self.state == HardwareState.ERROR:
+            self._end_hold()
+            return
         self.state = HardwareState.INACTIVE
 
     def reset(self) -> None:
-        """ERROR -> INACTIVE: forget the faults (the devices' own reset happens on the next activation)."""
+        """ERROR -> INACTIVE: power off (a hold ends), forget the faults (the devices' own reset happens on the
+        next activation)."""
         self._expect("reset", HardwareState.ERROR)
+        if self.holding:
+            self.transport.deactivate()
+            self._end_hold()
         self.error = None
         self._reported.clear()
         self.state = HardwareState.INACTIVE
@@ -275,14 +289,15 @@ class RobotHardware:
         (False). A non-finite torque is a fault: nothing of it reaches a device."""
         if self.state == HardwareState.UNCONFIGURED or self.state == HardwareState.FINALIZED:
             return False
-        if self.state != HardwareState.ACTIVE:
+        if self.state != HardwareState.ACTIVE and not self.holding:
             self.counters["writes_refused"] += 1
             self.transport.write(t_ns, period_ns, False, self._zeros)
             return False
         tau = np.asarray(tau_nm, dtype=float)
         if tau.shape != (self.n,) or not np.isfinite(tau.dot(tau)):
             self.counters["non_finite_torque"] += 1
-            self._fail(DeviceFault("robot_hardware", f"torque command {tau.tolist()} is not {self.n} finite values"))
+            self._fail(DeviceFault("robot_hardware", f"torque command {tau.tolist()} is not {self.n} finite values"),
+                       power_off=True)
             self.transport.write(t_ns, period_ns, False, self._zeros)
             return False
         i = np.multiply(tau, self._amps_per_nm, out=self._current)
@@ -290,6 +305,8 @@ class RobotHardware:
         if _count(clipped):
             self.counters["current_clipped"] += 1
             np.clip(i, -self._current_limit, self._current_limit, out=i)
+        if self.holding:
+            i[self._unpowered] = 0.0
         self.transport.write(t_ns, period_ns, True, i)
         return True
 
@@ -307,14 +324,36 @@ class RobotHardware:
         self._reported.add(key)
         return True
 
-    def _fail(self, fault: DeviceFault) -> None:
+    def _fail(self, fault: DeviceFault, power_off: bool = False) -> None:
+        """The hardware's reaction to a device fault (hardware.fault_reaction); power_off: remove all power
+        whatever the reaction (a torque command that cannot be trusted)."""
+        if self.holding:  # a further fault while holding: its joints lose current too, or all power goes
+            if power_off:
+                self.transport.deactivate()
+                self._end_hold()
+            else:
+                self._unpowered |= self._joints_of(fault.device)
+            return
         if self.state == HardwareState.ERROR:
             return
         if self.state == HardwareState.ACTIVE:
-            self.transport.deactivate()
+            if self._hold_on_fault and not power_off:
+                self.holding = True
+                self._unpowered[:] = self._joints_of(fault.device)
+            else:
+                self.transport.deactivate()
         if self.state in (HardwareState.ACTIVE, HardwareState.INACTIVE):
             self.error = fault
             self.state = HardwareState.ERROR
+
+    def _joints_of(self, device: str) -> np.ndarray:
+        """(n,) bool: the joints the device drives or reads (none for the JR3 or the host's own checks)."""
+        return np.array([d == device or device == f"encoder {name}" for d, name in zip(self._joint_device, self.names)],
+                        dtype=bool)
+
+    def _end_hold(self) -> None:
+        self.holding = False
+        self._unpowered[:] = False
 
     def _update_joints(self, t_ns: int, sample_t_ns: int, counts: np.ndarray, fresh: np.ndarray,
                        all_fresh: bool) -> list[DeviceFault]:

@@ -129,7 +129,7 @@ class HalSide:
         t = t_ns + self.offset_ns
         if power and h.state == HardwareState.INACTIVE and self._can_activate:
             h.activate()
-        elif not power and h.state == HardwareState.ACTIVE:
+        elif not power and (h.state == HardwareState.ACTIVE or h.holding):
             h.deactivate()
         h.write(t, period_ns, tau_nm)
         self.devices.step(t)

@@ -67,14 +67,14 @@ def apply_power(hw: RobotHardware, want_power: bool) -> None:
     if want_power:
         if state == HardwareState.INACTIVE:
             hw.activate()
-    elif state == HardwareState.ACTIVE:
+    elif state == HardwareState.ACTIVE or hw.holding:
         hw.deactivate()
 
 
 def power_down(hw: RobotHardware) -> None:
     """At the end of a run: amplifiers off, transport released (idempotent, never raises on a dead device)."""
     try:
-        if hw.state == HardwareState.ACTIVE:
+        if hw.state == HardwareState.ACTIVE or hw.holding:
             hw.deactivate()
     except Exception:  # noqa: BLE001 - the transport's close below still runs; the fault is already logged
         pass
