@@ -252,13 +252,13 @@ class LockstepCanRig(VirtualClockRig):
 
     _serial = 0
 
-    def __init__(self, side: str, faults=(), seed: int = 0, interface: str = "virtual"):
+    def __init__(self, side: str, faults=(), seed: int = 0, interface: str = "virtual", **hardware):
         from teleop.drivers.can_transport import CanTransport
         from teleop.drivers.hardware_config import with_can_buses
         from teleop.sim_hw.can_device_set import CanDeviceSet
 
         LockstepCanRig._serial += 1
-        path, doc = hardware_table(side, "can", faults)
+        path, doc = hardware_table(side, "can", faults, **hardware)
         prefix = "v" if interface == "socketcan" else f"hil{os.getpid()}-{LockstepCanRig._serial}-"
         self.hw = with_can_buses(load_hardware_config(path, doc), interface, prefix)
         self.model, self.q0 = side_model_and_home(self.hw, path)

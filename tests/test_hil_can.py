@@ -22,9 +22,9 @@ BACKENDS = [
 def make_rig(tmp_path):
     made = []
 
-    def make(backend, side, faults=()):
+    def make(backend, side, faults=(), **hardware):
         if backend == "virtual":
-            rig = LockstepCanRig(side, faults)
+            rig = LockstepCanRig(side, faults, **hardware)
         elif backend == "socketcan":
             rig = LockstepCanRig(side, faults, interface="socketcan")
         elif backend == "socketcan-process":
@@ -70,7 +70,7 @@ TWO_CYCLE_FAULTS = [
 
 @pytest.mark.parametrize("fault,device,words", TWO_CYCLE_FAULTS, ids=[f[0]["kind"] for f in TWO_CYCLE_FAULTS])
 def test_device_faults_reach_the_error_state_within_two_cycles(make_rig, fault, device, words):
-    rig = make_rig("virtual", "slave", [fault])
+    rig = make_rig("virtual", "slave", [fault], fault_reaction="power_off")
     bring_up(rig)
     readings = run_cycles(rig, 120, start=rig.k0)
     k = _first_error_cycle(rig, readings)

@@ -1,8 +1,7 @@
 """RobotHardware over a scripted transport: lifecycle, encoders, torque to current, the JR3, faults."""
 
-from pathlib import Path
-
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -150,8 +149,9 @@ def test_velocity_estimate_follows_a_ramp(cfg):
     np.testing.assert_allclose(r.dq_rad_s, v, atol=0.02)
 
 
-def test_an_encoder_jump_is_a_fault_and_does_not_move_the_joint(cfg):
-    h, t = _active(cfg)
+@pytest.mark.parametrize("reaction", ["power_off", "hold"])
+def test_an_encoder_jump_is_a_fault_and_does_not_move_the_joint(cfg, reaction):
+    h, t = _active(dataclasses.replace(cfg, fault_reaction=reaction))
     q_before = h.read(P, P).q_rad
     t.sample.counts = t.sample.counts.copy()
     t.sample.counts[4] += 500_000
@@ -159,8 +159,17 @@ def test_an_encoder_jump_is_a_fault_and_does_not_move_the_joint(cfg):
     assert h.state == HardwareState.ERROR
     assert r.faults[0].device == "encoder wrist_1" and "jumped 500000 counts" in r.faults[0].reason
     np.testing.assert_array_equal(r.q_rad, q_before)
-    assert h.write(2 * P, P, np.ones(7)) is False
-    assert "deactivate" in t.calls
+    if reaction == "power_off":  # every amplifier off at once
+        assert h.write(2 * P, P, np.ones(7)) is False
+        assert "deactivate" in t.calls and not h.holding
+    else:  # the healthy joints keep their torques, the jumping joint gets none
+        assert h.write(2 * P, P, np.ones(7)) is True
+        assert "deactivate" not in t.calls and h.holding
+        current = h.current_command_a
+        assert current[4] == 0.0 and np.all(np.delete(current, 4) != 0.0)
+        h.deactivate()  # ends the hold: power off, still in ERROR until a reset
+        assert "deactivate" in t.calls and not h.holding and h.state == HardwareState.ERROR
+        assert h.write(3 * P, P, np.ones(7)) is False
 
 
 def test_a_late_answer_is_judged_by_when_it_was_sampled_not_when_it_arrived(cfg):

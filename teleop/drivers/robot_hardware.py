@@ -258,7 +258,8 @@ class RobotHardware:
             if wrench_faults:
                 faults.extend(wrench_faults)
         if faults and self.state != HardwareState.FINALIZED:
-            self._fail(faults[0])
+            for f in faults:  # the first sets the error; while holding, each one's joints lose their current
+                self._fail(f)
         # the transport's arrays may be its own buffers, updated in place next read: the reading keeps copies
         status = status.copy()
         fresh = fresh.copy()
@@ -333,13 +334,17 @@ class RobotHardware:
                 self._end_hold()
             else:
                 self._unpowered |= self._joints_of(fault.device)
+                if self._unpowered.all():  # no healthy joint left to hold with
+                    self.transport.deactivate()
+                    self._end_hold()
             return
         if self.state == HardwareState.ERROR:
             return
         if self.state == HardwareState.ACTIVE:
-            if self._hold_on_fault and not power_off:
+            joints = self._joints_of(fault.device)
+            if self._hold_on_fault and not power_off and not joints.all():
                 self.holding = True
-                self._unpowered[:] = self._joints_of(fault.device)
+                self._unpowered[:] = joints
             else:
                 self.transport.deactivate()
         if self.state in (HardwareState.ACTIVE, HardwareState.INACTIVE):
