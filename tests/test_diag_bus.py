@@ -157,9 +157,10 @@ def test_an_amplifier_fault_is_in_the_emcy_history_and_a_problem():
     assert faults and faults[0]["device"] == "drive_elbow" and faults[0]["bus"] == "can1"
     assert faults[0]["register_bits"] == ["generic"]
     states = {d["name"]: d["cia402_state"] for d in s["devices"] if d["role"] == "drive"}
-    # the faulted drive stays in FAULT; the host takes the others back to READY TO SWITCH ON
+    # the faulted drive stays in FAULT; the host keeps the others enabled for the safe state's hold (the shipped
+    # hardware.fault_reaction = "hold")
     assert states.pop("drive_elbow") == "FAULT"
-    assert set(states.values()) == {"READY_TO_SWITCH_ON"}
+    assert set(states.values()) == {"OPERATION_ENABLED"}
     assert s["problems"] == ["drive_elbow: CiA 402 state FAULT"]
 
 
