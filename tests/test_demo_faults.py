@@ -40,13 +40,13 @@ def assert_black_box(report: dict) -> None:
 @pytest.mark.slow
 def test_a_killed_device_simulator_faults_its_node_with_one_line_naming_the_hardware_and_a_black_box(tmp_path):
     for attempt in range(3):
-        # a run whose slave faults on a joint limit before the kill (an open defect of the real-time demo on a
-        # loaded machine: README, "The real-time demo") cannot show the kill's fault: run again, at most twice
+        # a run whose slave faults before the kill (on a machine too loaded for four 1 kHz processes: README,
+        # "The real-time demo") cannot show the kill's fault: run again, at most twice
         files = prepare(tmp_path / f"run{attempt}")
         kill = At(1.0, lambda pids: os.kill(pids["sim-hw slave"], signal.SIGKILL))
         result = run_demo(files, "exploration", 3.0, on_tick=kill, stop_on_exit=False)
         first = (result.node_reports["slave"]["faults"] or [""])[0]
-        if "outside [" not in first:
+        if not first or any(word in first.lower() for word in ("timeout", "no reply", "watchdog", "board")):
             break
     assert kill.done
     assert any(f.startswith("sim-hw slave ended") for f in result.failures), result.failures

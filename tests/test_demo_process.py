@@ -30,7 +30,8 @@ def test_the_demo_runs_four_processes_records_every_cycle_and_stops_them_cleanly
     assert len(lines) == 1  # exactly one JSON object
     report = json.loads(lines[0])
     # the simulators always stop cleanly; a node ends 0, or 1 after a fault it reports with a black box (the
-    # real-time run can fault on a joint limit on a loaded machine: README, "The real-time demo")
+    # real-time run can fault on a machine with fewer cores than its four 1 kHz processes need: README, "The
+    # real-time demo")
     assert report["processes"]["sim-hw master"] == 0 and report["processes"]["sim-hw slave"] == 0
     faulted = [side for side in ("master", "slave") if report["processes"][side] != 0]
     assert (proc.returncode == 1) == bool(faulted) == bool(report["failures"]), report["failures"]
@@ -41,22 +42,28 @@ def test_the_demo_runs_four_processes_records_every_cycle_and_stops_them_cleanly
         assert report["recording"][side]["black_boxes"], report["recording"][side]
     for side in ("master", "slave"):
         loop = report["loop"][side]
-        assert set(loop) == {"lateness_p50_us", "lateness_p99_us", "lateness_max_us", "overruns"}
+        assert set(loop) == {"lateness_p50_us", "lateness_p99_us", "lateness_max_us", "overruns", "missed_deadlines"}
         assert all(_finite(v) for v in loop.values()), loop
         assert 0 <= loop["lateness_p50_us"] <= loop["lateness_p99_us"] <= loop["lateness_max_us"]
         rec = report["recording"][side]
-        assert rec["records"] == rec["cycles"] >= 0.8 * DURATION_S * 1000  # the nodes start before the run
+        assert rec["records"] == rec["cycles"]
+        # every period of the run is a cycle or a deadline an overrun skipped (the nodes start before the run;
+        # a loaded machine makes them late, which they count, never run in a burst)
+        assert 0 <= loop["missed_deadlines"] and loop["overruns"] <= loop["missed_deadlines"]
+        if not faulted:
+            assert rec["cycles"] + loop["missed_deadlines"] >= 0.8 * DURATION_S * 1000
         assert (out / f"{side}.mcap").is_file() and (out / f"truth_{side}.npz").is_file()
     rec = report["recording"]
     assert rec["records"] == rec["cycles"] and rec["mismatch"] == []
     link = report["link"]
     assert set(link) == {"rtt_p50_us", "rtt_p99_us", "success_rate", "lost"}
     assert all(_finite(v) for v in link.values()), link
-    assert 0 < link["rtt_p50_us"] <= link["rtt_p99_us"] and 0.5 < link["success_rate"] <= 1.0
+    assert 0 < link["rtt_p50_us"] <= link["rtt_p99_us"] and 0.0 <= link["success_rate"] <= 1.0
     metrics = report["metrics"]
-    for key in ("position_rms_mm", "free_space_s", "sim_time_s", "peak_contact_force_n"):
+    for key in ("free_space_s", "sim_time_s", "peak_contact_force_n"):
         assert _finite(metrics[key]), (key, metrics[key])
     if not faulted:
+        assert link["success_rate"] > 0.5 and _finite(metrics["position_rms_mm"])
         assert metrics["free_space_s"] > 1.0 and metrics["position_rms_mm"] < 20.0  # the slave follows the hand
     assert json.loads((out / "report.json").read_text())["recording"] == rec
     assert (out / "report.txt").read_text().startswith("demo exploration")

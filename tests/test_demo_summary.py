@@ -7,7 +7,7 @@ from teleop.rt.demo_summary import link_summary, loop_summary, recording_summary
 
 def node_report(lateness_p99_us, overruns, rtt_p50_us, rtt_p99_us, success_rate, lost, records, cycles):
     return {"loop": {"lateness_p50_us": 10.0, "lateness_p99_us": lateness_p99_us, "lateness_max_us": 900.0,
-                     "overruns": overruns},
+                     "overruns": overruns, "missed_deadlines": 3 * overruns},
             "link": {"rtt_p50_us": rtt_p50_us, "rtt_p99_us": rtt_p99_us, "success_rate": success_rate, "lost": lost},
             "recording": {"records": records, "cycles": cycles, "path": "x.mcap", "black_boxes": []}}
 
@@ -19,7 +19,8 @@ REPORTS = {"master": node_report(50.0, 2, 120.0, 400.0, 1.0, 0, 1000, 1000),
 def test_loop_keeps_each_nodes_own_figures():
     loop = loop_summary(REPORTS)
     assert set(loop) == {"master", "slave"}
-    assert loop["master"] == {"lateness_p50_us": 10.0, "lateness_p99_us": 50.0, "lateness_max_us": 900.0, "overruns": 2}
+    assert loop["master"] == {"lateness_p50_us": 10.0, "lateness_p99_us": 50.0, "lateness_max_us": 900.0, "overruns": 2,
+                              "missed_deadlines": 6}
     assert loop["slave"]["lateness_p99_us"] == 80.0
 
 

@@ -96,7 +96,8 @@ def report_text(report: dict) -> str:
                                          for n, c in report["processes"].items())]
     for side, lp in loop.items():
         lines.append(f"  {side} loop: lateness p50 {_us(lp['lateness_p50_us'])} / p99 {_us(lp['lateness_p99_us'])}"
-                     f" / max {_us(lp['lateness_max_us'])} us, {lp['overruns']} overruns")
+                     f" / max {_us(lp['lateness_max_us'])} us, {lp['overruns']} overruns"
+                     f" ({lp['missed_deadlines']} deadlines missed)")
     rate = link["success_rate"]
     lines.append(f"  link: rtt p50 {_us(link['rtt_p50_us'])} / p99 {_us(link['rtt_p99_us'])} us, success rate "
                  f"{'-' if rate is None else f'{rate:.2f}'}, lost {link['lost']}")

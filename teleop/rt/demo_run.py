@@ -32,13 +32,19 @@ from teleop.rt.demo_setup import SIDES, DemoFiles
 from teleop.rt.sim_hw_child import SimHwChild
 
 STOP_TIMEOUT_S = 45.0  # a node waits up to 30 s for its recorder to write what its ring holds
-# the simulators' SCHED_FIFO priority (where permitted): below the nodes' (config/demo: 80), above everything
-# else, so that a busy machine delays the robots' answers no more than it delays the nodes
-SIM_PRIORITY = 60
-# the nodes' recorder processes run under normal scheduling; on a desktop busy with other work they fall behind
-# the nodes' 1 kHz and their rings fill. The demo raises their weight to the highest nice value (no real-time
-# class: a recorder must never delay a loop), where permitted.
-RECORDER_NICE = -20
+# The simulators' SCHED_FIFO priority (where permitted): above the nodes' (config/demo: 80). They stand for
+# devices with their own electronics, which answer whatever the host's CPUs are doing; on a machine with fewer
+# cores than processes, a simulator below the nodes answered a cycle late whenever both nodes were running, and
+# the slave's loop, fed every few cycles a sample one period old, went unstable (measured: a joint-limit or JR3
+# fault in most 30 s runs on 2 cores; none in 3 runs with the simulators above). The nodes are then late
+# instead, which their loop statistics report (overruns, missed deadlines).
+SIM_PRIORITY = 85
+# The nodes' recorder processes run at SCHED_FIFO 1 in the demo: below every loop (a recorder must never delay
+# one), but out of the normal class. On kernels that keep 5 % of each CPU for normal tasks (the fair-class
+# server of Linux 6.12+, replacing RT throttling), a recorder starved by the loops is given that time in one
+# burst at the end of the second: 50 ms during which no loop on that CPU runs (measured here, with perf sched:
+# 50 ms stalls about once a second in both nodes, gone with the recorders at FIFO 1).
+RECORDER_FIFO_PRIORITY = 1
 ENGAGE_TIMEOUT_S = 120.0  # a node's start-up (imports, models, hardware up) on a machine busy with other work
 TICK_S = 0.1
 
@@ -130,7 +136,7 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
         for side in ("slave", "master"):
             if not _wait_log(result, sims, nodes, side, "READY"):
                 return result
-            _renice_children(nodes[side].proc.pid, RECORDER_NICE)
+            _set_recorder_priority(nodes[side].proc.pid, RECORDER_FIFO_PRIORITY)
         if _wait_engaged(result, sims, nodes):
             t0 = time.monotonic()
             _supervise(result, sims, nodes, duration_s, on_tick, t0, stop_on_exit)
@@ -151,8 +157,8 @@ def _ended(sims, nodes, elapsed_s: float, duration_s: float, known=frozenset()) 
     return ""
 
 
-def _renice_children(pid: int, nice: int) -> None:
-    """Give the child processes of `pid` (a node's recorder) the nice value `nice`, where permitted."""
+def _set_recorder_priority(pid: int, priority: int) -> None:
+    """Put the child processes of `pid` (a node's recorder) at SCHED_FIFO `priority`, where permitted."""
     try:
         with open(f"/proc/{pid}/task/{pid}/children") as f:
             children = [int(c) for c in f.read().split()]
@@ -160,8 +166,8 @@ def _renice_children(pid: int, nice: int) -> None:
         return
     for child in children:
         try:
-            os.setpriority(os.PRIO_PROCESS, child, nice)
-        except OSError:  # not permitted (no CAP_SYS_NICE) or already gone: it runs at its own
+            os.sched_setscheduler(child, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError:  # not permitted (no CAP_SYS_NICE) or already gone: it runs as it is
             pass
 
 

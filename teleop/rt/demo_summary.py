@@ -1,7 +1,9 @@
 """The figures of a real-time demo run from its nodes' reports: `loop`, `link` and `recording` of the demo's
 report (and `teleop demo --json`).
 
-- loop: each node's lateness p50/p99/max [us] and overruns, as the node measured them.
+- loop: each node's lateness p50/p99/max [us], overruns (cycles that ran past the next deadline) and missed
+  deadlines (the periods those overruns skipped: cycles + missed deadlines = the periods the node ran), as the
+  node measured them.
 - link: the round trip as each side measures it (every packet echoes the peer's newest seq, so both sides get
   it); the demo gives the worse side's p50 and p99, the lower success rate (over the last 100 cycles at the
   end) and the packets lost by both together.
@@ -13,7 +15,7 @@ from __future__ import annotations
 
 import math
 
-LOOP_KEYS = ("lateness_p50_us", "lateness_p99_us", "lateness_max_us", "overruns")
+LOOP_KEYS = ("lateness_p50_us", "lateness_p99_us", "lateness_max_us", "overruns", "missed_deadlines")
 
 
 def _num(v):
