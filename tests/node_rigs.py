@@ -31,11 +31,11 @@ class LinkResponder:
     """The peer of a node: sends the other side's packets at 1 kHz from the test's own loop (no thread).
     A master's peer sends feedback (no wrench, engaged); a slave's peer sends a constant command with engage."""
 
-    def __init__(self, node_side: str, every_100_cycles=None):
+    def __init__(self, node_side: str, every_100_cycles=None, port: int = 0):
         self.node_side = node_side
         self.every_100_cycles = every_100_cycles
         tx, rx = (TYPE_FEEDBACK, TYPE_COMMAND) if node_side == "master" else (TYPE_COMMAND, TYPE_FEEDBACK)
-        self.endpoint = LinkEndpoint(("127.0.0.1", 0), None, LinkSession(tx, rx))
+        self.endpoint = LinkEndpoint(("127.0.0.1", port), None, LinkSession(tx, rx))
         self.port = self.endpoint.local[1]
         self.received = 0
         self.last_payload = None
@@ -71,6 +71,12 @@ class LinkResponder:
 
     def close(self) -> None:
         self.endpoint.close()
+
+    def restart(self) -> None:
+        """The peer process killed and started again: its socket closed, a new one on the same port with a new
+        session (its sequence begins again at 1, its sender time goes on)."""
+        self.endpoint.close()
+        self.__init__(self.node_side, self.every_100_cycles, self.port)
 
 
 class NotifySocket:

@@ -5,6 +5,8 @@ its loss policy, and answers a device fault with FAULT, one log line naming the 
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -107,6 +109,38 @@ def test_slave_holds_then_stops_when_the_peer_stalls_and_reengages_without_a_jum
     back = first + gap[-1] + 1
     assert np.abs(q[back:back + 300] - q[first + gap[0] - 1]).max() < 0.05
     assert rig.report["link"]["restarts"] == 0
+
+
+def test_a_killed_master_makes_the_slave_hold_then_stop_and_a_restarted_one_reengages_without_a_jump(rig_factory):
+    loss = {"damping_after_ms": 50.0, "stop_after_ms": 100.0, "fade_ms": 50.0}
+    rig = rig_factory("slave", loss=loss)
+    rig.wait_ready()
+    rig.responder.run(1.0)
+    rig.responder.close()  # the master process is killed: its socket is gone, nothing more comes
+    deadline = time.monotonic() + 0.8
+    while time.monotonic() < deadline:  # 800 ms without a master
+        rig.notify.messages()
+        time.sleep(0.05)
+    rig.responder.restart()  # and started again on its port: a new session, its sequence from 1
+    rig.responder.run(1.5)
+    assert rig.stop() == 0, rig.log
+    records = read_records(rig.recording)
+    codes = _states(records, "slave")
+    codes = codes[:np.flatnonzero(codes == STATE_CODES[STOPPING])[0]]
+    engaged = codes == STATE_CODES[ENGAGED]
+    first = np.flatnonzero(engaged)[0]
+    gap = np.flatnonzero(~engaged[first:])
+    assert len(gap) > 0, "the slave stayed ENGAGED with its master gone"
+    leave, back = first + gap[0], first + gap[-1] + 1
+    received = np.array([m["received"] for m in records["/slave/link"]])
+    last_rx = np.flatnonzero(np.diff(received[:leave + 1]) > 0)[-1] + 1
+    assert 50 <= leave - last_rx <= 100 + 2, (leave, last_rx)  # held, then stopped at stop_after_ms
+    assert engaged[back:].any(), "the slave did not re-engage with the restarted master"
+    assert not (codes == STATE_CODES[FAULT]).any()
+    q = _q(records, "slave")
+    assert np.abs(np.diff(q, axis=0)).max() < 0.02, "a joint jumped (more than 20 mrad in one cycle)"
+    assert np.abs(q[back:back + 300] - q[leave - 1]).max() < 0.05  # re-anchored where it stopped
+    assert rig.report["link"]["restarts"] == 1  # the slave saw a new master, not the old one's late packets
 
 
 def test_an_injected_device_fault_gives_fault_one_log_line_and_a_black_box(rig_factory):
