@@ -23,6 +23,7 @@ from teleop.rt.loop_test import (
     worst,
 )
 from teleop.rt.rt_preflight import (
+    check_fair_server,
     check_governor,
     check_isolation,
     check_kernel,
@@ -144,6 +145,21 @@ def test_isolated_cpus_from_sysfs_and_the_command_line(tmp_path):
     assert c.grade == WARNING and "isolcpus=" in c.message and "CPUAffinity=" in c.message
 
 
+def test_the_fair_class_server_is_judged_by_its_runtime_per_cpu_or_else_by_the_kernel_release(tmp_path):
+    server = "sys/kernel/debug/sched/fair_server"
+    on = _tree(tmp_path / "on", {f"{server}/cpu0/runtime": "50000000", f"{server}/cpu1/runtime": "0"})
+    c = check_fair_server(on, release="6.18.44")
+    assert c.grade == WARNING and c.value == {"cpu0": 50_000_000, "cpu1": 0}
+    assert "cpu0 (50 ms per period)" in c.message and "runtime" in c.message and "CPUAffinity=" in c.message
+    off = _tree(tmp_path / "off", {f"{server}/cpu0/runtime": "0", f"{server}/cpu1/runtime": "0"})
+    assert check_fair_server(off, release="6.18.44").grade == OK
+    unreadable = _tree(tmp_path / "none", {"proc/cmdline": "quiet"})
+    c = check_fair_server(unreadable, release="6.12.0-rt5")
+    assert c.grade == WARNING and "on by default" in c.message
+    for old in ("6.11.9", "5.10.0-28-rt-amd64", "4.19.0"):
+        assert check_fair_server(unreadable, release=old).grade == OK, old
+
+
 @pytest.mark.parametrize("text, cpus", [("", ()), (None, ()), ("3", (3,)), ("1,3-5", (1, 3, 4, 5)),
                                         ("managed_irq,domain,2-3", (2, 3))])
 def test_parse_cpu_list(text, cpus):
@@ -195,7 +211,7 @@ def test_a_one_second_run_reports_every_check_and_exits_by_its_grade():
     r = json.loads(done.stdout)
     assert done.returncode == (1 if r["grade"] == FAIL else 0)
     assert [c["name"] for c in r["checks"]] == ["kernel", "sched_fifo", "memlock", "cpu_governor", "isolated_cpus",
-                                                "rt_throttling", "loop"]
+                                                "rt_throttling", "fair_server", "loop"]
     assert r["grade"] == worst(c["grade"] for c in r["checks"])
     assert r["loop"]["cycles"] == 1000 and 0 <= r["loop"]["lateness_us_p50"] <= r["loop"]["lateness_us_p99"] \
         <= r["loop"]["lateness_us_max"]

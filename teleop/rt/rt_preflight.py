@@ -150,9 +150,51 @@ def check_rt_throttling(root: Path = Path("/")) -> Check:
         return Check("rt_throttling", OK, -1, "real-time throttling off")
     return Check("rt_throttling", OK, int(runtime) if runtime.lstrip("-").isdigit() else runtime,
                  f"real-time tasks may use {runtime} us of each second (the kernel's guard against a runaway "
-                 "SCHED_FIFO task); a loop that sleeps every cycle never reaches it")
+                 "SCHED_FIFO task); a loop that sleeps every cycle never reaches it (on 6.12+ see fair_server)")
+
+
+FAIR_SERVER_SINCE = (6, 12)  # the release whose fair-class deadline server replaced RT throttling
+FAIR_SERVER_DIR = "sys/kernel/debug/sched/fair_server"
+
+
+def _release(text: str) -> tuple[int, int] | None:
+    parts = text.split(".")
+    try:
+        return int(parts[0]), int("".join(ch for ch in parts[1] if ch.isdigit()) or "0")
+    except (IndexError, ValueError):
+        return None
+
+
+def check_fair_server(root: Path = Path("/"), release: str | None = None) -> Check:
+    """Linux 6.12+ keeps, per CPU, a share of each period for normal (SCHED_OTHER) tasks that real-time ones
+    starve (default 50 ms of 1 s), at a priority above every SCHED_FIFO task: a recorder or logger starved on
+    a loop's CPU then runs for that long in one go, and the loop misses 50 deadlines. Reads the server's
+    runtime per CPU where debugfs shows it, else judges by the kernel's release."""
+    rel = release if release is not None else os.uname().release
+    version = _release(rel)
+    runtimes = {}
+    cpu_dir = root / FAIR_SERVER_DIR
+    if cpu_dir.is_dir():
+        for cpu in sorted(cpu_dir.glob("cpu*")):
+            runtime = _read(root, f"{FAIR_SERVER_DIR}/{cpu.name}/runtime")
+            if runtime is not None and runtime.isdigit():
+                runtimes[cpu.name] = int(runtime)
+    if not runtimes and (version is None or version < FAIR_SERVER_SINCE):
+        return Check("fair_server", OK, None, f"kernel {rel}: no fair-class server (before 6.12)")
+    active = {cpu: ns for cpu, ns in runtimes.items() if ns > 0}
+    if runtimes and not active:
+        return Check("fair_server", OK, runtimes, "the fair-class server is off on every CPU")
+    longest_ms = max(active.values()) / 1e6 if active else 50.0
+    found = (f"on for {', '.join(sorted(active))} ({longest_ms:g} ms per period)" if active else
+             f"on by default in kernel {rel} (50 ms of each second per CPU; debugfs not readable here to confirm)")
+    return Check("fair_server", WARNING, runtimes or rel,
+                 f"the fair-class server is {found}: a normal task starved on the loop's CPU (a recorder, a logger) "
+                 f"runs up to {longest_ms:g} ms in one burst above every real-time priority. Keep normal tasks "
+                 "off the loop's CPU (isolcpus, CPUAffinity= of the other services), give the node's helper "
+                 "processes a real-time priority below the loop's, or set the loop CPU's server runtime to 0 "
+                 f"(root: `echo 0 > /{FAIR_SERVER_DIR}/cpuN/runtime`)")
 
 
 def system_checks(priority: int, root: Path = Path("/")) -> list[Check]:
     return [check_kernel(root), check_sched_fifo(priority), check_memlock(), check_governor(root),
-            check_isolation(root), check_rt_throttling(root)]
+            check_isolation(root), check_rt_throttling(root), check_fair_server(root)]
