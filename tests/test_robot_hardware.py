@@ -149,6 +149,50 @@ def test_velocity_estimate_follows_a_ramp(cfg):
     np.testing.assert_allclose(r.dq_rad_s, v, atol=0.02)
 
 
+def test_velocity_at_irregular_intervals_is_the_low_pass_exact_for_each_interval(cfg):
+    """A node reads at its wake-up times (a period plus its lateness): each reading's velocity is the first-order
+    low-pass of the difference quotient over that interval (at least one period), whatever the interval."""
+    t = ScriptedTransport(7)
+    h = RobotHardware(cfg, t, velocity_cutoff_hz=80.0)
+    codec = EncoderCodec.from_joints(cfg.joints)
+    h.configure()
+    rng = np.random.default_rng(3)
+    v = np.linspace(-0.8, 0.8, 7)
+    t_ns, q_prev, dq = 0, None, np.zeros(7)
+    for k in range(300):
+        t_ns += P + int(rng.integers(-300_000, 300_000))  # wake-ups 0.7 .. 1.3 periods apart
+        q_true = v * t_ns * 1e-9 + 0.05 * np.sin(t_ns * 1e-8)
+        t.sample.counts = codec.encode(q_true).astype(np.int64)
+        t.sample.sample_t_ns = t_ns
+        r = h.read(t_ns, P)
+        q = r.q_rad
+        if q_prev is not None:  # the reference, from the angles the hardware reports
+            dt = max(t_ns - t_prev, P) * 1e-9
+            a = np.exp(-2 * np.pi * 80.0 * dt)
+            dq = a * dq + (1 - a) * (q - q_prev) / dt
+            np.testing.assert_allclose(r.dq_rad_s, dq, rtol=1e-9, atol=1e-9)
+        q_prev, t_prev = q.copy(), t_ns
+    assert h.state != HardwareState.ERROR
+
+
+def test_a_step_possible_over_a_long_interval_is_no_jump_and_over_one_period_is(cfg):
+    h, t = _active(cfg)
+    j = cfg.joints[2]
+    per_ms = int(0.9 * j.velocity_limit_rad_s * j.counts_per_joint_rev / (2 * np.pi) * 1e-3)
+    t.sample.sample_t_ns = 10 * P
+    h.read(10 * P, P)
+    t.sample.counts = t.sample.counts.copy()
+    t.sample.counts[2] += 100 * per_ms  # 100 ms of motion near the limit, sampled 100.4 ms later: possible
+    t.sample.sample_t_ns = 110 * P + 400_000
+    h.read(110 * P + 400_000, P)
+    assert h.state == HardwareState.ACTIVE
+    t.sample.counts = t.sample.counts.copy()
+    t.sample.counts[2] += 100 * per_ms  # the same step 1.3 periods later: a jump
+    t.sample.sample_t_ns = 111 * P + 700_000
+    h.read(111 * P + 700_000, P)
+    assert h.error is not None and h.error.device == "encoder shoulder_3"
+
+
 @pytest.mark.parametrize("reaction", ["power_off", "hold"])
 def test_an_encoder_jump_is_a_fault_and_does_not_move_the_joint(cfg, reaction):
     h, t = _active(dataclasses.replace(cfg, fault_reaction=reaction))

@@ -32,6 +32,7 @@ sees it; `error` names the device and the reason. What power does then is hardwa
 from __future__ import annotations
 
 import enum
+import math
 from collections import ChainMap
 from dataclasses import dataclass, field
 
@@ -132,8 +133,9 @@ class RobotHardware:
         self._jump_slack_s = float(jump_slack_s)
         # the common cycle's constants: one period since every joint's last reading
         self._rad_per_count = self._direction * self.encoder.resolution_rad
-        self._allowed_one_period = np.maximum(
-            JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * (self.period_s + jump_slack_s), JUMP_MIN_COUNTS)
+        self._jump_rate_counts_per_s = JUMP_FACTOR * self._velocity_limit * self._counts_per_rad
+        self._allowed_one_period = np.maximum(self._jump_rate_counts_per_s * (self.period_s + jump_slack_s),
+                                              JUMP_MIN_COUNTS)
         a = float(np.exp(-2.0 * np.pi * self._velocity_cutoff_hz * self.period_s))
         self._alpha_one_period = a
         self._velocity_gain_one_period = (1.0 - a) / self.period_s
@@ -379,19 +381,35 @@ class RobotHardware:
         step &= 0xFFFFFFFF
         step -= 1 << 31  # the shortest step mod 2^32
         last = self._last_sample_ns
-        if all_fresh and last[0] == last[-1] and sample_t_ns - int(last[0]) == self.cfg.period_ns and \
-                not _count(np.abs(step) > self._allowed_one_period):
-            # the common cycle: every joint fresh one period after the last, no jump; constants precomputed
-            self._unwrapped += step
-            self._last_raw = raw
-            last[:] = sample_t_ns
-            self._last_fresh_ns[:] = t_ns
-            q_prev = self._q
-            self._q = q = (self._unwrapped - self.encoder.offset_counts) * self._rad_per_count
-            dq = (q - q_prev) * self._velocity_gain_one_period
-            dq += self._alpha_one_period * self._dq
-            self._dq = dq
-            return []
+        if all_fresh and last[0] == last[-1]:
+            # the common cycle: every joint fresh, all sampled at one time. One period after the last the
+            # constants are precomputed; after any other interval (a node passes its wake-up time, a period
+            # plus its lateness) the same update with scalars for that interval, as exact as the general one
+            elapsed_ns = sample_t_ns - int(last[0])
+            if elapsed_ns == self.cfg.period_ns:
+                allowed, alpha, gain = self._allowed_one_period, self._alpha_one_period, self._velocity_gain_one_period
+            else:
+                elapsed_s = max(elapsed_ns, self.cfg.period_ns) * 1e-9
+                allowed = None
+                alpha = math.exp(-2.0 * math.pi * self._velocity_cutoff_hz * elapsed_s)
+                gain = (1.0 - alpha) / elapsed_s
+            big = np.abs(step)
+            if allowed is None:  # the jump bound for this interval, only when a step could exceed the shortest
+                jumped = _count(big > self._allowed_one_period) and _count(
+                    big > np.maximum(self._jump_rate_counts_per_s * (elapsed_s + self._jump_slack_s), JUMP_MIN_COUNTS))
+            else:
+                jumped = _count(big > allowed)
+            if not jumped:
+                self._unwrapped += step
+                self._last_raw = raw
+                last[:] = sample_t_ns
+                self._last_fresh_ns[:] = t_ns
+                q_prev = self._q
+                self._q = q = (self._unwrapped - self.encoder.offset_counts) * self._rad_per_count
+                dq = (q - q_prev) * gain
+                dq += alpha * self._dq
+                self._dq = dq
+                return []
         elapsed_s = np.maximum(sample_t_ns - last, self.cfg.period_ns) * 1e-9
         allowed = np.maximum(JUMP_FACTOR * self._velocity_limit * self._counts_per_rad * (elapsed_s + self._jump_slack_s),
                              JUMP_MIN_COUNTS)

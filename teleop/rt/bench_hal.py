@@ -184,8 +184,8 @@ PROGRESS_EVERY = 250  # cycles between two progress updates (outside the timed p
 def _timed_cycles(hw, backend, model, target, kp, kd, cycles: int, clock, t0_ns: int, period: int, last_read,
                   progress):
     """read + write [ns] and the transport's share of read [ns] of each cycle (warm-up included), on the grid
-    t0 + k period of `clock`. Each cycle gets its deadline as its time, as the fixed-rate loop gives the node
-    (the encoder's common-cycle path expects samples one period apart)."""
+    t0 + k period of `clock`. Each cycle's time is its wake-up time, as the node passes it to its hardware (a
+    period apart plus the lateness: the encoder's update for any interval, not only one period's)."""
     times = np.zeros(cycles + WARMUP_CYCLES, dtype=np.int64)
     transport_read = np.zeros(cycles + WARMUP_CYCLES, dtype=np.int64)
     sleep_until = clock.sleep_until
@@ -193,14 +193,15 @@ def _timed_cycles(hw, backend, model, target, kp, kd, cycles: int, clock, t0_ns:
     for k in range(cycles + WARMUP_CYCLES):
         deadline += period
         sleep_until(deadline)
-        backend.step(deadline)
+        wake = clock.now_ns()
+        backend.step(wake)
         a = time.perf_counter_ns()
-        r = hw.read(deadline, period)
+        r = hw.read(wake, period)
         b = time.perf_counter_ns()
         tau = kp * (target - r.q_rad) - kd * r.dq_rad_s  # the controller's share is not timed
         tau += model.gravity_torque(r.q_rad)
         c = time.perf_counter_ns()
-        hw.write(deadline, period, tau)
+        hw.write(wake, period, tau)
         d = time.perf_counter_ns()
         times[k] = (b - a) + (d - c)
         transport_read[k] = last_read[0]
