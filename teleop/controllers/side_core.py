@@ -4,7 +4,8 @@ loss policy, the velocity estimate, the last valid peer message, the safe state 
 A side (master_core.py, slave_core.py) supplies its pipeline step (`_run`), its safe-state message
 (`_safe_message`), the re-anchoring at the measured pose (`_anchor`) and its telemetry channels. Each cycle, in
 this order:
-  1. the velocity estimate from q and t_ns (kept, not updated, when q is not finite);
+  1. the velocity estimate from q and the time it was sampled (sample_t_ns, else t_ns; kept, not updated, when
+     q is not finite or no newer than the last);
   2. the loss policy advances by whether a valid peer message came, which becomes the last valid one;
   3. the state machine: stop -> STOPPING; a fault (the hardware's, the wrapper's, non-finite q, amplifiers that
      went off while running) -> FAULT; reset in FAULT -> READY re-anchored (refused while the cause persists);
@@ -112,7 +113,7 @@ class SideCore:
         q = np.asarray(sensing.q_rad, dtype=float)
         if q.shape != (self.n,) or not np.isfinite(q).all():
             raise CoreOrderError(f"{self.side} core: configure needs {self.n} finite joint positions, got {q.tolist()}")
-        self.velocity.reset(q, sensing.t_ns)
+        self.velocity.reset(q, _sampled_at(sensing))
         self._anchor(q)
         self.q_hold = q.copy()
         self._tau = self.model.gravity_torque(q)
@@ -126,7 +127,7 @@ class SideCore:
             raise CoreOrderError(f"{self.side} core: step before configure")
         q = sensing.q_rad
         finite = q.shape == (self.n,) and math.isfinite(q.dot(q))  # a nan or inf anywhere makes the sum not finite
-        dq = self.velocity.update_at(q, sensing.t_ns) if finite else self.velocity.v
+        dq = self.velocity.update_at(q, _sampled_at(sensing)) if finite else self.velocity.v
         received = peer is not None
         self.freshness.update(received)
         if received:
@@ -205,3 +206,8 @@ class SideCore:
     def floats(self, name: str) -> np.ndarray:
         """The record's float64 values of `name` ("topic:field", a leading channel) as a view of the block."""
         return self._floats[self._float_slices[name]]
+
+
+def _sampled_at(sensing: SideSensing) -> int:
+    """When the angles of `sensing` were sampled [ns]: the devices' time where the wrapper knows it, else t_ns."""
+    return sensing.t_ns if sensing.sample_t_ns is None else sensing.sample_t_ns

@@ -23,6 +23,10 @@ class SideSensing:
     wrench_sensor: np.ndarray  # (6,) JR3 frame, tool gravity removed [N, N m]
     powered: bool  # every amplifier reports enabled
     fault: str = ""  # "" or the hardware's one-line fault reason (device, cause)
+    # when the devices sampled q_rad [ns] (t_ns's clock; None: at t_ns). A node's read that brought no new angles
+    # keeps the time of the last ones, so the velocity is differenced over the angles' own interval: a reading
+    # that came a cycle late neither zeroes the velocity in that cycle nor doubles it in the next
+    sample_t_ns: int | None = None
 
 
 @dataclass(slots=True)

@@ -84,6 +84,7 @@ class HardwareReading:
     state: HardwareState
     faults: list[DeviceFault] = field(default_factory=list)  # first seen in this read
     counters: ChainMap = field(default_factory=ChainMap)  # live view: the hardware's and the transport's
+    sample_t_ns: int = 0  # when the devices sampled the newest of q_rad (host clock) [ns]; 0: no angles yet
 
 
 class RobotHardware:
@@ -127,6 +128,7 @@ class RobotHardware:
         self._last_raw = np.zeros(n, dtype=np.int64)
         self._last_fresh_ns = np.zeros(n, dtype=np.int64)  # host time of each joint's last new position
         self._last_sample_ns = np.zeros(n, dtype=np.int64)  # when the devices sampled it (RawSample.sample_t_ns)
+        self._newest_sample_ns = 0  # the latest of them, as an int (HardwareReading.sample_t_ns)
         self._last_jr3_ns: int | None = None
         self._dq = np.zeros(n)
         self._velocity_cutoff_hz = float(velocity_cutoff_hz)
@@ -267,7 +269,7 @@ class RobotHardware:
         fresh = fresh.copy()
         return HardwareReading(t_ns, self._q, self._dq, self._wrench, self._wrench_raw, status, fresh,
                                raw.jr3_fresh, _count(status & AMP_ENABLED) == self.n, self.state, faults,
-                               ChainMap(self.counters, raw.counters))
+                               ChainMap(self.counters, raw.counters), self._newest_sample_ns)
 
     def _silent_joints(self, t_ns: int) -> list[DeviceFault]:
         faults = []
@@ -374,6 +376,7 @@ class RobotHardware:
             self._last_raw = raw.copy()
             self._last_fresh_ns[:] = t_ns
             self._last_sample_ns[:] = sample_t_ns
+            self._newest_sample_ns = sample_t_ns
             self._q = self._angles()
             return []
         step = raw - self._last_raw
@@ -403,6 +406,7 @@ class RobotHardware:
                 self._unwrapped += step
                 self._last_raw = raw
                 last[:] = sample_t_ns
+                self._newest_sample_ns = sample_t_ns
                 self._last_fresh_ns[:] = t_ns
                 q_prev = self._q
                 self._q = q = (self._unwrapped - self.encoder.offset_counts) * self._rad_per_count
@@ -418,6 +422,7 @@ class RobotHardware:
         self._unwrapped = self._unwrapped + np.where(ok, step, 0)
         self._last_raw = np.where(ok, raw, self._last_raw)
         self._last_sample_ns = np.where(ok, sample_t_ns, last)
+        self._newest_sample_ns = int(self._last_sample_ns.max())
         self._last_fresh_ns = np.where(ok, t_ns, self._last_fresh_ns)
         q_prev = self._q
         self._q = self._angles()

@@ -180,7 +180,8 @@ class Node:
 
             raise HardwareError(f"hardware fault during start-up: {fault_text(hw)}")
         self._sensing = self._sensing_cls(t_ns=reading.t_ns, q_rad=reading.q_rad,
-                                          wrench_sensor=reading.wrench_sensor, powered=reading.powered)
+                                          wrench_sensor=reading.wrench_sensor, powered=reading.powered,
+                                          sample_t_ns=reading.sample_t_ns or reading.t_ns)
         self.core.configure(self._sensing)
         hw.activate()
         self._state = self.core.state
@@ -204,6 +205,7 @@ class Node:
             sensing.t_ns = t
         else:
             sensing.t_ns, sensing.q_rad, sensing.wrench_sensor = t, reading.q_rad, reading.wrench_sensor
+            sensing.sample_t_ns = reading.sample_t_ns or t  # the angles' own time: a read without new ones keeps it
             sensing.powered = reading.powered
             sensing.fault = fault_text(hw) if hw.error is not None else ""
         packet = self.endpoint.poll(t)
