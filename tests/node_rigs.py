@@ -29,10 +29,12 @@ WATCHDOG_USEC = 200_000  # the node pings every 100 ms
 
 class LinkResponder:
     """The peer of a node: sends the other side's packets at 1 kHz from the test's own loop (no thread).
-    A master's peer sends feedback (no wrench, engaged); a slave's peer sends a constant command with engage."""
+    A master's peer sends feedback (no wrench, engaged); a slave's peer sends a constant command with engage,
+    and the operator's head orientation head(t_ns) when `head` is set (a ScriptedHead; None: no FLAG_HEAD)."""
 
     def __init__(self, node_side: str, every_100_cycles=None, port: int = 0):
         self.node_side = node_side
+        self.head = None
         self.every_100_cycles = every_100_cycles
         tx, rx = (TYPE_FEEDBACK, TYPE_COMMAND) if node_side == "master" else (TYPE_COMMAND, TYPE_FEEDBACK)
         self.endpoint = LinkEndpoint(("127.0.0.1", port), None, LinkSession(tx, rx))
@@ -45,7 +47,8 @@ class LinkResponder:
         if self.node_side == "master":
             buf = s.encode_feedback(t, 0, np.zeros(6), z3, q, z3, q, STATUS_ENGAGED, np.zeros(6))
         else:
-            buf = s.encode_command(t, 0, np.array([0.1, 0.0, 0.0]), q, z3, z3, None, True, None, np.zeros(6))
+            quat_head = None if self.head is None else self.head(t)
+            buf = s.encode_command(t, 0, np.array([0.1, 0.0, 0.0]), q, z3, z3, None, True, quat_head, np.zeros(6))
         self.endpoint.send_bytes(buf)
 
     def run(self, seconds: float, send: bool = True, until=None) -> None:
@@ -76,7 +79,24 @@ class LinkResponder:
         """The peer process killed and started again: its socket closed, a new one on the same port with a new
         session (its sequence begins again at 1, its sender time goes on)."""
         self.endpoint.close()
+        head = self.head
         self.__init__(self.node_side, self.every_100_cycles, self.port)
+        self.head = head
+
+
+class ScriptedHead:
+    """The operator's head as the master's HMD tracker gives it: `motion` (sim_hw/head_motion.py) from t0_ns
+    on, sampled and held at rate_hz (the tracker's rate); head(t_ns) -> the orientation [w, x, y, z]."""
+
+    def __init__(self, motion, t0_ns: int, rate_hz: float = 100.0):
+        self.motion, self.t0_ns, self.sample_ns = motion, t0_ns, int(1e9 / rate_hz)
+
+    def t_s(self, t_ns: int) -> float:
+        """The motion's time at t_ns, at the last tracker sample (0 before t0_ns)."""
+        return max(0, (t_ns - self.t0_ns) // self.sample_ns * self.sample_ns) * 1e-9
+
+    def __call__(self, t_ns: int) -> np.ndarray:
+        return self.motion.orientation(self.t_s(t_ns))
 
 
 class NotifySocket:
@@ -122,11 +142,18 @@ def side_config_with_loss(tmp_path: Path, side: str, loss: dict) -> Path:
 
 
 def node_files(tmp_path: Path, side: str, responder_port: int, board_port: int, *, transport: str = "io_board",
-               faults=(), loss=None, node: dict | None = None) -> tuple[Path, Path]:
+               faults=(), loss=None, node: dict | None = None, camera_head: bool = False) -> tuple[Path, Path]:
     """(node file, hardware file) in tmp_path: the shipped hardware of `side` (the I/O board on board_port, or
     CAN on the node's can_interface teleop_ipc) with supervision times for a shared machine, a link from port
-    0 to the responder, and the node's table."""
+    0 to the responder, and the node's table. The shipped slave's camera head only with camera_head (its bus on
+    teleop_ipc, also beside an I/O board)."""
     _, doc = hardware_table(side, transport, faults, position_timeout_ms=500, jr3_timeout_ms=500)
+    head = doc["hardware"].pop("camera_head", None)
+    if camera_head:
+        # heartbeats every 200 ms and a second of silence allowed, as for the arm's drives on this shared machine
+        doc["hardware"]["camera_head"] = head | {"heartbeat_ms": 200, "host_heartbeat_timeout_ms": 1000,
+                                                 "position_timeout_ms": 500}
+        node = {"can_interface": "teleop_ipc", "can_channel_prefix": "node-test-"} | (node or {})
     if transport == "io_board":
         doc["hardware"]["io_board"].update(port=board_port, watchdog_ms=500)
     else:  # drive heartbeats every 200 ms, as `teleop bench hal` sets them for a shared machine
@@ -159,7 +186,7 @@ class NodeRig:
     """`teleop sim-hw SIDE` and `teleop SIDE --config` as processes, a LinkResponder and a NotifySocket."""
 
     def __init__(self, tmp_path: Path, side: str, *, transport: str = "io_board", faults=(), loss=None,
-                 node: dict | None = None, sim_extra=(), node_args=()):
+                 node: dict | None = None, sim_extra=(), node_args=(), camera_head: bool = False):
         from teleop.rt.sim_hw_child import SimHwChild
 
         self.side, self.tmp = side, tmp_path
@@ -167,7 +194,7 @@ class NodeRig:
         # the notify socket's queue holds 10 datagrams (net.unix.max_dgram_qlen): drained while answering
         self.responder = LinkResponder(side, self.notify.messages)
         self.node_path, _ = node_files(tmp_path, side, self.responder.port, free_udp_port(), transport=transport,
-                                       faults=faults, loss=loss, node=node)
+                                       faults=faults, loss=loss, node=node, camera_head=camera_head)
         # the node first: it waits for its devices (node.startup_timeout_ms), so the simulator's clock, which
         # times its injected faults, starts with the node's hardware coming up
         # this test's CAN buses (teleop_ipc) meet no other's

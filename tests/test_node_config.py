@@ -79,7 +79,7 @@ BAD = [
     ({}, '[node.recording]\nfile = "x.txt"\n', ["recording.file = 'x.txt'", "ending in .mcap"]),
     ({}, '[node.recording]\nfile = "{host}.mcap"\n', ["recording.file = '{host}.mcap'", "{side} and {utc}"]),
     ({}, '[node.recording]\nlive = "nowhere"\n', ["--live 'nowhere'", "HOST:PORT"]),
-    ({"can_interface": "teleop_ipc"}, "", ["node.can_interface = 'teleop_ipc'", "allowed only with 'can'"]),
+    ({"can_interface": "teleop_ipc"}, "", ["node.can_interface = 'teleop_ipc'", "allowed only with CAN buses"]),
     ({"can_channel_prefix": "x-"}, "", ["can_channel_prefix = 'x-'", "only with can_interface"]),
     ({"hardware": str(ROOT / "config/demo/hardware/master_io_board.toml")}, "",
      ["is for the master (hardware.side)", "node.side = 'slave'"]),

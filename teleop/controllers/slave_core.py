@@ -76,10 +76,12 @@ class SlaveCore(SideCore):
     side = "slave"
 
     def __init__(self, cfg: SlaveConfig, model: RobotModel, loss: LossPolicy | None = None,
-                 velocity_cutoff_hz: float | None = None):
+                 velocity_cutoff_hz: float | None = None, device_channels: tuple[TelemetryChannel, ...] = ()):
+        """device_channels: channels of devices beside the arm that the wrapper fills (the camera head's)."""
         self.cfg = cfg
         self.pipeline = SlavePipeline(cfg, model)
         floats, other = slave_channels(model.n)
+        other = other + tuple(device_channels)
         s = cfg.safe_state
         cutoff = cfg.stiffness_control.velocity_cutoff_hz if velocity_cutoff_hz is None else velocity_cutoff_hz
         super().__init__(model, cfg.loop.period_ns, cfg.link_loss if loss is None else loss, cutoff, floats, other,

@@ -70,6 +70,10 @@ class CameraHeadConfig:
                 raise ValueError(f"limits.velocity_deg_s = {list(self.limits.velocity_deg_s)}: {axis} above the "
                                  f"joint's {math.degrees(j.velocity_limit_rad_s):.0f} deg/s")
 
+    def drive_names(self) -> tuple[str, ...]:
+        """The drives' names (in faults, fault lines and counters): camera_pan, camera_tilt, camera_roll."""
+        return tuple(f"camera_{j.name}" for j in self.joints)
+
     def counts_per_rad(self) -> tuple[float, ...]:
         """Encoder counts per joint radian of each drive (CSP targets and position actual are in counts)."""
         return tuple(j.counts_per_joint_rev / (2.0 * math.pi) for j in self.joints)

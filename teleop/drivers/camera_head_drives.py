@@ -54,9 +54,9 @@ class CameraHeadDrives:
         self.bus_config = BusConfig(name="camera_head", interface=cfg.interface, channel=cfg.channel,
                                     bitrate=cfg.bitrate)
         self._factory = bus_factory or can_setup.open_bus
-        self.drives = [Cia402Drive(f"camera_{j.name}", node, j.torque_limit_nm, j.torque_constant_nm_per_a,
+        self.drives = [Cia402Drive(name, node, j.torque_limit_nm, j.torque_constant_nm_per_a,
                                    cfg.heartbeat_ms, mode=co.MODE_CYCLIC_SYNC_POSITION)
-                       for j, node in zip(cfg.joints, cfg.node_id)]
+                       for name, j, node in zip(cfg.drive_names(), cfg.joints, cfg.node_id)]
         self._counts_per_rad = np.array(cfg.counts_per_rad())
         self._timeout_ns = cfg.position_timeout_ms * 1_000_000
         self._period_ns = period_ns

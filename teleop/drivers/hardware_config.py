@@ -236,11 +236,15 @@ class HardwareConfig:
 
 def with_can_buses(cfg: HardwareConfig, interface: str, channel_prefix: str = "") -> HardwareConfig:
     """The same config with every bus on python-can `interface`, channel `channel_prefix + bus name` (a
-    simulation's buses: `virtual` in one process, `teleop_ipc` across processes, vcan)."""
+    simulation's buses: `virtual` in one process, `teleop_ipc` across processes, vcan); the camera head's bus
+    too (the only CAN bus of an I/O-board side)."""
     if not interface:
         raise ConfigError(f"CAN interface {interface!r}: expected a python-can interface name")
     buses = tuple(dataclasses.replace(b, interface=interface, channel=f"{channel_prefix}{b.name}") for b in cfg.buses)
-    return dataclasses.replace(cfg, buses=buses)
+    head = cfg.camera_head  # the camera head's own bus goes with them, channel prefix + "camera_head"
+    if head is not None:
+        head = dataclasses.replace(head, interface=interface, channel=f"{channel_prefix}camera_head")
+    return dataclasses.replace(cfg, buses=buses, camera_head=head)
 
 
 def _check_can_topology(cfg: HardwareConfig) -> None:
@@ -319,11 +323,17 @@ def _check_against_joints(cfg: HardwareConfig, where: str) -> None:
         values = getattr(cfg.calibration, key)
         if values and len(values) != n:
             fail(f"calibration.{key} = {list(values)}: expected {n} values, one per joint, or none")
+    # the camera head's drives (sim-hw serves them too) may be a drive fault's target
+    head_drives = list(cfg.camera_head.drive_names()) if cfg.camera_head is not None else []
     for i, f in enumerate(cfg.faults):
-        if f.kind in ("amplifier_fault", "encoder_jump") and f.target not in joint_names:
+        if f.kind == "encoder_jump" and f.target not in joint_names:
             fail(f"faults[{i}].target = {f.target!r}: allowed one of the joints {joint_names}")
-        if f.kind == "heartbeat_loss" and f.target not in [d.name for d in cfg.drives()]:
-            fail(f"faults[{i}].target = {f.target!r}: allowed one of the drives {[d.name for d in cfg.drives()]}")
+        if f.kind == "amplifier_fault" and f.target not in joint_names + head_drives:
+            fail(f"faults[{i}].target = {f.target!r}: allowed one of the joints {joint_names}"
+                 + (f" or the camera head's drives {head_drives}" if head_drives else ""))
+        drives = [d.name for d in cfg.drives()] + head_drives
+        if f.kind == "heartbeat_loss" and f.target not in drives:
+            fail(f"faults[{i}].target = {f.target!r}: allowed one of the drives {drives}")
         if f.kind in ("frame_loss", "bus_silence") and f.target is not None and f.target not in [b.name for b in cfg.buses]:
             fail(f"faults[{i}].target = {f.target!r}: allowed one of the buses {[b.name for b in cfg.buses]}")
 

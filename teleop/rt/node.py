@@ -64,7 +64,12 @@ def build_core(setup: NodeSetup):
     from teleop.controllers.slave_core import SlaveCore
 
     model = slave_model(cfg)
-    return SlaveCore(cfg, model), model
+    devices = ()
+    if setup.hardware.camera_head is not None:  # its channel in the slave's record (rt/node_camera_head.py fills it)
+        from teleop.controllers.camera_head_core import CAMERA_HEAD_CHANNEL
+
+        devices = (CAMERA_HEAD_CHANNEL,)
+    return SlaveCore(cfg, model, device_channels=devices), model
 
 
 class _RecordFields:
@@ -114,6 +119,7 @@ class Node:
         self.recorder = None
         self.endpoint = None
         self.hw: RobotHardware | None = None
+        self.camera_head = None  # rt/node_camera_head.NodeCameraHead: the slave's [hardware.camera_head]
         self.loop: FixedRateLoop | None = None
         self._cycle = 0
         self._fields: _RecordFields | None = None
@@ -162,6 +168,10 @@ class Node:
         self.session = self.endpoint.session
         self.hw = RobotHardware.from_config(setup.hardware, self.model,
                                             jump_slack_s=setup.node.encoder_jump_slack_ms * 1e-3)
+        if setup.hardware.camera_head is not None:
+            from teleop.rt.node_camera_head import NodeCameraHead
+
+            self.camera_head = NodeCameraHead(setup.hardware.camera_head, self.period_ns, self.core.loss)
 
     def _activate(self) -> None:
         """The core configured at the pose measured now, the hardware activated, READY=1: the loop's first
@@ -183,6 +193,8 @@ class Node:
                                           wrench_sensor=reading.wrench_sensor, powered=reading.powered)
         self.core.configure(self._sensing)
         hw.activate()
+        if self.camera_head is not None:
+            self.camera_head.activate()
         self._state = self.core.state
         self.run_report.state_change(0, reading.t_ns, self._state.name, "hardware active, core configured")
         live = self.recorder.live_port
@@ -207,6 +219,11 @@ class Node:
             sensing.powered = reading.powered
             sensing.fault = fault_text(hw) if hw.error is not None else ""
         packet = self.endpoint.poll(t)
+        command = None if packet is None else packet.payload
+        if self.camera_head is not None:
+            head_fault = self.camera_head.step(t, command)
+            if head_fault and not sensing.fault:  # a device of the slave: it faults the node as the HAL's do
+                sensing.fault = f"camera head {head_fault}"
         miss = self.loop.stats.miss_run
         if miss > self._overrun_bound and not self._overrun_reported:
             self._overrun_reported = True
@@ -217,7 +234,7 @@ class Node:
             self._reset_requested = False
             self._reset(req)
         req.engage = self._engage
-        out = self.core.step(sensing, None if packet is None else packet.payload, req)
+        out = self.core.step(sensing, command, req)
         req.fault = ""
         req.reset = False
         try:
@@ -246,6 +263,8 @@ class Node:
         req.reset = True
         if self.hw.state == HardwareState.ERROR:
             self.hw.reset()
+        if self.camera_head is not None:
+            self.camera_head.reset()
         self._sensing.fault = ""
         self._overrun_reported = False
         self._say("reset requested (SIGUSR1)")
@@ -283,6 +302,8 @@ class Node:
             f.bus_errors[...] = sum([counters[k] for k in keys])
             f.sensor_frame[...] = self.hw.jr3_frame_counter
             f.current[...] = self.hw.current_command_a
+        if self.camera_head is not None:
+            self.camera_head.record_into(out.record)
         f.work[...] = self.clock.now_ns() - deadline_ns
         self.recorder.push(out.record)
 
@@ -315,6 +336,9 @@ class Node:
             self.run_report.realtime = rt.as_dict()
             if rt.warning_line():
                 self._say(f"warning: {rt.warning_line()}")
+            if self.camera_head is not None:  # its drives' set-up first: nothing waits between power and loop
+                self.camera_head.configure(self.clock, int(self.setup.node.startup_timeout_ms * 1e6),
+                                           lambda: self._stop_requested)
             wait_for_positions(self.hw, self.clock, self.period_ns, int(self.setup.node.startup_timeout_ms * 1e6),
                                lambda: self._stop_requested)
             if self._stop_requested:
@@ -363,6 +387,9 @@ class Node:
             report.hardware = {"state_at_stop": self.hw.state.value, "error": fault_text(self.hw) or None,
                                "counters": dict(self.hw.counters)}
             power_down(self.hw)
+        if self.camera_head is not None:
+            report.camera_head = self.camera_head.summary()
+            self.camera_head.close(self.clock.now_ns())
         if self.endpoint is not None:
             report.link = self.session.stats.summary()
             self.endpoint.close()

@@ -160,9 +160,10 @@ def _hardware(node: NodeConfig, path: Path):
         raise ConfigError(f"{path}: node.hardware = {node.hardware!r} is for the {hw.side} (hardware.side), "
                           f"node.side = {node.side!r}")
     if node.can_interface is not None:
-        if hw.transport != "can":
+        if hw.transport != "can" and hw.camera_head is None:
             raise ConfigError(f"{path}: node.can_interface = {node.can_interface!r}: the hardware file's transport "
-                              f"is {hw.transport!r}, allowed only with 'can'")
+                              f"is {hw.transport!r} and it has no camera head; allowed only with CAN buses "
+                              "(transport 'can' or a [hardware.camera_head])")
         hw = with_can_buses(hw, node.can_interface, node.can_channel_prefix or "")
     if node.board_port is not None:
         if hw.transport != "io_board":

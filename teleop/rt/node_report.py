@@ -21,6 +21,7 @@ class NodeRun:
     recording: object = None  # RecorderStats
     hardware: dict = field(default_factory=dict)
     realtime: dict = field(default_factory=dict)
+    camera_head: dict | None = None  # NodeCameraHead.summary(): the slave's camera head, when it has one
     final_state: str | None = None
     stop_requested: bool = False
     ended_ns: int = 0
@@ -60,7 +61,7 @@ class NodeRun:
             "faults": self.faults,
             "hardware": self.hardware,
             "realtime": self.realtime,
-        }
+        } | ({"camera_head": self.camera_head} if self.camera_head is not None else {})
 
     def text(self) -> str:
         d = self.as_dict()
@@ -77,5 +78,12 @@ class NodeRun:
             f"{rec['path']}" + (f"; black boxes {', '.join(rec['black_boxes'])}" if rec["black_boxes"] else ""),
             "  states: " + " -> ".join(c["state"] for c in self.state_changes),
         ]
+        head = self.camera_head
+        if head is not None:
+            lines.append(f"  camera head: head-motion-to-camera latency p50 {num(head['latency_ms_p50'], '{:.1f}')} / "
+                         f"p99 {num(head['latency_ms_p99'], '{:.1f}')} ms ({head['latency_samples']} samples), "
+                         f"pointing error p50 {num(head['error_deg_p50'], '{:.2f}')} / p99 "
+                         f"{num(head['error_deg_p99'], '{:.2f}')} deg, following {head['following_s']:g} s of the "
+                         f"last {head['window_s']:g} s")
         lines += [f"  fault: {f}" for f in self.faults]
         return "\n".join(lines)

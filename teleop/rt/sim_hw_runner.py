@@ -83,14 +83,25 @@ class SimHwProcess:
         self.io = PlantRobotIO(hw, model, q0, faults=self.faults, seed=seed, park_current_a=park,
                                  world=self.world)
         self.server = device_server(hw, self.io, self.faults)
+        self.camera_head = None
+        if hw.camera_head is not None:  # the slave's camera head on its own bus, stepped with the plant
+            from teleop.sim_hw.camera_head_served import ServedCameraHead
+
+            try:
+                self.camera_head = ServedCameraHead(hw.camera_head, hw.period_ns, self.faults)
+            except Exception:
+                self.server.close()
+                raise
         self.stats = SimHwStats()
         self._running = False
 
     def describe(self) -> str:
+        head = self.hw.camera_head
+        tail = f", camera head on {head.interface}:{head.channel}" if head is not None else ""
         if self.hw.transport == "io_board":
             b = self.hw.io_board
-            return f"I/O board on udp {b.host}:{b.port}"
-        return "CAN " + ", ".join(f"{b.name}={b.interface}:{b.channel}" for b in self.hw.buses)
+            return f"I/O board on udp {b.host}:{b.port}" + tail
+        return "CAN " + ", ".join(f"{b.name}={b.interface}:{b.channel}" for b in self.hw.buses) + tail
 
     def stop(self, *_):
         self._running = False
@@ -122,6 +133,8 @@ class SimHwProcess:
                     self.stats.plant_steps += n
                     self.stats.late_steps += max(0, n - 1)
                     next_plant = self.io.t_ns + period
+                    if self.camera_head is not None:
+                        self.camera_head.step(now)
                 self.server.step(now)
                 self.stats.device_steps += 1
                 timeout = max(0.0, (next_plant - time.monotonic_ns()) * 1e-9)
@@ -136,4 +149,6 @@ class SimHwProcess:
             for s, h in previous.items():
                 signal.signal(s, h)
             self.server.close()
+            if self.camera_head is not None:
+                self.camera_head.close()
         return self.stats

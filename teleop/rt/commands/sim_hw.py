@@ -102,8 +102,9 @@ def run(args) -> int:
         board["port"] = args.board_port
     hw = load_hardware_config(args.config, doc)
     if args.can_interface is not None:
-        if hw.transport != "can":
-            raise ConfigError(f"--can-interface {args.can_interface}: {args.config} has transport {hw.transport!r}")
+        if hw.transport != "can" and hw.camera_head is None:
+            raise ConfigError(f"--can-interface {args.can_interface}: {args.config} has transport {hw.transport!r} "
+                              "and no camera head; allowed only with CAN buses")
         from teleop.drivers.hardware_config import with_can_buses
 
         hw = with_can_buses(hw, args.can_interface, args.can_channel_prefix)
