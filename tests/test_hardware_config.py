@@ -84,6 +84,10 @@ def test_an_overloaded_bus_is_refused_with_the_load_of_every_bus():
     (lambda hw: hw.update(faults=[{"kind": "frame_loss"}]), "rate: missing", "> 0 and <= 1"),
     (lambda hw: hw.update(faults=[{"kind": "encoder_jump", "target": "knee"}]), "faults[0].target = 'knee'", "elbow"),
     (lambda hw: hw.update(faults=[{"kind": "datagram_loss", "rate": 0.1}]), "datagram_loss", "not possible"),
+    (lambda hw: hw.update(faults=[{"kind": "amplifier_fault", "target": "camera_yaw"}]), "faults[0].target = "
+     "'camera_yaw'", "or the camera head's drives ['camera_pan', 'camera_tilt', 'camera_roll']"),
+    (lambda hw: hw.update(faults=[{"kind": "heartbeat_loss", "target": "camera_zoom"}]), "faults[0].target = "
+     "'camera_zoom'", "'drive_shoulder_1'"),
     (lambda hw: hw.update(calibration={"encoder_direction": [1, -1]}), "encoder_direction = [1, -1]", "7 values"),
 ])
 def test_bad_can_values_are_named_with_what_is_allowed(edit, key, allowed):
@@ -140,3 +144,21 @@ def test_config_describe_hardware_lists_every_key_of_a_hardware_file(capsys):
             else:
                 assert k in keys
     assert not any(k.startswith("joints") for k in keys)
+
+
+@pytest.mark.parametrize("name", ["slave_can.toml", "slave_io_board.toml"])
+def test_the_camera_heads_drives_may_be_a_faults_target(name):
+    faults = [{"kind": "amplifier_fault", "target": "camera_tilt"}, {"kind": "heartbeat_loss", "target": "camera_pan"}]
+    hw = _load(name, lambda hw: hw.update(faults=faults))
+    assert [f.target for f in hw.faults] == ["camera_tilt", "camera_pan"]
+    assert hw.camera_head.drive_names() == ("camera_pan", "camera_tilt", "camera_roll")
+
+
+@pytest.mark.parametrize("name", ["slave_can.toml", "slave_io_board.toml"])
+def test_a_simulations_can_interface_moves_the_camera_heads_bus_too(name):
+    from teleop.drivers.hardware_config import with_can_buses
+
+    hw = with_can_buses(load_hardware_config(HW / name), "teleop_ipc", "run7-")
+    assert (hw.camera_head.interface, hw.camera_head.channel) == ("teleop_ipc", "run7-camera_head")
+    assert all((b.interface, b.channel) == ("teleop_ipc", f"run7-{b.name}") for b in hw.buses)
+    assert hw.camera_head.node_id == load_hardware_config(HW / name).camera_head.node_id

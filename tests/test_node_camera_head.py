@@ -44,7 +44,7 @@ def _camera(records):
             np.array([bool(m["following"]) for m in head]))
 
 
-@pytest.mark.parametrize("transport", ["can", "io_board"])
+@pytest.mark.parametrize("transport", ["can", pytest.param("io_board", marks=pytest.mark.slow)])
 def test_the_cameras_follow_the_scripted_head_then_hold_when_the_head_is_absent(rig_factory, transport):
     rig = rig_factory(transport=transport)
     rig.wait_ready()
@@ -94,8 +94,13 @@ def test_the_cameras_follow_the_scripted_head_then_hold_when_the_head_is_absent(
     assert np.degrees(np.ptp(measured[absent], axis=0)).max() < HOLD_ERROR_DEG
 
 
-def test_a_drive_fault_of_the_camera_head_faults_the_node_with_one_line_naming_the_drive(rig_factory):
-    rig = rig_factory(transport="io_board", sim_extra=("--fault", "amplifier_fault,target=camera_tilt,at_s=5.0"))
+@pytest.mark.parametrize("transport, fault, drive, reason", [
+    ("io_board", "amplifier_fault", "camera_tilt", "EMCY"),
+    pytest.param("can", "heartbeat_loss", "camera_pan", "heartbeat", marks=pytest.mark.slow)])
+def test_a_drive_fault_of_the_camera_head_faults_the_node_with_one_line_naming_the_drive(
+        rig_factory, transport, fault, drive, reason):
+    # from 5 s of the simulator's time on: after the node is up and following
+    rig = rig_factory(transport=transport, sim_extra=("--fault", f"{fault},target={drive},at_s=5.0"))
     rig.wait_ready()
     rig.responder.head = ScriptedHead(HeadMotion("quick-turns"), time.monotonic_ns())
     rig.responder.run(12.0, until=lambda: any("STATUS=FAULT" in m for m in rig.notify.received))
@@ -104,8 +109,8 @@ def test_a_drive_fault_of_the_camera_head_faults_the_node_with_one_line_naming_t
     assert code == 1, rig.log
     assert len(report["faults"]) == 1, report["faults"]
     fault = report["faults"][0]
-    assert "camera head" in fault and "camera_tilt" in fault, fault
-    lines = [line for line in rig.log.splitlines() if "camera_tilt" in line]
+    assert "camera head" in fault and drive in fault and reason in fault, fault
+    lines = [line for line in rig.log.splitlines() if drive in line]
     assert len(lines) == 1, rig.log
-    assert report["camera_head"]["fault"].startswith("camera_tilt"), report["camera_head"]
+    assert report["camera_head"]["fault"].startswith(drive), report["camera_head"]
     assert report["recording"]["black_boxes"], report["recording"]

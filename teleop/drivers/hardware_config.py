@@ -215,7 +215,9 @@ class HardwareConfig:
             raise ValueError("elbow_tracker: only the master side has an elbow tracker")
         for i, f in enumerate(self.faults):
             not_here = _CAN_ONLY_FAULTS if self.transport == "io_board" else _BOARD_ONLY_FAULTS
-            if f.kind in not_here:
+            on_head = (f.kind == "heartbeat_loss" and self.camera_head is not None
+                       and f.target in self.camera_head.drive_names())  # the camera head is on CAN beside a board
+            if f.kind in not_here and not on_head:
                 raise ValueError(f"faults[{i}].kind = {f.kind!r}: not possible with transport {self.transport!r}")
 
     @property
