@@ -1,9 +1,10 @@
 """The slave's camera-head core: the operator's head orientation from the command -> the three drives' position
 targets, one step per cycle.
 
-It runs beside the SlaveCore, not inside it, because the camera head is a device of its own: its drives
-faulting or its head orientation missing must not fault or stop the arm, and the arm's FAULT must not blind
-the operator (the cameras keep their last pose at rest). `follow()` takes what the SlaveCore takes, the newest
+It runs beside the SlaveCore, not inside it, because the camera head is a device of its own: its head
+orientation missing must not fault or stop the arm, and the arm's FAULT must not blind the operator (the
+cameras keep their last pose at rest). Whether a fault of its drives faults the arm is the wrapper's choice
+(the slave node hands it to the SlaveCore as a device fault, rt/node_camera_head.py). `follow()` takes what the SlaveCore takes, the newest
 valid CommandMessage decoded this cycle or None, keeps the last one while the link's LossPolicy says it may be
 used (until LOST), and its quat_head and engage; with the camera head's measured angles it gives the drives'
 targets (`step()` is the same with the head orientation and engage given directly):

@@ -387,9 +387,9 @@ class Node:
             report.hardware = {"state_at_stop": self.hw.state.value, "error": fault_text(self.hw) or None,
                                "counters": dict(self.hw.counters)}
             power_down(self.hw)
-        if self.camera_head is not None:
-            report.camera_head = self.camera_head.summary()
+        if self.camera_head is not None:  # its drives disabled first: the figures take a moment to compute
             self.camera_head.close(self.clock.now_ns())
+            report.camera_head = self.camera_head.summary()
         if self.endpoint is not None:
             report.link = self.session.stats.summary()
             self.endpoint.close()

@@ -87,8 +87,9 @@ class NodeConfig:
                                                                    "this after start [ms]")
     encoder_jump_slack_ms: float = spec(10.0, ge=0, le=1000, doc="the devices' timing jitter allowed in the "
                                                                  "encoder jump check [ms]")
-    can_interface: str | None = spec(None, doc="put every CAN bus of the hardware file on this python-can "
-                                               "interface (teleop_ipc for the simulated devices); none: the file's")
+    can_interface: str | None = spec(None, doc="put every CAN bus of the hardware file (the camera head's too) on "
+                                               "this python-can interface (teleop_ipc for the simulated devices); "
+                                               "none: the file's")
     can_channel_prefix: str | None = spec(None, doc="with can_interface: channel = prefix + bus name")
     board_port: int | None = spec(None, ge=1, le=65535, doc="the I/O board's UDP port instead of the hardware file's")
     realtime: NodeRealtime = field(default_factory=NodeRealtime)
