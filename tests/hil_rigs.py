@@ -30,9 +30,11 @@ P = 1_000_000
 
 
 def hardware_table(side: str, transport: str, faults=(), **hardware) -> tuple[Path, dict]:
-    """(path, document) of a shipped hardware file with faults and top-level keys replaced."""
+    """(path, document) of a shipped hardware file with faults and top-level keys replaced, without the slave's
+    camera head (these rigs are the arm's; tests/node_rigs.py adds it back where a test asks for it)."""
     path = HW_DIR / f"{side}_{'can' if transport == 'can' else 'io_board'}.toml"
     doc = read_toml_file(path)
+    doc["hardware"].pop("camera_head", None)
     doc["hardware"]["faults"] = [dict(f) for f in faults]
     doc["hardware"].update(hardware)
     return path, doc
@@ -291,7 +293,8 @@ class ProcessCanRig(WallClockRig):
                                       host_heartbeat_timeout_ms=1000)
         self.model, self.q0 = side_model_and_home(self.hw, path)
         self.sim = SimHwChild(side, path, ("--can-interface", interface, "--can-channel-prefix", prefix,
-                                           "--rt-priority", "60", *fault_options(faults), *extra),
+                                           "--rt-priority", "60", "--without-camera-head", *fault_options(faults),
+                                           *extra),
                               cwd=ROOT, env=self.env)
         self.io = None
         self.transport = CanTransport(self.hw)

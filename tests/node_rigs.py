@@ -22,6 +22,7 @@ import numpy as np
 from teleop.link.endpoint import LinkEndpoint
 from teleop.link.packets import STATUS_ENGAGED, TYPE_COMMAND, TYPE_FEEDBACK
 from teleop.link.session import LinkSession
+from teleop.drivers.hardware_config import read_toml_file
 from tests.hil_rigs import ROOT, free_udp_port, hardware_table, write_hardware_file
 
 WATCHDOG_USEC = 200_000  # the node pings every 100 ms
@@ -147,9 +148,9 @@ def node_files(tmp_path: Path, side: str, responder_port: int, board_port: int, 
     CAN on the node's can_interface teleop_ipc) with supervision times for a shared machine, a link from port
     0 to the responder, and the node's table. The shipped slave's camera head only with camera_head (its bus on
     teleop_ipc, also beside an I/O board)."""
-    _, doc = hardware_table(side, transport, faults, position_timeout_ms=500, jr3_timeout_ms=500)
-    head = doc["hardware"].pop("camera_head", None)
+    path, doc = hardware_table(side, transport, faults, position_timeout_ms=500, jr3_timeout_ms=500)
     if camera_head:
+        head = read_toml_file(path)["hardware"]["camera_head"]
         # heartbeats every 200 ms and a second of silence allowed, as for the arm's drives on this shared machine
         doc["hardware"]["camera_head"] = head | {"heartbeat_ms": 200, "host_heartbeat_timeout_ms": 1000,
                                                  "position_timeout_ms": 500}

@@ -66,7 +66,8 @@ def test_sim_hw_serves_until_sigterm_and_says_when_ready(tmp_path):
     from teleop.rt.sim_hw_child import SimHwChild
     from hil_rigs import free_udp_port
 
-    child = SimHwChild("slave", HW / "slave_io_board.toml", ("--board-port", str(free_udp_port())), cwd=ROOT)
+    child = SimHwChild("slave", HW / "slave_io_board.toml", ("--board-port", str(free_udp_port()),
+                                                              "--without-camera-head"), cwd=ROOT)
     try:
         assert child.ready["ready"] is True and child.ready["joints"] == 7
         assert "I/O board on udp 127.0.0.1:" in child.ready["serving"]

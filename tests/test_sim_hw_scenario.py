@@ -205,7 +205,8 @@ def test_sim_hw_process_with_a_scenario_writes_its_ground_truth(tmp_path):
     truth = tmp_path / "truth_slave.npz"
     proc = subprocess.run(
         [sys.executable, "-m", "teleop.rt.cli", "sim-hw", "slave", "--config", str(HW / "slave_io_board.toml"),
-         "--board-port", str(free_udp_port()), "--scenario", "exploration", "--duration", "0.5", "--truth",
+         "--board-port", str(free_udp_port()), "--without-camera-head", "--scenario", "exploration", "--duration",
+         "0.5", "--truth",
          str(truth), "--json"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     ready = json.loads(proc.stdout.splitlines()[0])

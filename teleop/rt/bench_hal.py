@@ -53,7 +53,8 @@ class _BoardBackend:
         # a shared machine can stall either process for tens of ms: a longer watchdog keeps the bench running
         hw = dataclasses.replace(hw, io_board=dataclasses.replace(hw.io_board, port=port, watchdog_ms=500),
                                  position_timeout_ms=500, jr3_timeout_ms=500)
-        self.child = SimHwChild(side, path, ("--board-port", str(port), "--rt-priority", str(SIM_RT_PRIORITY)))
+        self.child = SimHwChild(side, path, ("--board-port", str(port), "--rt-priority", str(SIM_RT_PRIORITY),
+                                             "--without-camera-head"))  # the arm's HAL is what is timed
         self.hw, self.path = hw, path
         self.transport = IoBoardTransport(hw)
 
@@ -99,7 +100,8 @@ class _CanProcessBackend:
         os.environ["TELEOP_CAN_IPC_DIR"] = self._dir.name  # this run's buses meet no other's
         self.path, self.hw = _can_config(side, hw_dir, self.interface, self.prefix)
         self.child = SimHwChild(side, self.path, ("--can-interface", self.interface, "--can-channel-prefix",
-                                                  self.prefix, "--rt-priority", str(SIM_RT_PRIORITY)))
+                                                  self.prefix, "--rt-priority", str(SIM_RT_PRIORITY),
+                                                  "--without-camera-head"))
         self.transport = CanTransport(self.hw)
 
     def step(self, t_ns: int) -> None:

@@ -28,6 +28,9 @@ def register(sub) -> None:
                         "PREFIX + bus name (default: the file's interfaces and channels)")
     p.add_argument("--can-channel-prefix", default="", metavar="PREFIX",
                    help="with --can-interface: the channels' prefix (default: none, the channel is the bus name)")
+    p.add_argument("--without-camera-head", action="store_true",
+                   help="serve the arm only, not the file's [hardware.camera_head] (default: the slave's camera head "
+                        "is served on its bus when the file has one)")
     p.add_argument("--rt-priority", type=int, default=None, metavar="N",
                    help="run under SCHED_FIFO at priority N (1-99) with locked memory, where permitted "
                         "(default: normal scheduling)")
@@ -108,6 +111,10 @@ def run(args) -> int:
         from teleop.drivers.hardware_config import with_can_buses
 
         hw = with_can_buses(hw, args.can_interface, args.can_channel_prefix)
+    if args.without_camera_head and hw.camera_head is not None:
+        import dataclasses
+
+        hw = dataclasses.replace(hw, camera_head=None)
     if hw.side != args.side:
         raise ConfigError(f"{args.config}: hardware.side = {hw.side!r}, but the command asks for {args.side!r}")
     if args.duration is not None and not args.duration > 0:
