@@ -9,6 +9,8 @@ configured at the pose measured now, the hardware activated, READY=1, and the lo
 later: between the first reading and power only a few periods pass, so an arm without brakes does not sag. One cycle, at each deadline:
 
     reading = hw.read(t, T); packet = endpoint.poll(t)
+    slave: camera_head.step(t, packet's payload) (rt/node_camera_head.py, [hardware.camera_head]; its fault is a
+           device fault of the node)
     out = core.step(SideSensing(...), packet's payload or None, CoreRequests(engage, stop, fault))
     hw.write(t, T, out.tau_nm) (the amplifiers switched off when not out.power)
     the message to the peer encoded by the link session and sent
