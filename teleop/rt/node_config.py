@@ -87,8 +87,9 @@ class NodeConfig:
                                                                    "this after start [ms]")
     encoder_jump_slack_ms: float = spec(10.0, ge=0, le=1000, doc="the devices' timing jitter allowed in the "
                                                                  "encoder jump check [ms]")
-    can_interface: str | None = spec(None, doc="put every CAN bus of the hardware file on this python-can "
-                                               "interface (teleop_ipc for the simulated devices); none: the file's")
+    can_interface: str | None = spec(None, doc="put every CAN bus of the hardware file (the camera head's too) on "
+                                               "this python-can interface (teleop_ipc for the simulated devices); "
+                                               "none: the file's")
     can_channel_prefix: str | None = spec(None, doc="with can_interface: channel = prefix + bus name")
     board_port: int | None = spec(None, ge=1, le=65535, doc="the I/O board's UDP port instead of the hardware file's")
     realtime: NodeRealtime = field(default_factory=NodeRealtime)
@@ -160,9 +161,10 @@ def _hardware(node: NodeConfig, path: Path):
         raise ConfigError(f"{path}: node.hardware = {node.hardware!r} is for the {hw.side} (hardware.side), "
                           f"node.side = {node.side!r}")
     if node.can_interface is not None:
-        if hw.transport != "can":
+        if hw.transport != "can" and hw.camera_head is None:
             raise ConfigError(f"{path}: node.can_interface = {node.can_interface!r}: the hardware file's transport "
-                              f"is {hw.transport!r}, allowed only with 'can'")
+                              f"is {hw.transport!r} and it has no camera head; allowed only with CAN buses "
+                              "(transport 'can' or a [hardware.camera_head])")
         hw = with_can_buses(hw, node.can_interface, node.can_channel_prefix or "")
     if node.board_port is not None:
         if hw.transport != "io_board":
