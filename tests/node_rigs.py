@@ -48,8 +48,9 @@ class LinkResponder:
             buf = s.encode_command(t, 0, np.array([0.1, 0.0, 0.0]), q, z3, z3, None, True, None, np.zeros(6))
         self.endpoint.send_bytes(buf)
 
-    def run(self, seconds: float, send: bool = True, until=None) -> None:
-        """Answer for `seconds` (sending only if `send`); stops early when until() is true."""
+    def run(self, seconds: float, send: bool = True, until=None, each_cycle=None) -> None:
+        """Answer for `seconds` (sending only if `send`); stops early when until() is true; each_cycle(t_ns,
+        packet or None) is called every cycle after the poll (a test's own devices, its checks)."""
         period = 1_000_000
         t = time.monotonic_ns()
         end = t + int(seconds * 1e9)
@@ -62,6 +63,8 @@ class LinkResponder:
             if packet is not None:
                 self.received += 1
                 self.last_payload = packet.payload
+            if each_cycle is not None:
+                each_cycle(t, packet)
             if send:
                 self._send(t)
             t += period
@@ -122,11 +125,16 @@ def side_config_with_loss(tmp_path: Path, side: str, loss: dict) -> Path:
 
 
 def node_files(tmp_path: Path, side: str, responder_port: int, board_port: int, *, transport: str = "io_board",
-               faults=(), loss=None, node: dict | None = None) -> tuple[Path, Path]:
+               faults=(), loss=None, node: dict | None = None, hardware: dict | None = None) -> tuple[Path, Path]:
     """(node file, hardware file) in tmp_path: the shipped hardware of `side` (the I/O board on board_port, or
-    CAN on the node's can_interface teleop_ipc) with supervision times for a shared machine, a link from port
-    0 to the responder, and the node's table."""
+    CAN on the node's can_interface teleop_ipc) with supervision times for a shared machine, the master's HMD
+    tracker on any free port (the shipped fixed one would collide between tests), the `hardware` tables given
+    (e.g. elbow_tracker, hmd) in place of the shipped ones, a link from port 0 to the responder, and the node's
+    table."""
     _, doc = hardware_table(side, transport, faults, position_timeout_ms=500, jr3_timeout_ms=500)
+    if "hmd" in doc["hardware"]:
+        doc["hardware"]["hmd"]["local_port"] = 0
+    doc["hardware"].update(hardware or {})
     if transport == "io_board":
         doc["hardware"]["io_board"].update(port=board_port, watchdog_ms=500)
     else:  # drive heartbeats every 200 ms, as `teleop bench hal` sets them for a shared machine
@@ -159,7 +167,7 @@ class NodeRig:
     """`teleop sim-hw SIDE` and `teleop SIDE --config` as processes, a LinkResponder and a NotifySocket."""
 
     def __init__(self, tmp_path: Path, side: str, *, transport: str = "io_board", faults=(), loss=None,
-                 node: dict | None = None, sim_extra=(), node_args=()):
+                 node: dict | None = None, hardware: dict | None = None, sim_extra=(), node_args=()):
         from teleop.rt.sim_hw_child import SimHwChild
 
         self.side, self.tmp = side, tmp_path
@@ -167,7 +175,7 @@ class NodeRig:
         # the notify socket's queue holds 10 datagrams (net.unix.max_dgram_qlen): drained while answering
         self.responder = LinkResponder(side, self.notify.messages)
         self.node_path, _ = node_files(tmp_path, side, self.responder.port, free_udp_port(), transport=transport,
-                                       faults=faults, loss=loss, node=node)
+                                       faults=faults, loss=loss, node=node, hardware=hardware)
         # the node first: it waits for its devices (node.startup_timeout_ms), so the simulator's clock, which
         # times its injected faults, starts with the node's hardware coming up
         # this test's CAN buses (teleop_ipc) meet no other's

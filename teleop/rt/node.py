@@ -9,6 +9,7 @@ configured at the pose measured now, the hardware activated, READY=1, and the lo
 later: between the first reading and power only a few periods pass, so an arm without brakes does not sag. One cycle, at each deadline:
 
     reading = hw.read(t, T); packet = endpoint.poll(t)
+    master: trackers.step(t, T, requests) (psi and the head from [hardware.elbow_tracker] / [hardware.hmd])
     out = core.step(SideSensing(...), packet's payload or None, CoreRequests(engage, stop, fault))
     hw.write(t, T, out.tau_nm) (the amplifiers switched off when not out.power)
     the message to the peer encoded by the link session and sent
@@ -114,6 +115,7 @@ class Node:
         self.recorder = None
         self.endpoint = None
         self.hw: RobotHardware | None = None
+        self.trackers = None  # master: NodeTrackers when its hardware file configures a tracker
         self.loop: FixedRateLoop | None = None
         self._cycle = 0
         self._fields: _RecordFields | None = None
@@ -162,6 +164,15 @@ class Node:
         self.session = self.endpoint.session
         self.hw = RobotHardware.from_config(setup.hardware, self.model,
                                             jump_slack_s=setup.node.encoder_jump_slack_ms * 1e-3)
+        if self.side == "master":
+            from teleop.rt.node_trackers import NodeTrackers
+
+            trackers = NodeTrackers(setup.hardware, setup.side_config.elbow)
+            if trackers.present:
+                trackers.open()
+                self.trackers = trackers
+                self._say("trackers listening: " + ", ".join(f"{n} on {h}:{p}"
+                                                             for n, (h, p) in trackers.addresses().items()))
 
     def _activate(self) -> None:
         """The core configured at the pose measured now, the hardware activated, READY=1: the loop's first
@@ -217,6 +228,8 @@ class Node:
             self._reset_requested = False
             self._reset(req)
         req.engage = self._engage
+        if self.trackers is not None:
+            self.trackers.step(t, period, req)
         out = self.core.step(sensing, None if packet is None else packet.payload, req)
         req.fault = ""
         req.reset = False
@@ -363,6 +376,9 @@ class Node:
             report.hardware = {"state_at_stop": self.hw.state.value, "error": fault_text(self.hw) or None,
                                "counters": dict(self.hw.counters)}
             power_down(self.hw)
+        if self.trackers is not None:
+            report.trackers = self.trackers.summary()
+            self.trackers.close()
         if self.endpoint is not None:
             report.link = self.session.stats.summary()
             self.endpoint.close()

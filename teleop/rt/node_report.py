@@ -21,6 +21,7 @@ class NodeRun:
     recording: object = None  # RecorderStats
     hardware: dict = field(default_factory=dict)
     realtime: dict = field(default_factory=dict)
+    trackers: dict = field(default_factory=dict)  # NodeTrackers.summary() (master with trackers, else empty)
     final_state: str | None = None
     stop_requested: bool = False
     ended_ns: int = 0
@@ -60,6 +61,7 @@ class NodeRun:
             "faults": self.faults,
             "hardware": self.hardware,
             "realtime": self.realtime,
+            "trackers": self.trackers,
         }
 
     def text(self) -> str:
@@ -77,5 +79,9 @@ class NodeRun:
             f"{rec['path']}" + (f"; black boxes {', '.join(rec['black_boxes'])}" if rec["black_boxes"] else ""),
             "  states: " + " -> ".join(c["state"] for c in self.state_changes),
         ]
+        if self.trackers:
+            from teleop.rt.node_trackers import trackers_text
+
+            lines.append(trackers_text(self.trackers))
         lines += [f"  fault: {f}" for f in self.faults]
         return "\n".join(lines)
