@@ -119,4 +119,5 @@ def build_cycle_record(recordings: dict[str, Path], truth_slave: Path, metadata:
     rec.env_screw_turns[...] = truth["screw_turns"][k]
     rec.phase[...] = np.where(rec.env_in_contact, PHASE_CONTACT, PHASE_FREE_SPACE)
     rec.t_s[...] = (t_rows - t_rows[0]) * 1e-9 if len(t_rows) else 0.0
+    rec.metadata["t0_ns"] = int(t_rows[0]) if len(t_rows) else 0  # row k's time: t0_ns + t_s[k] (CLOCK_MONOTONIC)
     return rec

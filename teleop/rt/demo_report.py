@@ -3,7 +3,9 @@
 Keys: scenario, duration_s, wall_s, out; processes (each process's exit code); failures (one line per failed
 check, naming the process or the node; empty for a good run); loop, link, recording (teleop.rt.demo_summary);
 metrics: the scenario's figures as `teleop sim` reports them (teleop.sim_hw.metrics.summarize, on the record
-teleop.rt.demo_metrics builds from the two recordings and the ground truth; NaN figures as null); files: the
+teleop.rt.demo_metrics builds from the two recordings and the ground truth; NaN figures as null), with the
+elbow tracked also the elbow figures (teleop.rt.demo_elbow: elbow_rms_deg, tool_motion_max_mm, ...);
+trackers: the master node's tracker counters (teleop.rt.node_trackers; empty without trackers); files: the
 plots (teleop.rt.sim_plots, the paper's Figs. 11-14 style).
 """
 
@@ -45,6 +47,7 @@ def build_report(result: DemoResult, scenario, duration_s: float) -> dict:
         "link": link_summary(reports),
         "recording": recording,
         "metrics": metrics,
+        "trackers": (reports.get("master") or {}).get("trackers") or {},
         "files": files,
     }
 
@@ -80,7 +83,12 @@ def _metrics_and_plots(result: DemoResult, scenario, reports: dict) -> tuple[dic
     if rec.n_cycles < 2:
         return {}, []
     lost = sum(int((r.get("link") or {}).get("lost") or 0) for r in reports.values())
-    metrics = _clean(summarize(rec, R_slave_master, period_s, lost))
+    metrics = summarize(rec, R_slave_master, period_s, lost)
+    if scenario.elbow is not None and files.truth["master"].exists():
+        from teleop.rt.demo_elbow import demo_elbow_figures
+
+        metrics.update(demo_elbow_figures(rec, files.truth["master"], scenario, period_s))
+    metrics = _clean(metrics)
     plots = plot_run(rec, files.out, R_slave_master, screw=scenario.name == "screwing")
     return metrics, [str(p) for p in plots]
 
@@ -111,6 +119,14 @@ def report_text(report: dict) -> str:
                      f"peak force {num('peak_contact_force_n', ' N')}, force tracking rms "
                      f"{num('force_tracking_rms_n', ' N')}, stable {m.get('contact_stable')}; screw turns "
                      f"{num('screw_turns', '')}")
+        if "elbow_rms_deg" in m:
+            lines.append(f"  elbow: psi tracking rms {num('elbow_rms_deg', ' deg')} (max {num('elbow_max_deg', ' deg')}), "
+                         f"operator swing {num('operator_psi_range_deg', ' deg', 1)}, slave swing "
+                         f"{num('slave_psi_range_deg', ' deg', 1)}, tool motion {num('tool_motion_max_mm', ' mm')}")
+    if report.get("trackers"):
+        from teleop.rt.node_trackers import trackers_text
+
+        lines.append(trackers_text(report["trackers"]).replace("  trackers:", "  master trackers:", 1))
     if report.get("files"):
         lines.append(f"  plots: {', '.join(report['files'])}")
     lines += [f"  failed: {f}" for f in report["failures"]]

@@ -3,7 +3,9 @@ the run folder, written into DIR/config/ so that the run can be repeated from it
 
 config/demo/ names fixed ports (the I/O boards 47300/47301, the link 47310/47311); a demo takes free ones so
 that two runs (or a test beside a run) never collide. The nodes' files point at the shipped hardware files
-(absolute paths) with node.board_port set, at the generated link file, and record into DIR.
+(absolute paths) with node.board_port set, at the generated link file, and record into DIR. With the elbow
+tracked (`--with-elbow`), the master's hardware file is a copy in DIR/config/ with `[hardware.elbow_tracker]`
+on a free port: `teleop sim-hw master` plays the tracker of a scenario with an elbow (teleop/rt/sim_hw_elbow.py).
 """
 
 from __future__ import annotations
@@ -53,12 +55,28 @@ def toml_text(doc: dict) -> str:
     return tomli_w.dumps(doc)
 
 
-def prepare(out: Path, source: Path = DEMO_CONFIG_DIR) -> DemoFiles:
-    """Write DIR/config/{link,node_master,node_slave}.toml for a run into `out` (see the module docstring)."""
+ELBOW_TRACKER_TIMEOUT_MS = 200  # the simulator, at its own priority on a shared machine, stalls for tens of ms
+
+
+def _hardware_with_elbow(src: Path, cfg_dir: Path, port: int) -> Path:
+    """A copy of the master hardware file `src` in cfg_dir with the elbow tracker on loopback port `port`."""
+    doc = read_toml_file(src)
+    hw = doc["hardware"]
+    hw["robot_config"] = str((src.parent / hw["robot_config"]).resolve())
+    hw["elbow_tracker"] = {"tracker_host": "127.0.0.1", "local_port": port, "timeout_ms": ELBOW_TRACKER_TIMEOUT_MS}
+    path = cfg_dir / "hardware_master.toml"
+    path.write_text(f"# {src} with the operator's elbow tracker (simulated by sim-hw master), for this run\n"
+                    + toml_text(doc))
+    return path
+
+
+def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False) -> DemoFiles:
+    """Write DIR/config/{link,node_master,node_slave}.toml (and with_elbow: hardware_master.toml) for a run into
+    `out` (see the module docstring)."""
     out = Path(out).resolve()
     cfg_dir = out / "config"
     cfg_dir.mkdir(parents=True, exist_ok=True)
-    board_m, board_s, link_m, link_s = free_udp_ports(4)
+    board_m, board_s, link_m, link_s, elbow_port = free_udp_ports(5)
     board, link_port = {"master": board_m, "slave": board_s}, {"master": link_m, "slave": link_s}
 
     link = read_toml_file(source / "link.toml")
@@ -74,6 +92,8 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR) -> DemoFiles:
         doc = read_toml_file(src)
         node = doc["node"]
         hw_paths[side] = (src.parent / node["hardware"]).resolve()
+        if with_elbow and side == "master":
+            hw_paths[side] = _hardware_with_elbow(hw_paths[side], cfg_dir, elbow_port)
         node["hardware"] = str(hw_paths[side])
         node["link"] = str(link_path)
         if "robot_config" in node:

@@ -36,20 +36,25 @@ def check_elbow_configs(master_cfg: MasterConfig, slave_cfg: SlaveConfig) -> Non
                           f"{list(slave_cfg.engagement.rotation_slave_master)}; allowed: the same rotation")
 
 
+def scenario_arm(script, p_handle0_m, psi_slave0: float, reference_vector_master) -> OperatorArm:
+    """The operator's arm of a scenario's elbow script: the shoulder at its offset from the handle's start, the
+    swivel's waypoints taken from the phi at which the arm starts at the slave's psi (no jump at engage)."""
+    p0 = tuple(float(x) for x in p_handle0_m)
+    shoulder = tuple(a + b for a, b in zip(p0, script.shoulder_offset_m))
+    geometry = ArmGeometry(p_shoulder_m=shoulder, anatomical_reference=script.anatomical_reference)
+    phi0 = OperatorArm(geometry, ((0.0, 0.0),)).phi_for_psi(p0, psi_slave0, reference_vector_master)
+    return OperatorArm(geometry, tuple((t, phi0 + offset) for t, offset in script.swivel))
+
+
 class OperatorElbow:
     """The tracked arm of a scenario with an elbow; step(t_ns, p_handle) -> the psi the master sends."""
 
     def __init__(self, scenario, master_cfg: MasterConfig, slave_cfg: SlaveConfig, start, psi_slave0: float,
                  seed: int):
         check_elbow_configs(master_cfg, slave_cfg)
-        script = scenario.elbow
         self.swivel = OperatorSwivel(master_cfg.elbow)
         v = self.swivel.reference_vector_master
-        p0 = tuple(float(x) for x in start.p_handle_m)
-        shoulder = tuple(a + b for a, b in zip(p0, script.shoulder_offset_m))
-        geometry = ArmGeometry(p_shoulder_m=shoulder, anatomical_reference=script.anatomical_reference)
-        phi0 = OperatorArm(geometry, ((0.0, 0.0),)).phi_for_psi(p0, psi_slave0, v)
-        self.arm = OperatorArm(geometry, tuple((t, phi0 + offset) for t, offset in script.swivel))
+        self.arm = scenario_arm(scenario.elbow, start.p_handle_m, psi_slave0, v)
         self.tracker_sim = ElbowTrackerSim(self.arm, seed=int(np.random.default_rng([seed, 15]).integers(2**31)))
         self.tracker = ElbowTracker(ElbowTrackerConfig(tracker_host="127.0.0.1", local_port=0))
         self.period_ns = master_cfg.loop.period_ns

@@ -35,9 +35,13 @@ def side_model_and_home(hw: HardwareConfig, hw_path):
         return model, ViSHaRD10Kinematics(model).home_q()
     cfg = load_slave_config(robot_path)
     model = slave_model(cfg)
+    return model, slave_home_q(cfg, model)
+
+
+def slave_home_q(cfg, model) -> np.ndarray:
+    """The slave's start pose [rad]: its robot config's home, else the middle of its joint ranges."""
     home = cfg.robot.home_q_rad
-    q0 = np.array(home) if home is not None else 0.5 * (model.limits.position_min_rad + model.limits.position_max_rad)
-    return model, q0
+    return np.array(home) if home is not None else 0.5 * (model.limits.position_min_rad + model.limits.position_max_rad)
 
 
 def device_server(hw: HardwareConfig, io, faults: FaultSchedule, bus_factory=None):

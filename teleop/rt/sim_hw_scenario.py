@@ -47,11 +47,15 @@ def _frame_position(model: RobotModel, role: str, q) -> np.ndarray:
 
 
 def master_world(scenario: Scenario, sim: SimConfig, slave_robot_path: Path, model: RobotModel, q0,
-                 period_ns: int) -> OperatorWorld:
-    """The operator at the master handle, the intent from the handle's start pose at q0."""
+                 period_ns: int, elbow_tracker=None, master_robot_path: Path | None = None,
+                 seed: int = 0) -> OperatorWorld:
+    """The operator at the master handle, the intent from the handle's start pose at q0. With elbow_tracker
+    (the hardware file's ElbowTrackerConfig) and a scenario with an elbow, the operator's arm is tracked and
+    its tracker's datagrams sent to the node (teleop/rt/sim_hw_elbow.py); master_robot_path gives its [elbow]."""
     from teleop.rt.config import load_slave_config
 
-    engagement = load_slave_config(slave_robot_path).engagement
+    slave_cfg = load_slave_config(slave_robot_path)
+    engagement = slave_cfg.engagement
     clutch = Clutch(engagement)
     from teleop.controllers.vishard10_kinematics import ViSHaRD10Kinematics
 
@@ -61,7 +65,14 @@ def master_world(scenario: Scenario, sim: SimConfig, slave_robot_path: Path, mod
     start = StartPoses(p_h0, quat_h0, np.zeros(3), quat.IDENTITY.copy())  # the tool's start is not used here
     waypoints = operator_waypoints(scenario, start, clutch.R_sm, clutch.scale, clutch.quat_sm)
     operator = Operator(OperatorParams(arm=sim.operator, waypoints=waypoints))
-    return OperatorWorld(operator, sim.operator, model, q0, period_ns)
+    elbow = None
+    if elbow_tracker is not None and scenario.elbow is not None:
+        from teleop.rt.config import load_master_config
+        from teleop.rt.sim_hw_elbow import SimulatedElbowTracker
+
+        elbow = SimulatedElbowTracker(scenario.elbow, elbow_tracker, load_master_config(master_robot_path), slave_cfg,
+                                      p_h0, seed=seed)
+    return OperatorWorld(operator, sim.operator, model, q0, period_ns, elbow=elbow)
 
 
 def slave_world(scenario: Scenario, sim: SimConfig, model: RobotModel, q0, period_ns: int) -> EnvironmentWorld:

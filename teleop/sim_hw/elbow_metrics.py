@@ -31,12 +31,14 @@ def _max_step_deg(x: np.ndarray) -> float:
     return math.degrees(float(np.max(np.abs(_wrapped(np.diff(x)))))) if x.size > 1 else 0.0
 
 
-def summarize_elbow(rec: CycleRecord, scenario: Scenario, period_s: float) -> dict:
-    """The elbow figures of `rec` (a run of `scenario`), or {} when the scenario has no elbow."""
+def summarize_elbow(rec: CycleRecord, scenario: Scenario, period_s: float, scenario_t_s=None) -> dict:
+    """The elbow figures of `rec` (a run of `scenario`), or {} when the scenario has no elbow. scenario_t_s:
+    each row's scenario time [s] where it is not rec.t_s (a real-time run, whose scenario clock starts at power)."""
     if scenario.elbow is None or rec.n_cycles < 2:
         return {}
     t0, t1 = scenario.elbow.swing_window_s
-    window = (rec.t_s >= t0) & (rec.t_s <= t1) & rec.engaged.astype(bool)
+    t_s = rec.t_s if scenario_t_s is None else scenario_t_s
+    window = (t_s >= t0) & (t_s <= t1) & rec.engaged.astype(bool)
     err = _wrapped(rec.slave_psi_rad[window] - rec.operator_psi_rad[window])
     err = err[np.isfinite(err)]
     p = rec.slave_p_tool_m[window]

@@ -14,7 +14,8 @@ import numpy as np
 BLOCK_ROWS = 65536  # ~65 s at 1 kHz per block
 
 # the columns of each side's log: name -> width
-MASTER_TRUTH = {"scenario_t_s": 1, "hand_wrench": 6, "hand_intent_p_m": 3}
+MASTER_TRUTH = {"scenario_t_s": 1, "hand_wrench": 6, "hand_intent_p_m": 3, "operator_psi_rad": 1}  # psi: NaN
+# unless the scenario's elbow is tracked (teleop/rt/sim_hw_elbow.py)
 SLAVE_TRUTH = {"wrench_true": 6, "in_contact": 1, "screw_turns": 1, "p_tool_m": 3}
 
 

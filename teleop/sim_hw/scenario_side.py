@@ -35,8 +35,11 @@ class OperatorWorld:
 
     wrench_frame = "handle"
 
-    def __init__(self, operator: Operator, arm: ArmImpedance, model: RobotModel, q0, period_ns: int):
+    def __init__(self, operator: Operator, arm: ArmImpedance, model: RobotModel, q0, period_ns: int, elbow=None):
+        """elbow: the operator's tracked arm (teleop/rt/sim_hw_elbow.py: step(t_ns, t_s, p_handle_m) -> psi), or
+        None."""
         self.operator = operator
+        self.elbow = elbow
         self.hand = HandAtHandle(operator, arm, model, q0, period_ns * 1e-9)
         self.payload = hand_payload(arm)
         self.truth = GroundTruthLog(MASTER_TRUTH)
@@ -57,6 +60,8 @@ class OperatorWorld:
         row[0] = t_s
         row[1:7] = self.hand.wrench_world
         row[7:10] = self.operator.intent(t_s)[0]
+        p = self.hand.p_handle_m
+        row[10] = np.nan if self.elbow is None or p is None else self.elbow.step(t_ns, t_s, p)
         self.truth.append(t_ns, row)
 
 

@@ -68,6 +68,7 @@ class HandAtHandle:
         self._jr3: Jr3Model | None = None
         self._weight: np.ndarray | None = None
         self.wrench_world = ZERO6  # the hand on the handle last period, world frame, at the handle [N, N m]
+        self.p_handle_m = None  # the handle's position last period, world frame [m] (None before a step)
 
     def step(self, plant: RobotPlant, jr3: Jr3Model, current_a: np.ndarray, substeps: int, dt_sub: float,
              t_s: float, weight_sensor: np.ndarray | None = None) -> None:
@@ -80,6 +81,7 @@ class HandAtHandle:
         """The plant's external wrench: the arm's spring-damper pull (the hand's mass rides on the plant), and
         the JR3 fed with the full hand wrench including the hand's inertia."""
         arm = self._arm
+        self.p_handle_m = p
         pull = self.operator.spring_damper_wrench(self._t_s, p, R, v, w)
         vx, vy, vz = v.tolist()
         wx, wy, wz = w.tolist()

@@ -36,6 +36,9 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="folder for the recordings, plots and report (default: runs/demo-SCENARIO/)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated sensors' noise (default 0)")
+    p.add_argument("--with-elbow", action="store_true",
+                   help="track the operator's elbow: sim-hw master plays an elbow tracker feeding the master node "
+                        "its psi; needs a scenario with an elbow, e.g. elbow-swing (default: off, psi held)")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     p.set_defaults(func=run)
 
@@ -49,6 +52,10 @@ def _check(args):
         raise ConfigError(f"--duration = {args.duration!r}: allowed a number of seconds > 0 and <= 86400")
     if args.seed < 0:
         raise ConfigError(f"--seed = {args.seed}: allowed an integer >= 0")
+    if getattr(args, "with_elbow", False) and scenario.elbow is None:
+        with_elbow = sorted(name for name, s in SCENARIOS.items() if s.elbow is not None)
+        raise ConfigError(f"--with-elbow: scenario {scenario.name!r} has no elbow script; allowed with "
+                          f"{', '.join(with_elbow)}")
     return scenario, duration
 
 
@@ -59,7 +66,7 @@ def run(args) -> int:
 
     scenario, duration = _check(args)
     out = args.out or Path("runs") / f"demo-{scenario.name}"
-    files = prepare(out)
+    files = prepare(out, with_elbow=args.with_elbow)
     bar = None
     if not args.json:
         from teleop.rt.progress import ProgressBar

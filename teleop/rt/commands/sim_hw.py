@@ -37,7 +37,9 @@ def register(sub) -> None:
     p.add_argument("--scenario", default=None, metavar="NAME",
                    help="the world of one of `teleop sim`'s scenarios (free-space, exploration, screwing, "
                         "workspace-edge): master, the operator at the handle, its clock started once every "
-                        "amplifier is enabled; slave, the objects at the tool (default: none, free space)")
+                        "amplifier is enabled, and with a scenario that has an elbow (elbow-swing) and a "
+                        "[hardware.elbow_tracker], its tracker sending to the node; slave, the objects at the tool "
+                        "(default: none, free space)")
     p.add_argument("--sim", type=Path, default=DEFAULT_SIM_CONFIG,
                    help=f"with --scenario: the operator's arm and the objects (default: {DEFAULT_SIM_CONFIG})")
     p.add_argument("--slave-robot", type=Path, default=DEFAULT_SLAVE_CONFIG,
@@ -123,8 +125,13 @@ def run(args) -> int:
             if not args.slave_robot.exists():
                 raise ConfigError(f"--slave-robot {args.slave_robot}: no such file")
 
-            def make_world(model, q0):
-                return world.master_world(scenario, sim, args.slave_robot, model, q0, hw.period_ns)
+            from teleop.drivers.hardware_config import robot_config_path
+
+            master_robot = robot_config_path(args.config, hw)
+
+            def make_world(model, q0):  # a tracked elbow when the scenario has one and the file a tracker
+                return world.master_world(scenario, sim, args.slave_robot, model, q0, hw.period_ns,
+                                          hw.elbow_tracker, master_robot, args.seed)
         else:
             def make_world(model, q0):
                 return world.slave_world(scenario, sim, model, q0, hw.period_ns)

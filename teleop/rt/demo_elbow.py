@@ -1,0 +1,49 @@
+"""The elbow figures of a real-time demo run with the operator's elbow tracked (`teleop demo --with-elbow`).
+
+The same figures as the lockstep's (teleop.sim_hw.elbow_metrics.summarize_elbow) on the demo's CycleRecord
+(teleop.rt.demo_metrics), with the operator's own psi and the scenario clock from the master simulator's ground
+truth (truth_master.npz: operator_psi_rad, scenario_t_s; the newest plant period at or before each slave
+record, one CLOCK_MONOTONIC). The master node does not record the psi it sends, so the figures of the sent psi
+(psi_sent_step_max_deg, psi_held_s) are left out. Added: the swing's extent at the operator and at the slave
+over the swing window (operator_psi_range_deg, slave_psi_range_deg), which say that the slave's elbow moved.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from teleop.sim_hw.cycle_record import CycleRecord
+
+KEYS = ("elbow_rms_deg", "elbow_max_deg", "tool_motion_max_mm", "psi_target_step_max_deg")
+
+
+def _range_deg(psi: np.ndarray) -> float | None:
+    psi = psi[np.isfinite(psi)]
+    if psi.size < 2:
+        return None
+    unwrapped = np.unwrap(psi)
+    return math.degrees(float(np.ptp(unwrapped)))
+
+
+def demo_elbow_figures(rec: CycleRecord, truth_master: Path, scenario, period_s: float) -> dict:
+    """The elbow figures (KEYS and the two ranges) of `rec`, or {} when the scenario has no elbow."""
+    from teleop.sim_hw import ground_truth
+    from teleop.sim_hw.elbow_metrics import summarize_elbow
+
+    if scenario.elbow is None or rec.n_cycles < 2:
+        return {}
+    truth = ground_truth.load(truth_master)
+    t_ns = rec.metadata["t0_ns"] + np.round(rec.t_s * 1e9).astype(np.int64)
+    k = np.clip(np.searchsorted(truth["t_ns"], t_ns, side="right") - 1, 0, None)
+    rec.operator_psi_rad[...] = truth["operator_psi_rad"][k].reshape(-1)
+    scenario_t_s = truth["scenario_t_s"][k].reshape(-1)
+    figures = summarize_elbow(rec, scenario, period_s, scenario_t_s)
+    out = {key: figures.get(key) for key in KEYS}
+    t0, t1 = scenario.elbow.swing_window_s
+    window = (scenario_t_s >= t0) & (scenario_t_s <= t1) & rec.engaged.astype(bool)
+    out["operator_psi_range_deg"] = _range_deg(rec.operator_psi_rad[window])
+    out["slave_psi_range_deg"] = _range_deg(rec.slave_psi_rad[window])
+    return out

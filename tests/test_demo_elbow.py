@@ -1,0 +1,54 @@
+"""`teleop demo elbow-swing --with-elbow`: sim-hw master plays the operator's elbow tracker over loopback UDP,
+the master node reads it and sends psi, the slave's elbow swings with the operator's; the report has the
+lockstep's elbow figures measured from the recordings and the master's tracker counters. Loose bounds only
+(the real-time demo on a shared machine; README, "The real-time demo")."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from tests.hil_rigs import ROOT
+
+DURATION_S = 6.0
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+@pytest.mark.slow
+def test_the_demo_with_the_elbow_tracked_reports_the_elbow_figures_and_the_slaves_elbow_swings(tmp_path):
+    out = tmp_path / "demo"
+    proc = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "demo", "elbow-swing", "--with-elbow",
+                           "--duration", str(DURATION_S), "--out", str(out), "--json"],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode in (0, 1), proc.stdout[-3000:] + proc.stderr[-3000:]
+    lines = [line for line in proc.stdout.splitlines() if line.strip()]
+    assert len(lines) == 1
+    report = json.loads(lines[0])
+    assert report["processes"]["sim-hw master"] == 0 and report["processes"]["sim-hw slave"] == 0
+    assert report["processes"]["master"] == 0, report["failures"]  # the tracker never faults the master
+    m = report["metrics"]
+    for key in ("elbow_rms_deg", "elbow_max_deg", "tool_motion_max_mm", "psi_target_step_max_deg",
+                "operator_psi_range_deg", "slave_psi_range_deg"):
+        assert _finite(m.get(key)), (key, m.get(key))
+    # the operator swings by tens of degrees within the run; the slave's elbow moves with it
+    assert m["operator_psi_range_deg"] > 30.0
+    assert m["slave_psi_range_deg"] > 0.5 * m["operator_psi_range_deg"], m
+    elbow = report["trackers"]["elbow"]
+    assert elbow["samples"] > 0.5 * 250 * DURATION_S and elbow["dropped_total"] == 0  # 250 Hz, nothing bad
+    assert elbow["fresh_fraction"] > 0.5
+    assert (out / "config" / "hardware_master.toml").is_file()
+
+
+def test_with_elbow_on_a_scenario_without_an_elbow_is_a_usage_error_naming_the_option(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "teleop.rt.cli", "demo", "exploration", "--with-elbow",
+                           "--out", str(tmp_path / "demo")], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert proc.returncode == 2
+    assert "--with-elbow" in proc.stderr and "'exploration'" in proc.stderr and "elbow-swing" in proc.stderr
+    assert not (tmp_path / "demo").exists()  # refused before anything was started or written
