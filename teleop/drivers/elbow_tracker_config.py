@@ -21,8 +21,9 @@ class ElbowTrackerConfig:
     local_port: int = spec(ge=0, le=65535, doc="the host's UDP port the tracker sends to (0: any free port)")
     local_address: str = spec("", doc="the host address to listen on (empty: the loopback address when the "
                                       "tracker is on loopback, else every address)")
-    timeout_ms: int = spec(50, ge=1, le=10_000, doc="no complete sample for this long: the tracker is lost and "
-                                                    "the master holds the psi it last sent [ms]")
+    timeout_ms: int = spec(50, ge=1, le=10_000, doc="no complete sample for this long: the tracker is lost, the "
+                                                    "master sends no psi and the slave holds the psi it was sent "
+                                                    "last [ms]")
     rotation_master_tracker: Vec3 = spec((0.0, 0.0, 0.0), ge=-7.0, le=7.0,
                                          doc="rotation vector [rad] of the tracker's frame in the master's base "
                                              "frame (psi needs only directions, so no translation)")

@@ -69,7 +69,8 @@ class OperatorElbow:
         if data is not None:
             self.tracker.receive(data, t_ns)
         r = self.tracker.read(t_ns, self.period_ns)
-        self.psi_sent = self.swivel.update(r.p_shoulder_m, r.p_elbow_m, r.p_wrist_m, r.fresh, self.period_ns)
+        psi = self.swivel.update(r.p_shoulder_m, r.p_elbow_m, r.p_wrist_m, r.fresh, self.period_ns)
+        self.psi_sent = psi if r.fresh else None  # a lost tracker: no psi, the slave holds (as the node does)
         s, e, w = self.arm.points(t_ns * 1e-9, p)
         self.operator_psi = swivel_angle(s, e, w, self._v)
         return self.psi_sent
