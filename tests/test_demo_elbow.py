@@ -40,6 +40,8 @@ def test_the_demo_with_the_elbow_tracked_reports_the_elbow_figures_and_the_slave
     # the operator swings by tens of degrees within the run; the slave's elbow moves with it
     assert m["operator_psi_range_deg"] > 30.0
     assert m["slave_psi_range_deg"] > 0.5 * m["operator_psi_range_deg"], m
+    # while engaged the psi target moves at most at the slave's rate limit (1.5 rad/s: 0.086 deg a cycle)
+    assert m["engages"] >= 1 and m["psi_target_step_max_deg"] <= 0.0860 + 1e-3, m
     elbow = report["trackers"]["elbow"]
     assert elbow["samples"] > 0.5 * 250 * DURATION_S and elbow["dropped_total"] == 0  # 250 Hz, nothing bad
     assert elbow["fresh_fraction"] > 0.5

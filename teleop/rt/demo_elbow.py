@@ -4,8 +4,11 @@ The same figures as the lockstep's (teleop.sim_hw.elbow_metrics.summarize_elbow)
 (teleop.rt.demo_metrics), with the operator's own psi and the scenario clock from the master simulator's ground
 truth (truth_master.npz: operator_psi_rad, scenario_t_s; the newest plant period at or before each slave
 record, one CLOCK_MONOTONIC). The master node does not record the psi it sends, so the figures of the sent psi
-(psi_sent_step_max_deg, psi_held_s) are left out. Added: the swing's extent at the operator and at the slave
-over the swing window (operator_psi_range_deg, slave_psi_range_deg), which say that the slave's elbow moved.
+(psi_sent_step_max_deg, psi_held_s) are left out. psi_target_step_max_deg is taken between consecutive engaged
+records only: a real-time run on a loaded machine disengages on link losses, and each engage restarts the psi
+target from the arm's own psi, a step by design (counted in `engages`). Added: the swing's extent at the operator
+and at the slave over the swing window (operator_psi_range_deg, slave_psi_range_deg), which say that the slave's
+elbow moved, and `engages`, the number of times the slave engaged in the run.
 """
 
 from __future__ import annotations
@@ -42,6 +45,12 @@ def demo_elbow_figures(rec: CycleRecord, truth_master: Path, scenario, period_s:
     scenario_t_s = truth["scenario_t_s"][k].reshape(-1)
     figures = summarize_elbow(rec, scenario, period_s, scenario_t_s)
     out = {key: figures.get(key) for key in KEYS}
+    engaged = rec.engaged.astype(bool)
+    following = engaged[1:] & engaged[:-1]
+    steps = np.abs(np.remainder(np.diff(rec.slave_psi_desired_rad) + math.pi, 2 * math.pi) - math.pi)[following]
+    steps = steps[np.isfinite(steps)]
+    out["psi_target_step_max_deg"] = math.degrees(float(steps.max())) if steps.size else None
+    out["engages"] = int(np.count_nonzero(engaged[1:] & ~engaged[:-1]) + int(engaged[0]))
     t0, t1 = scenario.elbow.swing_window_s
     window = (scenario_t_s >= t0) & (scenario_t_s <= t1) & rec.engaged.astype(bool)
     out["operator_psi_range_deg"] = _range_deg(rec.operator_psi_rad[window])

@@ -122,7 +122,8 @@ def report_text(report: dict) -> str:
         if "elbow_rms_deg" in m:
             lines.append(f"  elbow: psi tracking rms {num('elbow_rms_deg', ' deg')} (max {num('elbow_max_deg', ' deg')}), "
                          f"operator swing {num('operator_psi_range_deg', ' deg', 1)}, slave swing "
-                         f"{num('slave_psi_range_deg', ' deg', 1)}, tool motion {num('tool_motion_max_mm', ' mm')}")
+                         f"{num('slave_psi_range_deg', ' deg', 1)}, tool motion {num('tool_motion_max_mm', ' mm')}, "
+                         f"engaged {m.get('engages')} times")
     if report.get("trackers"):
         from teleop.rt.node_trackers import trackers_text
 
