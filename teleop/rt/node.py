@@ -11,6 +11,7 @@ later: between the first reading and power only a few periods pass, so an arm wi
     reading = hw.read(t, T); packet = endpoint.poll(t)
     slave: camera_head.step(t, packet's payload) (rt/node_camera_head.py, [hardware.camera_head]; its fault is a
            device fault of the node)
+    master: trackers.step(t, T, requests) (psi and the head from [hardware.elbow_tracker] / [hardware.hmd])
     out = core.step(SideSensing(...), packet's payload or None, CoreRequests(engage, stop, fault))
     hw.write(t, T, out.tau_nm) (the amplifiers switched off when not out.power)
     the message to the peer encoded by the link session and sent
@@ -122,6 +123,7 @@ class Node:
         self.endpoint = None
         self.hw: RobotHardware | None = None
         self.camera_head = None  # rt/node_camera_head.NodeCameraHead: the slave's [hardware.camera_head]
+        self.trackers = None  # master: NodeTrackers when its hardware file configures a tracker
         self.loop: FixedRateLoop | None = None
         self._cycle = 0
         self._fields: _RecordFields | None = None
@@ -174,6 +176,15 @@ class Node:
             from teleop.rt.node_camera_head import NodeCameraHead
 
             self.camera_head = NodeCameraHead(setup.hardware.camera_head, self.period_ns, self.core.loss)
+        if self.side == "master":
+            from teleop.rt.node_trackers import NodeTrackers
+
+            trackers = NodeTrackers(setup.hardware, setup.side_config.elbow)
+            if trackers.present:
+                trackers.open()
+                self.trackers = trackers
+                self._say("trackers listening: " + ", ".join(f"{n} on {h}:{p}"
+                                                             for n, (h, p) in trackers.addresses().items()))
 
     def _activate(self) -> None:
         """The core configured at the pose measured now, the hardware activated, READY=1: the loop's first
@@ -238,6 +249,8 @@ class Node:
             self._reset_requested = False
             self._reset(req)
         req.engage = self._engage
+        if self.trackers is not None:
+            self.trackers.step(t, period, req)
         out = self.core.step(sensing, command, req)
         req.fault = ""
         req.reset = False
@@ -394,6 +407,9 @@ class Node:
         if self.camera_head is not None:  # its drives disabled first: the figures take a moment to compute
             self.camera_head.close(self.clock.now_ns())
             report.camera_head = self.camera_head.summary()
+        if self.trackers is not None:
+            report.trackers = self.trackers.summary()
+            self.trackers.close()
         if self.endpoint is not None:
             report.link = self.session.stats.summary()
             self.endpoint.close()

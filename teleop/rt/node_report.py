@@ -22,6 +22,7 @@ class NodeRun:
     hardware: dict = field(default_factory=dict)
     realtime: dict = field(default_factory=dict)
     camera_head: dict | None = None  # NodeCameraHead.summary(): the slave's camera head, when it has one
+    trackers: dict = field(default_factory=dict)  # NodeTrackers.summary() (master with trackers, else empty)
     final_state: str | None = None
     stop_requested: bool = False
     ended_ns: int = 0
@@ -61,6 +62,7 @@ class NodeRun:
             "faults": self.faults,
             "hardware": self.hardware,
             "realtime": self.realtime,
+            "trackers": self.trackers,
         } | ({"camera_head": self.camera_head} if self.camera_head is not None else {})
 
     def text(self) -> str:
@@ -85,5 +87,9 @@ class NodeRun:
                          f"pointing error p50 {num(head['error_deg_p50'], '{:.2f}')} / p99 "
                          f"{num(head['error_deg_p99'], '{:.2f}')} deg, following {head['following_s']:g} s of the "
                          f"last {head['window_s']:g} s")
+        if self.trackers:
+            from teleop.rt.node_trackers import trackers_text
+
+            lines.append(trackers_text(self.trackers))
         lines += [f"  fault: {f}" for f in self.faults]
         return "\n".join(lines)
