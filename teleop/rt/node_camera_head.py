@@ -29,12 +29,11 @@ from teleop.controllers.camera_head_core import CameraHeadCore
 from teleop.controllers.link_loss import LossPolicy
 from teleop.drivers.camera_head_config import CameraHeadConfig
 from teleop.drivers.camera_head_drives import CameraHeadDrives
-from teleop.errors import HardwareError
+from teleop.rt.node_hardware import configure_with_retry
 from teleop.sim_hw.camera_head_metrics import summarize_camera_head
 
 HISTORY_S = 60.0
 """The report's figures cover the run's last this many seconds (the history is allocated at start-up)."""
-CONFIGURE_RETRY_NS = 200_000_000
 
 
 class NodeCameraHead:
@@ -54,16 +53,7 @@ class NodeCameraHead:
     def configure(self, clock, timeout_ns: int, stopping=lambda: False) -> None:
         """Open the head's bus and set its drives up; HardwareError naming the drive when they do not answer
         within timeout_ns."""
-        t0 = clock.now_ns()
-        while True:
-            try:
-                self.drives.configure()
-                return
-            except HardwareError as exc:
-                if clock.now_ns() - t0 > timeout_ns or stopping():
-                    raise HardwareError(f"the camera head did not come up within {timeout_ns / 1e6:g} ms of "
-                                        f"start-up (node.startup_timeout_ms): {exc}") from None
-                clock.sleep_until(clock.now_ns() + CONFIGURE_RETRY_NS)
+        configure_with_retry(self.drives.configure, "the camera head", clock, timeout_ns, stopping)
 
     def activate(self) -> None:
         self.drives.activate()

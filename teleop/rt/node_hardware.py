@@ -23,20 +23,27 @@ def fault_text(hw: RobotHardware) -> str:
     return "" if e is None else f"{e.device}: {e.reason}"
 
 
+def configure_with_retry(configure, what: str, clock, timeout_ns: int, stopping=lambda: False) -> None:
+    """configure() again every CONFIGURE_RETRY_NS while it raises HardwareError (the devices may come up after
+    the node: a simulator started next, a board booting); HardwareError naming `what` after timeout_ns."""
+    t0 = clock.now_ns()
+    while True:
+        try:
+            configure()
+            return
+        except HardwareError as exc:
+            if clock.now_ns() - t0 > timeout_ns or stopping():
+                raise HardwareError(f"{what} did not come up within {timeout_ns / 1e6:g} ms of start-up "
+                                    f"(node.startup_timeout_ms): {exc}") from None
+            clock.sleep_until(clock.now_ns() + CONFIGURE_RETRY_NS)
+
+
 def wait_for_positions(hw: RobotHardware, clock, period_ns: int, timeout_ns: int,
                        stopping=lambda: False) -> HardwareReading:
     """configure() (again every 0.2 s while the devices do not answer), then read each period with the amplifiers commanded off until every joint has reported a
     position; the last reading. HardwareError when the devices do not answer in time or report a fault."""
     t0 = clock.now_ns()
-    while True:  # the devices may come up after the node (a simulator started next, a board booting)
-        try:
-            hw.configure()
-            break
-        except HardwareError as exc:
-            if clock.now_ns() - t0 > timeout_ns or stopping():
-                raise HardwareError(f"the hardware did not come up within {timeout_ns / 1e6:g} ms of start-up "
-                                    f"(node.startup_timeout_ms): {exc}") from None
-            clock.sleep_until(clock.now_ns() + CONFIGURE_RETRY_NS)
+    configure_with_retry(hw.configure, "the hardware", clock, timeout_ns, stopping)
     zeros = np.zeros(hw.n)
     deadline = t0
     seen = np.zeros(hw.n, dtype=bool)
