@@ -79,6 +79,11 @@ def _one_run(out):
     metrics = report["metrics"]
     for key in ("free_space_s", "sim_time_s", "peak_contact_force_n"):
         assert _finite(metrics[key]), (key, metrics[key])
+    # a node far behind its deadlines is named with its share (a warning, not a failure: the run itself is whole)
+    for side in ("master", "slave"):
+        loop, cycles = report["loop"][side], report["recording"][side]["cycles"]
+        behind = loop["missed_deadlines"] > 0.05 * (cycles + loop["missed_deadlines"])
+        assert behind == any(w.startswith(f"the {side} node missed") for w in report["warnings"]), report["warnings"]
     assert json.loads((out / "report.json").read_text())["recording"] == rec
     assert (out / "report.txt").read_text().startswith("demo exploration")
     assert any(out.glob("*.png"))

@@ -44,3 +44,16 @@ def test_recording_sums_both_nodes_and_names_a_short_one():
     assert recording_summary({"master": REPORTS["master"]})["mismatch"] == []
     missing = recording_summary({"master": REPORTS["master"], "slave": {}})
     assert missing["records"] is None and missing["mismatch"] == ["slave"]
+
+
+def test_a_node_far_behind_its_deadlines_is_warned_of_with_its_share_and_the_cpu_count():
+    from teleop.rt.demo_summary import overload_warnings
+
+    loop = {"master": {"missed_deadlines": 30}, "slave": {"missed_deadlines": 400}}
+    recording = {"master": {"cycles": 970}, "slave": {"cycles": 600}}
+    warnings = overload_warnings(loop, recording, 2)
+    assert len(warnings) == 1  # the master's 3 % is within the bound
+    assert warnings[0].startswith("the slave node missed 40 % of its deadlines (400 of 1000 periods)")
+    assert "(2 CPUs)" in warnings[0]
+    assert overload_warnings({"slave": {"missed_deadlines": None}}, recording, 2) == []
+    assert overload_warnings(loop, {}, None) == []  # no cycles known: nothing to judge

@@ -1,7 +1,8 @@
 """The report of a real-time demo run (DIR/report.json, `teleop demo --json`) and its text (report.txt).
 
 Keys: scenario, duration_s, wall_s, out; processes (each process's exit code); failures (one line per failed
-check, naming the process or the node; empty for a good run); loop, link, recording (teleop.rt.demo_summary);
+check, naming the process or the node; empty for a good run); warnings (a node far behind its deadlines:
+teleop.rt.demo_summary.overload_warnings); loop, link, recording (teleop.rt.demo_summary);
 metrics: the scenario's figures as `teleop sim` reports them (teleop.sim_hw.metrics.summarize, on the record
 teleop.rt.demo_metrics builds from the two recordings and the ground truth; NaN figures as null), with the
 elbow tracked also the elbow figures (teleop.rt.demo_elbow: elbow_rms_deg, tool_motion_max_mm, ...);
@@ -12,11 +13,12 @@ plots (teleop.rt.sim_plots, the paper's Figs. 11-14 style).
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
 from teleop.rt.demo_run import DemoResult
-from teleop.rt.demo_summary import link_summary, loop_summary, recording_summary
+from teleop.rt.demo_summary import link_summary, loop_summary, overload_warnings, recording_summary
 
 
 def build_report(result: DemoResult, scenario, duration_s: float) -> dict:
@@ -36,6 +38,7 @@ def build_report(result: DemoResult, scenario, duration_s: float) -> dict:
             metrics, files = _metrics_and_plots(result, scenario, reports)
         except (OSError, ValueError, KeyError) as exc:  # a run cut short may leave a recording unreadable
             failures.append(f"metrics: the recordings of {result.files.out} could not be read ({exc})")
+    loop = loop_summary(reports)
     return {
         "scenario": scenario.name,
         "duration_s": duration_s,
@@ -43,7 +46,8 @@ def build_report(result: DemoResult, scenario, duration_s: float) -> dict:
         "out": str(result.files.out),
         "processes": {name: p.exit_code for name, p in result.processes.items()},
         "failures": failures,
-        "loop": loop_summary(reports),
+        "warnings": overload_warnings(loop, recording, os.cpu_count()),
+        "loop": loop,
         "link": link_summary(reports),
         "recording": recording,
         "metrics": metrics,
@@ -119,7 +123,7 @@ def report_text(report: dict) -> str:
                      f"peak force {num('peak_contact_force_n', ' N')}, force tracking rms "
                      f"{num('force_tracking_rms_n', ' N')}, stable {m.get('contact_stable')}; screw turns "
                      f"{num('screw_turns', '')}")
-        if "elbow_rms_deg" in m:
+        if "tool_motion_max_mm" in m:  # the elbow's figures (teleop.rt.demo_elbow), with the elbow tracked
             lines.append(f"  elbow: psi tracking rms {num('elbow_rms_deg', ' deg')} (max {num('elbow_max_deg', ' deg')}), "
                          f"operator swing {num('operator_psi_range_deg', ' deg', 1)}, slave swing "
                          f"{num('slave_psi_range_deg', ' deg', 1)}, tool motion {num('tool_motion_max_mm', ' mm')}, "
@@ -131,4 +135,5 @@ def report_text(report: dict) -> str:
     if report.get("files"):
         lines.append(f"  plots: {', '.join(report['files'])}")
     lines += [f"  failed: {f}" for f in report["failures"]]
+    lines += [f"  warning: {w}" for w in report.get("warnings", [])]
     return "\n".join(lines)

@@ -7,6 +7,8 @@ report (and `teleop demo --json`).
 - link: the round trip as each side measures it (every packet echoes the peer's newest seq, so both sides get
   it); the demo gives the worse side's p50 and p99, the lower success rate (over the last 100 cycles at the
   end) and the packets lost by both together.
+- warnings: one line per node that missed more than OVERLOAD_FRACTION of its deadlines (the machine could not
+  run the demo's processes at their rate: its figures are not the system's), with the machine's CPU count.
 - recording: the records written and the cycles run, summed over both nodes, with each node's own pair;
   `mismatch` names the nodes whose records differ from their cycles (a normal run has none).
 """
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import math
 
+OVERLOAD_FRACTION = 0.05  # missed deadlines above this share of a node's periods: the run is not at its rate
 LOOP_KEYS = ("lateness_p50_us", "lateness_p99_us", "lateness_max_us", "overruns", "missed_deadlines")
 
 
@@ -44,3 +47,19 @@ def recording_summary(reports: dict[str, dict]) -> dict:
             "cycles": sum(p["cycles"] for p in per.values()) if complete else None,
             "mismatch": [s for s, p in per.items() if p["records"] is None or p["records"] != p["cycles"]],
             **per}
+
+
+def overload_warnings(loop: dict, recording: dict, cpus: int | None) -> list[str]:
+    """A line per node of `loop` (loop_summary) whose missed deadlines exceed OVERLOAD_FRACTION of its periods
+    (its cycles, from `recording`, plus the deadlines missed), naming the share and the machine's CPU count."""
+    out = []
+    for side, lp in loop.items():
+        missed, cycles = lp.get("missed_deadlines"), (recording.get(side) or {}).get("cycles")
+        if missed is None or cycles is None or cycles + missed <= 0:
+            continue
+        share = missed / (cycles + missed)
+        if share > OVERLOAD_FRACTION:
+            out.append(f"the {side} node missed {100 * share:.0f} % of its deadlines ({missed} of {cycles + missed} "
+                       f"periods): this machine ({cpus or '?'} CPUs) did not run the demo's processes at their rate, "
+                       f"so its figures are not the system's (README, \"The real-time demo\")")
+    return out
