@@ -119,6 +119,11 @@ class WallClockRig:
     def clock(self, k: int) -> int:
         return self._t0 + k * P
 
+    def restart_clock(self) -> None:
+        """Cycle 0 is now: after a set-up that took longer than cycles' worth of time (SDOs to a simulator on a
+        loaded machine), the cycles that follow are still a period apart instead of all at once."""
+        self._t0 = time.monotonic_ns()
+
     def wait_until(self, t_ns: int) -> None:
         delay = (t_ns - time.monotonic_ns()) * 1e-9
         if delay > 0:
@@ -215,6 +220,7 @@ def bring_up(rig, max_cycles: int = 100) -> np.ndarray:
     angles [rad]. rig.k0 is the next cycle."""
     h = rig.hardware
     h.configure()
+    getattr(rig, "restart_clock", lambda: None)()  # a wall-clock rig's cycles start after the set-up
     for k in range(max_cycles):
         t = rig.clock(k)
         rig.wait_until(t)

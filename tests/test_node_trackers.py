@@ -159,7 +159,8 @@ def test_master_commands_carry_the_operators_psi_and_head_and_nothing_when_the_t
         assert all(psi is None and head is None for _, psi, head in cmds), phase
 
     # while they stream, psi and the head follow the operator's within the lag window
-    first = next(i for i, c in enumerate(streaming) if c[1] is not None)
+    # from the first command with both (the two trackers' first samples arrive a few cycles apart)
+    first = next(i for i, c in enumerate(streaming) if c[1] is not None and c[2] is not None)
     assert streaming[first][0] - ops.t0_ns < 500_000_000  # the first sample reached the commands
     followed = streaming[first:]
     assert len(followed) > 300
