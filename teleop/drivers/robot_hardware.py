@@ -389,19 +389,17 @@ class RobotHardware:
             # constants are precomputed; after any other interval (a node passes its wake-up time, a period
             # plus its lateness) the same update with scalars for that interval, as exact as the general one
             elapsed_ns = sample_t_ns - int(last[0])
+            big = np.abs(step)
+            jumped = _count(big > self._allowed_one_period)
             if elapsed_ns == self.cfg.period_ns:
-                allowed, alpha, gain = self._allowed_one_period, self._alpha_one_period, self._velocity_gain_one_period
+                alpha, gain = self._alpha_one_period, self._velocity_gain_one_period
             else:
                 elapsed_s = max(elapsed_ns, self.cfg.period_ns) * 1e-9
-                allowed = None
                 alpha = math.exp(-2.0 * math.pi * self._velocity_cutoff_hz * elapsed_s)
                 gain = (1.0 - alpha) / elapsed_s
-            big = np.abs(step)
-            if allowed is None:  # the jump bound for this interval, only when a step could exceed the shortest
-                jumped = _count(big > self._allowed_one_period) and _count(
-                    big > np.maximum(self._jump_rate_counts_per_s * (elapsed_s + self._jump_slack_s), JUMP_MIN_COUNTS))
-            else:
-                jumped = _count(big > allowed)
+                if jumped:  # beyond one period's bound: judged by this (longer) interval's
+                    jumped = _count(big > np.maximum(self._jump_rate_counts_per_s * (elapsed_s + self._jump_slack_s),
+                                                     JUMP_MIN_COUNTS))
             if not jumped:
                 self._unwrapped += step
                 self._last_raw = raw
