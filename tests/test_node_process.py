@@ -55,6 +55,13 @@ def test_node_engages_records_every_cycle_and_stops_safely_on_sigterm(rig_factor
     assert report["faults"] == [] and report["final_state"] == STOPPING
     rec = report["recording"]
     assert rec["records"] == rec["cycles"] == report["loop"]["cycles"] > 1000 and rec["dropped"] == 0
+    # the phases partition each step, which the loop's execution time contains (it starts before the step)
+    phases = report["loop"]["phases"]
+    assert list(phases) == ["hal_read", "link_poll", "devices", "core", "hal_write", "link_send", "record"]
+    assert all(p["p50_us"] <= p["p99_us"] <= p["max_us"] for p in phases.values())
+    step_mean_us = sum(p["mean_us"] for p in phases.values())
+    assert 0.8 * report["loop"]["cycle_us_mean"] <= step_mean_us <= report["loop"]["cycle_us_mean"] + 0.01
+    assert phases["core"]["p50_us"] > 0 and phases["hal_read"]["p50_us"] > 0
     assert rig.responder.received > 200  # the node's packets reached its peer (the test's own loop polls slower)
     assert report["link"]["accepted"] > 500
     energy = report["link"]["passivity"]  # the core's layer, handed to the link statistics every cycle

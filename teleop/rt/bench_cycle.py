@@ -5,7 +5,9 @@ Four processes on this machine, all on loopback: `teleop sim-hw master` and `tel
 board simulators of config/demo/hardware/, each on a free port) and the two nodes, `teleop master` and
 `teleop slave`, each the other's link peer; once both nodes have sent READY=1 (on their own notify sockets)
 they run S seconds together, then get SIGTERM. The node that came up first has also run its cycles before. The cycle time is the loop's execution time of each
-cycle (from its wake-up to the end of the recorder hand-off: the node's own work), read from the nodes' reports;
+cycle (from its wake-up to the end of the recorder hand-off: the node's own work), read from the nodes' reports,
+with each phase of it (`<side>_phases_us`: HAL read, link poll, devices, core, HAL write, link send, record; p50,
+p99, max and mean each, teleop.rt.cycle_phases);
 their lateness, overruns, link round trip and records are reported beside it. Budget (DESIGN.md section 11):
 p99 <= 400 us per node.
 """
@@ -23,6 +25,7 @@ import time
 from pathlib import Path
 
 from teleop.errors import TeleopError
+from teleop.rt.cycle_phases import phases_text
 from teleop.rt.config import SHIPPED_CONFIG_DIR
 
 BUDGET_P99_US = 400.0
@@ -148,6 +151,7 @@ def run(seconds: float, progress=None) -> dict:
         result[f"{side}_cycle_us_p50"] = loop["cycle_us_p50"]
         result[f"{side}_cycle_us_p99"] = loop["cycle_us_p99"]
         result[f"{side}_cycle_us_max"] = loop["cycle_us_max"]
+        result[f"{side}_phases_us"] = loop.get("phases") or {}  # where the cycle goes (teleop.rt.cycle_phases)
         result[f"{side}_lateness_us_p99"] = loop["lateness_p99_us"]
         result[f"{side}_overruns"] = loop["overruns"]
         result[f"{side}_cycles"] = loop["cycles"]
@@ -174,6 +178,8 @@ def text(result: dict) -> str:
         lines.append(f"  {side:6s}  cycle p50 {g('cycle_us_p50'):6.0f} us  p99 {g('cycle_us_p99'):6.0f} us  max "
                      f"{g('cycle_us_max'):7.0f} us   lateness p99 {g('lateness_us_p99'):5.0f} us   overruns "
                      f"{g('overruns')}   records {g('records')} of {g('cycles')}   states {' -> '.join(g('states'))}")
+        if g("phases_us"):
+            lines.append("        " + phases_text(g("phases_us")).strip())
         for f in g("faults"):
             lines.append(f"          fault: {f}")
     rt = result["slave_realtime"]

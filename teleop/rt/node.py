@@ -38,6 +38,7 @@ from teleop.drivers.robot_hardware import RobotHardware
 from teleop.link.packets import TYPE_COMMAND, TYPE_FEEDBACK
 from teleop.link.session import LinkSession
 from teleop.rt.clocks import MonotonicClock
+from teleop.rt.cycle_phases import CyclePhases
 from teleop.rt.fixed_rate_loop import FixedRateLoop
 from teleop.rt.node_config import NodeSetup
 from teleop.rt.node_hardware import apply_power, fault_text, power_down, wait_for_positions
@@ -52,6 +53,7 @@ _ERROR_COUNTERS = ("error_frames", "bus_error_passive", "bus_off", "rx_errors", 
 # how long the recorder process may take to write what it has not yet written at the stop (it falls behind
 # only on a machine too loaded for it; its ring holds node.recording.ring_cycles)
 RECORDER_STOP_TIMEOUT_S = 120.0
+_phase_ns = time.perf_counter_ns  # the phases' clock: CLOCK_MONOTONIC, whatever clock the loop runs on
 
 
 def build_core(setup: NodeSetup):
@@ -131,6 +133,7 @@ class Node:
         self._sensing = None
         self._state = None
         self._previous_signals = {}
+        self.phases = CyclePhases()  # where each step's time goes (report: loop.phases)
 
     # --- signals ---------------------------------------------------------------------------------------
     def request_stop(self, *_):
@@ -220,6 +223,7 @@ class Node:
 
     # --- one cycle -----------------------------------------------------------------------------------
     def _step(self, deadline_ns: int, wake_ns: int) -> None:
+        t0 = _phase_ns()
         t, period, hw, req = wake_ns, self.period_ns, self.hw, self.requests
         sensing = self._sensing
         try:
@@ -233,8 +237,10 @@ class Node:
             sensing.sample_t_ns = reading.sample_t_ns or t  # the angles' own time: a read without new ones keeps it
             sensing.powered = reading.powered
             sensing.fault = fault_text(hw) if hw.error is not None else ""
+        t1 = _phase_ns()
         packet = self.endpoint.poll(t)
         command = None if packet is None else packet.payload
+        t2 = _phase_ns()
         if self.camera_head is not None:
             head_fault = self.camera_head.step(t, command)
             if head_fault and not sensing.fault:  # a device of the slave: it faults the node as the HAL's do
@@ -252,7 +258,9 @@ class Node:
         req.round_trip_ns = self.session.stats.newest_rtt_ns  # the master's force filter follows it
         if self.trackers is not None:
             self.trackers.step(t, period, req)
+        t3 = _phase_ns()
         out = self.core.step(sensing, command, req)
+        t4 = _phase_ns()
         req.fault = ""
         req.reset = False
         try:
@@ -260,8 +268,10 @@ class Node:
             hw.write(t, period, out.tau_nm)
         except Exception as exc:  # noqa: BLE001 - handed to the core next cycle; the write commanded nothing
             req.fault = f"HAL write raised {type(exc).__name__}: {exc}"
+        t5 = _phase_ns()
         self._send(t, out)
         self.session.stats.energy.update(self.core.passivity_energies())  # the layer's energies, link statistics
+        t6 = _phase_ns()
         self._record(deadline_ns, t, out, reading)
         if out.event or out.state != self._state:
             self._state_changed(t, out)
@@ -273,6 +283,7 @@ class Node:
             if self._stop_cycles_left <= 0:
                 self.loop.stop()
         self._cycle += 1
+        self.phases.add(t0, t1, t2, t3, t4, t5, t6, _phase_ns())
 
     def _reset(self, req) -> None:
         """A reset asked for (SIGUSR1): the core leaves FAULT, the hardware its ERROR, the overrun bound is armed
@@ -429,7 +440,7 @@ class Node:
             report.link = self.session.stats.summary()
             self.endpoint.close()
         if self.loop is not None:
-            report.loop = self.loop.stats.as_dict()
+            report.loop = self.loop.stats.as_dict() | {"phases": self.phases.summary()}
         if self.recorder is not None:
             report.recording = self.recorder.stop(timeout_s=RECORDER_STOP_TIMEOUT_S)
         if rt is not None:

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from teleop.rt.cycle_phases import phases_text
+
 FAULT = "FAULT"
 
 
@@ -48,9 +50,11 @@ class NodeRun:
             "loop": {"cycles": loop.get("cycles", 0), "lateness_p50_us": loop.get("lateness_p50_us"),
                      "lateness_p99_us": loop.get("lateness_p99_us"), "lateness_max_us": loop.get("lateness_max_us"),
                      "cycle_us_p50": loop.get("execution_p50_us"), "cycle_us_p99": loop.get("execution_p99_us"),
-                     "cycle_us_max": loop.get("execution_max_us"), "overruns": loop.get("overruns", 0),
+                     "cycle_us_max": loop.get("execution_max_us"), "cycle_us_mean": loop.get("execution_mean_us"),
+                     "overruns": loop.get("overruns", 0),
                      "missed_deadlines": loop.get("missed_deadlines", 0),
-                     "longest_miss_run": loop.get("longest_miss_run", 0), "resyncs": loop.get("resyncs", 0)},
+                     "longest_miss_run": loop.get("longest_miss_run", 0), "resyncs": loop.get("resyncs", 0),
+                     "phases": loop.get("phases") or {}},
             "link": {"rtt_p50_us": link.get("rtt_p50_us"), "rtt_p99_us": link.get("rtt_p99_us"),
                      "success_rate": link.get("success_rate"), "lost": link.get("lost"),
                      "accepted": link.get("accepted"), "restarts": link.get("restarts"),
@@ -85,6 +89,8 @@ class NodeRun:
             + (f"; {rec['loss_reason']}" if rec["loss_reason"] else ""),
             "  states: " + " -> ".join(c["state"] for c in self.state_changes),
         ]
+        if loop["phases"]:
+            lines.insert(1, phases_text(loop["phases"]))
         head = self.camera_head
         if head is not None:
             lines.append(f"  camera head: head-motion-to-camera latency p50 {num(head['latency_ms_p50'], '{:.1f}')} / "
