@@ -10,6 +10,11 @@ with each phase of it (`<side>_phases_us`: HAL read, link poll, devices, core, H
 p99, max and mean each, teleop.rt.cycle_phases);
 their lateness, overruns, link round trip and records are reported beside it. Budget (DESIGN.md section 11):
 p99 <= 400 us per node.
+
+Placement: by default the six processes (two nodes, two simulators, two recorders) share the machine's CPUs as
+the scheduler places them. With `--isolate SIDE` that node's loop has the last CPU to itself and everything else
+runs on the others (`placement` in the JSON), the nearest this one machine comes to the lab's, where each node has
+its PC and a CPU kept for its loop; on 2 CPUs the other node then shares its CPU with the simulators.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from teleop.errors import TeleopError
+from teleop.errors import ConfigError, TeleopError
 from teleop.rt.cycle_phases import phases_text
 from teleop.rt.config import SHIPPED_CONFIG_DIR
 
@@ -46,8 +51,24 @@ def _free_udp_ports(n: int) -> list[int]:
             s.close()
 
 
-def write_pair(folder: Path, seconds: float) -> dict[str, tuple[Path, Path]]:
-    """side -> (node file, hardware file) of the demo's pair in `folder`, on free loopback ports."""
+def placement(isolate: str | None) -> dict[str, tuple[int, ...]] | None:
+    """With `isolate` (a side): that node alone on the last CPU, everything else (the other node, both simulators,
+    the recorders) on the others, as on a lab PC whose loop has a CPU kept for it; {"<side>": cpus, "rest": cpus}.
+    None without. ConfigError for a side that is none, or on a machine with fewer than 2 CPUs to use."""
+    if isolate is None:
+        return None
+    if isolate not in SIDES:
+        raise ConfigError(f"--isolate = {isolate!r}: allowed {' or '.join(SIDES)}")
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        raise ConfigError(f"--isolate {isolate}: needs at least 2 CPUs to run on, this process may use {cpus}")
+    other = next(side for side in SIDES if side != isolate)
+    return {isolate: (cpus[-1],), other: tuple(cpus[:-1]), "rest": tuple(cpus[:-1])}
+
+
+def write_pair(folder: Path, seconds: float, cpus: dict | None = None) -> dict[str, tuple[Path, Path]]:
+    """side -> (node file, hardware file) of the demo's pair in `folder`, on free loopback ports; `cpus`
+    (placement()) pins each node's loop."""
     from teleop.drivers.hardware_config import read_toml_file
 
     board_m, board_s, link_m, link_s = _free_udp_ports(4)
@@ -63,10 +84,12 @@ def write_pair(folder: Path, seconds: float) -> dict[str, tuple[Path, Path]]:
         hw = folder / f"{side}_io_board.toml"
         hw.write_text(text)
         node = folder / f"node_{side}.toml"
+        pin = f"cpus = {list(cpus[side])}\n" if cpus else ""
         node.write_text("[node]\n" f'side = "{side}"\nhardware = "{hw.name}"\nlink = "link.toml"\n'
                         "overrun_fault_cycles = 100000\nencoder_jump_slack_ms = 100.0\n"
                         "startup_timeout_ms = 60000.0\n"
                         "[node.realtime]\nlock_on_fault = true\ncpu_dma_latency_us = 0\n"  # as the shipped nodes
+                        f"{pin}"
                         f'[node.recording]\nfolder = "."\nfile = "{side}.mcap"\n'
                         # the whole run and a minute of start-up fit: the recorder process may fall behind on a
                         # loaded machine and catch up at the stop (records == cycles is checked)
@@ -94,14 +117,19 @@ def _wait_ready(notify: dict, nodes: dict, timeout_s: float) -> None:
                           f"{timeout_s:g} s")
 
 
-def run(seconds: float, progress=None) -> dict:
-    """Run the four processes; once both nodes are READY, `seconds` more, then SIGTERM; the result object."""
+def run(seconds: float, progress=None, isolate: str | None = None) -> dict:
+    """Run the four processes; once both nodes are READY, `seconds` more, then SIGTERM; the result object.
+    isolate: a side whose node gets the last CPU to itself (placement())."""
     from teleop.rt.sim_hw_child import SimHwChild
 
+    cpus = placement(isolate)
+    affinity = os.sched_getaffinity(0)
     with tempfile.TemporaryDirectory(prefix="teleop-bench-cycle-") as tmp:
         folder = Path(tmp)
-        files = write_pair(folder, seconds)
+        files = write_pair(folder, seconds, cpus)
         nodes, sims, notify = {}, [], {}
+        if cpus is not None:  # the processes started from here inherit it: the simulators, the nodes' start-up
+            os.sched_setaffinity(0, set(cpus["rest"]))  # and their recorders (forked before the loop is pinned)
         try:
             for side in SIDES:  # the nodes first: they wait for their devices
                 sock = notify[side] = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
@@ -143,7 +171,9 @@ def run(seconds: float, progress=None) -> dict:
                 s.close()
             for sock in notify.values():
                 sock.close()
-    result = {"seconds": seconds, "budget_p99_us": BUDGET_P99_US, "cpus": os.cpu_count()}
+            os.sched_setaffinity(0, affinity)
+    result = {"seconds": seconds, "budget_p99_us": BUDGET_P99_US, "cpus": os.cpu_count(),
+              "placement": "shared" if cpus is None else {k: list(v) for k, v in cpus.items()}}
     ok = True
     for side in SIDES:
         r = reports[side]
@@ -185,5 +215,8 @@ def text(result: dict) -> str:
     rt = result["slave_realtime"]
     lines.append(f"  scheduling: SCHED_FIFO {rt.get('fifo_priority')}, memory locked {rt.get('memory_locked')}"
                  if rt.get("fifo_priority") else "  scheduling: normal (no SCHED_FIFO)")
+    place = result["placement"]
+    if place != "shared":
+        lines.append("  placement: " + ", ".join(f"{k} on CPU {'/'.join(map(str, v))}" for k, v in place.items()))
     lines.append("  within budget" if result["within_budget"] else "  OVER BUDGET")
     return "\n".join(lines)

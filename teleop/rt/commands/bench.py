@@ -65,6 +65,8 @@ def register(sub) -> None:
     bench_soak.add_parser(which)
     y = which.add_parser("cycle", help="each node's whole cycle (HAL, link, core, recorder) against the simulators")
     y.add_argument("--seconds", type=float, default=10.0, help="seconds both nodes run (> 0; default: 10)")
+    y.add_argument("--isolate", choices=("master", "slave"), default=None,
+                   help="that node's loop alone on the last CPU, every other process on the others")
     y.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     from teleop.rt.commands import bench_camera_head_command
 
@@ -111,7 +113,8 @@ def run_cycle(args) -> int:
         raise ConfigError(f"--seconds = {args.seconds!r}: allowed a finite number > 0")
     with ProgressBar("bench cycle", period_s=0.1) as bar:  # units of 0.1 s of the run
         result = bench_cycle.run(args.seconds, progress=lambda done, total: bar.update(round(done * 10),
-                                                                                     round(total * 10)))
+                                                                                     round(total * 10)),
+                                 isolate=args.isolate)
     print(json.dumps(result) if args.json else bench_cycle.text(result))
     return 0 if result["ok"] else 1
 
