@@ -66,7 +66,8 @@ def register(sub) -> None:
     y = which.add_parser("cycle", help="each node's whole cycle (HAL, link, core, recorder) against the simulators")
     y.add_argument("--seconds", type=float, default=10.0, help="seconds both nodes run (> 0; default: 10)")
     y.add_argument("--isolate", choices=("master", "slave"), default=None,
-                   help="that node's loop alone on the last CPU, every other process on the others")
+                   help="that node's loop alone on the last CPU, every other process on the others (default: none, "
+                        "the scheduler places all six processes)")
     y.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     from teleop.rt.commands import bench_camera_head_command
 
