@@ -50,7 +50,62 @@ FROM_RECORDINGS: dict[str, tuple[str, str, tuple[str, ...]]] = {
 
 def read_channels(path: Path | str, topics: set[str]) -> dict[str, dict[str, np.ndarray]]:
     """{topic: {"log_time_ns": (n,) int64, field: (n,) or (n, w)}} of the given topics of a node recording.
-    A topic the file lacks is left out."""
+    A topic the file lacks is left out.
+
+    The wanted channels' messages are taken straight from the file's chunks (teleop.rt.mcap_scan) and decoded a
+    channel at a time into columns (teleop.rt.log_columns); a file or a channel those do not read is read and
+    decoded message by message (read_log, log_decode), with the same result."""
+    from teleop.rt.mcap_scan import scan_topics
+
+    scanned = scan_topics(path, topics)
+    if scanned is None:
+        return _read_channels_by_message(path, topics)
+    contents, found = scanned
+    out = {}
+    for cid, (times, data) in found.items():
+        if data:
+            columns = _channel_columns(contents.channels[cid], times, data)
+            if columns is not None:
+                out[contents.channels[cid].topic] = columns
+    return out
+
+
+_HEADER_FIELDS = ("timestamp", "cycle")
+
+
+def _channel_columns(channel, times: list[int], data: list[bytes]) -> dict[str, np.ndarray] | None:
+    """One channel's columns from its messages' log times and data (None: no message decodes to an object)."""
+    from teleop.rt.log_columns import decode_columns
+
+    decoded = decode_columns(channel, data)
+    if decoded is not None and not any(isinstance(c, dict) for name, c in decoded.items()
+                                       if name not in _HEADER_FIELDS):
+        columns = {"log_time_ns": np.array(times, dtype=np.int64)}
+        columns.update((name, np.asarray(c, dtype=float)) for name, c in decoded.items() if name not in _HEADER_FIELDS)
+        return columns
+    from teleop.rt.log_decode import decoder
+
+    decode = decoder(channel)
+    rows, kept = [], []
+    for t, d in zip(times, data):
+        value = decode(d)
+        if isinstance(value, dict):
+            rows.append(value)
+            kept.append(t)
+    return _stacked(rows, kept) if rows else None
+
+
+def _stacked(values: list[dict], times: list[int]) -> dict[str, np.ndarray]:
+    columns = {"log_time_ns": np.array(times, dtype=np.int64)}
+    for name in values[0]:
+        if name in _HEADER_FIELDS:
+            continue
+        columns[name] = np.array([v[name] for v in values], dtype=float)
+    return columns
+
+
+def _read_channels_by_message(path: Path | str, topics: set[str]) -> dict[str, dict[str, np.ndarray]]:
+    """read_channels of a file mcap_scan does not read: message by message through read_log."""
     from teleop.rt.log_decode import decoder
     from teleop.rt.mcap_log import LogContents, read_log
 
@@ -69,16 +124,7 @@ def read_channels(path: Path | str, topics: set[str]) -> dict[str, dict[str, np.
         if isinstance(value, dict):
             rows.setdefault(m.channel_id, []).append(value)
             times.setdefault(m.channel_id, []).append(m.log_time_ns)
-    out = {}
-    for cid, values in rows.items():
-        topic = contents.channels[cid].topic
-        columns = {"log_time_ns": np.array(times[cid], dtype=np.int64)}
-        for name in values[0]:
-            if name in ("timestamp", "cycle"):
-                continue
-            columns[name] = np.array([v[name] for v in values], dtype=float)
-        out[topic] = columns
-    return out
+    return {contents.channels[cid].topic: _stacked(values, times[cid]) for cid, values in rows.items()}
 
 
 def _newest_at_or_before(t_source: np.ndarray, t_query: np.ndarray) -> np.ndarray:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from teleop.rt.log_columns import decode_columns
 from teleop.rt.log_decode import decoder
 from teleop.rt.mcap_log import LogChannel, LogMessage
 
@@ -108,6 +109,11 @@ def build_table(channel: LogChannel, messages: list[LogMessage]) -> ChannelTable
     """Decode a channel's messages into a ChannelTable (raises log_decode.UndecodableChannel, a ValueError, for
     an encoding not decoded or an unusable schema)."""
     decode = decoder(channel)
+    columns = decode_columns(channel, [m.data for m in messages]) if messages else None
+    if columns is not None:  # every message decoded at once: the same values, a column at a time
+        by_path = {"log_time_ns": [m.log_time_ns for m in messages], "sequence": [m.sequence for m in messages]}
+        flatten_columns(columns, "", by_path)
+        return _table(channel, by_path, 0)
     by_path: dict[str, list] = {"log_time_ns": [], "sequence": []}  # path -> a value per row so far
     undecodable, n = 0, 0
     for m in messages:  # column-wise as it goes: no per-message dict is kept (a channel can have 1e6 messages)
@@ -127,6 +133,36 @@ def build_table(channel: LogChannel, messages: list[LogMessage]) -> ChannelTable
             for column in by_path.values():
                 if len(column) < n:
                     column.append(None)
+    return _table(channel, by_path, undecodable)
+
+
+def _table(channel: LogChannel, by_path: dict[str, list], undecodable: int) -> ChannelTable:
     columns = {(path if path in ("log_time_ns", "sequence") else _column_name(channel, path)): values
                for path, values in by_path.items()}
     return ChannelTable(channel, columns, undecodable)
+
+
+def _is_time_columns(columns) -> bool:
+    """log_decode's {sec, nsec} as columns (integers, as _is_time asks of a value)."""
+    return isinstance(columns, dict) and columns.keys() == {"sec", "nsec"} and all(
+        isinstance(c, np.ndarray) and c.ndim == 1 and c.dtype.kind in "iu" for c in columns.values())
+
+
+def flatten_columns(columns, prefix: str, out: dict) -> None:
+    """`flatten` of every message at once: log_columns' columns to path -> a list of the values `flatten`
+    gives each message (Python ints, floats and bools)."""
+    if _is_time_columns(columns):
+        sec, nsec = columns["sec"], columns["nsec"]
+        if len(sec) and (np.abs(sec.astype(float)).max() < 9e9 and np.abs(nsec.astype(float)).max() < 1e17):
+            ns = (sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)).tolist()  # within int64
+        else:  # Python's integers, as flatten adds them
+            ns = [s * 1_000_000_000 + n for s, n in zip(sec.tolist(), nsec.tolist())]
+        out[f"{prefix}_ns" if prefix else "time_ns"] = ns
+    elif isinstance(columns, dict):
+        for key, item in columns.items():
+            flatten_columns(item, f"{prefix}.{key}" if prefix else str(key), out)
+    elif columns.ndim == 2:
+        for i in range(columns.shape[1]):
+            out[f"{prefix}[{i}]"] = columns[:, i].tolist()
+    else:
+        out[prefix] = columns.tolist()

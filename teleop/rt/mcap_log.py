@@ -71,7 +71,7 @@ def read_log(path: Path | str, contents: LogContents) -> Iterator[LogMessage]:
     and sets `contents.truncated`.
     """
     from mcap.exceptions import EndOfFile
-    from mcap.records import Attachment, Channel, Message, Metadata, Schema
+    from mcap.records import Message
     from mcap.stream_reader import StreamReader
 
     path = Path(path)
@@ -79,7 +79,7 @@ def read_log(path: Path | str, contents: LogContents) -> Iterator[LogMessage]:
         stream = path.open("rb")
     except OSError as exc:
         raise LogFileError(f"{path}: cannot open ({exc.strerror}); give the path of a .mcap recording") from None
-    schemas: dict[int, Schema] = {}
+    schemas: dict = {}
     with stream:
         records = StreamReader(stream, validate_crcs=True).records
         n_read = 0
@@ -102,19 +102,28 @@ def read_log(path: Path | str, contents: LogContents) -> Iterator[LogMessage]:
             if isinstance(record, Message):
                 yield LogMessage(record.channel_id, record.sequence, record.log_time, record.publish_time,
                                  record.data)
-            elif isinstance(record, Schema):
-                schemas[record.id] = record
-            elif isinstance(record, Channel):
-                schema = schemas.get(record.schema_id)
-                contents.channels[record.id] = LogChannel(
-                    record.id, record.topic, record.message_encoding,
-                    schema.name if schema else "", schema.encoding if schema else "",
-                    _parse_schema(schema.encoding, schema.data) if schema else None,
-                    bytes(schema.data) if schema else b"")
-            elif isinstance(record, Metadata):
-                contents.metadata[record.name] = dict(record.metadata)
-            elif isinstance(record, Attachment):
-                contents.attachments.append((record.name, record.log_time, len(record.data)))
+            else:
+                take_record(record, contents, schemas)
+
+
+def take_record(record, contents: LogContents, schemas: dict) -> None:
+    """What a record other than a message adds to `contents` (schemas: id -> Schema record, kept for the
+    channels that name them)."""
+    from mcap.records import Attachment, Channel, Metadata, Schema
+
+    if isinstance(record, Schema):
+        schemas[record.id] = record
+    elif isinstance(record, Channel):
+        schema = schemas.get(record.schema_id)
+        contents.channels[record.id] = LogChannel(
+            record.id, record.topic, record.message_encoding,
+            schema.name if schema else "", schema.encoding if schema else "",
+            _parse_schema(schema.encoding, schema.data) if schema else None,
+            bytes(schema.data) if schema else b"")
+    elif isinstance(record, Metadata):
+        contents.metadata[record.name] = dict(record.metadata)
+    elif isinstance(record, Attachment):
+        contents.attachments.append((record.name, record.log_time, len(record.data)))
 
 
 def load_all(path: Path | str) -> tuple[LogContents, list[LogMessage]]:
