@@ -334,13 +334,15 @@ def test_read_channels_with_a_channel_it_declines_gives_the_general_decoders_col
     _assert_same_channels(demo_metrics.read_channels(path, topics), _old_read_channels(path, topics))
 
 
-def test_a_file_the_scan_does_not_read_is_read_message_by_message(tmp_path, recording):
-    data = recording.read_bytes()
+def test_a_file_the_scan_does_not_read_is_read_message_by_message(tmp_path):
+    write_cycles(tmp_path / "run.mcap", n=3000)  # several chunks
+    data = (tmp_path / "run.mcap").read_bytes()
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[:len(data) * 2 // 3])  # a writer that died: read_log stops at the last whole chunk
+    cut.write_bytes(data[:len(data) // 2])  # a writer that died: read_log stops at the last whole chunk
     topics = {t for _, t, _ in demo_metrics.FROM_RECORDINGS.values()}
     assert scan_topics(cut, topics) is None
-    _assert_same_channels(demo_metrics.read_channels(cut, topics), _old_read_channels(cut, topics))
+    got = demo_metrics.read_channels(cut, topics)
+    assert got and _assert_same_channels(got, _old_read_channels(cut, topics)) is None
 
 
 def test_the_scan_reads_messages_outside_chunks_and_lz4_chunks_as_read_log_does(tmp_path):

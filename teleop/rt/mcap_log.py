@@ -127,7 +127,13 @@ def take_record(record, contents: LogContents, schemas: dict) -> None:
 
 
 def load_all(path: Path | str) -> tuple[LogContents, list[LogMessage]]:
-    """The whole file at once (for plotting and export, which need every message anyway)."""
+    """The whole file at once (for plotting and export, which need every message anyway): read from its chunks
+    (teleop.rt.mcap_scan.scan_all), or message by message (read_log) where that declines; the same result."""
+    from teleop.rt.mcap_scan import scan_all
+
+    scanned = scan_all(path)
+    if scanned is not None:
+        return scanned
     contents = LogContents()
     messages = list(read_log(path, contents))
     return contents, messages

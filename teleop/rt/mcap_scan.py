@@ -1,5 +1,6 @@
-"""Some topics' messages of an MCAP file, read straight out of its chunks: for a bulk read that wants the data
-and log times of a few channels, not a LogMessage object per message of every channel.
+"""An MCAP file's messages read straight out of its chunks, for bulk reads: `scan_topics` the data and log times
+of some topics' channels (no object per message, none for the other channels), `scan_all` every message as the
+LogMessage read_log would give (mcap_log.load_all).
 
 The file's records are read by mcap's own StreamReader (magic, record lengths, the data section's CRC), with
 its chunks handed over whole; each chunk is decompressed as mcap does (zstd, lz4 or none), its CRC checked when
@@ -7,10 +8,10 @@ it has one, and its records walked with struct.unpack_from: a message record of 
 time and data, one of another known channel is stepped over, a schema or channel record is read by mcap's
 record classes and taken as `mcap_log.read_log` takes it.
 
-`scan_topics` gives None, and the caller reads the file message by message (read_log) instead, whenever the
-file is not one read here exactly as read_log reads it: any error of the reader (a file that is not MCAP,
-truncated, a bad CRC, an unknown compression), a chunk record that runs past its chunk or is shorter than its
-kind, a message of a channel not defined before it, a channel id defined twice with different values.
+Both give None, and the caller reads the file message by message (read_log) instead, whenever the file is not
+one read here exactly as read_log reads it: any error of the reader (a file that is not MCAP, truncated, a bad
+CRC, an unknown compression), a chunk record that runs past its chunk or is shorter than its kind, a channel id
+defined twice with different values; scan_topics also for a message of a channel not defined before it.
 """
 
 from __future__ import annotations
@@ -20,12 +21,13 @@ import zlib
 from io import BytesIO
 from pathlib import Path
 
-from teleop.rt.mcap_log import LogContents, take_record
+from teleop.rt.mcap_log import LogContents, LogMessage, take_record
 
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x03, 0x04, 0x05
 _RECORD = struct.Struct("<BQ")  # opcode, length of what follows
 # a message record: opcode, length, channel id, sequence, log time (then the publish time, then the data)
 _MESSAGE_RECORD = struct.Struct("<BQHIQ")
+_FULL_MESSAGE_RECORD = struct.Struct("<BQHIQQ")  # and the publish time: 31 bytes, then the data
 _MESSAGE_HEADER = 22  # bytes of a message record's content before its data
 
 
@@ -102,6 +104,20 @@ class _Scan:
             pos = self._other_record(data, pos, size)
             sinks = self._sinks()  # a channel record may have added one
 
+    def chunk_messages(self, data: bytes, out: list) -> None:
+        """Every message record of a decompressed chunk as a LogMessage onto `out`, as breakup_chunk reads them."""
+        full, pos, size = _FULL_MESSAGE_RECORD.unpack_from, 0, len(data)
+        append = out.append
+        while pos < size:
+            if pos + _FULL_MESSAGE_RECORD.size <= size:
+                opcode, length, channel_id, sequence, log_time, publish_time = full(data, pos)
+                end = pos + 9 + length
+                if opcode == _OP_MESSAGE and end <= size and length >= _MESSAGE_HEADER:
+                    append(LogMessage(channel_id, sequence, log_time, publish_time, data[pos + 31:end]))
+                    pos = end
+                    continue
+            pos = self._other_record(data, pos, size)
+
     def _sinks(self) -> dict:
         return {cid: (times.append, data.append) for cid, (times, data) in self.found.items()}
 
@@ -125,23 +141,40 @@ class _Scan:
         return end
 
 
-def scan_topics(path: Path | str, topics: set[str]) -> tuple[LogContents, dict[int, tuple[list, list]]] | None:
-    """(contents, {channel id: (log times [ns], message data)}) of the channels of `path` whose topic is in
-    `topics`, messages in file order; None when the file is not read here (see the module docstring)."""
+def _read(path: Path | str, scan: _Scan, chunk, message) -> bool:
+    """The file's records through `scan` (chunk(data) for each decompressed chunk, message(record) for each
+    message outside chunks); False at any error (the file is then read by read_log)."""
     from mcap.records import Chunk, Message
     from mcap.stream_reader import StreamReader
 
-    scan = _Scan(topics)
     try:
         with Path(path).open("rb") as stream:
             for record in StreamReader(stream, emit_chunks=True, validate_crcs=True).records:
                 if isinstance(record, Chunk):
-                    scan.chunk(_decompressed(record))
+                    chunk(_decompressed(record))
                 elif isinstance(record, Message):
-                    scan.message(record.channel_id, record.log_time, record.data)
+                    message(record)
                 else:
                     scan.take(record)
     except Exception:  # noqa: BLE001 - any error of the reader: read_log says what it is, as it would have
+        return False
+    return True
+
+
+def scan_topics(path: Path | str, topics: set[str]) -> tuple[LogContents, dict[int, tuple[list, list]]] | None:
+    """(contents, {channel id: (log times [ns], message data)}) of the channels of `path` whose topic is in
+    `topics`, messages in file order; None when the file is not read here (see the module docstring)."""
+    scan = _Scan(topics)
+    if not _read(path, scan, scan.chunk, lambda m: scan.message(m.channel_id, m.log_time, m.data)):
         return None
     return scan.contents, scan.found
 
+
+def scan_all(path: Path | str) -> tuple[LogContents, list[LogMessage]] | None:
+    """(contents, every message as a LogMessage in file order): what load_all gives, read from the chunks; None
+    when the file is not read here (see the module docstring)."""
+    scan, messages = _Scan(set()), []
+    if not _read(path, scan, lambda data: scan.chunk_messages(data, messages), lambda m: messages.append(
+            LogMessage(m.channel_id, m.sequence, m.log_time, m.publish_time, m.data))):
+        return None
+    return scan.contents, messages
