@@ -374,3 +374,19 @@ def test_a_channel_of_timestamps_keeps_their_field_names_as_the_general_decoder_
     assert list(columns) == ["seconds", "nanos"]  # only a Timestamp field is {sec, nsec}
     _assert_same(columns, [decoder(ch)(d) for d in data])
     _assert_same_table(ch, [LogMessage(1, k, k, k, d) for k, d in enumerate(data)])
+
+
+def test_two_channels_of_one_topic_are_read_as_before(tmp_path):
+    cls = message_class(ALL_DTYPES)
+    data = _messages(ALL_DTYPES, 20, seed=11)
+    path = tmp_path / "twice.mcap"
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start(profile="", library="test")
+        sid = w.register_schema(cls.DESCRIPTOR.full_name, "protobuf", file_descriptor_set(cls))
+        first, second = w.register_channel("/t", "protobuf", sid), w.register_channel("/t", "protobuf", sid)
+        for k, d in enumerate(data):
+            w.add_message(second if k < 5 else first, k, d, k, k)  # the second channel's messages come first
+        w.finish()
+    assert scan_topics(path, {"/t"}) is None
+    _assert_same_channels(demo_metrics.read_channels(path, {"/t"}), _old_read_channels(path, {"/t"}))

@@ -11,7 +11,8 @@ record classes and taken as `mcap_log.read_log` takes it.
 Both give None, and the caller reads the file message by message (read_log) instead, whenever the file is not
 one read here exactly as read_log reads it: any error of the reader (a file that is not MCAP, truncated, a bad
 CRC, an unknown compression), a chunk record that runs past its chunk or is shorter than its kind, a channel id
-defined twice with different values; scan_topics also for a message of a channel not defined before it.
+defined twice with different values; scan_topics also for a message of a channel not defined before it and for
+two wanted channels of one topic.
 """
 
 from __future__ import annotations
@@ -73,6 +74,8 @@ class _Scan:
             if before is not None and before != channel:
                 raise _NotRead(f"channel {record.id} defined twice")
             if channel.topic in self.topics:
+                if any(self.contents.channels[c].topic == channel.topic for c in self.found if c != record.id):
+                    raise _NotRead(f"two channels of topic {channel.topic}")  # which one a reader keeps: read_log's
                 self.found.setdefault(record.id, ([], []))
 
     def message(self, channel_id: int, log_time: int, data: bytes) -> None:
