@@ -10,17 +10,18 @@ message a dict of its own columns and a google.protobuf.Timestamp or Duration {"
 How: the messages are laid side by side in one buffer with a cursor each; the type's fields are taken in
 number order (the order protobuf writes them), and a field is present in a message where the bytes at its
 cursor are the field's tag. Values are gathered for all messages at once: fixed32/fixed64 by a byte gather,
-varints by decoding a 10-byte window per value, a packed row by its length and payload, a nested message by
-walking its fields over the sub-ranges the same way.
+varints a byte of all of them at a time (then of those that go on), a packed row by its length and payload, a
+nested message by walking its fields over the sub-ranges the same way. Nothing is taken from beyond a
+message's own length.
 
 It handles the flat types teleop.rt.proto_types builds (the recorder's channels) and nested messages of such
 fields. `decode_columns` gives None, and the caller decodes the channel with the general decoder, whenever
 anything is not as expected: a JSON or other non-protobuf channel, an unusable schema, a field type it does not
 handle (string, bytes, enum, sint/fixed integers, a map, a repeated message, a field with presence (proto3
-`optional`, oneof, proto2)), a nested message missing in some message, a varint longer than 10 bytes or beyond
-64 bits, a row whose width differs between messages or does not divide into its values, a value running past
-its message, and any message whose cursor does not end at its length after the last field (an unknown or
-repeated tag, fields out of number order, a truncated message, a non-packed row).
+`optional`, oneof, proto2), a recursive type), a nested message missing in some message, a varint longer than
+10 bytes or beyond 64 bits, a row whose width differs between messages or does not divide into its values, a
+value running past its message, and any message whose cursor does not end at its length after the last field
+(an unknown or repeated tag, fields out of number order, a truncated message, a non-packed row).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from teleop.rt.mcap_log import LogChannel
 _TIME_TYPES = frozenset({"google.protobuf.Timestamp", "google.protobuf.Duration"})
 _WIRE_VARINT, _WIRE_FIXED64, _WIRE_LEN, _WIRE_FIXED32 = 0, 1, 2, 5
 _MAX_VARINT = 10
-_PAD = 16  # zero bytes after the buffer: a 10-byte window never reads past it (bounds are checked against ends)
+_PAD = 16  # zero bytes after the buffer: reading a varint or a tag never runs past it (ends are checked apart)
 
 
 class _NotAsExpected(Exception):
