@@ -2,14 +2,15 @@
 
 File names are the topic with "/" as "." (`/slave/joint_state` -> `slave.joint_state.csv`). Floats are written
 with repr (they read back exactly), null as an empty cell, booleans as true/false. Channels whose messages cannot
-be decoded (an encoding other than JSON and protobuf, an unusable schema) are skipped and named.
+be decoded (an encoding other than JSON and protobuf, an unusable schema) are skipped and named. The text is
+written a column at a time (`csv_cells`): the bytes csv.writer writes for those cells.
 """
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
+from teleop.rt.csv_cells import write_table
 from teleop.rt.log_decode import UndecodableChannel
 from teleop.rt.log_table import build_table
 from teleop.rt.mcap_log import LogFileError, load_all, messages_by_channel, select_channels
@@ -17,16 +18,6 @@ from teleop.rt.mcap_log import LogFileError, load_all, messages_by_channel, sele
 
 def csv_name(topic: str) -> str:
     return (topic.strip("/").replace("/", ".") or "root") + ".csv"
-
-
-def _cell(value) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
 
 
 def export_csv(path: Path | str, out_dir: Path | str, channel_names: list[str] | None = None) -> dict:
@@ -48,12 +39,9 @@ def export_csv(path: Path | str, out_dir: Path | str, channel_names: list[str] |
             skipped[channel.topic] = str(exc)
             continue
         target = out_dir / csv_name(channel.topic)
-        names = list(table.columns)
-        columns = [table.columns[n] for n in names]
+        names = table.names
         with target.open("w", newline="") as f:
-            writer = csv.writer(f)
-            writer.writerow(names)
-            writer.writerows([_cell(v) for v in row] for row in zip(*columns))
+            write_table(f, names, [table.column(n) for n in names])
         files.append({"topic": channel.topic, "path": str(target), "rows": table.n_rows, "columns": len(names),
                       "undecodable": table.undecodable})
     return {"file": str(path), "dir": str(out_dir), "files": files, "skipped": skipped,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from operator import attrgetter
 from pathlib import Path
 
 import numpy as np
@@ -58,9 +59,9 @@ def _group(name: str) -> tuple[str, str]:
 
 def panels_of(table: ChannelTable, t0_ns: int) -> list[Panel]:
     """The panels of one channel's table (numeric, non-counter columns only)."""
-    t_s = (np.asarray(table.columns["log_time_ns"], dtype=np.int64) - t0_ns) / 1e9
+    t_s = (np.asarray(table.column("log_time_ns"), dtype=np.int64) - t0_ns) / 1e9
     groups: dict[str, list[tuple[str, np.ndarray]]] = {}
-    for name in table.columns:
+    for name in table.names:  # each column's numpy array as the table keeps it: no list is made
         if name in ("log_time_ns", "sequence"):
             continue
         values = table.numeric(name)
@@ -104,9 +105,9 @@ def plot_log(path: Path | str, out: Path | str, channel_names: list[str] | None 
     contents, messages = load_all(path)
     chosen = select_channels(contents, channel_names)
     by_channel = messages_by_channel(messages)
-    t0_ns = min((m.log_time_ns for m in messages), default=0)
-    events = [(m.log_time_ns - t0_ns) / 1e9 for m in messages
-              if m.channel_id in contents.channels and topic_kind(contents.channels[m.channel_id].topic) != "data"]
+    t0_ns = min(map(attrgetter("log_time_ns"), messages), default=0)
+    marked = {cid for cid, c in contents.channels.items() if topic_kind(c.topic) != "data"}  # once per channel
+    events = [(m.log_time_ns - t0_ns) / 1e9 for m in messages if m.channel_id in marked]
     del messages  # by_channel holds them; each channel's are dropped once drawn
     panels: list[Panel] = []
     skipped: dict[str, str] = {}

@@ -12,7 +12,7 @@ message's `log_time_ns` and `sequence`.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from operator import attrgetter
 
 import numpy as np
 
@@ -28,6 +28,7 @@ _POSE_SCHEMAS = frozenset({"foxglove.PoseInFrame", "foxglove.Pose", "foxglove.Po
                            "foxglove.FrameTransform", "foxglove.FrameTransforms"})
 _LENGTH_KEYS = frozenset({"position", "translation"})  # in Foxglove's types, metres
 _INDEX = re.compile(r"\[\d+\]")
+_LOG_TIME, _SEQUENCE = attrgetter("log_time_ns"), attrgetter("sequence")
 
 
 def _is_time(value) -> bool:
@@ -85,24 +86,78 @@ def _column_name(channel: LogChannel, path: str) -> str:
     return f"{m.group(1)}{suffix}{m.group(2)}"
 
 
-@dataclass
 class ChannelTable:
-    """One channel's messages: columns in first-seen order, each a list with one value per message."""
+    """One channel's messages: columns in first-seen order, one value per message.
 
-    channel: LogChannel
-    columns: dict[str, list]
-    undecodable: int  # messages that did not decode to an object (counted, left out)
+    A column is kept as a 1-D numpy array where its values are all numbers of one kind (floats, integers within
+    64 bits, or booleans: what the column decoder gives, and what a message-by-message decode gives when no
+    message lacks the field), else as a list (text, mixed types, nulls for an absent field). `columns` gives
+    every column as a list of Python values, as they were decoded; `column(name)` the array or list as kept.
+    """
+
+    def __init__(self, channel: LogChannel, columns: dict[str, np.ndarray | list], undecodable: int):
+        self.channel = channel
+        self.undecodable = undecodable  # messages that did not decode to an object (counted, left out)
+        self._kept = columns
+        self._lists: dict[str, list] | None = None
+
+    @property
+    def names(self) -> list[str]:
+        return list(self._kept)
+
+    def column(self, name: str) -> np.ndarray | list:
+        """Column `name` as kept: a numpy array (numbers of one kind) or a list; not to be modified."""
+        return self._kept[name]
+
+    @property
+    def columns(self) -> dict[str, list]:
+        """Every column as a list of Python values (int, float, bool, str or None), made once when asked."""
+        if self._lists is None:
+            self._lists = {name: (values.tolist() if isinstance(values, np.ndarray) else values)
+                           for name, values in self._kept.items()}
+        return self._lists
 
     @property
     def n_rows(self) -> int:
-        return len(self.columns["log_time_ns"])
+        return len(self._kept["log_time_ns"])
 
     def numeric(self, name: str) -> np.ndarray | None:
-        """Column `name` as float64 (null -> NaN, booleans 0/1), or None when it holds text."""
-        values = self.columns[name]
+        """Column `name` as float64 (null -> NaN, booleans 0/1), or None when it holds text; a float64 array
+        column is given as itself (read-only)."""
+        values = self._kept[name]
+        if isinstance(values, np.ndarray):
+            out = values.view() if values.dtype == np.float64 else values.astype(np.float64)
+            out.flags.writeable = False
+            return out
         if any(isinstance(v, str) for v in values):
             return None
         return np.array([np.nan if v is None else float(v) for v in values], dtype=np.float64)
+
+
+def as_array(values: list) -> np.ndarray | list:
+    """`values` as a numpy array when they are all floats, all booleans or all integers within int64 or uint64
+    (`tolist()` gives them back as they were), else the list itself."""
+    kinds = set(map(type, values))
+    if kinds == {float}:
+        return np.array(values, dtype=np.float64)
+    if kinds == {bool}:
+        return np.array(values, dtype=np.bool_)
+    if kinds == {int}:
+        for dtype in (np.int64, np.uint64):
+            try:
+                return np.array(values, dtype=dtype)
+            except OverflowError:
+                continue
+    return values
+
+
+def _int_column(values) -> np.ndarray | list:
+    """A message attribute's integers (log time, sequence) as int64, or the list where one is beyond it."""
+    values = list(values)
+    try:
+        return np.array(values, dtype=np.int64)
+    except OverflowError:
+        return values
 
 
 def build_table(channel: LogChannel, messages: list[LogMessage]) -> ChannelTable:
@@ -111,7 +166,8 @@ def build_table(channel: LogChannel, messages: list[LogMessage]) -> ChannelTable
     decode = decoder(channel)
     columns = decode_columns(channel, [m.data for m in messages]) if messages else None
     if columns is not None:  # every message decoded at once: the same values, a column at a time
-        by_path = {"log_time_ns": [m.log_time_ns for m in messages], "sequence": [m.sequence for m in messages]}
+        by_path = {"log_time_ns": _int_column(map(_LOG_TIME, messages)),
+                   "sequence": _int_column(map(_SEQUENCE, messages))}
         flatten_columns(columns, "", by_path)
         return _table(channel, by_path, 0)
     by_path: dict[str, list] = {"log_time_ns": [], "sequence": []}  # path -> a value per row so far
@@ -136,9 +192,9 @@ def build_table(channel: LogChannel, messages: list[LogMessage]) -> ChannelTable
     return _table(channel, by_path, undecodable)
 
 
-def _table(channel: LogChannel, by_path: dict[str, list], undecodable: int) -> ChannelTable:
-    columns = {(path if path in ("log_time_ns", "sequence") else _column_name(channel, path)): values
-               for path, values in by_path.items()}
+def _table(channel: LogChannel, by_path: dict[str, np.ndarray | list], undecodable: int) -> ChannelTable:
+    columns = {(path if path in ("log_time_ns", "sequence") else _column_name(channel, path)):
+               (values if isinstance(values, np.ndarray) else as_array(values)) for path, values in by_path.items()}
     return ChannelTable(channel, columns, undecodable)
 
 
@@ -149,12 +205,13 @@ def _is_time_columns(columns) -> bool:
 
 
 def flatten_columns(columns, prefix: str, out: dict) -> None:
-    """`flatten` of every message at once: log_columns' columns to path -> a list of the values `flatten`
-    gives each message (Python ints, floats and bools)."""
+    """`flatten` of every message at once: log_columns' columns to path -> a 1-D array whose `tolist()` is the
+    values `flatten` gives each message (Python ints, floats and bools); a time beyond int64 nanoseconds a list
+    of Python ints."""
     if _is_time_columns(columns):
         sec, nsec = columns["sec"], columns["nsec"]
         if len(sec) and (np.abs(sec.astype(float)).max() < 9e9 and np.abs(nsec.astype(float)).max() < 1e17):
-            ns = (sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)).tolist()  # within int64
+            ns = sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)  # within int64
         else:  # Python's integers, as flatten adds them
             ns = [s * 1_000_000_000 + n for s, n in zip(sec.tolist(), nsec.tolist())]
         out[f"{prefix}_ns" if prefix else "time_ns"] = ns
@@ -163,6 +220,6 @@ def flatten_columns(columns, prefix: str, out: dict) -> None:
             flatten_columns(item, f"{prefix}.{key}" if prefix else str(key), out)
     elif columns.ndim == 2:
         for i in range(columns.shape[1]):
-            out[f"{prefix}[{i}]"] = columns[:, i].tolist()
+            out[f"{prefix}[{i}]"] = columns[:, i]
     else:
-        out[prefix] = columns.tolist()
+        out[prefix] = columns

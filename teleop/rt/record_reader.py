@@ -70,10 +70,48 @@ def read_records(path: Path | str) -> tuple[TelemetrySchema, np.ndarray]:
             idx = np.arange(len(cycles))
         if not len(cycles):
             continue
-        parse = _message_class(by_topic[ch.topic]).FromString
-        bodies = [parse(m.data) for m in got]
+        columns = _field_columns(by_topic[ch.topic], ch, got)
         for f in ch.fields:
-            values = [getattr(b, f.name) for b in bodies]
-            column = np.array([list(v) for v in values] if f.shape else values, dtype=f.dtype)
-            records[key(ch, f)] = column[idx]
+            records[key(ch, f)] = columns[f.name][idx]
     return schema, records
+
+
+def _field_columns(channel, ch, messages) -> dict[str, np.ndarray]:
+    """{field name: (n,) + shape column of its dtype} of a channel's messages: decoded all at once
+    (log_columns.decode_columns) where that gives every field as the parser would, else message by message with
+    protobuf's parser; the same arrays."""
+    columns = _decoded_columns(channel, ch, messages)
+    if columns is not None:
+        return columns
+    from teleop.rt.log_decode import _message_class
+
+    parse = _message_class(channel).FromString
+    bodies = [parse(m.data) for m in messages]
+    out = {}
+    for f in ch.fields:
+        values = [getattr(b, f.name) for b in bodies]
+        out[f.name] = np.array([list(v) for v in values] if f.shape else values, dtype=f.dtype)
+    return out
+
+
+def _decoded_columns(channel, ch, messages) -> dict[str, np.ndarray] | None:
+    """The fields' columns from log_columns.decode_columns cast to their dtypes, or None where it declines, a
+    field is not an array of the field's shape, or an integer does not fit its dtype (numpy refuses such a
+    Python integer; a cast would wrap it)."""
+    from teleop.rt.log_columns import decode_columns
+
+    decoded = decode_columns(channel, [m.data for m in messages])
+    if decoded is None:
+        return None
+    out = {}
+    for f in ch.fields:
+        column = decoded.get(f.name)
+        shape = (len(messages),) + tuple(f.shape)
+        if not isinstance(column, np.ndarray) or column.size != int(np.prod(shape, dtype=np.int64)):
+            return None
+        converted = column.astype(f.dtype).reshape(shape)
+        if column.dtype.kind in "iu" and converted.dtype.kind in "iu" and not np.array_equal(
+                converted.reshape(column.shape).astype(column.dtype), column):
+            return None
+        out[f.name] = converted
+    return out
