@@ -254,3 +254,52 @@ def test_plot_png_is_the_one_drawn_from_the_per_value_panels(recordings, name, t
         contents, messages = load_all(recordings[name])
         faults = [m for m in messages if contents.channels[m.channel_id].topic == "/node/faults"]
         assert new["fault_marks"] == len(faults) == 2
+
+
+# --- the messages read by channel ------------------------------------------------------------------------------
+
+def _write_marked(path, chunked: bool) -> None:
+    """Data, a fault channel and a black box interleaved (two marked channels), a message of an undefined channel
+    the earliest of all, log times out of file order."""
+    with path.open("wb") as f:
+        w = Writer(f, use_chunking=chunked, chunk_size=700)
+        w.start(profile="", library="tests")
+        data, fault, box = (w.register_channel(t, "json", 0) for t in ("/node/state", "/node/faults", "/blackbox"))
+        for k in range(60):
+            ch = box if k % 7 == 3 else fault if k % 5 == 1 else data
+            w.add_message(ch, (60 - k) * PERIOD_NS if k % 11 == 0 else k * PERIOD_NS, json.dumps({"v": k}).encode(),
+                          0, k)
+        w.add_message(99, 5, b"{}", 0, 0)
+        w.finish()
+
+
+@pytest.mark.parametrize("chunked", [True, False])
+def test_messages_by_channel_and_fault_marks_are_those_of_load_all(tmp_path, chunked):
+    from teleop.rt.mcap_log import load_by_channel
+
+    path = tmp_path / "marked.mcap"
+    _write_marked(path, chunked)
+    contents, messages = load_all(path)
+    by_contents, by_channel, order = load_by_channel(path)
+    assert by_contents == contents and list(order) == [m.channel_id for m in messages]
+    assert {cid: (m.log_time_ns, m.sequence, m.data) for cid, m in by_channel.items()} == {
+        cid: ([m.log_time_ns for m in ms], [m.sequence for m in ms], [m.data for m in ms])
+        for cid, ms in messages_by_channel(messages).items()}
+    t0_ns = min(m.log_time_ns for m in messages)
+    want = [(m.log_time_ns - t0_ns) / 1e9 for m in messages
+            if m.channel_id in contents.channels and contents.channels[m.channel_id].topic != "/node/state"]
+    assert log_plot._marks(by_contents, by_channel, order, t0_ns) == want and len(want) == 9 + 11
+    assert log_plot.plot_log(path, tmp_path / "p.png")["fault_marks"] == len(want)
+
+
+def test_a_truncated_recording_is_read_by_channel_as_load_all_reads_it(tmp_path):
+    from teleop.rt.mcap_log import load_by_channel
+
+    write_cycles(tmp_path / "whole.mcap", 100)
+    (tmp_path / "cut.mcap").write_bytes((tmp_path / "whole.mcap").read_bytes()[:-3000])
+    contents, messages = load_all(tmp_path / "cut.mcap")
+    by_contents, by_channel, order = load_by_channel(tmp_path / "cut.mcap")
+    assert contents.truncated and by_contents == contents and messages
+    assert list(order) == [m.channel_id for m in messages]
+    assert {cid: m.data for cid, m in by_channel.items()} == {
+        cid: [m.data for m in ms] for cid, ms in messages_by_channel(messages).items()}

@@ -13,7 +13,7 @@ from pathlib import Path
 from teleop.rt.csv_cells import write_table
 from teleop.rt.log_decode import UndecodableChannel
 from teleop.rt.log_table import build_table
-from teleop.rt.mcap_log import LogFileError, load_all, messages_by_channel, select_channels
+from teleop.rt.mcap_log import ChannelMessages, LogFileError, load_by_channel, select_channels
 
 
 def csv_name(topic: str) -> str:
@@ -22,19 +22,17 @@ def csv_name(topic: str) -> str:
 
 def export_csv(path: Path | str, out_dir: Path | str, channel_names: list[str] | None = None) -> dict:
     """Write the chosen channels of `path` to `out_dir`; returns the files written and the channels skipped."""
-    contents, messages = load_all(path)
+    contents, by_channel, _ = load_by_channel(path)
     chosen = select_channels(contents, channel_names)
     out_dir = Path(out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise LogFileError(f"--csv {out_dir}: cannot create the folder ({exc.strerror})") from None
-    by_channel = messages_by_channel(messages)
-    del messages
     files, skipped = [], {}
     for channel in chosen:
         try:
-            table = build_table(channel, by_channel.pop(channel.channel_id, []))  # dropped once written
+            table = build_table(channel, by_channel.pop(channel.channel_id, ChannelMessages()))  # dropped once written
         except UndecodableChannel as exc:
             skipped[channel.topic] = str(exc)
             continue

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from operator import attrgetter
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +17,7 @@ import numpy as np
 from teleop.rt.log_decode import UndecodableChannel
 from teleop.rt.log_info import topic_kind
 from teleop.rt.log_table import ChannelTable, build_table
-from teleop.rt.mcap_log import LogChannel, LogFileError, load_all, messages_by_channel, select_channels
+from teleop.rt.mcap_log import LogChannel, LogFileError, load_by_channel, select_channels
 
 MAX_POINTS = 20000  # per line: more points than pixels only slow the drawing
 MAX_LEGEND = 12  # lines named in a panel's legend
@@ -102,17 +101,14 @@ def plot_log(path: Path | str, out: Path | str, channel_names: list[str] | None 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    contents, messages = load_all(path)
+    contents, by_channel, order = load_by_channel(path)  # each channel's messages are dropped once drawn
     chosen = select_channels(contents, channel_names)
-    by_channel = messages_by_channel(messages)
-    t0_ns = min(map(attrgetter("log_time_ns"), messages), default=0)
-    marked = {cid for cid, c in contents.channels.items() if topic_kind(c.topic) != "data"}  # once per channel
-    events = [(m.log_time_ns - t0_ns) / 1e9 for m in messages if m.channel_id in marked]
-    del messages  # by_channel holds them; each channel's are dropped once drawn
+    t0_ns = min((min(m.log_time_ns) for m in by_channel.values() if len(m)), default=0)
+    events = _marks(contents, by_channel, order, t0_ns)
     panels: list[Panel] = []
     skipped: dict[str, str] = {}
     for channel in chosen:
-        reason = _not_plottable(channel, by_channel.get(channel.channel_id, []))
+        reason = _not_plottable(channel, by_channel.get(channel.channel_id))
         if reason:
             skipped[channel.topic] = reason
             continue
@@ -163,7 +159,18 @@ def plot_log(path: Path | str, out: Path | str, channel_names: list[str] | None 
             "panels": [p.title for p in panels], "skipped": skipped, "fault_marks": len(events)}
 
 
-def _not_plottable(channel: LogChannel, messages: list) -> str:
+def _marks(contents, by_channel: dict, order, t0_ns: int) -> list[float]:
+    """The times [s since t0_ns] of every fault and black-box message (by its topic), in file order; `order` is
+    every message's channel id in file order (mcap_log.load_by_channel)."""
+    marked = [cid for cid, c in contents.channels.items() if topic_kind(c.topic) != "data" and cid in by_channel]
+    if not marked:
+        return []
+    ids = np.frombuffer(order, dtype=np.dtype(f"u{order.itemsize}")) if len(order) else np.zeros(0, np.uint16)
+    times = {cid: iter(by_channel[cid].log_time_ns) for cid in marked}
+    return [(next(times[cid]) - t0_ns) / 1e9 for cid in ids[np.isin(ids, marked)].tolist()]
+
+
+def _not_plottable(channel: LogChannel, messages) -> str:
     if not messages:
         return "no messages"
     return ""

@@ -12,13 +12,12 @@ message's `log_time_ns` and `sequence`.
 from __future__ import annotations
 
 import re
-from operator import attrgetter
 
 import numpy as np
 
 from teleop.rt.log_columns import decode_columns
 from teleop.rt.log_decode import decoder
-from teleop.rt.mcap_log import LogChannel, LogMessage
+from teleop.rt.mcap_log import ChannelMessages, LogChannel, LogMessage
 
 # suffixes that already say a unit (the project names values so: q_rad, force_n, t_s, current_a, ...)
 _UNIT_SUFFIX = re.compile(r"_(rad|deg|m|mm|n|nm|a|v|s|ms|us|ns|hz|cycles|turns|kg|mps|radps|pct|c|bytes)$",
@@ -28,7 +27,6 @@ _POSE_SCHEMAS = frozenset({"foxglove.PoseInFrame", "foxglove.Pose", "foxglove.Po
                            "foxglove.FrameTransform", "foxglove.FrameTransforms"})
 _LENGTH_KEYS = frozenset({"position", "translation"})  # in Foxglove's types, metres
 _INDEX = re.compile(r"\[\d+\]")
-_LOG_TIME, _SEQUENCE = attrgetter("log_time_ns"), attrgetter("sequence")
 
 
 def _is_time(value) -> bool:
@@ -151,33 +149,33 @@ def as_array(values: list) -> np.ndarray | list:
     return values
 
 
-def _int_column(values) -> np.ndarray | list:
-    """A message attribute's integers (log time, sequence) as int64, or the list where one is beyond it."""
-    values = list(values)
+def _int_column(values: list[int]) -> np.ndarray | list:
+    """The messages' log times or sequence numbers as int64, or the list where one is beyond it."""
     try:
         return np.array(values, dtype=np.int64)
     except OverflowError:
         return values
 
 
-def build_table(channel: LogChannel, messages: list[LogMessage]) -> ChannelTable:
-    """Decode a channel's messages into a ChannelTable (raises log_decode.UndecodableChannel, a ValueError, for
-    an encoding not decoded or an unusable schema)."""
+def build_table(channel: LogChannel, messages: list[LogMessage] | ChannelMessages) -> ChannelTable:
+    """Decode a channel's messages (LogMessages, or mcap_log.load_by_channel's columns) into a ChannelTable
+    (raises log_decode.UndecodableChannel, a ValueError, for an encoding not decoded or an unusable schema)."""
+    if not isinstance(messages, ChannelMessages):
+        messages = ChannelMessages.of(messages)
     decode = decoder(channel)
-    columns = decode_columns(channel, [m.data for m in messages]) if messages else None
+    columns = decode_columns(channel, messages.data) if len(messages) else None
     if columns is not None:  # every message decoded at once: the same values, a column at a time
-        by_path = {"log_time_ns": _int_column(map(_LOG_TIME, messages)),
-                   "sequence": _int_column(map(_SEQUENCE, messages))}
+        by_path = {"log_time_ns": _int_column(messages.log_time_ns), "sequence": _int_column(messages.sequence)}
         flatten_columns(columns, "", by_path)
         return _table(channel, by_path, 0)
     by_path: dict[str, list] = {"log_time_ns": [], "sequence": []}  # path -> a value per row so far
     undecodable, n = 0, 0
-    for m in messages:  # column-wise as it goes: no per-message dict is kept (a channel can have 1e6 messages)
-        message = decode(m.data)
+    for log_time_ns, sequence, data in zip(messages.log_time_ns, messages.sequence, messages.data):
+        message = decode(data)  # column-wise as it goes: no per-message dict is kept (a channel can have 1e6)
         if not isinstance(message, dict):
             undecodable += 1
             continue
-        row = {"log_time_ns": m.log_time_ns, "sequence": m.sequence}
+        row = {"log_time_ns": log_time_ns, "sequence": sequence}
         flatten(message, "", row)
         for path, value in row.items():
             column = by_path.get(path)

@@ -10,6 +10,7 @@ LogFileError with one line naming the path and what was wrong.
 from __future__ import annotations
 
 import json
+from array import array
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,6 +43,31 @@ class LogMessage:
     log_time_ns: int
     publish_time_ns: int
     data: bytes
+
+
+@dataclass
+class ChannelMessages:
+    """One channel's messages as columns, in file order: log times [ns], sequence numbers, payloads."""
+
+    log_time_ns: list[int] = field(default_factory=list)
+    sequence: list[int] = field(default_factory=list)
+    data: list[bytes] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def append(self, log_time_ns: int, sequence: int, data: bytes) -> None:
+        self.log_time_ns.append(log_time_ns)
+        self.sequence.append(sequence)
+        self.data.append(data)
+
+    def appenders(self) -> tuple:
+        """The three columns' bound append methods (log time, sequence, data), for a reader's inner loop."""
+        return self.log_time_ns.append, self.sequence.append, self.data.append
+
+    @classmethod
+    def of(cls, messages: list[LogMessage]) -> ChannelMessages:
+        return cls([m.log_time_ns for m in messages], [m.sequence for m in messages], [m.data for m in messages])
 
 
 @dataclass
@@ -137,6 +163,22 @@ def load_all(path: Path | str) -> tuple[LogContents, list[LogMessage]]:
     contents = LogContents()
     messages = list(read_log(path, contents))
     return contents, messages
+
+
+def load_by_channel(path: Path | str) -> tuple[LogContents, dict[int, ChannelMessages], array]:
+    """load_all's result grouped by channel: (contents, {channel id: its messages as columns, in file order},
+    every message's channel id in file order as array('H')); read from the chunks without an object per message
+    (teleop.rt.mcap_scan.scan_channels), or from load_all's messages where that declines."""
+    from teleop.rt.mcap_scan import scan_channels
+
+    scanned = scan_channels(path)
+    if scanned is not None:
+        return scanned
+    contents, messages = load_all(path)
+    by_channel: dict[int, ChannelMessages] = {}
+    for m in messages:
+        by_channel.setdefault(m.channel_id, ChannelMessages()).append(m.log_time_ns, m.sequence, m.data)
+    return contents, by_channel, array("H", [m.channel_id for m in messages])
 
 
 def json_metadata_value(text: str):

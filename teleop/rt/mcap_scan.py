@@ -1,6 +1,7 @@
 """An MCAP file's messages read straight out of its chunks, for bulk reads: `scan_topics` the data and log times
 of some topics' channels (no object per message, none for the other channels), `scan_all` every message as the
-LogMessage read_log would give (mcap_log.load_all).
+LogMessage read_log would give (mcap_log.load_all), `scan_channels` every message as columns of its channel
+(mcap_log.load_by_channel).
 
 The file's records are read by mcap's own StreamReader (magic, record lengths, the data section's CRC), with
 its chunks handed over whole; each chunk is decompressed as mcap does (zstd, lz4 or none), its CRC checked when
@@ -19,10 +20,11 @@ from __future__ import annotations
 
 import struct
 import zlib
+from array import array
 from io import BytesIO
 from pathlib import Path
 
-from teleop.rt.mcap_log import LogContents, LogMessage, take_record
+from teleop.rt.mcap_log import ChannelMessages, LogContents, LogMessage, take_record
 
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x03, 0x04, 0x05
 _RECORD = struct.Struct("<BQ")  # opcode, length of what follows
@@ -121,6 +123,28 @@ class _Scan:
                     continue
             pos = self._other_record(data, pos, size)
 
+    def chunk_channels(self, data: bytes, by_channel: dict, order) -> None:
+        """Every message record of a decompressed chunk onto its channel's ChannelMessages in `by_channel`
+        (made at its first message), its channel id onto `order`; as chunk_messages reads them."""
+        full, pos, size = _FULL_MESSAGE_RECORD.unpack_from, 0, len(data)
+        sinks = {cid: m.appenders() for cid, m in by_channel.items()}
+        note = order.append
+        while pos < size:
+            if pos + _FULL_MESSAGE_RECORD.size <= size:
+                opcode, length, channel_id, sequence, log_time, _ = full(data, pos)
+                end = pos + 9 + length
+                if opcode == _OP_MESSAGE and end <= size and length >= _MESSAGE_HEADER:
+                    sink = sinks.get(channel_id)
+                    if sink is None:
+                        sink = sinks[channel_id] = by_channel.setdefault(channel_id, ChannelMessages()).appenders()
+                    sink[0](log_time)
+                    sink[1](sequence)
+                    sink[2](data[pos + 31:end])
+                    note(channel_id)
+                    pos = end
+                    continue
+            pos = self._other_record(data, pos, size)
+
     def _sinks(self) -> dict:
         return {cid: (times.append, data.append) for cid, (times, data) in self.found.items()}
 
@@ -181,3 +205,18 @@ def scan_all(path: Path | str) -> tuple[LogContents, list[LogMessage]] | None:
             LogMessage(m.channel_id, m.sequence, m.log_time, m.publish_time, m.data))):
         return None
     return scan.contents, messages
+
+
+def scan_channels(path: Path | str) -> tuple[LogContents, dict[int, ChannelMessages], array] | None:
+    """(contents, {channel id: its messages as columns, in file order}, every message's channel id in file
+    order as array('H')): what load_by_channel gives, read from the chunks without an object per message; None
+    when the file is not read here (see the module docstring)."""
+    scan, by_channel, order = _Scan(set()), {}, array("H")
+
+    def message(m) -> None:
+        by_channel.setdefault(m.channel_id, ChannelMessages()).append(m.log_time, m.sequence, m.data)
+        order.append(m.channel_id)
+
+    if not _read(path, scan, lambda data: scan.chunk_channels(data, by_channel, order), message):
+        return None
+    return scan.contents, by_channel, order
