@@ -11,7 +11,7 @@ from teleop.controllers.telemetry_schema import key
 from teleop.rt import record_reader
 from teleop.rt.log_columns import decode_columns
 from teleop.rt.log_decode import _message_class
-from teleop.rt.mcap_log import load_all, messages_by_channel
+from teleop.rt.mcap_log import ChannelMessages, load_all, messages_by_channel
 from teleop.rt.record_reader import read_records
 from teleop.rt.recorder import write_records
 from tests.test_recording_size import SCHEMA, stream
@@ -81,8 +81,36 @@ def test_integers_beyond_their_dtype_are_left_to_the_parser(tmp_path, monkeypatc
     contents, messages = load_all(tmp_path / "master.mcap")
     state = next(c for c in contents.channels.values() if c.topic == "/master/state")
     ch = next(c for c in SCHEMA.channels if c.topic == "/master/state")
-    msgs = messages_by_channel(messages)[state.channel_id]
+    msgs = ChannelMessages.of(messages_by_channel(messages)[state.channel_id])
     assert record_reader._decoded_columns(state, ch, msgs) is None  # not wrapped to 300 % 256
     _, records = read_records(tmp_path / "master.mcap")
     _, old_records = _old_read_records(tmp_path / "master.mcap")
     assert records.tobytes() == old_records.tobytes()  # the parser's values
+
+
+def test_records_of_a_file_whose_messages_are_out_of_sequence_order_are_those_parsed_message_by_message(tmp_path):
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    write_records(SCHEMA, stream(400), tmp_path / "master.mcap")
+    with (tmp_path / "master.mcap").open("rb") as f:
+        reader = make_reader(f)
+        metadata = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
+        messages = list(reader.iter_messages(log_time_order=False))
+    rng = np.random.default_rng(4)
+    with (tmp_path / "shuffled.mcap").open("wb") as f:
+        w = Writer(f, chunk_size=4096)
+        w.start(profile="", library="tests")
+        ids: dict = {}
+        for schema, channel, _ in messages:
+            if channel.id not in ids:
+                sid = w.register_schema(schema.name, schema.encoding, schema.data)
+                ids[channel.id] = w.register_channel(channel.topic, channel.message_encoding, sid)
+        for name, values in metadata:
+            w.add_metadata(name, values)
+        for i in rng.permutation(len(messages)).tolist():
+            _, channel, m = messages[i]
+            w.add_message(ids[channel.id], m.log_time, m.data, m.publish_time, m.sequence)
+        w.finish()
+    _assert_same(tmp_path / "shuffled.mcap")
+    assert read_records(tmp_path / "shuffled.mcap")[1].tobytes() == read_records(tmp_path / "master.mcap")[1].tobytes()

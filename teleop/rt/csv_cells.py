@@ -1,12 +1,12 @@
-"""A table's columns as CSV text, a column at a time: the bytes `csv.writer` writes for the cells of
-`log_export._cell`, without a Python call per cell for numeric columns.
+"""A table's columns as CSV text, a column at a time: the bytes `csv.writer` writes for the cells `cell` gives,
+without running Python code per cell for the numeric columns.
 
 A cell is: null -> empty, a boolean -> true/false, a float -> its repr (it reads back exactly), anything else its
-str. A float64 column is formatted by `float.__repr__` on each distinct bit pattern once (the same function on the
-same value, so the same text; -0.0 and every NaN are bit patterns of their own), an integer column by numpy's
-decimal conversion (exact for every 64-bit integer), a boolean column by choosing between two words. A column
-kept as a list is formatted cell by cell, its text cells quoted as `csv.writer` quotes a field (by the writer
-itself). Rows are joined with "," and ended with "\r\n", the writer's default dialect.
+str. A float column (float32 widened to float64, as its Python floats are) is formatted by `float.__repr__` on
+each distinct bit pattern once (the same function on the same value, so the same text; -0.0 and every NaN are bit
+patterns of their own), an integer column by `int.__str__` over its Python integers, a boolean column by choosing
+between two words. A column kept as a list is formatted cell by cell, its text cells quoted as `csv.writer` quotes
+a field (by the writer itself). Rows are joined with "," and ended with "\r\n", the writer's default dialect.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ def column_cells(values: np.ndarray | list) -> list[str]:
         if values.dtype.kind == "f":
             return _float_cells(values)
         if values.dtype.kind in "iu":
-            return values.astype(str).tolist()
+            return list(map(int.__str__, values.tolist()))
         if values.dtype.kind == "b":
             return np.where(values, "true", "false").tolist()
         values = values.tolist()

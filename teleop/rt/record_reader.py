@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField, TelemetrySchema, key
-from teleop.rt.mcap_log import LogFileError, load_all, messages_by_channel
+from teleop.rt.mcap_log import ChannelMessages, LogFileError, load_by_channel
 
 TELEMETRY_METADATA = "/telemetry"
 
@@ -40,25 +40,22 @@ def recorded_schema(metadata: dict[str, str], schema_names: dict[str, str]) -> T
 def read_records(path: Path | str) -> tuple[TelemetrySchema, np.ndarray]:
     """(schema, records) of a node recording; LogFileError when it is no node recording or a per-cycle channel
     lacks a cycle that another holds."""
-    from teleop.rt.log_decode import _message_class
-
-    contents, messages = load_all(path)
+    contents, by_channel, _ = load_by_channel(path)
     if TELEMETRY_METADATA not in contents.metadata:
         raise LogFileError(f"{path}: no {TELEMETRY_METADATA!r} metadata: not a node recording")
     by_topic = {c.topic: c for c in contents.channels.values()}
     schema = recorded_schema(contents.metadata[TELEMETRY_METADATA], {t: c.schema_name for t, c in by_topic.items()})
-    grouped = messages_by_channel(messages)
-    msgs = {ch.topic: sorted(grouped.get(by_topic[ch.topic].channel_id, []), key=lambda m: m.sequence)
-            if ch.topic in by_topic else [] for ch in schema.channels}
+    msgs = {ch.topic: _by_sequence(by_channel.get(by_topic[ch.topic].channel_id, ChannelMessages()))
+            if ch.topic in by_topic else ChannelMessages() for ch in schema.channels}
     periodic = [ch for ch in schema.channels if not ch.on_change]
-    ref = msgs[periodic[0].topic] if periodic else []
-    cycles = np.array([m.sequence for m in ref], dtype=np.int64)
+    ref = msgs[periodic[0].topic] if periodic else ChannelMessages()
+    cycles = np.array(ref.sequence, dtype=np.int64)
     records = np.zeros(len(cycles), schema.record_dtype)
     records["cycle"] = cycles
-    records["t_ns"] = [m.log_time_ns for m in ref]
+    records["t_ns"] = ref.log_time_ns
     for ch in schema.channels:
         got = msgs[ch.topic]
-        seq = np.array([m.sequence for m in got], dtype=np.int64)
+        seq = np.array(got.sequence, dtype=np.int64)
         if ch.on_change:
             idx = np.searchsorted(seq, cycles, side="right") - 1  # the newest message at or before each cycle
             if len(cycles) and (idx < 0).any():
@@ -76,6 +73,13 @@ def read_records(path: Path | str) -> tuple[TelemetrySchema, np.ndarray]:
     return schema, records
 
 
+def _by_sequence(messages: ChannelMessages) -> ChannelMessages:
+    """A channel's messages ordered by sequence number (a stable sort: ties keep their file order)."""
+    order = np.argsort(np.array(messages.sequence, dtype=np.int64), kind="stable").tolist()
+    return ChannelMessages([messages.log_time_ns[i] for i in order], [messages.sequence[i] for i in order],
+                           [messages.data[i] for i in order])
+
+
 def _field_columns(channel, ch, messages) -> dict[str, np.ndarray]:
     """{field name: (n,) + shape column of its dtype} of a channel's messages: decoded all at once
     (log_columns.decode_columns) where that gives every field as the parser would, else message by message with
@@ -86,7 +90,7 @@ def _field_columns(channel, ch, messages) -> dict[str, np.ndarray]:
     from teleop.rt.log_decode import _message_class
 
     parse = _message_class(channel).FromString
-    bodies = [parse(m.data) for m in messages]
+    bodies = [parse(data) for data in messages.data]
     out = {}
     for f in ch.fields:
         values = [getattr(b, f.name) for b in bodies]
@@ -100,7 +104,7 @@ def _decoded_columns(channel, ch, messages) -> dict[str, np.ndarray] | None:
     Python integer; a cast would wrap it)."""
     from teleop.rt.log_columns import decode_columns
 
-    decoded = decode_columns(channel, [m.data for m in messages])
+    decoded = decode_columns(channel, messages.data)
     if decoded is None:
         return None
     out = {}
