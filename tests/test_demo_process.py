@@ -59,7 +59,12 @@ def _one_run(out):
         assert report["recording"][side]["black_boxes"], report["recording"][side]
     for side in ("master", "slave"):
         loop = report["loop"][side]
-        assert set(loop) == {"lateness_p50_us", "lateness_p99_us", "lateness_max_us", "overruns", "missed_deadlines"}
+        assert set(loop) == {"lateness_p50_us", "lateness_p99_us", "lateness_max_us", "overruns", "missed_deadlines",
+                             "cycle_us_p50", "cycle_us_p99", "phases"}
+        phases = loop.pop("phases")  # where each node's cycle went (teleop.rt.cycle_phases)
+        assert list(phases) == ["hal_read", "link_poll", "devices", "core", "hal_write", "link_send", "record"]
+        assert all(0 <= p["p50_us"] <= p["p99_us"] <= p["max_us"] for p in phases.values()), phases
+        assert loop["cycle_us_p50"] <= loop["cycle_us_p99"]
         assert all(_finite(v) for v in loop.values()), loop
         assert 0 <= loop["lateness_p50_us"] <= loop["lateness_p99_us"] <= loop["lateness_max_us"]
         rec = report["recording"][side]

@@ -20,8 +20,18 @@ def test_loop_keeps_each_nodes_own_figures():
     loop = loop_summary(REPORTS)
     assert set(loop) == {"master", "slave"}
     assert loop["master"] == {"lateness_p50_us": 10.0, "lateness_p99_us": 50.0, "lateness_max_us": 900.0, "overruns": 2,
-                              "missed_deadlines": 6}
+                              "missed_deadlines": 6, "cycle_us_p50": None, "cycle_us_p99": None, "phases": {}}
     assert loop["slave"]["lateness_p99_us"] == 80.0
+
+
+def test_loop_carries_each_nodes_cycle_and_its_phases():
+    phases = {"hal_read": {"p50_us": 80.0, "p99_us": 130.0, "max_us": 900.0, "mean_us": 85.2},
+              "core": {"p50_us": 150.0, "p99_us": 220.0, "max_us": 1200.0, "mean_us": 152.9}}
+    report = node_report(80.0, 0, 100.0, 450.0, 0.97, 3, 1010, 1010)
+    report["loop"].update({"cycle_us_p50": 320.0, "cycle_us_p99": 450.0, "cycle_us_mean": 330.0, "phases": phases})
+    loop = loop_summary({"slave": report})["slave"]
+    assert (loop["cycle_us_p50"], loop["cycle_us_p99"], loop["phases"]) == (320.0, 450.0, phases)
+    assert "cycle_us_mean" not in loop  # the demo's loop keeps the percentiles
 
 
 def test_link_takes_the_worse_side_and_the_losses_of_both():

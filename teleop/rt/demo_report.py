@@ -18,6 +18,7 @@ import os
 
 import numpy as np
 
+from teleop.rt.cycle_phases import phases_text
 from teleop.rt.demo_run import DemoResult
 from teleop.rt.demo_summary import link_summary, loop_summary, overload_warnings, recording_summary
 
@@ -120,7 +121,10 @@ def report_text(report: dict) -> str:
     for side, lp in loop.items():
         lines.append(f"  {side} loop: lateness p50 {_us(lp['lateness_p50_us'])} / p99 {_us(lp['lateness_p99_us'])}"
                      f" / max {_us(lp['lateness_max_us'])} us, {lp['overruns']} overruns"
-                     f" ({lp['missed_deadlines']} deadlines missed)")
+                     f" ({lp['missed_deadlines']} deadlines missed)"
+                     + (f", cycle p50 {_us(lp['cycle_us_p50'])} / p99 {_us(lp['cycle_us_p99'])} us" if lp.get("cycle_us_p50") is not None else ""))
+        if lp.get("phases"):
+            lines.append("  " + phases_text(lp["phases"]))
     rate = link["success_rate"]
     lines.append(f"  link: rtt p50 {_us(link['rtt_p50_us'])} / p99 {_us(link['rtt_p99_us'])} us, success rate "
                  f"{'-' if rate is None else f'{rate:.2f}'}, lost {link['lost']}")

@@ -3,7 +3,7 @@ report (and `teleop demo --json`).
 
 - loop: each node's lateness p50/p99/max [us], overruns (cycles that ran past the next deadline) and missed
   deadlines (the periods those overruns skipped: cycles + missed deadlines = the periods the node ran), as the
-  node measured them.
+  node measured them; its cycle's p50/p99 [us] and each phase of it (`phases`: p50/p99/max/mean per phase).
 - link: the round trip as each side measures it (every packet echoes the peer's newest seq, so both sides get
   it); the demo gives the worse side's p50 and p99, the lower success rate (over the last 100 cycles at the
   end) and the packets lost by both together.
@@ -26,7 +26,14 @@ def _num(v):
 
 
 def loop_summary(reports: dict[str, dict]) -> dict:
-    return {side: {k: _num(r.get("loop", {}).get(k)) for k in LOOP_KEYS} for side, r in sorted(reports.items())}
+    """Per node LOOP_KEYS, with the cycle's p50 / p99 and where it went (`phases`, teleop.rt.cycle_phases)."""
+    out = {}
+    for side, r in sorted(reports.items()):
+        loop = r.get("loop", {})
+        out[side] = {k: _num(loop.get(k)) for k in LOOP_KEYS}
+        out[side].update({k: _num(loop.get(k)) for k in ("cycle_us_p50", "cycle_us_p99")})
+        out[side]["phases"] = loop.get("phases") or {}
+    return out
 
 
 def link_summary(reports: dict[str, dict]) -> dict:
