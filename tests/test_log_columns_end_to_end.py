@@ -18,33 +18,18 @@ from mcap.writer import Writer
 
 from teleop.rt import log_plot
 from teleop.rt.csv_cells import column_cells, write_table
-from teleop.rt.log_decode import UndecodableChannel, decoder
+from teleop.rt.log_decode import UndecodableChannel
 from teleop.rt.log_export import csv_name, export_csv
-from teleop.rt.log_table import _column_name, build_table, flatten
+from teleop.rt.log_table import _column_name, build_table
 from teleop.rt.mcap_log import load_all, messages_by_channel, select_channels
 from teleop.rt.proto_types import build_message_class, file_descriptor_set
-from tests.test_log_columns import NESTED, _nested_messages
+from tests.test_log_columns import NESTED, _nested_messages, _old_build_table
 
 
 # --- the per-value implementations, as they were ---------------------------------------------------------------
 
 def _old_columns(channel, messages) -> tuple[dict[str, list], int]:
-    by_path = {"log_time_ns": [], "sequence": []}
-    undecodable, n = 0, 0
-    decode = decoder(channel)
-    for m in messages:
-        message = decode(m.data)
-        if not isinstance(message, dict):
-            undecodable += 1
-            continue
-        row = {"log_time_ns": m.log_time_ns, "sequence": m.sequence}
-        flatten(message, "", row)
-        for path, value in row.items():
-            by_path.setdefault(path, [None] * n).append(value)
-        n += 1
-        for column in by_path.values():
-            if len(column) < n:
-                column.append(None)
+    by_path, undecodable = _old_build_table(channel, messages)
     columns = {(p if p in ("log_time_ns", "sequence") else _column_name(channel, p)): v for p, v in by_path.items()}
     return columns, undecodable
 
