@@ -1,6 +1,7 @@
 """The HAL's commands: diag busload, sim-hw's refusals, bench hal's one JSON object."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -91,3 +92,17 @@ def test_bench_hal_prints_one_json_object_per_backend():
             r[f"{side}_read_write_us_p50"] - r["wake_floor_us_p50"], abs=0.11)
     assert r["budget_figure"].startswith("<side>_read_write_us_p50/p99")
     assert r["backend"] == "io_board" and r["frames_per_cycle"] == pytest.approx(2.0, abs=0.2)
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs 2 CPUs: the devices off the host loop's")
+def test_bench_hal_starts_the_simulator_off_the_host_loops_cpu():
+    from teleop.rt import bench_hal
+
+    before = os.sched_getaffinity(0)
+    backend = bench_hal.start_backend(bench_hal._BoardBackend, "slave", ROOT / "config" / "hardware")
+    try:
+        assert os.sched_getaffinity(0) == before  # this process gets its CPUs back
+        devices = os.sched_getaffinity(backend.child.proc.pid)
+        assert devices == set(sorted(before)[:-1]) and max(before) not in devices
+    finally:
+        backend.close()

@@ -1,7 +1,8 @@
 """`teleop bench hal`: full cycles of RobotHardware read + write against the simulated devices, per side.
 
 Each backend serves a side's devices as it would in the hardware-in-the-loop setup: the I/O board and the CAN
-stand-in through `teleop sim-hw` in its own process (the host's socket or bus work is what is timed), the
+stand-in through `teleop sim-hw` in its own process, kept off the host loop's CPU as the lab's devices are
+hardware of their own (the host's socket or bus work is what is timed; `placement` in the JSON), the
 python-can `virtual` bus with the devices stepped in this process. The host loop runs at the configured period
 on the wall clock, holds the joints where they are (PD + gravity, not timed) and times read() + write() only,
 twice: sleeping to each cycle's deadline as the node does (the budget's figure), then busy-waiting to each
@@ -172,6 +173,34 @@ def available_backends() -> dict[str, str]:
     return out
 
 
+def _device_cpus() -> set[int]:
+    """The CPUs of the simulated devices: every one but the host loop's (the last), as the lab's devices are
+    hardware of their own; all of them on a machine with one."""
+    cpus = sorted(os.sched_getaffinity(0))
+    return set(cpus[:-1]) or set(cpus)
+
+
+class _affinity:
+    """This process's CPU affinity set to `cpus` inside the block, restored after."""
+
+    def __init__(self, cpus: set[int]):
+        self.cpus = cpus
+
+    def __enter__(self):
+        self.old = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, self.cpus)
+
+    def __exit__(self, *exc):
+        os.sched_setaffinity(0, self.old)
+
+
+def start_backend(backend_cls, side: str, hw_dir: Path):
+    """The backend of one side, its simulator process (if any) started on _device_cpus(): it inherits the
+    affinity this process has while starting it, restored after."""
+    with _affinity(_device_cpus()):
+        return backend_cls(side, hw_dir)
+
+
 def _hold_gains(model, q0):
     import pinocchio as pin
 
@@ -222,7 +251,7 @@ def bench_side(backend_cls, side: str, cycles: int, hw_dir: Path, make_realtime=
     from teleop.rt.clocks import MonotonicClock
     from teleop.rt.realtime import restore_normal_scheduling
 
-    backend = backend_cls(side, hw_dir)
+    backend = start_backend(backend_cls, side, hw_dir)
     rt = None
     try:
         model, q0 = side_model_and_home(backend.hw, backend.path)
@@ -379,6 +408,8 @@ def _run_backend(name: str, cycles: int, hw_dir: Path, make_realtime, dma_held: 
         "budget_p50_us": BUDGET_P50_US, "budget_p99_us": BUDGET_P99_US,
         "within_budget": all(v["p50"] <= BUDGET_P50_US and v["p99"] <= BUDGET_P99_US for v in sides.values()),
         "cpus": os.cpu_count(),
+        "placement": {"host": [max(os.sched_getaffinity(0))] if make_realtime else sorted(os.sched_getaffinity(0)),
+                      "devices": sorted(_device_cpus())},
         "platform_fixed_work_us_p50": round(fixed_work.p50_us, 1),
         "realtime": None if sides["slave"]["realtime"] is None else {**sides["slave"]["realtime"],
                                                                     "cpu_dma_latency_held": dma_held},
