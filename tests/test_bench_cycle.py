@@ -17,9 +17,15 @@ from teleop.rt.node_config import load_node_setup
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def test_isolating_a_side_gives_it_the_last_cpu_and_the_rest_the_others(monkeypatch):
+def test_placements_paired_by_default_isolated_or_shared_on_request(monkeypatch):
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
-    assert bench_cycle.placement(None) is None
+    assert bench_cycle.placement(None) == {"master": (0,), "slave": (3,)}  # paired: each node with its simulator
+    assert bench_cycle.placement(None, shared=True) is None
+    assert bench_cycle.placement_mode(bench_cycle.placement(None)) == "paired"
+    assert bench_cycle.placement_mode(bench_cycle.placement("slave")) == "isolated"
+    assert bench_cycle.placement_mode(None) == "shared"
+    with pytest.raises(ConfigError, match="--isolate slave and --shared: allowed one of them"):
+        bench_cycle.placement("slave", shared=True)
     assert bench_cycle.placement("slave") == {"slave": (3,), "master": (0, 1, 2), "rest": (0, 1, 2)}
     assert bench_cycle.placement("master") == {"master": (3,), "slave": (0, 1, 2), "rest": (0, 1, 2)}
     with pytest.raises(ConfigError, match="--isolate = 'camera': allowed master or slave"):
@@ -27,6 +33,7 @@ def test_isolating_a_side_gives_it_the_last_cpu_and_the_rest_the_others(monkeypa
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {5})
     with pytest.raises(ConfigError, match="needs at least 2 CPUs"):
         bench_cycle.placement("master")
+    assert bench_cycle.placement(None) is None  # paired on one CPU: everything shares it
 
 
 def test_the_pair_files_pin_each_node_where_the_placement_says(tmp_path, monkeypatch):
@@ -35,7 +42,7 @@ def test_the_pair_files_pin_each_node_where_the_placement_says(tmp_path, monkeyp
     assert load_node_setup(files["master"][0]).realtime.cpus == (1,)
     assert load_node_setup(files["slave"][0]).realtime.cpus == (0,)
     (tmp_path / "shared").mkdir()
-    shared = bench_cycle.write_pair(tmp_path / "shared", 1.0)
+    shared = bench_cycle.write_pair(tmp_path / "shared", 1.0, bench_cycle.placement(None, shared=True))
     assert load_node_setup(shared["slave"][0]).realtime.cpus == ()
 
 

@@ -5,6 +5,7 @@ machine is shared): the tight ones are the benchmarks' (`teleop bench soak`)."""
 from __future__ import annotations
 
 import json
+import os
 import math
 import subprocess
 import sys
@@ -50,6 +51,12 @@ def _one_run(out):
     # real-time run can fault on a machine with fewer cores than its four 1 kHz processes need: README, "The
     # real-time demo")
     assert report["processes"]["sim-hw master"] == 0 and report["processes"]["sim-hw slave"] == 0
+    cpus = sorted(os.sched_getaffinity(0))
+    for side, cpu in (("master", cpus[0]), ("slave", cpus[-1])):  # each node with its simulator (rt/placement.py)
+        place = report["placement"][side]
+        if len(cpus) > 1:
+            assert place["cpus"] == place["node_cpus"] == place["simulator_cpus"] == [cpu], place
+        assert place["simulator_priority"] == place["node_priority"] - 1 == 79, place
     faulted = [side for side in ("master", "slave") if report["processes"][side] != 0]
     assert (proc.returncode == 1) == bool(faulted) == bool(report["failures"]), report["failures"]
     for side in faulted:

@@ -37,3 +37,29 @@ def test_a_runs_node_files_load_with_its_ports_and_folder(tmp_path):
         assert setup.recording_path == files.recording[side] == (tmp_path / "run" / f"{side}.mcap").resolve()
         assert setup.duration_s is None  # the demo stops the nodes itself
         assert files.hardware_config[side].is_file()
+
+
+def test_each_node_of_a_run_goes_on_its_own_cpu_unless_its_file_names_cpus(tmp_path, monkeypatch):
+    import os
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2})
+    files = prepare(tmp_path / "run")
+    assert files.cpus == {"master": (0,), "slave": (2,)}
+    assert files.node_priority == {"master": 80, "slave": 80}
+    for side, cpu in (("master", 0), ("slave", 2)):
+        assert load_node_setup(files.node_config[side]).realtime.cpus == (cpu,)
+    source = tmp_path / "source"  # a demo folder whose slave names its CPU: kept, and the run says so
+    source.mkdir()
+    for f in DEMO_CONFIG_DIR.iterdir():
+        if f.is_file():
+            (source / f.name).write_text(f.read_text())
+    hardware_dir = (DEMO_CONFIG_DIR / "hardware").resolve()
+    (source / "hardware").symlink_to(hardware_dir)
+    slave = (source / "node_slave.toml").read_text().replace("[node.realtime]\n", "[node.realtime]\ncpus = [1]\n", 1)
+    (source / "node_slave.toml").write_text(slave)
+    named = prepare(tmp_path / "named", source=source)
+    assert named.cpus == {"master": (0,), "slave": (1,)}
+    assert load_node_setup(named.node_config["slave"]).realtime.cpus == (1,)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {3})  # one CPU: everything shares it
+    single = prepare(tmp_path / "single")
+    assert single.cpus is None and load_node_setup(single.node_config["master"]).realtime.cpus == ()

@@ -11,10 +11,12 @@ p99, max and mean each, teleop.rt.cycle_phases);
 their lateness, overruns, link round trip and records are reported beside it. Budget (DESIGN.md section 11):
 p99 <= 400 us per node.
 
-Placement: by default the six processes (two nodes, two simulators, two recorders) share the machine's CPUs as
-the scheduler places them. With `--isolate SIDE` that node's loop has the last CPU to itself and everything else
-runs on the others (`placement` in the JSON), the nearest this one machine comes to the lab's, where each node has
-its PC and a CPU kept for its loop; on 2 CPUs the other node then shares its CPU with the simulators.
+Placement: by default each node and its simulator share a CPU of their own (master on the first, slave on the
+last; their recorders with them), the simulator below its node's priority, as `teleop demo` runs them
+(teleop.rt.placement): the nearest one machine comes to two lab PCs with their devices. With `--isolate SIDE` that
+node's loop has the last CPU to itself and everything else runs on the others, as on a lab PC whose loop has a
+CPU kept for it; on 2 CPUs the other node then shares its CPU with the simulators. With `--shared` the scheduler
+places all six processes (two nodes, two simulators, two recorders). `placement` in the JSON says which.
 """
 
 from __future__ import annotations
@@ -51,12 +53,21 @@ def _free_udp_ports(n: int) -> list[int]:
             s.close()
 
 
-def placement(isolate: str | None) -> dict[str, tuple[int, ...]] | None:
-    """With `isolate` (a side): that node alone on the last CPU, everything else (the other node, both simulators,
-    the recorders) on the others, as on a lab PC whose loop has a CPU kept for it; {"<side>": cpus, "rest": cpus}.
-    None without. ConfigError for a side that is none, or on a machine with fewer than 2 CPUs to use."""
+def placement(isolate: str | None, shared: bool = False) -> dict[str, tuple[int, ...]] | None:
+    """Where the processes go. With `isolate` (a side): that node alone on the last CPU, everything else (the other
+    node, both simulators, the recorders) on the others; {"<side>": cpus, "<other>": cpus, "rest": cpus}. Else,
+    unless `shared`, each node with its simulator and recorder on a CPU of their own (placement.paired_cpus());
+    {"master": (cpu,), "slave": (cpu,)}. None: the scheduler places everything (`shared`, or paired on one CPU).
+    ConfigError for a side that is none, for both options, or for --isolate on a machine with fewer than 2 CPUs."""
+    from teleop.rt.placement import paired_cpus
+
     if isolate is None:
-        return None
+        if shared:
+            return None
+        paired = paired_cpus()
+        return None if paired is None else {side: (cpu,) for side, cpu in paired.items()}
+    if shared:
+        raise ConfigError(f"--isolate {isolate} and --shared: allowed one of them, not both")
     if isolate not in SIDES:
         raise ConfigError(f"--isolate = {isolate!r}: allowed {' or '.join(SIDES)}")
     cpus = sorted(os.sched_getaffinity(0))
@@ -64,6 +75,11 @@ def placement(isolate: str | None) -> dict[str, tuple[int, ...]] | None:
         raise ConfigError(f"--isolate {isolate}: needs at least 2 CPUs to run on, this process may use {cpus}")
     other = next(side for side in SIDES if side != isolate)
     return {isolate: (cpus[-1],), other: tuple(cpus[:-1]), "rest": tuple(cpus[:-1])}
+
+
+def placement_mode(cpus: dict | None) -> str:
+    """'isolated', 'paired' or 'shared', of a placement()."""
+    return "shared" if cpus is None else "isolated" if "rest" in cpus else "paired"
 
 
 def write_pair(folder: Path, seconds: float, cpus: dict | None = None) -> dict[str, tuple[Path, Path]]:
@@ -117,18 +133,23 @@ def _wait_ready(notify: dict, nodes: dict, timeout_s: float) -> None:
                           f"{timeout_s:g} s")
 
 
-def run(seconds: float, progress=None, isolate: str | None = None) -> dict:
+def run(seconds: float, progress=None, isolate: str | None = None, shared: bool = False) -> dict:
     """Run the four processes; once both nodes are READY, `seconds` more, then SIGTERM; the result object.
-    isolate: a side whose node gets the last CPU to itself (placement())."""
+    isolate: a side whose node gets the last CPU to itself; shared: the scheduler places every process; neither:
+    each node with its simulator on a CPU (placement())."""
+    from teleop.rt.placement import inherited_affinity
     from teleop.rt.sim_hw_child import SimHwChild
 
-    cpus = placement(isolate)
+    cpus = placement(isolate, shared)
+    mode = placement_mode(cpus)
+    # paired: each node's processes (the node, its recorder, its simulator) start on its CPU
+    side_cpus = (lambda side: cpus[side]) if mode == "paired" else (lambda side: None)
     affinity = os.sched_getaffinity(0)
     with tempfile.TemporaryDirectory(prefix="teleop-bench-cycle-") as tmp:
         folder = Path(tmp)
         files = write_pair(folder, seconds, cpus)
         nodes, sims, notify = {}, [], {}
-        if cpus is not None:  # the processes started from here inherit it: the simulators, the nodes' start-up
+        if mode == "isolated":  # the processes started from here inherit it: the simulators, the nodes' start-up
             os.sched_setaffinity(0, set(cpus["rest"]))  # and their recorders (forked before the loop is pinned)
         try:
             for side in SIDES:  # the nodes first: they wait for their devices
@@ -136,13 +157,15 @@ def run(seconds: float, progress=None, isolate: str | None = None) -> dict:
                 sock.bind(str(folder / f"notify-{side}"))
                 sock.setblocking(False)
                 env = dict(os.environ, NOTIFY_SOCKET=str(folder / f"notify-{side}"))
-                nodes[side] = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", side, "--config",
-                                                str(files[side][0]), "--json"], stdout=subprocess.PIPE,
-                                               stderr=subprocess.PIPE, text=True, env=env)
+                with inherited_affinity(side_cpus(side)):
+                    nodes[side] = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", side, "--config",
+                                                    str(files[side][0]), "--json"], stdout=subprocess.PIPE,
+                                                   stderr=subprocess.PIPE, text=True, env=env)
             for side in SIDES:
                 # as long as the nodes get: beside other real-time processes sim-hw's start-up can take over 30 s
-                sims.append(SimHwChild(side, files[side][1], ("--rt-priority", str(SIM_RT_PRIORITY)),
-                                       timeout_s=READY_TIMEOUT_S))
+                with inherited_affinity(side_cpus(side)):
+                    sims.append(SimHwChild(side, files[side][1], ("--rt-priority", str(SIM_RT_PRIORITY)),
+                                           timeout_s=READY_TIMEOUT_S))
             _wait_ready(notify, nodes, READY_TIMEOUT_S)  # the two loops overlap from here on
             t0 = time.monotonic()
             while time.monotonic() - t0 < seconds and all(p.poll() is None for p in nodes.values()):
@@ -173,7 +196,8 @@ def run(seconds: float, progress=None, isolate: str | None = None) -> dict:
                 sock.close()
             os.sched_setaffinity(0, affinity)
     result = {"seconds": seconds, "budget_p99_us": BUDGET_P99_US, "cpus": os.cpu_count(),
-              "placement": "shared" if cpus is None else {k: list(v) for k, v in cpus.items()}}
+              "placement": "shared" if cpus is None else {k: list(v) for k, v in cpus.items()},
+              "placement_mode": mode}
     ok = True
     for side in SIDES:
         r = reports[side]
@@ -216,7 +240,12 @@ def text(result: dict) -> str:
     lines.append(f"  scheduling: SCHED_FIFO {rt.get('fifo_priority')}, memory locked {rt.get('memory_locked')}"
                  if rt.get("fifo_priority") else "  scheduling: normal (no SCHED_FIFO)")
     place = result["placement"]
-    if place != "shared":
+    if place == "shared":
+        lines.append("  placement: shared (the scheduler places every process)")
+    elif result.get("placement_mode") == "paired":
+        lines.append("  placement: " + ", ".join(f"{k} node and simulator on CPU {'/'.join(map(str, v))}"
+                                                 for k, v in place.items()))
+    else:
         lines.append("  placement: " + ", ".join(f"{k} on CPU {'/'.join(map(str, v))}" for k, v in place.items()))
     lines.append("  within budget" if result["within_budget"] else "  OVER BUDGET")
     return "\n".join(lines)

@@ -180,24 +180,12 @@ def _device_cpus() -> set[int]:
     return set(cpus[:-1]) or set(cpus)
 
 
-class _affinity:
-    """This process's CPU affinity set to `cpus` inside the block, restored after."""
-
-    def __init__(self, cpus: set[int]):
-        self.cpus = cpus
-
-    def __enter__(self):
-        self.old = os.sched_getaffinity(0)
-        os.sched_setaffinity(0, self.cpus)
-
-    def __exit__(self, *exc):
-        os.sched_setaffinity(0, self.old)
-
-
 def start_backend(backend_cls, side: str, hw_dir: Path):
     """The backend of one side, its simulator process (if any) started on _device_cpus(): it inherits the
     affinity this process has while starting it, restored after."""
-    with _affinity(_device_cpus()):
+    from teleop.rt.placement import inherited_affinity
+
+    with inherited_affinity(_device_cpus()):
         return backend_cls(side, hw_dir)
 
 

@@ -56,6 +56,7 @@ def build_report(result: DemoResult, scenario, duration_s: float, vision: bool =
         "wall_s": round(result.wall_s, 3),
         "out": str(result.files.out),
         "processes": {name: p.exit_code for name, p in result.processes.items()},
+        "placement": placement_of(result),
         "failures": failures,
         "warnings": overload_warnings(loop, recording, os.cpu_count()),
         "loop": loop,
@@ -109,6 +110,22 @@ def _metrics_and_plots(result: DemoResult, scenario, reports: dict) -> tuple[dic
     return metrics, [str(p) for p in plots]
 
 
+def placement_of(result) -> dict:
+    """side -> the CPUs its node and its simulator were started on (`cpus` the demo's choice, null where the
+    scheduler places them; `node_cpus`, `simulator_cpus` as started) and their SCHED_FIFO priorities (0: none);
+    teleop.rt.placement."""
+    from teleop.rt.placement import simulator_priority
+
+    files = result.files
+    out = {}
+    for side in ("master", "slave"):
+        priority = (files.node_priority or {}).get(side, 0)
+        out[side] = {"cpus": None if files.cpus is None else list(files.cpus[side]),
+                     "node_cpus": result.cpus.get(side), "simulator_cpus": result.cpus.get(f"sim-hw {side}"),
+                     "node_priority": priority, "simulator_priority": simulator_priority(priority)}
+    return out
+
+
 def _us(v) -> str:
     return "-" if v is None else f"{v:.0f}"
 
@@ -118,6 +135,11 @@ def report_text(report: dict) -> str:
     lines = [f"demo {report['scenario']}: {report['wall_s']:.1f} s in real time, files in {report['out']}",
              "  processes: " + ", ".join(f"{n} exit {c if c is not None else 'killed'}"
                                          for n, c in report["processes"].items())]
+    place = report.get("placement") or {}
+    if place:
+        lines.append("  placement: " + ", ".join(
+            f"{side} node and simulator on CPU {'/'.join(map(str, p['cpus'])) if p['cpus'] else 'any'} "
+            f"(FIFO {p['node_priority']} / {p['simulator_priority']})" for side, p in place.items()))
     for side, lp in loop.items():
         lines.append(f"  {side} loop: lateness p50 {_us(lp['lateness_p50_us'])} / p99 {_us(lp['lateness_p99_us'])}"
                      f" / max {_us(lp['lateness_max_us'])} us, {lp['overruns']} overruns"

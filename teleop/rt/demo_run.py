@@ -25,6 +25,7 @@ Each node's stdout (its `--json` report) and stderr (its log lines) go to DIR/lo
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -34,16 +35,15 @@ from pathlib import Path
 
 from teleop.errors import HardwareError
 from teleop.rt.demo_setup import SIDES, DemoFiles
+from teleop.rt.placement import inherited_affinity, simulator_priority
 from teleop.rt.sim_hw_child import SimHwChild
 
 STOP_TIMEOUT_S = 45.0  # a node waits up to 30 s for its recorder to write what its ring holds
-# The simulators' SCHED_FIFO priority (where permitted): above the nodes' (config/demo: 80). They stand for
-# devices with their own electronics, which answer whatever the host's CPUs are doing; on a machine with fewer
-# cores than processes, a simulator below the nodes answered a cycle late whenever both nodes were running, and
-# the slave's loop, fed every few cycles a sample one period old, went unstable (measured: a joint-limit or JR3
-# fault in most 30 s runs on 2 cores; none in 3 runs with the simulators above). The nodes are then late
-# instead, which their loop statistics report (overruns, missed deadlines).
-SIM_PRIORITY = 85
+# Each simulator runs one SCHED_FIFO priority below its node, on its node's CPU (teleop.rt.placement): it answers
+# while its node sleeps. Until 2026-12-16 they ran above the nodes (85) wherever the scheduler put them, because a
+# simulator below the nodes then answered a cycle late whenever both nodes were running, and the slave's loop, fed
+# a sample one period old every few cycles, went unstable; above them, a simulator woken by its node's send
+# preempted that node inside the send (HAL write 119-322 us at p50, missed deadlines 800-6000 in 20 s).
 ENGAGE_TIMEOUT_S = 120.0  # a node's start-up (imports, models, hardware up) on a machine busy with other work
 TICK_S = 0.1
 
@@ -68,6 +68,7 @@ class DemoResult:
     # CLOCK_REALTIME - CLOCK_MONOTONIC [ns] at the run's start and end (the video's times are CLOCK_REALTIME)
     realtime_minus_monotonic_ns: list[int] = field(default_factory=list)
     failures: list[str] = field(default_factory=list)  # one line per failure, naming the process
+    cpus: dict[str, list[int]] = field(default_factory=dict)  # process name -> the CPUs it was started on
 
     @property
     def ok(self) -> bool:
@@ -132,13 +133,21 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
         # the nodes first: their start-up (imports, models) runs before anything of the demo holds a real-time
         # priority, and they wait for their devices (node.startup_timeout_ms)
         for side in ("slave", "master"):
-            nodes[side] = _NodeChild(side, files.node_config[side], logs, (node_extra or {}).get(side, []))
+            # the whole process on its CPU, as the unit file's CPUAffinity puts it: its recorder too, which runs
+            # below the node and its simulator there (measured: with the recorders free to run on the other
+            # CPU, 2 of 3 runs of 20 s had stalls of 5-36 ms and one a joint-limit fault; none pinned)
+            with inherited_affinity(None if files.cpus is None else files.cpus[side]):
+                nodes[side] = _NodeChild(side, files.node_config[side], logs, (node_extra or {}).get(side, []))
+            result.cpus[side] = _cpus_of(nodes[side].proc.pid)
         for side in SIDES:
+            priority = simulator_priority((files.node_priority or {}).get(side, 0))
             extra = ["--board-port", str(files.board_port[side]),
-                     *(["--rt-priority", str(SIM_PRIORITY)] if SIM_PRIORITY else []), "--scenario", scenario, "--truth", str(files.truth[side]), "--seed", str(seed),
-                     *(sim_extra or {}).get(side, [])]
+                     *(["--rt-priority", str(priority)] if priority else []), "--scenario", scenario,
+                     "--truth", str(files.truth[side]), "--seed", str(seed), *(sim_extra or {}).get(side, [])]
             try:
-                sims[side] = SimHwChild(side, files.hardware_config[side], extra, timeout_s=ready_timeout_s)
+                with inherited_affinity(None if files.cpus is None else files.cpus[side]):
+                    sims[side] = SimHwChild(side, files.hardware_config[side], extra, timeout_s=ready_timeout_s)
+                result.cpus[f"sim-hw {side}"] = _cpus_of(sims[side].proc.pid)
             except HardwareError as exc:
                 result.failures.append(f"sim-hw {side}: {exc}")
                 return result
@@ -154,6 +163,13 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
         _stop_all(result, sims, nodes)
         result.realtime_minus_monotonic_ns.append(_realtime_minus_monotonic_ns())
     return result
+
+
+def _cpus_of(pid: int) -> list[int]:
+    try:
+        return sorted(os.sched_getaffinity(pid))
+    except OSError:  # it ended already
+        return []
 
 
 def _realtime_minus_monotonic_ns() -> int:

@@ -43,6 +43,8 @@ class DemoFiles:
     truth: dict[str, Path]  # side -> sim-hw's ground truth (.npz)
     video_config: Path | None = None  # with the vision system: the video processes' config
     video_frames: Path | None = None  # with the vision system: the receiver's CSV of the frames it showed
+    cpus: dict[str, tuple[int, ...]] | None = None  # side -> the CPUs of its node's loop and of its simulator
+    node_priority: dict[str, int] | None = None  # side -> its node's SCHED_FIFO priority (0: none)
 
 
 def free_udp_ports(n: int) -> list[int]:
@@ -134,7 +136,11 @@ def _video_config(cfg_dir: Path) -> Path:
 def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
             with_vision: bool = False) -> DemoFiles:
     """Write DIR/config/{link,node_master,node_slave}.toml (with_elbow or with_vision: hardware_master.toml;
-    with_vision: hardware_slave.toml and video.toml) for a run into `out` (see the module docstring)."""
+    with_vision: hardware_slave.toml and video.toml) for a run into `out` (see the module docstring). Each node's
+    loop goes on the CPU that placement.paired_cpus() gives its side, unless its source file names CPUs itself."""
+    from teleop.rt.node_config import NodeRealtime
+    from teleop.rt.placement import paired_cpus
+
     out = Path(out).resolve()
     cfg_dir = out / "config"
     cfg_dir.mkdir(parents=True, exist_ok=True)
@@ -149,10 +155,17 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
     link_path.write_text(f"# {source / 'link.toml'} with free loopback ports, for this run\n" + toml_text(link))
 
     node_paths, hw_paths, recordings = {}, {}, {}
+    paired = paired_cpus()
+    cpus, priority = {}, {}
     for side in SIDES:
         src = source / f"node_{side}.toml"
         doc = read_toml_file(src)
         node = doc["node"]
+        realtime = node.setdefault("realtime", {})
+        if not realtime.get("cpus") and paired is not None:
+            realtime["cpus"] = [paired[side]]
+        cpus[side] = tuple(realtime.get("cpus") or ()) or None
+        priority[side] = int(realtime.get("fifo_priority", NodeRealtime().fifo_priority))
         hw_paths[side] = (src.parent / node["hardware"]).resolve()
         if side == "master" and (with_elbow or with_vision):
             hw_paths[side] = _master_hardware(hw_paths[side], cfg_dir, elbow_port if with_elbow else None,
@@ -175,4 +188,5 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
                      link_port=link_port, recording=recordings,
                      truth={side: out / f"truth_{side}.npz" for side in SIDES},
                      video_config=_video_config(cfg_dir) if with_vision else None,
-                     video_frames=out / "video_frames.csv" if with_vision else None)
+                     video_frames=out / "video_frames.csv" if with_vision else None,
+                     cpus=None if None in cpus.values() else cpus, node_priority=priority)

@@ -67,7 +67,10 @@ def register(sub) -> None:
     y.add_argument("--seconds", type=float, default=10.0, help="seconds both nodes run (> 0; default: 10)")
     y.add_argument("--isolate", choices=("master", "slave"), default=None,
                    help="that node's loop alone on the last CPU, every other process on the others (default: none, "
-                        "the scheduler places all six processes)")
+                        "each node with its simulator on a CPU of their own)")
+    y.add_argument("--shared", action="store_true",
+                   help="the scheduler places all six processes (default: each node with its simulator on a CPU of "
+                        "their own)")
     y.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     from teleop.rt.commands import bench_camera_head_command
 
@@ -115,7 +118,7 @@ def run_cycle(args) -> int:
     with ProgressBar("bench cycle", period_s=0.1) as bar:  # units of 0.1 s of the run
         result = bench_cycle.run(args.seconds, progress=lambda done, total: bar.update(round(done * 10),
                                                                                      round(total * 10)),
-                                 isolate=args.isolate)
+                                 isolate=args.isolate, shared=args.shared)
     print(json.dumps(result) if args.json else bench_cycle.text(result))
     return 0 if result["ok"] else 1
 

@@ -1,0 +1,49 @@
+"""Where the processes of a one-machine run (`teleop demo`, `teleop bench cycle`) go: each node with its own device
+simulator on a CPU of their own.
+
+A lab runs each node on its PC, its devices on their own electronics. One machine with fewer CPUs than processes
+stands in for that by pairing: the master node and `teleop sim-hw master` on one CPU, the slave node and
+`teleop sim-hw slave` on another, each simulator one SCHED_FIFO priority below its node. A simulator then runs only
+while its node sleeps: it takes the node's command right after the node's write, steps its plant and answers well
+before the node's next read, and neither preempts its node inside a send nor waits behind the other node. Measured
+with `teleop demo --duration 20` on 2 CPUs (README, "The real-time demo"): missed deadlines 3-17 per node instead of
+800-4300, and no stale samples in contact.
+"""
+
+from __future__ import annotations
+
+import os
+
+SIDES = ("master", "slave")
+
+
+def paired_cpus() -> dict[str, int] | None:
+    """side -> the CPU of that node and its simulator: the first and the last CPU this process may use; None on a
+    machine that lets it use only one (everything then shares it)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        return None
+    return {"master": cpus[0], "slave": cpus[-1]}
+
+
+def simulator_priority(node_priority: int) -> int:
+    """The SCHED_FIFO priority of a node's simulator: one below its node's (0: the node runs without SCHED_FIFO,
+    and so does its simulator)."""
+    return max(node_priority - 1, 1) if node_priority > 0 else 0
+
+
+class inherited_affinity:
+    """This process's CPU affinity set to `cpus` inside the block (processes started in it inherit it), restored
+    after. cpus None: left as it is."""
+
+    def __init__(self, cpus):
+        self.cpus = None if cpus is None else set(cpus)
+
+    def __enter__(self):
+        self.old = os.sched_getaffinity(0)
+        if self.cpus is not None:
+            os.sched_setaffinity(0, self.cpus)
+        return self
+
+    def __exit__(self, *exc):
+        os.sched_setaffinity(0, self.old)
