@@ -2,7 +2,8 @@
 
 Each cycle the receiver reports whether a new valid packet arrived. By the age of the newest one:
   OK        fresh this cycle
-  HOLDING   younger than damping_after: the last command is used as it is (a lost packet or two change nothing)
+  HOLDING   younger than damping_after: the last command is used, at the slave carried on by its twist
+            (`hold_cycles`, command_hold.py; a lost packet or two change nothing)
   DAMPING   then, until stop_after: still the last command, the slave adds joint damping (`damping_gain` 1)
             and the master starts to fade the displayed force (`gain`, to zero over fade)
   LOST      from stop_after on: the safe stop. The slave drops the command (its clutch disengages and holds
@@ -32,6 +33,8 @@ class LossPolicy:
     stop_after_ms: float = spec(20.0, gt=0, doc="then the safe stop: the command is dropped (as FCI, 20 ms)")
     fade_ms: float = spec(20.0, gt=0, doc="the master fades the displayed force to zero over this, from damping_after_ms")
     damping_n_m_s_per_rad: float = spec(5.0, ge=0, doc="joint damping the slave adds from damping_after_ms [N m s/rad]")
+    extrapolate_hold: bool = spec(True, doc="slave: while holding, carry the last command on by the master's "
+                                  "reference twist (command_hold.py); false: hold it as it is")
 
     def __post_init__(self):
         validate_instance(self)
@@ -83,6 +86,14 @@ class LinkFreshness:
     @property
     def code(self) -> int:
         return STATE_CODES[self.state]
+
+    @property
+    def hold_cycles(self) -> int:
+        """Cycles to carry the held command on by its twist: its age while HOLDING, then the last HOLDING cycle's
+        (no jump back at DAMPING); 0 when fresh or before anything arrived."""
+        if not self.received_any:
+            return 0
+        return min(self.age_cycles, self.damping_cycles - 1)
 
     @property
     def damping_gain(self) -> float:

@@ -15,6 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from teleop.controllers.command_hold import extrapolated
 from teleop.controllers.link_loss import LOST, LossPolicy
 from teleop.controllers.messages import (
     STATUS_CLIPPED,
@@ -93,6 +94,7 @@ class SlaveCore(SideCore):
             v["/slave/link_loss:age_cycles"], v["/slave/link_loss:code"], v["/slave/link_loss:fresh"],
             v["/slave/link_loss:damping_n_m_s_per_rad"])
         self._status, self._clipped = v["/slave/status:status"], v["/slave/status:clipped"]
+        self._extrapolate_hold = self.loss.extrapolate_hold
         self._amp = model.limits.amp_per_torque_nm
         self._current_limit = model.limits.current_a
 
@@ -102,6 +104,10 @@ class SlaveCore(SideCore):
     def _run(self, sensing: SideSensing, q, dq, requests: CoreRequests):
         fresh = self.freshness
         command = self.peer if fresh.state != LOST else None
+        if command is not None and self._extrapolate_hold:
+            hold = fresh.hold_cycles
+            if hold:  # a late command: carried on by its twist, not standing still (command_hold.py)
+                command = extrapolated(command, hold * self.dt)
         damping = self.loss.damping_n_m_s_per_rad * fresh.damping_gain
         out = self.pipeline.step(q, dq, sensing.wrench_sensor, command, damping)
         engaged = self.pipeline.clutch.engaged
