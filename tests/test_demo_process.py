@@ -5,8 +5,8 @@ machine is shared): the tight ones are the benchmarks' (`teleop bench soak`)."""
 from __future__ import annotations
 
 import json
-import os
 import math
+import os
 import subprocess
 import sys
 
@@ -56,7 +56,11 @@ def _one_run(out):
         place = report["placement"][side]
         if len(cpus) > 1:
             assert place["cpus"] == place["node_cpus"] == place["simulator_cpus"] == [cpu], place
-        assert place["simulator_priority"] == place["node_priority"] - 1 == 79, place
+        # as the simulator process ran, read from the kernel once it was ready (root in CI: SCHED_FIFO permitted)
+        expected = 79 if len(cpus) > 1 else 85
+        assert place["simulator_priority"] == expected, place
+        if os.geteuid() == 0:
+            assert place["simulator_priority_applied"] == expected, place
     faulted = [side for side in ("master", "slave") if report["processes"][side] != 0]
     assert (proc.returncode == 1) == bool(faulted) == bool(report["failures"]), report["failures"]
     for side in faulted:

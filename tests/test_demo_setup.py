@@ -39,6 +39,20 @@ def test_a_runs_node_files_load_with_its_ports_and_folder(tmp_path):
         assert files.hardware_config[side].is_file()
 
 
+def _demo_source(tmp_path, name: str, **named_cpus) -> "Path":
+    """A copy of the demo's config folder whose node files name the given CPUs (side=[cpus])."""
+    source = tmp_path / name
+    source.mkdir()
+    for f in DEMO_CONFIG_DIR.iterdir():
+        if f.is_file():
+            (source / f.name).write_text(f.read_text())
+    (source / "hardware").symlink_to((DEMO_CONFIG_DIR / "hardware").resolve())
+    for side, cpus in named_cpus.items():
+        path = source / f"node_{side}.toml"
+        path.write_text(path.read_text().replace("[node.realtime]\n", f"[node.realtime]\ncpus = {cpus}\n", 1))
+    return source
+
+
 def test_each_node_of_a_run_goes_on_its_own_cpu_unless_its_file_names_cpus(tmp_path, monkeypatch):
     import os
 
@@ -48,18 +62,41 @@ def test_each_node_of_a_run_goes_on_its_own_cpu_unless_its_file_names_cpus(tmp_p
     assert files.node_priority == {"master": 80, "slave": 80}
     for side, cpu in (("master", 0), ("slave", 2)):
         assert load_node_setup(files.node_config[side]).realtime.cpus == (cpu,)
-    source = tmp_path / "source"  # a demo folder whose slave names its CPU: kept, and the run says so
-    source.mkdir()
-    for f in DEMO_CONFIG_DIR.iterdir():
-        if f.is_file():
-            (source / f.name).write_text(f.read_text())
-    hardware_dir = (DEMO_CONFIG_DIR / "hardware").resolve()
-    (source / "hardware").symlink_to(hardware_dir)
-    slave = (source / "node_slave.toml").read_text().replace("[node.realtime]\n", "[node.realtime]\ncpus = [1]\n", 1)
-    (source / "node_slave.toml").write_text(slave)
-    named = prepare(tmp_path / "named", source=source)
+    named = prepare(tmp_path / "named", source=_demo_source(tmp_path, "s1", slave=[1]))
     assert named.cpus == {"master": (0,), "slave": (1,)}
     assert load_node_setup(named.node_config["slave"]).realtime.cpus == (1,)
-    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {3})  # one CPU: everything shares it
+
+
+def test_a_cpu_one_node_names_is_not_given_to_the_other(tmp_path, monkeypatch):
+    import os
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    files = prepare(tmp_path / "m1", source=_demo_source(tmp_path, "s1", master=[1]))
+    assert files.cpus == {"master": (1,), "slave": (0,)}
+    files = prepare(tmp_path / "m01", source=_demo_source(tmp_path, "s01", master=[0, 1]))
+    assert files.cpus is None  # none left for the slave: the scheduler places it, the master keeps its own
+    assert load_node_setup(files.node_config["master"]).realtime.cpus == (0, 1)
+    assert load_node_setup(files.node_config["slave"]).realtime.cpus == ()
+
+
+def test_a_cpu_the_machine_does_not_offer_is_refused_naming_the_file(tmp_path, monkeypatch):
+    import os
+
+    from teleop.errors import ConfigError
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    source = _demo_source(tmp_path, "s7", slave=[7])
+    with pytest.raises(ConfigError, match=r"node_slave.toml: node.realtime.cpus = \[7\]: CPU 7 is not one .* "
+                                          r"allowed: \[0, 1\]"):
+        prepare(tmp_path / "run", source=source)
+
+
+def test_on_one_cpu_everything_shares_it_and_the_simulators_run_above_the_nodes(tmp_path, monkeypatch):
+    import os
+
+    from teleop.rt.placement import simulator_priority
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {3})
     single = prepare(tmp_path / "single")
     assert single.cpus is None and load_node_setup(single.node_config["master"]).realtime.cpus == ()
+    assert simulator_priority(80, paired=False) == 85 and simulator_priority(80, paired=True) == 79

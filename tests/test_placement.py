@@ -17,8 +17,13 @@ def test_the_master_pairs_with_the_first_cpu_the_slave_with_the_last(monkeypatch
 
 
 @pytest.mark.parametrize("node, simulator", [(80, 79), (2, 1), (1, 1), (0, 0)])
-def test_a_simulator_runs_one_priority_below_its_node(node, simulator):
+def test_a_paired_simulator_runs_one_priority_below_its_node(node, simulator):
     assert placement.simulator_priority(node) == simulator
+
+
+@pytest.mark.parametrize("node, simulator", [(80, 85), (97, 99), (0, 0)])
+def test_an_unpaired_simulator_runs_above_the_nodes(node, simulator):
+    assert placement.simulator_priority(node, paired=False) == simulator
 
 
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs 2 CPUs")

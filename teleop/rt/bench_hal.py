@@ -310,7 +310,8 @@ def floor_of_wake(cycles: int, period_ns: int, make_realtime=None, progress=None
     try:
         out = {}
         for wait in ("abstime", "spin"):
-            us = wake_floor(cycles, period_ns, wait) / 1e3
+            # the echo where the devices' simulators run: the floor under the same placement as the HAL's figures
+            us = wake_floor(cycles, period_ns, wait, echo_cpus=_device_cpus()) / 1e3
             out[wait] = (float(np.percentile(us, 50)), float(np.percentile(us, 99)))
             if progress is not None:
                 progress(cycles + WARMUP_CYCLES)

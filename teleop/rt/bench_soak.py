@@ -125,6 +125,7 @@ def run(minutes: float, out: Path, progress=None) -> dict:
         "budget_rss_mb": RSS_BUDGET_MB,
         "budget_flat_mb": FLAT_MB,
         "processes": report["processes"],
+        "placement": report.get("placement"),
         "failures": failures,
         "out": report["out"],
     }

@@ -47,9 +47,13 @@ class UdpEcho:
             self.proc.communicate()
 
 
-def wake_floor(cycles: int, period_ns: int, wait: str, warmup: int = 200) -> np.ndarray:
-    """recv + send [ns] of each of `cycles` cycles (after `warmup`), against a fresh echo process."""
-    echo = UdpEcho()
+def wake_floor(cycles: int, period_ns: int, wait: str, warmup: int = 200, echo_cpus=None) -> np.ndarray:
+    """recv + send [ns] of each of `cycles` cycles (after `warmup`), against a fresh echo process started on
+    `echo_cpus` (None: this process's)."""
+    from teleop.rt.placement import inherited_affinity
+
+    with inherited_affinity(echo_cpus):
+        echo = UdpEcho()
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         sock.bind(("127.0.0.1", 0))

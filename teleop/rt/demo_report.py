@@ -122,7 +122,9 @@ def placement_of(result) -> dict:
         priority = (files.node_priority or {}).get(side, 0)
         out[side] = {"cpus": None if files.cpus is None else list(files.cpus[side]),
                      "node_cpus": result.cpus.get(side), "simulator_cpus": result.cpus.get(f"sim-hw {side}"),
-                     "node_priority": priority, "simulator_priority": simulator_priority(priority)}
+                     "node_priority": priority,
+                     "simulator_priority": simulator_priority(priority, files.cpus is not None),
+                     "simulator_priority_applied": result.priorities.get(f"sim-hw {side}")}
     return out
 
 

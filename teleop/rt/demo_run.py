@@ -69,6 +69,7 @@ class DemoResult:
     realtime_minus_monotonic_ns: list[int] = field(default_factory=list)
     failures: list[str] = field(default_factory=list)  # one line per failure, naming the process
     cpus: dict[str, list[int]] = field(default_factory=dict)  # process name -> the CPUs it was started on
+    priorities: dict[str, int] = field(default_factory=dict)  # simulator -> its SCHED_FIFO priority once ready
 
     @property
     def ok(self) -> bool:
@@ -140,7 +141,7 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
                 nodes[side] = _NodeChild(side, files.node_config[side], logs, (node_extra or {}).get(side, []))
             result.cpus[side] = _cpus_of(nodes[side].proc.pid)
         for side in SIDES:
-            priority = simulator_priority((files.node_priority or {}).get(side, 0))
+            priority = simulator_priority((files.node_priority or {}).get(side, 0), files.cpus is not None)
             extra = ["--board-port", str(files.board_port[side]),
                      *(["--rt-priority", str(priority)] if priority else []), "--scenario", scenario,
                      "--truth", str(files.truth[side]), "--seed", str(seed), *(sim_extra or {}).get(side, [])]
@@ -148,6 +149,7 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
                 with inherited_affinity(None if files.cpus is None else files.cpus[side]):
                     sims[side] = SimHwChild(side, files.hardware_config[side], extra, timeout_s=ready_timeout_s)
                 result.cpus[f"sim-hw {side}"] = _cpus_of(sims[side].proc.pid)
+                result.priorities[f"sim-hw {side}"] = _fifo_priority_of(sims[side].proc.pid)
             except HardwareError as exc:
                 result.failures.append(f"sim-hw {side}: {exc}")
                 return result
@@ -170,6 +172,14 @@ def _cpus_of(pid: int) -> list[int]:
         return sorted(os.sched_getaffinity(pid))
     except OSError:  # it ended already
         return []
+
+
+def _fifo_priority_of(pid: int) -> int:
+    """Its SCHED_FIFO priority (0: another policy, or it ended)."""
+    try:
+        return os.sched_getparam(pid).sched_priority if os.sched_getscheduler(pid) == os.SCHED_FIFO else 0
+    except OSError:
+        return 0
 
 
 def _realtime_minus_monotonic_ns() -> int:

@@ -17,6 +17,7 @@ late (as `teleop bench video`), at DEMO_VIDEO_SIZE_FPS (_video_config).
 from __future__ import annotations
 
 import dataclasses
+import os
 import socket
 from dataclasses import dataclass
 from pathlib import Path
@@ -133,13 +134,38 @@ def _video_config(cfg_dir: Path) -> Path:
     return path
 
 
+def _node_cpus(paths: dict[str, Path], named: dict[str, tuple]) -> dict[str, tuple[int, ...]] | None:
+    """side -> the CPUs of its node and simulator: the ones its file names, else one of this process's CPUs that
+    the other file does not name (the master the first, the slave the last: placement.paired_cpus()); None when
+    one side finds none free (one CPU: everything shares it). ConfigError for a named CPU this process may not
+    use."""
+    from teleop.errors import ConfigError
+
+    allowed = sorted(os.sched_getaffinity(0))
+    for side, cpus in named.items():
+        bad = [c for c in cpus if c not in allowed]
+        if bad:
+            raise ConfigError(f"{paths[side]}: node.realtime.cpus = {list(cpus)}: CPU {bad[0]} is not one this "
+                              f"machine lets the demo use; allowed: {allowed}")
+    out = {}
+    for side in SIDES:
+        if named[side]:
+            out[side] = tuple(named[side])
+            continue
+        other = next(o for o in SIDES if o != side)
+        free = [c for c in allowed if c not in named[other]]
+        if len(allowed) < 2 or not free:
+            return None
+        out[side] = (free[0] if side == "master" else free[-1],)
+    return out
+
+
 def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
             with_vision: bool = False) -> DemoFiles:
     """Write DIR/config/{link,node_master,node_slave}.toml (with_elbow or with_vision: hardware_master.toml;
     with_vision: hardware_slave.toml and video.toml) for a run into `out` (see the module docstring). Each node's
     loop goes on the CPU that placement.paired_cpus() gives its side, unless its source file names CPUs itself."""
     from teleop.rt.node_config import NodeRealtime
-    from teleop.rt.placement import paired_cpus
 
     out = Path(out).resolve()
     cfg_dir = out / "config"
@@ -155,16 +181,17 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
     link_path.write_text(f"# {source / 'link.toml'} with free loopback ports, for this run\n" + toml_text(link))
 
     node_paths, hw_paths, recordings = {}, {}, {}
-    paired = paired_cpus()
-    cpus, priority = {}, {}
+    docs = {side: read_toml_file(source / f"node_{side}.toml") for side in SIDES}
+    cpus = _node_cpus({side: source / f"node_{side}.toml" for side in SIDES},
+                      {side: docs[side]["node"].get("realtime", {}).get("cpus") or () for side in SIDES})
+    priority = {}
     for side in SIDES:
         src = source / f"node_{side}.toml"
-        doc = read_toml_file(src)
+        doc = docs[side]
         node = doc["node"]
         realtime = node.setdefault("realtime", {})
-        if not realtime.get("cpus") and paired is not None:
-            realtime["cpus"] = [paired[side]]
-        cpus[side] = tuple(realtime.get("cpus") or ()) or None
+        if cpus is not None:
+            realtime["cpus"] = list(cpus[side])
         priority[side] = int(realtime.get("fifo_priority", NodeRealtime().fifo_priority))
         hw_paths[side] = (src.parent / node["hardware"]).resolve()
         if side == "master" and (with_elbow or with_vision):
@@ -189,4 +216,4 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
                      truth={side: out / f"truth_{side}.npz" for side in SIDES},
                      video_config=_video_config(cfg_dir) if with_vision else None,
                      video_frames=out / "video_frames.csv" if with_vision else None,
-                     cpus=None if None in cpus.values() else cpus, node_priority=priority)
+                     cpus=cpus, node_priority=priority)

@@ -6,8 +6,9 @@ stands in for that by pairing: the master node and `teleop sim-hw master` on one
 `teleop sim-hw slave` on another, each simulator one SCHED_FIFO priority below its node. A simulator then runs only
 while its node sleeps: it takes the node's command right after the node's write, steps its plant and answers well
 before the node's next read, and neither preempts its node inside a send nor waits behind the other node. Measured
-with `teleop demo --duration 20` on 2 CPUs (README, "The real-time demo"): missed deadlines 3-17 per node instead of
-800-4300, and no stale samples in contact.
+with `teleop demo --duration 20` on 2 CPUs (README, "The real-time demo"): 10-100x fewer missed deadlines than with
+the simulators above the nodes wherever the scheduler put them. On one CPU nothing is pinned and each simulator
+runs above the nodes, as before.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from __future__ import annotations
 import os
 
 SIDES = ("master", "slave")
+SHARED_ABOVE_NODES = 5  # a simulator's priority above its node's when the two are not paired on a CPU (80 -> 85)
 
 
 def paired_cpus() -> dict[str, int] | None:
@@ -26,10 +28,16 @@ def paired_cpus() -> dict[str, int] | None:
     return {"master": cpus[0], "slave": cpus[-1]}
 
 
-def simulator_priority(node_priority: int) -> int:
-    """The SCHED_FIFO priority of a node's simulator: one below its node's (0: the node runs without SCHED_FIFO,
-    and so does its simulator)."""
-    return max(node_priority - 1, 1) if node_priority > 0 else 0
+def simulator_priority(node_priority: int, paired: bool = True) -> int:
+    """The SCHED_FIFO priority of a node's simulator (0: the node runs without SCHED_FIFO, and so does its
+    simulator). Paired: one below its node, it runs while its node sleeps. Not paired (one CPU for everything, or
+    CPUs the scheduler picks): SHARED_ABOVE_NODES above it, so that a simulator sharing a CPU with the other node
+    never answers a period late (README, "The real-time demo", cause 2)."""
+    if node_priority <= 0:
+        return 0
+    if paired:
+        return max(node_priority - 1, 1)
+    return min(node_priority + SHARED_ABOVE_NODES, 99)
 
 
 class inherited_affinity:
