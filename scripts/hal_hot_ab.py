@@ -4,9 +4,10 @@ revision: A/B of a change to the HAL's hot path with the machine's load hitting 
 Two rigs of the HIL suite (tests/hil_rigs.py: the simulated devices and the plant in this process, on a virtual
 clock; the I/O board over loopback UDP, CAN on `teleop_ipc` or python-can's `virtual`), one built with the
 working tree's classes, one with the classes of --module's files at --base (each file loaded as a module of its
-own, its classes swapped in while the rig is built; module-level functions called through the working tree's
-modules stay the working tree's). Rounds alternate between the two; per round the median of read + write, per
-rig the best and the median of the rounds. --late-every N: every N-th command is answered a cycle late, so the
+own, its classes swapped in while the rig is built and brought up, so that the buses and sockets configure()
+opens are of the base's classes too; module-level functions called through the working tree's modules stay
+the working tree's). Rounds alternate between the two; per round the median of read + write, per rig the best
+and the median of the rounds. --late-every N: every N-th command is answered a cycle late, so the
 next read finds nothing new; those reads and the ones after them are reported apart. Only read() and write()
 are timed (the devices step between them, untimed). Run from the clone's root:
 
@@ -30,7 +31,8 @@ import hil_rigs  # noqa: E402
 from hil_rigs import P, bring_up  # noqa: E402
 
 HAL_MODULES = ("teleop.drivers.robot_hardware", "teleop.drivers.io_board_transport", "teleop.drivers.io_board_codec",
-               "teleop.drivers.can_transport", "teleop.drivers.cia402_drive")
+               "teleop.drivers.can_transport", "teleop.drivers.cia402_drive", "teleop.drivers.jr3_can_bridge",
+               "teleop.drivers.can_ipc_bus")
 
 
 def old_classes(base: str, module: str, folder: Path) -> list[tuple[type, type]]:
@@ -123,7 +125,8 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as folder:
         pairs = [p for m in (args.module or HAL_MODULES) for p in old_classes(args.base, m, Path(folder))]
-        rigs = {"base": Timed(built_with(pairs, build), args.late_every),
+        # the base's rig brought up with its classes too: its buses and sockets are opened then (configure)
+        rigs = {"base": built_with(pairs, lambda: Timed(build(), args.late_every)),
                 "working tree": Timed(build(), args.late_every)}
     try:
         for r in range(args.rounds):
