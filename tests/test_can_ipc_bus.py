@@ -173,6 +173,29 @@ def test_a_raw_reader_takes_in_a_node_that_joined_when_it_drains(channel):
             assert b.recv_raw() == (0x080, 0, b"")
 
 
+def test_a_node_that_joins_while_frames_are_pending_is_taken_in_after_them(channel):
+    with IpcCanBus(channel) as a, IpcCanBus(channel) as b:
+        assert a.recv_raw() is None  # a takes b in: its only peer
+        b.send_raw_burst([(0x181, b"\x01"), (0x182, b"\x02")])
+        b.send_raw(0x183, b"\x03")  # a second message
+        with IpcCanBus(channel) as c:
+            c.send_raw(0x184, b"\x04")  # c connected to a when it opened; a accepts it at the end of its drain
+            assert a.recv_raw_pending() == [(0x181, 0, b"\x01"), (0x182, 0, b"\x02"), (0x183, 0, b"\x03")]
+            assert a.peer_count == 2
+            assert a.recv_raw_pending() == [(0x184, 0, b"\x04")]
+            assert a.recv_raw_pending() == []
+
+
+def test_a_drain_takes_the_frames_of_a_peer_that_left_then_drops_it(channel):
+    with IpcCanBus(channel) as a:
+        b = IpcCanBus(channel)
+        assert a.recv_raw_pending() == [] and a.peer_count == 1
+        b.send_raw(0x181, b"\x01")
+        b.shutdown()
+        assert a.recv_raw_pending() == [(0x181, 0, b"\x01")] and a.peer_count == 0
+        assert a.recv_raw_pending() == []
+
+
 def test_a_burst_reaches_every_other_node_in_order_frame_by_frame(channel):
     with IpcCanBus(channel) as a, IpcCanBus(channel) as b, IpcCanBus(channel) as c:
         assert a.recv_raw() is None  # a takes b and c in

@@ -17,7 +17,9 @@ Semantics, as on a real bus (and as SocketCAN by default):
   `tx_overruns`;
 - send_raw_burst() puts several frames on the bus back to back: each peer receives all of them, in order, or
   (overrun) none;
-- bitrate is accepted and ignored (no bus timing is simulated); the bus state is always ERROR_ACTIVE.
+- bitrate is accepted and ignored (no bus timing is simulated); the bus state is always ERROR_ACTIVE
+  (python-can's default `state`, not overridden: a reader that polls the state of the interfaces that report
+  one, as the CAN transport does each cycle, has nothing to poll here).
 
 Mechanics: a channel is a directory (base directory: $TELEOP_CAN_IPC_DIR, default /tmp/teleop-can-ipc-<uid>);
 each bus listens on a socket file there and, at open, connects to every listener present (under an flock on
@@ -42,7 +44,6 @@ import struct
 import threading
 import time
 
-import can
 from can import BusABC, CanInitializationError, CanOperationError, Message
 
 INTERFACE_NAME = "teleop_ipc"
@@ -54,6 +55,8 @@ FLAG_ERROR = _FLAG_ERROR = 0x04
 FLAG_FD = _FLAG_FD = 0x08
 _FLAG_BRS = 0x10
 _FLAG_ESI = 0x20
+# header and data of a frame by one pack, by data length (a frame's data is at most 255 bytes on the wire)
+_PACK_FRAME = tuple(struct.Struct(f"<IBBB{n}s").pack for n in range(256))
 _MAX_MESSAGE = 16384  # a burst of up to ~200 frames in one message
 _SEND_BUFFER_BYTES = 4 << 20  # capped by net.core.wmem_max (doubled by the kernel)
 _CHANNEL_RE = re.compile(r"[A-Za-z0-9_.-]{1,40}")
@@ -94,15 +97,15 @@ def split_frames(wire: bytes) -> list[tuple[int, int, int, bytes]]:
 def split_raw_frames(wire: bytes) -> list[tuple[int, int, bytes]]:
     """split_frames without the dlc: (id, flags, data) of each frame, recv_raw's tuples."""
     frames = []
-    offset, end, size = 0, len(wire), _HEADER.size
-    unpack = _HEADER.unpack_from
+    unpack, size = _HEADER.unpack_from, _HEADER.size
+    offset, end = 0, len(wire)
     while offset + size <= end:
         arbitration_id, flags, _, n = unpack(wire, offset)
-        offset += size
-        if offset + n > end:
+        start = offset + size
+        offset = start + n
+        if offset > end:
             break
-        frames.append((arbitration_id, flags, wire[offset:offset + n]))
-        offset += n
+        frames.append((arbitration_id, flags, wire[start:offset]))
     return frames
 
 
@@ -339,16 +342,47 @@ class IpcCanBus(BusABC):
         list ([] at once when none; never waits): a real-time reader drains a bus per cycle in one call, with
         one recv per message of frames instead of a call per frame."""
         rx = self._rx
-        out = [(f[0], f[1], f[3]) for f in rx] if rx else []
-        rx.clear()
+        out = []
+        if rx:
+            out = [(f[0], f[1], f[3]) for f in rx]
+            rx.clear()
         if self._own:
             out.extend((m.arbitration_id, _flags_of(m), bytes(m.data)) for m in self._own)
             self._own.clear()
+        if len(self._peers) == 1:  # the common case, a host and its simulator
+            return self._drain_one_peer(out)
         while True:
             wire = self._poll_wire()
             if wire is None:
                 break
             out.extend(split_raw_frames(wire))
+        self._check_joiners()
+        return out
+
+    def _drain_one_peer(self, out: list) -> list:
+        """recv_raw_pending's drain of the only peer: out, then the peer's frames, then the joiner check. After
+        each message one poll(0) of every socket of this node (the peer and the listener) says whether anything
+        is left: when nothing is, the drain is over and no node is joining, without the recv that would end in
+        EAGAIN (an exception) and the joiner poll, one system call instead of two per bus and cycle."""
+        s = self._peers[0]
+        ready = self._ready.poll
+        while True:
+            try:
+                wire = s.recv(_MAX_MESSAGE)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                self._drop_peer(s)
+                break
+            if not wire:  # the peer closed its end
+                self._drop_peer(s)
+                break
+            if out:
+                out.extend(split_raw_frames(wire))
+            else:
+                out = split_raw_frames(wire)  # the common case: one message, its list as it is
+            if not ready(0, 1):
+                return out
         self._check_joiners()
         return out
 
@@ -366,8 +400,9 @@ class IpcCanBus(BusABC):
         simulator's answers to one SYNC."""
         if self._closed:
             raise CanOperationError(f"{self.channel_info} is shut down")
-        pack = _HEADER.pack
-        wire = b"".join([pack(cid, 0, len(d), len(d)) + d for cid, d in frames])
+        pack = _PACK_FRAME
+        wire = b"".join([pack[n](cid, 0, n, n, d) if (n := len(d)) < 256 else _HEADER.pack(cid, 0, n, n) + d
+                         for cid, d in frames])  # longer: struct.error from _HEADER, as ever
         for s in tuple(self._peers):
             try:
                 s.send(wire)
@@ -390,10 +425,6 @@ class IpcCanBus(BusABC):
         """A descriptor (an epoll of every socket of this node) that select/poll report readable when a frame is
         pending or a node joins: one select over the fileno() of several buses waits on all of them."""
         return self._ready.fileno()
-
-    @property
-    def state(self) -> can.BusState:
-        return can.BusState.ACTIVE
 
     def shutdown(self) -> None:
         """Leave the bus: close every connection and remove the socket file. Safe to call twice."""
