@@ -248,6 +248,25 @@ def test_a_drive_whose_heartbeat_stops_is_reported_lost():
         r.close()
 
 
+def test_a_lost_heartbeat_is_reported_in_the_first_read_past_the_consumer_time_and_only_then():
+    r = _fault_rig("slave", FaultConfig(kind="heartbeat_loss", at_s=0.05, target="drive_wrist_1"))
+    try:
+        reported = set()
+        for _ in range(300):
+            s = r.cycle()
+            for d in r.host.drives:
+                lost = [f.reason for f in s.faults if f.device == d.name and "heartbeat lost" in f.reason]
+                silent_ns = r.t_ns - d.last_heartbeat_ns
+                if silent_ns > d.consumer_ns and d.name not in reported:
+                    assert lost == [f"heartbeat lost: none for {silent_ns / 1e6:.0f} ms (producer {d.heartbeat_ms} ms)"]
+                    reported.add(d.name)
+                else:
+                    assert lost == []
+        assert reported == {"drive_wrist_1"}
+    finally:
+        r.close()
+
+
 def test_a_silent_host_faults_every_drive_by_its_heartbeat_consumer():
     r = Rig("slave")
     try:

@@ -16,7 +16,7 @@ commands; idle() is called while waiting for answers). The cycle:
   of 0x6076] from the current; RPDOs, then SYNC, on each bus, as one burst per bus (can_frames.burst_sender);
   the host heartbeat every host_heartbeat_ms.
 
-Amplifier bits from each drive's statusword and last EMCY (cia402_drive.Cia402Drive.amp_status).
+Amplifier bits from each drive's statusword, heartbeat and last EMCY (cia402_drive.Cia402Drive.amp_bits).
 """
 
 from __future__ import annotations
@@ -76,11 +76,19 @@ class CanTransport:
         self._state_buses: dict[str, can.BusABC] = {}  # buses whose interface reports error-passive / bus-off
         self._last_state: dict[str, can.BusState] = {}
         self._routes: dict[str, dict[int, tuple[Callable, int]]] = {}
+        # per open bus (name, routes, drain) and (name, RPDOs, burst sender): what the cycle's loops take
+        self._drains: list[tuple[str, dict, Callable]] = []
+        self._bursts: list[tuple[str, list[tuple[int, int]], Callable]] = []
         self._sync_t_ns = 0  # host time of the last SYNC sent
         self._now = [0]  # the time of the read in progress, for the heartbeat handlers
+        # no drive's heartbeat can be overdue until this time (the earliest of the drives' last heartbeat +
+        # consumer time): the drives' supervise() runs only in the reads after it (None: in the next read)
+        self._heartbeats_due_ns: int | None = None
         self._pending: list[DeviceFault] = []  # faults seen in write(), reported by the next read()
-        self._drives_on: dict[str, list[int]] = {b.name: [i for i, d in enumerate(self._drive_bus) if d == b.name]
-                                                 for b in cfg.buses}
+        # (drive index, RPDO1 id) of the drives on each bus, in the order of their frames in the bus's burst
+        self._rpdos_on: dict[str, list[tuple[int, int]]] = {
+            b.name: [(i, self.drives[i].rpdo_id) for i, d in enumerate(self._drive_bus) if d == b.name]
+            for b in cfg.buses}
 
     @property
     def n_joints(self) -> int:
@@ -133,6 +141,8 @@ class CanTransport:
             r[self.jr3.ack_id] = (lambda data: None, None)  # a late answer to a set-up command
         for r in self._routes.values():  # other nodes' traffic on a shared bus, and our own SYNC seen back
             r.setdefault(co.COB_SYNC, (lambda data: None, None))
+        self._drains = [(name, self._routes[name], self._pending_frames[name]) for name in self.buses]
+        self._bursts = [(name, self._rpdos_on[name], self._send_burst[name]) for name in self.buses]
 
     def _tpdo(self, i: int):
         return self.drives[i].on_tpdo
@@ -143,6 +153,9 @@ class CanTransport:
 
         def handle(data: bytes) -> None:
             drive.on_heartbeat(data, t[0])
+            due = self._heartbeats_due_ns
+            if due is not None and t[0] + drive.consumer_ns < due:  # only if time went back
+                self._heartbeats_due_ns = t[0] + drive.consumer_ns
         return handle
 
     def activate(self) -> None:
@@ -162,6 +175,7 @@ class CanTransport:
     def close(self) -> None:
         """Drives to PRE-OPERATIONAL (their PDOs stop, amplifiers off), then the buses shut down. Idempotent."""
         buses, self.buses = self.buses, {}
+        self._drains, self._bursts = [], []
         for drive, bus_name in zip(self.drives, self._drive_bus):
             bus = buses.get(bus_name)
             if bus is not None:
@@ -187,10 +201,9 @@ class CanTransport:
         if self.jr3 is not None:
             self.jr3.fresh = False
         received = 0
-        for name, bus in self.buses.items():
-            routes = self._routes[name]
+        for name, routes, pending in self._drains:
             try:
-                for cid, flags, data in self._pending_frames[name]():
+                for cid, flags, data in pending():
                     received += 1
                     if flags:
                         if flags & FLAG_ERROR:
@@ -215,13 +228,17 @@ class CanTransport:
         counters["rx_frames"] += received
         for name, bus in self._state_buses.items():
             self._bus_state(name, bus.state, faults)
+        due = self._heartbeats_due_ns
+        if due is None or t_ns > due:
+            self._supervise(t_ns)
         counts, fresh, status = s.counts, s.joints_fresh, s.amp_status
         for i, d in enumerate(self.drives):
-            d.supervise(t_ns)
             if d.fresh:
                 counts[i] = d.position_counts
-            fresh[i] = d.fresh
-            status[i] = d.amp_status()
+                fresh[i] = True
+            else:
+                fresh[i] = False
+            status[i] = d.amp_bits
             if d.faults:
                 faults.extend(DeviceFault(d.name, reason) for reason in d.faults)
                 d.faults.clear()
@@ -241,6 +258,13 @@ class CanTransport:
         s.sample_t_ns = self._sync_t_ns
         s.counters = counters
         return s
+
+    def _supervise(self, t_ns: int) -> None:
+        """Each drive's heartbeat consumer check, then the time until which none can find a heartbeat overdue:
+        a heartbeat only moves its drive's later, and a lost drive's (in the past) keeps the checks going."""
+        for d in self.drives:
+            d.supervise(t_ns)
+        self._heartbeats_due_ns = min((d.last_heartbeat_ns + d.consumer_ns for d in self.drives), default=None)
 
     def _error_frame(self, bus: str, error_class: int, data: bytes, faults: list[DeviceFault]) -> None:
         c = self._counters
@@ -279,13 +303,13 @@ class CanTransport:
         heartbeat = self._next_host_heartbeat_ns is None or t_ns >= self._next_host_heartbeat_ns
         if heartbeat:
             self._next_host_heartbeat_ns = t_ns + self.cfg.host_heartbeat_ms * 1_000_000
-        for name, bus in self.buses.items():
-            burst = [(self.drives[i].rpdo_id, payloads[i]) for i in self._drives_on[name]]
+        for name, rpdos, send_burst in self._bursts:
+            burst = [(rpdo_id, payloads[i]) for i, rpdo_id in rpdos]
             burst.append(_SYNC_FRAME)
             if heartbeat:
                 burst.append(_HOST_HEARTBEAT_FRAME)
             try:
-                self._send_burst[name](burst)
+                send_burst(burst)
             except can.CanError as exc:
                 self._counters["tx_errors"] += 1
                 self._bus_fault(name, f"send refused: {exc}", self._pending)

@@ -163,14 +163,16 @@ def _decode_state(statusword: int) -> State:
     return State.NOT_READY_TO_SWITCH_ON  # a pattern CiA 402 does not define: taken as not ready
 
 
-_STATE_BITS = 0x6F
-_STATE_TABLE = tuple(_decode_state(sw) for sw in range(_STATE_BITS + 1))  # indexed by statusword & 0x6F
+STATE_BITS = 0x6F
+"""The statusword bits that make the power state (0-3, 5, 6)."""
+STATE_BY_BITS = tuple(_decode_state(sw) for sw in range(STATE_BITS + 1))
+"""state_of's table, indexed by statusword & STATE_BITS."""
 
 
 def state_of(statusword: int) -> State:
     """The power state a statusword shows (CiA 402 table of statusword bit patterns): one table lookup, as
     the cycle decodes every drive's statusword each period."""
-    return _STATE_TABLE[statusword & _STATE_BITS]
+    return STATE_BY_BITS[statusword & STATE_BITS]
 
 
 def statusword_of(state: State, voltage: bool = True) -> int:

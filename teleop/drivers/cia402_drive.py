@@ -27,6 +27,12 @@ from teleop.drivers.cia402_codec import State
 from teleop.drivers.transport import AMP_ENABLED, AMP_FAULT, AMP_OVER_CURRENT, AMP_WATCHDOG
 from teleop.errors import HardwareError
 
+_OPERATION_ENABLED = State.OPERATION_ENABLED
+_CW_ENABLE_OPERATION = co.CW_ENABLE_OPERATION
+_pack_rpdo1 = co.RPDO1.pack
+_unpack_tpdo1 = co.TPDO1.unpack
+_STATE_BY_BITS, _STATE_BITS = co.STATE_BY_BITS, co.STATE_BITS
+
 HEARTBEAT_TOLERANCE = 2.5
 """A drive's heartbeat may be this many producer periods late before the host calls it lost."""
 
@@ -50,21 +56,53 @@ class Cia402Drive:
         self.rpdo_id = co.COB_RPDO1 + node
         self.emcy_id = co.COB_EMCY + node
         self.heartbeat_id = co.COB_HEARTBEAT + node
-        self.state = State.NOT_READY_TO_SWITCH_ON
+        self._state = State.NOT_READY_TO_SWITCH_ON
+        self._heartbeat_lost = False
+        self._emcy_code = 0
+        self.amp_bits = 0
+        """The amplifier's AMP_* bits (amp_status()), recomputed whenever state, heartbeat_lost or emcy_code is
+        set: each changes only on an event, and the cycle reads the bits of every drive."""
+        self._amp_changed()
         self.statusword = 0
         self.position_counts = 0
         self.fresh = False
-        self.emcy_code = 0
         self.last_controlword = co.CW_SHUTDOWN
         self.fault_reset = False
         self.last_heartbeat_ns: int | None = None
         self.nmt_state = co.HB_OPERATIONAL  # as NMT START left it; the heartbeats say otherwise if not
-        self.heartbeat_lost = False
         self.faults: list[str] = []
         self.device_name: str | None = None  # 0x1008, read at setup()
         self.software_version: str | None = None  # 0x100A
-        self._amp_key: tuple | None = None
-        self._amp_bits = 0
+
+    @property
+    def state(self) -> State:
+        """The CiA 402 power state of the last statusword."""
+        return self._state
+
+    @state.setter
+    def state(self, state: State) -> None:
+        self._state = state
+        self._amp_changed()
+
+    @property
+    def heartbeat_lost(self) -> bool:
+        """No heartbeat for longer than consumer_ns (until the next one)."""
+        return self._heartbeat_lost
+
+    @heartbeat_lost.setter
+    def heartbeat_lost(self, lost: bool) -> None:
+        self._heartbeat_lost = lost
+        self._amp_changed()
+
+    @property
+    def emcy_code(self) -> int:
+        """The error code of the last EMCY (0 after a fault reset)."""
+        return self._emcy_code
+
+    @emcy_code.setter
+    def emcy_code(self, code: int) -> None:
+        self._emcy_code = code
+        self._amp_changed()
 
     def setup(self, bus: can.BusABC, host_timeout_ms: int, idle=can_setup.sleep_briefly) -> None:
         """The SDO/NMT set-up of the module docstring; HardwareError naming the object that failed."""
@@ -111,14 +149,15 @@ class Cia402Drive:
     # --- cycle ---------------------------------------------------------------------------------------------
 
     def on_tpdo(self, data: bytes) -> None:
-        sw, pos = co.TPDO1.unpack(data)
+        sw, pos = _unpack_tpdo1(data)
         self.statusword = sw
         self.position_counts = pos
         self.fresh = True
-        state = co.state_of(sw)
-        if state != self.state and state in (State.FAULT, State.FAULT_REACTION_ACTIVE):
-            self.faults.append(f"drive entered {state.name} (statusword 0x{sw:04x})")
-        self.state = state
+        state = _STATE_BY_BITS[sw & _STATE_BITS]  # co.state_of without the call: every drive, every cycle
+        if state is not self._state:
+            if state in (State.FAULT, State.FAULT_REACTION_ACTIVE):
+                self.faults.append(f"drive entered {state.name} (statusword 0x{sw:04x})")
+            self.state = state
 
     def on_emcy(self, data: bytes) -> None:
         code, register, _ = co.EMCY.unpack(data)
@@ -129,7 +168,8 @@ class Cia402Drive:
     def on_heartbeat(self, data: bytes, t_ns: int) -> None:
         state = data[0]
         self.last_heartbeat_ns = t_ns
-        self.heartbeat_lost = False
+        if self._heartbeat_lost:
+            self.heartbeat_lost = False
         if state == self.nmt_state:
             return  # a persisting state is reported once
         self.nmt_state = state
@@ -142,45 +182,44 @@ class Cia402Drive:
         """Heartbeat consumer: a drive silent for longer than consumer_ns is a fault (once per loss)."""
         if self.last_heartbeat_ns is None:
             self.last_heartbeat_ns = t_ns  # supervision starts with the first cycle
-        elif not self.heartbeat_lost and t_ns - self.last_heartbeat_ns > self.consumer_ns:
+        elif not self._heartbeat_lost and t_ns - self.last_heartbeat_ns > self.consumer_ns:
             self.heartbeat_lost = True
             self.faults.append(f"heartbeat lost: none for {(t_ns - self.last_heartbeat_ns) / 1e6:.0f} ms "
                                f"(producer {self.heartbeat_ms} ms)")
 
     def amp_status(self) -> int:
-        key = (self.state, self.heartbeat_lost, self.emcy_code)
-        if key != self._amp_key:  # recomputed only when one of its inputs changed
-            self._amp_key, self._amp_bits = key, self._amp_status()
-        return self._amp_bits
+        """The AMP_* bits of the drive's state, heartbeat and last EMCY (amp_bits)."""
+        return self.amp_bits
 
-    def _amp_status(self) -> int:
+    def _amp_changed(self) -> None:
         # an EMCY with an error code stands for a fault until a fault reset, even before the statusword (sent
         # only on SYNC) shows it: the drive has already cut its current
-        faulted = (self.state in (State.FAULT, State.FAULT_REACTION_ACTIVE) or self.heartbeat_lost
-                   or self.emcy_code != co.EMCY_NO_ERROR)
-        bits = AMP_FAULT if faulted else AMP_ENABLED if self.state == State.OPERATION_ENABLED else 0
-        if self.emcy_code >> 8 == 0x23:
+        state, code = self._state, self._emcy_code
+        faulted = (state in (State.FAULT, State.FAULT_REACTION_ACTIVE) or self._heartbeat_lost
+                   or code != co.EMCY_NO_ERROR)
+        bits = AMP_FAULT if faulted else AMP_ENABLED if state == State.OPERATION_ENABLED else 0
+        if code >> 8 == 0x23:
             bits |= AMP_OVER_CURRENT
-        if self.emcy_code == co.EMCY_HEARTBEAT:
+        if code == co.EMCY_HEARTBEAT:
             bits |= AMP_WATCHDOG
-        return bits
+        self.amp_bits = bits
 
     def rpdo(self, enable: bool, current_a: float) -> bytes:
         """RPDO1 payload of this cycle: one state-machine step toward enabled (or not) and the torque
         setpoint (0 unless OPERATION ENABLED), clamped to the i16 range."""
-        if enable and self.state is State.OPERATION_ENABLED:
-            cw = co.CW_ENABLE_OPERATION  # host_controlword's answer in the cycle's common case, without the call
-        else:
-            cw = co.host_controlword(self.state, enable, self.last_controlword, self.fault_reset)
-            if cw == co.CW_FAULT_RESET:
-                self.emcy_code = 0
+        if enable and self._state is _OPERATION_ENABLED:
+            # the cycle's common case in one branch: host_controlword's answer without the call, then the torque
+            self.fault_reset = False
+            self.last_controlword = _CW_ENABLE_OPERATION
+            x = current_a * self.permille_per_amp
+            return _pack_rpdo1(_CW_ENABLE_OPERATION, 32767 if x >= 32767 else -32768 if x <= -32768
+                               else round(x) if x == x else 0)  # NaN: no torque
+        cw = co.host_controlword(self.state, enable, self.last_controlword, self.fault_reset)
+        if cw == co.CW_FAULT_RESET:
+            self.emcy_code = 0
         self.fault_reset = False  # one chance per activate(): a drive that faults later stays in FAULT
         self.last_controlword = cw
-        torque = 0
-        if enable and self.state == State.OPERATION_ENABLED:
-            x = current_a * self.permille_per_amp
-            torque = 32767 if x >= 32767 else -32768 if x <= -32768 else round(x) if x == x else 0  # NaN: none
-        return co.RPDO1.pack(cw, torque)
+        return _pack_rpdo1(cw, 0)  # no torque unless OPERATION ENABLED
 
     def rpdo_position(self, enable: bool, target_counts: int) -> bytes:
         """RPDO1 payload of a CSP drive: one state-machine step toward enabled (or not) and the target position

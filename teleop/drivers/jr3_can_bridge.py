@@ -18,6 +18,9 @@ from teleop.drivers import can_setup
 from teleop.drivers import jr3_codec as jc
 from teleop.errors import HardwareError
 
+_FULL_SCALE = jc.COUNTS_FULL_SCALE
+_unpack_axes = jc.AXES_FRAME.unpack
+
 
 class Jr3CanBridge:
     """The bridge `name` at `node`; `cutoff_hz` its low-pass cut-off (0: none)."""
@@ -68,14 +71,16 @@ class Jr3CanBridge:
     def on_forces(self, data: bytes) -> None:
         if self._forces is not None:
             self.unpaired += 1  # its moments never came
-        self._forces = jc.AXES_FRAME.unpack(data)
-        self._pair()
+        self._forces = _unpack_axes(data)
+        if self._moments is not None:  # else nothing to pair yet (the frame of a cycle that comes first)
+            self._pair()
 
     def on_moments(self, data: bytes) -> None:
         if self._moments is not None:
             self.unpaired += 1
-        self._moments = jc.AXES_FRAME.unpack(data)
-        self._pair()
+        self._moments = _unpack_axes(data)
+        if self._forces is not None:
+            self._pair()
 
     def _pair(self) -> None:
         f, m = self._forces, self._moments
@@ -94,12 +99,14 @@ class Jr3CanBridge:
             self.stale += 1
             return
         self._last_used = n
+        axes = (f[0], f[1], f[2], m[0], m[1], m[2])
         c = self.counts
-        c[0], c[1], c[2], c[3], c[4], c[5] = f[0], f[1], f[2], m[0], m[1], m[2]
+        c[0], c[1], c[2], c[3], c[4], c[5] = axes
         err = 0
-        for i, v in enumerate((f[0], f[1], f[2], m[0], m[1], m[2])):
-            if v >= jc.COUNTS_FULL_SCALE or v <= -jc.COUNTS_FULL_SCALE:
-                err |= jc.ERROR_SATURATED_AXIS[i]
+        if max(axes) >= _FULL_SCALE or min(axes) <= -_FULL_SCALE:  # an axis at the rail (rare): which ones
+            for i, v in enumerate(axes):
+                if v >= _FULL_SCALE or v <= -_FULL_SCALE:
+                    err |= jc.ERROR_SATURATED_AXIS[i]
         self.error_word = err
         self.frame_counter = n
         self.fresh = True
