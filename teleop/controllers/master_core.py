@@ -21,9 +21,9 @@ from teleop.controllers.master_pipeline import MasterPipeline
 from teleop.controllers.messages import CommandMessage
 from teleop.controllers.passivity_telemetry import passivity_channel, passivity_values
 from teleop.controllers.robot_model import RobotModel
-from teleop.controllers.side_core import ZERO6, SideCore
+from teleop.controllers.side_core import ZERO6, ZERO6_FLOATS, SideCore
 from teleop.controllers.side_io import CoreOutput, CoreRequests, SideSensing
-from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField
+from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField, record_packer
 
 __all__ = ["MasterCore", "CoreOutput"]
 
@@ -86,13 +86,11 @@ class MasterCore(SideCore):
         s = cfg.safe_state
         super().__init__(model, cfg.loop.period_ns, cfg.link_loss if loss is None else loss,
                          cfg.joint_control.velocity_cutoff_hz, floats, other, 0.0, s.damping_n_m_s_per_rad)
-        v = self._views
-        self._age, self._code, self._fresh = (v["/master/link_loss:age_cycles"], v["/master/link_loss:code"],
-                                              v["/master/link_loss:fresh"])
-        self._in_wall, self._clipped = v["/master/admittance:in_wall"], v["/master/admittance:clipped"]
-        self._psi_sent, self._psi_held, self._head_sent, self._head_sample = (
-            v["/master/operator:psi_sent_rad"], v["/master/operator:psi_held"], v["/master/operator:quat_head"],
-            v["/master/operator:head_sample_ns"])
+        # link loss, admittance status and operator channels: consecutive in the record, one pack_into
+        self._other = record_packer(self.record.dtype, (
+            "/master/link_loss:age_cycles", "/master/link_loss:code", "/master/link_loss:fresh",
+            "/master/admittance:in_wall", "/master/admittance:clipped", "/master/operator:psi_sent_rad",
+            "/master/operator:psi_held", "/master/operator:quat_head", "/master/operator:head_sample_ns"))
         self._amp = model.limits.amp_per_torque_nm
         self._current_limit = model.limits.current_a
 
@@ -110,33 +108,26 @@ class MasterCore(SideCore):
         return p, kin.handle_quaternion(q_rot)
 
     def _run(self, sensing: SideSensing, q, dq, requests: CoreRequests):
-        fresh = self.freshness
         engage = requests.engage
-        gain = fresh.gain if engage else 0.0
-        feedback = self.displayed_feedback
-        self.pipeline.passivity.set_round_trip(requests.round_trip_ns)
-        out = self.pipeline.step(q, dq, sensing.wrench_sensor, feedback, gain)
-        layer = self.pipeline.passivity
-        np.concatenate((out.q_ref_rad, out.p_ref_m, out.quat_ref, out.v_ref_m_s, out.omega_ref_rad_s,
-                        (out.step_fraction,), out.p_handle_m, out.quat_handle, feedback * gain, (gain,), *passivity_values("master", layer),
-                        q, dq, out.current_a,
-                        out.wrench_operator), out=self._floats)
-        self._fill_link(sensing)
-        self._in_wall[...] = out.in_wall
-        self._clipped[...] = out.clipped
+        gain = self.freshness.gain if engage else 0.0
+        feedback = ZERO6 if self.peer is None else self.peer.wrench_n  # displayed_feedback
+        pipeline = self.pipeline
+        layer = pipeline.passivity
+        layer.set_round_trip(requests.round_trip_ns)
+        out = pipeline.step(q, dq, sensing.wrench_sensor, feedback, gain)
+        packer, at = self._float_packer
+        packer.pack_into(self._bytes, at, *out.q_ref_rad.tolist(), *out.p_ref_m.tolist(), *out.quat_ref.tolist(),
+                         *out.v_ref_m_s.tolist(), *out.omega_ref_rad_s.tolist(), out.step_fraction,
+                         *out.p_handle_m.tolist(), *out.quat_handle.tolist(), *[f * gain for f in feedback.tolist()],
+                         gain, *passivity_values("master", layer), *q.tolist(), *dq.tolist(), *out.current_a.tolist(),
+                         *out.wrench_operator.tolist())
         message = CommandMessage(out.p_ref_m, out.quat_ref, requests.psi_rad, engage,
                                  np.concatenate((out.v_ref_m_s, out.omega_ref_rad_s)), requests.quat_head,
                                  layer.observer.energy_in_array())
-        self._fill_operator(message, requests.head_sample_ns, requests.psi_held)
-        engaged = engage and fresh.state != LOST
+        self._fill_other(out.in_wall, out.clipped, message, requests.head_sample_ns, requests.psi_held)
+        engaged = engage and self._link != LOST
         why = "engaged" if engaged else ("feedback link lost" if engage else "operator released")
         return out.torque_nm, message, 0, engaged, why
-
-    def _fill_link(self, sensing) -> None:
-        fresh = self.freshness
-        self._age[...] = fresh.age_cycles
-        self._code[...] = fresh.code
-        self._fresh[...] = fresh.age_cycles == 0
 
     def _safe_message(self, q, tau, dq):
         p_h, quat_h = self._handle(q)
@@ -146,18 +137,25 @@ class MasterCore(SideCore):
         layer.damping[:] = [0.0] * 6
         layer.shaping.reset()
         layer.dissipated_power_w = 0.0
-        np.concatenate((q, p_h, quat_h, ZERO6, (0.0,), p_h, quat_h, ZERO6, (0.0,), *passivity_values("master", layer),
-                        q, dq, current, wrench), out=self._floats)
-        self._fill_link(None)
-        self._in_wall[...] = 0
-        self._clipped[...] = 0
+        q_f, p_f, quat_f = q.tolist(), p_h.tolist(), quat_h.tolist()
+        packer, at = self._float_packer
+        packer.pack_into(self._bytes, at, *q_f, *p_f, *quat_f, *ZERO6_FLOATS, 0.0, *p_f, *quat_f, *ZERO6_FLOATS, 0.0,
+                         *passivity_values("master", layer), *q_f, *dq.tolist(), *current.tolist(), *wrench.tolist())
         message = CommandMessage(p_h, quat_h, None, False, ZERO6, None, layer.observer.energy_in_array())
-        self._fill_operator(message, None, False)
+        self._fill_other(0, 0, message, None, False)
         return message, 0
 
-    def _fill_operator(self, message: CommandMessage, head_sample_ns: int | None, psi_held: bool) -> None:
-        self._psi_sent[...] = math.nan if message.psi_rad is None else message.psi_rad
-        self._psi_held[...] = psi_held and message.psi_rad is not None
-        head = message.quat_head
-        self._head_sent[...] = math.nan if head is None else head
-        self._head_sample[...] = 0 if head is None or head_sample_ns is None else head_sample_ns
+    def _fill_other(self, in_wall: int, clipped: int, message: CommandMessage, head_sample_ns: int | None,
+                    psi_held: bool) -> None:
+        """The link loss (this cycle's freshness), admittance status and operator (as sent) channels."""
+        age = self.freshness.age_cycles
+        psi, head = message.psi_rad, message.quat_head
+        packer, at = self._other
+        if head is None:
+            packer.pack_into(self._bytes, at, age, self._link_code, age == 0, in_wall, clipped,
+                             math.nan if psi is None else psi, psi_held and psi is not None,
+                             math.nan, math.nan, math.nan, math.nan, 0)
+        else:
+            packer.pack_into(self._bytes, at, age, self._link_code, age == 0, in_wall, clipped,
+                             math.nan if psi is None else psi, psi_held and psi is not None, *head,
+                             0 if head_sample_ns is None else head_sample_ns)

@@ -1,7 +1,7 @@
 """The passivity layer's telemetry channel, one per side: the observer's energies per axis (master base frame,
 translation then rotation), what the controller dissipated, and the peer's energy as the link delivered it (the
-link's energy statistics). A core lists the channel among its float channels and concatenates its values each
-cycle (real-time safe: copies into the record)."""
+link's energy statistics). A core lists the channel among its float channels and packs its values into the record
+each cycle (real-time safe: copies into the record)."""
 
 from __future__ import annotations
 
@@ -28,11 +28,11 @@ def passivity_channel(side: str) -> TelemetryChannel:
     return TelemetryChannel(f"/{side}/passivity", f"teleop.{side.capitalize()}Passivity", fields)
 
 
-def passivity_values(side: str, layer) -> tuple:
-    """The channel's values from the layer (MasterPassivity or SlavePassivity), in field order: the pieces a
-    core's one concatenate of its float block takes."""
+def passivity_values(side: str, layer) -> list:
+    """The channel's values from the layer (MasterPassivity or SlavePassivity), in field order, as one list of
+    floats (the observer's energy W as PortObserver.energy_j computes it, without its array): what a core packs
+    into its float block."""
     obs = layer.observer
-    gain = layer.damping if side == "master" else layer.admittance
-    values = (obs.energy_j(), obs.energy_in_j, obs.energy_out_j, obs.remote_in_j, obs.dissipated_j,
-              (layer.dissipated_power_w,), gain)
-    return values if side == "master" else values + (layer.offset,)
+    return [*[r - o + d for r, o, d in zip(obs.remote_in_j, obs.energy_out_j, obs.dissipated_j)], *obs.energy_in_j,
+            *obs.energy_out_j, *obs.remote_in_j, *obs.dissipated_j, layer.dissipated_power_w,
+            *(layer.damping if side == "master" else layer.admittance), *(() if side == "master" else layer.offset)]

@@ -22,19 +22,20 @@ import math
 
 import numpy as np
 
-from teleop.controllers.link_loss import LossPolicy
+from teleop.controllers.link_loss import STATE_CODES, LossPolicy
 from teleop.controllers.node_state import RUNNING, TRANSITIONS, NodeState
 from teleop.controllers.node_telemetry import node_channels
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.safe_state import hold_torque
 from teleop.controllers.safety import shape_torque
 from teleop.controllers.side_io import CoreOutput, CoreRequests, SideSensing
-from teleop.controllers.telemetry_schema import HEADER_FIELDS, TelemetryChannel, TelemetrySchema, key
+from teleop.controllers.telemetry_schema import HEADER_FIELDS, TelemetryChannel, TelemetrySchema, key, record_packer
 from teleop.controllers.velocity_estimate import VelocityEstimator
 from teleop.errors import TeleopError, UnsafeCommand
 
 ZERO6 = np.zeros(6)
 ZERO6.setflags(write=False)
+ZERO6_FLOATS = (0.0,) * 6  # ZERO6's values, for a packer
 NODE_FLOAT_TOPICS = ("joint_state", "wrench")  # the node channels the core fills (all float64)
 
 
@@ -59,6 +60,7 @@ class SideCore:
         self.velocity = VelocityEstimator(np.zeros(self.n), self.dt, velocity_cutoff_hz)
         self.state = NodeState.INIT
         self.peer = None  # the last valid message of the peer
+        self._link, self._link_code = self.freshness.state, self.freshness.code  # this cycle's, set by step()
         self.cycle = 0
         self._limits = model.limits
         self._hold_stiffness, self._hold_damping = float(hold_stiffness), float(hold_damping)
@@ -71,7 +73,7 @@ class SideCore:
         first = tuple(node[name] for name in NODE_FLOAT_TOPICS)
         rest = tuple(c for name, c in node.items() if name not in NODE_FLOAT_TOPICS)
         # the side's float channels and the node's joint state and wrench lead the record: one contiguous float64
-        # block after the header, which one concatenate fills each cycle
+        # block after the header, which a side fills with one pack_into each cycle
         self.schema = TelemetrySchema(self.side, float_channels + first + other_channels + rest)
         self.record = self.schema.new_record()
         floats = [(c, f) for c in float_channels + first for f in c.fields]
@@ -81,15 +83,23 @@ class SideCore:
         offset = sum(np.dtype(t).itemsize for _, t in HEADER_FIELDS)
         raw = self.record.reshape(1).view(np.uint8)
         self._floats = raw[offset:offset + 8 * width].view(np.float64)  # the block, a view of the record
-        self._views = {name: self.record[name] for name in self.record.dtype.names}
-        self._common_views = tuple(self._views[name] for name in (
-            "cycle", "t_ns", f"/{self.side}/state:state", f"/{self.side}/state:engaged"))
+        # the record's other fields the core writes, by struct packers on its bytes: one pack_into per run of
+        # consecutive fields costs what one 0-d field assignment does
+        self._bytes = memoryview(raw)
+        dtype = self.record.dtype
+        self._header = record_packer(dtype, ("cycle", "t_ns"))
+        self._node_state = record_packer(dtype, (f"/{self.side}/state:state", f"/{self.side}/state:engaged"))
         self._float_slices = {}
         i = 0
         for c, f in floats:
             w = int(np.prod(f.shape, dtype=int))
             self._float_slices[key(c, f)] = slice(i, i + w)
             i += w
+        # the block is written by one pack_into of its values as floats (the arrays' tolist() and the scalars):
+        # np.concatenate of the same pieces costs more, most of all for the pieces that are not arrays (floats,
+        # lists), which it converts to arrays first
+        self._float_packer = record_packer(dtype, tuple(self._float_slices))
+
 
     # --- what a side supplies -----------------------------------------------------------------------------
     def _anchor(self, q: np.ndarray) -> None:
@@ -140,7 +150,9 @@ class SideCore:
         finite = q.shape == (self.n,) and math.isfinite(q.dot(q))  # a nan or inf anywhere makes the sum not finite
         dq = self.velocity.update_at(q, _sampled_at(sensing)) if finite else self.velocity.v
         received = peer is not None
-        self.freshness.update(received)
+        # the link's state and code of this cycle, read once (LinkFreshness derives them per access)
+        self._link = link = self.freshness.update(received)
+        self._link_code = STATE_CODES[link]
         if received:
             self.peer = peer
         state, cause, event = before, "", ""
@@ -197,7 +209,7 @@ class SideCore:
         tau, power, message, status = out
         self._fill_common(sensing, q, dq, tau, state)
         self.cycle += 1
-        return CoreOutput(state, tau, power, message, self.freshness.code, status, self.record, event)
+        return CoreOutput(state, tau, power, message, self._link_code, status, self.record, event)
 
     def _safe(self, q: np.ndarray, dq: np.ndarray):
         """The safe state's torque (hold the pose q_hold, gravity compensated, damped), power and message."""
@@ -208,11 +220,9 @@ class SideCore:
         return tau, not self._braked, message, status
 
     def _fill_common(self, sensing: SideSensing, q, dq, tau, state: NodeState) -> None:
-        cycle, t_ns, node_state, engaged = self._common_views
-        cycle[...] = self.cycle
-        t_ns[...] = sensing.t_ns
-        node_state[...] = int(state)
-        engaged[...] = state == NodeState.ENGAGED
+        (header, at), (node_state, state_at) = self._header, self._node_state
+        header.pack_into(self._bytes, at, self.cycle, sensing.t_ns)
+        node_state.pack_into(self._bytes, state_at, state, state == NodeState.ENGAGED)
 
     def floats(self, name: str) -> np.ndarray:
         """The record's float64 values of `name` ("topic:field", a leading channel) as a view of the block."""

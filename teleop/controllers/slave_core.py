@@ -26,11 +26,11 @@ from teleop.controllers.messages import (
 )
 from teleop.controllers.passivity_telemetry import passivity_channel, passivity_values
 from teleop.controllers.robot_model import RobotModel
-from teleop.controllers.side_core import ZERO6, SideCore
+from teleop.controllers.side_core import ZERO6, ZERO6_FLOATS, SideCore
 from teleop.controllers.side_io import CoreOutput, CoreRequests, SideSensing
 from teleop.controllers.slave_params import SlaveConfig
 from teleop.controllers.slave_pipeline import SlavePipeline
-from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField
+from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField, record_packer
 
 __all__ = ["SlaveCore", "CoreOutput"]
 
@@ -88,11 +88,10 @@ class SlaveCore(SideCore):
         cutoff = cfg.stiffness_control.velocity_cutoff_hz if velocity_cutoff_hz is None else velocity_cutoff_hz
         super().__init__(model, cfg.loop.period_ns, cfg.link_loss if loss is None else loss, cutoff, floats, other,
                          s.stiffness_n_m_per_rad, s.damping_n_m_s_per_rad)
-        v = self._views
-        self._age, self._code, self._fresh, self._damping = (
-            v["/slave/link_loss:age_cycles"], v["/slave/link_loss:code"], v["/slave/link_loss:fresh"],
-            v["/slave/link_loss:damping_n_m_s_per_rad"])
-        self._status, self._clipped = v["/slave/status:status"], v["/slave/status:clipped"]
+        # link loss and status channels: consecutive in the record, one pack_into
+        self._other = record_packer(self.record.dtype, (
+            "/slave/link_loss:age_cycles", "/slave/link_loss:code", "/slave/link_loss:fresh",
+            "/slave/link_loss:damping_n_m_s_per_rad", "/slave/status:status", "/slave/status:clipped"))
         self._amp = model.limits.amp_per_torque_nm
         self._current_limit = model.limits.current_a
 
@@ -100,34 +99,35 @@ class SlaveCore(SideCore):
         self.pipeline.reset(q)
 
     def _run(self, sensing: SideSensing, q, dq, requests: CoreRequests):
-        fresh = self.freshness
-        command = self.peer if fresh.state != LOST else None
-        damping = self.loss.damping_n_m_s_per_rad * fresh.damping_gain
-        out = self.pipeline.step(q, dq, sensing.wrench_sensor, command, damping)
-        engaged = self.pipeline.clutch.engaged
+        lost = self._link == LOST
+        command = None if lost else self.peer
+        damping = self.loss.damping_n_m_s_per_rad * self.freshness.damping_gain
+        pipeline = self.pipeline
+        out = pipeline.step(q, dq, sensing.wrench_sensor, command, damping)
+        engaged = pipeline.clutch.engaged
         status = ((STATUS_ENGAGED if engaged else 0) | (STATUS_IK_CONVERGED if out.ik_converged else 0)
                   | (STATUS_CLIPPED if out.clipped else 0))
-        np.concatenate((out.q_d_rad, out.p_tool_m, out.quat_tool, (out.psi_rad,), out.p_desired_m, out.quat_desired,
-                        (out.psi_desired_rad,), out.p_compliant_m, out.quat_compliant, out.wrench_feedback,
-                        *passivity_values("slave", self.pipeline.passivity), q, dq,
-                        out.current_a, out.wrench_tool_world), out=self._floats)
-        self._fill_link(damping, status)
-        self._clipped[...] = out.clipped
+        layer = pipeline.passivity
+        packer, at = self._float_packer
+        packer.pack_into(self._bytes, at, *out.q_d_rad.tolist(), *out.p_tool_m.tolist(), *out.quat_tool.tolist(),
+                         out.psi_rad, *out.p_desired_m.tolist(), *out.quat_desired.tolist(), out.psi_desired_rad,
+                         *out.p_compliant_m.tolist(), *out.quat_compliant.tolist(), *out.wrench_feedback.tolist(),
+                         *passivity_values("slave", layer), *q.tolist(), *dq.tolist(), *out.current_a.tolist(),
+                         *out.wrench_tool_world.tolist())
+        self._fill_other(damping, status, out.clipped)
         message = FeedbackMessage(out.wrench_feedback, out.p_tool_m, out.quat_tool, out.p_compliant_m,
-                                  out.quat_compliant, status, self.pipeline.passivity.observer.energy_in_array())
+                                  out.quat_compliant, status, layer.observer.energy_in_array())
         if engaged:
             why = "engaged by the master"
         else:
-            why = "command link lost" if fresh.state == LOST else "master released"
+            why = "command link lost" if lost else "master released"
         return out.torque_nm, message, status, engaged, why
 
-    def _fill_link(self, damping: float, status: int) -> None:
-        fresh = self.freshness
-        self._age[...] = fresh.age_cycles
-        self._code[...] = fresh.code
-        self._fresh[...] = fresh.age_cycles == 0
-        self._damping[...] = damping
-        self._status[...] = status
+    def _fill_other(self, damping: float, status: int, clipped: int) -> None:
+        """The link loss (this cycle's freshness) and status channels."""
+        age = self.freshness.age_cycles
+        packer, at = self._other
+        packer.pack_into(self._bytes, at, age, self._link_code, age == 0, damping, status, clipped)
 
     def _safe_message(self, q, tau, dq):
         p, quat_tool, psi, wrench = self.pipeline.measured(q, self._wrench_sensor if self._wrench_ok else ZERO6)
@@ -135,9 +135,11 @@ class SlaveCore(SideCore):
         layer = self.pipeline.passivity  # idle in the safe state: the slave holds, no command at the port
         layer.admittance[:] = [0.0] * 6
         layer.dissipated_power_w = 0.0
-        np.concatenate((self.q_hold, p, quat_tool, (psi,), p, quat_tool, (psi,), p, quat_tool, ZERO6,
-                        *passivity_values("slave", layer), q, dq, current, wrench), out=self._floats)
-        self._fill_link(0.0, STATUS_FAULT)
-        self._clipped[...] = 0
+        p_f, quat_f = p.tolist(), quat_tool.tolist()
+        packer, at = self._float_packer
+        packer.pack_into(self._bytes, at, *self.q_hold.tolist(), *p_f, *quat_f, psi, *p_f, *quat_f, psi, *p_f, *quat_f,
+                         *ZERO6_FLOATS, *passivity_values("slave", layer), *q.tolist(), *dq.tolist(), *current.tolist(),
+                         *wrench.tolist())
+        self._fill_other(0.0, STATUS_FAULT, 0)
         return (FeedbackMessage(ZERO6, p, quat_tool, p, quat_tool, STATUS_FAULT, layer.observer.energy_in_array()),
                 STATUS_FAULT)

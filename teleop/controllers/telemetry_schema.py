@@ -16,6 +16,7 @@ before it (for states, counters and codes that stay put for thousands of cycles)
 from __future__ import annotations
 
 import re
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -132,6 +133,35 @@ class TelemetrySchema:
 def key(channel: TelemetryChannel, field: TelemetryField) -> str:
     """The record's field name of `field` on `channel`."""
     return f"{channel.topic}:{field.name}"
+
+
+_STRUCT_CODES = {"float64": "d", "float32": "f", "int64": "q", "int32": "i", "int16": "h", "int8": "b",
+                 "uint32": "I", "uint16": "H", "uint8": "B", "bool": "?"}
+
+
+def record_packer(dtype: np.dtype, names: tuple[str, ...]) -> tuple[struct.Struct, int]:
+    """(packer, offset): a Struct whose `pack_into(record_bytes, offset, *values)` writes the fields `names` of a
+    record of `dtype` (TelemetrySchema.record_dtype) as assigning each field would, a row as its components in
+    order (but a float for an integer field, or one beyond a float32 field's range, raises where the assignment
+    would convert it). The fields
+    must follow each other in the record, as a channel's fields and consecutive channels do.
+    One pack_into costs about what one field assignment does (each is a few hundred ns): a loop writing several
+    scalar fields a cycle writes them with one."""
+    fields = [dtype.fields[name] for name in names]
+    offset = end = fields[0][1]
+    codes = []
+    for name, (sub, at) in zip(names, (f[:2] for f in fields)):
+        base = sub.base
+        if at != end or not base.isnative or base.name not in _STRUCT_CODES:
+            raise ValueError(f"record_packer: field {name!r} ({sub}, at byte {at}) does not follow the one before "
+                             f"(byte {end}) as a native {', '.join(_STRUCT_CODES)}")
+        count = int(np.prod(sub.shape, dtype=int))
+        codes.append(f"{count}{_STRUCT_CODES[base.name]}" if sub.shape else _STRUCT_CODES[base.name])
+        end = at + sub.itemsize
+    packer = struct.Struct("=" + "".join(codes))
+    if packer.size != end - offset:  # "=": standard sizes, no padding, as numpy's packed record
+        raise ValueError(f"record_packer: {names} take {end - offset} bytes, the packer {packer.size}")
+    return packer, offset
 
 
 def quantised(values: np.ndarray, step: float | tuple[float, ...] | None) -> np.ndarray:

@@ -52,6 +52,9 @@ class VelocityEstimator:
         self.q_prev = np.array(q, dtype=float)
         self.v = np.zeros_like(self.q_prev)
         self.t_prev_ns = int(t_ns)
+        # update_at's coefficients as arrays: an array times an array is cheaper than times a Python float
+        self._alpha_n = np.full(self.q_prev.shape, self.alpha)
+        self._difference_gain_n = np.full(self.q_prev.shape, self._difference_gain)
 
     def update(self, q: np.ndarray) -> np.ndarray:
         """Velocity [rad/s] (n,) after the angles q [rad] of the next sample, one period after the last: a fresh
@@ -66,7 +69,7 @@ class VelocityEstimator:
         filter's coefficient for that interval); a sample no later than the last keeps the estimate."""
         dt_ns = t_ns - self.t_prev_ns
         if dt_ns == self._period_ns:  # update, inlined: the every-cycle case
-            self.v = self.alpha * self.v + self._difference_gain * (q - self.q_prev)
+            self.v = self._alpha_n * self.v + self._difference_gain_n * (q - self.q_prev)
             self.q_prev = np.array(q, dtype=float)
             self.t_prev_ns += self._period_ns
             return self.v
