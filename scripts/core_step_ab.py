@@ -2,8 +2,9 @@
 revision: A/B of a change to the cores or the pipelines with the machine's load hitting both alike.
 
 Two lockstep simulations of the exploration scenario, one built from the working tree's `teleop` package and one
-from `git archive`'s copy of it at --base (the extensions built in the clone copied in; each package imported whole under its own name in sys.modules, swapped
-in while its simulation is built and while it runs, so that no module of one calls into the other's). Rounds
+from `git archive`'s copy of it at --base (the extensions built in the clone copied in), each package imported
+whole under its own name in sys.modules, swapped in while its simulation is built and while it runs, so that no
+module of one calls into the other's. Rounds
 alternate between the two; both simulations run the same cycles of the scenario. Per round and side the median
 of the core step, of its pipeline step and of their difference (what the core adds); per code the best and the
 median of the rounds. Run from the clone's root:
@@ -49,7 +50,8 @@ class Tree:
             sim_config = importlib.import_module("teleop.sim_hw.sim_config")
             assert Path(lockstep.__file__).is_relative_to(root), lockstep.__file__
             self.sim = lockstep.LockstepSimulation(
-                config.load_master_config(ROOT / "config/master.toml"), config.load_slave_config(ROOT / "config/slave.toml"),
+                config.load_master_config(ROOT / "config/master.toml"),
+                config.load_slave_config(ROOT / "config/slave.toml"),
                 schema.build(sim_config.SimConfig, config.read_toml(ROOT / "config/sim.toml"), "sim.toml"),
                 scenarios.SCENARIOS[scenario])
         finally:

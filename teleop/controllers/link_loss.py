@@ -65,10 +65,10 @@ class LinkFreshness:
         if received:
             self.age_cycles = 0
             self.received_any = True
-        else:
-            self.age_cycles += 1
-            if self.received_any and self.age_cycles == self.stop_cycles:
-                self.lost_events += 1
+            return OK  # `state` at age 0, without the property's call (every cycle of a working link)
+        self.age_cycles += 1
+        if self.received_any and self.age_cycles == self.stop_cycles:
+            self.lost_events += 1
         return self.state
 
     @property

@@ -23,7 +23,7 @@ from teleop.controllers.passivity_telemetry import passivity_channel, passivity_
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.side_core import ZERO6, ZERO6_FLOATS, SideCore
 from teleop.controllers.side_io import CoreOutput, CoreRequests, SideSensing
-from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField, record_packer
+from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField
 
 __all__ = ["MasterCore", "CoreOutput"]
 
@@ -86,11 +86,11 @@ class MasterCore(SideCore):
         s = cfg.safe_state
         super().__init__(model, cfg.loop.period_ns, cfg.link_loss if loss is None else loss,
                          cfg.joint_control.velocity_cutoff_hz, floats, other, 0.0, s.damping_n_m_s_per_rad)
-        # link loss, admittance status and operator channels: consecutive in the record, one pack_into
-        self._other = record_packer(self.record.dtype, (
+        # the record's header, float block, link loss, admittance status and operator channels: one pack_into
+        self._packer = self._record_packer(
             "/master/link_loss:age_cycles", "/master/link_loss:code", "/master/link_loss:fresh",
             "/master/admittance:in_wall", "/master/admittance:clipped", "/master/operator:psi_sent_rad",
-            "/master/operator:psi_held", "/master/operator:quat_head", "/master/operator:head_sample_ns"))
+            "/master/operator:psi_held", "/master/operator:quat_head", "/master/operator:head_sample_ns")
         self._amp = model.limits.amp_per_torque_nm
         self._current_limit = model.limits.current_a
 
@@ -115,16 +115,20 @@ class MasterCore(SideCore):
         layer = pipeline.passivity
         layer.set_round_trip(requests.round_trip_ns)
         out = pipeline.step(q, dq, sensing.wrench_sensor, feedback, gain)
-        packer, at = self._float_packer
-        packer.pack_into(self._bytes, at, *out.q_ref_rad.tolist(), *out.p_ref_m.tolist(), *out.quat_ref.tolist(),
-                         *out.v_ref_m_s.tolist(), *out.omega_ref_rad_s.tolist(), out.step_fraction,
-                         *out.p_handle_m.tolist(), *out.quat_handle.tolist(), *[f * gain for f in feedback.tolist()],
-                         gain, *passivity_values("master", layer), *q.tolist(), *dq.tolist(), *out.current_a.tolist(),
-                         *out.wrench_operator.tolist())
-        message = CommandMessage(out.p_ref_m, out.quat_ref, requests.psi_rad, engage,
-                                 np.concatenate((out.v_ref_m_s, out.omega_ref_rad_s)), requests.quat_head,
-                                 layer.observer.energy_in_array())
-        self._fill_other(out.in_wall, out.clipped, message, requests.head_sample_ns, requests.psi_held)
+        v_ref, omega_ref = out.v_ref_m_s.tolist(), out.omega_ref_rad_s.tolist()
+        psi, head = requests.psi_rad, requests.quat_head
+        age = self.freshness.age_cycles
+        packer, at = self._packer
+        packer.pack_into(self._bytes, at, self.cycle, sensing.t_ns, *out.q_ref_rad.tolist(), *out.p_ref_m.tolist(),
+                         *out.quat_ref.tolist(), *v_ref, *omega_ref, out.step_fraction, *out.p_handle_m.tolist(),
+                         *out.quat_handle.tolist(), *_gained(feedback, gain), gain,
+                         *passivity_values("master", layer), *q.tolist(), *dq.tolist(), *out.current_a.tolist(),
+                         *out.wrench_operator.tolist(), age, self._link_code, age == 0, out.in_wall, out.clipped,
+                         *(_NO_OPERATOR if psi is None and head is None else
+                           _operator_values(psi, head, requests.head_sample_ns, requests.psi_held)))
+        # the twist from the lists above: np.array of six floats costs less than concatenating the two arrays
+        message = CommandMessage(out.p_ref_m, out.quat_ref, psi, engage, np.array(v_ref + omega_ref), head,
+                                 np.array(layer.observer.energy_in_j))  # energy_in_array(), without its call
         engaged = engage and self._link != LOST
         why = "engaged" if engaged else ("feedback link lost" if engage else "operator released")
         return out.torque_nm, message, 0, engaged, why
@@ -132,30 +136,37 @@ class MasterCore(SideCore):
     def _safe_message(self, q, tau, dq):
         p_h, quat_h = self._handle(q)
         current = np.clip(tau * self._amp, -self._current_limit, self._current_limit)
-        wrench = self.pipeline.sensor_wrench_to_world(q, self._wrench_sensor) if self._wrench_ok else ZERO6
+        w = self._sensor_wrench()
+        wrench = ZERO6 if w is None else self.pipeline.sensor_wrench_to_world(q, w)
         layer = self.pipeline.passivity  # idle in the safe state: no force displayed, no power at the port
         layer.damping[:] = [0.0] * 6
         layer.shaping.reset()
         layer.dissipated_power_w = 0.0
         q_f, p_f, quat_f = q.tolist(), p_h.tolist(), quat_h.tolist()
-        packer, at = self._float_packer
-        packer.pack_into(self._bytes, at, *q_f, *p_f, *quat_f, *ZERO6_FLOATS, 0.0, *p_f, *quat_f, *ZERO6_FLOATS, 0.0,
-                         *passivity_values("master", layer), *q_f, *dq.tolist(), *current.tolist(), *wrench.tolist())
-        message = CommandMessage(p_h, quat_h, None, False, ZERO6, None, layer.observer.energy_in_array())
-        self._fill_other(0, 0, message, None, False)
-        return message, 0
-
-    def _fill_other(self, in_wall: int, clipped: int, message: CommandMessage, head_sample_ns: int | None,
-                    psi_held: bool) -> None:
-        """The link loss (this cycle's freshness), admittance status and operator (as sent) channels."""
         age = self.freshness.age_cycles
-        psi, head = message.psi_rad, message.quat_head
-        packer, at = self._other
-        if head is None:
-            packer.pack_into(self._bytes, at, age, self._link_code, age == 0, in_wall, clipped,
-                             math.nan if psi is None else psi, psi_held and psi is not None,
-                             math.nan, math.nan, math.nan, math.nan, 0)
-        else:
-            packer.pack_into(self._bytes, at, age, self._link_code, age == 0, in_wall, clipped,
-                             math.nan if psi is None else psi, psi_held and psi is not None, *head,
-                             0 if head_sample_ns is None else head_sample_ns)
+        packer, at = self._packer
+        packer.pack_into(self._bytes, at, self.cycle, self._sensing.t_ns, *q_f, *p_f, *quat_f, *ZERO6_FLOATS, 0.0,
+                         *p_f, *quat_f, *ZERO6_FLOATS, 0.0, *passivity_values("master", layer), *q_f, *dq.tolist(),
+                         *current.tolist(), *wrench.tolist(), age, self._link_code, age == 0, 0, 0, *_NO_OPERATOR)
+        return CommandMessage(p_h, quat_h, None, False, ZERO6, None, layer.observer.energy_in_array()), 0
+
+
+_NO_HEAD = (math.nan,) * 4 + (0,)  # quat_head and head_sample_ns when none is sent
+
+
+def _gained(feedback: np.ndarray, gain: float) -> list:
+    """The values of feedback * gain (the wrench displayed before the passivity layer) as floats. The pipeline
+    refused a non-finite feedback before, so at gain 1 the product is the feedback itself: no product per value."""
+    return feedback.tolist() if gain == 1.0 else [f * gain for f in feedback.tolist()]
+
+
+def _operator_values(psi: float | None, head, head_sample_ns: int | None, psi_held: bool) -> tuple:
+    """The operator channel's values for the command's psi and quat_head (as sent): NaN for none, psi_held only
+    with a psi, the head's sample time 0 without a head or a time."""
+    sent = (math.nan if psi is None else psi, psi_held and psi is not None)
+    if head is None:
+        return sent + _NO_HEAD
+    return (*sent, *head, 0 if head_sample_ns is None else head_sample_ns)
+
+
+_NO_OPERATOR = _operator_values(None, None, None, False)  # neither psi nor a head sent

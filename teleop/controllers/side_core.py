@@ -73,7 +73,7 @@ class SideCore:
         first = tuple(node[name] for name in NODE_FLOAT_TOPICS)
         rest = tuple(c for name, c in node.items() if name not in NODE_FLOAT_TOPICS)
         # the side's float channels and the node's joint state and wrench lead the record: one contiguous float64
-        # block after the header, which a side fills with one pack_into each cycle
+        # block after the header, followed by the side's other channels
         self.schema = TelemetrySchema(self.side, float_channels + first + other_channels + rest)
         self.record = self.schema.new_record()
         floats = [(c, f) for c in float_channels + first for f in c.fields]
@@ -83,22 +83,26 @@ class SideCore:
         offset = sum(np.dtype(t).itemsize for _, t in HEADER_FIELDS)
         raw = self.record.reshape(1).view(np.uint8)
         self._floats = raw[offset:offset + 8 * width].view(np.float64)  # the block, a view of the record
-        # the record's other fields the core writes, by struct packers on its bytes: one pack_into per run of
-        # consecutive fields costs what one 0-d field assignment does
+        # the core writes its fields of the record by struct packers on its bytes (record_packer): the header, the
+        # float block and the side's other channels that follow it with one pack_into per cycle (a side's
+        # _record_packer), the node state with another. Why: one pack_into of the values as Python floats and
+        # ints costs less than np.concatenate of the same pieces (which converts each piece that is not an array,
+        # a float or a list, to one first) and far less than assigning each 0-d field
         self._bytes = memoryview(raw)
-        dtype = self.record.dtype
-        self._header = record_packer(dtype, ("cycle", "t_ns"))
-        self._node_state = record_packer(dtype, (f"/{self.side}/state:state", f"/{self.side}/state:engaged"))
+        self._node_state = record_packer(self.record.dtype, (f"/{self.side}/state:state",
+                                                             f"/{self.side}/state:engaged"))
         self._float_slices = {}
         i = 0
         for c, f in floats:
             w = int(np.prod(f.shape, dtype=int))
             self._float_slices[key(c, f)] = slice(i, i + w)
             i += w
-        # the block is written by one pack_into of its values as floats (the arrays' tolist() and the scalars):
-        # np.concatenate of the same pieces costs more, most of all for the pieces that are not arrays (floats,
-        # lists), which it converts to arrays first
-        self._float_packer = record_packer(dtype, tuple(self._float_slices))
+
+    def _record_packer(self, *fields: str):
+        """record_packer of the header, the float block and `fields` (those the side fills of the channels that
+        follow the block, in record order): (packer, offset) for `pack_into(self._bytes, offset, cycle, t_ns,
+        *block values, *field values)`."""
+        return record_packer(self.record.dtype, ("cycle", "t_ns", *self._float_slices, *fields))
 
 
     # --- what a side supplies -----------------------------------------------------------------------------
@@ -107,11 +111,11 @@ class SideCore:
 
     def _run(self, sensing: SideSensing, q: np.ndarray, dq: np.ndarray, requests: CoreRequests):
         """The pipeline's cycle: (tau, message, status, engaged, cause of an engagement change); fills the record's
-        float block and the side's other channels. May raise UnsafeCommand."""
+        header, float block and the side's other channels. May raise UnsafeCommand."""
         raise NotImplementedError
 
     def _safe_message(self, q: np.ndarray, tau: np.ndarray, dq: np.ndarray):
-        """The message to the peer in a safe state, and its status; fills the record's float block."""
+        """The message to the peer in a safe state, and its status; fills the record as _run does."""
         raise NotImplementedError
 
     def passivity_energies(self):
@@ -138,17 +142,18 @@ class SideCore:
     def step(self, sensing: SideSensing, peer, requests: CoreRequests) -> CoreOutput:
         """One cycle. peer: the newest valid message decoded this cycle, or None. Never raises on bad data: it
         becomes a fault of this cycle (CoreOrderError only for a step before configure)."""
-        w = sensing.wrench_sensor
-        # checked once here; a side's _run takes a non-finite wrench as zero
-        self._wrench_sensor, self._wrench_ok = w, math.isfinite(w.dot(w))
+        self._sensing = sensing  # for the safe state's message (_safe_message)
         if peer is not None:  # the peer's input energy, for the observer of the channel it feeds, in any state
-            self.pipeline.passivity.receive(peer.energy_in_j)
+            self.pipeline.passivity.observer.receive(peer.energy_in_j)  # the layer's receive(), without its call
         before = self.state
         if before == NodeState.INIT:
             raise CoreOrderError(f"{self.side} core: step before configure")
         q = sensing.q_rad
         finite = q.shape == (self.n,) and math.isfinite(q.dot(q))  # a nan or inf anywhere makes the sum not finite
-        dq = self.velocity.update_at(q, _sampled_at(sensing)) if finite else self.velocity.v
+        if finite:  # the velocity at the angles' sample time (_sampled_at, inlined)
+            dq = self.velocity.update_at(q, sensing.t_ns if sensing.sample_t_ns is None else sensing.sample_t_ns)
+        else:
+            dq = self.velocity.v
         received = peer is not None
         # the link's state and code of this cycle, read once (LinkFreshness derives them per access)
         self._link = link = self.freshness.update(received)
@@ -207,7 +212,8 @@ class SideCore:
             event = f"{self.side}: " + "; ".join(lines)
         self.state = state
         tau, power, message, status = out
-        self._fill_common(sensing, q, dq, tau, state)
+        packer, at = self._node_state
+        packer.pack_into(self._bytes, at, state, state == NodeState.ENGAGED)
         self.cycle += 1
         return CoreOutput(state, tau, power, message, self._link_code, status, self.record, event)
 
@@ -219,10 +225,11 @@ class SideCore:
         message, status = self._safe_message(q, tau, dq)
         return tau, not self._braked, message, status
 
-    def _fill_common(self, sensing: SideSensing, q, dq, tau, state: NodeState) -> None:
-        (header, at), (node_state, state_at) = self._header, self._node_state
-        header.pack_into(self._bytes, at, self.cycle, sensing.t_ns)
-        node_state.pack_into(self._bytes, state_at, state, state == NodeState.ENGAGED)
+    def _sensor_wrench(self) -> np.ndarray | None:
+        """This cycle's sensor wrench for a safe state's telemetry and message, None where it is not finite (the
+        side takes it as zero; a running cycle's pipeline refuses it instead)."""
+        w = self._sensing.wrench_sensor
+        return w if math.isfinite(w.dot(w)) else None
 
     def floats(self, name: str) -> np.ndarray:
         """The record's float64 values of `name` ("topic:field", a leading channel) as a view of the block."""

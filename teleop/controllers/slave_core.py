@@ -30,7 +30,7 @@ from teleop.controllers.side_core import ZERO6, ZERO6_FLOATS, SideCore
 from teleop.controllers.side_io import CoreOutput, CoreRequests, SideSensing
 from teleop.controllers.slave_params import SlaveConfig
 from teleop.controllers.slave_pipeline import SlavePipeline
-from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField, record_packer
+from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField
 
 __all__ = ["SlaveCore", "CoreOutput"]
 
@@ -88,10 +88,10 @@ class SlaveCore(SideCore):
         cutoff = cfg.stiffness_control.velocity_cutoff_hz if velocity_cutoff_hz is None else velocity_cutoff_hz
         super().__init__(model, cfg.loop.period_ns, cfg.link_loss if loss is None else loss, cutoff, floats, other,
                          s.stiffness_n_m_per_rad, s.damping_n_m_s_per_rad)
-        # link loss and status channels: consecutive in the record, one pack_into
-        self._other = record_packer(self.record.dtype, (
+        # the record's header, float block, link loss and status channels: one pack_into
+        self._packer = self._record_packer(
             "/slave/link_loss:age_cycles", "/slave/link_loss:code", "/slave/link_loss:fresh",
-            "/slave/link_loss:damping_n_m_s_per_rad", "/slave/status:status", "/slave/status:clipped"))
+            "/slave/link_loss:damping_n_m_s_per_rad", "/slave/status:status", "/slave/status:clipped")
         self._amp = model.limits.amp_per_torque_nm
         self._current_limit = model.limits.current_a
 
@@ -108,38 +108,35 @@ class SlaveCore(SideCore):
         status = ((STATUS_ENGAGED if engaged else 0) | (STATUS_IK_CONVERGED if out.ik_converged else 0)
                   | (STATUS_CLIPPED if out.clipped else 0))
         layer = pipeline.passivity
-        packer, at = self._float_packer
-        packer.pack_into(self._bytes, at, *out.q_d_rad.tolist(), *out.p_tool_m.tolist(), *out.quat_tool.tolist(),
-                         out.psi_rad, *out.p_desired_m.tolist(), *out.quat_desired.tolist(), out.psi_desired_rad,
-                         *out.p_compliant_m.tolist(), *out.quat_compliant.tolist(), *out.wrench_feedback.tolist(),
-                         *passivity_values("slave", layer), *q.tolist(), *dq.tolist(), *out.current_a.tolist(),
-                         *out.wrench_tool_world.tolist())
-        self._fill_other(damping, status, out.clipped)
+        age = self.freshness.age_cycles
+        packer, at = self._packer
+        packer.pack_into(self._bytes, at, self.cycle, sensing.t_ns, *out.q_d_rad.tolist(), *out.p_tool_m.tolist(),
+                         *out.quat_tool.tolist(), out.psi_rad, *out.p_desired_m.tolist(), *out.quat_desired.tolist(),
+                         out.psi_desired_rad, *out.p_compliant_m.tolist(), *out.quat_compliant.tolist(),
+                         *out.wrench_feedback.tolist(), *passivity_values("slave", layer), *q.tolist(), *dq.tolist(),
+                         *out.current_a.tolist(), *out.wrench_tool_world.tolist(), age, self._link_code, age == 0,
+                         damping, status, out.clipped)
         message = FeedbackMessage(out.wrench_feedback, out.p_tool_m, out.quat_tool, out.p_compliant_m,
-                                  out.quat_compliant, status, layer.observer.energy_in_array())
+                                  out.quat_compliant, status, np.array(layer.observer.energy_in_j))  # energy_in_array()
         if engaged:
             why = "engaged by the master"
         else:
             why = "command link lost" if lost else "master released"
         return out.torque_nm, message, status, engaged, why
 
-    def _fill_other(self, damping: float, status: int, clipped: int) -> None:
-        """The link loss (this cycle's freshness) and status channels."""
-        age = self.freshness.age_cycles
-        packer, at = self._other
-        packer.pack_into(self._bytes, at, age, self._link_code, age == 0, damping, status, clipped)
-
     def _safe_message(self, q, tau, dq):
-        p, quat_tool, psi, wrench = self.pipeline.measured(q, self._wrench_sensor if self._wrench_ok else ZERO6)
+        w = self._sensor_wrench()
+        p, quat_tool, psi, wrench = self.pipeline.measured(q, ZERO6 if w is None else w)
         current = np.clip(tau * self._amp, -self._current_limit, self._current_limit)
         layer = self.pipeline.passivity  # idle in the safe state: the slave holds, no command at the port
         layer.admittance[:] = [0.0] * 6
         layer.dissipated_power_w = 0.0
         p_f, quat_f = p.tolist(), quat_tool.tolist()
-        packer, at = self._float_packer
-        packer.pack_into(self._bytes, at, *self.q_hold.tolist(), *p_f, *quat_f, psi, *p_f, *quat_f, psi, *p_f, *quat_f,
-                         *ZERO6_FLOATS, *passivity_values("slave", layer), *q.tolist(), *dq.tolist(), *current.tolist(),
-                         *wrench.tolist())
-        self._fill_other(0.0, STATUS_FAULT, 0)
+        age = self.freshness.age_cycles
+        packer, at = self._packer
+        packer.pack_into(self._bytes, at, self.cycle, self._sensing.t_ns, *self.q_hold.tolist(), *p_f, *quat_f, psi,
+                         *p_f, *quat_f, psi, *p_f, *quat_f, *ZERO6_FLOATS, *passivity_values("slave", layer),
+                         *q.tolist(), *dq.tolist(), *current.tolist(), *wrench.tolist(), age, self._link_code,
+                         age == 0, 0.0, STATUS_FAULT, 0)
         return (FeedbackMessage(ZERO6, p, quat_tool, p, quat_tool, STATUS_FAULT, layer.observer.energy_in_array()),
                 STATUS_FAULT)
