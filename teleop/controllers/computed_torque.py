@@ -26,9 +26,11 @@ class ComputedTorque:
         w = params.natural_frequency_rad_s
         self.kp = w * w
         self.kd = 2.0 * params.damping_ratio * w
+        # the gains as arrays: an array times an array costs less than times a Python float
+        self._kp_n, self._kd_n = np.full(model.n, self.kp), np.full(model.n, self.kd)
         self.friction = FrictionFeedforward(model.joints, params.friction_compensation,
                                             params.friction_smoothing_rad_s)
 
     def torque(self, q, dq, q_r, dq_r, ddq_r) -> np.ndarray:
-        a = ddq_r + self.kd * (dq_r - dq) + self.kp * (q_r - q)
+        a = ddq_r + self._kd_n * (dq_r - dq) + self._kp_n * (q_r - q)
         return pin.rnea(self.model.model, self.model.data, q, dq, a) + self.friction.torque(dq_r)

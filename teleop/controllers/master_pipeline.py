@@ -103,6 +103,7 @@ class MasterPipeline:
         self._speed_limits = ColumnScaledSpeedLimits(self.kinematics.inverse_function_jacobian(centre), T,
                                                      self._velocity_limit)
         self._ik_lo_f, self._ik_hi_f = self._ik_lo.tolist(), self._ik_hi.tolist()
+        self._per_dt = np.full(model.n, 1.0 / self.dt)  # an array times an array costs less than times a float
         self._lo_f, self._hi_f = self.lo.tolist(), self.hi.tolist()
         self.reset(self.kinematics.home_q())
 
@@ -188,7 +189,7 @@ class MasterPipeline:
         if joint_fraction < 1.0:
             dq_rot_star = dq_rot_star * joint_fraction
         dq_ref = self.kinematics.assemble_velocity(jac.dot(adm.v_ref), dq_rot_star)
-        ddq_ref = (dq_ref - self.dq_ref) * (1.0 / self.dt)
+        ddq_ref = (dq_ref - self.dq_ref) * self._per_dt
         self.q_ref, self.dq_ref, self.q_rot_star, self._jac = q_ref, dq_ref, q_rot_star, jac
 
         tau = self.joint_control.torque(q, dq, q_ref, dq_ref, ddq_ref)

@@ -81,6 +81,7 @@ class SlavePipeline:
         self._R_world_sensor, self._p_world_sensor = sensor.rotation, sensor.translation
         self._names = tuple(j.name for j in model.joints)
         self._shaping = CycleShaping(model.limits, self.dt, POSITION_TOLERANCE_RAD, self._names)
+        self._per_dt = np.full(model.n, 1.0 / self.dt)  # an array times an array costs less than times a float
         self.reset(self.home_q())
 
     def home_q(self) -> np.ndarray:
@@ -140,8 +141,8 @@ class SlavePipeline:
 
         ik = self.configuration_control.step(self.q_d, p_c, quat_c, self.psi_hold)
         q_d, clipped_ref = shaping.joint_reference(ik.q, self.q_d)
-        dq_d = (q_d - self.q_d) * (1.0 / self.dt)
-        ddq_d = (dq_d - self.dq_d) * (1.0 / self.dt)
+        dq_d = (q_d - self.q_d) * self._per_dt
+        ddq_d = (dq_d - self.dq_d) * self._per_dt
         self.q_d, self.dq_d = q_d, dq_d
 
         # K_j = J^T K_k J with the tool rows of J at the measured q (stiffness_control.py says why not at q_d);
