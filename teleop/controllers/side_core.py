@@ -61,6 +61,7 @@ class SideCore:
         self.state = NodeState.INIT
         self.peer = None  # the last valid message of the peer
         self._link, self._link_code = self.freshness.state, self.freshness.code  # this cycle's, set by step()
+        self._sensing: SideSensing | None = None  # this cycle's, set by step()
         self.cycle = 0
         self._limits = model.limits
         self._hold_stiffness, self._hold_damping = float(hold_stiffness), float(hold_damping)
@@ -104,7 +105,6 @@ class SideCore:
         *block values, *field values)`."""
         return record_packer(self.record.dtype, ("cycle", "t_ns", *self._float_slices, *fields))
 
-
     # --- what a side supplies -----------------------------------------------------------------------------
     def _anchor(self, q: np.ndarray) -> None:
         raise NotImplementedError
@@ -142,7 +142,7 @@ class SideCore:
     def step(self, sensing: SideSensing, peer, requests: CoreRequests) -> CoreOutput:
         """One cycle. peer: the newest valid message decoded this cycle, or None. Never raises on bad data: it
         becomes a fault of this cycle (CoreOrderError only for a step before configure)."""
-        self._sensing = sensing  # for the safe state's message (_safe_message)
+        self._sensing = sensing  # for a safe state's message (_sensor_wrench)
         if peer is not None:  # the peer's input energy, for the observer of the channel it feeds, in any state
             self.pipeline.passivity.observer.receive(peer.energy_in_j)  # the layer's receive(), without its call
         before = self.state
