@@ -21,7 +21,7 @@ from teleop.controllers.master_pipeline import MasterPipeline
 from teleop.controllers.messages import CommandMessage
 from teleop.controllers.passivity_telemetry import passivity_channel, passivity_values
 from teleop.controllers.robot_model import RobotModel
-from teleop.controllers.side_core import ZERO6, SideCore
+from teleop.controllers.side_core import ZERO6, ZERO6_FLOATS, SideCore
 from teleop.controllers.side_io import CoreOutput, CoreRequests, SideSensing
 from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField
 
@@ -86,13 +86,11 @@ class MasterCore(SideCore):
         s = cfg.safe_state
         super().__init__(model, cfg.loop.period_ns, cfg.link_loss if loss is None else loss,
                          cfg.joint_control.velocity_cutoff_hz, floats, other, 0.0, s.damping_n_m_s_per_rad)
-        v = self._views
-        self._age, self._code, self._fresh = (v["/master/link_loss:age_cycles"], v["/master/link_loss:code"],
-                                              v["/master/link_loss:fresh"])
-        self._in_wall, self._clipped = v["/master/admittance:in_wall"], v["/master/admittance:clipped"]
-        self._psi_sent, self._psi_held, self._head_sent, self._head_sample = (
-            v["/master/operator:psi_sent_rad"], v["/master/operator:psi_held"], v["/master/operator:quat_head"],
-            v["/master/operator:head_sample_ns"])
+        # the record's header, float block, link loss, admittance status and operator channels: one pack_into
+        self._packer = self._record_packer(
+            "/master/link_loss:age_cycles", "/master/link_loss:code", "/master/link_loss:fresh",
+            "/master/admittance:in_wall", "/master/admittance:clipped", "/master/operator:psi_sent_rad",
+            "/master/operator:psi_held", "/master/operator:quat_head", "/master/operator:head_sample_ns")
         self._amp = model.limits.amp_per_torque_nm
         self._current_limit = model.limits.current_a
 
@@ -110,54 +108,65 @@ class MasterCore(SideCore):
         return p, kin.handle_quaternion(q_rot)
 
     def _run(self, sensing: SideSensing, q, dq, requests: CoreRequests):
-        fresh = self.freshness
         engage = requests.engage
-        gain = fresh.gain if engage else 0.0
-        feedback = self.displayed_feedback
-        self.pipeline.passivity.set_round_trip(requests.round_trip_ns)
-        out = self.pipeline.step(q, dq, sensing.wrench_sensor, feedback, gain)
-        layer = self.pipeline.passivity
-        np.concatenate((out.q_ref_rad, out.p_ref_m, out.quat_ref, out.v_ref_m_s, out.omega_ref_rad_s,
-                        (out.step_fraction,), out.p_handle_m, out.quat_handle, feedback * gain, (gain,), *passivity_values("master", layer),
-                        q, dq, out.current_a,
-                        out.wrench_operator), out=self._floats)
-        self._fill_link(sensing)
-        self._in_wall[...] = out.in_wall
-        self._clipped[...] = out.clipped
-        message = CommandMessage(out.p_ref_m, out.quat_ref, requests.psi_rad, engage,
-                                 np.concatenate((out.v_ref_m_s, out.omega_ref_rad_s)), requests.quat_head,
-                                 layer.observer.energy_in_array())
-        self._fill_operator(message, requests.head_sample_ns, requests.psi_held)
-        engaged = engage and fresh.state != LOST
+        gain = self.freshness.gain if engage else 0.0
+        feedback = ZERO6 if self.peer is None else self.peer.wrench_n  # displayed_feedback
+        pipeline = self.pipeline
+        layer = pipeline.passivity
+        layer.set_round_trip(requests.round_trip_ns)
+        out = pipeline.step(q, dq, sensing.wrench_sensor, feedback, gain)
+        v_ref, omega_ref = out.v_ref_m_s.tolist(), out.omega_ref_rad_s.tolist()
+        psi, head = requests.psi_rad, requests.quat_head
+        age = self.freshness.age_cycles
+        packer, at = self._packer
+        packer.pack_into(self._bytes, at, self.cycle, sensing.t_ns, *out.q_ref_rad.tolist(), *out.p_ref_m.tolist(),
+                         *out.quat_ref.tolist(), *v_ref, *omega_ref, out.step_fraction, *out.p_handle_m.tolist(),
+                         *out.quat_handle.tolist(), *_gained(feedback, gain), gain,
+                         *passivity_values("master", layer), *q.tolist(), *dq.tolist(), *out.current_a.tolist(),
+                         *out.wrench_operator.tolist(), age, self._link_code, age == 0, out.in_wall, out.clipped,
+                         *(_NO_OPERATOR if psi is None and head is None else
+                           _operator_values(psi, head, requests.head_sample_ns, requests.psi_held)))
+        # the twist from the lists above: np.array of six floats costs less than concatenating the two arrays
+        message = CommandMessage(out.p_ref_m, out.quat_ref, psi, engage, np.array(v_ref + omega_ref), head,
+                                 np.array(layer.observer.energy_in_j))  # energy_in_array(), without its call
+        engaged = engage and self._link != LOST
         why = "engaged" if engaged else ("feedback link lost" if engage else "operator released")
         return out.torque_nm, message, 0, engaged, why
-
-    def _fill_link(self, sensing) -> None:
-        fresh = self.freshness
-        self._age[...] = fresh.age_cycles
-        self._code[...] = fresh.code
-        self._fresh[...] = fresh.age_cycles == 0
 
     def _safe_message(self, q, tau, dq):
         p_h, quat_h = self._handle(q)
         current = np.clip(tau * self._amp, -self._current_limit, self._current_limit)
-        wrench = self.pipeline.sensor_wrench_to_world(q, self._wrench_sensor) if self._wrench_ok else ZERO6
+        w = self._sensor_wrench()
+        wrench = ZERO6 if w is None else self.pipeline.sensor_wrench_to_world(q, w)
         layer = self.pipeline.passivity  # idle in the safe state: no force displayed, no power at the port
         layer.damping[:] = [0.0] * 6
         layer.shaping.reset()
         layer.dissipated_power_w = 0.0
-        np.concatenate((q, p_h, quat_h, ZERO6, (0.0,), p_h, quat_h, ZERO6, (0.0,), *passivity_values("master", layer),
-                        q, dq, current, wrench), out=self._floats)
-        self._fill_link(None)
-        self._in_wall[...] = 0
-        self._clipped[...] = 0
-        message = CommandMessage(p_h, quat_h, None, False, ZERO6, None, layer.observer.energy_in_array())
-        self._fill_operator(message, None, False)
-        return message, 0
+        q_f, p_f, quat_f = q.tolist(), p_h.tolist(), quat_h.tolist()
+        age = self.freshness.age_cycles
+        packer, at = self._packer
+        packer.pack_into(self._bytes, at, self.cycle, self._sensing.t_ns, *q_f, *p_f, *quat_f, *ZERO6_FLOATS, 0.0,
+                         *p_f, *quat_f, *ZERO6_FLOATS, 0.0, *passivity_values("master", layer), *q_f, *dq.tolist(),
+                         *current.tolist(), *wrench.tolist(), age, self._link_code, age == 0, 0, 0, *_NO_OPERATOR)
+        return CommandMessage(p_h, quat_h, None, False, ZERO6, None, layer.observer.energy_in_array()), 0
 
-    def _fill_operator(self, message: CommandMessage, head_sample_ns: int | None, psi_held: bool) -> None:
-        self._psi_sent[...] = math.nan if message.psi_rad is None else message.psi_rad
-        self._psi_held[...] = psi_held and message.psi_rad is not None
-        head = message.quat_head
-        self._head_sent[...] = math.nan if head is None else head
-        self._head_sample[...] = 0 if head is None or head_sample_ns is None else head_sample_ns
+
+_NO_HEAD = (math.nan,) * 4 + (0,)  # quat_head and head_sample_ns when none is sent
+
+
+def _gained(feedback: np.ndarray, gain: float) -> list:
+    """The values of feedback * gain (the wrench displayed before the passivity layer) as floats. The pipeline
+    refused a non-finite feedback before, so at gain 1 the product is the feedback itself: no product per value."""
+    return feedback.tolist() if gain == 1.0 else [f * gain for f in feedback.tolist()]
+
+
+def _operator_values(psi: float | None, head, head_sample_ns: int | None, psi_held: bool) -> tuple:
+    """The operator channel's values for the command's psi and quat_head (as sent): NaN for none, psi_held only
+    with a psi, the head's sample time 0 without a head or a time."""
+    sent = (math.nan if psi is None else psi, psi_held and psi is not None)
+    if head is None:
+        return sent + _NO_HEAD
+    return (*sent, *head, 0 if head_sample_ns is None else head_sample_ns)
+
+
+_NO_OPERATOR = _operator_values(None, None, None, False)  # neither psi nor a head sent
