@@ -42,6 +42,7 @@ class CoreRequests:
     head_sample_ns: int | None = None  # master: the tracker's own time stamp of quat_head [ns], else None
     psi_held: bool = False  # master: psi_rad is the one sent before, held (the operator near a swivel singularity)
     round_trip_ns: int = 0  # master: the link's newest round trip (0: none measured yet): the force filter's cutoff
+    periods: int = 1  # control periods since the last step: 1, more after missed deadlines (the loop's grid)
 
 
 @dataclass(slots=True)

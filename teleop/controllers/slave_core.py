@@ -110,7 +110,7 @@ class SlaveCore(SideCore):
                 command = extrapolated(command, hold * self.dt)
         damping = self.loss.damping_n_m_s_per_rad * fresh.damping_gain
         pipeline = self.pipeline
-        out = pipeline.step(q, dq, sensing.wrench_sensor, command, damping)
+        out = pipeline.step(q, dq, sensing.wrench_sensor, command, damping, requests.periods)
         engaged = pipeline.clutch.engaged
         status = ((STATUS_ENGAGED if engaged else 0) | (STATUS_IK_CONVERGED if out.ik_converged else 0)
                   | (STATUS_CLIPPED if out.clipped else 0))

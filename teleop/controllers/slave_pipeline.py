@@ -103,14 +103,18 @@ class SlavePipeline:
         self.tau = self.model.gravity_torque(q)  # the torque a held arm already carries: no slew at start
 
     def step(self, q: np.ndarray, dq: np.ndarray, wrench_sensor: np.ndarray,
-             command: CommandMessage | None, damping_n_m_s_per_rad: float = 0.0) -> SlaveOutput:
+             command: CommandMessage | None, damping_n_m_s_per_rad: float = 0.0,
+             periods: int = 1) -> SlaveOutput:
         """One control period.
 
         q [rad], dq [rad/s] (7,): measured joints. wrench_sensor (6,): the wrench the tool applies to the
         environment, JR3 frame (as the driver reports it, tool gravity removed). command: the newest valid
         command from the master (its pose, psi and engage flag are read), or None (no valid command: hold the desired pose; the next engage flag
         re-anchors the clutch). damping_n_m_s_per_rad: joint damping added to the law (the link-loss
-        reaction's, 0 normally). Raises UnsafeCommand on non-finite input or a measured q outside its limits.
+        reaction's, 0 normally). periods: control periods since the last step (1; more after missed deadlines, when
+        the command has moved on by as many of the master's periods): the joint reference's velocity and
+        acceleration are differenced over them, not over one. Raises UnsafeCommand on non-finite input or a
+        measured q outside its limits.
         """
         shaping = self._shaping
         shaping.require_measured("q", q)
@@ -141,8 +145,9 @@ class SlavePipeline:
 
         ik = self.configuration_control.step(self.q_d, p_c, quat_c, self.psi_hold)
         q_d, clipped_ref = shaping.joint_reference(ik.q, self.q_d)
-        dq_d = (q_d - self.q_d) * self._per_dt
-        ddq_d = (dq_d - self.dq_d) * self._per_dt
+        per_dt = self._per_dt if periods == 1 else self._per_dt / periods
+        dq_d = (q_d - self.q_d) * per_dt
+        ddq_d = (dq_d - self.dq_d) * per_dt
         self.q_d, self.dq_d = q_d, dq_d
 
         # K_j = J^T K_k J with the tool rows of J at the measured q (stiffness_control.py says why not at q_d);

@@ -128,6 +128,7 @@ class Node:
         self.trackers = None  # master: NodeTrackers when its hardware file configures a tracker
         self.loop: FixedRateLoop | None = None
         self._cycle = 0
+        self._last_deadline_ns: int | None = None  # the deadline of the last step (_step)
         self._fields: _RecordFields | None = None
         self._error_keys: tuple[str, ...] | None = None
         self._sensing = None
@@ -256,6 +257,9 @@ class Node:
             self._reset(req)
         req.engage = self._engage
         req.round_trip_ns = self.session.stats.newest_rtt_ns  # the master's force filter follows it
+        # deadlines since the last step: after missed ones the slave differences its reference over all of them
+        last, self._last_deadline_ns = self._last_deadline_ns, deadline_ns
+        req.periods = max(1, (deadline_ns - last) // period) if last is not None else 1
         if self.trackers is not None:
             self.trackers.step(t, period, req)
         t3 = _phase_ns()
