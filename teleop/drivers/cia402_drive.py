@@ -33,6 +33,21 @@ _pack_rpdo1 = co.RPDO1.pack
 _unpack_tpdo1 = co.TPDO1.unpack
 _STATE_BY_BITS, _STATE_BITS = co.STATE_BY_BITS, co.STATE_BITS
 
+
+def _amp_input(attr: str, doc: str) -> property:
+    """A property kept in `attr` whose setter also recomputes the drive's amplifier bits (Cia402Drive.amp_bits):
+    each input changes only on an event, and the cycle reads the bits of every drive."""
+
+    def get(self):
+        return getattr(self, attr)
+
+    def set_(self, value) -> None:
+        setattr(self, attr, value)
+        self._amp_changed()
+
+    return property(get, set_, doc=doc)
+
+
 HEARTBEAT_TOLERANCE = 2.5
 """A drive's heartbeat may be this many producer periods late before the host calls it lost."""
 
@@ -74,35 +89,10 @@ class Cia402Drive:
         self.device_name: str | None = None  # 0x1008, read at setup()
         self.software_version: str | None = None  # 0x100A
 
-    @property
-    def state(self) -> State:
-        """The CiA 402 power state of the last statusword."""
-        return self._state
-
-    @state.setter
-    def state(self, state: State) -> None:
-        self._state = state
-        self._amp_changed()
-
-    @property
-    def heartbeat_lost(self) -> bool:
-        """No heartbeat for longer than consumer_ns (until the next one)."""
-        return self._heartbeat_lost
-
-    @heartbeat_lost.setter
-    def heartbeat_lost(self, lost: bool) -> None:
-        self._heartbeat_lost = lost
-        self._amp_changed()
-
-    @property
-    def emcy_code(self) -> int:
-        """The error code of the last EMCY (0 after a fault reset)."""
-        return self._emcy_code
-
-    @emcy_code.setter
-    def emcy_code(self, code: int) -> None:
-        self._emcy_code = code
-        self._amp_changed()
+    # the amplifier bits' inputs: setting one recomputes amp_bits (_amp_changed)
+    state = _amp_input("_state", "The CiA 402 power state of the last statusword.")
+    heartbeat_lost = _amp_input("_heartbeat_lost", "No heartbeat for longer than consumer_ns (until the next one).")
+    emcy_code = _amp_input("_emcy_code", "The error code of the last EMCY (0 after a fault reset).")
 
     def setup(self, bus: can.BusABC, host_timeout_ms: int, idle=can_setup.sleep_briefly) -> None:
         """The SDO/NMT set-up of the module docstring; HardwareError naming the object that failed."""
