@@ -243,18 +243,7 @@ class IpcCanBus(BusABC):
     def _poll_wire(self) -> bytes | None:
         """The wire bytes of the next frame pending on any peer, or None; fair across peers (round robin)."""
         if len(self._peers) == 1:  # the common case, a host and its simulator: no round robin to keep
-            s = self._peers[0]
-            try:
-                data = s.recv(_MAX_MESSAGE)
-            except (BlockingIOError, InterruptedError):
-                return None
-            except OSError:
-                self._drop_peer(s)
-                return None
-            if not data:
-                self._drop_peer(s)
-                return None
-            return data
+            return self._recv_only_peer(self._peers[0])
         peers = tuple(self._peers)
         n = len(peers)
         for i in range(n):
@@ -273,6 +262,21 @@ class IpcCanBus(BusABC):
             self._next_peer = k
             return data
         return None
+
+    def _recv_only_peer(self, s) -> bytes | None:
+        """The next message of this node's only peer `s`, or None when none is pending (or the peer left: it is
+        dropped)."""
+        try:
+            data = s.recv(_MAX_MESSAGE)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError:
+            self._drop_peer(s)
+            return None
+        if not data:  # the peer closed its end
+            self._drop_peer(s)
+            return None
+        return data
 
     def _recv_internal(self, timeout: float | None):
         if self._closed:
@@ -367,15 +371,8 @@ class IpcCanBus(BusABC):
         s = self._peers[0]
         ready = self._ready.poll
         while True:
-            try:
-                wire = s.recv(_MAX_MESSAGE)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                self._drop_peer(s)
-                break
-            if not wire:  # the peer closed its end
-                self._drop_peer(s)
+            wire = self._recv_only_peer(s)
+            if wire is None:
                 break
             if out:
                 out.extend(split_raw_frames(wire))
