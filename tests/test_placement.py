@@ -11,7 +11,7 @@ from teleop.rt import placement
 
 def test_the_master_pairs_with_the_first_cpu_the_slave_with_the_last(monkeypatch):
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {4, 2, 7})
-    assert placement.paired_cpus() == {"master": 2, "slave": 7}
+    assert placement.paired_cpus() == {"master": (2,), "slave": (7,)}
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {3})
     assert placement.paired_cpus() is None
 

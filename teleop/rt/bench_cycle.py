@@ -64,8 +64,7 @@ def placement(isolate: str | None, shared: bool = False) -> dict[str, tuple[int,
     if isolate is None:
         if shared:
             return None
-        paired = paired_cpus()
-        return None if paired is None else {side: (cpu,) for side, cpu in paired.items()}
+        return paired_cpus()
     if shared:
         raise ConfigError(f"--isolate {isolate} and --shared: allowed one of them, not both")
     if isolate not in SIDES:

@@ -114,16 +114,13 @@ def placement_of(result) -> dict:
     """side -> the CPUs its node and its simulator were started on (`cpus` the demo's choice, null where the
     scheduler places them; `node_cpus`, `simulator_cpus` as started) and their SCHED_FIFO priorities (0: none);
     teleop.rt.placement."""
-    from teleop.rt.placement import simulator_priority
-
     files = result.files
     out = {}
     for side in ("master", "slave"):
-        priority = (files.node_priority or {}).get(side, 0)
         out[side] = {"cpus": None if files.cpus is None else list(files.cpus[side]),
                      "node_cpus": result.cpus.get(side), "simulator_cpus": result.cpus.get(f"sim-hw {side}"),
-                     "node_priority": priority,
-                     "simulator_priority": simulator_priority(priority, files.cpus is not None),
+                     "node_priority": (files.node_priority or {}).get(side, 0),
+                     "simulator_priority": (files.simulator_priority or {}).get(side, 0),
                      "simulator_priority_applied": result.priorities.get(f"sim-hw {side}")}
     return out
 

@@ -35,7 +35,7 @@ from pathlib import Path
 
 from teleop.errors import HardwareError
 from teleop.rt.demo_setup import SIDES, DemoFiles
-from teleop.rt.placement import inherited_affinity, simulator_priority
+from teleop.rt.placement import inherited_affinity
 from teleop.rt.sim_hw_child import SimHwChild
 
 STOP_TIMEOUT_S = 45.0  # a node waits up to 30 s for its recorder to write what its ring holds
@@ -141,7 +141,7 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
                 nodes[side] = _NodeChild(side, files.node_config[side], logs, (node_extra or {}).get(side, []))
             result.cpus[side] = _cpus_of(nodes[side].proc.pid)
         for side in SIDES:
-            priority = simulator_priority((files.node_priority or {}).get(side, 0), files.cpus is not None)
+            priority = (files.simulator_priority or {}).get(side, 0)
             extra = ["--board-port", str(files.board_port[side]),
                      *(["--rt-priority", str(priority)] if priority else []), "--scenario", scenario,
                      "--truth", str(files.truth[side]), "--seed", str(seed), *(sim_extra or {}).get(side, [])]

@@ -46,6 +46,7 @@ class DemoFiles:
     video_frames: Path | None = None  # with the vision system: the receiver's CSV of the frames it showed
     cpus: dict[str, tuple[int, ...]] | None = None  # side -> the CPUs of its node's loop and of its simulator
     node_priority: dict[str, int] | None = None  # side -> its node's SCHED_FIFO priority (0: none)
+    simulator_priority: dict[str, int] | None = None  # side -> its simulator's (placement.simulator_priority)
 
 
 def free_udp_ports(n: int) -> list[int]:
@@ -135,11 +136,11 @@ def _video_config(cfg_dir: Path) -> Path:
 
 
 def _node_cpus(paths: dict[str, Path], named: dict[str, tuple]) -> dict[str, tuple[int, ...]] | None:
-    """side -> the CPUs of its node and simulator: the ones its file names, else one of this process's CPUs that
-    the other file does not name (the master the first, the slave the last: placement.paired_cpus()); None when
-    one side finds none free (one CPU: everything shares it). ConfigError for a named CPU this process may not
+    """side -> the CPUs of its node and simulator (placement.paired_cpus(): the ones its file names, else one the
+    other file does not name); None: the scheduler places them. ConfigError for a named CPU this process may not
     use."""
     from teleop.errors import ConfigError
+    from teleop.rt.placement import paired_cpus
 
     allowed = sorted(os.sched_getaffinity(0))
     for side, cpus in named.items():
@@ -147,17 +148,7 @@ def _node_cpus(paths: dict[str, Path], named: dict[str, tuple]) -> dict[str, tup
         if bad:
             raise ConfigError(f"{paths[side]}: node.realtime.cpus = {list(cpus)}: CPU {bad[0]} is not one this "
                               f"machine lets the demo use; allowed: {allowed}")
-    out = {}
-    for side in SIDES:
-        if named[side]:
-            out[side] = tuple(named[side])
-            continue
-        other = next(o for o in SIDES if o != side)
-        free = [c for c in allowed if c not in named[other]]
-        if len(allowed) < 2 or not free:
-            return None
-        out[side] = (free[0] if side == "master" else free[-1],)
-    return out
+    return paired_cpus(named)
 
 
 def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
@@ -166,6 +157,7 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
     with_vision: hardware_slave.toml and video.toml) for a run into `out` (see the module docstring). Each node's
     loop goes on the CPU that placement.paired_cpus() gives its side, unless its source file names CPUs itself."""
     from teleop.rt.node_config import NodeRealtime
+    from teleop.rt.placement import simulator_priority
 
     out = Path(out).resolve()
     cfg_dir = out / "config"
@@ -216,4 +208,5 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
                      truth={side: out / f"truth_{side}.npz" for side in SIDES},
                      video_config=_video_config(cfg_dir) if with_vision else None,
                      video_frames=out / "video_frames.csv" if with_vision else None,
-                     cpus=cpus, node_priority=priority)
+                     cpus=cpus, node_priority=priority,
+                     simulator_priority={side: simulator_priority(p, cpus is not None) for side, p in priority.items()})

@@ -19,13 +19,23 @@ SIDES = ("master", "slave")
 SHARED_ABOVE_NODES = 5  # a simulator's priority above its node's when the two are not paired on a CPU (80 -> 85)
 
 
-def paired_cpus() -> dict[str, int] | None:
-    """side -> the CPU of that node and its simulator: the first and the last CPU this process may use; None on a
-    machine that lets it use only one (everything then shares it)."""
+def paired_cpus(named: dict[str, tuple[int, ...]] | None = None) -> dict[str, tuple[int, ...]] | None:
+    """side -> the CPUs of that node and its simulator: those `named` gives the side (a node file's own), else one
+    CPU this process may use that the other side is not named: the first for the master, the last for the slave.
+    None when this process may use only one CPU, or a side finds none free: the scheduler then places them."""
+    named = named or {}
     cpus = sorted(os.sched_getaffinity(0))
-    if len(cpus) < 2:
-        return None
-    return {"master": cpus[0], "slave": cpus[-1]}
+    out = {}
+    for side in SIDES:
+        if named.get(side):
+            out[side] = tuple(named[side])
+            continue
+        other = next(o for o in SIDES if o != side)
+        free = [c for c in cpus if c not in named.get(other, ())]
+        if len(cpus) < 2 or not free:
+            return None
+        out[side] = (free[0] if side == "master" else free[-1],)
+    return out
 
 
 def simulator_priority(node_priority: int, paired: bool = True) -> int:
