@@ -100,3 +100,16 @@ def test_on_one_cpu_everything_shares_it_and_the_simulators_run_above_the_nodes(
     single = prepare(tmp_path / "single")
     assert single.cpus is None and load_node_setup(single.node_config["master"]).realtime.cpus == ()
     assert simulator_priority(80, paired=False) == 85 and simulator_priority(80, paired=True) == 79
+
+
+def test_a_run_into_a_used_folder_drops_the_earlier_runs_black_boxes_and_nothing_else(tmp_path):
+    """The earlier run's recordings are overwritten; its black boxes would otherwise read as this run's faults."""
+    run = tmp_path / "run"
+    run.mkdir()
+    stale = [run / "slave.blackbox-440.mcap", run / "master.blackbox-17.mcap"]
+    kept = [run / "notes.txt", run / "other.blackbox-3.mcap", run / "slave.blackbox-440.mcap.bak"]
+    for path in (*stale, *kept):
+        path.write_bytes(b"x")
+    prepare(run)
+    assert not any(path.exists() for path in stale)
+    assert all(path.exists() for path in kept)

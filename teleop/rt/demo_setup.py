@@ -151,6 +151,14 @@ def _node_cpus(paths: dict[str, Path], named: dict[str, tuple]) -> dict[str, tup
     return paired_cpus(named)
 
 
+def _remove_earlier_black_boxes(out: Path) -> None:
+    """The black boxes an earlier run into `out` left (DIR/<side>.blackbox-<cycle>.mcap). This run overwrites
+    the rest of that run's files; a black box kept beside the new recordings would read as this run's fault."""
+    for side in SIDES:
+        for path in out.glob(f"{side}.blackbox-*.mcap"):
+            path.unlink()
+
+
 def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
             with_vision: bool = False) -> DemoFiles:
     """Write DIR/config/{link,node_master,node_slave}.toml (with_elbow or with_vision: hardware_master.toml;
@@ -162,6 +170,7 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
     out = Path(out).resolve()
     cfg_dir = out / "config"
     cfg_dir.mkdir(parents=True, exist_ok=True)
+    _remove_earlier_black_boxes(out)
     board_m, board_s, link_m, link_s, elbow_port, hmd_port = free_udp_ports(6)
     board, link_port = {"master": board_m, "slave": board_s}, {"master": link_m, "slave": link_s}
 
