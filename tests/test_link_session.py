@@ -136,3 +136,41 @@ def test_endpoint_counts_a_send_that_fails_and_does_not_raise():
 
 def test_session_window_constant_matches_the_stats():
     assert SUCCESS_WINDOW_CYCLES == 100
+
+
+def _poll_until(endpoint, accepted: int, t_ns: int):
+    newest = None
+    for _ in range(50):
+        newest = endpoint.poll(t_ns) or newest
+        if endpoint.stats.accepted >= accepted:
+            break
+        select.select((endpoint.fileno(),), (), (), 0.01)
+    return newest
+
+
+@pytest.mark.parametrize("discard", [False, True])
+def test_what_arrived_before_the_loop_is_discarded_unseen_so_a_full_buffer_counts_no_loss(discard):
+    """A peer sending while this side starts up overflows a small socket buffer: the kernel drops datagrams.
+    Polled as they are, that is a sequence gap (lost); discarded before the first cycle, the session starts at
+    the first packet after it and counts nothing lost."""
+    master_s, slave_s = make_pair(None)
+    with LinkEndpoint(LOOPBACK, None, slave_s) as slave, LinkEndpoint(LOOPBACK, None, master_s) as master:
+        slave._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 2048)  # a few datagrams fit
+        slave.set_peer(master.local)
+        master.set_peer(slave.local)
+        rng = np.random.default_rng(4)
+        for i in range(200):
+            master.send_bytes(random_command_bytes(master_s, rng, i))
+        _wait(slave)
+        if discard:
+            dropped = slave.discard_pending()
+            assert 0 < dropped < 200 and slave.stats.accepted == 0
+            assert slave.discard_pending() == 0  # nothing left
+        for i in range(200, 203):
+            master.send_bytes(random_command_bytes(master_s, rng, i))
+            _wait(slave)
+            _poll_until(slave, slave.stats.accepted + 1, i)
+        if discard:
+            assert slave.stats.accepted == 3 and slave.stats.lost == 0
+        else:
+            assert slave.stats.lost > 0  # the datagrams the kernel dropped, counted as the link's loss

@@ -16,6 +16,9 @@ from teleop.link.address import bound_udp_socket
 from teleop.link.packets import SIZES, Packet
 from teleop.link.session import LinkSession
 
+# the most datagrams discard_pending reads: far more than a socket's buffer holds of the link's packets
+_DISCARD_MAX = 1 << 16
+
 
 class LinkEndpoint:
     """A bound UDP socket and a LinkSession. Close it (or use it as a context manager)."""
@@ -70,6 +73,24 @@ class LinkEndpoint:
         if end_cycle:
             session.end_cycle()
         return newest
+
+    def discard_pending(self) -> int:
+        """Drop every datagram queued on the socket unread, without the session seeing it; the number dropped.
+        A node calls it once, just before its loop's first cycle: what the peer sent while this side started
+        up is stale, and a start-up longer than the socket's buffer holds would otherwise count the datagrams
+        the kernel dropped meanwhile as lost (the session's first sequence is then the loop's first packet)."""
+        dropped = 0
+        sock, view = self._sock, self._rx_view
+        for _ in range(_DISCARD_MAX):  # bounded: a peer sending faster than this drains never holds it here
+            try:
+                sock.recv_into(view)
+            except BlockingIOError:
+                break
+            except OSError:  # an ICMP error reported on the socket: nothing queued behind it is lost
+                self.receive_errors += 1
+                continue
+            dropped += 1
+        return dropped
 
     def send_bytes(self, packet: bytes | bytearray) -> bool:
         """Send an encoded packet to the peer; False (and counted) if the kernel refused it or no peer yet."""

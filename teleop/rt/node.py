@@ -123,6 +123,7 @@ class Node:
         self.run_report = NodeRun(self.side, str(setup.recording_path))
         self.recorder = None
         self.endpoint = None
+        self._link_discarded = 0  # datagrams queued on the link's socket before the loop's first cycle
         self.hw: RobotHardware | None = None
         self.camera_head = None  # rt/node_camera_head.NodeCameraHead: the slave's [hardware.camera_head]
         self.trackers = None  # master: NodeTrackers when its hardware file configures a tracker
@@ -211,6 +212,7 @@ class Node:
                                           sample_t_ns=reading.sample_t_ns or reading.t_ns)
         self.core.configure(self._sensing)
         hw.activate()
+        self._link_discarded = self.endpoint.discard_pending()  # sent while this side started up: stale
         if self.camera_head is not None:
             self.camera_head.activate()
         self._state = self.core.state
@@ -441,7 +443,7 @@ class Node:
             report.trackers = self.trackers.summary()
             self.trackers.close()
         if self.endpoint is not None:
-            report.link = self.session.stats.summary()
+            report.link = self.session.stats.summary() | {"discarded_at_start": self._link_discarded}
             self.endpoint.close()
         if self.loop is not None:
             report.loop = self.loop.stats.as_dict() | {"phases": self.phases.summary()}

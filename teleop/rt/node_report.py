@@ -58,6 +58,7 @@ class NodeRun:
             "link": {"rtt_p50_us": link.get("rtt_p50_us"), "rtt_p99_us": link.get("rtt_p99_us"),
                      "success_rate": link.get("success_rate"), "lost": link.get("lost"),
                      "accepted": link.get("accepted"), "restarts": link.get("restarts"),
+                     "discarded_at_start": link.get("discarded_at_start"),
                      "rejected": sum((link.get("rejected") or {}).values()),
                      "passivity": link.get("passivity")},
             "recording": {"path": self.recording_path, "records": None if rec is None else rec.records,
