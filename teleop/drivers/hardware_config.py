@@ -16,7 +16,6 @@ bus of its own `[hardware.camera_head]` (camera_head_config.py).
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -29,6 +28,7 @@ from teleop.drivers.hmd_config import HmdConfig
 from teleop.drivers.elbow_tracker_config import ElbowTrackerConfig
 from teleop.errors import ConfigError
 from teleop.schema import build, spec
+from teleop.toml_file import read_toml_file
 
 MAX_BUS_LOAD = 0.70
 """Worst-case load a CAN bus may carry (DESIGN.md §4): the margin for EMCY bursts, SDO and retransmissions."""
@@ -353,17 +353,6 @@ def build_hardware_config(table: dict, where: str, joints: tuple[JointSpec, ...]
     _check_against_joints(cfg, where)
     check_bus_loads(cfg, where)
     return cfg
-
-
-def read_toml_file(path: Path) -> dict:
-    """A TOML file as a dict; a missing file or a syntax error is a ConfigError naming the file."""
-    try:
-        with Path(path).open("rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such config file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
 
 
 def load_hardware_config(path: Path | str, table: dict | None = None) -> HardwareConfig:

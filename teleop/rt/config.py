@@ -8,7 +8,6 @@ the file and the key. What is merely odd comes back as warnings (pass a list to 
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +18,7 @@ from teleop.controllers.robot_model import resolve_urdf_path
 from teleop.controllers.slave_params import SlaveConfig
 from teleop.errors import ConfigError, ModelError
 from teleop.schema import build
+from teleop.toml_file import read_toml_file
 
 
 # the shipped configs beside the package (the clone's config/), the default of every command wherever it runs
@@ -30,17 +30,11 @@ DEFAULT_LINK_CONFIG = SHIPPED_CONFIG_DIR / "link.toml"
 
 
 def read_toml(path: Path) -> dict:
-    """The TOML file as a dict; a missing file or a syntax error is a ConfigError naming the file."""
+    """The TOML file as a dict; a file missing, unreadable or not TOML is a ConfigError naming the file."""
     path = Path(path)
-    try:
-        with path.open("rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError:
-        shipped = " (the shipped default: install from a clone, or give the file's path)" if (
-            path.parent == SHIPPED_CONFIG_DIR) else ""
-        raise ConfigError(f"{path.resolve()}: no such config file{shipped}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    shipped = " (the shipped default: install from a clone, or give the file's path)" if (
+        path.parent == SHIPPED_CONFIG_DIR) else ""
+    return read_toml_file(path, shipped)
 
 
 def _with_resolved_urdf(cfg, path: Path):

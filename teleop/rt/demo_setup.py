@@ -167,9 +167,10 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
     from teleop.rt.node_config import NodeRealtime
     from teleop.rt.placement import simulator_priority
 
-    out = Path(out).resolve()
-    cfg_dir = out / "config"
-    cfg_dir.mkdir(parents=True, exist_ok=True)
+    from teleop.rt.output_paths import output_folder
+
+    out = output_folder(out).resolve()
+    cfg_dir = output_folder(out / "config")
     _remove_earlier_black_boxes(out)
     board_m, board_s, link_m, link_s, elbow_port, hmd_port = free_udp_ports(6)
     board, link_port = {"master": board_m, "slave": board_s}, {"master": link_m, "slave": link_s}

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from teleop.errors import ConfigError, RunAborted, SimulationError
+from teleop.rt.output_paths import output_folder
 
 SCENARIO = "look-around"
 _SUMMARY_KEYS = ("camera_head_error_deg_rms", "camera_head_error_deg_max", "camera_head_latency_ms_p50",
@@ -63,7 +64,7 @@ def run(args) -> int:
     period_s = slave.loop.period_ns * 1e-9
     n = cycles_for(duration, period_s)
     out = args.out or Path("runs") / f"{SCENARIO}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
-    out.mkdir(parents=True, exist_ok=True)
+    output_folder(out)
     bar = None
     if not args.json and duration > 3.0:
         from teleop.rt.progress import ProgressBar

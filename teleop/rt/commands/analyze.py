@@ -140,6 +140,9 @@ def _attr(flag: str) -> str:
 
 
 def run(args) -> int:
+    from teleop.rt.output_paths import output_file
+
+    output_file(args.out)  # before the simulation: a path that cannot be written is said at once
     master = load_master_config(args.master)
     slave = load_slave_config(args.slave)
     gains = DeviceGains1DoF.from_configs(master, slave, axis=AXES[args.axis])
@@ -169,7 +172,6 @@ def run(args) -> int:
     stable_range = stable_env_stiffness_range(gains, scenario, *SWEEP_N_PER_M)
     rows = stiffness_table(gains, scenario, args.k_env)
     measured = _simulate(args, master, slave, sim, scenario, rows) if sim is not None else {}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
     write_plot(args.out, gains, scenario, stable_range, measured)
     summary = _summary(args, gains, scenario, stable_range, rows, measured)
     if args.json:

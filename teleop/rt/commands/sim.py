@@ -21,6 +21,7 @@ from pathlib import Path
 
 from teleop.errors import ConfigError, RunAborted
 from teleop.rt.commands.options import add_config_file_options
+from teleop.rt.output_paths import output_folder
 
 
 EXIT_RUN_FAILED = 1  # the run started and a side stopped it (a check failed); 2 is a usage/config error
@@ -96,7 +97,7 @@ def _run(args, simulation, master, slave, sim, scenario, duration, warnings) -> 
             raise ConfigError(f"{miss.describe(scenario.name)}; choose another robot.home_q_rad in {args.slave} "
                               "(or run it anyway with --no-reach-check)")
     out = args.out or Path("runs") / f"{scenario.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
-    out.mkdir(parents=True, exist_ok=True)
+    output_folder(out)
     n = cycles_for(duration, simulation.period_s)
     progress = None
     if n * simulation.period_s > 3.0 and not args.json:
