@@ -19,6 +19,7 @@ import os
 import numpy as np
 
 from teleop.rt.cycle_phases import phases_text
+from teleop.rt.demo_live import live_urls
 from teleop.rt.demo_run import DemoResult
 from teleop.rt.demo_summary import link_summary, loop_summary, overload_warnings, recording_summary
 
@@ -57,6 +58,7 @@ def build_report(result: DemoResult, scenario, duration_s: float, vision: bool =
         "out": str(result.files.out),
         "processes": {name: p.exit_code for name, p in result.processes.items()},
         "placement": placement_of(result),
+        "live": live_urls(result.files.live),
         "failures": failures,
         "warnings": overload_warnings(loop, recording, os.cpu_count()),
         "loop": loop,
@@ -139,6 +141,8 @@ def report_text(report: dict) -> str:
         lines.append("  placement: " + ", ".join(
             f"{side} node and simulator on CPU {'/'.join(map(str, p['cpus'])) if p['cpus'] else 'any'} "
             f"(FIFO {p['node_priority']} / {p['simulator_priority']})" for side, p in place.items()))
+    if report.get("live"):
+        lines.append("  live view: " + ", ".join(f"{side} {url}" for side, url in report["live"].items()))
     for side, lp in loop.items():
         lines.append(f"  {side} loop: lateness p50 {_us(lp['lateness_p50_us'])} / p99 {_us(lp['lateness_p99_us'])}"
                      f" / max {_us(lp['lateness_max_us'])} us, {lp['overruns']} overruns"

@@ -47,6 +47,7 @@ class DemoFiles:
     cpus: dict[str, tuple[int, ...]] | None = None  # side -> the CPUs of its node's loop and of its simulator
     node_priority: dict[str, int] | None = None  # side -> its node's SCHED_FIFO priority (0: none)
     simulator_priority: dict[str, int] | None = None  # side -> its simulator's (placement.simulator_priority)
+    live: dict[str, tuple[str, int]] | None = None  # side -> (host, port) of its live view (demo_live.py), or None
 
 
 def free_udp_ports(n: int) -> list[int]:
@@ -160,7 +161,7 @@ def _remove_earlier_black_boxes(out: Path) -> None:
 
 
 def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
-            with_vision: bool = False) -> DemoFiles:
+            with_vision: bool = False, live: dict[str, tuple[str, int]] | None = None) -> DemoFiles:
     """Write DIR/config/{link,node_master,node_slave}.toml (with_elbow or with_vision: hardware_master.toml;
     with_vision: hardware_slave.toml and video.toml) for a run into `out` (see the module docstring). Each node's
     loop goes on the CPU that placement.paired_cpus() gives its side, unless its source file names CPUs itself."""
@@ -210,6 +211,8 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
         recording = node.setdefault("recording", {})
         recording["folder"] = str(out)
         recording["file"] = f"{side}.mcap"
+        if live is not None:  # its recorder serves the channels to the Foxglove app (demo_live.py)
+            recording["live"] = f"{live[side][0]}:{live[side][1]}"
         recordings[side] = out / f"{side}.mcap"
         node_paths[side] = cfg_dir / f"node_{side}.toml"
         node_paths[side].write_text(f"# {src} with this run's ports and folder\n" + toml_text(doc))
@@ -218,5 +221,5 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
                      truth={side: out / f"truth_{side}.npz" for side in SIDES},
                      video_config=_video_config(cfg_dir) if with_vision else None,
                      video_frames=out / "video_frames.csv" if with_vision else None,
-                     cpus=cpus, node_priority=priority,
+                     cpus=cpus, node_priority=priority, live=live,
                      simulator_priority={side: simulator_priority(p, cpus is not None) for side, p in priority.items()})

@@ -49,6 +49,10 @@ def register(sub) -> None:
     p.add_argument("--head-motion", default=None, metavar="NAME|FILE.csv",
                    help="with --with-vision: the operator's head, a script (look-around: a slow scan then quick "
                         "turns; quick-turns) or a recording (t_s,w,x,y,z), repeated (default: look-around)")
+    p.add_argument("--live", default=None, metavar="HOST:PORT",
+                   help="serve both nodes' channels live to the Foxglove app over WebSocket: the master's on PORT, "
+                        "the slave's on PORT + 1 (0: any free ports; the addresses are printed before the run, on "
+                        "stderr with --json, and are the report's `live`) (default: off)")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     p.set_defaults(func=run)
 
@@ -95,6 +99,10 @@ def _check(args):
         args.head_motion = args.head_motion or DEFAULT_HEAD_MOTION
         head_motion(args.head_motion)  # a bad name or recording: exit 2 before anything starts
         check_vision()
+    if args.live is not None:
+        from teleop.rt.demo_live import live_addresses
+
+        args.live = live_addresses(args.live)  # checked before anything starts
     return scenario, duration
 
 
@@ -105,7 +113,14 @@ def run(args) -> int:
 
     scenario, duration = _check(args)
     out = args.out or Path("runs") / f"demo-{scenario.name}"
-    files = prepare(out, with_elbow=args.with_elbow, with_vision=args.with_vision)
+    files = prepare(out, with_elbow=args.with_elbow, with_vision=args.with_vision, live=args.live)
+    if files.live is not None:
+        from teleop.rt.demo_live import live_urls
+
+        urls = live_urls(files.live)
+        print("teleop demo: live view (Foxglove, open connection): "
+              + ", ".join(f"{side} {url}" for side, url in urls.items()),
+              file=sys.stderr if args.json else sys.stdout, flush=True)
     sim_extra = None
     if args.with_vision:
         motion = str(Path(args.head_motion).resolve()) if args.head_motion.endswith(".csv") else args.head_motion
