@@ -92,6 +92,21 @@ def test_node_engages_records_every_cycle_and_stops_safely_on_sigterm(rig_factor
     assert "hardware active" in ready_message
 
 
+def test_sigint_is_the_same_safe_stop_as_sigterm(rig_factory):
+    """Ctrl-C at a terminal: the core goes to STOPPING, holds the arm for stop_hold_ms, the recorder finishes
+    (records == cycles) and the node exits 0, as on SIGTERM."""
+    import signal
+
+    rig = rig_factory("slave")
+    rig.wait_ready()
+    rig.responder.run(0.5)
+    assert rig.stop(signal.SIGINT) == 0, rig.log
+    report = rig.report
+    assert report["final_state"] == STOPPING and report["faults"] == []
+    assert report["recording"]["records"] == report["recording"]["cycles"] == report["loop"]["cycles"]
+    assert "Traceback" not in rig.log and "KeyboardInterrupt" not in rig.log
+
+
 def test_slave_holds_then_stops_when_the_peer_stalls_and_reengages_without_a_jump(rig_factory):
     loss = {"damping_after_ms": 50.0, "stop_after_ms": 100.0, "fade_ms": 50.0}
     rig = rig_factory("slave", loss=loss)
