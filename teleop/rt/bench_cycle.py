@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 from teleop.errors import ConfigError, TeleopError
+from teleop.rt.child_process import supervised
 from teleop.rt.cycle_phases import phases_text
 from teleop.rt.config import SHIPPED_CONFIG_DIR
 
@@ -159,7 +160,7 @@ def run(seconds: float, progress=None, isolate: str | None = None, shared: bool 
                 with inherited_affinity(side_cpus(side)):
                     nodes[side] = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", side, "--config",
                                                     str(files[side][0]), "--json"], stdout=subprocess.PIPE,
-                                                   stderr=subprocess.PIPE, text=True, env=env)
+                                                   stderr=subprocess.PIPE, text=True, env=env, **supervised())
             for side in SIDES:
                 # as long as the nodes get: beside other real-time processes sim-hw's start-up can take over 30 s
                 with inherited_affinity(side_cpus(side)):

@@ -18,6 +18,7 @@ import sys
 
 import numpy as np
 
+from teleop.rt.child_process import supervised
 from teleop.rt.clocks import MonotonicClock
 
 DATAGRAM_BYTES = 111
@@ -29,7 +30,7 @@ class UdpEcho:
 
     def __init__(self, rt_priority: int = ECHO_RT_PRIORITY, timeout_s: float = 10.0):
         self.proc = subprocess.Popen([sys.executable, "-m", "teleop.rt.udp_echo", "--rt-priority", str(rt_priority)],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **supervised())
         ready, _, _ = select.select([self.proc.stdout], [], [], timeout_s)
         line = self.proc.stdout.readline() if ready else ""
         if not line.strip().isdigit():

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 
 import numpy as np
 
@@ -41,7 +42,8 @@ def build_report(result: DemoResult, scenario, duration_s: float, vision: bool =
         try:
             metrics, files = _metrics_and_plots(result, scenario, reports)
         except (OSError, ValueError, KeyError) as exc:  # a run cut short may leave a recording unreadable
-            failures.append(f"metrics: the recordings of {result.files.out} could not be read ({exc})")
+            if result.stop_signal is None:  # one stopped by a signal before it engaged has no figures to give
+                failures.append(f"metrics: the recordings of {result.files.out} could not be read ({exc})")
     loop = loop_summary(reports)
     figures = {}
     if vision:  # the camera head, the video and the head-motion-to-photon latency (teleop.rt.demo_vision)
@@ -58,6 +60,8 @@ def build_report(result: DemoResult, scenario, duration_s: float, vision: bool =
         "out": str(result.files.out),
         "processes": {name: p.exit_code for name, p in result.processes.items()},
         "placement": placement_of(result),
+        "interrupted": None if result.stop_signal is None else {
+            "signal": signal.Signals(result.stop_signal).name, "after_s": round(result.wall_s, 3)},
         "live": live_urls(result.files.live),
         "failures": failures,
         "warnings": overload_warnings(loop, recording, os.cpu_count()),
@@ -141,6 +145,10 @@ def report_text(report: dict) -> str:
         lines.append("  placement: " + ", ".join(
             f"{side} node and simulator on CPU {'/'.join(map(str, p['cpus'])) if p['cpus'] else 'any'} "
             f"(FIFO {p['node_priority']} / {p['simulator_priority']})" for side, p in place.items()))
+    if report.get("interrupted"):
+        stop = report["interrupted"]
+        lines.append(f"  stopped early by {stop['signal']} after {stop['after_s']:.1f} s of {report['duration_s']:g} s "
+                     "(every process stopped in order; the figures are of what ran)")
     if report.get("live"):
         lines.append("  live view: " + ", ".join(f"{side} {url}" for side, url in report["live"].items()))
     for side, lp in loop.items():

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from teleop.errors import HardwareError
+from teleop.rt.child_process import supervised
 from teleop.rt.demo_setup import SIDES, DemoFiles
 from teleop.rt.placement import inherited_affinity
 from teleop.rt.sim_hw_child import SimHwChild
@@ -70,6 +71,7 @@ class DemoResult:
     failures: list[str] = field(default_factory=list)  # one line per failure, naming the process
     cpus: dict[str, list[int]] = field(default_factory=dict)  # process name -> the CPUs it was started on
     priorities: dict[str, int] = field(default_factory=dict)  # simulator -> its SCHED_FIFO priority once ready
+    stop_signal: int | None = None  # SIGINT or SIGTERM that ended the run early (everything stopped in order)
 
     @property
     def ok(self) -> bool:
@@ -84,7 +86,7 @@ class _NodeChild:
         self.argv = [sys.executable, "-m", "teleop.rt.cli", side, "--config", str(config), "--json", *extra]
         self.out_path, self.log_path = logs / f"{side}.json", logs / f"{side}.log"
         with self.out_path.open("w") as out, self.log_path.open("w") as err:
-            self.proc = subprocess.Popen(self.argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL)
+            self.proc = subprocess.Popen(self.argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, **supervised())
 
     def report(self) -> dict | None:
         try:
@@ -120,6 +122,7 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
     logs = files.out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     result = DemoResult(files)
+    previous = _stop_on_signals(result)
     sims: dict[str, SimHwChild] = {}
     nodes: dict[str, _NodeChild] = {}
     video: dict = {}  # role -> VideoChild, with the vision system
@@ -141,6 +144,8 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
                 nodes[side] = _NodeChild(side, files.node_config[side], logs, (node_extra or {}).get(side, []))
             result.cpus[side] = _cpus_of(nodes[side].proc.pid)
         for side in SIDES:
+            if result.stop_signal is not None:
+                return result
             priority = (files.simulator_priority or {}).get(side, 0)
             extra = ["--board-port", str(files.board_port[side]),
                      *(["--rt-priority", str(priority)] if priority else []), "--scenario", scenario,
@@ -164,7 +169,19 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
         _stop_video(result, video, logs)
         _stop_all(result, sims, nodes)
         result.realtime_minus_monotonic_ns.append(_realtime_minus_monotonic_ns())
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return result
+
+
+def _stop_on_signals(result: DemoResult) -> dict:
+    """SIGINT (a terminal's Ctrl-C, which reaches only this process: the children have process groups of their
+    own) and SIGTERM end the run early: the waits and the supervision return, and the processes are stopped in
+    order as at the run's end, so the recordings and the report of what ran are written. The handlers before."""
+    def stop(signum, _frame):
+        result.stop_signal = result.stop_signal or signum
+
+    return {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
 
 
 def _cpus_of(pid: int) -> list[int]:
@@ -248,6 +265,8 @@ def _wait_log(result: DemoResult, sims, nodes, side: str, word: str, video=None)
     start = time.monotonic()
     node = nodes[side]
     while time.monotonic() - start < ENGAGE_TIMEOUT_S:
+        if result.stop_signal is not None:
+            return False
         for child in (video or {}).values():  # its event lines read, so that a full pipe never stalls it
             child.poll()
         ended = _ended(sims, nodes, 0.0, 0.0)
@@ -270,7 +289,7 @@ def _supervise(result: DemoResult, sims, nodes, duration_s: float, on_tick, t0: 
     """Until duration_s has passed or (stop_on_exit) a process has ended early (a failure, named)."""
     pids = {**{f"sim-hw {s}": c.proc.pid for s, c in sims.items()}, **{s: n.proc.pid for s, n in nodes.items()}}
     known: set[str] = set()
-    while True:
+    while result.stop_signal is None:
         elapsed = time.monotonic() - t0
         for role, child in (video or {}).items():  # read without blocking: its status lines, whether it lives
             health = child.health()

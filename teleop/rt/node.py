@@ -41,7 +41,7 @@ from teleop.rt.clocks import MonotonicClock
 from teleop.rt.cycle_phases import CyclePhases
 from teleop.rt.fixed_rate_loop import FixedRateLoop
 from teleop.rt.node_config import NodeSetup
-from teleop.rt.node_hardware import apply_power, fault_text, power_down, wait_for_positions
+from teleop.rt.node_hardware import StartupStopped, apply_power, fault_text, power_down, wait_for_positions
 from teleop.rt.node_report import NodeRun
 from teleop.rt.sd_notify import Notifier
 
@@ -385,11 +385,15 @@ class Node:
             self.run_report.realtime = rt.as_dict()
             if rt.warning_line():
                 self._say(f"warning: {rt.warning_line()}")
-            if self.camera_head is not None:  # its drives' set-up first: nothing waits between power and loop
-                self.camera_head.configure(self.clock, int(self.setup.node.startup_timeout_ms * 1e6),
-                                           lambda: self._stop_requested)
-            wait_for_positions(self.hw, self.clock, self.period_ns, int(self.setup.node.startup_timeout_ms * 1e6),
-                               lambda: self._stop_requested)
+            try:
+                if self.camera_head is not None:  # its drives' set-up first: nothing waits between power and loop
+                    self.camera_head.configure(self.clock, int(self.setup.node.startup_timeout_ms * 1e6),
+                                               lambda: self._stop_requested)
+                wait_for_positions(self.hw, self.clock, self.period_ns,
+                                   int(self.setup.node.startup_timeout_ms * 1e6), lambda: self._stop_requested)
+            except StartupStopped as exc:  # asked to stop before anything moved: a clean end (exit 0)
+                self._say(str(exc))
+                return self.run_report
             if self._stop_requested:
                 return self.run_report
             self._activate()

@@ -23,6 +23,10 @@ def fault_text(hw: RobotHardware) -> str:
     return "" if e is None else f"{e.device}: {e.reason}"
 
 
+class StartupStopped(Exception):
+    """A stop (SIGTERM, SIGINT) asked for while the node waited for its devices: a clean end, not a failure."""
+
+
 def configure_with_retry(configure, what: str, clock, timeout_ns: int, stopping=lambda: False) -> None:
     """configure() again every CONFIGURE_RETRY_NS while it raises HardwareError (the devices may come up after
     the node: a simulator started next, a board booting); HardwareError naming `what` after timeout_ns."""
@@ -32,7 +36,10 @@ def configure_with_retry(configure, what: str, clock, timeout_ns: int, stopping=
             configure()
             return
         except HardwareError as exc:
-            if clock.now_ns() - t0 > timeout_ns or stopping():
+            if stopping():
+                raise StartupStopped(f"stopped during start-up (SIGTERM or SIGINT) while {what} did not answer yet: "
+                                     f"{exc}") from None
+            if clock.now_ns() - t0 > timeout_ns:
                 raise HardwareError(f"{what} did not come up within {timeout_ns / 1e6:g} ms of start-up "
                                     f"(node.startup_timeout_ms): {exc}") from None
             clock.sleep_until(clock.now_ns() + CONFIGURE_RETRY_NS)
@@ -59,7 +66,7 @@ def wait_for_positions(hw: RobotHardware, clock, period_ns: int, timeout_ns: int
         if hw.has_positions:
             break
         if stopping():
-            raise HardwareError("stopped during start-up (SIGTERM or SIGINT) before the hardware was active")
+            raise StartupStopped("stopped during start-up (SIGTERM or SIGINT) before the hardware was active")
         if t - t0 > timeout_ns:
             silent = [name for name, ok in zip(hw.names, seen) if not ok]
             if not silent:

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from teleop.errors import HardwareError
+from teleop.rt.child_process import supervised
 
 
 class SimHwChild:
@@ -19,7 +20,7 @@ class SimHwChild:
     def __init__(self, side: str, config: Path | str, extra=(), timeout_s: float = 30.0, cwd=None, env=None):
         cmd = [sys.executable, "-m", "teleop.rt.cli", "sim-hw", side, "--config", str(config), "--json", *extra]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
-                                     env=env)
+                                     env=env, **supervised())
         deadline = time.monotonic() + timeout_s
         line = ""
         while time.monotonic() < deadline and self.proc.poll() is None:

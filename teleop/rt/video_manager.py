@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from teleop.errors import HardwareError
+from teleop.rt.child_process import supervised
 
 STDERR_KEEP_BYTES = 16384  # the tail of the child's stderr kept for error texts (GStreamer warnings included)
 
@@ -107,7 +108,8 @@ class VideoChild:
         it exits or does not get ready within ready_timeout_s."""
         if self.proc is not None:
             raise HardwareError(f"video {self.role}: already started (pid {self.proc.pid})")
-        self.proc = subprocess.Popen(self.argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=self.env)
+        self.proc = subprocess.Popen(self.argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=self.env,
+                                     **supervised())
         for stream in (self.proc.stdout, self.proc.stderr):
             os.set_blocking(stream.fileno(), False)
         deadline = time.monotonic() + self.ready_timeout_s

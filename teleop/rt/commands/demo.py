@@ -9,7 +9,8 @@ path for the same scenarios. `--with-elbow` adds the operator's elbow tracker, `
 (the HMD tracker, the camera head, the two camera streams: teleop.rt.demo_vision).
 
 Exit codes: 0 every process stopped cleanly and records == cycles on both nodes; 1 a check failed (a process
-failed or faulted, or a recording is short: the report names which); 2 a bad option.
+failed or faulted, or a recording is short: the report names which); 2 a bad option; 130 / 143 the run was ended
+early by SIGINT (Ctrl-C) / SIGTERM, everything stopped in order and the report of what ran written (`interrupted`).
 """
 
 from __future__ import annotations
@@ -152,4 +153,6 @@ def run(args) -> int:
         if not args.json:
             print(f"teleop demo: failed: {'; '.join(report['failures'])}", file=sys.stderr)
         return EXIT_FAILED
+    if result.stop_signal is not None:  # the shell's convention for a run a signal ended: 128 + its number
+        return 128 + result.stop_signal
     return 0

@@ -1,0 +1,86 @@
+"""Ctrl-C on `teleop demo`, as a terminal sends it (SIGINT to the demo's whole process group): the run ends early,
+every process stops in order (the nodes' safe stop first, then the simulators), the recordings and the report of
+what ran are written, and the demo exits 130. A node asked to stop while it still waits for its devices ends
+cleanly (exit 0), not as a hardware failure."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from teleop.rt.demo_setup import prepare
+from tests.hil_rigs import ROOT
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
+    return [int(p) for p in out]
+
+
+@pytest.mark.slow
+def test_ctrl_c_ends_the_demo_early_in_order_with_its_report(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", "demo", "free-space", "--duration", "60",
+                             "--out", str(out), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=ROOT, process_group=0)
+    try:
+        deadline = time.monotonic() + 120
+        log = out / "logs" / "master.log"
+        while not (log.exists() and "ENGAGED" in log.read_text()):  # the run is under way
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-2000:]
+            time.sleep(0.2)
+        time.sleep(2.0)
+        children = _children(proc.pid)
+        assert len(children) == 4  # two nodes, two simulators
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the children have groups of their own, only the demo gets it
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 130, stderr[-2000:]
+    assert "Traceback" not in stderr
+    report = json.loads(stdout)
+    assert report["interrupted"]["signal"] == "SIGINT" and report["interrupted"]["after_s"] < 60
+    assert report["failures"] == [] and set(report["processes"].values()) == {0}, report["processes"]
+    assert report["recording"]["records"] == report["recording"]["cycles"] > 1000
+    assert report["metrics"]["free_space_s"] > 0  # the figures of what ran
+    assert (out / "report.json").exists() and (out / "master.mcap").exists()
+    assert not any(os.path.exists(f"/proc/{pid}") for pid in children if _alive(pid))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            return "zombie" not in f.read()
+    except FileNotFoundError:
+        return False
+
+
+def test_a_node_stopped_while_it_waits_for_its_devices_ends_cleanly(tmp_path):
+    files = prepare(tmp_path / "run")  # nobody serves its I/O board: the node waits for it
+    node = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", "slave", "--config", str(files.node_config["slave"]),
+                             "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        deadline = time.monotonic() + 60
+        # its recorder process is started before it asks for its devices; then it waits for them
+        while not _children(node.pid):
+            assert node.poll() is None and time.monotonic() < deadline, node.stderr.read()[-2000:]
+            time.sleep(0.1)
+        time.sleep(1.5)
+        node.send_signal(signal.SIGTERM)
+        stdout, stderr = node.communicate(timeout=60)
+    finally:
+        if node.poll() is None:
+            node.kill()
+            node.communicate()
+    assert node.returncode == 0, stderr[-2000:]
+    assert "stopped during start-up (SIGTERM or SIGINT)" in stderr and "Traceback" not in stderr
+    report = json.loads(stdout.strip().splitlines()[-1])
+    assert report["faults"] == [] and report["loop"]["cycles"] == 0
