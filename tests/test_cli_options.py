@@ -54,3 +54,16 @@ def test_a_number_option_names_the_option_the_value_and_what_is_allowed_with_why
         parse(text)
     assert str(info.value) == f"--delay-ms = {text!r}: {words}"
     assert parse("2") == 2.0
+
+
+def test_ctrl_c_in_any_command_is_one_line_and_exit_130(monkeypatch, capsys):
+    """KeyboardInterrupt (Ctrl-C) after the command's own clean-up ran: no traceback, the shell's 128 + SIGINT."""
+    from teleop.rt import cli
+    from teleop.rt.commands import bench
+
+    def interrupted(_args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(bench, "run_sim", interrupted)
+    assert cli.main(["bench", "sim"]) == 130
+    assert capsys.readouterr().err.strip() == "teleop bench: interrupted (Ctrl-C)"

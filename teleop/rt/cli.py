@@ -17,6 +17,7 @@ COMMANDS = ("analyze", "bench", "config", "demo", "diag", "link_proxy", "log", "
             "video")
 
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention
 
 
 def _version() -> str:
@@ -49,6 +50,9 @@ def main(argv: list[str] | None = None) -> int:
         # a bad config, model or input: one clear line, no traceback
         print(f"teleop {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:  # Ctrl-C: the command's own clean-up (finally blocks, its children) has run
+        print(f"teleop {args.command}: interrupted (Ctrl-C)", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":
