@@ -126,6 +126,7 @@ def run(minutes: float, out: Path, progress=None) -> dict:
         "budget_flat_mb": FLAT_MB,
         "processes": report["processes"],
         "placement": report.get("placement"),
+        "interrupted": report.get("interrupted"),  # Ctrl-C / SIGTERM ended it early: the figures are of what ran
         "failures": failures,
         "out": report["out"],
     }
@@ -181,6 +182,15 @@ def main(args) -> int:
             print(f"    its recorder process: rss {r['start']} -> {r['end']} MB ({r['growth_mb_per_h']} MB/h), "
                   f"CPU {r['cpu_percent']} % of one CPU")
         print(f"  records {result['records']} of {result['cycles']} cycles; files in {result['out']}")
+        if result["interrupted"]:
+            stop = result["interrupted"]
+            print(f"  stopped early by {stop['signal']} after {stop['after_s']:.0f} s of {args.minutes:g} min")
         for f in result["failures"]:
             print(f"  failed: {f}")
-    return 1 if result["failures"] else 0
+    if result["failures"]:
+        return 1
+    if result["interrupted"]:  # the shell's convention for a run a signal ended: 128 + its number
+        import signal
+
+        return 128 + signal.Signals[result["interrupted"]["signal"]].value
+    return 0
