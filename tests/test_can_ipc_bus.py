@@ -205,6 +205,38 @@ def test_a_burst_reaches_every_other_node_in_order_frame_by_frame(channel):
         assert [c.recv_raw() for _ in range(4)] == [(i, 0, d) for i, d in burst] + [None]
 
 
+@pytest.mark.parametrize("interface", ["teleop_ipc", "virtual"])
+def test_a_layout_burst_puts_the_frames_a_burst_would_on_the_bus(channel, interface):
+    from teleop.drivers.can_frames import burst_sender, layout_sender, pending_frames
+
+    slots = [(0x201, 4), (0x202, 4), (0x203, 6)]
+    tail = [(0x080, b""), (0x77F, b"\x05")]
+    payloads = [b"\x0f\x00\x10\x00", b"\x0f\x00\xf0\xff", bytes(range(6))]
+    with can.Bus(interface=interface, channel=channel) as a, can.Bus(interface=interface, channel=channel) as b:
+        pending_frames(a)()  # a takes b in (teleop_ipc)
+        send = layout_sender(a, slots, tail)
+        send(payloads)
+        send([bytes(4), bytes(4), bytes(6)])
+        burst_sender(a)([(cid, p) for (cid, _), p in zip(slots, payloads)] + tail)
+        got = list(pending_frames(b)())
+        sent = [(cid, 0, p) for (cid, _), p in zip(slots, payloads)] + [(cid, 0, d) for cid, d in tail]
+        assert got == sent + [(0x201, 0, bytes(4)), (0x202, 0, bytes(4)), (0x203, 0, bytes(6)), *sent[3:]] + sent
+        for wrong in ([bytes(4), bytes(4)], [bytes(4), bytes(5), bytes(6)], [bytes(3), bytes(5), bytes(6)]):
+            with pytest.raises(ValueError, match="slots of"):
+                send(wrong)
+        assert list(pending_frames(b)()) == []  # nothing of a refused burst was sent
+
+
+def test_a_layout_burst_is_received_back_by_a_node_that_receives_its_own(channel):
+    from teleop.drivers.can_frames import layout_sender
+
+    with IpcCanBus(channel, receive_own_messages=True) as a:
+        layout_sender(a, [(0x201, 2)], [(0x080, b"")])([b"\x01\x02"])
+        assert [(m.arbitration_id, bytes(m.data), m.is_rx) for m in (a.recv(timeout=0), a.recv(timeout=0))] == [
+            (0x201, b"\x01\x02", False), (0x080, b"", False)]
+        assert a.recv(timeout=0) is None
+
+
 @pytest.mark.parametrize("own", [False, True])
 def test_draining_at_once_gives_the_frames_one_by_one_reads_give_in_their_order(channel, own):
     from teleop.drivers.can_frames import pending_frames

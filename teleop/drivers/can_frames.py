@@ -4,10 +4,12 @@ the device simulators.
 `frame_reader(bus)` returns next_frame() -> (arbitration id, FLAG_* bits, data) | None without waiting,
 `pending_frames(bus)` pending() -> every such frame pending now (a bus's drain in one call), and
 `frame_sender(bus)` returns send_frame(id, data) for a classic data frame with an 11-bit id, and
-`burst_sender(bus)` send_burst([(id, data), ...]) for the frames of one cycle back to back. On a bus that has
-recv_raw/recv_raw_pending/send_raw/send_raw_burst (teleop_ipc) they are those methods, which build no can.Message (2.8 -> 0.9 us
-per frame received) and send a burst as one message (one system call and one wake-up of the receiver per bus
-and cycle); on any other bus they wrap python-can's recv(timeout=0)/send, one frame at a time.
+`burst_sender(bus)` send_burst([(id, data), ...]) for the frames of one cycle back to back, and
+`layout_sender(bus, slots, tail)` send(payloads) for bursts of one fixed layout (ids and lengths). On a bus that
+has recv_raw/recv_raw_pending/send_raw/send_raw_burst/raw_burst_sender (teleop_ipc) they are those methods, which
+build no can.Message (2.8 -> 0.9 us per frame received) and send a burst as one message (one system call and one
+wake-up of the receiver per bus and cycle); on any other bus they wrap python-can's recv(timeout=0)/send, one
+frame at a time.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import can
 from teleop.drivers.can_ipc_bus import FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE
 
 __all__ = ["FLAG_ERROR", "FLAG_EXTENDED", "FLAG_FD", "FLAG_REMOTE", "burst_sender", "frame_reader", "frame_sender",
-           "pending_frames"]
+           "layout_sender", "pending_frames"]
 
 
 def frame_reader(bus: can.BusABC) -> Callable[[], tuple[int, int, bytes] | None]:
@@ -77,3 +79,20 @@ def burst_sender(bus: can.BusABC) -> Callable[[list[tuple[int, bytes]]], None]:
         for cid, data in frames:
             send_frame(cid, data)
     return send_burst
+
+
+def layout_sender(bus: can.BusABC, slots, tail=()) -> Callable[[list[bytes]], None]:
+    """send(payloads): the burst [(id, payload) per slot (id, length)] + tail [(id, data), ...], as burst_sender
+    sends it; ValueError, and nothing sent, when a payload's length is not its slot's. The bus's
+    raw_burst_sender where it has one (teleop_ipc: the headers packed once, not per send)."""
+    raw = getattr(bus, "raw_burst_sender", None)
+    if raw is not None:
+        return raw(slots, tail)
+    send_burst = burst_sender(bus)
+    ids, lengths, tail = [cid for cid, _ in slots], tuple(n for _, n in slots), list(tail)
+
+    def send(payloads) -> None:
+        if tuple(map(len, payloads)) != lengths:
+            raise ValueError(f"payloads of {[len(p) for p in payloads]} bytes for slots of {list(lengths)}")
+        send_burst([*zip(ids, payloads), *tail])
+    return send

@@ -400,11 +400,41 @@ class IpcCanBus(BusABC):
         pack = _PACK_FRAME
         wire = b"".join([pack[n](cid, 0, n, n, d) if (n := len(d)) < 256 else _HEADER.pack(cid, 0, n, n) + d
                          for cid, d in frames])  # longer: struct.error from _HEADER, as ever
+        self._send_wire(wire, len(frames), frames)
+
+    def raw_burst_sender(self, slots, tail=()):
+        """send(payloads): send_raw_burst of [(id, payload) per slot (id, length)] + tail [(id, data), ...], the
+        frames' headers and the tail packed once, here: for a real-time sender whose bursts keep one layout (the
+        CAN transport's RPDOs of a bus, then the SYNC). ValueError, and nothing sent, when a payload's length is
+        not its slot's."""
+        slots, tail = [(cid, n) for cid, n in slots], [(cid, bytes(d)) for cid, d in tail]
+        lengths = tuple(n for _, n in slots)
+        ids = [cid for cid, _ in slots]
+        # the wire as parts: each slot's header, its payload (filled per send), ..., then the tail's frames
+        parts: list = [None] * (2 * len(slots))
+        parts[0::2] = [_HEADER.pack(cid, 0, n, n) for cid, n in slots]
+        parts.append(b"".join(_HEADER.pack(cid, 0, len(d), len(d)) + d for cid, d in tail))
+        payload_parts = slice(1, 2 * len(slots), 2)
+        n_frames = len(slots) + len(tail)
+        join, send_wire = b"".join, self._send_wire
+
+        def send(payloads) -> None:
+            if self._closed:
+                raise CanOperationError(f"{self.channel_info} is shut down")
+            if tuple(map(len, payloads)) != lengths:
+                raise ValueError(f"payloads of {[len(p) for p in payloads]} bytes for slots of {list(lengths)}")
+            parts[payload_parts] = payloads
+            send_wire(join(parts), n_frames, [*zip(ids, payloads), *tail] if self._receive_own else ())
+        return send
+
+    def _send_wire(self, wire: bytes, n_frames: int, frames) -> None:
+        """The wire bytes of n_frames frames to every peer, as one message (a peer that cannot take it loses them
+        all); `frames` [(id, data), ...] also to this node's own queue when it receives its own."""
         for s in tuple(self._peers):
             try:
                 s.send(wire)
             except (BlockingIOError, InterruptedError):
-                self.tx_overruns += len(frames)
+                self.tx_overruns += n_frames
             except OSError:
                 self._drop_peer(s)
         if self._receive_own:

@@ -13,8 +13,8 @@ commands; idle() is called while waiting for answers). The cycle:
   the bus refuses (`tx_errors`). Heartbeat consumer
   supervision of each drive.
 - write(t_ns, period_ns, enable, current_a): per drive one controlword step and the target torque [per mille
-  of 0x6076] from the current; RPDOs, then SYNC, on each bus, as one burst per bus (can_frames.burst_sender);
-  the host heartbeat every host_heartbeat_ms.
+  of 0x6076] from the current; RPDOs, then SYNC, on each bus, as one burst per bus of a fixed layout
+  (can_frames.layout_sender); the host heartbeat every host_heartbeat_ms.
 
 Amplifier bits from each drive's statusword, heartbeat and last EMCY (cia402_drive.Cia402Drive.amp_bits).
 """
@@ -28,7 +28,7 @@ import numpy as np
 
 from teleop.drivers import can_setup
 from teleop.drivers import cia402_codec as co
-from teleop.drivers.can_frames import FLAG_ERROR, FLAG_REMOTE, burst_sender, pending_frames
+from teleop.drivers.can_frames import FLAG_ERROR, FLAG_REMOTE, layout_sender, pending_frames
 from teleop.drivers.cia402_drive import Cia402Drive
 from teleop.drivers.hardware_config import BusConfig, HardwareConfig
 from teleop.drivers.jr3_can_bridge import Jr3CanBridge
@@ -70,15 +70,14 @@ class CanTransport:
                                          "jr3_stale", "tx_frames", "rx_frames")}
         self._bus_faulted: set[str] = set()
         self._next_host_heartbeat_ns: int | None = None
-        self._rpdo_payloads = [bytes(4)] * len(self.drives)
         self._pending_frames: dict[str, Callable] = {}
-        self._send_burst: dict[str, Callable] = {}
         self._state_buses: dict[str, can.BusABC] = {}  # buses whose interface reports error-passive / bus-off
         self._last_state: dict[str, can.BusState] = {}
         self._routes: dict[str, dict[int, tuple[Callable, int]]] = {}
-        # per open bus (name, routes, drain) and (name, RPDOs, burst sender): what the cycle's loops take
+        # per open bus (name, routes, drain) and (name, its drives (index, drive), the burst's sender without and
+        # with the host heartbeat): what the cycle's loops take
         self._drains: list[tuple[str, dict, Callable]] = []
-        self._bursts: list[tuple[str, list[tuple[int, int]], Callable]] = []
+        self._bursts: list[tuple[str, list[tuple[int, Cia402Drive]], Callable, Callable]] = []
         self._sync_t_ns = 0  # host time of the last SYNC sent
         self._now = [0]  # the time of the read in progress, for the heartbeat handlers
         # no drive's heartbeat can be overdue until this time (the earliest of the drives' last heartbeat +
@@ -127,7 +126,6 @@ class CanTransport:
             if type(bus).state is not can.BusABC.state:  # the interface reports its controller's state
                 self._state_buses[name] = bus
             self._pending_frames[name] = pending_frames(bus)
-            self._send_burst[name] = burst_sender(bus)
         for i, (drive, bus) in enumerate(zip(self.drives, self._drive_bus)):
             r = self._routes[bus]
             r[drive.tpdo_id] = (self._tpdo(i), co.TPDO1.size)
@@ -142,7 +140,12 @@ class CanTransport:
         for r in self._routes.values():  # other nodes' traffic on a shared bus, and our own SYNC seen back
             r.setdefault(co.COB_SYNC, (lambda data: None, None))
         self._drains = [(name, self._routes[name], self._pending_frames[name]) for name in self.buses]
-        self._bursts = [(name, self._rpdos_on[name], self._send_burst[name]) for name in self.buses]
+        self._bursts = []
+        for name, bus in self.buses.items():
+            slots = [(rpdo_id, co.RPDO1.size) for _, rpdo_id in self._rpdos_on[name]]
+            self._bursts.append((name, [(i, self.drives[i]) for i, _ in self._rpdos_on[name]],
+                                 layout_sender(bus, slots, [_SYNC_FRAME]),
+                                 layout_sender(bus, slots, [_SYNC_FRAME, _HOST_HEARTBEAT_FRAME])))
 
     def _tpdo(self, i: int):
         return self.drives[i].on_tpdo
@@ -297,19 +300,14 @@ class CanTransport:
 
     def write(self, t_ns: int, period_ns: int, enable: bool, current_a: np.ndarray) -> None:
         on = enable and self._enable
-        payloads = self._rpdo_payloads
-        for i, d in enumerate(self.drives):
-            payloads[i] = d.rpdo(on, float(current_a[i]))
+        current = current_a.tolist()  # Python floats, as float(current_a[i]) gives them, in one call
         heartbeat = self._next_host_heartbeat_ns is None or t_ns >= self._next_host_heartbeat_ns
         if heartbeat:
             self._next_host_heartbeat_ns = t_ns + self.cfg.host_heartbeat_ms * 1_000_000
-        for name, rpdos, send_burst in self._bursts:
-            burst = [(rpdo_id, payloads[i]) for i, rpdo_id in rpdos]
-            burst.append(_SYNC_FRAME)
-            if heartbeat:
-                burst.append(_HOST_HEARTBEAT_FRAME)
+        for name, drives, send, send_with_heartbeat in self._bursts:
+            payloads = [d.rpdo(on, current[i]) for i, d in drives]  # the bus's RPDOs, then SYNC (+ heartbeat)
             try:
-                send_burst(burst)
+                (send_with_heartbeat if heartbeat else send)(payloads)
             except can.CanError as exc:
                 self._counters["tx_errors"] += 1
                 self._bus_fault(name, f"send refused: {exc}", self._pending)
