@@ -65,6 +65,8 @@ class CanTransport:
         self.buses: dict[str, can.BusABC] = {}
         self._enable = False
         self._sample = RawSample.empty(len(self.drives))
+        self._fresh_now = [False] * len(self.drives)  # the sample's joints_fresh and amp_status, as lists
+        self._amp_bits_now = [0] * len(self.drives)
         self._counters = {k: 0 for k in ("unknown_id", "bad_length", "remote_frame", "error_frames",
                                          "bus_error_passive", "bus_off", "tx_errors", "rx_errors", "jr3_unpaired",
                                          "jr3_stale", "tx_frames", "rx_frames")}
@@ -199,11 +201,7 @@ class CanTransport:
         s.faults = faults
         self._now[0] = t_ns
         counters = self._counters
-        for d in self.drives:
-            d.fresh = False
-        if self.jr3 is not None:
-            self.jr3.fresh = False
-        received = 0
+        received = 0  # the devices' `fresh` flags are False here: each read clears them as it takes them
         for name, routes, pending in self._drains:
             try:
                 for cid, flags, data in pending():
@@ -234,14 +232,20 @@ class CanTransport:
         due = self._heartbeats_due_ns
         if due is None or t_ns > due:
             self._supervise(t_ns)
+        # the sample's arrays are this transport's own: a joint's fresh flag and status bits are written only when
+        # they change (kept as lists beside them), the counts of every fresh joint
         counts, fresh, status = s.counts, s.joints_fresh, s.amp_status
+        was_fresh, last_bits = self._fresh_now, self._amp_bits_now
         for i, d in enumerate(self.drives):
             if d.fresh:
                 counts[i] = d.position_counts
-                fresh[i] = True
-            else:
-                fresh[i] = False
-            status[i] = d.amp_bits
+                d.fresh = False
+                if not was_fresh[i]:
+                    fresh[i] = was_fresh[i] = True
+            elif was_fresh[i]:
+                fresh[i] = was_fresh[i] = False
+            if d.amp_bits != last_bits[i]:
+                status[i] = last_bits[i] = d.amp_bits
             if d.faults:
                 faults.extend(DeviceFault(d.name, reason) for reason in d.faults)
                 d.faults.clear()
@@ -249,6 +253,7 @@ class CanTransport:
         if j is not None:
             s.jr3_fresh = j.fresh
             if j.fresh:
+                j.fresh = False
                 s.jr3_counts[:] = j.counts
                 s.jr3_frame_counter = j.frame_counter
                 s.jr3_error_word = j.error_word

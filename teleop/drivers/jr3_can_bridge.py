@@ -34,7 +34,7 @@ class Jr3CanBridge:
         self.ack_id = jc.OP_ACK | node
         self.bootup_id = jc.OP_BOOTUP | node
         self.full_scales = np.zeros(6, dtype=np.int64)
-        self.counts = np.zeros(6, dtype=np.int16)
+        self.counts: tuple[int, ...] = (0,) * 6  # fx fy fz mx my mz of the last sample used
         self.frame_counter = 0
         self.error_word = 0
         self.fresh = False
@@ -99,9 +99,7 @@ class Jr3CanBridge:
             self.stale += 1
             return
         self._last_used = n
-        axes = (f[0], f[1], f[2], m[0], m[1], m[2])
-        c = self.counts
-        c[0], c[1], c[2], c[3], c[4], c[5] = axes
+        self.counts = axes = (f[0], f[1], f[2], m[0], m[1], m[2])
         err = 0
         if max(axes) >= _FULL_SCALE or min(axes) <= -_FULL_SCALE:  # an axis at the rail (rare): which ones
             for i, v in enumerate(axes):

@@ -120,11 +120,14 @@ class RobotHardware:
 
             self._pin = pin
             self._data = model.model.createData()
-            self._R_world_sensor = self._data.oMf[model.frame_id("sensor")].rotation  # follows every FK on _data
+            self._sensor_frame = model.frame_id("sensor")
+            self._R_world_sensor = self._data.oMf[self._sensor_frame].rotation  # follows every FK on _data
         self._gravity_at_zero = np.zeros(6)
         self._lsb = None
         self.jr3_frame_counter = 0  # the JR3's frame counter of the newest read (u16), for telemetry
-        self._unwrapped_rel: np.ndarray | None = None  # unwrapped counts less the offsets (int64)
+        # unwrapped counts less the offsets, held in float64 (exact below 2^53 counts): the angles' product and
+        # the step's sum without an int64 -> float64 cast each cycle
+        self._unwrapped_rel: np.ndarray | None = None
         self._last_raw = np.zeros(n, dtype=np.int32)  # int32: a difference wraps mod 2^32 as the counters do
         self._last_fresh_ns = np.zeros(n, dtype=np.int64)  # host time of each joint's last new position
         self._last_sample_ns = np.zeros(n, dtype=np.int64)  # when the devices sampled it (RawSample.sample_t_ns)
@@ -153,6 +156,7 @@ class RobotHardware:
         # the common status, every amplifier enabled and no other bit, compared as bytes (one call instead of
         # two masks and counts)
         self._status_all_enabled = bytes([AMP_ENABLED]) * n
+        self._all_true, self._none_true = np.ones(n, dtype=bool).tobytes(), np.zeros(n, dtype=bool).tobytes()
         self._counters_view: ChainMap | None = None  # built once per transport counters dict (a live view)
         self._counters_of: dict | None = None
         self._reported: set[tuple[str, str]] = set()
@@ -256,12 +260,14 @@ class RobotHardware:
         self.jr3_frame_counter = raw.jr3_frame_counter
         faults = [f for f in raw.faults if self._first(f)] if raw.faults else []
         fresh = raw.joints_fresh
-        n_fresh = _count(fresh)  # np.count_nonzero: ndarray.any/all cost a Python-level wrapper each
-        if n_fresh:
-            jumps = self._update_joints(t_ns, raw.sample_t_ns or t_ns, raw.counts, fresh, n_fresh == self.n)
+        # which joints are fresh by one bytes compare (np.count_nonzero costs a Python-level wrapper)
+        flags = fresh.tobytes()
+        all_fresh = flags == self._all_true
+        if flags != self._none_true:  # some joint fresh
+            jumps = self._update_joints(t_ns, raw.sample_t_ns or t_ns, raw.counts, fresh, all_fresh)
             if jumps:
                 faults.extend(jumps)
-        if self._unwrapped_rel is not None and n_fresh != self.n:
+        if self._unwrapped_rel is not None and not all_fresh:
             faults.extend(self._silent_joints(t_ns))
         status = raw.amp_status
         powered = status.tobytes() == self._status_all_enabled
@@ -323,8 +329,7 @@ class RobotHardware:
             self.transport.write(t_ns, period_ns, False, self._zeros)
             return False
         i = np.multiply(tau, self._amps_per_nm, out=self._current)
-        clipped = np.abs(i) > self._current_limit
-        if _count(clipped):
+        if (np.abs(i) > self._current_limit).tobytes() != self._none_true:
             self.counters["current_clipped"] += 1
             np.clip(i, -self._current_limit, self._current_limit, out=i)
         if self.holding:
@@ -391,11 +396,11 @@ class RobotHardware:
                        all_fresh: bool) -> list[DeviceFault]:
         """t_ns: this read; sample_t_ns: when the devices sampled the positions (host clock), for the elapsed
         time of the jump check and the velocity; the position timeout runs on t_ns."""
-        raw = np.asarray(counts).astype(np.int32)  # a copy (a transport may update its sample in place); 32-bit counters
+        raw = counts.astype(np.int32)  # a copy (a transport may update its sample in place); 32-bit counters
         if self._unwrapped_rel is None:
             if not all_fresh:
                 return []  # the first angles need every joint's reading
-            self._unwrapped_rel = self.encoder.first_unwrapped(raw) - self.encoder.offset_counts
+            self._unwrapped_rel = (self.encoder.first_unwrapped(raw) - self.encoder.offset_counts).astype(np.float64)
             self._last_raw = raw
             self._uniform_sample_ns = self._newest_sample_ns = sample_t_ns
             self._uniform_fresh_ns = t_ns
@@ -409,7 +414,7 @@ class RobotHardware:
             # plus its lateness) the same update with scalars for that interval, as exact as the general one
             elapsed_ns = sample_t_ns - last_ns
             big = np.abs(step, dtype=np.float64)  # in float: |-2^31| does not overflow
-            jumped = _count(big > self._allowed_one_period)
+            jumped = (big > self._allowed_one_period).tobytes() != self._none_true
             if elapsed_ns == self.cfg.period_ns:
                 alpha, gain = self._alpha_one_period, self._velocity_gain_one_period
             else:
@@ -473,7 +478,9 @@ class RobotHardware:
     def _tool_gravity(self) -> np.ndarray:
         if self._model is None or self._tool_mass == 0.0:
             return np.zeros(6)
-        self._pin.framesForwardKinematics(self._model.model, self._data, self._q)
+        # the joints' placements and the sensor frame's alone (framesForwardKinematics places every frame)
+        self._pin.forwardKinematics(self._model.model, self._data, self._q)
+        self._pin.updateFramePlacement(self._model.model, self._data, self._sensor_frame)
         return self._tool_weight.wrench_sensor(self._R_world_sensor)
 
     def _update_wrench(self, t_ns: int, raw) -> list[DeviceFault]:
