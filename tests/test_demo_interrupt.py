@@ -44,15 +44,42 @@ def test_ctrl_c_ends_the_demo_early_in_order_with_its_report(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-    assert proc.returncode == 130, stderr[-2000:]
-    assert "Traceback" not in stderr
+    # after its clean-up the demo ends by the signal itself, so that a shell script stops there too (status 130)
+    assert proc.returncode == -signal.SIGINT, stderr[-2000:]
+    assert "Traceback" not in stderr and "teleop demo: stopping (SIGINT)" in stderr
     report = json.loads(stdout)
-    assert report["interrupted"]["signal"] == "SIGINT" and report["interrupted"]["after_s"] < 60
+    assert report["interrupted"]["signal"] == "SIGINT" and report["interrupted"]["during"] == "run"
+    assert report["interrupted"]["after_s"] < 60
     assert report["failures"] == [] and set(report["processes"].values()) == {0}, report["processes"]
     assert report["recording"]["records"] == report["recording"]["cycles"] > 1000
     assert report["metrics"]["free_space_s"] > 0  # the figures of what ran
     assert (out / "report.json").exists() and (out / "master.mcap").exists()
     assert not any(os.path.exists(f"/proc/{pid}") for pid in children if _alive(pid))
+
+
+@pytest.mark.slow
+def test_sigterm_during_the_start_up_stops_everything_without_a_failure(tmp_path):
+    """The nodes are still importing (no handlers yet) or waiting for their devices: each stops, nothing failed."""
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", "demo", "free-space", "--duration", "60",
+                             "--out", str(out), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=ROOT, process_group=0)
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "logs" / "master.log").exists():  # both nodes started (the slave first)
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-2000:]
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == -signal.SIGTERM, stderr[-2000:]
+    report = json.loads(stdout)
+    assert report["interrupted"]["signal"] == "SIGTERM" and report["interrupted"]["during"] == "start-up"
+    assert report["failures"] == [], report["failures"]
+    assert "Traceback" not in stderr
 
 
 def _alive(pid: int) -> bool:

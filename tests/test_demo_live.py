@@ -47,12 +47,30 @@ def test_a_bad_live_address_is_refused_naming_the_option(text, message):
 
 
 def test_a_port_in_use_is_refused_naming_the_side():
-    with socket.socket() as busy:
-        busy.bind(("127.0.0.1", 0))
-        busy.listen()
-        port = busy.getsockname()[1]
-        with pytest.raises(ConfigError, match=rf"port {port} \(slave\): Address already in use"):
-            live_addresses(f"127.0.0.1:{port - 1}")
+    for _ in range(20):  # a listening port whose port below is free (the master's): try another if it is not
+        with socket.socket() as busy:
+            busy.bind(("127.0.0.1", 0))
+            busy.listen()
+            port = busy.getsockname()[1]
+            try:
+                live_addresses(f"127.0.0.1:{port - 1}")
+            except ConfigError as exc:
+                if "(slave)" not in str(exc):
+                    continue
+                assert f"port {port} (slave): Address already in use" in str(exc)
+                return
+            pytest.fail("a port another socket listens on was taken for the slave's view")
+    pytest.fail("no free port below a listening one in 20 tries")
+
+
+def test_an_ipv6_host_is_served_and_named_in_brackets():
+    try:
+        free = live_addresses("[::1]:0")
+    except ConfigError as exc:  # a machine without IPv6 loopback
+        pytest.skip(f"no IPv6 loopback here: {exc}")
+    assert {host for host, _ in free.values()} == {"::1"}
+    assert all(url.startswith("ws://[::1]:") for url in live_urls(free).values())
+    assert live_addresses("::1:0")["master"][0] == "::1"
 
 
 def _subscribed(stack: contextlib.ExitStack, url: str, topic: str, deadline: float):
@@ -83,7 +101,9 @@ def test_the_demo_serves_both_nodes_live_while_it_runs(tmp_path):
                              "--out", str(tmp_path / "run"), "--live", "127.0.0.1:0", "--json"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     try:
-        line = proc.stderr.readline()  # the addresses, before anything starts
+        for line in proc.stderr:  # the addresses, printed before anything starts (a warning may come first)
+            if "live view" in line:
+                break
         urls = dict(re.findall(r"(master|slave) (ws://127\.0\.0\.1:\d+)", line))
         assert set(urls) == {"master", "slave"}, line
         deadline = time.monotonic() + 120

@@ -102,12 +102,16 @@ def test_on_one_cpu_everything_shares_it_and_the_simulators_run_above_the_nodes(
     assert simulator_priority(80, paired=False) == 85 and simulator_priority(80, paired=True) == 79
 
 
-def test_a_run_into_a_used_folder_drops_the_earlier_runs_black_boxes_and_nothing_else(tmp_path):
-    """The earlier run's recordings are overwritten; its black boxes would otherwise read as this run's faults."""
+def test_a_run_into_a_used_folder_drops_the_earlier_runs_files_and_nothing_else(tmp_path):
+    """A run ended early writes only part of its files, and its report must never read the last run's recordings
+    as its own; the earlier run's black boxes would read as this run's faults."""
     run = tmp_path / "run"
-    run.mkdir()
-    stale = [run / "slave.blackbox-440.mcap", run / "master.blackbox-17.mcap"]
-    kept = [run / "notes.txt", run / "other.blackbox-3.mcap", run / "slave.blackbox-440.mcap.bak"]
+    (run / "logs").mkdir(parents=True)
+    stale = [run / "slave.blackbox-440.mcap", run / "master.blackbox-17.mcap", run / "master.mcap",
+             run / "slave.mcap.part", run / "truth_slave.npz", run / "report.json", run / "force_tracking.png",
+             run / "logs" / "master.log", run / "logs" / "slave.json"]
+    kept = [run / "notes.txt", run / "other.blackbox-3.mcap", run / "slave.blackbox-440.mcap.bak", run / "mine.png",
+            run / "logs" / "notes.log"]
     for path in (*stale, *kept):
         path.write_bytes(b"x")
     prepare(run)

@@ -160,7 +160,7 @@ def run(seconds: float, progress=None, isolate: str | None = None, shared: bool 
                 with inherited_affinity(side_cpus(side)):
                     nodes[side] = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", side, "--config",
                                                     str(files[side][0]), "--json"], stdout=subprocess.PIPE,
-                                                   stderr=subprocess.PIPE, text=True, env=env, **supervised())
+                                                   stderr=subprocess.PIPE, text=True, **supervised(env))
             for side in SIDES:
                 # as long as the nodes get: beside other real-time processes sim-hw's start-up can take over 30 s
                 with inherited_affinity(side_cpus(side)):
@@ -185,9 +185,14 @@ def run(seconds: float, progress=None, isolate: str | None = None, shared: bool 
                     raise TeleopError(f"bench cycle: the {side} node gave no report (exit code {p.returncode}): "
                                       f"{logs[side].strip()[-2000:]}")
                 reports[side] = json.loads(lines[-1])
-        finally:
-            for p in nodes.values():
-                if p.poll() is None:
+        finally:  # an error or Ctrl-C: the nodes' safe stop first (SIGTERM), a kill only for one that hangs in it
+            running = [p for p in nodes.values() if p.poll() is None]
+            for p in running:
+                p.send_signal(signal.SIGTERM)
+            for p in running:
+                try:
+                    p.communicate(timeout=10)
+                except subprocess.TimeoutExpired:
                     p.kill()
                     p.communicate()
             for s in sims:

@@ -102,7 +102,8 @@ def run(minutes: float, out: Path, progress=None) -> dict:
     for side in SIDES:
         r = rss[side]
         if r["peak"] is None:
-            failures.append(f"rss of the {side}: never sampled")
+            if result.stop_signal is None:  # a soak stopped before its first sample has none to give
+                failures.append(f"rss of the {side}: never sampled")
             continue
         if r["peak"] > RSS_BUDGET_MB:
             failures.append(f"rss of the {side}: peak {r['peak']} MB > {RSS_BUDGET_MB:g} MB")
@@ -192,5 +193,9 @@ def main(args) -> int:
     if result["interrupted"]:  # the shell's convention for a run a signal ended: 128 + its number
         import signal
 
-        return 128 + signal.Signals[result["interrupted"]["signal"]].value
+        from teleop.rt.signal_exit import ended_by_signal
+
+        signum = signal.Signals[result["interrupted"]["signal"]].value
+        ended_by_signal(signum)
+        return 128 + signum
     return 0

@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 
 from teleop.errors import TeleopError
+from teleop.rt import signal_exit
+from teleop.rt.child_process import stop_with_supervisor
 
 COMMANDS = ("analyze", "bench", "config", "demo", "diag", "link_proxy", "log", "node", "sim", "sim_hw", "stability_map",
             "video")
@@ -40,6 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    stop_with_supervisor()  # a child of `teleop demo` or a benchmark: stop when it dies (teleop/rt/child_process.py)
+    signal_exit.clear()
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
@@ -52,8 +57,17 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     except KeyboardInterrupt:  # Ctrl-C: the command's own clean-up (finally blocks, its children) has run
         print(f"teleop {args.command}: interrupted (Ctrl-C)", file=sys.stderr)
+        signal_exit.ended_by_signal(signal.SIGINT)
         return EXIT_INTERRUPTED
 
 
+def entry() -> None:
+    """The `teleop` console script and `python -m teleop.rt.cli`: a command a signal ended ends the process by it
+    (teleop/rt/signal_exit.py)."""
+    code = main()
+    signal_exit.die_if_ended()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

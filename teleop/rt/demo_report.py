@@ -19,6 +19,7 @@ import signal
 
 import numpy as np
 
+from teleop.errors import TeleopError
 from teleop.rt.cycle_phases import phases_text
 from teleop.rt.demo_live import live_urls
 from teleop.rt.demo_run import DemoResult
@@ -34,16 +35,20 @@ def build_report(result: DemoResult, scenario, duration_s: float, vision: bool =
             r = recording[side]
             failures.append(f"recording of the {side}: {r['records']} records of {r['cycles']} cycles"
                             + (f" ({r['loss_reason']})" if r.get("loss_reason") else ""))
+    stopped_in_start_up = result.stop_signal is not None and not result.ran  # no figures to give
     for side in ("master", "slave"):
+        process = result.processes.get(side)
+        if stopped_in_start_up and (process is None or process.exit_code in (0, -signal.SIGTERM)):
+            continue  # asked to stop before it had run: it reports nothing, and nothing is missing
         if side not in reports and not any(f.startswith(side) for f in failures):
             failures.append(f"{side} node: no report (see {result.files.out / 'logs' / (side + '.log')})")
     metrics, files = {}, []
-    if not result.failures or all(p.exists() for p in (*result.files.recording.values(), result.files.truth["slave"])):
+    if not stopped_in_start_up and (not result.failures or all(
+            p.exists() for p in (*result.files.recording.values(), result.files.truth["slave"]))):
         try:
             metrics, files = _metrics_and_plots(result, scenario, reports)
-        except (OSError, ValueError, KeyError) as exc:  # a run cut short may leave a recording unreadable
-            if result.stop_signal is None:  # one stopped by a signal before it engaged has no figures to give
-                failures.append(f"metrics: the recordings of {result.files.out} could not be read ({exc})")
+        except (OSError, ValueError, KeyError, TeleopError) as exc:  # a run cut short may leave a recording unreadable
+            failures.append(f"metrics: the recordings of {result.files.out} could not be read ({exc})")
     loop = loop_summary(reports)
     figures = {}
     if vision:  # the camera head, the video and the head-motion-to-photon latency (teleop.rt.demo_vision)
@@ -61,7 +66,8 @@ def build_report(result: DemoResult, scenario, duration_s: float, vision: bool =
         "processes": {name: p.exit_code for name, p in result.processes.items()},
         "placement": placement_of(result),
         "interrupted": None if result.stop_signal is None else {
-            "signal": signal.Signals(result.stop_signal).name, "after_s": round(result.wall_s, 3)},
+            "signal": signal.Signals(result.stop_signal).name, "during": "run" if result.ran else "start-up",
+            "after_s": round(result.wall_s, 3)},
         "live": live_urls(result.files.live),
         "failures": failures,
         "warnings": overload_warnings(loop, recording, os.cpu_count()),
@@ -147,8 +153,10 @@ def report_text(report: dict) -> str:
             f"(FIFO {p['node_priority']} / {p['simulator_priority']})" for side, p in place.items()))
     if report.get("interrupted"):
         stop = report["interrupted"]
-        lines.append(f"  stopped early by {stop['signal']} after {stop['after_s']:.1f} s of {report['duration_s']:g} s "
-                     "(every process stopped in order; the figures are of what ran)")
+        when = (f"after {stop['after_s']:.1f} s of {report['duration_s']:g} s" if stop["during"] == "run"
+                else f"during the start-up ({stop['after_s']:.1f} s in), before the run began")
+        lines.append(f"  stopped early by {stop['signal']} {when} (every process stopped in order; the figures are "
+                     "of what ran)")
     if report.get("live"):
         lines.append("  live view: " + ", ".join(f"{side} {url}" for side, url in report["live"].items()))
     for side, lp in loop.items():

@@ -29,6 +29,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -71,7 +72,9 @@ class DemoResult:
     failures: list[str] = field(default_factory=list)  # one line per failure, naming the process
     cpus: dict[str, list[int]] = field(default_factory=dict)  # process name -> the CPUs it was started on
     priorities: dict[str, int] = field(default_factory=dict)  # simulator -> its SCHED_FIFO priority once ready
-    stop_signal: int | None = None  # SIGINT or SIGTERM that ended the run early (everything stopped in order)
+    stop_signal: int | None = None  # SIGINT, SIGTERM or SIGHUP that ended the run early (everything stopped in order)
+    kill_now: bool = False  # a second such signal: the processes still stopping are killed instead of waited for
+    ran: bool = False  # the run got past start-up (the master engaged): wall_s counts from there
 
     @property
     def ok(self) -> bool:
@@ -103,13 +106,19 @@ class _NodeChild:
         return lines[-1] if lines else ""
 
 
-def _wait(proc: subprocess.Popen, timeout_s: float) -> int | None:
-    try:
-        return proc.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-        return None
+def _wait(proc: subprocess.Popen, timeout_s: float, kill_now=lambda: False) -> int | None:
+    """Its exit code, or None after it was killed: past timeout_s, or at once when kill_now() turns true."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not kill_now():
+        try:
+            return proc.wait(timeout=min(0.1, max(0.0, deadline - time.monotonic())))
+        except subprocess.TimeoutExpired:
+            continue
+    if proc.poll() is not None:
+        return proc.returncode
+    proc.kill()
+    proc.wait()
+    return None
 
 
 def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 0, on_tick=None,
@@ -137,6 +146,8 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
         # the nodes first: their start-up (imports, models) runs before anything of the demo holds a real-time
         # priority, and they wait for their devices (node.startup_timeout_ms)
         for side in ("slave", "master"):
+            if result.stop_signal is not None:
+                return result
             # the whole process on its CPU, as the unit file's CPUAffinity puts it: its recorder too, which runs
             # below the node and its simulator there (measured: with the recorders free to run on the other
             # CPU, 2 of 3 runs of 20 s had stalls of 5-36 ms and one a joint-limit fault; none pinned)
@@ -152,17 +163,20 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
                      "--truth", str(files.truth[side]), "--seed", str(seed), *(sim_extra or {}).get(side, [])]
             try:
                 with inherited_affinity(None if files.cpus is None else files.cpus[side]):
-                    sims[side] = SimHwChild(side, files.hardware_config[side], extra, timeout_s=ready_timeout_s)
+                    sims[side] = SimHwChild(side, files.hardware_config[side], extra, timeout_s=ready_timeout_s,
+                                            stopping=lambda: result.stop_signal is not None)
                 result.cpus[f"sim-hw {side}"] = _cpus_of(sims[side].proc.pid)
                 result.priorities[f"sim-hw {side}"] = _fifo_priority_of(sims[side].proc.pid)
             except HardwareError as exc:
-                result.failures.append(f"sim-hw {side}: {exc}")
+                if result.stop_signal is None:  # else it was stopped while it started: no failure of its own
+                    result.failures.append(f"sim-hw {side}: {exc}")
                 return result
         for side in ("slave", "master"):
             if not _wait_log(result, sims, nodes, side, "READY", video):
                 return result
         if _wait_engaged(result, sims, nodes, video):
             t0 = time.monotonic()
+            result.ran = True
             _supervise(result, sims, nodes, duration_s, on_tick, t0, stop_on_exit, video)
     finally:
         result.wall_s = time.monotonic() - t0
@@ -176,12 +190,30 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
 
 def _stop_on_signals(result: DemoResult) -> dict:
     """SIGINT (a terminal's Ctrl-C, which reaches only this process: the children have process groups of their
-    own) and SIGTERM end the run early: the waits and the supervision return, and the processes are stopped in
-    order as at the run's end, so the recordings and the report of what ran are written. The handlers before."""
-    def stop(signum, _frame):
-        result.stop_signal = result.stop_signal or signum
+    own), SIGTERM and SIGHUP (the terminal closed) end the run early: the waits and the supervision return, and the
+    processes are stopped in order as at the run's end, so the recordings and the report of what ran are written.
+    A second one kills the processes still stopping. The handlers before (none off the main thread, where Python
+    allows no handler: the caller's own then stop it)."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
 
-    return {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    def stop(signum, _frame):
+        if result.stop_signal is None:
+            result.stop_signal = signum
+            _say(f"teleop demo: stopping ({signal.Signals(signum).name}): the nodes' safe stop, then the simulators; "
+                 "once more to kill them at once")
+        elif not result.kill_now:
+            result.kill_now = True
+            _say("teleop demo: killing the processes still stopping")
+
+    return {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+
+
+def _say(line: str) -> None:
+    try:
+        print(line, file=sys.stderr, flush=True)
+    except OSError:  # the terminal has gone (SIGHUP)
+        pass
 
 
 def _cpus_of(pid: int) -> list[int]:
@@ -218,6 +250,8 @@ def _start_video(result: DemoResult, files, video: dict, logs: Path) -> bool:
 
     for role, child in (("receiver", VideoReceiver(files.video_config, frames_out=files.video_frames)),
                         ("sender", VideoSender(files.video_config))):
+        if result.stop_signal is not None:
+            return False
         try:
             child.start()
         except HardwareError as exc:
@@ -317,13 +351,17 @@ def _stop_all(result: DemoResult, sims, nodes) -> None:
             child.proc.send_signal(signal.SIGTERM)
     deadline = time.monotonic() + STOP_TIMEOUT_S
     for side, child in nodes.items():
-        code = _wait(child.proc, max(0.1, deadline - time.monotonic()))
+        code = _wait(child.proc, max(0.1, deadline - time.monotonic()), lambda: result.kill_now)
         pr = ProcessResult(side, child.argv, child.proc.pid, code, log=str(child.log_path))
         report = child.report()
         if report is not None:
             result.node_reports[side] = report
-        if code is None:
+        if code is None and result.kill_now:
+            pr.failure = f"{side} node killed at the second signal, before its safe stop ended"
+        elif code is None:
             pr.failure = f"{side} node did not exit within {STOP_TIMEOUT_S:g} s of SIGTERM (killed)"
+        elif code == -signal.SIGTERM and report is None and result.stop_signal is not None:
+            pass  # the run was ended while the node still started (before its handlers): nothing ran, nothing lost
         elif code != 0:
             faults = (report or {}).get("faults") or []
             pr.failure = (f"{side} node exited with code {code}"

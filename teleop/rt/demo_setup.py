@@ -152,11 +152,20 @@ def _node_cpus(paths: dict[str, Path], named: dict[str, tuple]) -> dict[str, tup
     return paired_cpus(named)
 
 
-def _remove_earlier_black_boxes(out: Path) -> None:
-    """The black boxes an earlier run into `out` left (DIR/<side>.blackbox-<cycle>.mcap). This run overwrites
-    the rest of that run's files; a black box kept beside the new recordings would read as this run's fault."""
-    for side in SIDES:
-        for path in out.glob(f"{side}.blackbox-*.mcap"):
+# what a run writes into its folder (besides config/, which prepare() writes anew): an earlier run's are removed
+# first, so that whatever the folder holds after a run is that run's (a run ended early writes only part of it,
+# and a report must never read the last run's recordings as its own); files of other names are left alone
+RUN_FILES = tuple(f"{side}{suffix}" for side in SIDES for suffix in (".mcap", ".mcap.part", ".blackbox-*.mcap")) + (
+    "truth_master.npz", "truth_slave.npz", "report.json", "report.txt", "position_tracking.png",
+    "force_tracking.png", "torque_tracking.png", "screw_turns.png", "video_frames.csv",
+    "logs/master.json", "logs/master.log", "logs/slave.json", "logs/slave.log", "logs/video_sender.log",
+    "logs/video_receiver.log", "logs/soak_processes.csv")
+
+
+def _remove_earlier_run(out: Path) -> None:
+    """The files of RUN_FILES an earlier run into `out` left."""
+    for pattern in RUN_FILES:
+        for path in out.glob(pattern):
             path.unlink()
 
 
@@ -172,7 +181,7 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
 
     out = output_folder(out).resolve()
     cfg_dir = output_folder(out / "config")
-    _remove_earlier_black_boxes(out)
+    _remove_earlier_run(out)
     board_m, board_s, link_m, link_s, elbow_port, hmd_port = free_udp_ports(6)
     board, link_port = {"master": board_m, "slave": board_s}, {"master": link_m, "slave": link_s}
 
@@ -212,7 +221,8 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
         recording["folder"] = str(out)
         recording["file"] = f"{side}.mcap"
         if live is not None:  # its recorder serves the channels to the Foxglove app (demo_live.py)
-            recording["live"] = f"{live[side][0]}:{live[side][1]}"
+            host, port = live[side]
+            recording["live"] = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
         recordings[side] = out / f"{side}.mcap"
         node_paths[side] = cfg_dir / f"node_{side}.toml"
         node_paths[side].write_text(f"# {src} with this run's ports and folder\n" + toml_text(doc))

@@ -162,7 +162,7 @@ class Node:
 
     def _start(self):
         from teleop.link.endpoint import LinkEndpoint
-        from teleop.rt.recorder import Recorder
+        from teleop.rt.recorder import Recorder, live_url, parse_live
 
         setup = self.setup
         rec = setup.node.recording
@@ -170,7 +170,7 @@ class Node:
         self.recorder = Recorder(self.core.schema, setup.recording_path, capacity=rec.ring_cycles,
                                  black_box_cycles=rec.black_box_cycles, live=setup.live).start()
         if self.recorder.live_port is not None:
-            self._say(f"live view on ws://{setup.live.rpartition(':')[0]}:{self.recorder.live_port}")
+            self._say(f"live view on {live_url(parse_live(setup.live)[0], self.recorder.live_port)}")
         tx, rx = (TYPE_COMMAND, TYPE_FEEDBACK) if self.side == "master" else (TYPE_FEEDBACK, TYPE_COMMAND)
         link = setup.link
         self.endpoint = LinkEndpoint(link.bind, link.peer, LinkSession(tx, rx, link.tagger))
@@ -217,10 +217,12 @@ class Node:
             self.camera_head.activate()
         self._state = self.core.state
         self.run_report.state_change(0, reading.t_ns, self._state.name, "hardware active, core configured")
+        from teleop.rt.recorder import live_url, parse_live
+
         live = self.recorder.live_port
         self.notifier.ready(f"{self._state.name}: hardware active ({hw.cfg.transport}), link "
                             f"{link.bind[0]}:{self.endpoint.local[1]} -> {link.peer[0]}:{link.peer[1]}"
-                            + (f", live view ws://{self.setup.live.rpartition(':')[0]}:{live}" if live else ""))
+                            + (f", live view {live_url(parse_live(self.setup.live)[0], live)}" if live else ""))
         self._say(f"hardware active ({hw.cfg.transport}, {hw.n} joints), link {link.bind[0]}:"
                   f"{self.endpoint.local[1]} -> {link.peer[0]}:{link.peer[1]}, recording {self.setup.recording_path}")
 

@@ -211,11 +211,19 @@ def _live_channel(context, topic: str, cls):
 
 
 def parse_live(text: str) -> tuple[str, int]:
-    """HOST:PORT of the live view (port 0: any free port); ValueError naming --live otherwise."""
+    """HOST:PORT of the live view (port 0: any free port; an IPv6 host in brackets, [::1]:8765, or bare, ::1:8765);
+    (host without brackets, port); ValueError naming --live otherwise."""
     host, sep, port = str(text).rpartition(":")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
     if not sep or not host or not port.isdigit() or int(port) > 65535:
-        raise ValueError(f"--live {text!r}: HOST:PORT wanted, e.g. 127.0.0.1:8765 (port 0..65535)")
+        raise ValueError(f"--live {text!r}: HOST:PORT wanted, e.g. 127.0.0.1:8765 or [::1]:8765 (port 0..65535)")
     return host, int(port)
+
+
+def live_url(host: str, port: int) -> str:
+    """The WebSocket URL a client opens for the live view at host:port (an IPv6 host in brackets)."""
+    return f"ws://[{host}]:{port}" if ":" in host else f"ws://{host}:{port}"
 
 
 def _metadata(schema: TelemetrySchema) -> dict[str, str]:

@@ -17,13 +17,15 @@ from teleop.rt.child_process import supervised
 class SimHwChild:
     """A running `teleop sim-hw SIDE --config FILE --json [extra...]`; close() stops it (idempotent)."""
 
-    def __init__(self, side: str, config: Path | str, extra=(), timeout_s: float = 30.0, cwd=None, env=None):
+    def __init__(self, side: str, config: Path | str, extra=(), timeout_s: float = 30.0, cwd=None, env=None,
+                 stopping=lambda: False):
+        """stopping(): true once the caller was asked to stop (a signal): the wait for the ready line ends."""
         cmd = [sys.executable, "-m", "teleop.rt.cli", "sim-hw", side, "--config", str(config), "--json", *extra]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
-                                     env=env, **supervised())
+                                     **supervised(env))
         deadline = time.monotonic() + timeout_s
         line = ""
-        while time.monotonic() < deadline and self.proc.poll() is None:
+        while time.monotonic() < deadline and self.proc.poll() is None and not stopping():
             ready, _, _ = select.select([self.proc.stdout], [], [], 0.2)
             if ready:
                 line = self.proc.stdout.readline()

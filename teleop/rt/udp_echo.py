@@ -14,12 +14,15 @@ import signal
 import socket
 import sys
 
+from teleop.rt.child_process import stop_with_supervisor
+
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m teleop.rt.udp_echo")
     p.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority, 0 for none (default 0)")
     args = p.parse_args(argv)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    stop_with_supervisor()  # the benchmark that started it may die: stop with it
     if args.rt_priority:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))

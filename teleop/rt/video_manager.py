@@ -108,8 +108,8 @@ class VideoChild:
         it exits or does not get ready within ready_timeout_s."""
         if self.proc is not None:
             raise HardwareError(f"video {self.role}: already started (pid {self.proc.pid})")
-        self.proc = subprocess.Popen(self.argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=self.env,
-                                     **supervised())
+        self.proc = subprocess.Popen(self.argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     **supervised(self.env))
         for stream in (self.proc.stdout, self.proc.stderr):
             os.set_blocking(stream.fileno(), False)
         deadline = time.monotonic() + self.ready_timeout_s

@@ -154,5 +154,8 @@ def run(args) -> int:
             print(f"teleop demo: failed: {'; '.join(report['failures'])}", file=sys.stderr)
         return EXIT_FAILED
     if result.stop_signal is not None:  # the shell's convention for a run a signal ended: 128 + its number
+        from teleop.rt.signal_exit import ended_by_signal
+
+        ended_by_signal(result.stop_signal)
         return 128 + result.stop_signal
     return 0

@@ -68,6 +68,10 @@ def run(args) -> int:
                           "(a config/hardware/*_can.toml file)")
     if args.can_interface is not None:
         hw = with_can_buses(hw, args.can_interface, args.can_channel_prefix)
+    if args.log is not None:
+        from teleop.rt.output_paths import output_file
+
+        output_file(args.log, "--log")
     monitor = BusMonitor(hw, args.log)
     try:
         if not args.json:

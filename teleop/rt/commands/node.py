@@ -54,6 +54,9 @@ def run(args) -> int:
                             recording=args.record)
     if setup.node.side != args.side:
         raise ConfigError(f"{args.config}: node.side = {setup.node.side!r}, but this is `teleop {args.side}`")
+    from teleop.rt.output_paths import output_file
+
+    output_file(setup.recording_path, "--record" if args.record is not None else f"{args.config}: node.recording")
     node = Node(setup)
     try:
         report = node.run()

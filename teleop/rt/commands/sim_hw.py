@@ -156,6 +156,10 @@ def run(args) -> int:
                 return world.slave_world(scenario, sim, model, q0, hw.period_ns)
     elif args.truth is not None:
         raise ConfigError(f"--truth {args.truth}: needs --scenario (free space has no ground truth to write)")
+    if args.truth is not None:
+        from teleop.rt.output_paths import output_file
+
+        output_file(args.truth, "--truth")  # written at the end: a path that cannot be is said now
     proc = SimHwProcess(hw, args.config, seed=args.seed, make_world=make_world)
     rt_warnings = []
     if args.rt_priority is not None:

@@ -88,6 +88,10 @@ def run(args) -> int:
     from teleop.rt.video_process import VideoProcess
 
     cfg = load_video_config(args.config)
+    if getattr(args, "frames_out", None) is not None:
+        from teleop.rt.output_paths import output_file
+
+        output_file(args.frames_out, "--frames-out")  # written at the end: a path that cannot be is said now
     last: dict = {}
 
     def on_event(event: dict) -> None:
