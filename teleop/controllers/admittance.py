@@ -57,7 +57,8 @@ def _axis_step(p, v, f, v_lo, v_hi, lo, hi, free, wall, dt) -> tuple[float, floa
 class Admittance:
     """Reference pose and twist of the handle, world frame, driven by the net wrench [f (N), tau (N m)].
 
-    State: p_ref [m] (3,), v_ref [m/s] (3,), quat_ref [w, x, y, z], omega_ref [rad/s] (3,) world frame.
+    State: p_ref [m] (3,), v_ref [m/s] (3,), quat_ref [w, x, y, z], omega_ref [rad/s] (3,) world frame, each
+    also as a tuple of floats (p_floats, v_floats, quat_floats, omega_floats). Set by the methods only.
     `lo`, `hi` [m] (3,): the workspace box; outside it the wall acts per axis.
     """
 
@@ -80,11 +81,17 @@ class Admittance:
 
     def reset(self, p_ref, quat_ref) -> None:
         """Start at rest at the given pose (e.g. the handle's measured pose at start-up)."""
-        self.p_ref = np.array(p_ref, dtype=float)
-        self.v_ref = np.zeros(3)
-        self.quat_ref = quat.normalize(np.array(quat_ref, dtype=float))
-        self.omega_ref = np.zeros(3)
+        self._set(tuple(np.array(p_ref, dtype=float).tolist()), (0.0, 0.0, 0.0),
+                  quat.normalized(*np.array(quat_ref, dtype=float).tolist()), (0.0, 0.0, 0.0))
         self._p_prev, self._quat_prev, self._dtheta = self.p_ref, self.quat_ref, (0.0, 0.0, 0.0)
+
+    def _set(self, p: tuple, v: tuple, quat_ref: tuple, omega: tuple) -> None:
+        """The state from floats, kept both as tuples of floats (p_floats, v_floats, quat_floats, omega_floats: for
+        callers that compute on floats, without a conversion) and as fresh arrays (p_ref, v_ref, quat_ref,
+        omega_ref)."""
+        self.p_floats, self.v_floats, self.quat_floats, self.omega_floats = p, v, quat_ref, omega
+        self.p_ref, self.v_ref = np.array(p), np.array(v)
+        self.quat_ref, self.omega_ref = np.array(quat_ref), np.array(omega)
 
     def in_wall(self) -> np.ndarray:
         """Per-axis bool (3,): the reference is beyond the workspace box on that axis (wall_bits as an array)."""
@@ -94,7 +101,7 @@ class Admittance:
     def wall_bits(self) -> int:
         """Bit i set when the reference is beyond the workspace box on axis i (scalars: cheap in the loop)."""
         bits = 0
-        for i, (p, hi, lo) in enumerate(zip(self.p_ref.tolist(), self._hi, self._lo)):
+        for i, (p, hi, lo) in enumerate(zip(self.p_floats, self._hi, self._lo)):
             if p > hi or p < lo:
                 bits |= 1 << i
         return bits
@@ -105,9 +112,13 @@ class Admittance:
         v_min_m_s <= 0 <= v_max_m_s, three floats each (or (3,) arrays) [m/s], optional (both or neither):
         per axis, the reference's velocity
         and its displacement over the sample (divided by dt) are held within [v_min, v_max].
-        Per-axis scalar arithmetic: for three axes it is several times cheaper than numpy on (3,) arrays.
         """
-        fx, fy, fz, tx, ty, tz = wrench_net.tolist()
+        self.step_floats(wrench_net.tolist(), v_min_m_s, v_max_m_s)
+
+    def step_floats(self, wrench_net, v_min_m_s=None, v_max_m_s=None) -> None:
+        """step for the net wrench as six Python floats (a sequence). Per-axis scalar arithmetic: for three axes it
+        is several times cheaper than numpy on (3,) arrays."""
+        fx, fy, fz, tx, ty, tz = wrench_net
         self._p_prev, self._quat_prev = self.p_ref, self.quat_ref
         if v_max_m_s is None:
             (v_lo_x, v_hi_x), (v_lo_y, v_hi_y), (v_lo_z, v_hi_z) = _UNBOUNDED
@@ -115,20 +126,19 @@ class Admittance:
             v_lo_x, v_lo_y, v_lo_z = v_min_m_s
             v_hi_x, v_hi_y, v_hi_z = v_max_m_s
         dt = self.dt
-        (px, py, pz), (vx, vy, vz) = self.p_ref.tolist(), self.v_ref.tolist()
+        (px, py, pz), (vx, vy, vz) = self.p_floats, self.v_floats
         (lx, ly, lz), (hx, hy, hz) = self._lo, self._hi
         (cx, cy, cz), (wx, wy, wz) = self._free_c, self._wall_c
         px, vx = _axis_step(px, vx, fx, v_lo_x, v_hi_x, lx, hx, cx, wx, dt)
         py, vy = _axis_step(py, vy, fy, v_lo_y, v_hi_y, ly, hy, cy, wy, dt)
         pz, vz = _axis_step(pz, vz, fz, v_lo_z, v_hi_z, lz, hz, cz, wz, dt)
-        self.p_ref = np.array((px, py, pz))
-        self.v_ref = np.array((vx, vy, vz))
         # rotation: exact increment of the angle over the sample (zero start), applied on the group
         (_, ax, _, ay, bx, by), (_, ex, _, ey, gx, gy), (_, ix, _, iy, jx, jy) = self._rot_c
-        ox, oy, oz = self.omega_ref.tolist()
+        ox, oy, oz = self.omega_floats
         self._dtheta = dtheta = (ax * ox + bx * tx, ex * oy + gx * ty, ix * oz + jx * tz)
-        self.omega_ref = np.array((ay * ox + by * tx, ey * oy + gy * ty, iy * oz + jy * tz))
-        self.quat_ref = np.array(quat.normalized(*quat.hamilton(*quat.quaternion_of(*dtheta), *self.quat_ref.tolist())))
+        self._set((px, py, pz), (vx, vy, vz),
+                  quat.normalized(*quat.hamilton(*quat.quaternion_of(*dtheta), *self.quat_floats)),
+                  (ay * ox + by * tx, ey * oy + gy * ty, iy * oz + jy * tz))
 
     def scale_last_step(self, s: float) -> None:
         """Take only the fraction s in [0, 1] of the last step: the pose moves s times as far from where the step
@@ -136,9 +146,8 @@ class Admittance:
         the reference back where it was, at rest. Real-time safe."""
         if not 0.0 <= s <= 1.0:
             raise ValueError(f"step fraction s = {s!r}: allowed 0 <= s <= 1")
-        self.p_ref = self._p_prev + s * (self.p_ref - self._p_prev)
-        self.v_ref = s * self.v_ref
-        self.omega_ref = s * self.omega_ref
+        p_ref = self._p_prev + s * (self.p_ref - self._p_prev)
         dx, dy, dz = self._dtheta = tuple(s * a for a in self._dtheta)  # so that a second call composes
-        self.quat_ref = np.array(quat.normalized(*quat.hamilton(*quat.quaternion_of(dx, dy, dz),
-                                                                *self._quat_prev.tolist())))
+        self._set(tuple(p_ref.tolist()), tuple((s * self.v_ref).tolist()),
+                  quat.normalized(*quat.hamilton(*quat.quaternion_of(dx, dy, dz), *self._quat_prev.tolist())),
+                  tuple((s * self.omega_ref).tolist()))

@@ -18,6 +18,7 @@ the admittance reference x_r, which is the handle pose under perfect position tr
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,7 +32,6 @@ from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.reference_limits import ColumnScaledSpeedLimits, step_scale, wall_approach_bounds
 from teleop.controllers.rotational_ik import RotationalIK
 from teleop.controllers.safety import CycleShaping, require_all_finite, require_finite
-from teleop.controllers.vector_ops import clip
 from teleop.controllers.vishard10_kinematics import ViSHaRD10Kinematics
 from teleop.controllers.wrench import sensor_wrench_to_world
 
@@ -95,14 +95,16 @@ class MasterPipeline:
         self._approach_deceleration = cfg.workspace.approach_deceleration_m_s2
         self._approach_speed = cfg.workspace.approach_speed_m_s
         self._max_step = model.limits.velocity_rad_s * self.dt
-        self._lo_step_q = np.concatenate((-self._max_step, self._q_min))
-        self._hi_step_q = np.concatenate((self._max_step, self._q_max))
         # q' = T q_trans' for q_rot_star' = 0 (assemble is linear): the Jacobian of all ten joints is T J
         T = np.stack([self.kinematics.assemble_velocity(e, np.zeros(4)) for e in np.eye(6)], axis=1)
         centre = self.kinematics.workspace_centre()
         self._speed_limits = ColumnScaledSpeedLimits(self.kinematics.inverse_function_jacobian(centre), T,
                                                      self._velocity_limit)
         self._ik_lo_f, self._ik_hi_f = self._ik_lo.tolist(), self._ik_hi.tolist()
+        # the joint limits as floats for _outside_limits
+        self._q_min_f, self._q_max_f = self._q_min.tolist(), self._q_max.tolist()
+        self._max_step_f = self._max_step.tolist()
+        self._finite_limits = all(map(math.isfinite, self._q_min_f + self._q_max_f + self._max_step_f))
         self._per_dt = np.full(model.n, 1.0 / self.dt)  # an array times an array costs less than times a float
         self._lo_f, self._hi_f = self.lo.tolist(), self.hi.tolist()
         self.reset(self.kinematics.home_q())
@@ -110,45 +112,53 @@ class MasterPipeline:
     def reset(self, q_measured: np.ndarray) -> None:
         """Start holding the handle where it is: admittance at rest at the measured pose."""
         q = np.array(q_measured, dtype=float)
-        p, self.q_rot_star = self.kinematics.split(q)
-        self.admittance.reset(p, self.kinematics.handle_quaternion(self.q_rot_star))
+        p, q_rot_star = self.kinematics.split(q)
+        self.q_rot_star = tuple(q_rot_star.tolist())  # four floats: the pipeline computes on them
+        self.admittance.reset(p, self.kinematics.handle_quaternion(q_rot_star))
         self.q_ref = q.copy()
+        self._q_ref_floats = tuple(q.tolist())  # q_ref's values, for _outside_limits
         self.dq_ref = np.zeros(self.model.n)
-        self._jac = self.kinematics.inverse_function_jacobian(self.admittance.p_ref)  # at the current reference
+        # the inverse function's Jacobian at the current reference, its entries row by row
+        self._jac_floats = self.kinematics.inverse_function_and_jacobian_floats(self.admittance.p_floats)[1]
         self.tau = self.model.gravity_torque(q)  # the torque a held arm already carries: no slew at start
 
-    def _outside_limits(self, q_ref: np.ndarray) -> bool:
-        """True when the step from the last reference to q_ref breaks a velocity or position limit (or is not
-        finite): the cheap test before step_scale, two clip calls."""
-        both = np.concatenate((q_ref - self.q_ref, q_ref))  # (20,): the step and where it ends
-        return bool(np.count_nonzero(clip(both, self._lo_step_q, self._hi_step_q) - both))
+    def _outside_limits(self, q_ref) -> bool:
+        """True when the step from the last reference to q_ref (ten floats) breaks a velocity or position limit (or
+        is not finite): the cheap test before step_scale, on floats (a NaN fails every comparison)."""
+        for q, q_prev, lo, hi, step in zip(q_ref, self._q_ref_floats, self._q_min_f, self._q_max_f, self._max_step_f):
+            d = q - q_prev
+            if not (lo <= q <= hi and -step <= d <= step):
+                return True
+        # inside finite limits every value is finite; with an infinite limit an infinite value is outside too
+        return not self._finite_limits and not all(map(math.isfinite, q_ref))
 
     def _fit_step(self, q_trans, jac, q_rot_star):
         """Take only the largest fraction of this cycle's step that keeps every joint within its velocity and
         position limits: the admittance goes back by that fraction (translation and rotation alike) and is
         mapped again, the rotational joints' step is scaled by it. The inverse function's curvature over one
         step can leave the first mapping a hair outside, so it is checked again (MAX_STEP_SCALINGS); if no
-        fraction fits, the last reference is held. Returns (q_trans, jac, q_rot_star, q_ref, fraction, mask of
-        the joints that bound it)."""
+        fraction fits, the last reference is held. Floats in and out (the Jacobian's entries row by row): returns
+        (q_trans, jac, q_rot_star, q_ref, fraction, mask of the joints that bound it)."""
         adm, kin = self.admittance, self.kinematics
-        rot_step = q_rot_star - self.q_rot_star
+        q_rot_prev = np.array(self.q_rot_star)
+        rot_step = np.array(q_rot_star) - q_rot_prev
         q_ref = kin.assemble(q_trans, q_rot_star)
         fraction, clipped = 1.0, 0
         for _ in range(MAX_STEP_SCALINGS):
             s, joint = step_scale(self.q_ref, q_ref, self._max_step, self._q_min, self._q_max)
             if joint < 0:
-                return q_trans, jac, q_rot_star, q_ref, fraction, clipped
+                return q_trans, jac, q_rot_star, tuple(q_ref.tolist()), fraction, clipped
             clipped |= 1 << joint
             adm.scale_last_step(s)
             fraction *= s
-            q_trans, jac = kin.inverse_function_and_jacobian(adm.p_ref)
-            q_rot_star = self.q_rot_star + fraction * rot_step
+            q_trans, jac = kin.inverse_function_and_jacobian_floats(adm.p_floats)
+            q_rot_star = tuple((q_rot_prev + fraction * rot_step).tolist())
             q_ref = kin.assemble(q_trans, q_rot_star)
         if step_scale(self.q_ref, q_ref, self._max_step, self._q_min, self._q_max)[1] < 0:
-            return q_trans, jac, q_rot_star, q_ref, fraction, clipped
+            return q_trans, jac, q_rot_star, tuple(q_ref.tolist()), fraction, clipped
         adm.scale_last_step(0.0)  # no part of the step fits: hold the last reference, at rest
-        q_trans, jac = kin.inverse_function_and_jacobian(adm.p_ref)
-        return q_trans, jac, self.q_rot_star, kin.assemble(q_trans, self.q_rot_star), 0.0, clipped
+        q_trans, jac = kin.inverse_function_and_jacobian_floats(adm.p_floats)
+        return q_trans, jac, self.q_rot_star, kin.assemble_floats(q_trans, self.q_rot_star), 0.0, clipped
 
     def sensor_wrench_to_world(self, q: np.ndarray, wrench_sensor: np.ndarray) -> np.ndarray:
         """Operator wrench [N, N m] (6,) from the JR3 frame to the world frame, moments about the handle centre."""
@@ -164,33 +174,44 @@ class MasterPipeline:
         master base frame. Raises UnsafeCommand on non-finite input or a measured q outside its limits.
         """
         self._shaping.require_measured("q", q)
-        require_all_finite(_INPUT_NAMES, dq, wrench_sensor, wrench_feedback)
+        feedback = wrench_feedback.tolist()
+        # one sum for the three inputs' finiteness (a NaN or inf anywhere makes it not finite); the named check when
+        # it fails, which also passes finite values whose squares overflowed
+        if not math.isfinite(dq.dot(dq) + wrench_sensor.dot(wrench_sensor) + sum(feedback)):
+            require_all_finite(_INPUT_NAMES, dq, wrench_sensor, wrench_feedback)
         h_ext = self.sensor_wrench_to_world(q, wrench_sensor)
-        adm = self.admittance
-        p_start = adm.p_ref
+        adm, kin = self.admittance, self.kinematics
+        p_start, p_start_floats = adm.p_ref, adm.p_floats
         # the speed the inverse function's Jacobian at the reference allows, and braking toward the walls
-        v_min, v_max = wall_approach_bounds(p_start.tolist(), self._lo_f, self._hi_f, self._approach_deceleration,
-                                            self._approach_speed, self._speed_limits(self._jac))
-        h_r = self.passivity.step(feedback_gain * wrench_feedback, np.concatenate((adm.v_ref, adm.omega_ref)))
-        adm.step(h_ext - h_r, v_min, v_max)
+        v_min, v_max = wall_approach_bounds(p_start_floats, self._lo_f, self._hi_f, self._approach_deceleration,
+                                            self._approach_speed, self._speed_limits.of_floats(self._jac_floats))
+        # the feedback times the gain, on floats (at gain 1 the feedback itself: the same values)
+        displayed = feedback if feedback_gain == 1.0 else [f * feedback_gain for f in feedback]
+        h_r = self.passivity.step_floats(displayed, adm.v_floats + adm.omega_floats)
+        adm.step_floats([e - r for e, r in zip(h_ext.tolist(), h_r)], v_min, v_max)
         fraction = 1.0
-        (x, y, z), (x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi) = adm.p_ref.tolist(), self._ik_lo_f, self._ik_hi_f
+        (x, y, z), (x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi) = adm.p_floats, self._ik_lo_f, self._ik_hi_f
         if not (x_lo < x < x_hi and y_lo < y < y_hi and z_lo < z < z_hi):
             fraction, _ = step_scale(p_start, adm.p_ref, UNBOUNDED3, self._ik_lo, self._ik_hi)  # stay in the domain
             adm.scale_last_step(fraction)
-        q_trans, jac = self.kinematics.inverse_function_and_jacobian(adm.p_ref)
-        q_rot_star, dq_rot_star = self.rotational_ik.step(self.q_rot_star, adm.quat_ref, adm.omega_ref, self.dt)
-        q_ref = self.kinematics.assemble(q_trans, q_rot_star)
+        q_trans, jac = kin.inverse_function_and_jacobian_floats(adm.p_floats)
+        q_rot_star, dq_rot_star = self.rotational_ik.step_floats(self.q_rot_star, adm.quat_floats, adm.omega_floats,
+                                                                 self.dt)
+        q_ref_floats = kin.assemble_floats(q_trans, q_rot_star)
         joint_fraction, clipped_ref = 1.0, 0
-        if self._outside_limits(q_ref):
-            q_trans, jac, q_rot_star, q_ref, joint_fraction, clipped_ref = self._fit_step(q_trans, jac, q_rot_star)
+        if self._outside_limits(q_ref_floats):
+            q_trans, jac, q_rot_star, q_ref_floats, joint_fraction, clipped_ref = self._fit_step(q_trans, jac,
+                                                                                                q_rot_star)
+            require_finite("joint reference", np.array(q_ref_floats))  # otherwise within the limits, so finite
+        q_ref = np.array(q_ref_floats)
         fraction *= joint_fraction
-        require_finite("joint reference", q_ref)
         if joint_fraction < 1.0:
-            dq_rot_star = dq_rot_star * joint_fraction
-        dq_ref = self.kinematics.assemble_velocity(jac.dot(adm.v_ref), dq_rot_star)
+            dq_rot_star = tuple(d * joint_fraction for d in dq_rot_star)
+        # the Jacobian times v_ref by ndarray.dot as before (BLAS: another order of the sums would round otherwise)
+        dq_ref = np.array(kin.assemble_floats(np.array(jac).reshape(6, 3).dot(adm.v_ref).tolist(), dq_rot_star))
         ddq_ref = (dq_ref - self.dq_ref) * self._per_dt
-        self.q_ref, self.dq_ref, self.q_rot_star, self._jac = q_ref, dq_ref, q_rot_star, jac
+        self.q_ref, self._q_ref_floats, self.dq_ref, self.q_rot_star, self._jac_floats = (q_ref, q_ref_floats, dq_ref,
+                                                                                          q_rot_star, jac)
 
         tau = self.joint_control.torque(q, dq, q_ref, dq_ref, ddq_ref)
         tau, current, clipped_tau, clipped_cur = self._shaping.torque(tau, self.tau)

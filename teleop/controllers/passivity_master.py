@@ -26,7 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from teleop.controllers.passivity_controller import charging_gain, dissipating_gain, floor_gain, reserve_deficit_j
+from teleop.controllers.passivity_controller import (ENERGY_FLOOR_J, charging_gain, dissipating_gain, floor_gain,
+                                                      reserve_deficit_j)
 from teleop.controllers.passivity_force_channel import ForceChannelShaping
 from teleop.controllers.passivity_observer import N_AXES, PortObserver
 from teleop.controllers.passivity_params import PassivityParams
@@ -67,17 +68,20 @@ class MasterPassivity:
         wrench is shaped first on a long link (passivity_force_channel.py: low-pass and contact damping); the
         port's power is that of the wrench displayed, and the damper keeps W_m at the energy reserve
         (passivity_controller.py), W_m >= 0 with the reserve as its margin."""
+        return np.array(self.step_floats(wrench_displayed.tolist(), twist_handle.tolist()))
+
+    def step_floats(self, h: list, v: list) -> list:
+        """step on floats: h, v six floats each (lists); returns the wrench to display as a list of six floats
+        (h itself, changed in place, or a new list). For the pipeline, whose values are floats already."""
         obs, dt = self.observer, self.dt_s
-        h = wrench_displayed.tolist()
-        v = twist_handle.tolist()
         if self.enabled:
             h = self.shaping.step(h, v)
             self._charge_position_channel(h, v)
-        w = obs.add_power([h[i] * v[i] for i in range(N_AXES)], dt)
-        power = 0.0
+        w = obs.add_power([h[0] * v[0], h[1] * v[1], h[2] * v[2], h[3] * v[3], h[4] * v[4], h[5] * v[5]], dt)
         if not self.enabled:
             self.dissipated_power_w = 0.0
-            return np.array(h)
+            return h
+        power = 0.0
         max_gain, min_speed, dissipated, gains = self._max, self._min, obs.dissipated_j, self.damping
         # on a short link the bound holds: zeroing the displayed force in a sample, as often as a two-sample round
         # trip has deficits, chatters the operator's hand (exploration's force tracking +221 % against +9 %); on a
@@ -85,19 +89,28 @@ class MasterPassivity:
         zeroing = self.shaping.active
         reserve, charge_w = self.reserve_j, self.charge_w
         for i in range(N_AXES):
-            vi, wi, hi = v[i], w[i], h[i]
+            vi, wi = v[i], w[i]
+            if not wi < reserve:  # the usual case on a charged axis: no damper
+                gains[i] = 0.0
+                continue
+            hi = h[i]
+            # under min_speed neither the dissipating nor the charging gain acts (both return 0 there): only what
+            # is below 0 is taken out (floor_gain)
+            moving = abs(vi) >= min_speed[i]
             alpha = 0.0
-            if wi < reserve:
-                p = hi * vi
-                deficit = reserve_deficit_j(wi, -p * dt if p < 0.0 else 0.0, reserve)
-                if deficit > 0.0:
+            p = hi * vi
+            deficit = reserve_deficit_j(wi, -p * dt if p < 0.0 else 0.0, reserve)
+            if deficit > 0.0:
+                if moving:
                     alpha = dissipating_gain(-deficit, vi, dt, max_gain[i], min_speed[i], hi if zeroing else 0.0)
                     wi += alpha * vi * vi * dt
-                    # under min_speed or at the bound the damper falls short, and W itself would go below 0: what is
-                    # below 0 is taken out as well, at most by zeroing the displayed force on this axis
+                # under min_speed or at the bound the damper falls short, and W itself would go below 0: what is
+                # below 0 is taken out as well, at most by zeroing the displayed force on this axis
+                if wi < ENERGY_FLOOR_J:
                     extra = floor_gain(wi, vi, dt, hi + alpha * vi)
                     alpha += extra
                     wi += extra * vi * vi * dt
+            if moving:
                 alpha += charging_gain(wi, vi, dt, reserve, charge_w, max_gain[i], min_speed[i])
             gains[i] = alpha
             if alpha:
@@ -106,7 +119,7 @@ class MasterPassivity:
                 dissipated[i] += p * dt
                 power += p
         self.dissipated_power_w = power
-        return np.array(h)
+        return h
 
     def _charge_position_channel(self, h: list, v: list) -> None:
         """The slave's energy reserve, taken in once at the handle: a light damper (charging_gain: at most
@@ -120,8 +133,8 @@ class MasterPassivity:
         charged, reserve, charge_w = self.position_charge_j, self.reserve_j, self.charge_w
         max_gain, min_speed, dt = self._max, self._min, self.dt_s
         for i in range(N_AXES):
-            if charged[i] < reserve:
-                vi = v[i]
+            vi = v[i]
+            if charged[i] < reserve and abs(vi) >= min_speed[i]:  # charging_gain is 0 under min_speed
                 gain = charging_gain(charged[i], vi, dt, reserve, charge_w, max_gain[i], min_speed[i])
                 if gain:
                     h[i] += gain * vi

@@ -62,11 +62,16 @@ class ColumnScaledSpeedLimits:
         limits = axis_speed_limits(joint_map @ jac_at, velocity_limit_rad_s)
         rows = np.argmax(np.abs(jac_at), axis=0)
         self._entries = tuple((int(r), i) for i, r in enumerate(rows))
+        self._flat = tuple(r * jac_at.shape[1] + i for r, i in self._entries)  # the same entries, row-major
         self._constants = tuple(float(lim * abs(jac_at[r, i])) for i, (r, lim) in enumerate(zip(rows, limits)))
 
     def __call__(self, jac: np.ndarray) -> list[float]:
         """Per-axis speed limits [m/s] (k floats) at the point where the Jacobian is `jac` (n, k)."""
         return [c / abs(jac.item(r, i)) for (r, i), c in zip(self._entries, self._constants)]  # item: a float
+
+    def of_floats(self, jac_row_major) -> list[float]:
+        """The same limits for the Jacobian given as its n k entries, row by row (floats: no array to index)."""
+        return [c / abs(jac_row_major[j]) for j, c in zip(self._flat, self._constants)]
 
 
 def wall_approach_bounds(p_ref, lo, hi, deceleration_m_s2: float, entry_speed_m_s: float,

@@ -177,14 +177,16 @@ class RotationalIK:
         (world, (3,)); dt [s]. The rate is (7) for w = omega_ref + K_o error_vector(quat_ref, R_handle), so
         the integrated joints converge to the reference instead of drifting.
         """
-        q5, q8, q9, q10 = floats(q_rot_star)
-        wx, wy, wz = floats(omega_ref_world)
+        q, dq = self.step_floats(floats(q_rot_star), floats(quat_ref), floats(omega_ref_world), dt)
+        return np.array(q), np.array(dq)
+
+    def step_floats(self, q_rot_star, quat_ref, omega_ref_world, dt: float) -> tuple[tuple, tuple]:
+        """step on floats (sequences of Python floats in): (q_rot_star at t + dt, q_rot_star'), four floats each."""
+        q5, q8, q9, q10 = q_rot_star
+        wx, wy, wz = omega_ref_world
         hw, hx, hy, hz = handle_quaternion_floats(q5, q8, q9, q10)
         # error_vector(quat_ref, R_handle) on floats
-        ex, ey, ez = quaternion.rotation_vector_of(*quaternion.hamilton(*floats(quat_ref), hw, -hx, -hy, -hz))
+        ex, ey, ez = quaternion.rotation_vector_of(*quaternion.hamilton(*quat_ref, hw, -hx, -hy, -hz))
         k = self._k_o
         d5, d8, d9, d10 = self._rates(q5, q8, q9, wx + k * ex, wy + k * ey, wz + k * ez)
-        return (
-            np.array((q5 + dt * d5, q8 + dt * d8, q9 + dt * d9, q10 + dt * d10)),
-            np.array((d5, d8, d9, d10)),
-        )
+        return (q5 + dt * d5, q8 + dt * d8, q9 + dt * d9, q10 + dt * d10), (d5, d8, d9, d10)

@@ -45,9 +45,9 @@ class ViSHaRD10Kinematics:
 
     # --- translation: the inverse function ------------------------------------------------------------
 
-    def _ratios(self, p_handle) -> tuple[float, float, float]:
-        """(x / 2 l3, y / 2 l1, z / 2 l6); ValueError outside the open domain where each is in (-1, 1)."""
-        px, py, pz = floats(p_handle)
+    def _ratios(self, px: float, py: float, pz: float) -> tuple[float, float, float]:
+        """(x / 2 l3, y / 2 l1, z / 2 l6) of the handle position (floats); ValueError outside the open domain where
+        each is in (-1, 1)."""
         v = px * self._inv_2l3
         u = py * self._inv_2l1
         w = (pz + self._l5v) * self._inv_2l6
@@ -64,7 +64,7 @@ class ViSHaRD10Kinematics:
 
         ValueError outside the open domain |x| < 2 l3, |y| < 2 l1, |z + l5v| < 2 l6 (its edges are singular).
         """
-        v, u, w = self._ratios(p_handle)
+        v, u, w = self._ratios(*floats(p_handle))
         q1 = math.acos(u) + HALF_PI
         q2 = math.pi - 2.0 * q1
         acv = math.acos(v)
@@ -77,7 +77,13 @@ class ViSHaRD10Kinematics:
 
     def inverse_function_and_jacobian(self, p_handle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Both at once, sharing the work: (q_trans (6,) [rad], d(q_trans)/d(p) (6, 3) [rad/m])."""
-        v, u, w = self._ratios(p_handle)
+        q, jac = self.inverse_function_and_jacobian_floats(floats(p_handle))
+        return np.array(q), np.array(jac).reshape(6, 3)
+
+    def inverse_function_and_jacobian_floats(self, p_handle) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """inverse_function_and_jacobian as floats: (q_trans, six floats [rad]; the Jacobian's 18 entries row by
+        row [rad/m]). p_handle: three Python floats."""
+        v, u, w = self._ratios(*p_handle)
         q1 = math.acos(u) + HALF_PI
         q2 = math.pi - 2.0 * q1
         acv = math.acos(v)
@@ -86,20 +92,22 @@ class ViSHaRD10Kinematics:
         a = -self._inv_2l1 / math.sqrt(1.0 - u * u)  # dq1/dy
         b = -self._inv_2l3 / math.sqrt(1.0 - v * v)  # d acos(v)/dx
         c = self._inv_2l6 / math.sqrt(1.0 - w * w)  # dq6/dz
-        q = np.array((q1, q2, acv - q1 - q2, -2.0 * acv, q6, -2.0 * q6))
-        jac = np.array(
-            (0.0, a, 0.0, 0.0, -2.0 * a, 0.0, b, a, 0.0, -2.0 * b, 0.0, 0.0, 0.0, 0.0, c, 0.0, 0.0, -2.0 * c)
-        ).reshape(6, 3)
-        return q, jac
+        return ((q1, q2, acv - q1 - q2, -2.0 * acv, q6, -2.0 * q6),
+                (0.0, a, 0.0, 0.0, -2.0 * a, 0.0, b, a, 0.0, -2.0 * b, 0.0, 0.0, 0.0, 0.0, c, 0.0, 0.0, -2.0 * c))
 
     # --- joining and splitting q ----------------------------------------------------------------------
 
     @staticmethod
     def assemble(q_trans: np.ndarray, q_rot_star: np.ndarray) -> np.ndarray:
         """q (10,) [rad] from q_trans (6,) and q_rot_star (4,): q5 = q5* - (q1+..+q4), q8 = q8* - (q6+q7)."""
-        q1, q2, q3, q4, q6, q7 = floats(q_trans)
-        q5s, q8s, q9, q10 = floats(q_rot_star)
-        return np.array((q1, q2, q3, q4, q5s - (q1 + q2 + q3 + q4), q6, q7, q8s - (q6 + q7), q9, q10))
+        return np.array(ViSHaRD10Kinematics.assemble_floats(floats(q_trans), floats(q_rot_star)))
+
+    @staticmethod
+    def assemble_floats(q_trans, q_rot_star) -> tuple[float, ...]:
+        """assemble as ten floats, from sequences of Python floats."""
+        q1, q2, q3, q4, q6, q7 = q_trans
+        q5s, q8s, q9, q10 = q_rot_star
+        return q1, q2, q3, q4, q5s - (q1 + q2 + q3 + q4), q6, q7, q8s - (q6 + q7), q9, q10
 
     @staticmethod
     def assemble_velocity(q_trans_dot: np.ndarray, q_rot_star_dot: np.ndarray) -> np.ndarray:
