@@ -100,11 +100,8 @@ class Admittance:
 
     def wall_bits(self) -> int:
         """Bit i set when the reference is beyond the workspace box on axis i (scalars: cheap in the loop)."""
-        bits = 0
-        for i, (p, hi, lo) in enumerate(zip(self.p_floats, self._hi, self._lo)):
-            if p > hi or p < lo:
-                bits |= 1 << i
-        return bits
+        (x, y, z), (x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi) = self.p_floats, self._lo, self._hi
+        return (x > x_hi or x < x_lo) | (y > y_hi or y < y_lo) << 1 | (z > z_hi or z < z_lo) << 2
 
     def step(self, wrench_net: np.ndarray, v_min_m_s=None, v_max_m_s=None) -> None:
         """Advance one sample with the net wrench h_ext - h_r [N, N m] (6,) held over it. Real-time safe.

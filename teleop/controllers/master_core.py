@@ -115,19 +115,19 @@ class MasterCore(SideCore):
         layer = pipeline.passivity
         layer.set_round_trip(requests.round_trip_ns)
         out = pipeline.step(q, dq, sensing.wrench_sensor, feedback, gain)
-        v_ref, omega_ref = out.v_ref_m_s.tolist(), out.omega_ref_rad_s.tolist()
         psi, head = requests.psi_rad, requests.quat_head
         age = self.freshness.age_cycles
         packer, at = self._packer
-        packer.pack_into(self._bytes, at, self.cycle, sensing.t_ns, *out.q_ref_rad.tolist(), *out.p_ref_m.tolist(),
-                         *out.quat_ref.tolist(), *v_ref, *omega_ref, out.step_fraction, *out.p_handle_m.tolist(),
+        reference = out.reference_floats  # p_ref, quat_ref, then the twist [v, w]
+        packer.pack_into(self._bytes, at, self.cycle, sensing.t_ns, *out.q_ref_floats, *reference,
+                         out.step_fraction, *out.p_handle_m.tolist(),
                          *out.quat_handle.tolist(), *_gained(feedback, gain), gain,
                          *passivity_values("master", layer), *q.tolist(), *dq.tolist(), *out.current_a.tolist(),
                          *out.wrench_operator.tolist(), age, self._link_code, age == 0, out.in_wall, out.clipped,
                          *(_NO_OPERATOR if psi is None and head is None else
                            _operator_values(psi, head, requests.head_sample_ns, requests.psi_held)))
-        # the twist from the lists above: np.array of six floats costs less than concatenating the two arrays
-        message = CommandMessage(out.p_ref_m, out.quat_ref, psi, engage, np.array(v_ref + omega_ref), head,
+        # the twist from the floats: np.array of six floats costs less than concatenating the two arrays
+        message = CommandMessage(out.p_ref_m, out.quat_ref, psi, engage, np.array(reference[7:]), head,
                                  np.array(layer.observer.energy_in_j))  # energy_in_array(), without its call
         engaged = engage and self._link != LOST
         why = "engaged" if engaged else ("feedback link lost" if engage else "operator released")

@@ -64,6 +64,9 @@ class MasterOutput:
     in_wall: int  # bit i: the reference is beyond the workspace wall on axis i
     clipped: int  # bits 0-9 the joint that held the reference's step back, 10-19 torque clipped, 20-29 current clipped
     step_fraction: float  # the fraction of the admittance's step the reference took (1: all of it)
+    # the same values as Python floats, for callers that pack them (master_core.py's record): no conversion
+    q_ref_floats: tuple  # q_ref_rad's 10
+    reference_floats: tuple  # p_ref_m's 3, quat_ref's 4, v_ref_m_s's 3, omega_ref_rad_s's 3
 
 
 class MasterPipeline:
@@ -105,6 +108,9 @@ class MasterPipeline:
         self._q_min_f, self._q_max_f = self._q_min.tolist(), self._q_max.tolist()
         self._max_step_f = self._max_step.tolist()
         self._finite_limits = all(map(math.isfinite, self._q_min_f + self._q_max_f + self._max_step_f))
+        # the measured q's band (CycleShaping.require_measured's), as floats
+        self._q_lo_f = (self._q_min - POSITION_TOLERANCE_RAD).tolist()
+        self._q_hi_f = (self._q_max + POSITION_TOLERANCE_RAD).tolist()
         self._per_dt = np.full(model.n, 1.0 / self.dt)  # an array times an array costs less than times a float
         self._lo_f, self._hi_f = self.lo.tolist(), self.hi.tolist()
         self.reset(self.kinematics.home_q())
@@ -173,7 +179,13 @@ class MasterPipeline:
         the JR3 frame. wrench_feedback (6,): h_r, the wrench the slave's tool applies to its environment,
         master base frame. Raises UnsafeCommand on non-finite input or a measured q outside its limits.
         """
-        self._shaping.require_measured("q", q)
+        q_floats = q.tolist()
+        for x, lo, hi in zip(q_floats, self._q_lo_f, self._q_hi_f):
+            if not lo <= x <= hi:  # outside, or NaN: the shaping's check names the joint and raises
+                self._shaping.require_measured("q", q)
+                break
+        if not self._finite_limits:  # an infinite value passes an infinite limit above: the shaping refuses it
+            self._shaping.require_measured("q", q)
         feedback = wrench_feedback.tolist()
         # one sum for the three inputs' finiteness (a NaN or inf anywhere makes it not finite); the named check when
         # it fails, which also passes finite values whose squares overflowed
@@ -226,8 +238,10 @@ class MasterPipeline:
             omega_ref_rad_s=adm.omega_ref,
             wrench_operator=h_ext,
             p_handle_m=np.array(self._p_world_handle),  # a copy: the placement follows the next update
-            quat_handle=self.kinematics.measured_handle_quaternion(q),
+            quat_handle=np.array(self.kinematics.measured_handle_quaternion_floats(q_floats)),
             in_wall=adm.wall_bits(),
             clipped=clipped_ref | (clipped_tau << 10) | (clipped_cur << 20),
             step_fraction=fraction,
+            q_ref_floats=q_ref_floats,
+            reference_floats=adm.p_floats + adm.quat_floats + adm.v_floats + adm.omega_floats,
         )

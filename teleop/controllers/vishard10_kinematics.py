@@ -154,8 +154,13 @@ class ViSHaRD10Kinematics:
     @staticmethod
     def measured_handle_quaternion(q: np.ndarray) -> np.ndarray:
         """handle_quaternion(rotational_part(q)) for any q (10,), on floats: the handle orientation [w, x, y, z]."""
-        q1, q2, q3, q4, q5, q6, q7, q8, q9, q10 = floats(q)
-        return np.array(handle_quaternion_floats(q5 + q1 + q2 + q3 + q4, q8 + q6 + q7, q9, q10))
+        return np.array(ViSHaRD10Kinematics.measured_handle_quaternion_floats(floats(q)))
+
+    @staticmethod
+    def measured_handle_quaternion_floats(q) -> tuple[float, float, float, float]:
+        """measured_handle_quaternion of q as ten Python floats, as four floats."""
+        q1, q2, q3, q4, q5, q6, q7, q8, q9, q10 = q
+        return handle_quaternion_floats(q5 + q1 + q2 + q3 + q4, q8 + q6 + q7, q9, q10)
 
     # --- workspace and home ---------------------------------------------------------------------------
 
