@@ -7,7 +7,9 @@ package and one from `git archive`'s copy of it at --base (the extensions built 
 package imported whole under its own name in sys.modules and swapped in while its simulation is built and while
 it runs. Rounds alternate between the two; both run the same cycles, recording every one (as `teleop sim` does).
 Per round and side the median of the half, of the core step inside it and of their difference (what the
-simulation adds around the core); per code the best and the median of the rounds. Run from the clone's root:
+simulation adds around the core); per code the best and the median of the rounds. At the end, whether the two
+ran alike: every column of their cycle records, their run records' bytes and a digest of every packet each link
+carried. Run from the clone's root:
 
     .venv/bin/python scripts/lockstep_ab.py --base main [--rounds 9] [--cycles 1000]
 """
@@ -15,6 +17,7 @@ simulation adds around the core); per code the best and the median of the rounds
 from __future__ import annotations
 
 import argparse
+import hashlib
 import importlib
 import shutil
 import subprocess
@@ -65,6 +68,16 @@ class Tree:
             self.core_ns[core.side] = []
             core.step = _timed(core.step, self.core_ns[core.side])  # an instance attribute: only this object
         self.rounds = {side: [] for side in SIDES}
+        self.packets = hashlib.sha256()  # every packet both links carried, in send order
+        for link in (self.sim.link_ms, self.sim.link_sm):
+            link.send = _digested(link.send, self.packets)
+
+    def same_run(self, other: Tree) -> bool:
+        """Whether this tree's cycles so far were other's: cycle record, run records and packets alike."""
+        columns = lambda tree: {f.name: a[:tree.k].tobytes() for f, a in tree.rec.columns()}  # noqa: E731
+        return (self.k == other.k and columns(self) == columns(other)
+                and np.array_equal(self.sim.run_records.raw[:self.k], other.sim.run_records.raw[:other.k])
+                and self.packets.digest() == other.packets.digest())
 
     def run(self, cycles: int, keep: bool = True) -> None:
         sys.modules.update(self.modules)  # any import at run time finds this tree's modules
@@ -85,6 +98,14 @@ class Tree:
             if keep:
                 self.rounds[side].append((np.median(half_us), np.median(core_us), np.median(half_us - core_us)))
             self.core_ns[side].clear()
+
+
+def _digested(send, digest):
+    def call(cycle, packet):
+        digest.update(packet)
+        send(cycle, packet)
+
+    return call
 
 
 def _timed(fn, into: list):
@@ -128,6 +149,8 @@ def main() -> None:
             best, median = rounds.min(axis=0), np.median(rounds, axis=0)
             print(f"{side}_half, {tree.label}: p50 best {best[0]:.1f} / median {median[0]:.1f} us; core step "
                   f"{best[1]:.1f} / {median[1]:.1f} us; outside the core {best[2]:.1f} / {median[2]:.1f} us")
+    same = trees[0].same_run(trees[1])
+    print(f"records and packets of the {trees[0].k} cycles: {'identical' if same else 'DIFFERENT'}")
 
 
 if __name__ == "__main__":

@@ -169,9 +169,20 @@ class Jr3Model:
     def samples_taken(self) -> int:
         return self._count
 
-    def step(self, wrench_sensor: np.ndarray, dt: float) -> None:
-        """Advance the sensor's clock by dt [s] with the true wrench (6,) [N, N m] (sensor frame) held over it."""
-        self.step_block(np.asarray(wrench_sensor, dtype=float).reshape(1, 6), dt)
+    def step(self, wrench_sensor, dt: float) -> None:
+        """Advance the sensor's clock by dt [s] with the true wrench (6,) [N, N m] (sensor frame; an array or six
+        floats) held over it."""
+        schedule = self._schedules.get((self._phase, 1, self._dt_ticks)) if dt == self._dt_s else None
+        if schedule is None or self._ns == 0 or not 0 < len(schedule[0]) <= _MAX_BLOCK:
+            self.step_block(np.asarray(wrench_sensor, dtype=float).reshape(1, 6), dt)
+            return
+        # step_block's common case (a known schedule, one block of samples) without the block's bookkeeping
+        rows, self._phase = schedule
+        k = len(rows)
+        noise = self._noise_rows(k)
+        self._count += k
+        np.add(noise, wrench_sensor, out=self._inputs(k))
+        self._filter(k)
 
     def step_block(self, wrenches_sensor: np.ndarray, dt: float) -> None:
         """Advance S sub-steps of dt [s] at once: row s of wrenches_sensor (S, 6) [N, N m] (sensor frame) is the

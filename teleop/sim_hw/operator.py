@@ -175,6 +175,10 @@ class Operator:
         """
         return np.array(self._spring_damper(t, p, R, v, w))
 
+    def spring_damper_floats(self, t: float, p, R, v, w) -> tuple[float, float, float, float, float, float]:
+        """spring_damper_wrench as six floats (fx, fy, fz, mx, my, mz), for a caller that goes on in floats."""
+        return self._spring_damper(t, p, R, v, w)
+
     def wrench_on_handle(self, t: float, p, R, v, w, a) -> np.ndarray:
         """What the hand applies to the handle (6,) [N, N m], world frame: what the master's JR3 measures.
 

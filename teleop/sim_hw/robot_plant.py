@@ -236,11 +236,9 @@ class RobotPlant:
             raise ValueError(f"current_command_a must have shape ({self.n},), got {command.shape}")
         if not math.isfinite(float(command.dot(command))):
             raise UnsafeCommand(f"plant: non-finite current command {command.tolist()}")
-        if not (isinstance(substeps, int) and substeps >= 1):
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
-        dt = float(dt_substep)
-        if not (dt > 0 and math.isfinite(dt)):
-            raise ValueError(f"dt_substep must be > 0 [s], got {dt_substep!r}")
+        if not (isinstance(substeps, int) and self._lag_key == (substeps, dt_substep)):  # else checked, prepared
+            self._prepare(substeps, dt_substep)
+        dt = self._lag_key[1]
         wrench_fn = models = None
         if external is not None:
             if self.frame_id is None:
@@ -249,7 +247,6 @@ class RobotPlant:
             if not hold_external and hasattr(external, "contact_models"):
                 models = external.contact_models()  # compiled: evaluated by the fused sub-step, no Python call
 
-        self._prepare(substeps, dt)
         drive = self.drive
         rows = self._active_rows
         drive.current_profile(self._current_a, command, *self._lag, rows)  # saturates the command
@@ -257,7 +254,7 @@ class RobotPlant:
 
         model, data, q, dq, state = self.model, self.data, self._q, self._dq, self._state
         aba, convention = pin.aba, pin.Convention.WORLD  # the convention given: Pinocchio resolves it faster
-        advance, add, add_jt_wrench = _substep.advance, np.add, _substep.add_jt_wrench
+        advance = _substep.advance
         gains = drive.friction_gains if drive.has_friction else None
         steps = self._steps
         if gains is not None:
@@ -267,25 +264,53 @@ class RobotPlant:
             J = self._frame_jacobian()
             wrench = wrench_fn(self._p_world, self._R_world, self._v_world, self._w_world, substeps * dt)
             if wrench is not None:
-                add(rows, J.T.dot(wrench), rows)
+                np.add(rows, J.T.dot(wrench), rows)
             wrench_fn = None
-        p, R, v, w = (self._p_world, self._R_world, self._v_world, self._w_world) if wrench_fn else (None,) * 4
-        jacobian, frame_id, lwa, twist = pin.computeFrameJacobian, self.frame_id, pin.LOCAL_WORLD_ALIGNED, self._twist
-        single = self.n == 1  # Pinocchio hands the Jacobian of a 1-DoF robot back as shape (6,)
         # each row: the torque of its sub-step: the drives' (current lag), plus friction at the sub-step's start
         # velocity, added by the previous sub-step's update (the first row's above), plus contact and stops
-        log = self._external_log(substeps) if log_external and wrench_fn is not None else None
+        if wrench_fn is None and models is None:  # nothing evaluated within the step: the bare loop
+            if armed:
+                for tau, tau_next in steps:
+                    self._add_stop_torque(armed, tau)
+                    advance(state, aba(model, data, q, dq, tau, convention), dt, tau_next, gains)
+            else:
+                for tau, tau_next in steps:  # dq += dt ddq; q += dt dq; tau_next += friction(dq)
+                    advance(state, aba(model, data, q, dq, tau, convention), dt, tau_next, gains)
+        else:
+            wrench = self._substeps_with_external(wrench_fn, models, armed, substeps, dt, log_external)
+
+        self._last_wrench = wrench  # as returned (copied when asked for)
+        if not math.isfinite(float(self._state.dot(self._state))):
+            raise SimulationError(
+                f"plant: the state became non-finite (last external wrench {self.external_wrench.tolist()}); "
+                "the external model or the command diverged"
+            )
+        self._counts = None
+
+    def _substeps_with_external(self, wrench_fn, models, armed: list[int], substeps: int, dt: float,
+                                log_external: bool):
+        """step's sub-steps with the external wrench evaluated in each: the compiled contact models, or the
+        Python callable wrench_fn; returns the last sub-step's wrench."""
+        model, data, q, dq, state = self.model, self.data, self._q, self._dq, self._state
+        aba, convention = pin.aba, pin.Convention.WORLD
+        advance, add_jt_wrench = _substep.advance, _substep.add_jt_wrench
+        gains = self.drive.friction_gains if self.drive.has_friction else None
+        p, R, v, w = self._p_world, self._R_world, self._v_world, self._w_world
+        jacobian, frame_id, lwa, twist = pin.computeFrameJacobian, self.frame_id, pin.LOCAL_WORLD_ALIGNED, self._twist
+        single = self.n == 1  # Pinocchio hands the Jacobian of a 1-DoF robot back as shape (6,)
+        log = self._external_log(substeps) if log_external else None
+        wrench = None
         if models is not None:
             contact = _substep.contact_substep
             wrench_rows, rotation_rows = self._log_rows if log is not None else self._scratch_rows
-        for i, (tau, tau_next) in enumerate(steps):
+        for i, (tau, tau_next) in enumerate(self._steps):
             if models is not None:
                 J = jacobian(model, data, q, frame_id, lwa)  # (6, n), also updates the placement p, R
                 if single:
                     J = J.reshape(6, 1)
                 # twist = J dq, the environment's wrench, tau += J^T wrench, and the log: one call
                 contact(models, J, dq, twist, p, R, tau, wrench_rows[i], rotation_rows[i])
-            elif wrench_fn is not None:
+            else:
                 # _frame_jacobian inlined: a method call per sub-step would cost as much as the product
                 J = jacobian(model, data, q, frame_id, lwa)  # (6, n), also updates the placement p, R
                 if single:
@@ -305,16 +330,7 @@ class RobotPlant:
                 self._add_stop_torque(armed, tau)
             ddq = aba(model, data, q, dq, tau, convention)
             advance(state, ddq, dt, tau_next, gains)  # dq += dt ddq; q += dt dq; tau_next += friction(dq)
-
-        if models is not None:
-            wrench = wrench_rows[-1]
-        self._last_wrench = wrench  # as returned (copied when asked for)
-        if not math.isfinite(float(self._state.dot(self._state))):
-            raise SimulationError(
-                f"plant: the state became non-finite (last external wrench {self.external_wrench.tolist()}); "
-                "the external model or the command diverged"
-            )
-        self._counts = None
+        return wrench_rows[-1] if models is not None else wrench
 
     def frame_motion(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(p (3,), R (3, 3), v (3,), w (3,)) of the wrench frame at the current state, world frame (copies):
@@ -361,8 +377,13 @@ class RobotPlant:
             raise ValueError(f"{name} must be {self.n} finite numbers, got {np.asarray(x).tolist()}")
         return a
 
-    def _prepare(self, substeps: int, dt: float) -> None:
-        """Buffers and dt-dependent coefficients, rebuilt only when substeps or dt change."""
+    def _prepare(self, substeps: int, dt_substep: float) -> None:
+        """Check substeps and dt_substep [s]; buffers and dt-dependent coefficients, rebuilt only when they change."""
+        if not (isinstance(substeps, int) and substeps >= 1):
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        dt = float(dt_substep)
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"dt_substep must be > 0 [s], got {dt_substep!r}")
         if self._lag_key == (substeps, dt):
             return
         if self._rows.shape[0] < substeps:
