@@ -79,8 +79,8 @@ class HandAtHandle:
 
     def _hand(self, p, R, v, w, dt):
         """The plant's external wrench: the arm's spring-damper pull (the hand's mass rides on the plant), and
-        the JR3 fed with the full hand wrench including the hand's inertia. In floats: six axes cost less so
-        than as numpy calls (the same arithmetic, so the same values)."""
+        the JR3 fed with the full hand wrench including the hand's inertia. The pull and the hand's inertia in
+        floats: six axes cost less so than as numpy calls (the same arithmetic, so the same values)."""
         arm = self._arm
         self.p_handle_m = p
         fx, fy, fz, mx, my, mz = self.operator.spring_damper_floats(self._t_s, p, R, v, w)
@@ -92,29 +92,14 @@ class HandAtHandle:
         measured = (fx - m * (vx - pv[0]), fy - m * (vy - pv[1]), fz - m * (vz - pv[2]),
                     mx - inertia * (wx - pw[0]), my - inertia * (wy - pw[1]), mz - inertia * (wz - pw[2]))
         self._v_prev, self._w_prev = (vx, vy, vz), (wx, wy, wz)
+        self.wrench_world = measured = np.array(measured)
         R_hs, r_hs = self._sensor_in_handle
-        sensed = _world_wrench_to_sensor(R.dot(R_hs).tolist(), R.dot(r_hs).tolist(), measured)
-        self.wrench_world = np.array(measured)
-        weight = self._weight
-        self._jr3.step(sensed if weight is None else [a + b for a, b in zip(sensed, weight.tolist())],
-                            self._period_s)
+        sensed = world_wrench_to_sensor(R.dot(R_hs), R.dot(r_hs), measured)
+        self._jr3.step(sensed if self._weight is None else sensed + self._weight, self._period_s)
         # the hand's mass rides on the handle body, so the plant weighs it; the arm carries that weight itself
         # (it is no force between hand and handle, and the sensor does not see it)
         sx, sy, sz, smx, smy, smz = self._hand_support
         return np.array((fx + sx, fy + sy, fz + sz, mx + smx, my + smy, mz + smz))
-
-
-def _world_wrench_to_sensor(R_world_sensor, r_sensor_from_point, wrench_world) -> list[float]:
-    """teleop.controllers.wrench.world_wrench_to_sensor on nested lists and floats, as a list: m_sensor =
-    R^T (m_point - r x f), the same arithmetic in the same order (so the same values)."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_world_sensor
-    fx, fy, fz, mx, my, mz = wrench_world
-    rx, ry, rz = r_sensor_from_point
-    mx -= ry * fz - rz * fy
-    my -= rz * fx - rx * fz
-    mz -= rx * fy - ry * fx
-    return [r00 * fx + r10 * fy + r20 * fz, r01 * fx + r11 * fy + r21 * fz, r02 * fx + r12 * fy + r22 * fz,
-            r00 * mx + r10 * my + r20 * mz, r01 * mx + r11 * my + r21 * mz, r02 * mx + r12 * my + r22 * mz]
 
 
 class EnvironmentAtTool:
