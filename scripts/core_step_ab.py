@@ -22,6 +22,7 @@ import sys
 import tarfile
 import tempfile
 import time
+from contextlib import contextmanager
 from io import BytesIO
 from pathlib import Path
 
@@ -95,8 +96,33 @@ def _timed(fn, into: list):
     return call
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+@contextmanager
+def base_package(base: str):
+    """A temporary folder holding `git archive`'s `teleop` package at revision `base`, with the extensions built
+    in the clone (not in git: the same in both) copied in; yields its path."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", base, "teleop"], check=True,
+                             capture_output=True).stdout
+    with tempfile.TemporaryDirectory() as folder:
+        with tarfile.open(fileobj=BytesIO(archive)) as tar:
+            tar.extractall(folder, filter="data")
+        for built in ROOT.glob("teleop/**/*.so"):
+            shutil.copy2(built, Path(folder) / built.relative_to(ROOT))
+        yield Path(folder)
+
+
+def alternate(trees: list, warmup: int, rounds: int, cycles: int) -> None:
+    """Each tree's warm-up untimed, then `rounds` rounds of `cycles`, the trees' order swapped every round."""
+    for tree in trees:
+        tree.run(warmup, keep=False)
+    for r in range(rounds):
+        for tree in (trees if r % 2 == 0 else trees[::-1]):
+            tree.run(cycles)
+
+
+def compare(tree_class, description: str) -> list:
+    """The command line's A/B: a tree_class(label, root, scenario, cycles) of --base and one of the working tree,
+    run in alternating rounds (see alternate); returns [base, working tree]."""
+    ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--base", default="HEAD", help="the git revision to compare with (default HEAD)")
     ap.add_argument("--rounds", type=int, default=9, help="alternating rounds per code (default 9)")
     ap.add_argument("--cycles", type=int, default=1000, help="cycles per round (default 1000)")
@@ -104,20 +130,15 @@ def main() -> None:
     ap.add_argument("--scenario", default="exploration", help="the lockstep scenario (default exploration)")
     args = ap.parse_args()
     total = args.warmup + args.rounds * args.cycles
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", args.base, "teleop"], check=True,
-                             capture_output=True).stdout
-    with tempfile.TemporaryDirectory() as folder:
-        with tarfile.open(fileobj=BytesIO(archive)) as tar:
-            tar.extractall(folder, filter="data")
-        for built in ROOT.glob("teleop/**/*.so"):  # extensions built in the clone, not in git: the same in both
-            shutil.copy2(built, Path(folder) / built.relative_to(ROOT))
-        trees = [Tree(f"base ({args.base})", Path(folder), args.scenario, total),
-                 Tree("working tree", ROOT, args.scenario, total)]
-        for tree in trees:
-            tree.run(args.warmup, keep=False)
-        for r in range(args.rounds):
-            for tree in (trees if r % 2 == 0 else trees[::-1]):
-                tree.run(args.cycles)
+    with base_package(args.base) as folder:
+        trees = [tree_class(f"base ({args.base})", folder, args.scenario, total),
+                 tree_class("working tree", ROOT, args.scenario, total)]
+        alternate(trees, args.warmup, args.rounds, args.cycles)
+    return trees
+
+
+def main() -> None:
+    trees = compare(Tree, __doc__.splitlines()[0])
     for side in ("master", "slave"):
         for tree in trees:
             rounds = np.array(tree.rounds[side])
