@@ -39,7 +39,7 @@ from teleop.controllers import quaternion as quat
 from teleop.controllers.slave_kinematics import TASK_DIM, SlaveKinematics, SlaveState
 from teleop.controllers.slave_params import ConfigurationControlParams
 from teleop.controllers.swivel import wrap_angle
-from teleop.controllers.vector_ops import clip
+from teleop.controllers.vector_ops import clip, count_nonzero
 from teleop.errors import UnsafeCommand
 
 # the plain Newton step J^-1 e is taken when lambda^2 <= this * sigma_min^2 (relative change of the step)
@@ -75,6 +75,9 @@ class ConfigurationControl:
         self._sigma_threshold = params.singular_value_threshold
         self._swivel_threshold = kinematics.singular_distance_m
         self._max_step = params.max_step_rad
+        # scratch: one LU decomposition, recomputed by each Newton step (compute), not built anew: the same Eigen
+        # factorisation for less than half the call's cost
+        self._lu = PartialPivLU(TASK_DIM)
 
     def step(self, q_previous: np.ndarray, p_target: np.ndarray, q_target: np.ndarray, psi_target: float) -> IKResult:
         """At most `iterations_per_cycle` Newton iterations from the previous solution, for the 1 kHz loop.
@@ -127,7 +130,9 @@ class ConfigurationControl:
         # making the iteration jump to and fro across a boundary singularity
         e_sq = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3 + e4 * e4 + e5 * e5 + e6 * e6
         e = np.array((e0, e1, e2, e3, e4, e5, e6))
-        jac_inv = PartialPivLU(jac).inverse()
+        lu = self._lu
+        lu.compute(jac)
+        jac_inv = lu.inverse()
         frob_sq = float(np.vdot(jac_inv, jac_inv))
         # sigma_min >= 1 / ||J^-1||_F; a singular J gives inf or nan here
         sigma_low = 1.0 / math.sqrt(frob_sq) if 0.0 < frob_sq < math.inf else 0.0
@@ -146,8 +151,9 @@ class ConfigurationControl:
         return np.dot(LLT(jjt).solve(e), jac), math.sqrt(lam_sq)  # J^T y as y J
 
     def _iterate(self, q0, p_target, q_target, psi_target, max_iterations, tol_m, tol_rad) -> IKResult:
-        px, py, pz = np.asarray(p_target, dtype=float).tolist()
-        qw, qx, qy, qz = np.asarray(q_target, dtype=float).tolist()
+        # arrays or sequences of floats (the pipeline's impedance gives tuples: no floats(), whose except costs)
+        px, py, pz = p_target.tolist() if isinstance(p_target, np.ndarray) else p_target
+        qw, qx, qy, qz = q_target.tolist() if isinstance(q_target, np.ndarray) else q_target
         psi_t = float(psi_target)
         norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         if not (math.isfinite(px + py + pz + psi_t + norm) and norm > 1e-9):
@@ -187,5 +193,5 @@ class ConfigurationControl:
                 dq *= max_step / largest
             q_free = q + dq
             q = clip(q_free, q_min, q_max)
-        limited = q_free is not q and np.count_nonzero(q != q_free) > 0
+        limited = q_free is not q and count_nonzero(q != q_free) > 0
         return IKResult(q, converged, iterations, e_p, e_r, e_psi, lam, limited, jac_evaluated)

@@ -25,6 +25,7 @@ class FrictionFeedforward:
         self.coulomb = fraction * np.array([j.coulomb_friction_nm for j in joints])
         self.viscous = fraction * np.array([j.viscous_friction_nm_s_per_rad for j in joints])
         self.inv_smoothing = 1.0 / smoothing_rad_s
+        self._inv_smoothing_n = np.full(self.coulomb.shape, self.inv_smoothing)  # array times array: cheaper
 
     def torque(self, dq_d: np.ndarray) -> np.ndarray:
-        return self.viscous * dq_d + self.coulomb * np.tanh(dq_d * self.inv_smoothing)
+        return self.viscous * dq_d + self.coulomb * np.tanh(dq_d * self._inv_smoothing_n)

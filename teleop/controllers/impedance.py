@@ -126,13 +126,18 @@ class PositionBasedImpedance:
         """Advance one sample; returns the compliant frame (p_c [m] (3,), Q_c (4,)). Real-time safe.
 
         wrench: [f (N), mu (N m)] (6,), applied by the tool to the environment, world frame, tool point.
-        Scalar arithmetic on floats, one sampled step per axis (_sampled): several times cheaper than numpy on
-        (6,) arrays.
         """
+        p_c, quat_c = self.step_floats(floats(p_d), floats(quat_d), wrench.tolist())
+        return np.array(p_c), np.array(quat_c)
+
+    def step_floats(self, p_d, quat_d, wrench) -> tuple[tuple, tuple]:
+        """`step` on sequences of floats, p_d (3), quat_d (4) and wrench (6), returning (p_c, Q_c) as tuples of
+        floats: for the pipeline, which has them. Scalar arithmetic on floats, one sampled step per axis
+        (_sampled): several times cheaper than numpy on (6,) arrays."""
         qw, qx, qy, qz = self._quat_dc
         phi_x, phi_y, phi_z = quat.rotation_vector_of(qw, qx, qy, qz)
         n_x, n_y, n_z = self._remainder(qw, qx, qy, qz, phi_x, phi_y, phi_z)
-        fx, fy, fz, mx, my, mz = wrench.tolist()
+        fx, fy, fz, mx, my, mz = wrench
         mx += n_x  # predictor: N held over the sample
         my += n_y
         mz += n_z
@@ -164,11 +169,9 @@ class PositionBasedImpedance:
         self._omega_dc = [o0, o1, o2]
         dq = quat.quaternion_of(r0 - phi_x, r1 - phi_y, r2 - phi_z)
         self._quat_dc = aw, ax, ay, az = self._limited(quat.normalized(*quat.hamilton(*dq, qw, qx, qy, qz)))
-        px, py, pz = p_d.tolist()
-        bw, bx, by, bz = floats(quat_d)
-        p_c = np.array((px - xn0, py - xn1, pz - xn2))
-        quat_c = np.array(quat.hamilton(aw, -ax, -ay, -az, bw, bx, by, bz))  # Q_dc^-1 * Q_d
-        return p_c, quat_c
+        px, py, pz = p_d
+        bw, bx, by, bz = quat_d
+        return (px - xn0, py - xn1, pz - xn2), quat.hamilton(aw, -ax, -ay, -az, bw, bx, by, bz)  # Q_dc^-1 * Q_d
 
     def _limited(self, q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
         """q, or its rotation brought back to rotation_limit_rad with the outward part of w_dc removed."""

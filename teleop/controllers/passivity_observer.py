@@ -63,9 +63,7 @@ class PortObserver:
             self.dropped_remote += 1
             return
         kept = self.remote_in_j
-        for i in range(self.n):
-            if values[i] > kept[i]:
-                kept[i] = values[i]
+        kept[:] = map(max, kept, values)  # max(k, v) is v only where v > k: each axis keeps the larger
 
     def add_power(self, power_w: list, dt_s: float) -> list:
         """Account one sample of the port's power [W] per axis (n floats, positive: into the link) and return

@@ -93,14 +93,20 @@ class SlavePassivity:
 
     def commanded(self, p_desired: np.ndarray, quat_desired: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The clutch's desired pose with the drift applied (slave base frame)."""
-        s, o = self._scale, self.offset
-        dx, dy, dz = _rotate(self._R_sm, o[0], o[1], o[2]) if self._rotated else o[:3]
-        px, py, pz = p_desired.tolist()
-        p = np.array((px + s * dx, py + s * dy, pz + s * dz))
-        if not (o[3] or o[4] or o[5]):
+        p, q = self._commanded(p_desired.tolist(), quat_desired.tolist())
+        return np.array(p), np.array(q)
+
+    def _commanded(self, p_desired, quat_desired) -> tuple[tuple, tuple]:
+        """commanded on sequences of floats, (x, y, z) and (w, x, y, z); quat_desired returned as it is without a
+        rotational drift."""
+        s, (o0, o1, o2, o3, o4, o5) = self._scale, self.offset
+        dx, dy, dz = _rotate(self._R_sm, o0, o1, o2) if self._rotated else (o0, o1, o2)
+        px, py, pz = p_desired
+        p = (px + s * dx, py + s * dy, pz + s * dz)
+        if not (o3 or o4 or o5):
             return p, quat_desired
-        r = quat.quaternion_of(*(_rotate(self._R_sm, o[3], o[4], o[5]) if self._rotated else o[3:]))
-        return p, np.array(quat.hamilton(*r, *quat_desired.tolist()))
+        r = quat.quaternion_of(*(_rotate(self._R_sm, o3, o4, o5) if self._rotated else (o3, o4, o5)))
+        return p, quat.hamilton(*r, *quat_desired)
 
     def fold(self, p_desired: np.ndarray, quat_desired: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The commanded pose for a held desired pose, and the drift zeroed: the clutch anchors at the pose the
@@ -123,26 +129,34 @@ class SlavePassivity:
         desired pose and the measured wrench (6,) [N, N m], tool on environment, slave base frame, tool point.
         Accounts the port's power; with the layer enabled takes the series admittance that keeps W_s >= 0 out
         of the motion and, while engaged, pulls the drift back with the energy left."""
+        p, q = self.step_floats(p_desired.tolist(), quat_desired.tolist(), wrench_world.tolist(), engaged)
+        return np.array(p), np.array(q)
+
+    def step_floats(self, p_desired: list, quat_desired: list, wrench_world: list,
+                    engaged: bool) -> tuple[tuple, tuple]:
+        """`step` on floats, for the pipeline, which has them: p_desired (3), quat_desired (4) and wrench_world
+        (6) sequences of floats, kept as they are (the next step differences against them: do not change them);
+        returns (p (3 floats), Q (4 floats, quat_desired itself without a rotational drift))."""
         obs, dt, s = self.observer, self.dt_s, self._scale
-        p_now, q_now = tuple(p_desired.tolist()), tuple(quat_desired.tolist())
+        p_now, q_now = p_desired, quat_desired
         if self._last_p is None:
             self._last_p, self._last_q = p_now, q_now
         lp, lq = self._last_p, self._last_q
         dp = ((p_now[0] - lp[0]) / s, (p_now[1] - lp[1]) / s, (p_now[2] - lp[2]) / s)
         dth = quat.rotation_vector_of(*quat.hamilton(*q_now, lq[0], -lq[1], -lq[2], -lq[3]))
         self._last_p, self._last_q = p_now, q_now
-        f = wrench_world.tolist()
+        f = wrench_world
         if self._rotated:
             R = self._R_ms
             dp, dth = _rotate(R, *dp), _rotate(R, *dth)
             f = _rotate(R, f[0], f[1], f[2]) + _rotate(R, f[3], f[4], f[5])
-        v_d = (dp[0] / dt, dp[1] / dt, dp[2] / dt, dth[0] / dt, dth[1] / dt, dth[2] / dt)
+        v_d = v0, v1, v2, v3, v4, v5 = dp[0] / dt, dp[1] / dt, dp[2] / dt, dth[0] / dt, dth[1] / dt, dth[2] / dt
         offset, rate = self.offset, self._drift_rate
-        energy = obs.add_power([-f[i] * v_d[i] for i in range(N_AXES)], dt)
+        energy = obs.add_power([-f[0] * v0, -f[1] * v1, -f[2] * v2, -f[3] * v3, -f[4] * v4, -f[5] * v5], dt)
         diss = drift_power = 0.0
         if not self.enabled:
             self.dissipated_power_w = self.drift_power_w = 0.0
-            return self.commanded(p_desired, quat_desired)
+            return self._commanded(p_now, q_now)
         max_gain, min_force, speed, share = self._max, self._min, self._drift_speed, self._share
         dissipated, out, gains, v_last, dv_max = obs.dissipated_j, obs.energy_out_j, self.admittance, \
             self.drift_speed, self._drift_dv
@@ -200,4 +214,4 @@ class SlavePassivity:
                 offset[i] = o + u * dt
         self.dissipated_power_w = diss
         self.drift_power_w = drift_power
-        return self.commanded(p_desired, quat_desired)
+        return self._commanded(p_now, q_now)

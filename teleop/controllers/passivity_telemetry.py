@@ -5,6 +5,8 @@ each cycle (real-time safe: copies into the record)."""
 
 from __future__ import annotations
 
+from operator import add, sub
+
 from teleop.controllers.telemetry_schema import TelemetryChannel, TelemetryField
 
 F8 = "float64"
@@ -33,6 +35,7 @@ def passivity_values(side: str, layer) -> list:
     floats (the observer's energy W as PortObserver.energy_j computes it, without its array): what a core packs
     into its float block."""
     obs = layer.observer
-    return [*[r - o + d for r, o, d in zip(obs.remote_in_j, obs.energy_out_j, obs.dissipated_j)], *obs.energy_in_j,
-            *obs.energy_out_j, *obs.remote_in_j, *obs.dissipated_j, layer.dissipated_power_w,
+    out, remote, diss = obs.energy_out_j, obs.remote_in_j, obs.dissipated_j
+    # W = remote - out + diss per axis, by map (no comprehension's frame): the same sums in the same order
+    return [*map(add, map(sub, remote, out), diss), *obs.energy_in_j, *out, *remote, *diss, layer.dissipated_power_w,
             *(layer.damping if side == "master" else layer.admittance), *(() if side == "master" else layer.offset)]

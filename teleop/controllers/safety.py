@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from teleop.controllers.robot_model import LimitVectors
-from teleop.controllers.vector_ops import clip
+from teleop.controllers.vector_ops import clip, count_nonzero
 from teleop.errors import UnsafeCommand
 
 
@@ -21,8 +21,8 @@ _POWERS_OF_TWO = 1 << np.arange(62, dtype=np.int64)
 
 
 def _mask(flags: np.ndarray) -> int:
-    """Bit i set where flags[i] is true. (np.count_nonzero is a direct C call; ndarray.any() is not.)"""
-    if not np.count_nonzero(flags):
+    """Bit i set where flags[i] is true. (count_nonzero is a direct C call; ndarray.any() is not.)"""
+    if not count_nonzero(flags):
         return 0
     return int(flags.dot(_POWERS_OF_TWO[: flags.shape[0]]))
 
@@ -39,12 +39,14 @@ def require_finite(name: str, values: np.ndarray) -> np.ndarray:
 
 
 def require_all_finite(names: tuple[str, ...], *arrays: np.ndarray) -> None:
-    """require_finite of each array (1-D) with its name, in one C reduction over them all when all are finite
-    (the usual case); otherwise UnsafeCommand naming the first bad signal and index."""
-    values = np.concatenate(arrays)
-    if math.isfinite(values.dot(values)):
+    """require_finite of each array (1-D) with its name, by one finite sum of them all when all are finite (the
+    usual case); otherwise UnsafeCommand naming the first bad signal and index."""
+    total = 0.0
+    for a in arrays:  # a nan or inf anywhere makes the sum not finite; sums of floats cost less than concatenate
+        total += sum(a.tolist())
+    if math.isfinite(total):
         return
-    for name, a in zip(names, arrays):  # finite values that overflow the sum of squares pass here
+    for name, a in zip(names, arrays):  # finite values whose sum overflows pass here
         require_finite(name, a)
 
 
@@ -53,7 +55,7 @@ def require_within(name: str, values: np.ndarray, lo: np.ndarray, hi: np.ndarray
     """values unchanged if finite and lo - tolerance <= values <= hi + tolerance, else UnsafeCommand (for
     measured state). NaN fails the comparison, so one pass checks both."""
     lo_t, hi_t = (lo - tolerance, hi + tolerance) if tolerance else (lo, hi)
-    if np.count_nonzero(clip(values, lo_t, hi_t) - values):  # zero inside; NaN (nonzero) for NaN
+    if count_nonzero(clip(values, lo_t, hi_t) - values):  # zero inside; NaN (nonzero) for NaN
         require_finite(name, values)
         inside = (values >= lo_t) & (values <= hi_t)
         i = int(np.flatnonzero(~inside)[0])
@@ -128,7 +130,7 @@ class CycleShaping:
 
     def require_measured(self, name: str, q: np.ndarray) -> np.ndarray:
         """require_within(name, q, position limits, position_tolerance_rad, joint_names)."""
-        if np.count_nonzero(clip(q, self._q_lo, self._q_hi) - q):  # zero inside; NaN (nonzero) for NaN
+        if count_nonzero(clip(q, self._q_lo, self._q_hi) - q):  # zero inside; NaN (nonzero) for NaN
             require_within(name, q, self._q_min, self._q_max, self.position_tolerance_rad, self.joint_names)
         return q
 

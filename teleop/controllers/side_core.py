@@ -33,6 +33,9 @@ from teleop.controllers.telemetry_schema import HEADER_FIELDS, TelemetryChannel,
 from teleop.controllers.velocity_estimate import VelocityEstimator
 from teleop.errors import TeleopError, UnsafeCommand
 
+# the states as module constants: an enum member's attribute lookup on its class costs a descriptor call
+_INIT, _CONFIGURED, _READY, _ENGAGED, _FAULT, _STOPPING = (NodeState.INIT, NodeState.CONFIGURED, NodeState.READY,
+                                                           NodeState.ENGAGED, NodeState.FAULT, NodeState.STOPPING)
 ZERO6 = np.zeros(6)
 ZERO6.setflags(write=False)
 ZERO6_FLOATS = (0.0,) * 6  # ZERO6's values, for a packer
@@ -146,7 +149,7 @@ class SideCore:
         if peer is not None:  # the peer's input energy, for the observer of the channel it feeds, in any state
             self.pipeline.passivity.observer.receive(peer.energy_in_j)  # the layer's receive(), without its call
         before = self.state
-        if before == NodeState.INIT:
+        if before == _INIT:
             raise CoreOrderError(f"{self.side} core: step before configure")
         q = sensing.q_rad
         finite = q.shape == (self.n,) and math.isfinite(q.dot(q))  # a nan or inf anywhere makes the sum not finite
@@ -161,39 +164,39 @@ class SideCore:
         if received:
             self.peer = peer
         state, cause, event = before, "", ""
-        if before != NodeState.STOPPING:
+        if before != _STOPPING:
             if requests.stop:
-                state, cause = NodeState.STOPPING, "stop requested"
+                state, cause = _STOPPING, "stop requested"
             else:
                 fault = sensing.fault or requests.fault
                 if not fault and not finite:
                     fault = f"joint positions not {self.n} finite values: {np.asarray(q).tolist()}"
                 if not fault and not sensing.powered and before in RUNNING:
                     fault = "amplifiers off while running"
-                if fault and before != NodeState.FAULT:
-                    state, cause = NodeState.FAULT, fault
+                if fault and before != _FAULT:
+                    state, cause = _FAULT, fault
                 elif requests.reset:
-                    if before != NodeState.FAULT:
+                    if before != _FAULT:
                         event = f"{self.side}: reset refused in {before.name} (only FAULT resets)"
                     elif fault:
                         event = f"{self.side}: reset refused, the fault persists: {fault}"
                     else:
                         self._anchor(q)
-                        state = NodeState.READY if sensing.powered else NodeState.CONFIGURED
+                        state = _READY if sensing.powered else _CONFIGURED
                         cause = "reset, re-anchored at the measured pose"
-                if state == NodeState.CONFIGURED and sensing.powered and not fault:
-                    if before == NodeState.CONFIGURED:
+                if state == _CONFIGURED and sensing.powered and not fault:
+                    if before == _CONFIGURED:
                         self._anchor(q)
-                    state, cause = NodeState.READY, cause or "amplifiers on"
+                    state, cause = _READY, cause or "amplifiers on"
         out = None
         mid, second = state, ""  # the pipeline's engagement may take a second arrow in the same cycle
         if state in RUNNING:
             try:
                 tau, message, status, engaged, why = self._run(sensing, q, dq, requests)
             except UnsafeCommand as exc:
-                state, second = NodeState.FAULT, str(exc)
+                state, second = _FAULT, str(exc)
             else:
-                state = NodeState.ENGAGED if engaged else NodeState.READY
+                state = _ENGAGED if engaged else _READY
                 second = why
                 self._tau = tau
                 out = (tau, True, message, status)
@@ -213,7 +216,7 @@ class SideCore:
         self.state = state
         tau, power, message, status = out
         packer, at = self._node_state
-        packer.pack_into(self._bytes, at, state, state == NodeState.ENGAGED)
+        packer.pack_into(self._bytes, at, state, state == _ENGAGED)
         self.cycle += 1
         return CoreOutput(state, tau, power, message, self._link_code, status, self.record, event)
 

@@ -16,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from teleop.controllers.command_hold import extrapolated
-from teleop.controllers.link_loss import LOST, LossPolicy
+from teleop.controllers.link_loss import LOST, OK, LossPolicy
 from teleop.controllers.messages import (
     STATUS_CLIPPED,
     STATUS_ENGAGED,
@@ -101,14 +101,16 @@ class SlaveCore(SideCore):
         self.pipeline.reset(q)
 
     def _run(self, sensing: SideSensing, q, dq, requests: CoreRequests):
-        lost = self._link == LOST
+        link = self._link
+        lost = link == LOST
         command = None if lost else self.peer
         fresh = self.freshness
-        if command is not None and self._extrapolate_hold:
+        held = link != OK  # a fresh command (the usual cycle) is neither held nor damped: no property read
+        if held and command is not None and self._extrapolate_hold:
             hold = fresh.hold_cycles
             if hold:  # a late command: carried on by its twist, not standing still (command_hold.py)
                 command = extrapolated(command, hold * self.dt)
-        damping = self.loss.damping_n_m_s_per_rad * fresh.damping_gain
+        damping = self.loss.damping_n_m_s_per_rad * (fresh.damping_gain if held else 0.0)
         pipeline = self.pipeline
         out = pipeline.step(q, dq, sensing.wrench_sensor, command, damping, requests.periods)
         engaged = pipeline.clutch.engaged

@@ -22,7 +22,7 @@ import pinocchio as pin
 from teleop.controllers.models import slave_model
 from teleop.controllers.robot_model import RobotModel
 from teleop.controllers.slave_params import SlaveConfig, SwivelParams
-from teleop.controllers.swivel import swivel_psi, swivel_terms
+from teleop.controllers.swivel import swivel_psi, swivel_terms_raw
 from teleop.errors import ConfigError, ModelError
 
 TASK_DIM = 7  # x_E = [p (3), orientation (3), psi (1)]
@@ -119,7 +119,7 @@ class SlaveKinematics:
         pin.updateFramePlacements(model, data)
         p, q_tool = _pose_floats(self._tool_placement)
         (sx, sy, sz), (ex, ey, ez), (wx, wy, wz) = self._points()
-        psi, g_d, g_w, elbow_offset, wrist_offset = swivel_terms(
+        psi, g_d, g_w, elbow_offset, wrist_offset = swivel_terms_raw(
             (ex - sx, ey - sy, ez - sz), (wx - sx, wy - sy, wz - sz), self.reference_vector
         )
 

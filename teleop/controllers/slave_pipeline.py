@@ -140,10 +140,14 @@ class SlavePipeline:
                     self.psi_hold = self.psi_reference.step(float(command.psi_rad))
                 else:  # none (any more): hold where the target is, at rest
                     self.psi_reference.reset(self.psi_hold)
-        p_cmd, quat_cmd = self.passivity.step(p_des, quat_des, wrench, self.clutch.engaged)
-        p_c, quat_c = self.impedance.step(p_cmd, quat_cmd, wrench)
+        # the layer and the impedance on floats: the commanded pose between them is never an array
+        wrench_floats = wrench.tolist()
+        p_cmd, quat_cmd = self.passivity.step_floats(p_des.tolist(), quat_des.tolist(), wrench_floats,
+                                                     self.clutch.engaged)
+        p_c, quat_c = self.impedance.step_floats(p_cmd, quat_cmd, wrench_floats)
 
         ik = self.configuration_control.step(self.q_d, p_c, quat_c, self.psi_hold)
+        p_c, quat_c = np.array(p_c), np.array(quat_c)
         q_d, clipped_ref = shaping.joint_reference(ik.q, self.q_d)
         per_dt = self._per_dt if periods == 1 else self._per_dt / periods
         dq_d = (q_d - self.q_d) * per_dt

@@ -97,6 +97,11 @@ def swivel_terms(d: Vec3, w: Vec3, v: Vec3) -> SwivelTerms:
     v must be non-zero (it need not be a unit vector). At a singularity psi is atan2(0, 0) = 0 and the
     gradient is returned as zeros: the caller must have relaxed psi before it gets there.
     """
+    return SwivelTerms(*swivel_terms_raw(d, w, v))
+
+
+def swivel_terms_raw(d: Vec3, w: Vec3, v: Vec3) -> tuple:
+    """`swivel_terms` as a plain tuple in SwivelTerms' field order (saves the named tuple in hot loops)."""
     dx, dy, dz = d
     wx, wy, wz = w
     vx, vy, vz = v
@@ -129,7 +134,7 @@ def swivel_terms(d: Vec3, w: Vec3, v: Vec3) -> SwivelTerms:
     r2 = x * x + y * y
     if r2 <= _GRADIENT_FLOOR or n2 <= 0.0:
         zero = (0.0, 0.0, 0.0)
-        return SwivelTerms(psi, zero, zero, elbow_offset, wrist_offset)
+        return psi, zero, zero, elbow_offset, wrist_offset
     # dpsi = (x dy - y dx) / r2
     a = x / r2
     b = y / r2
@@ -148,7 +153,7 @@ def swivel_terms(d: Vec3, w: Vec3, v: Vec3) -> SwivelTerms:
         at * wy + an * cy - b * (vd2 * wy - wd * vy - vw * dy),
         at * wz + an * cz - b * (vd2 * wz - wd * vz - vw * dz),
     )
-    return SwivelTerms(psi, gd, gw, elbow_offset, wrist_offset)
+    return psi, gd, gw, elbow_offset, wrist_offset
 
 
 def slew_angle(current: float, target: float, max_step: float) -> float:
