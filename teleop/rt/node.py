@@ -124,6 +124,9 @@ class Node:
         self.recorder = None
         self.endpoint = None
         self._link_discarded = 0  # datagrams queued on the link's socket before the loop's first cycle
+        # the link's success rate when the stop was asked for: the last 100 cycles of the run itself (during the
+        # stop's hold the peer, stopping too, may fall silent first)
+        self._success_rate_at_stop: float | None = None
         self.hw: RobotHardware | None = None
         self.camera_head = None  # rt/node_camera_head.NodeCameraHead: the slave's [hardware.camera_head]
         self.trackers = None  # master: NodeTrackers when its hardware file configures a tracker
@@ -255,6 +258,8 @@ class Node:
             self._overrun_reported = True
             req.fault = f"overrun: {miss} deadlines missed in a row (node.overrun_fault_cycles = {self._overrun_bound})"
         if self._stop_requested:
+            if not req.stop:
+                self._success_rate_at_stop = self.session.stats.success_rate
             req.stop = True
         elif self._reset_requested:
             self._reset_requested = False
@@ -449,7 +454,10 @@ class Node:
             report.trackers = self.trackers.summary()
             self.trackers.close()
         if self.endpoint is not None:
-            report.link = self.session.stats.summary() | {"discarded_at_start": self._link_discarded}
+            link = self.session.stats.summary()
+            report.link = link | {"discarded_at_start": self._link_discarded, "success_rate_at_end": link["success_rate"]}
+            if self._success_rate_at_stop is not None:
+                report.link["success_rate"] = round(self._success_rate_at_stop, 4)
             self.endpoint.close()
         if self.loop is not None:
             report.loop = self.loop.stats.as_dict() | {"phases": self.phases.summary()}
