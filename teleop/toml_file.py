@@ -22,7 +22,7 @@ def read_toml_file(path: Path | str, missing_hint: str = "") -> dict:
         raise ConfigError(f"{path}: is a folder; give the path of a .toml config file") from None
     except OSError as exc:  # a permission, or a file the system cannot read
         raise ConfigError(f"{path}: cannot read the config file ({exc.strerror or exc})") from None
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: not a text file (TOML is UTF-8; byte {exc.start} is not)") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a text file (TOML is UTF-8, this file is not)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None

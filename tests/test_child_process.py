@@ -68,7 +68,9 @@ def test_a_supervised_child_has_its_own_group_and_gets_sigterm_when_its_supervis
 
 def test_a_child_whose_supervisor_died_before_it_asked_stops_at_once(tmp_path):
     """The supervisor's pid in the environment is not the child's parent (it died, the child was re-parented)."""
-    env = dict(os.environ, **{SUPERVISOR_ENV: "1"})
+    gone = subprocess.Popen(["true"])  # a supervisor that has died (waited for: its pid is no one's parent)
+    gone.wait()
+    env = dict(os.environ, **{SUPERVISOR_ENV: str(gone.pid)})
     done = subprocess.run([sys.executable, "-c", CHILD, str(tmp_path / "got")], env=env, capture_output=True,
                           text=True, timeout=30)
     assert done.returncode == -signal.SIGTERM and done.stdout == ""

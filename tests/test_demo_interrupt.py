@@ -58,6 +58,34 @@ def test_ctrl_c_ends_the_demo_early_in_order_with_its_report(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_second_ctrl_c_kills_what_still_stops_and_the_report_is_still_written(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", "demo", "free-space", "--duration", "60",
+                             "--out", str(out), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=ROOT, process_group=0)
+    try:
+        deadline = time.monotonic() + 120
+        log = out / "logs" / "master.log"
+        while not (log.exists() and "ENGAGED" in log.read_text()):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-2000:]
+            time.sleep(0.1)
+        time.sleep(1.0)
+        os.killpg(proc.pid, signal.SIGINT)
+        time.sleep(0.05)  # the nodes are in their safe stop's hold (200 ms)
+        os.killpg(proc.pid, signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == -signal.SIGINT, stderr[-2000:]  # a script running it stops there, whatever failed
+    assert "killing the processes still stopping" in stderr and "Traceback" not in stderr
+    report = json.loads(stdout)
+    assert report["interrupted"]["signal"] == "SIGINT" and report["interrupted"]["during"] == "run"
+    assert (out / "report.json").exists() and report["metrics"]  # the figures of what ran
+
+
+@pytest.mark.slow
 def test_sigterm_during_the_start_up_stops_everything_without_a_failure(tmp_path):
     """The nodes are still importing (no handlers yet) or waiting for their devices: each stops, nothing failed."""
     out = tmp_path / "run"

@@ -71,3 +71,13 @@ def test_the_commands_say_the_bad_path_and_exit_2(tmp_path, a_file, argv):
     assert done.returncode == 2, done.stderr
     assert "Traceback" not in done.stderr
     assert str(tmp_path) in done.stderr and "error:" in done.stderr
+
+
+def test_a_plot_path_must_name_a_figure_format(tmp_path):
+    from teleop.rt.output_paths import output_figure
+
+    assert output_figure(tmp_path / "a.png").name == "a.png" and output_figure(tmp_path / "b.PDF")
+    with pytest.raises(ConfigError, match=r"\.txt is not a figure format; allowed .*\.png"):
+        output_figure(tmp_path / "plot.txt")
+    with pytest.raises(ConfigError, match="no suffix is not a figure format"):
+        output_figure(tmp_path / "plot")

@@ -86,8 +86,8 @@ class RobotModel:
             urdf_xml = self.urdf_path.read_text()
         except OSError as exc:
             raise ModelError(f"{self.urdf_path}: cannot be read: {exc}") from None
-        except UnicodeDecodeError as exc:
-            raise ModelError(f"{self.urdf_path}: not a URDF text file (byte {exc.start} is not UTF-8)") from None
+        except UnicodeDecodeError:
+            raise ModelError(f"{self.urdf_path}: not a URDF text file (not UTF-8)") from None
         check_link_inertias(urdf_xml, str(self.urdf_path))
         try:
             self.model = pin.buildModelFromXML(urdf_xml)

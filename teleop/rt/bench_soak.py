@@ -92,9 +92,12 @@ def run(minutes: float, out: Path, progress=None) -> dict:
     files = prepare(out)
     sampler = ProcessSampler(progress, duration)
     t0 = time.monotonic()
-    result = run_demo(files, SCENARIO, duration, on_tick=sampler)
-    report = build_report(result, SCENARIOS[SCENARIO], duration)
-    sampler.write_csv(Path(report["out"]) / "logs" / "soak_processes.csv")
+    result = run_demo(files, SCENARIO, duration, on_tick=sampler, keep_signal_handlers=True)
+    try:  # a signal while the report is made only asks again
+        report = build_report(result, SCENARIOS[SCENARIO], duration)
+        sampler.write_csv(Path(report["out"]) / "logs" / "soak_processes.csv")
+    finally:
+        result.restore_signals()
     rss = {side: sampler.summary(side) for side in SIDES}
     recorders = {side: sampler.summary(f"{side} recorder") for side in SIDES}
     overruns = {side: (report["loop"].get(side) or {}).get("overruns") for side in SIDES}
@@ -188,14 +191,13 @@ def main(args) -> int:
             print(f"  stopped early by {stop['signal']} after {stop['after_s']:.0f} s of {args.minutes:g} min")
         for f in result["failures"]:
             print(f"  failed: {f}")
-    if result["failures"]:
-        return 1
-    if result["interrupted"]:  # the shell's convention for a run a signal ended: 128 + its number
+    code = 1 if result["failures"] else 0
+    if result["interrupted"]:  # ended by a signal: after the report, the process ends by it (130, 143)
         import signal
 
         from teleop.rt.signal_exit import ended_by_signal
 
         signum = signal.Signals[result["interrupted"]["signal"]].value
         ended_by_signal(signum)
-        return 128 + signum
-    return 0
+        code = code or 128 + signum
+    return code

@@ -75,6 +75,13 @@ class DemoResult:
     stop_signal: int | None = None  # SIGINT, SIGTERM or SIGHUP that ended the run early (everything stopped in order)
     kill_now: bool = False  # a second such signal: the processes still stopping are killed instead of waited for
     ran: bool = False  # the run got past start-up (the master engaged): wall_s counts from there
+    previous_handlers: dict = field(default_factory=dict)  # the signal handlers before the run's
+
+    def restore_signals(self) -> None:
+        """The signal handlers from before run_demo (idempotent)."""
+        for sig, handler in self.previous_handlers.items():
+            signal.signal(sig, handler)
+        self.previous_handlers = {}
 
     @property
     def ok(self) -> bool:
@@ -123,15 +130,19 @@ def _wait(proc: subprocess.Popen, timeout_s: float, kill_now=lambda: False) -> i
 
 def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 0, on_tick=None,
              sim_extra: dict[str, list[str]] | None = None, node_extra: dict[str, list[str]] | None = None,
-             ready_timeout_s: float = 60.0, stop_on_exit: bool = True) -> DemoResult:
+             ready_timeout_s: float = 60.0, stop_on_exit: bool = True, keep_signal_handlers: bool = False
+             ) -> DemoResult:
     """Run the four processes for duration_s [s] of wall time and stop them (see the module docstring).
+    keep_signal_handlers: the run's SIGINT/SIGTERM/SIGHUP handlers stay until result.restore_signals(), so that a
+    signal while the caller still writes the report only asks again (a command's report; in-process callers get
+    their own handlers back on return).
     sim_extra / node_extra: further arguments per side (faults, for tests). stop_on_exit False: a process that
     ends early is named but the others run on to the end (a fault test watching how they react). Raises
     nothing for a process that fails: the result names it."""
     logs = files.out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     result = DemoResult(files)
-    previous = _stop_on_signals(result)
+    result.previous_handlers = _stop_on_signals(result)
     sims: dict[str, SimHwChild] = {}
     nodes: dict[str, _NodeChild] = {}
     video: dict = {}  # role -> VideoChild, with the vision system
@@ -183,8 +194,13 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
         _stop_video(result, video, logs)
         _stop_all(result, sims, nodes)
         result.realtime_minus_monotonic_ns.append(_realtime_minus_monotonic_ns())
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        if not result.ran and result.stop_signal is not None and "master" in nodes:
+            try:  # a signal within a tick of the engaging: the run did begin, its figures are in the recordings
+                result.ran = "ENGAGED" in nodes["master"].log_path.read_text()
+            except OSError:
+                pass
+        if not keep_signal_handlers:
+            result.restore_signals()
     return result
 
 
@@ -198,6 +214,8 @@ def _stop_on_signals(result: DemoResult) -> dict:
         return {}
 
     def stop(signum, _frame):
+        if signum == signal.SIGHUP:  # the terminal has gone: what is still printed goes nowhere, not to an EIO
+            _detach_terminal()
         if result.stop_signal is None:
             result.stop_signal = signum
             _say(f"teleop demo: stopping ({signal.Signals(signum).name}): the nodes' safe stop, then the simulators; "
@@ -209,10 +227,21 @@ def _stop_on_signals(result: DemoResult) -> dict:
     return {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
 
 
+def _detach_terminal() -> None:
+    """Point stdout and stderr at /dev/null (their files, whatever Python object writes to them)."""
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        for fd in (1, 2):
+            os.dup2(null, fd)
+        os.close(null)
+    except OSError:
+        pass
+
+
 def _say(line: str) -> None:
     try:
         print(line, file=sys.stderr, flush=True)
-    except OSError:  # the terminal has gone (SIGHUP)
+    except (OSError, RuntimeError):  # the terminal has gone (SIGHUP); a write it interrupted (reentrant)
         pass
 
 

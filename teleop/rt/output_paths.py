@@ -41,3 +41,15 @@ def output_file(path: Path | str, option: str = "--out") -> Path:
     if problem is not None:
         raise ConfigError(f"{option} {path}: its folder {path.parent} {problem}")
     return path
+
+
+def output_figure(path: Path | str, option: str = "--out") -> Path:
+    """output_file() of a plot: its suffix must be a format matplotlib writes (png, pdf, svg, ...)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    path = output_file(path, option)
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if path.suffix.lstrip(".").lower() not in formats:
+        raise ConfigError(f"{option} {path}: {path.suffix or 'no suffix'} is not a figure format; allowed "
+                          + ", ".join(f".{f}" for f in sorted(formats)))
+    return path

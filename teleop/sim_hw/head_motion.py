@@ -82,9 +82,8 @@ class HeadMotion:
                     rows.append(vals)
         except OSError as exc:
             raise ConfigError(f"{path}: cannot read the head recording: {exc}") from None
-        except UnicodeDecodeError as exc:
-            raise ConfigError(f"{path}: not a text CSV (byte {exc.start} is not UTF-8); expected rows t_s, w, x, y, "
-                              "z") from None
+        except UnicodeDecodeError:
+            raise ConfigError(f"{path}: not a text CSV (not UTF-8); expected rows t_s, w, x, y, z") from None
         if len(rows) < 2:
             raise ConfigError(f"{path}: {len(rows)} rows, a head recording needs at least 2")
         a = np.array(rows)

@@ -140,9 +140,9 @@ def _attr(flag: str) -> str:
 
 
 def run(args) -> int:
-    from teleop.rt.output_paths import output_file
+    from teleop.rt.output_paths import output_figure
 
-    output_file(args.out)  # before the simulation: a path that cannot be written is said at once
+    output_figure(args.out)  # before the simulation: a path that cannot be written is said at once
     master = load_master_config(args.master)
     slave = load_slave_config(args.slave)
     gains = DeviceGains1DoF.from_configs(master, slave, axis=AXES[args.axis])

@@ -9,8 +9,9 @@ path for the same scenarios. `--with-elbow` adds the operator's elbow tracker, `
 (the HMD tracker, the camera head, the two camera streams: teleop.rt.demo_vision).
 
 Exit codes: 0 every process stopped cleanly and records == cycles on both nodes; 1 a check failed (a process
-failed or faulted, or a recording is short: the report names which); 2 a bad option; 130 / 143 the run was ended
-early by SIGINT (Ctrl-C) / SIGTERM, everything stopped in order and the report of what ran written (`interrupted`).
+failed or faulted, or a recording is short: the report names which); 2 a bad option. A run SIGINT (Ctrl-C),
+SIGTERM or SIGHUP ended early stops everything in order, writes the report of what ran (`interrupted`), then ends
+the process by that signal (a shell's status 130, 143, 129), whatever else it found.
 """
 
 from __future__ import annotations
@@ -136,26 +137,34 @@ def run(args) -> int:
         bar = ProgressBar(f"demo {scenario.name}", period_s=0.1)
     total = max(1, round(duration * 10))
     tick = None if bar is None else (lambda elapsed, pids: bar.update(min(total, int(elapsed * 10)), total))
+    result = None
     try:
-        result = run_demo(files, scenario.name, duration, seed=args.seed, on_tick=tick, sim_extra=sim_extra)
-    finally:
+        result = run_demo(files, scenario.name, duration, seed=args.seed, on_tick=tick, sim_extra=sim_extra,
+                          keep_signal_handlers=True)  # until the report is written: a signal then only asks again
         if bar is not None:
-            bar.close()
-    report = build_report(result, scenario, duration, vision=args.with_vision)
-    (files.out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
-    text = report_text(report)
-    (files.out / "report.txt").write_text(text + "\n")
-    if args.json:
-        print(json.dumps(report), flush=True)
-    else:
-        print(text, flush=True)
-    if report["failures"]:
-        if not args.json:
-            print(f"teleop demo: failed: {'; '.join(report['failures'])}", file=sys.stderr)
-        return EXIT_FAILED
-    if result.stop_signal is not None:  # the shell's convention for a run a signal ended: 128 + its number
+            _quietly(bar.close)
+        report = build_report(result, scenario, duration, vision=args.with_vision)
+        (files.out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+        text = report_text(report)
+        (files.out / "report.txt").write_text(text + "\n")
+        _quietly(lambda: print(json.dumps(report) if args.json else text, flush=True))
+        if report["failures"] and not args.json:
+            _quietly(lambda: print(f"teleop demo: failed: {'; '.join(report['failures'])}", file=sys.stderr))
+    finally:
+        if result is not None:
+            result.restore_signals()
+    code = EXIT_FAILED if report["failures"] else 0
+    if result.stop_signal is not None:  # ended by a signal: after the report, the process ends by it (130, 143)
         from teleop.rt.signal_exit import ended_by_signal
 
         ended_by_signal(result.stop_signal)
-        return 128 + result.stop_signal
-    return 0
+        code = code or 128 + result.stop_signal
+    return code
+
+
+def _quietly(write) -> None:
+    """A write to the terminal, which may have gone (SIGHUP, EIO): the report's files are written already."""
+    try:
+        write()
+    except OSError:
+        pass

@@ -67,9 +67,9 @@ def _info(args) -> int:
 def _plot(args) -> int:
     from teleop.rt.log_plot import plot_log
 
-    from teleop.rt.output_paths import output_file
+    from teleop.rt.output_paths import output_figure
 
-    out = output_file(args.out) if args.out is not None else args.file.with_suffix(".png")
+    out = output_figure(args.out) if args.out is not None else args.file.with_suffix(".png")
     result = plot_log(args.file, out, args.channels)
     if args.json:
         print(json.dumps(result))

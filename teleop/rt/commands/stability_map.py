@@ -57,7 +57,7 @@ def run(args) -> int:
     import multiprocessing as mp
 
     from teleop.rt.config import load_master_config, load_slave_config, read_toml
-    from teleop.rt.output_paths import output_file
+    from teleop.rt.output_paths import output_figure
     from teleop.rt.progress import ProgressBar
     from teleop.rt.stability_map import Cell, plot
     from teleop.schema import build
@@ -71,7 +71,7 @@ def run(args) -> int:
     jobs = args.jobs if args.jobs is not None else min(2, cpus)
     if not 1 <= jobs <= 64:
         raise ConfigError(f"--jobs = {jobs}: allowed 1 to 64")
-    output_file(args.out)  # before the runs: a path that cannot be written is said at once
+    output_figure(args.out)  # before the runs: a path that cannot be written is said at once
     master, slave = load_master_config(args.master), load_slave_config(args.slave)
     sim = build(SimConfig, read_toml(args.sim) if args.sim.exists() else {}, str(args.sim))
     cells = [Cell(d, k, on) for on in (False, True) for k in stiffnesses for d in delays]
