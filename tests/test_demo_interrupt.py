@@ -82,7 +82,10 @@ def test_a_second_ctrl_c_kills_what_still_stops_and_the_report_is_still_written(
     assert "killing the processes still stopping" in stderr and "Traceback" not in stderr
     report = json.loads(stdout)
     assert report["interrupted"]["signal"] == "SIGINT" and report["interrupted"]["during"] == "run"
-    assert (out / "report.json").exists() and report["metrics"]  # the figures of what ran
+    assert (out / "report.json").exists()
+    # a node killed in its stop's hold leaves its recording unfinished: then the report says so, else it has figures
+    killed = [f for f in report["failures"] if "killed at the second signal" in f]
+    assert report["metrics"] or killed, report["failures"]
 
 
 @pytest.mark.slow

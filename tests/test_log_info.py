@@ -225,6 +225,11 @@ def test_the_file_of_a_recorder_process_killed_mid_run_reads_up_to_its_last_comp
     while recorder._ring.pending:
         assert time.monotonic() < deadline, "the recorder does not drain its ring"
         time.sleep(0.005)
+    part = tmp_path / "m.mcap.part"
+    # taken from the ring is not yet written: on a loaded machine the recorder's backlog is still being encoded
+    while not (part.exists() and part.stat().st_size > 200_000):  # a whole chunk on disk (~260 kB compressed)
+        assert time.monotonic() < deadline, "the recorder writes no chunk"
+        time.sleep(0.005)
     os.kill(recorder._process.pid, signal.SIGKILL)  # a crash: no summary, no footer, the file left as .part
     with pytest.raises(RecorderError, match="exited without finishing the file"):
         recorder.stop()
