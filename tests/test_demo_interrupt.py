@@ -5,6 +5,7 @@ cleanly (exit 0), not as a hardware failure."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -18,32 +19,50 @@ from teleop.rt.demo_setup import prepare
 from tests.hil_rigs import ROOT
 
 
+DEMO = ("demo", "free-space", "--duration", "60", "--json")
+
+
 def _children(pid: int) -> list[int]:
     out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
     return [int(p) for p in out]
 
 
+@contextlib.contextmanager
+def _teleop(*args):
+    """`python -m teleop.rt.cli ARGS` in a process group of its own (as a shell's job), killed if still running."""
+    proc = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT, process_group=0)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
+def _wait_for(proc, ready, timeout_s: float, tick_s: float) -> None:
+    """Until ready() while the process runs; fails with its stderr if it ends or timeout_s passes first."""
+    deadline = time.monotonic() + timeout_s
+    while not ready():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-2000:]
+        time.sleep(tick_s)
+
+
+def _engaged(out) -> bool:
+    log = out / "logs" / "master.log"
+    return log.exists() and "ENGAGED" in log.read_text()
+
+
 @pytest.mark.slow
 def test_ctrl_c_ends_the_demo_early_in_order_with_its_report(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", "demo", "free-space", "--duration", "60",
-                             "--out", str(out), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=ROOT, process_group=0)
-    try:
-        deadline = time.monotonic() + 120
-        log = out / "logs" / "master.log"
-        while not (log.exists() and "ENGAGED" in log.read_text()):  # the run is under way
-            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-2000:]
-            time.sleep(0.2)
+    with _teleop(*DEMO, "--out", str(out)) as proc:
+        _wait_for(proc, lambda: _engaged(out), 120, 0.2)  # the run is under way
         time.sleep(2.0)
         children = _children(proc.pid)
         assert len(children) == 4  # two nodes, two simulators
         os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the children have groups of their own, only the demo gets it
         stdout, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     # after its clean-up the demo ends by the signal itself, so that a shell script stops there too (status 130)
     assert proc.returncode == -signal.SIGINT, stderr[-2000:]
     assert "Traceback" not in stderr and "teleop demo: stopping (SIGINT)" in stderr
@@ -60,24 +79,13 @@ def test_ctrl_c_ends_the_demo_early_in_order_with_its_report(tmp_path):
 @pytest.mark.slow
 def test_a_second_ctrl_c_kills_what_still_stops_and_the_report_is_still_written(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", "demo", "free-space", "--duration", "60",
-                             "--out", str(out), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=ROOT, process_group=0)
-    try:
-        deadline = time.monotonic() + 120
-        log = out / "logs" / "master.log"
-        while not (log.exists() and "ENGAGED" in log.read_text()):
-            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-2000:]
-            time.sleep(0.1)
+    with _teleop(*DEMO, "--out", str(out)) as proc:
+        _wait_for(proc, lambda: _engaged(out), 120, 0.1)
         time.sleep(1.0)
         os.killpg(proc.pid, signal.SIGINT)
         time.sleep(0.05)  # the nodes are in their safe stop's hold (200 ms)
         os.killpg(proc.pid, signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=90)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     assert proc.returncode == -signal.SIGINT, stderr[-2000:]  # a script running it stops there, whatever failed
     assert "killing the processes still stopping" in stderr and "Traceback" not in stderr
     report = json.loads(stdout)
@@ -92,20 +100,10 @@ def test_a_second_ctrl_c_kills_what_still_stops_and_the_report_is_still_written(
 def test_sigterm_during_the_start_up_stops_everything_without_a_failure(tmp_path):
     """The nodes are still importing (no handlers yet) or waiting for their devices: each stops, nothing failed."""
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", "demo", "free-space", "--duration", "60",
-                             "--out", str(out), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=ROOT, process_group=0)
-    try:
-        deadline = time.monotonic() + 60
-        while not (out / "logs" / "master.log").exists():  # both nodes started (the slave first)
-            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-2000:]
-            time.sleep(0.02)
+    with _teleop(*DEMO, "--out", str(out)) as proc:
+        _wait_for(proc, (out / "logs" / "master.log").exists, 60, 0.02)  # both nodes started (the slave first)
         proc.send_signal(signal.SIGTERM)
         stdout, stderr = proc.communicate(timeout=90)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     assert proc.returncode == -signal.SIGTERM, stderr[-2000:]
     report = json.loads(stdout)
     assert report["interrupted"]["signal"] == "SIGTERM" and report["interrupted"]["during"] == "start-up"
@@ -123,21 +121,12 @@ def _alive(pid: int) -> bool:
 
 def test_a_node_stopped_while_it_waits_for_its_devices_ends_cleanly(tmp_path):
     files = prepare(tmp_path / "run")  # nobody serves its I/O board: the node waits for it
-    node = subprocess.Popen([sys.executable, "-m", "teleop.rt.cli", "slave", "--config", str(files.node_config["slave"]),
-                             "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
-    try:
-        deadline = time.monotonic() + 60
+    with _teleop("slave", "--config", str(files.node_config["slave"]), "--json") as node:
         # its recorder process is started before it asks for its devices; then it waits for them
-        while not _children(node.pid):
-            assert node.poll() is None and time.monotonic() < deadline, node.stderr.read()[-2000:]
-            time.sleep(0.1)
+        _wait_for(node, lambda: _children(node.pid), 60, 0.1)
         time.sleep(1.5)
         node.send_signal(signal.SIGTERM)
         stdout, stderr = node.communicate(timeout=60)
-    finally:
-        if node.poll() is None:
-            node.kill()
-            node.communicate()
     assert node.returncode == 0, stderr[-2000:]
     assert "stopped during start-up (SIGTERM or SIGINT)" in stderr and "Traceback" not in stderr
     report = json.loads(stdout.strip().splitlines()[-1])

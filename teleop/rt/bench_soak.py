@@ -191,13 +191,9 @@ def main(args) -> int:
             print(f"  stopped early by {stop['signal']} after {stop['after_s']:.0f} s of {args.minutes:g} min")
         for f in result["failures"]:
             print(f"  failed: {f}")
-    code = 1 if result["failures"] else 0
-    if result["interrupted"]:  # ended by a signal: after the report, the process ends by it (130, 143)
-        import signal
+    import signal
 
-        from teleop.rt.signal_exit import ended_by_signal
+    from teleop.rt.signal_exit import exit_code
 
-        signum = signal.Signals[result["interrupted"]["signal"]].value
-        ended_by_signal(signum)
-        code = code or 128 + signum
-    return code
+    stop = result["interrupted"]  # ended by a signal: after the report, the process ends by it (130, 143)
+    return exit_code(1 if result["failures"] else 0, None if stop is None else signal.Signals[stop["signal"]])

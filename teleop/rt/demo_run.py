@@ -105,6 +105,13 @@ class _NodeChild:
         except (OSError, json.JSONDecodeError):
             return None
 
+    def logged(self, word: str) -> bool:
+        """Whether its log names `word` so far (a state it reached: READY, ENGAGED)."""
+        try:
+            return word in self.log_path.read_text()
+        except OSError:
+            return False
+
     def last_log_line(self) -> str:
         try:
             lines = self.log_path.read_text().strip().splitlines()
@@ -195,10 +202,8 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
         _stop_all(result, sims, nodes)
         result.realtime_minus_monotonic_ns.append(_realtime_minus_monotonic_ns())
         if not result.ran and result.stop_signal is not None and "master" in nodes:
-            try:  # a signal within a tick of the engaging: the run did begin, its figures are in the recordings
-                result.ran = "ENGAGED" in nodes["master"].log_path.read_text()
-            except OSError:
-                pass
+            # a signal within a tick of the engaging: the run did begin, its figures are in the recordings
+            result.ran = nodes["master"].logged("ENGAGED")
         if not keep_signal_handlers:
             result.restore_signals()
     return result
@@ -336,11 +341,8 @@ def _wait_log(result: DemoResult, sims, nodes, side: str, word: str, video=None)
         if ended:
             result.failures.append(ended.replace(" after 0.0 s of 0 s", f" before the {side} was {word}"))
             return False
-        try:
-            if word in node.log_path.read_text():
-                return True
-        except OSError:
-            pass
+        if node.logged(word):
+            return True
         time.sleep(TICK_S)
     result.failures.append(f"the {side} node was not {word} within {ENGAGE_TIMEOUT_S:g} s of its start "
                            f"(last log line: {node.last_log_line() or 'none'})")

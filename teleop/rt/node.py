@@ -124,6 +124,7 @@ class Node:
         self.recorder = None
         self.endpoint = None
         self._link_discarded = 0  # datagrams queued on the link's socket before the loop's first cycle
+        self._live_url: str | None = None  # the live view's ws:// address once the recorder serves it
         # the link's success rate when the stop was asked for: the last 100 cycles of the run itself (during the
         # stop's hold the peer, stopping too, may fall silent first)
         self._success_rate_at_stop: float | None = None
@@ -173,7 +174,8 @@ class Node:
         self.recorder = Recorder(self.core.schema, setup.recording_path, capacity=rec.ring_cycles,
                                  black_box_cycles=rec.black_box_cycles, live=setup.live).start()
         if self.recorder.live_port is not None:
-            self._say(f"live view on {live_url(parse_live(setup.live)[0], self.recorder.live_port)}")
+            self._live_url = live_url(parse_live(setup.live)[0], self.recorder.live_port)
+            self._say(f"live view on {self._live_url}")
         tx, rx = (TYPE_COMMAND, TYPE_FEEDBACK) if self.side == "master" else (TYPE_FEEDBACK, TYPE_COMMAND)
         link = setup.link
         self.endpoint = LinkEndpoint(link.bind, link.peer, LinkSession(tx, rx, link.tagger))
@@ -220,12 +222,9 @@ class Node:
             self.camera_head.activate()
         self._state = self.core.state
         self.run_report.state_change(0, reading.t_ns, self._state.name, "hardware active, core configured")
-        from teleop.rt.recorder import live_url, parse_live
-
-        live = self.recorder.live_port
         self.notifier.ready(f"{self._state.name}: hardware active ({hw.cfg.transport}), link "
                             f"{link.bind[0]}:{self.endpoint.local[1]} -> {link.peer[0]}:{link.peer[1]}"
-                            + (f", live view {live_url(parse_live(self.setup.live)[0], live)}" if live else ""))
+                            + (f", live view {self._live_url}" if self._live_url else ""))
         self._say(f"hardware active ({hw.cfg.transport}, {hw.n} joints), link {link.bind[0]}:"
                   f"{self.endpoint.local[1]} -> {link.peer[0]}:{link.peer[1]}, recording {self.setup.recording_path}")
 

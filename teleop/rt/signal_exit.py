@@ -17,6 +17,15 @@ def ended_by_signal(signum: int) -> None:
     _ended_by[:] = [int(signum)]
 
 
+def exit_code(code: int, signum: int | None) -> int:
+    """A command's exit code: `code` (nonzero: what failed), else 128 + signum when a signal ended it (which
+    die_if_ended() then ends the process by); `code` as it is without one."""
+    if signum is None:
+        return code
+    ended_by_signal(signum)
+    return code or 128 + int(signum)
+
+
 def clear() -> None:
     _ended_by.clear()
 

@@ -153,13 +153,10 @@ def run(args) -> int:
     finally:
         if result is not None:
             result.restore_signals()
-    code = EXIT_FAILED if report["failures"] else 0
-    if result.stop_signal is not None:  # ended by a signal: after the report, the process ends by it (130, 143)
-        from teleop.rt.signal_exit import ended_by_signal
+    from teleop.rt.signal_exit import exit_code
 
-        ended_by_signal(result.stop_signal)
-        code = code or 128 + result.stop_signal
-    return code
+    # ended by a signal: after the report, the process ends by it (130, 143, 129), whatever failed
+    return exit_code(EXIT_FAILED if report["failures"] else 0, result.stop_signal)
 
 
 def _quietly(write) -> None:

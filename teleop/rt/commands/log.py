@@ -66,7 +66,6 @@ def _info(args) -> int:
 
 def _plot(args) -> int:
     from teleop.rt.log_plot import plot_log
-
     from teleop.rt.output_paths import output_figure
 
     out = output_figure(args.out) if args.out is not None else args.file.with_suffix(".png")
