@@ -7,7 +7,8 @@ import tomllib
 import pytest
 
 from teleop.rt.config import SHIPPED_CONFIG_DIR
-from teleop.rt.demo_setup import DEMO_CONFIG_DIR, free_udp_ports, prepare, toml_text
+from teleop.errors import ConfigError
+from teleop.rt.demo_setup import DEMO_CONFIG_DIR, RUN_MARKER, free_udp_ports, prepare, toml_text
 from teleop.rt.node_config import load_node_setup
 
 
@@ -106,7 +107,8 @@ def test_a_run_into_a_used_folder_drops_the_earlier_runs_files_and_nothing_else(
     """A run ended early writes only part of its files, and its report must never read the last run's recordings
     as its own; the earlier run's black boxes would read as this run's faults."""
     run = tmp_path / "run"
-    (run / "logs").mkdir(parents=True)
+    prepare(run)  # the earlier run's folder
+    (run / "logs").mkdir(exist_ok=True)
     stale = [run / "slave.blackbox-440.mcap", run / "master.blackbox-17.mcap", run / "master.mcap",
              run / "slave.mcap.part", run / "truth_slave.npz", run / "report.json", run / "force_tracking.png",
              run / "logs" / "master.log", run / "logs" / "slave.json"]
@@ -117,3 +119,39 @@ def test_a_run_into_a_used_folder_drops_the_earlier_runs_files_and_nothing_else(
     prepare(run)
     assert not any(path.exists() for path in stale)
     assert all(path.exists() for path in kept)
+
+
+def test_a_folder_no_run_wrote_is_refused_when_a_run_would_overwrite_its_files(tmp_path):
+    """`--out .` in a project's root: its config/link.toml and config/node_master.toml are the project's own and a
+    report.json may be anything; the run is refused naming them, and nothing is touched."""
+    project = tmp_path / "project"
+    (project / "config").mkdir(parents=True)
+    own = {project / "config" / "link.toml": b"[master]\n", project / "config" / "node_master.toml": b"[node]\n",
+           project / "report.json": b"{}", project / "README.md": b"mine"}
+    for path, data in own.items():
+        path.write_bytes(data)
+    with pytest.raises(ConfigError) as err:
+        prepare(project)
+    text = str(err.value)
+    assert "--out" in text and "config/link.toml" in text and "report.json" in text and RUN_MARKER in text
+    assert all(path.read_bytes() == data for path, data in own.items())
+    assert not (project / RUN_MARKER).exists() and sorted(project.rglob("*")) == sorted([*own, project / "config"])
+
+
+def test_a_new_folder_and_a_folder_of_other_files_are_taken_and_marked(tmp_path):
+    prepare(tmp_path / "new" / "run")
+    assert (tmp_path / "new" / "run" / RUN_MARKER).is_file()
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    prepare(other)
+    assert (other / "notes.txt").read_text() == "mine" and (other / RUN_MARKER).is_file()
+
+
+def test_a_run_folder_from_before_the_marker_is_known_by_its_node_file(tmp_path):
+    run = tmp_path / "run"
+    prepare(run)
+    (run / RUN_MARKER).unlink()
+    (run / "report.json").write_text("{}")
+    prepare(run)  # config/node_master.toml's first line is a run's
+    assert not (run / "report.json").exists() and (run / RUN_MARKER).is_file()

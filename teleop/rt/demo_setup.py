@@ -152,21 +152,53 @@ def _node_cpus(paths: dict[str, Path], named: dict[str, tuple]) -> dict[str, tup
     return paired_cpus(named)
 
 
-# what a run writes into its folder (besides config/, which prepare() writes anew): an earlier run's are removed
-# first, so that whatever the folder holds after a run is that run's (a run ended early writes only part of it,
-# and a report must never read the last run's recordings as its own); files of other names are left alone
+# what a run writes into its folder: an earlier run's are removed first, so that whatever the folder holds after a
+# run is that run's (a run ended early writes only part of it, and a report must never read the last run's
+# recordings as its own); files of other names are left alone
 RUN_FILES = tuple(f"{side}{suffix}" for side in SIDES for suffix in (".mcap", ".mcap.part", ".blackbox-*.mcap")) + (
     "truth_master.npz", "truth_slave.npz", "report.json", "report.txt", "position_tracking.png",
     "force_tracking.png", "torque_tracking.png", "screw_turns.png", "video_frames.csv",
     "logs/master.json", "logs/master.log", "logs/slave.json", "logs/slave.log", "logs/video_sender.log",
     "logs/video_receiver.log", "logs/soak_processes.csv")
+# the files prepare() writes into DIR/config/ (written anew by every run)
+CONFIG_FILES = ("link.toml", "node_master.toml", "node_slave.toml", "hardware_master.toml", "hardware_slave.toml",
+                "video.toml")
+# written into a folder when a run takes it: only a folder with it (or an earlier run's node file, from before
+# the marker) has its RUN_FILES and CONFIG_FILES removed or overwritten by the next run
+RUN_MARKER = ".teleop-run"
+_NODE_FILE_MARK = "with this run's ports and folder"
 
 
-def _remove_earlier_run(out: Path) -> None:
-    """The files of RUN_FILES an earlier run into `out` left."""
-    for pattern in RUN_FILES:
-        for path in out.glob(pattern):
+def _written_by_a_run(out: Path) -> bool:
+    """Whether `out` is a run folder: it has the marker, or an earlier run's node file (the first line prepare()
+    writes into it)."""
+    if (out / RUN_MARKER).is_file():
+        return True
+    try:
+        with open(out / "config" / "node_master.toml", encoding="utf-8") as f:
+            return f.readline().rstrip().endswith(_NODE_FILE_MARK)
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
+def _take_folder(out: Path) -> None:
+    """Make `out` this run's: an earlier run's files removed; a folder that is not a run's and holds a file of a
+    name a run writes (a project's own config/link.toml with `--out .`) is refused (ConfigError), nothing touched."""
+    from teleop.errors import ConfigError
+
+    earlier = sorted({p for pattern in RUN_FILES for p in out.glob(pattern)}
+                     | {out / "config" / name for name in CONFIG_FILES if (out / "config" / name).exists()})
+    if earlier and not _written_by_a_run(out):
+        names = [str(p.relative_to(out)) for p in earlier]
+        shown = ", ".join(names[:6]) + (f" and {len(names) - 6} more" if len(names) > 6 else "")
+        raise ConfigError(f"--out {out}: holds files a run would overwrite or remove ({shown}) and is not the "
+                          f"folder of an earlier run (no {RUN_MARKER}); give a new or empty folder, or one an "
+                          "earlier run wrote")
+    for path in earlier:  # config/'s too: a file of the last run's options (video.toml) must not look like this one's
+        if path.is_file():
             path.unlink()
+    (out / RUN_MARKER).write_text("a folder of teleop demo / bench soak runs: the next run into it replaces the "
+                                  "files of the last\n", encoding="utf-8")
 
 
 def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
@@ -180,8 +212,8 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
     from teleop.rt.output_paths import output_folder
 
     out = output_folder(out).resolve()
+    _take_folder(out)
     cfg_dir = output_folder(out / "config")
-    _remove_earlier_run(out)
     board_m, board_s, link_m, link_s, elbow_port, hmd_port = free_udp_ports(6)
     board, link_port = {"master": board_m, "slave": board_s}, {"master": link_m, "slave": link_s}
 
@@ -225,7 +257,7 @@ def prepare(out: Path, source: Path = DEMO_CONFIG_DIR, with_elbow: bool = False,
             recording["live"] = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
         recordings[side] = out / f"{side}.mcap"
         node_paths[side] = cfg_dir / f"node_{side}.toml"
-        node_paths[side].write_text(f"# {src} with this run's ports and folder\n" + toml_text(doc))
+        node_paths[side].write_text(f"# {src} {_NODE_FILE_MARK}\n" + toml_text(doc))
     return DemoFiles(out=out, node_config=node_paths, hardware_config=hw_paths, board_port=board,
                      link_port=link_port, recording=recordings,
                      truth={side: out / f"truth_{side}.npz" for side in SIDES},
