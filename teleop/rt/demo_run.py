@@ -402,6 +402,9 @@ def _stop_all(result: DemoResult, sims, nodes) -> None:
         code = sim.close()
         name = f"sim-hw {side}"
         pr = ProcessResult(name, list(sim.proc.args), sim.proc.pid, code, log=sim.stderr_text.strip())
+        sim_log = result.files.out / "logs" / f"sim-hw_{side}.log"  # its last line: the plant's and devices' counters
+        sim_log.parent.mkdir(parents=True, exist_ok=True)
+        sim_log.write_text(sim.stderr_text.strip() + "\n")
         if code != 0:
             pr.failure = f"{name} exited with code {code}" + (f": {pr.log.splitlines()[-1]}" if pr.log else "")
         result.processes[name] = pr

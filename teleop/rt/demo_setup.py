@@ -159,7 +159,7 @@ RUN_FILES = tuple(f"{side}{suffix}" for side in SIDES for suffix in (".mcap", ".
     "truth_master.npz", "truth_slave.npz", "report.json", "report.txt", "position_tracking.png",
     "force_tracking.png", "torque_tracking.png", "screw_turns.png", "video_frames.csv",
     "logs/master.json", "logs/master.log", "logs/slave.json", "logs/slave.log", "logs/video_sender.log",
-    "logs/video_receiver.log", "logs/soak_processes.csv")
+    "logs/video_receiver.log", "logs/soak_processes.csv", "logs/sim-hw_master.log", "logs/sim-hw_slave.log")
 # the files prepare() writes into DIR/config/ (written anew by every run)
 CONFIG_FILES = ("link.toml", "node_master.toml", "node_slave.toml", "hardware_master.toml", "hardware_slave.toml",
                 "video.toml")

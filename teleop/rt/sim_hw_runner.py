@@ -1,6 +1,9 @@
 """`teleop sim-hw`: one side's simulated robot served on its configured wire, in real time, until stopped.
 
-The plant steps on the wall clock (CLOCK_MONOTONIC) in whole control periods; the devices (the I/O board
+The plant steps on the wall clock (CLOCK_MONOTONIC) in whole control periods, on a grid locked to the host's
+cycles (teleop.sim_hw.plant_phase_lock): a host's cycle is answered with the state at its grid point, then the
+plant steps the period after it, with the currents just commanded, so every reading holds exactly one period of
+motion more than the last (half a period of margin for the host's jitter either way); the devices (the I/O board
 simulator, or the CanDeviceSet of drives and the JR3 bridge) answer as soon as their socket or
 bus has something, so a host sees the latency of a real device rather than of a polling loop. One thread:
 the loop waits in select() on the devices' file descriptors with a timeout to the next plant period.
@@ -20,6 +23,7 @@ import numpy as np
 from teleop.controllers.models import master_model, slave_model
 from teleop.drivers.hardware_config import HardwareConfig, robot_config_path
 from teleop.sim_hw.fault_schedule import FaultSchedule
+from teleop.sim_hw.plant_phase_lock import PlantSchedule
 from teleop.sim_hw.plant_io import PlantRobotIO
 
 
@@ -68,6 +72,10 @@ class SimHwStats:
     plant_steps: int = 0
     device_steps: int = 0
     late_steps: int = 0  # plant periods caught up after the loop was late by more than one
+    phase_shift_ns: int = 0  # the plant grid's shift in all, to keep it on the host's cycles
+    host_cycles: int = 0  # host cycles answered (I/O board commands, SYNCs)
+    cycles_without_step: int = 0  # host cycles after which the plant did not step (it was ahead: the host early)
+    host_late_steps: int = 0  # plant steps made because the host's cycle was more than half a period late
     max_step_ns: int = 0  # the longest plant step (the periods of one catch-up together)
     max_gap_ns: int = 0  # the longest time between two passes of the loop
 
@@ -110,6 +118,19 @@ class SimHwProcess:
     def stop(self, *_):
         self._running = False
 
+    def _step_plant(self, now: int, to_ns: int) -> int:
+        """The plant's whole periods up to to_ns [ns, plant time] (none if the next one ends after it); returns
+        how many."""
+        n = self.io.step(to_ns)
+        if n <= 0:
+            return 0
+        self.stats.max_step_ns = max(self.stats.max_step_ns, time.monotonic_ns() - now)
+        self.stats.plant_steps += n
+        self.stats.late_steps += n - 1
+        if self.camera_head is not None:
+            self.camera_head.step(now)
+        return n
+
     def run(self, duration_s: float | None = None, on_ready=None) -> SimHwStats:
         """Serve until stop() or SIGTERM/SIGINT (or duration_s of wall time); on_ready() once serving."""
         previous = {s: signal.signal(s, self.stop) for s in (signal.SIGTERM, signal.SIGINT)}
@@ -120,7 +141,8 @@ class SimHwProcess:
         end = None if duration_s is None else t0 + int(duration_s * 1e9)
         self.io.step(t0)
         self.server.step(t0)
-        next_plant = t0 + period
+        schedule = PlantSchedule(period)
+        host_cycle = None  # when the host's newest cycle was answered
         last_pass = time.monotonic_ns()
         if on_ready is not None:
             on_ready()
@@ -131,17 +153,21 @@ class SimHwProcess:
                 last_pass = now
                 if end is not None and now >= end:
                     break
-                if now >= next_plant:
-                    n = self.io.step(now)
-                    self.stats.max_step_ns = max(self.stats.max_step_ns, time.monotonic_ns() - now)
-                    self.stats.plant_steps += n
-                    self.stats.late_steps += max(0, n - 1)
-                    next_plant = self.io.t_ns + period
-                    if self.camera_head is not None:
-                        self.camera_head.step(now)
+                behind = schedule.due(now, self.io.t_ns)
+                if behind is not None and self._step_plant(now, behind) and schedule.host_seen:
+                    self.stats.host_late_steps += 1
                 self.server.step(now)
                 self.stats.device_steps += 1
-                timeout = max(0.0, (next_plant - time.monotonic_ns()) * 1e-9)
+                cycle = getattr(self.server, "host_cycle_ns", None)
+                if cycle is not None and cycle != host_cycle:  # answered: now the period after it
+                    host_cycle = cycle
+                    shift, to_ns = schedule.host_cycle(cycle, self.io.t_ns)
+                    self.io.t_ns += shift
+                    self.stats.phase_shift_ns += shift
+                    self.stats.host_cycles += 1
+                    if not self._step_plant(now, to_ns):
+                        self.stats.cycles_without_step += 1
+                timeout = max(0.0, (schedule.wake_ns(self.io.t_ns) - time.monotonic_ns()) * 1e-9)
                 if fds:
                     try:
                         select.select(fds, [], [], timeout)

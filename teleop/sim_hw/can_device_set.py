@@ -62,6 +62,7 @@ class CanDeviceSet:
         self._current = np.zeros(hw.n_joints)
         self._enabled = np.zeros(hw.n_joints, dtype=bool)
         self._t0_ns: int | None = None
+        self.host_cycle_ns: int | None = None  # when the newest SYNC came (the host's cycle)
         self._amp_faulted: set[str] = set()
         self.frames_dropped = 0
         """Frames an injected fault kept off the bus."""
@@ -86,6 +87,7 @@ class CanDeviceSet:
                 cid, flags, data = frame
                 if not flags:  # error, remote, extended and FD frames are nothing the devices answer
                     if cid == co.COB_SYNC:
+                        self.host_cycle_ns = t_ns
                         if counts is None:
                             counts = self.io.encoder_counts()
                         for bus_name, sim, k, _, _ in self.drives:

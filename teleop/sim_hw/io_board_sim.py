@@ -51,6 +51,7 @@ class IoBoardSimulator:
         self._buf = bytearray(2048)
         self._seq = 0
         self._last_valid_ns: int | None = None
+        self.host_cycle_ns: int | None = None  # when the newest valid command came (the host's cycle)
         self._watchdog_ns = b.watchdog_ms * 1_000_000
         self._tripped = False
         self._enable = np.zeros(self.codec.n_amp, dtype=bool)
@@ -109,7 +110,7 @@ class IoBoardSimulator:
                 self.counters["dropped_" + exc.reason] += 1
                 continue
             self.counters["commands"] += 1
-            self._last_valid_ns = t_ns
+            self._last_valid_ns = self.host_cycle_ns = t_ns
             self._watchdog_ns = cmd.watchdog_ms * 1_000_000
             if cmd.watchdog_ms == 0:
                 self.counters["watchdog_off"] += 1

@@ -183,7 +183,9 @@ def run(args) -> int:
         proc.world.truth.save(args.truth)
     counters = getattr(proc.server, "counters", {})
     print(f"sim-hw {hw.side} stopped after {stats.plant_steps} plant periods ({stats.late_steps} caught up late, longest "
-          f"plant step {stats.max_step_ns / 1e6:.2f} ms, longest loop gap {stats.max_gap_ns / 1e6:.2f} ms); "
+          f"plant step {stats.max_step_ns / 1e6:.2f} ms, longest loop gap {stats.max_gap_ns / 1e6:.2f} ms, plant grid "
+          f"shifted {stats.phase_shift_ns / 1e3:+.0f} us onto the host's cycles; {stats.host_cycles} host cycles, "
+          f"{stats.cycles_without_step} without a plant step, {stats.host_late_steps} plant steps for a late host); "
           f"device counters {counters}"
           + (f"; ground truth {proc.world.truth.rows} rows to {args.truth}" if args.truth is not None else ""),
           file=sys.stderr)
