@@ -20,6 +20,7 @@ inertia enters the master JR3's reading (the sensor sits between hand and handle
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -146,6 +147,8 @@ class LockstepSimulation:
                               f"{slave_cfg.loop.period_ns} differ; the lockstep simulation runs both on one clock")
         self.scenario = scenario
         self.sim = sim
+        # sim.actuation_delay_cycles: each side's currents of the cycles not yet held by its plant
+        self._actuation = {"master": deque(), "slave": deque()}
         self.period_ns = master_cfg.loop.period_ns
         self.period_s = self.period_ns * 1e-9
         self.dt_sub = self.period_s / sim.substeps
@@ -336,14 +339,26 @@ class LockstepSimulation:
         if record is not None:
             self._record_slave(record, row, command is None)
 
+    def _delayed(self, side: str, current: np.ndarray) -> np.ndarray:
+        """The currents the plant holds this period: those of sim.actuation_delay_cycles cycles ago (the first
+        ones until then)."""
+        n = self.sim.actuation_delay_cycles
+        if n == 0:
+            return current
+        line = self._actuation[side]
+        line.append(np.array(current, dtype=float))  # a copy: the caller's array is its own
+        return line.popleft() if len(line) > n else line[0]
+
     def _step_master_plant(self, current: np.ndarray) -> None:
         """One control period of the master's plant with the currents held, the operator on the handle (and the
         tool's weight on its JR3 in HAL mode)."""
+        current = self._delayed("master", current)
         self.hand.step(self.master_plant, self.jr3_master, current, self.sim.substeps, self.dt_sub, self._t_sub,
                        self._weight_master)
 
     def _step_slave_plant(self, current: np.ndarray) -> None:
         """One control period of the slave's plant with the currents held, the environment on the tool."""
+        current = self._delayed("slave", current)
         self.tool.step(self.slave_plant, self.jr3_slave, current, self.sim.substeps, self.dt_sub, self._weight_slave)
 
     # the device simulators' period hooks (PlantRobotIO.step): the currents the amplifiers hold, the tool's weight

@@ -58,6 +58,10 @@ class SimConfig:
     velocity_cutoff_hz: float | None = spec(
         None, gt=0, doc="the slave's joint velocity estimate (default: its stiffness_control.velocity_cutoff_hz; "
         "the master's: its joint_control.velocity_cutoff_hz)")
+    actuation_delay_cycles: int = spec(
+        0, ge=0, le=10, doc="control periods between a core's currents and its plant holding them, both sides: a "
+        "node reads at its cycle's start and writes at its end, and CiA 402 cyclic synchronous targets take effect at "
+        "the next SYNC, so on hardware the currents act a period or two after the readings they answer; 0: at once")
     hardware: Literal["plant", "io_board", "can"] = spec(
         "plant", doc="how the cores read their hardware: the plants directly (fast), or the whole HAL (RobotHardware "
         "over the I/O board on loopback UDP, or CAN on python-can's virtual bus) against the device simulators")
