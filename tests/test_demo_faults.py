@@ -58,3 +58,25 @@ def test_a_killed_device_simulator_faults_its_node_with_one_line_naming_the_hard
     assert len(fault_lines(result.processes["slave"].log, fault)) == 1
     assert_black_box(slave)
     assert result.processes["slave"].exit_code == 1  # the node reports the fault it went through
+
+
+def test_a_simulator_that_cannot_start_is_in_the_report_with_its_exit_code_and_its_error(tmp_path):
+    """The slave's board port taken by another program: its simulator exits before its ready line. The run
+    stops there, and the report names that process, its exit code and its error (not only a failure line)."""
+    import socket
+
+    files = prepare(tmp_path / "run")
+    squatter = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    squatter.bind(("127.0.0.1", files.board_port["slave"]))
+    try:
+        result = run_demo(files, "exploration", 1.0, ready_timeout_s=60.0)
+    finally:
+        squatter.close()
+    sim = result.processes["sim-hw slave"]
+    assert sim.exit_code == 2 and sim.pid > 0 and "sim-hw" in " ".join(sim.argv)
+    assert "exited with code 2 before it got ready" in sim.failure, sim.failure
+    assert f"udp 127.0.0.1:{files.board_port['slave']}" in sim.failure and "in use" in sim.failure, sim.failure
+    assert "Traceback" not in sim.log, sim.log
+    assert sim.failure in result.failures
+    assert not result.ran
+    assert all(pr.exit_code is not None for pr in result.processes.values())  # nothing left running

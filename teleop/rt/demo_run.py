@@ -38,7 +38,7 @@ from teleop.errors import HardwareError
 from teleop.rt.child_process import supervised
 from teleop.rt.demo_setup import SIDES, DemoFiles
 from teleop.rt.placement import inherited_affinity
-from teleop.rt.sim_hw_child import SimHwChild
+from teleop.rt.sim_hw_child import SimHwChild, SimHwNotReady
 
 STOP_TIMEOUT_S = 45.0  # a node waits up to 30 s for its recorder to write what its ring holds
 # Each simulator runs one SCHED_FIFO priority below its node, on its node's CPU (teleop.rt.placement): it answers
@@ -185,9 +185,13 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
                                             stopping=lambda: result.stop_signal is not None)
                 result.cpus[f"sim-hw {side}"] = _cpus_of(sims[side].proc.pid)
                 result.priorities[f"sim-hw {side}"] = _fifo_priority_of(sims[side].proc.pid)
-            except HardwareError as exc:
+            except SimHwNotReady as exc:
+                name = f"sim-hw {side}"
+                pr = ProcessResult(name, exc.argv, exc.pid, exc.exit_code, log=exc.stderr_text)
                 if result.stop_signal is None:  # else it was stopped while it started: no failure of its own
-                    result.failures.append(f"sim-hw {side}: {exc}")
+                    pr.failure = f"{name}: {exc}"
+                    result.failures.append(pr.failure)
+                result.processes[name] = pr
                 return result
         for side in ("slave", "master"):
             if not _wait_log(result, sims, nodes, side, "READY", video):

@@ -14,6 +14,16 @@ from teleop.errors import HardwareError
 from teleop.rt.child_process import supervised
 
 
+class SimHwNotReady(HardwareError):
+    """A simulator that did not print its ready line (it ended, the wait timed out, or the caller was stopping);
+    the process is stopped, and what it was is kept for the caller's report."""
+
+    def __init__(self, message: str, argv: list[str], pid: int, exit_code: int | None, stderr_text: str,
+                 stopped: bool):
+        super().__init__(message)
+        self.argv, self.pid, self.exit_code, self.stderr_text, self.stopped = argv, pid, exit_code, stderr_text, stopped
+
+
 class SimHwChild:
     """A running `teleop sim-hw SIDE --config FILE --json [extra...]`; close() stops it (idempotent)."""
 
@@ -33,11 +43,17 @@ class SimHwChild:
         self.stderr_text = ""
         if not line:
             err = ""
-            if self.proc.poll() is not None and self.proc.stderr is not None:
+            stopped, ended = stopping(), self.proc.poll() is not None
+            if ended and self.proc.stderr is not None:
                 err = self.proc.stderr.read().strip()
-            self.close()
-            raise HardwareError(f"teleop sim-hw {side} --config {config} did not get ready in {timeout_s:g} s"
-                                + (f": {err}" if err else ""))
+            code = self.close()
+            err = err or self.stderr_text.strip()
+            what = ("was stopped before it got ready" if stopped and not ended else
+                    f"exited with code {code} before it got ready" if ended else
+                    f"did not get ready in {timeout_s:g} s")
+            last = err.splitlines()[-1] if err else ""  # its error line (the whole stderr is kept)
+            raise SimHwNotReady(f"teleop sim-hw {side} --config {config} {what}" + (f": {last}" if last else ""),
+                                list(self.proc.args), self.proc.pid, code, err, stopped)
         self.ready = json.loads(line)
         self.stderr_text = ""
 

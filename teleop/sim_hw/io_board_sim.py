@@ -24,6 +24,7 @@ import numpy as np
 from teleop.drivers import io_board_codec as codec
 from teleop.drivers.hardware_config import HardwareConfig
 from teleop.drivers.transport import AMP_ENABLED, AMP_FAULT, AMP_WATCHDOG
+from teleop.errors import HardwareError
 from teleop.sim_hw.fault_schedule import FaultSchedule
 from teleop.sim_hw.jr3_electronics import Jr3Electronics
 
@@ -43,9 +44,17 @@ class IoBoardSimulator:
         self._amp = np.array(b.amplifier_channel, dtype=np.intp)
         self._names = [j.name for j in hw.joints]
         if sock is None:
-            family = socket.getaddrinfo(b.host, b.port, type=socket.SOCK_DGRAM)[0][0]
-            sock = socket.socket(family, socket.SOCK_DGRAM)
-            sock.bind((b.host, b.port))
+            try:
+                family = socket.getaddrinfo(b.host, b.port, type=socket.SOCK_DGRAM)[0][0]
+                sock = socket.socket(family, socket.SOCK_DGRAM)
+            except OSError as exc:
+                raise HardwareError(f"I/O board simulator: hardware.io_board.host = {b.host!r}: {exc}") from exc
+            try:
+                sock.bind((b.host, b.port))
+            except OSError as exc:
+                sock.close()
+                raise HardwareError(f"I/O board simulator: cannot serve on udp {b.host}:{b.port} "
+                                    f"(hardware.io_board.host, port): {exc.strerror or exc}") from exc
         sock.setblocking(False)
         self.sock = sock
         self._buf = bytearray(2048)
