@@ -408,3 +408,23 @@ def test_a_read_only_rated_torque_must_match_the_config(held_mnm, ok):
                 r.host.configure()
     finally:
         r.close()
+
+
+def test_the_host_cycle_is_complete_once_every_bus_with_a_device_had_its_sync(rig):
+    """sim-hw steps its plant after the host's cycle (teleop/sim_hw/plant_phase_lock.py): only once the SYNC of
+    the last bus came, so that every bus's RPDOs are in (the host writes the buses one after the other)."""
+    rig.run(5)
+    done = rig.devices.host_cycle_ns
+    assert done is not None
+    names = [b.name for b in rig.cfg.buses]
+    assert len(names) >= 3
+    host_side = {name: can.Bus(interface=rig.backend, channel=b.channel) for name, b in zip(names, rig.cfg.buses)}
+    try:
+        for k, name in enumerate(names):
+            host_side[name].send(can.Message(arbitration_id=0x080, data=b"", is_extended_id=False))
+            rig.devices.step(done + (k + 1) * 1000)
+            expected = done if k < len(names) - 1 else done + len(names) * 1000
+            assert rig.devices.host_cycle_ns == expected, (k, name)
+    finally:
+        for bus in host_side.values():
+            bus.shutdown()

@@ -62,7 +62,12 @@ class CanDeviceSet:
         self._current = np.zeros(hw.n_joints)
         self._enabled = np.zeros(hw.n_joints, dtype=bool)
         self._t0_ns: int | None = None
-        self.host_cycle_ns: int | None = None  # when the newest SYNC came (the host's cycle)
+        # the host's cycle is complete when the SYNC of every bus with a device came (it writes the buses one after
+        # the other, each its RPDOs and then its SYNC): then host_cycle_ns, and the plant may step with every
+        # bus's currents (teleop/rt/sim_hw_runner.py); a silent bus leaves the plant on its wall-clock rule
+        self.host_cycle_ns: int | None = None
+        self._device_buses = frozenset([bus for bus, *_ in self.drives] + ([self.jr3[0]] if self.jr3 else []))
+        self._sync_awaited = set(self._device_buses)
         self._amp_faulted: set[str] = set()
         self.frames_dropped = 0
         """Frames an injected fault kept off the bus."""
@@ -87,7 +92,11 @@ class CanDeviceSet:
                 cid, flags, data = frame
                 if not flags:  # error, remote, extended and FD frames are nothing the devices answer
                     if cid == co.COB_SYNC:
-                        self.host_cycle_ns = t_ns
+                        awaited = self._sync_awaited
+                        awaited.discard(name)
+                        if not awaited:
+                            self.host_cycle_ns = t_ns
+                            awaited.update(self._device_buses)
                         if counts is None:
                             counts = self.io.encoder_counts()
                         for bus_name, sim, k, _, _ in self.drives:
