@@ -34,7 +34,7 @@ class SimHwChild:
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
                                      **supervised(env))
         deadline = time.monotonic() + timeout_s
-        line = ""
+        line, ready = "", []
         while time.monotonic() < deadline and self.proc.poll() is None and not stopping():
             ready, _, _ = select.select([self.proc.stdout], [], [], 0.2)
             if ready:
@@ -43,7 +43,13 @@ class SimHwChild:
         self.stderr_text = ""
         if not line:
             err = ""
-            stopped, ended = stopping(), self.proc.poll() is not None
+            stopped = stopping()
+            if ready and not stopped:  # its stdout closed: it is ending, its exit code follows
+                try:
+                    self.proc.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    pass
+            ended = self.proc.poll() is not None
             if ended and self.proc.stderr is not None:
                 err = self.proc.stderr.read().strip()
             code = self.close()
