@@ -51,6 +51,11 @@ def _one_run(out):
     # real-time run can fault on a machine with fewer cores than its four 1 kHz processes need: README, "The
     # real-time demo")
     assert report["processes"]["sim-hw master"] == 0 and report["processes"]["sim-hw slave"] == 0
+    for side in ("master", "slave"):  # each simulator's log, ending with its plant clock's counters
+        last = (out / "logs" / f"sim-hw_{side}.log").read_text().strip().splitlines()[-1]
+        assert last.startswith(f"sim-hw {side} stopped after") and "host cycles" in last, last
+        host_cycles = int(last.split(" host cycles")[0].rsplit(" ", 1)[-1])
+        assert host_cycles >= 0.8 * DURATION_S * 1000, last  # it followed the node's cycles
     cpus = sorted(os.sched_getaffinity(0))
     for side, cpu in (("master", cpus[0]), ("slave", cpus[-1])):  # each node with its simulator (rt/placement.py)
         place = report["placement"][side]
