@@ -52,3 +52,20 @@ def test_the_cone_is_held_stably_with_two_periods_of_actuation_delay(d_translati
     assert m["contact_stable"] is stable, m["contact_phases"]
     if stable:
         assert m["contact_phases"][0]["gap_fraction"] == 0.0
+
+
+def test_through_the_hal_the_knob_counts_the_period_the_hal_path_has_of_its_own():
+    """With hardware = 'io_board' the devices answer a cycle's write with the state before the period it drives:
+    one period of delay already, so actuation_delay_cycles 0 and 1 run alike there, and 2 adds one."""
+
+    def record(n):
+        sim = LockstepSimulation(MASTER, SLAVE, dataclasses.replace(SIM, hardware="io_board",
+                                                                    actuation_delay_cycles=n), cone_touch())
+        try:
+            return sim.run(cycles_for(0.6, sim.period_s))
+        finally:
+            sim.close()
+
+    zero, one, two = record(0), record(1), record(2)
+    assert zero.equal(one), zero.first_difference(one)
+    assert not zero.equal(two)

@@ -410,9 +410,10 @@ def test_a_read_only_rated_torque_must_match_the_config(held_mnm, ok):
         r.close()
 
 
-def test_the_host_cycle_is_complete_once_every_bus_with_a_device_had_its_sync(rig):
+def test_the_host_cycle_is_complete_with_the_sync_of_the_last_bus_the_host_writes(rig):
     """sim-hw steps its plant after the host's cycle (teleop/sim_hw/plant_phase_lock.py): only once the SYNC of
-    the last bus came, so that every bus's RPDOs are in (the host writes the buses one after the other)."""
+    the last bus came, so that every bus's RPDOs are in (the host writes the buses one after the other); a SYNC
+    lost on another bus, or two cycles drained at once, does not move that point."""
     rig.run(5)
     done = rig.devices.host_cycle_ns
     assert done is not None
@@ -425,6 +426,19 @@ def test_the_host_cycle_is_complete_once_every_bus_with_a_device_had_its_sync(ri
             rig.devices.step(done + (k + 1) * 1000)
             expected = done if k < len(names) - 1 else done + len(names) * 1000
             assert rig.devices.host_cycle_ns == expected, (k, name)
+        t = rig.devices.host_cycle_ns
+        for name in names[1:]:  # a cycle whose first bus lost its SYNC: the last bus still completes it
+            host_side[name].send(can.Message(arbitration_id=0x080, data=b"", is_extended_id=False))
+        rig.devices.step(t + 10_000)
+        assert rig.devices.host_cycle_ns == t + 10_000
+        for _ in range(2):  # two cycles drained in one step: complete at the last one
+            for name in names:
+                host_side[name].send(can.Message(arbitration_id=0x080, data=b"", is_extended_id=False))
+        rig.devices.step(t + 20_000)
+        assert rig.devices.host_cycle_ns == t + 20_000
+        host_side[names[0]].send(can.Message(arbitration_id=0x080, data=b"", is_extended_id=False))
+        rig.devices.step(t + 30_000)  # the first bus's SYNC alone completes nothing
+        assert rig.devices.host_cycle_ns == t + 20_000
     finally:
         for bus in host_side.values():
             bus.shutdown()

@@ -77,6 +77,7 @@ def test_a_simulator_that_cannot_start_is_in_the_report_with_its_exit_code_and_i
     assert "exited with code 2 before it got ready" in sim.failure, sim.failure
     assert f"udp 127.0.0.1:{files.board_port['slave']}" in sim.failure and "in use" in sim.failure, sim.failure
     assert "Traceback" not in sim.log, sim.log
+    assert "in use" in (files.out / "logs" / "sim-hw_slave.log").read_text()  # its whole error, kept
     assert sim.failure in result.failures
     assert not result.ran
     assert all(pr.exit_code is not None for pr in result.processes.values())  # nothing left running

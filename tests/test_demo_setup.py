@@ -148,10 +148,42 @@ def test_a_new_folder_and_a_folder_of_other_files_are_taken_and_marked(tmp_path)
     assert (other / "notes.txt").read_text() == "mine" and (other / RUN_MARKER).is_file()
 
 
-def test_a_run_folder_from_before_the_marker_is_known_by_its_node_file(tmp_path):
+def test_a_run_folder_from_before_the_marker_is_known_by_its_node_file_and_recording(tmp_path):
     run = tmp_path / "run"
     prepare(run)
     (run / RUN_MARKER).unlink()
     (run / "report.json").write_text("{}")
-    prepare(run)  # config/node_master.toml's first line is a run's
+    (run / "slave.mcap").write_bytes(b"x")
+    prepare(run)  # config/node_master.toml's first line is a run's, and a run's recording is beside it
     assert not (run / "report.json").exists() and (run / RUN_MARKER).is_file()
+
+
+def test_a_node_file_copied_from_a_run_does_not_make_a_project_a_run_folder(tmp_path):
+    run = tmp_path / "run"
+    prepare(run)
+    project = tmp_path / "project"
+    (project / "config").mkdir(parents=True)
+    (project / "config" / "node_master.toml").write_text((run / "config" / "node_master.toml").read_text())
+    (project / "config" / "link.toml").write_text("[master]\n")
+    with pytest.raises(ConfigError):
+        prepare(project)
+    assert (project / "config" / "link.toml").read_text() == "[master]\n"
+
+
+@pytest.mark.parametrize("sub", ["config", "logs"])
+def test_a_run_folder_whose_config_or_logs_is_a_link_elsewhere_is_refused(tmp_path, sub):
+    run = tmp_path / "run"
+    prepare(run)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "master.log").write_text("mine")
+    (elsewhere / "link.toml").write_text("mine")
+    target = run / sub
+    if target.exists():
+        for f in target.iterdir():
+            f.unlink()
+        target.rmdir()
+    target.symlink_to(elsewhere, target_is_directory=True)
+    with pytest.raises(ConfigError, match="symbolic link"):
+        prepare(run)
+    assert (elsewhere / "master.log").read_text() == "mine" and (elsewhere / "link.toml").read_text() == "mine"

@@ -188,6 +188,8 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
             except SimHwNotReady as exc:
                 name = f"sim-hw {side}"
                 pr = ProcessResult(name, exc.argv, exc.pid, exc.exit_code, log=exc.stderr_text)
+                logs.mkdir(parents=True, exist_ok=True)
+                (logs / f"sim-hw_{side}.log").write_text(exc.stderr_text + "\n")  # its whole error
                 if result.stop_signal is None:  # else it was stopped while it started: no failure of its own
                     pr.failure = f"{name}: {exc}"
                     result.failures.append(pr.failure)

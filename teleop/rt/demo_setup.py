@@ -170,15 +170,17 @@ _NODE_FILE_MARK = "with this run's ports and folder"
 
 
 def _written_by_a_run(out: Path) -> bool:
-    """Whether `out` is a run folder: it has the marker, or an earlier run's node file (the first line prepare()
-    writes into it)."""
+    """Whether `out` is a run folder: it has the marker, or (a folder of a version before the marker) an earlier
+    run's node file (the first line prepare() writes into it) beside a run's recording or ground truth."""
     if (out / RUN_MARKER).is_file():
         return True
     try:
         with open(out / "config" / "node_master.toml", encoding="utf-8") as f:
-            return f.readline().rstrip().endswith(_NODE_FILE_MARK)
+            node_file = f.readline().rstrip().endswith(_NODE_FILE_MARK)
     except (OSError, UnicodeDecodeError):
         return False
+    return node_file and any((out / name).is_file() for name in ("master.mcap", "slave.mcap", "truth_master.npz",
+                                                                 "truth_slave.npz"))
 
 
 def _take_folder(out: Path) -> None:
@@ -186,6 +188,10 @@ def _take_folder(out: Path) -> None:
     name a run writes (a project's own config/link.toml with `--out .`) is refused (ConfigError), nothing touched."""
     from teleop.errors import ConfigError
 
+    for sub in ("config", "logs"):  # a run writes and removes files in them: never through a link to elsewhere
+        if (out / sub).is_symlink():
+            raise ConfigError(f"--out {out}: {sub}/ is a symbolic link (to {os.readlink(out / sub)}); a run writes "
+                              f"and replaces files in {sub}/, give a folder whose {sub}/ is its own")
     earlier = sorted({p for pattern in RUN_FILES for p in out.glob(pattern)}
                      | {out / "config" / name for name in CONFIG_FILES if (out / "config" / name).exists()})
     if earlier and not _written_by_a_run(out):

@@ -305,10 +305,10 @@ class LockstepSimulation:
                                                           twist[3:], m.psi_rad, m.engage, m.quat_head,
                                                           m.energy_in_j)))
         if self.hal_master is not None:  # the plant steps when the devices next advance (begin of cycle k + 1)
-            self.hal_master.write(t_ns, self.period_ns, out.tau_nm, out.power)
+            self.hal_master.write(t_ns, self.period_ns, self._delayed("master", out.tau_nm, hal=True), out.power)
         else:
             self._t_sub = t
-            self._step_master_plant(self._currents(out, self.master.model.limits))
+            self._step_master_plant(self._delayed("master", self._currents(out, self.master.model.limits)))
         if out.event:
             self.events.append((k, "master", out.event))
         if record is not None:
@@ -331,34 +331,36 @@ class LockstepSimulation:
                                                            m.p_compliant_m, m.quat_compliant, out.status,
                                                            m.energy_in_j)))
         if self.hal_slave is not None:
-            self.hal_slave.write(t_ns, self.period_ns, out.tau_nm, out.power)
+            self.hal_slave.write(t_ns, self.period_ns, self._delayed("slave", out.tau_nm, hal=True), out.power)
         else:
-            self._step_slave_plant(self._currents(out, self.slave.model.limits))
+            self._step_slave_plant(self._delayed("slave", self._currents(out, self.slave.model.limits)))
         if out.event:
             self.events.append((k, "slave", out.event))
         if record is not None:
             self._record_slave(record, row, command is None)
 
-    def _delayed(self, side: str, current: np.ndarray) -> np.ndarray:
-        """The currents the plant holds this period: those of sim.actuation_delay_cycles cycles ago (the first
-        ones until then)."""
-        n = self.sim.actuation_delay_cycles
-        if n == 0:
-            return current
+    def _delayed(self, side: str, command: np.ndarray, hal: bool = False) -> np.ndarray:
+        """What a side's core commanded sim.actuation_delay_cycles cycles ago (the first command until then): the
+        plant's currents, or (hal) the torques handed to the HAL. The HAL path has one period of its own (the
+        devices answer a cycle's write with the state before the period it drives, read in the next cycle), so
+        there one period fewer is added: the knob is the whole delay from a reading to the command answering it
+        acting, in either mode. Only the core's command is delayed, never the power: an amplifier that faults or a
+        watchdog that trips still stops its motor at once."""
+        n = self.sim.actuation_delay_cycles - (1 if hal else 0)
+        if n <= 0:
+            return command
         line = self._actuation[side]
-        line.append(np.array(current, dtype=float))  # a copy: the caller's array is its own
+        line.append(np.array(command, dtype=float))  # a copy: the caller's array is its own
         return line.popleft() if len(line) > n else line[0]
 
     def _step_master_plant(self, current: np.ndarray) -> None:
         """One control period of the master's plant with the currents held, the operator on the handle (and the
         tool's weight on its JR3 in HAL mode)."""
-        current = self._delayed("master", current)
         self.hand.step(self.master_plant, self.jr3_master, current, self.sim.substeps, self.dt_sub, self._t_sub,
                        self._weight_master)
 
     def _step_slave_plant(self, current: np.ndarray) -> None:
         """One control period of the slave's plant with the currents held, the environment on the tool."""
-        current = self._delayed("slave", current)
         self.tool.step(self.slave_plant, self.jr3_slave, current, self.sim.substeps, self.dt_sub, self._weight_slave)
 
     # the device simulators' period hooks (PlantRobotIO.step): the currents the amplifiers hold, the tool's weight

@@ -56,6 +56,7 @@ class SimHwChild:
             err = err or self.stderr_text.strip()
             what = ("was stopped before it got ready" if stopped and not ended else
                     f"exited with code {code} before it got ready" if ended else
+                    "closed its output before its ready line" if ready else
                     f"did not get ready in {timeout_s:g} s")
             last = err.splitlines()[-1] if err else ""  # its error line (the whole stderr is kept)
             raise SimHwNotReady(f"teleop sim-hw {side} --config {config} {what}" + (f": {last}" if last else ""),

@@ -154,8 +154,10 @@ class SimHwProcess:
                 if end is not None and now >= end:
                     break
                 behind = schedule.due(now, self.io.t_ns)
-                if behind is not None and self._step_plant(now, behind) and schedule.host_seen:
-                    self.stats.host_late_steps += 1
+                if behind is not None:
+                    stepped = self._step_plant(now, behind)
+                    if schedule.host_seen:
+                        self.stats.host_late_steps += stepped
                 self.server.step(now)
                 self.stats.device_steps += 1
                 cycle = getattr(self.server, "host_cycle_ns", None)

@@ -62,12 +62,15 @@ class CanDeviceSet:
         self._current = np.zeros(hw.n_joints)
         self._enabled = np.zeros(hw.n_joints, dtype=bool)
         self._t0_ns: int | None = None
-        # the host's cycle is complete when the SYNC of every bus with a device came (it writes the buses one after
-        # the other, each its RPDOs and then its SYNC): then host_cycle_ns, and the plant may step with every
-        # bus's currents (teleop/rt/sim_hw_runner.py); a silent bus leaves the plant on its wall-clock rule
+        # the host's cycle is complete with the SYNC of the last bus with a device in the host's order (it writes the
+        # buses one after the other as hw.buses lists them, each its RPDOs and then its SYNC): then host_cycle_ns,
+        # and the plant may step with every bus's currents (teleop/rt/sim_hw_runner.py). Keyed to that one bus, a
+        # SYNC lost on another or two cycles drained at once cannot shift it; that bus silent leaves the plant on
+        # its wall-clock rule
         self.host_cycle_ns: int | None = None
-        self._device_buses = frozenset([bus for bus, *_ in self.drives] + ([self.jr3[0]] if self.jr3 else []))
-        self._sync_awaited = set(self._device_buses)
+        device_buses = {bus for bus, *_ in self.drives} | ({self.jr3[0]} if self.jr3 else set())
+        ordered = [b.name for b in hw.buses if b.name in device_buses]
+        self._cycle_bus = ordered[-1] if ordered else None
         self._amp_faulted: set[str] = set()
         self.frames_dropped = 0
         """Frames an injected fault kept off the bus."""
@@ -92,11 +95,8 @@ class CanDeviceSet:
                 cid, flags, data = frame
                 if not flags:  # error, remote, extended and FD frames are nothing the devices answer
                     if cid == co.COB_SYNC:
-                        awaited = self._sync_awaited
-                        awaited.discard(name)
-                        if not awaited:
+                        if name == self._cycle_bus:
                             self.host_cycle_ns = t_ns
-                            awaited.update(self._device_buses)
                         if counts is None:
                             counts = self.io.encoder_counts()
                         for bus_name, sim, k, _, _ in self.drives:

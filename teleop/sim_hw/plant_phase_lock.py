@@ -12,7 +12,7 @@ next answer past the host's next read.
 So (PlantSchedule) a host's cycle is answered with the state at the grid point it falls on, and then the plant
 steps the period after it, with the currents just commanded, while the host's loop sleeps: the next cycle finds
 exactly one step more, with half a period of margin for the host's jitter either way. The plant's time then leads
-the wall clock by up to a period, which changes nothing it computes (the period's currents are those the host
+the wall clock by up to a period (about one and a half while the phase is acquired), which changes nothing it computes (the period's currents are those the host
 commanded at its start). A host late by more than half a period has the plant step without it (the robot moves on
 with the last currents, as a real one does). With no host yet, the plant steps on the wall clock's grid.
 

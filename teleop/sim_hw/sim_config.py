@@ -59,9 +59,10 @@ class SimConfig:
         None, gt=0, doc="the slave's joint velocity estimate (default: its stiffness_control.velocity_cutoff_hz; "
         "the master's: its joint_control.velocity_cutoff_hz)")
     actuation_delay_cycles: int = spec(
-        0, ge=0, le=10, doc="control periods between a core's currents and its plant holding them, both sides: a "
-        "node reads at its cycle's start and writes at its end, and CiA 402 cyclic synchronous targets take effect at "
-        "the next SYNC, so on hardware the currents act a period or two after the readings they answer; 0: at once")
+        0, ge=0, le=10, doc="control periods from a reading to the currents answering it acting on the plant, both "
+        "sides: a node reads at its cycle's start and writes at its end, and CiA 402 cyclic synchronous targets take "
+        "effect at the next SYNC, so on hardware it is 1-2; 0: at once (with hardware = 'io_board' or 'can' the HAL "
+        "path has 1 of its own, so 0 and 1 are the same there)")
     hardware: Literal["plant", "io_board", "can"] = spec(
         "plant", doc="how the cores read their hardware: the plants directly (fast), or the whole HAL (RobotHardware "
         "over the I/O board on loopback UDP, or CAN on python-can's virtual bus) against the device simulators")
