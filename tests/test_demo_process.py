@@ -54,6 +54,7 @@ def _one_run(out):
     for side in ("master", "slave"):  # each simulator's log, ending with its plant clock's counters
         last = (out / "logs" / f"sim-hw_{side}.log").read_text().strip().splitlines()[-1]
         assert last.startswith(f"sim-hw {side} stopped after") and "host cycles" in last, last
+        assert " stalls of the loop over 5 ms" in last, last
         host_cycles = int(last.split(" host cycles")[0].rsplit(" ", 1)[-1])
         assert host_cycles >= 0.8 * DURATION_S * 1000, last  # it followed the node's cycles
     cpus = sorted(os.sched_getaffinity(0))

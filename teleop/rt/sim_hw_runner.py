@@ -16,7 +16,7 @@ from __future__ import annotations
 import select
 import signal
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -67,6 +67,10 @@ def _filenos(server) -> list[int]:
     return [fileno()] if fileno is not None else []
 
 
+STALL_NS = 5_000_000  # a loop pass this much after the last one is a stall (the loop waits at most ~1.5 periods)
+STALLS_KEPT = 50
+
+
 @dataclass
 class SimHwStats:
     plant_steps: int = 0
@@ -78,6 +82,10 @@ class SimHwStats:
     host_late_steps: int = 0  # plant steps made because the host's cycle was more than half a period late
     max_step_ns: int = 0  # the longest plant step (the periods of one catch-up together)
     max_gap_ns: int = 0  # the longest time between two passes of the loop
+    # the loop's stalls longer than STALL_NS (it did not run: the machine's, not the robot's): how many, and the
+    # first STALLS_KEPT as (CLOCK_MONOTONIC [ns] at their end, length [ns])
+    stall_count: int = 0
+    stalls: list = field(default_factory=list)
 
 
 class SimHwProcess:
@@ -149,7 +157,12 @@ class SimHwProcess:
         try:
             while self._running:
                 now = time.monotonic_ns()
-                self.stats.max_gap_ns = max(self.stats.max_gap_ns, now - last_pass)
+                gap = now - last_pass
+                self.stats.max_gap_ns = max(self.stats.max_gap_ns, gap)
+                if gap > STALL_NS:
+                    self.stats.stall_count += 1
+                    if len(self.stats.stalls) < STALLS_KEPT:
+                        self.stats.stalls.append((now, gap))
                 last_pass = now
                 if end is not None and now >= end:
                     break
