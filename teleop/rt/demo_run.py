@@ -188,8 +188,7 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
             except SimHwNotReady as exc:
                 name = f"sim-hw {side}"
                 pr = ProcessResult(name, exc.argv, exc.pid, exc.exit_code, log=exc.stderr_text)
-                logs.mkdir(parents=True, exist_ok=True)
-                (logs / f"sim-hw_{side}.log").write_text(exc.stderr_text + "\n")  # its whole error
+                _write_sim_log(files, side, exc.stderr_text)  # its whole error
                 if result.stop_signal is None:  # else it was stopped while it started: no failure of its own
                     pr.failure = f"{name}: {exc}"
                     result.failures.append(pr.failure)
@@ -382,6 +381,11 @@ def _supervise(result: DemoResult, sims, nodes, duration_s: float, on_tick, t0: 
         time.sleep(min(TICK_S, max(0.0, duration_s - elapsed)))
 
 
+def _write_sim_log(files: DemoFiles, side: str, stderr_text: str) -> None:
+    """DIR/logs/sim-hw_SIDE.log: a simulator's stderr (run_demo made DIR/logs/ first)."""
+    (files.out / "logs" / f"sim-hw_{side}.log").write_text(stderr_text.strip() + "\n")
+
+
 def _stop_all(result: DemoResult, sims, nodes) -> None:
     for child in nodes.values():
         if child.proc.poll() is None:
@@ -408,9 +412,7 @@ def _stop_all(result: DemoResult, sims, nodes) -> None:
         code = sim.close()
         name = f"sim-hw {side}"
         pr = ProcessResult(name, list(sim.proc.args), sim.proc.pid, code, log=sim.stderr_text.strip())
-        sim_log = result.files.out / "logs" / f"sim-hw_{side}.log"  # its last line: the plant's and devices' counters
-        sim_log.parent.mkdir(parents=True, exist_ok=True)
-        sim_log.write_text(sim.stderr_text.strip() + "\n")
+        _write_sim_log(result.files, side, sim.stderr_text)  # its last line: the plant's and devices' counters
         if code != 0:
             pr.failure = f"{name} exited with code {code}" + (f": {pr.log.splitlines()[-1]}" if pr.log else "")
         result.processes[name] = pr

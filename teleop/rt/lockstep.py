@@ -147,7 +147,7 @@ class LockstepSimulation:
                               f"{slave_cfg.loop.period_ns} differ; the lockstep simulation runs both on one clock")
         self.scenario = scenario
         self.sim = sim
-        # sim.actuation_delay_cycles: each side's currents of the cycles not yet held by its plant
+        # sim.actuation_delay_cycles: each side's commands (currents, or torques to the HAL) not yet acting
         self._actuation = {"master": deque(), "slave": deque()}
         self.period_ns = master_cfg.loop.period_ns
         self.period_s = self.period_ns * 1e-9

@@ -18,10 +18,9 @@ class SimHwNotReady(HardwareError):
     """A simulator that did not print its ready line (it ended, the wait timed out, or the caller was stopping);
     the process is stopped, and what it was is kept for the caller's report."""
 
-    def __init__(self, message: str, argv: list[str], pid: int, exit_code: int | None, stderr_text: str,
-                 stopped: bool):
+    def __init__(self, message: str, argv: list[str], pid: int, exit_code: int | None, stderr_text: str):
         super().__init__(message)
-        self.argv, self.pid, self.exit_code, self.stderr_text, self.stopped = argv, pid, exit_code, stderr_text, stopped
+        self.argv, self.pid, self.exit_code, self.stderr_text = argv, pid, exit_code, stderr_text
 
 
 class SimHwChild:
@@ -60,7 +59,7 @@ class SimHwChild:
                     f"did not get ready in {timeout_s:g} s")
             last = err.splitlines()[-1] if err else ""  # its error line (the whole stderr is kept)
             raise SimHwNotReady(f"teleop sim-hw {side} --config {config} {what}" + (f": {last}" if last else ""),
-                                list(self.proc.args), self.proc.pid, code, err, stopped)
+                                list(self.proc.args), self.proc.pid, code, err)
         self.ready = json.loads(line)
         self.stderr_text = ""
 

@@ -87,6 +87,18 @@ class SimHwStats:
     stall_count: int = 0
     stalls: list = field(default_factory=list)
 
+    def text(self) -> str:
+        """The counters in words (sim-hw's last line)."""
+        stalls = ""
+        if self.stalls:
+            ends = ", ".join(f"{t / 1e9:.3f} s ({g / 1e6:.1f} ms)" for t, g in self.stalls[:10])
+            stalls = f", ending at CLOCK_MONOTONIC {ends}"
+        return (f"{self.plant_steps} plant periods ({self.late_steps} caught up late, longest plant step "
+                f"{self.max_step_ns / 1e6:.2f} ms, longest loop gap {self.max_gap_ns / 1e6:.2f} ms, plant grid shifted "
+                f"{self.phase_shift_ns / 1e3:+.0f} us onto the host's cycles; {self.host_cycles} host cycles, "
+                f"{self.cycles_without_step} without a plant step, {self.host_late_steps} plant steps for a late host; "
+                f"{self.stall_count} stalls of the loop over {STALL_NS / 1e6:g} ms{stalls})")
+
 
 class SimHwProcess:
     """The loop of `teleop sim-hw`: build with the hardware config, then run() until stop() (or SIGTERM)."""

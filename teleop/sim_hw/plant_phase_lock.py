@@ -12,9 +12,10 @@ next answer past the host's next read.
 So (PlantSchedule) a host's cycle is answered with the state at the grid point it falls on, and then the plant
 steps the period after it, with the currents just commanded, while the host's loop sleeps: the next cycle finds
 exactly one step more, with half a period of margin for the host's jitter either way. The plant's time then leads
-the wall clock by up to a period (about one and a half while the phase is acquired), which changes nothing it computes (the period's currents are those the host
-commanded at its start). A host late by more than half a period has the plant step without it (the robot moves on
-with the last currents, as a real one does). With no host yet, the plant steps on the wall clock's grid.
+the wall clock by up to a period (about one and a half while the phase is acquired), which changes nothing it
+computes (the period's currents are those the host commanded at its start). A host late by more than half a
+period has the plant step without it (the robot moves on with the last currents, as a real one does). With no host
+yet, the plant steps on the wall clock's grid.
 
 PlantPhaseLock moves the grid towards the host's cycles by at most `max_shift_ns` per cycle, a fraction `gain` of
 the phase error: the plant's time runs slow or fast by that much while the phase is acquired (at most half a period

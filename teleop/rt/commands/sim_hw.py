@@ -86,7 +86,7 @@ def parse_fault(text: str) -> dict:
 
 def run(args) -> int:
     from teleop.drivers.hardware_config import load_hardware_config, read_toml_file
-    from teleop.rt.sim_hw_runner import STALL_NS, SimHwProcess
+    from teleop.rt.sim_hw_runner import SimHwProcess
 
     doc = read_toml_file(args.config)
     if "node" in doc:  # a node file: serve the devices its node will talk to
@@ -182,14 +182,7 @@ def run(args) -> int:
     if args.truth is not None:
         proc.world.truth.save(args.truth)
     counters = getattr(proc.server, "counters", {})
-    print(f"sim-hw {hw.side} stopped after {stats.plant_steps} plant periods ({stats.late_steps} caught up late, longest "
-          f"plant step {stats.max_step_ns / 1e6:.2f} ms, longest loop gap {stats.max_gap_ns / 1e6:.2f} ms, plant grid "
-          f"shifted {stats.phase_shift_ns / 1e3:+.0f} us onto the host's cycles; {stats.host_cycles} host cycles, "
-          f"{stats.cycles_without_step} without a plant step, {stats.host_late_steps} plant steps for a late host; "
-          f"{stats.stall_count} stalls of the loop over {STALL_NS / 1e6:g} ms"
-          + (f", ending at CLOCK_MONOTONIC {', '.join(f'{t / 1e9:.3f} s ({g / 1e6:.1f} ms)' for t, g in stats.stalls[:10])}"
-             if stats.stalls else "") + "); "
-          f"device counters {counters}"
+    print(f"sim-hw {hw.side} stopped after {stats.text()}; device counters {counters}"
           + (f"; ground truth {proc.world.truth.rows} rows to {args.truth}" if args.truth is not None else ""),
           file=sys.stderr)
     return 0
