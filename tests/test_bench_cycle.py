@@ -65,3 +65,11 @@ def test_bench_cycle_reports_each_nodes_cycle_and_phases_with_the_slave_isolated
         assert sum(ph["p50_us"] for ph in phases.values()) <= r[f"{side}_cycle_us_max"]
         assert 0 < r[f"{side}_cycle_us_p50"] <= r[f"{side}_cycle_us_p99"]
     assert r["within_budget"] == all(r[f"{s}_cycle_us_p99"] <= 400 for s in ("master", "slave"))
+    # each process's load while both loops ran: the isolated slave alone on its CPU
+    cpu = r["cpu"]
+    assert {"master", "slave", "sim-hw master", "sim-hw slave", "master recorder", "slave recorder"} <= set(
+        cpu["processes"]), cpu
+    assert cpu["cpus"][str(last)]["processes"] == ["slave"]
+    assert all(0.0 <= c["busy_percent"] <= 100.0 for c in cpu["cpus"].values()), cpu
+    assert r["warnings"] == [w for w in r["warnings"] if w.startswith("CPU ")]
+    assert len(r["warnings"]) == len(cpu["saturated"])

@@ -106,6 +106,15 @@ def _one_run(out):
         loop, cycles = report["loop"][side], report["recording"][side]["cycles"]
         behind = loop["missed_deadlines"] > 0.05 * (cycles + loop["missed_deadlines"])
         assert behind == any(w.startswith(f"the {side} node missed") for w in report["warnings"]), report["warnings"]
+    # the load of every process and CPU while the loops ran; a saturated CPU is named in a warning
+    cpu = report["cpu"]
+    assert {"master", "slave", "sim-hw master", "sim-hw slave", "master recorder", "slave recorder"} <= set(
+        cpu["processes"]), cpu
+    assert all(0.0 <= p["cpu_percent"] <= 100.0 * len(p["cpus"]) + 1.0 for p in cpu["processes"].values()), cpu
+    assert all(0.0 <= c["busy_percent"] <= 100.0 for c in cpu["cpus"].values()), cpu
+    assert cpu["span_s"] > 0.5 * DURATION_S
+    for name in cpu["cpus"]:
+        assert (name in cpu["saturated"]) == any(w.startswith(f"CPU {name} was busy") for w in report["warnings"])
     assert json.loads((out / "report.json").read_text())["recording"] == rec
     assert (out / "report.txt").read_text().startswith("demo exploration")
     assert any(out.glob("*.png"))

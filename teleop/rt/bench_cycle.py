@@ -8,8 +8,9 @@ they run S seconds together, then get SIGTERM. The node that came up first has a
 cycle (from its wake-up to the end of the recorder hand-off: the node's own work), read from the nodes' reports,
 with each phase of it (`<side>_phases_us`: HAL read, link poll, devices, core, HAL write, link send, record; p50,
 p99, max and mean each, teleop.rt.cycle_phases);
-their lateness, overruns, link round trip and records are reported beside it. Budget (DESIGN.md section 11):
-p99 <= 400 us per node.
+their lateness, overruns, link round trip and records are reported beside it, and `cpu`: each process's and
+CPU's load while both loops ran, with `warnings` for a CPU its processes saturated (teleop.rt.cpu_load). Budget
+(DESIGN.md section 11): p99 <= 400 us per node.
 
 Placement: by default each node and its simulator share a CPU of their own (master on the first, slave on the
 last; their recorders with them), the simulator below its node's priority, as `teleop demo` runs them
@@ -33,6 +34,7 @@ from pathlib import Path
 
 from teleop.errors import ConfigError, TeleopError
 from teleop.rt.child_process import supervised
+from teleop.rt.cpu_load import CpuLoad, cpu_text, saturation_warnings
 from teleop.rt.cycle_phases import phases_text
 from teleop.rt.config import SHIPPED_CONFIG_DIR
 
@@ -145,6 +147,7 @@ def run(seconds: float, progress=None, isolate: str | None = None, shared: bool 
     # paired: each node's processes (the node, its recorder, its simulator) start on its CPU
     side_cpus = (lambda side: cpus[side]) if mode == "paired" else (lambda side: None)
     affinity = os.sched_getaffinity(0)
+    load = CpuLoad()
     with tempfile.TemporaryDirectory(prefix="teleop-bench-cycle-") as tmp:
         folder = Path(tmp)
         files = write_pair(folder, seconds, cpus)
@@ -167,11 +170,14 @@ def run(seconds: float, progress=None, isolate: str | None = None, shared: bool 
                     sims.append(SimHwChild(side, files[side][1], ("--rt-priority", str(SIM_RT_PRIORITY)),
                                            timeout_s=READY_TIMEOUT_S))
             _wait_ready(notify, nodes, READY_TIMEOUT_S)  # the two loops overlap from here on
+            load.start({**{side: p.pid for side, p in nodes.items()},
+                        **{f"sim-hw {side}": sim.proc.pid for side, sim in zip(SIDES, sims)}}, nodes=SIDES)
             t0 = time.monotonic()
             while time.monotonic() - t0 < seconds and all(p.poll() is None for p in nodes.values()):
                 if progress is not None:
                     progress(time.monotonic() - t0, seconds)
                 time.sleep(0.1)
+            load.stop()
             for p in nodes.values():
                 if p.poll() is None:
                     p.send_signal(signal.SIGTERM)
@@ -223,6 +229,8 @@ def run(seconds: float, progress=None, isolate: str | None = None, shared: bool 
         result[f"{side}_faults"] = r["faults"]
         result[f"{side}_realtime"] = r["realtime"]
         ok &= rec["records"] == rec["cycles"]  # a fault (the handle has no operator here) is reported, not failed
+    result["cpu"] = load.summary()  # the CPUs' and processes' load while both loops ran (teleop.rt.cpu_load)
+    result["warnings"] = saturation_warnings(result["cpu"], {s: reports[s]["loop"] for s in SIDES})
     result["within_budget"] = all(result[f"{s}_cycle_us_p99"] is not None and
                                   result[f"{s}_cycle_us_p99"] <= BUDGET_P99_US for s in SIDES)
     result["ok"] = bool(ok and result["within_budget"])
@@ -252,5 +260,8 @@ def text(result: dict) -> str:
                                                  for k, v in place.items()))
     else:
         lines.append("  placement: " + ", ".join(f"{k} on CPU {'/'.join(map(str, v))}" for k, v in place.items()))
+    if result.get("cpu"):
+        lines.append(cpu_text(result["cpu"]))
+    lines += [f"  warning: {w}" for w in result.get("warnings", [])]
     lines.append("  within budget" if result["within_budget"] else "  OVER BUDGET")
     return "\n".join(lines)

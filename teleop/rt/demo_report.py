@@ -2,7 +2,9 @@
 
 Keys: scenario, duration_s, wall_s, out; processes (each process's exit code); failures (one line per failed
 check, naming the process or the node; empty for a good run); warnings (a node far behind its deadlines:
-teleop.rt.demo_summary.overload_warnings); loop, link, recording (teleop.rt.demo_summary);
+teleop.rt.demo_summary.overload_warnings; a CPU its processes saturated: teleop.rt.cpu_load.saturation_warnings);
+loop, link, recording (teleop.rt.demo_summary); cpu (each process's and CPU's load over the run, the CPUs that ran
+out: teleop.rt.cpu_load; null when the run never got past its start-up);
 metrics: the scenario's figures as `teleop sim` reports them (teleop.sim_hw.metrics.summarize, on the record
 teleop.rt.demo_metrics builds from the two recordings and the ground truth; NaN figures as null), with the
 elbow tracked also the elbow figures (teleop.rt.demo_elbow: elbow_rms_deg, tool_motion_max_mm, ...);
@@ -20,6 +22,7 @@ import signal
 import numpy as np
 
 from teleop.errors import TeleopError
+from teleop.rt.cpu_load import cpu_text, saturation_warnings
 from teleop.rt.cycle_phases import phases_text
 from teleop.rt.demo_live import live_urls
 from teleop.rt.demo_run import DemoResult
@@ -70,10 +73,11 @@ def build_report(result: DemoResult, scenario, duration_s: float, vision: bool =
             "after_s": round(result.wall_s, 3)},
         "live": live_urls(result.files.live),
         "failures": failures,
-        "warnings": overload_warnings(loop, recording, os.cpu_count()),
+        "warnings": overload_warnings(loop, recording, os.cpu_count()) + saturation_warnings(result.cpu_load, loop),
         "loop": loop,
         "link": link_summary(reports),
         "recording": recording,
+        "cpu": result.cpu_load,
         "metrics": metrics,
         "trackers": (reports.get("master") or {}).get("trackers") or {},
         "files": files,
@@ -169,6 +173,8 @@ def report_text(report: dict) -> str:
     rate = link["success_rate"]
     lines.append(f"  link: rtt p50 {_us(link['rtt_p50_us'])} / p99 {_us(link['rtt_p99_us'])} us, success rate "
                  f"{'-' if rate is None else f'{rate:.2f}'}, lost {link['lost']}")
+    if report.get("cpu"):
+        lines.append(cpu_text(report["cpu"]))
     lines.append(f"  recording: {rec['records']} records of {rec['cycles']} cycles"
                  + (f" (short: {', '.join(rec['mismatch'])})" if rec["mismatch"] else ""))
     m = report.get("metrics") or {}

@@ -37,6 +37,7 @@ from pathlib import Path
 from teleop.errors import HardwareError
 from teleop.rt.child_process import supervised
 from teleop.rt.demo_setup import SIDES, DemoFiles
+from teleop.rt.cpu_load import CpuLoad
 from teleop.rt.placement import inherited_affinity
 from teleop.rt.sim_hw_child import SimHwChild, SimHwNotReady
 
@@ -70,6 +71,7 @@ class DemoResult:
     # CLOCK_REALTIME - CLOCK_MONOTONIC [ns] at the run's start and end (the video's times are CLOCK_REALTIME)
     realtime_minus_monotonic_ns: list[int] = field(default_factory=list)
     failures: list[str] = field(default_factory=list)  # one line per failure, naming the process
+    cpu_load: dict | None = None  # the processes' and CPUs' load over the run (teleop.rt.cpu_load.CpuLoad.summary)
     cpus: dict[str, list[int]] = field(default_factory=dict)  # process name -> the CPUs it was started on
     priorities: dict[str, int] = field(default_factory=dict)  # simulator -> its SCHED_FIFO priority once ready
     stop_signal: int | None = None  # SIGINT, SIGTERM or SIGHUP that ended the run early (everything stopped in order)
@@ -358,6 +360,17 @@ def _supervise(result: DemoResult, sims, nodes, duration_s: float, on_tick, t0: 
                video: dict | None = None) -> None:
     """Until duration_s has passed or (stop_on_exit) a process has ended early (a failure, named)."""
     pids = {**{f"sim-hw {s}": c.proc.pid for s, c in sims.items()}, **{s: n.proc.pid for s, n in nodes.items()}}
+    load = CpuLoad()
+    load.start(pids, nodes=tuple(nodes))
+    try:
+        _watch(result, sims, nodes, duration_s, on_tick, t0, stop_on_exit, video, pids)
+    finally:  # sampled before the stop: every process still runs
+        load.stop()
+        result.cpu_load = load.summary()
+
+
+def _watch(result: DemoResult, sims, nodes, duration_s: float, on_tick, t0: float, stop_on_exit: bool,
+           video: dict | None, pids: dict[str, int]) -> None:
     known: set[str] = set()
     while result.stop_signal is None:
         elapsed = time.monotonic() - t0
