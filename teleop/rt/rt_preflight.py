@@ -149,8 +149,10 @@ def check_rt_throttling(root: Path = Path("/")) -> Check:
     if runtime == "-1":
         return Check("rt_throttling", OK, -1, "real-time throttling off")
     return Check("rt_throttling", OK, int(runtime) if runtime.lstrip("-").isdigit() else runtime,
-                 f"real-time tasks may use {runtime} us of each second (the kernel's guard against a runaway "
-                 "SCHED_FIFO task); a loop that sleeps every cycle never reaches it (on 6.12+ see fair_server)")
+                 f"real-time tasks may use {runtime} us of each second on a CPU (the kernel's guard against a "
+                 "runaway SCHED_FIFO task); a loop that sleeps every cycle never reaches it alone, but real-time "
+                 "tasks that together keep a CPU busy do, and then all stop for the rest of the second "
+                 "(`teleop demo` and `teleop bench cycle` name such a CPU; on 6.12+ see also fair_server)")
 
 
 FAIR_SERVER_SINCE = (6, 12)  # the release whose fair-class deadline server replaced RT throttling
