@@ -29,6 +29,8 @@ def _machine(root: Path, cpus: dict[int, tuple[int, ...]], runtime_us: str = "95
 def test_busy_ticks_leave_out_idle_and_iowait_and_count_steal(tmp_path):
     _machine(tmp_path, {0: (10, 1, 5, 70, 4, 2, 3, 5), 1: (0, 0, 0, 100, 0, 0, 0, 0)})
     assert cpu_ticks(tmp_path) == {0: (26, 100), 1: (0, 100)}  # the "cpu" total line is not a CPU
+    (tmp_path / "proc/stat").write_text("cpu0 1 2 3\n\ncpu1 0 0 0 10 0 0 0 0\n")  # a short line, an empty one
+    assert cpu_ticks(tmp_path) == {1: (0, 10)}
     assert cpu_ticks(tmp_path / "nowhere") == {}
 
 

@@ -39,8 +39,8 @@ def cpu_ticks(root: Path = Path("/")) -> dict[int, tuple[int, int]]:
         return {}
     out = {}
     for line in lines:
-        name, *values = line.split()
-        if not (name.startswith("cpu") and name[3:].isdigit()):
+        name, *values = line.split() or ("",)
+        if not (name.startswith("cpu") and name[3:].isdigit() and len(values) >= 5):
             continue
         ticks = [int(v) for v in values[:8]]  # user nice system idle iowait irq softirq steal
         total = sum(ticks)
