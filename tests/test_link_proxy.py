@@ -178,7 +178,10 @@ def test_counters_match_the_proxy_and_loss_is_graded_and_recovered_without_jump(
     # and afterwards it follows the master's motion from there
     back = first_stop + np.flatnonzero(state[first_stop:] == STATE_CODES[OK])[0]
     assert p_d[back] == p_d[back - 1]
-    later = back + 50
+    # 50 cycles on, or the last before a later stop (a stall of the loaded machine re-anchors the clutch again)
+    stops_after = np.flatnonzero(state[back:] == STATE_CODES[LOST])
+    later = back + min(50, stops_after[0] - 1 if stops_after.size else 50)
+    assert later - back >= 10, "the slave must follow for a while after re-engaging"
     assert p_d[later] - p_d[back] == pytest.approx(p_used[later] - p_used[back], abs=1e-12)
     assert p_used[later] - p_used[back] > 0.0
     # nothing the proxy did moved the command backwards: reordered, duplicated or corrupted packets changed nothing
