@@ -42,12 +42,14 @@ def damping_step_warning(model: pin.Model, q: np.ndarray, jacobian: np.ndarray, 
             "stiffness_control.damping")
 
 
-def safe_state_damping_warning(model: pin.Model, q: np.ndarray, damping_n_m_s_per_rad: float, period_s: float,
+def safe_state_damping_warning(model: pin.Model, q: np.ndarray, damping_n_m_s_per_rad, period_s: float,
                                joint_names: tuple[str, ...]) -> str | None:
-    """The same check for the safe state's joint damping D I (teleop/controllers/safe_state.py): one line when
-    lambda_max(M^-1 D) T is above DAMPING_STEP_LIMIT at q, else None."""
+    """The same check for the safe state's joint damping D (teleop/controllers/safe_state.py; a number, or one per
+    joint as hold_damping gives it at q): one line when lambda_max(M^-1 D) T is above DAMPING_STEP_LIMIT at q,
+    else None."""
     n = len(joint_names)
-    step, joint = damping_step(model, q, np.eye(n), np.full(n, damping_n_m_s_per_rad), period_s)
+    diagonal = np.broadcast_to(np.asarray(damping_n_m_s_per_rad, dtype=float), (n,))
+    step, joint = damping_step(model, q, np.eye(n), diagonal, period_s)
     if step <= DAMPING_STEP_LIMIT:
         return None
     return (f"safe_state.damping_n_m_s_per_rad gives D T / M = {step:.3g} at the home pose, mostly joint "

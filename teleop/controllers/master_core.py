@@ -85,7 +85,8 @@ class MasterCore(SideCore):
         floats, other = master_channels(model.n)
         s = cfg.safe_state
         super().__init__(model, cfg.loop.period_ns, cfg.link_loss if loss is None else loss,
-                         cfg.joint_control.velocity_cutoff_hz, floats, other, 0.0, s.damping_n_m_s_per_rad)
+                         cfg.joint_control.velocity_cutoff_hz, floats, other, 0.0, s.damping_n_m_s_per_rad,
+                         hold_time_constant_s=s.damping_time_constant_s)
         # the record's header, float block, link loss, admittance status and operator channels: one pack_into
         self._packer = self._record_packer(
             "/master/link_loss:age_cycles", "/master/link_loss:code", "/master/link_loss:fresh",

@@ -26,7 +26,7 @@ from teleop.controllers.link_loss import STATE_CODES, LossPolicy
 from teleop.controllers.node_state import RUNNING, TRANSITIONS, NodeState
 from teleop.controllers.node_telemetry import node_channels
 from teleop.controllers.robot_model import RobotModel
-from teleop.controllers.safe_state import hold_torque
+from teleop.controllers.safe_state import hold_damping, hold_torque
 from teleop.controllers.safety import shape_torque
 from teleop.controllers.side_io import CoreOutput, CoreRequests, SideSensing
 from teleop.controllers.telemetry_schema import HEADER_FIELDS, TelemetryChannel, TelemetrySchema, key, record_packer
@@ -53,7 +53,8 @@ class SideCore:
 
     def __init__(self, model: RobotModel, period_ns: int, loss: LossPolicy, velocity_cutoff_hz: float,
                  float_channels: tuple[TelemetryChannel, ...], other_channels: tuple[TelemetryChannel, ...],
-                 hold_stiffness: float, hold_damping: float):
+                 hold_stiffness: float, hold_damping_floor: float, hold_damping_ratio: float = 0.0,
+                 hold_time_constant_s: float = 0.0):
         self.model = model
         self.n = model.n
         self.period_ns = int(period_ns)
@@ -67,7 +68,9 @@ class SideCore:
         self._sensing: SideSensing | None = None  # this cycle's, set by step()
         self.cycle = 0
         self._limits = model.limits
-        self._hold_stiffness, self._hold_damping = float(hold_stiffness), float(hold_damping)
+        self._hold_stiffness = float(hold_stiffness)
+        self._hold_gains = (float(hold_damping_floor), float(hold_damping_ratio), float(hold_time_constant_s))
+        self._hold_damping = np.full(self.n, float(hold_damping_floor))  # per joint, set with q_hold (_hold_at)
         # amplifiers off in the safe state only when every joint has a brake: the HAL switches them together
         self._braked = all(j.has_brake for j in model.joints)
         self._tau = np.zeros(self.n)  # the last torque commanded (the safe state slews from it)
@@ -138,7 +141,7 @@ class SideCore:
             raise CoreOrderError(f"{self.side} core: configure needs {self.n} finite joint positions, got {q.tolist()}")
         self.velocity.reset(q, _sampled_at(sensing))
         self._anchor(q)
-        self.q_hold = q.copy()
+        self._hold_at(q)
         self._tau = self.model.gravity_torque(q)
         self.state = NodeState.CONFIGURED
 
@@ -202,7 +205,7 @@ class SideCore:
                 out = (tau, True, message, status)
         if out is None:
             if state != before:  # a safe state begins: it holds the pose of this moment
-                self.q_hold = (q if finite else self.velocity.q_prev).copy()
+                self._hold_at(q if finite else self.velocity.q_prev)
             out = self._safe(q if finite else self.q_hold, dq)
         if state != before:
             lines = []
@@ -219,6 +222,20 @@ class SideCore:
         packer.pack_into(self._bytes, at, state, state == _ENGAGED)
         self.cycle += 1
         return CoreOutput(state, tau, power, message, self._link_code, status, self.record, event)
+
+    def _hold_at(self, q: np.ndarray) -> None:
+        """The safe state's pose q_hold and its per-joint damping from the inertia there (safe_state.hold_damping):
+        one mass matrix per safe state begun, not per cycle."""
+        self.q_hold = np.array(q, dtype=float)
+        floor, ratio, time_constant = self._hold_gains
+        if ratio > 0 or time_constant > 0:
+            self._hold_damping = hold_damping(self.model.mass_matrix_diagonal(self.q_hold), self.dt, floor,
+                                              self._hold_stiffness, ratio, time_constant)
+
+    @property
+    def hold_damping(self) -> np.ndarray:
+        """The safe state's joint damping D [N m s/rad] (n,) at the pose it holds (a copy)."""
+        return self._hold_damping.copy()
 
     def _safe(self, q: np.ndarray, dq: np.ndarray):
         """The safe state's torque (hold the pose q_hold, gravity compensated, damped), power and message."""

@@ -88,7 +88,7 @@ class SlaveCore(SideCore):
         s = cfg.safe_state
         cutoff = cfg.stiffness_control.velocity_cutoff_hz if velocity_cutoff_hz is None else velocity_cutoff_hz
         super().__init__(model, cfg.loop.period_ns, cfg.link_loss if loss is None else loss, cutoff, floats, other,
-                         s.stiffness_n_m_per_rad, s.damping_n_m_s_per_rad)
+                         s.stiffness_n_m_per_rad, s.damping_n_m_s_per_rad, hold_damping_ratio=s.damping_ratio)
         # the record's header, float block, link loss and status channels: one pack_into
         self._packer = self._record_packer(
             "/slave/link_loss:age_cycles", "/slave/link_loss:code", "/slave/link_loss:fresh",

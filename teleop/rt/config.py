@@ -84,6 +84,7 @@ def _check_home_pose(cfg: SlaveConfig, model, path: Path) -> list[str]:
     warnings about the gains at that pose (teleop.controllers.gain_checks)."""
     from teleop.controllers.gain_checks import damping_step_warning, safe_state_damping_warning
     from teleop.controllers.home_pose import default_home_q, home_pose_problem, suggest_home_q
+    from teleop.controllers.safe_state import hold_damping
     from teleop.controllers.slave_kinematics import SlaveKinematics
 
     kin = SlaveKinematics(model, cfg.swivel)
@@ -96,7 +97,10 @@ def _check_home_pose(cfg: SlaveConfig, model, path: Path) -> list[str]:
         period_s = cfg.loop.period_ns * 1e-9
         gains = damping_step_warning(model.model, q, kin.evaluate(q).jacobian, cfg.stiffness_control.damping,
                                      period_s, names)
-        safe = safe_state_damping_warning(model.model, q, cfg.safe_state.damping_n_m_s_per_rad, period_s, names)
+        s = cfg.safe_state  # the hold's damping per joint as the core sets it at a pose (safe_state.hold_damping)
+        damping = hold_damping(model.mass_matrix_diagonal(q), period_s, s.damping_n_m_s_per_rad,
+                               s.stiffness_n_m_per_rad, s.damping_ratio)
+        safe = safe_state_damping_warning(model.model, q, damping, period_s, names)
         return [w for w in (gains, safe) if w is not None]
     which = "robot.home_q_rad" if given else "the default home pose (no robot.home_q_rad: the middle of every joint range)"
     suggestion = suggest_home_q(kin, q, threshold)
