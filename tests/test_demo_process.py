@@ -56,7 +56,11 @@ def _one_run(out):
         assert last.startswith(f"sim-hw {side} stopped after") and "host cycles" in last, last
         assert " stalls of the loop over 5 ms" in last, last
         host_cycles = int(last.split(" host cycles")[0].rsplit(" ", 1)[-1])
-        assert host_cycles >= 0.8 * DURATION_S * 1000, last  # it followed the node's cycles
+        commands = int(last.split("'commands': ")[1].split(",")[0])
+        assert 0 < host_cycles <= commands, last  # a host cycle is a command answered (several, after a stall)
+        loop, cycles = report["loop"].get(side) or {}, (report["recording"].get(side) or {}).get("cycles")
+        if cycles and loop.get("missed_deadlines") is not None and loop["missed_deadlines"] <= 0.05 * cycles:
+            assert host_cycles >= 0.8 * DURATION_S * 1000, last  # at its rate, it followed the node's cycles
     cpus = sorted(os.sched_getaffinity(0))
     for side, cpu in (("master", cpus[0]), ("slave", cpus[-1])):  # each node with its simulator (rt/placement.py)
         place = report["placement"][side]

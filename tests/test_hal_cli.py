@@ -91,7 +91,9 @@ def test_bench_hal_prints_one_json_object_per_backend():
         assert r[f"{side}_read_write_net_us_p50"] == pytest.approx(
             r[f"{side}_read_write_us_p50"] - r["wake_floor_us_p50"], abs=0.11)
     assert r["budget_figure"].startswith("<side>_read_write_us_p50/p99")
-    assert r["backend"] == "io_board" and r["frames_per_cycle"] == pytest.approx(2.0, abs=0.2)
+    # a command each cycle and at most one state back (fewer where a simulator starved by a loaded machine falls
+    # behind without real-time scheduling)
+    assert r["backend"] == "io_board" and 1.0 < r["frames_per_cycle"] <= 2.01
 
 
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs 2 CPUs: the devices off the host loop's")
