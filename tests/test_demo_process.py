@@ -58,9 +58,11 @@ def _one_run(out):
         host_cycles = int(last.split(" host cycles")[0].rsplit(" ", 1)[-1])
         commands = int(last.split("'commands': ")[1].split(",")[0])
         assert 0 < host_cycles <= commands, last  # a host cycle is a command answered (several, after a stall)
+        stalls = int(last.split(" stalls of the loop over 5 ms")[0].rsplit(" ", 1)[-1])
         loop, cycles = report["loop"].get(side) or {}, (report["recording"].get(side) or {}).get("cycles")
-        if cycles and loop.get("missed_deadlines") is not None and loop["missed_deadlines"] <= 0.05 * cycles:
-            assert host_cycles >= 0.8 * DURATION_S * 1000, last  # at its rate, it followed the node's cycles
+        if (cycles and loop.get("missed_deadlines") is not None and loop["missed_deadlines"] <= 0.05 * cycles
+                and stalls <= 10):  # both kept their rate: each of the node's cycles answered in a pass of its own
+            assert host_cycles >= 0.8 * DURATION_S * 1000, last
     cpus = sorted(os.sched_getaffinity(0))
     for side, cpu in (("master", cpus[0]), ("slave", cpus[-1])):  # each node with its simulator (rt/placement.py)
         place = report["placement"][side]
