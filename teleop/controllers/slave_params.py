@@ -87,6 +87,9 @@ class StiffnessControlParams:
     friction_compensation: float = spec(1.0, ge=0, le=1, doc="fraction of the configured friction fed forward")
     velocity_cutoff_hz: float = spec(DEFAULT_VELOCITY_CUTOFF_HZ, gt=0,
                                      doc="cut-off of the joint velocity estimate q' (filtered encoder difference) [Hz]")
+    max_joint_error_rad: float = spec(
+        0.25, gt=0, le=3.2, doc="a joint further than this from its reference q_d is a fault (the following-error "
+                                "window of a drive): the law lost the arm; the lockstep scenarios stay within 0.015")
 
 
 @dataclass(frozen=True, kw_only=True)

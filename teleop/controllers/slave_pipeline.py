@@ -8,7 +8,8 @@ One cycle (DESIGN.md section 3, step 4):
     yields where the link's energy would go negative, and the drift this leaves is pulled back
   impedance (8)-(15): desired -> compliant frame
   configuration control: Newton on x_E = [compliant pose, psi_d], warm-started at the last q_d
-  safety: q_d clipped to the joint limits and rate limited
+  safety: q_d clipped to the joint limits and rate limited; a joint further from q_d than
+    stiffness_control.max_joint_error_rad is a fault (the law lost the arm: a drive's following-error window)
   stiffness control (16)-(17) with gravity, Coriolis and inertia compensation -> tau; torque and current limits
 The feedback for the master is the measured wrench at the tool, rotated into the master's base frame.
 """
@@ -81,6 +82,7 @@ class SlavePipeline:
         self._R_world_sensor, self._p_world_sensor = sensor.rotation, sensor.translation
         self._names = tuple(j.name for j in model.joints)
         self._shaping = CycleShaping(model.limits, self.dt, POSITION_TOLERANCE_RAD, self._names)
+        self._max_joint_error = cfg.stiffness_control.max_joint_error_rad
         self._per_dt = np.full(model.n, 1.0 / self.dt)  # an array times an array costs less than times a float
         self.reset(self.home_q())
 
@@ -149,6 +151,7 @@ class SlavePipeline:
         ik = self.configuration_control.step(self.q_d, p_c, quat_c, self.psi_hold)
         p_c, quat_c = np.array(p_c), np.array(quat_c)
         q_d, clipped_ref = shaping.joint_reference(ik.q, self.q_d)
+        shaping.require_following(q_d, q, self._max_joint_error)  # a law that lost the arm stops it here
         per_dt = self._per_dt if periods == 1 else self._per_dt / periods
         dq_d = (q_d - self.q_d) * per_dt
         ddq_d = (dq_d - self.dq_d) * per_dt
