@@ -231,6 +231,44 @@ def test_an_unknown_channel_is_exit_2_listing_the_channels_there(recording, tmp_
     assert not (tmp_path / "x.png").exists()
 
 
+def test_plot_never_writes_over_the_recording_it_reads(recording, tmp_path, capsys):
+    """The default --out is FILE with the suffix .png: for a recording named rec.png that is the recording itself,
+    so it is refused (not renamed: the figure would not be where it is looked for), as an --out naming it is."""
+    path, _ = recording
+    named_like_a_figure = tmp_path / "rec.png"
+    named_like_a_figure.write_bytes(path.read_bytes())
+    assert main(["log", "plot", str(named_like_a_figure)]) == 2
+    err = capsys.readouterr().err
+    assert f"{named_like_a_figure}: the default --out (FILE with the suffix .png) is the recording itself" in err
+    assert "give --out" in err
+    (tmp_path / "sub").mkdir()
+    assert main(["log", "plot", str(named_like_a_figure), "--out", str(tmp_path / "sub" / ".." / "rec.png")]) == 2
+    err = capsys.readouterr().err
+    assert "--out " in err and f"is the recording ({named_like_a_figure}), which this run reads" in err
+    assert named_like_a_figure.read_bytes() == path.read_bytes()
+    assert main(["log", "plot", str(named_like_a_figure), "--out", str(tmp_path / "fig.png")]) == 0  # elsewhere: drawn
+
+
+def test_an_export_that_cannot_write_a_csv_says_which_in_one_line(recording, tmp_path, capsys):
+    """A folder where a CSV goes: exit 2 naming --csv and the file, with the system's reason, no traceback."""
+    path, _ = recording
+    (tmp_path / "ex6" / csv_name("/master/state")).mkdir(parents=True)
+    assert main(["log", "export", str(path), "--csv", str(tmp_path / "ex6"), "--channels", "/master/state"]) == 2
+    err = capsys.readouterr().err
+    assert f"--csv {tmp_path / 'ex6'}: cannot write master.state.csv (Is a directory)" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_an_export_never_writes_over_the_recording_it_reads(recording, tmp_path, capsys):
+    path, _ = recording
+    (tmp_path / "csv").mkdir()
+    inside = tmp_path / "csv" / csv_name("/master/state")
+    inside.write_bytes(path.read_bytes())
+    assert main(["log", "export", str(inside), "--csv", str(tmp_path / "csv"), "--channels", "/master/state"]) == 2
+    assert "master.state.csv there is the recording itself" in capsys.readouterr().err
+    assert inside.read_bytes() == path.read_bytes()
+
+
 def test_the_installed_command_has_examples_and_prints_one_json_object(recording):
     path, _ = recording
     for sub in ("info", "plot", "export"):

@@ -14,10 +14,23 @@ from teleop.rt.csv_cells import write_table
 from teleop.rt.log_decode import UndecodableChannel
 from teleop.rt.log_table import build_table
 from teleop.rt.mcap_log import ChannelMessages, LogFileError, load_by_channel, select_channels
+from teleop.rt.output_paths import same_file, shown
 
 
 def csv_name(topic: str) -> str:
     return (topic.strip("/").replace("/", ".") or "root") + ".csv"
+
+
+def _write_csv(target: Path, table) -> None:
+    """One channel's table to `target`; a file that cannot be written (a folder of that name, a read-only mount,
+    a full disk) is a LogFileError naming it."""
+    names = table.names
+    try:
+        with target.open("w", newline="") as f:
+            write_table(f, names, [table.column(n) for n in names])
+    except OSError as exc:
+        raise LogFileError(f"--csv {shown(target.parent)}: cannot write {target.name} "
+                           f"({exc.strerror or exc})") from None
 
 
 def export_csv(path: Path | str, out_dir: Path | str, channel_names: list[str] | None = None) -> dict:
@@ -28,7 +41,11 @@ def export_csv(path: Path | str, out_dir: Path | str, channel_names: list[str] |
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise LogFileError(f"--csv {out_dir}: cannot create the folder ({exc.strerror})") from None
+        raise LogFileError(f"--csv {shown(out_dir)}: cannot create the folder ({exc.strerror})") from None
+    for channel in chosen:  # before any is written: the recording is never written over
+        if same_file(out_dir / csv_name(channel.topic), path):
+            raise LogFileError(f"--csv {shown(out_dir)}: {csv_name(channel.topic)} there is the recording itself; "
+                               "give another folder")
     files, skipped = [], {}
     for channel in chosen:
         try:
@@ -37,10 +54,8 @@ def export_csv(path: Path | str, out_dir: Path | str, channel_names: list[str] |
             skipped[channel.topic] = str(exc)
             continue
         target = out_dir / csv_name(channel.topic)
-        names = table.names
-        with target.open("w", newline="") as f:
-            write_table(f, names, [table.column(n) for n in names])
-        files.append({"topic": channel.topic, "path": str(target), "rows": table.n_rows, "columns": len(names),
+        _write_csv(target, table)
+        files.append({"topic": channel.topic, "path": str(target), "rows": table.n_rows, "columns": len(table.names),
                       "undecodable": table.undecodable})
     return {"file": str(path), "dir": str(out_dir), "files": files, "skipped": skipped,
             "truncated": contents.truncated}

@@ -39,7 +39,8 @@ def register(sub) -> None:
     pl.add_argument("file", type=Path, metavar="FILE.mcap", help="the recording")
     pl.add_argument("--channels", nargs="+", metavar="TOPIC", default=None,
                     help="topics to draw, space or comma separated (default: every channel)")
-    pl.add_argument("--out", type=Path, default=None, help="the PNG to write (default: FILE.png beside FILE.mcap)")
+    pl.add_argument("--out", type=Path, default=None,
+                    help="the PNG to write, never the recording itself (default: FILE.png beside FILE.mcap)")
     pl.add_argument("--json", action="store_true", help="print exactly one JSON object (default: human-readable)")
     e = which.add_parser("export", help="one CSV per channel, flattened fields, units in the column names",
                          epilog=_EXPORT_EXAMPLE, formatter_class=fmt)
@@ -64,12 +65,25 @@ def _info(args) -> int:
     return 0 if report["ok"] else EXIT_CHECK_FAILED
 
 
+def _plot_out(args) -> Path:
+    """Where the figure goes: --out, else FILE with the suffix .png; never over the recording itself (a default
+    that would be, for a recording named like a figure, is refused rather than renamed: the figure stays where
+    it is looked for)."""
+    from teleop.errors import ConfigError
+    from teleop.rt.output_paths import not_an_input, output_figure, same_file
+
+    if args.out is None and same_file(args.file.with_suffix(".png"), args.file):
+        raise ConfigError(f"{args.file}: the default --out (FILE with the suffix .png) is the recording itself; "
+                          "give --out with another file")
+    out, option = (args.out, "--out") if args.out is not None else (args.file.with_suffix(".png"), "--out (default)")
+    not_an_input(out, option, {"the recording": args.file})
+    return output_figure(out, option)
+
+
 def _plot(args) -> int:
     from teleop.rt.log_plot import plot_log
-    from teleop.rt.output_paths import output_figure
 
-    out = output_figure(args.out) if args.out is not None else args.file.with_suffix(".png")
-    result = plot_log(args.file, out, args.channels)
+    result = plot_log(args.file, _plot_out(args), args.channels)
     if args.json:
         print(json.dumps(result))
         return 0
