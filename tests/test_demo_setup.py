@@ -187,3 +187,18 @@ def test_a_run_folder_whose_config_or_logs_is_a_link_elsewhere_is_refused(tmp_pa
     with pytest.raises(ConfigError, match="symbolic link"):
         prepare(run)
     assert (elsewhere / "master.log").read_text() == "mine" and (elsewhere / "link.toml").read_text() == "mine"
+
+
+@pytest.mark.parametrize("sub", ["config", "logs"])
+def test_a_run_folder_whose_config_or_logs_is_a_file_is_refused_before_anything_is_touched(tmp_path, sub):
+    """A run writes into config/ and logs/: a file of that name is refused (exit 2) at set-up, not found by the
+    run once its processes start; the folder is left as it was."""
+    run = tmp_path / "o2"
+    run.mkdir()
+    (run / RUN_MARKER).write_text("")
+    (run / sub).write_text("x\n")
+    (run / "report.json").write_text("{}")  # an earlier run's, which a run taking the folder would remove
+    with pytest.raises(ConfigError, match=rf"--out {run}: {sub} is a file, not a folder"):
+        prepare(run)
+    assert (run / sub).read_text() == "x\n" and (run / "report.json").exists()
+    assert sorted(p.name for p in run.iterdir()) == sorted([RUN_MARKER, sub, "report.json"])

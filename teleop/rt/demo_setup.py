@@ -192,6 +192,9 @@ def _take_folder(out: Path) -> None:
         if (out / sub).is_symlink():
             raise ConfigError(f"--out {out}: {sub}/ is a symbolic link (to {os.readlink(out / sub)}); a run writes "
                               f"and replaces files in {sub}/, give a folder whose {sub}/ is its own")
+        if (out / sub).exists() and not (out / sub).is_dir():  # said before anything is touched or started
+            raise ConfigError(f"--out {out}: {sub} is a file, not a folder; a run writes its {sub} into {sub}/, "
+                              "remove or rename the file, or give another folder")
     earlier = sorted({p for pattern in RUN_FILES for p in out.glob(pattern)}
                      | {out / "config" / name for name in CONFIG_FILES if (out / "config" / name).exists()})
     if earlier and not _written_by_a_run(out):
