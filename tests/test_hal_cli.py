@@ -63,6 +63,47 @@ def test_sim_hw_refuses_bad_options_with_exit_2(capsys, argv, words):
     assert words in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("option, value, words", [
+    ("--duration", "inf", "--duration = inf: allowed a number of seconds > 0 and <= 1e+07"),
+    ("--duration", "1e308", "--duration = 1e+308: allowed a number of seconds > 0 and <= 1e+07"),
+    ("--duration", "2e7", "--duration = 20000000.0: allowed a number of seconds > 0 and <= 1e+07"),
+    ("--duration", "nan", "--duration = nan: allowed"),
+    ("--seed", "-1", "--seed = -1: allowed an integer >= 0"),
+    ("--board-port", "70000", "--board-port = 70000: allowed >= 1 and <= 65535"),
+    ("--board-port", "-1", "--board-port = -1: allowed >= 1 and <= 65535"),
+])
+def test_sim_hw_refuses_an_option_out_of_range_naming_the_option_not_the_file(capsys, option, value, words):
+    """A duration the loop cannot count to, a seed numpy refuses and a port no socket has are said of the option
+    given (not of the hardware file it would have overridden), before any file is read."""
+    assert cli.main(["sim-hw", "master", "--config", str(HW / "master_io_board.toml"), option, value]) == 2
+    err = capsys.readouterr().err
+    assert words in err and "hardware.io_board.port" not in err and str(HW) not in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def _slave_can_on(tmp_path, interface: str) -> Path:
+    """config/hardware/slave_can.toml with every bus on `interface` (its robot config found from anywhere)."""
+    text = (HW / "slave_can.toml").read_text().replace('interface = "socketcan"', f'interface = "{interface}"')
+    path = tmp_path / "slave_virtual.toml"
+    robot = ROOT / "config" / "slave.toml"
+    path.write_text(text.replace('robot_config = "../slave.toml"', f'robot_config = "{robot}"'))
+    return path
+
+
+def test_sim_hw_refuses_pythoncans_in_process_virtual_bus_and_names_the_buses_that_reach_a_node(tmp_path, capsys):
+    """python-can's `virtual` bus exists only inside the process that opens it: a node, another process, could
+    never reach a simulator on it. Refused whether the option or the file puts the buses there, nothing opened."""
+    assert cli.main(["sim-hw", "slave", "--config", str(HW / "slave_can.toml"), "--can-interface", "virtual",
+                     "--duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "--can-interface virtual: python-can's virtual bus reaches only the process that opens it" in err
+    assert "teleop_ipc" in err and "not properly shut down" not in err and len(err.strip().splitlines()) == 1
+    path = _slave_can_on(tmp_path, "virtual")
+    assert cli.main(["sim-hw", "slave", "--config", str(path), "--duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: hardware.buses[0].interface = 'virtual': python-can's virtual bus" in err and "teleop_ipc" in err
+
+
 def test_sim_hw_serves_until_sigterm_and_says_when_ready(tmp_path):
     from teleop.rt.sim_hw_child import SimHwChild
     from hil_rigs import free_udp_port

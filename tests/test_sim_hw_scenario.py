@@ -3,7 +3,9 @@ PlantRobotIO stepped with integer-nanosecond times by the test, no sleeping."""
 
 from __future__ import annotations
 
+import errno
 import json
+import os
 import subprocess
 import sys
 from dataclasses import replace
@@ -199,6 +201,73 @@ def test_bad_scenario_options_are_usage_errors_naming_the_option(argv, named, ca
     code = main(["sim-hw", "slave", "--config", str(HW / "slave_io_board.toml"), "--duration", "0.1", *argv])
     assert code == 2
     assert named in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("side", ["master", "slave"])
+def test_a_sim_file_that_is_not_there_is_refused_not_replaced_by_the_defaults(side, tmp_path, capsys, monkeypatch):
+    """A mistyped --sim would otherwise run the default world instead of the one asked for."""
+    argv = ["sim-hw", side, "--config", str(HW / f"{side}_io_board.toml"), "--scenario", "exploration",
+            "--duration", "0.1"]
+    missing = tmp_path / "nonexist.toml"
+    assert main([*argv, "--sim", str(missing)]) == 2
+    assert f"--sim {missing}: no such config file" in capsys.readouterr().err
+    monkeypatch.chdir(tmp_path)
+    assert main([*argv, "--sim", "nonexist.toml"]) == 2  # a relative path: with the full path looked for
+    assert f"--sim nonexist.toml: no such config file (looked for {missing})" in capsys.readouterr().err
+
+
+def test_the_truth_must_be_an_npz_file_and_never_one_of_the_runs_input_files(tmp_path, capsys):
+    """--truth replaces its file at the end: a config given by mistake (the --config file itself) would be lost."""
+    victim = tmp_path / "victim.toml"
+    victim.write_text("mine")
+    argv = ["sim-hw", "master", "--config", str(HW / "master_io_board.toml"), "--scenario", "free-space",
+            "--duration", "0.1"]
+    assert main([*argv, "--truth", str(victim)]) == 2
+    assert f"--truth '{victim}': allowed a file name ending in .npz" in capsys.readouterr().err
+    assert victim.read_text() == "mine"
+    hw_npz = tmp_path / "hardware.npz"  # a hardware file of any name, given as its own truth
+    hw_npz.write_text((HW / "master_io_board.toml").read_text().replace(
+        'robot_config = "../master.toml"', f'robot_config = "{HW.parent / "master.toml"}"'))
+    before = hw_npz.read_bytes()
+    code = main(["sim-hw", "master", "--config", str(hw_npz), "--scenario", "free-space", "--duration", "0.1",
+                 "--truth", str(tmp_path / "." / "hardware.npz")])
+    err = capsys.readouterr().err
+    assert code == 2 and "--truth " in err and "is --config" in err and "which this run reads" in err
+    assert hw_npz.read_bytes() == before
+
+
+@pytest.mark.parametrize("truth, words", [
+    ("{tmp}/" + "a" * 300 + ".npz", "cannot be created (File name too long)"),
+    ("{tmp}/a_file/truth.npz", "its folder {tmp}/a_file is a file, not a folder"),
+    ("/proc/truth.npz", "--truth /proc/truth.npz: cannot be created"),  # root writes anywhere access() looks
+])
+def test_a_truth_that_cannot_be_created_is_said_before_the_run(tmp_path, capsys, truth, words):
+    if truth.startswith("/proc") and not os.path.isdir("/proc/self"):
+        pytest.skip("no /proc here")
+    (tmp_path / "a_file").write_text("x")
+    truth, words = truth.format(tmp=tmp_path), words.format(tmp=tmp_path)
+    code = main(["sim-hw", "slave", "--config", str(HW / "slave_io_board.toml"), "--without-camera-head",
+                 "--board-port", str(free_udp_port()), "--scenario", "free-space", "--duration", "0.1",
+                 "--truth", truth])
+    captured = capsys.readouterr()
+    assert code == 2 and "ready" not in captured.out  # refused before it served
+    assert words in captured.err and "--truth" in captured.err and len(captured.err.strip().splitlines()) == 1
+
+
+def test_a_truth_that_cannot_be_written_at_the_end_is_one_error_line_and_exit_1(tmp_path, capsys, monkeypatch):
+    """What only the write can find (a full disk): one line naming --truth and the system's reason, no traceback."""
+    def full_disk(self, path):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+    monkeypatch.setattr(ground_truth.GroundTruthLog, "save", full_disk)
+    truth = tmp_path / "truth.npz"
+    code = main(["sim-hw", "slave", "--config", str(HW / "slave_io_board.toml"), "--without-camera-head",
+                 "--board-port", str(free_udp_port()), "--scenario", "free-space", "--duration", "0.2",
+                 "--truth", str(truth)])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert f"teleop sim-hw: error: --truth {truth}: cannot write the ground truth (No space left on device)" in err
+    assert "Traceback" not in err and "rows to" not in err
 
 
 def test_sim_hw_process_with_a_scenario_writes_its_ground_truth(tmp_path):

@@ -155,18 +155,18 @@ class SimHwProcess:
         """Serve until stop() or SIGTERM/SIGINT (or duration_s of wall time); on_ready() once serving."""
         previous = {s: signal.signal(s, self.stop) for s in (signal.SIGTERM, signal.SIGINT)}
         period = self.hw.period_ns
-        fds = _filenos(self.server)
-        self._running = True
-        t0 = time.monotonic_ns()
-        end = None if duration_s is None else t0 + int(duration_s * 1e9)
-        self.io.step(t0)
-        self.server.step(t0)
-        schedule = PlantSchedule(period)
-        host_cycle = None  # when the host's newest cycle was answered
-        last_pass = time.monotonic_ns()
-        if on_ready is not None:
-            on_ready()
-        try:
+        try:  # whatever fails from here, the devices' sockets and buses are closed
+            fds = _filenos(self.server)
+            self._running = True
+            t0 = time.monotonic_ns()
+            end = None if duration_s is None else t0 + int(duration_s * 1e9)
+            self.io.step(t0)
+            self.server.step(t0)
+            schedule = PlantSchedule(period)
+            host_cycle = None  # when the host's newest cycle was answered
+            last_pass = time.monotonic_ns()
+            if on_ready is not None:
+                on_ready()
             while self._running:
                 now = time.monotonic_ns()
                 gap = now - last_pass

@@ -9,6 +9,7 @@ The operator's arm and the objects' parameters come from the simulation's config
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -32,12 +33,17 @@ def scenario_by_name(name: str) -> Scenario:
         raise ConfigError(f"--scenario {name!r}: allowed {', '.join(sorted(SCENARIOS))}") from None
 
 
-def load_sim(path: Path) -> SimConfig:
-    """config/sim.toml (a missing file: every default), validated."""
+def load_sim(path: Path, option: str = "--sim") -> SimConfig:
+    """config/sim.toml, validated; a file that is not there is a ConfigError naming the option (never every
+    default in its place: a mistyped path would run another world than the one asked for)."""
     from teleop.rt.config import read_toml
     from teleop.schema import build
 
-    return build(SimConfig, read_toml(path) if Path(path).exists() else {}, str(path))
+    path = Path(path)
+    if not os.path.exists(path):
+        looked_for = "" if path.is_absolute() else f" (looked for {path.resolve()})"
+        raise ConfigError(f"{option} {path}: no such config file{looked_for}")
+    return build(SimConfig, read_toml(path), str(path))
 
 
 def _frame_position(model: RobotModel, role: str, q) -> np.ndarray:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -24,8 +25,9 @@ def register(sub) -> None:
     p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
     p.add_argument("--board-port", type=int, default=None, metavar="PORT",
                    help="serve the I/O board on this UDP port instead of hardware.io_board.port (default: the file's)")
-    add_can_bus_options(p, "put every CAN bus on this python-can interface (teleop_ipc, virtual, socketcan), "
-                           "channel PREFIX + bus name (default: the file's interfaces and channels)")
+    add_can_bus_options(p, "put every CAN bus on this python-can interface (teleop_ipc, socketcan; not virtual, "
+                           "whose bus no other process reaches), channel PREFIX + bus name (default: the file's "
+                           "interfaces and channels)")
     p.add_argument("--without-camera-head", action="store_true",
                    help="serve the arm only, not the file's [hardware.camera_head] (default: the slave's camera head "
                         "is served on its bus when the file has one)")
@@ -84,21 +86,71 @@ def parse_fault(text: str) -> dict:
     return table
 
 
-def run(args) -> int:
+EXIT_FAILED = 1  # the run served, but its ground truth could not be written
+MAX_DURATION_S = 1e7  # node.duration_s's bound (teleop/rt/node_config.py): no simulator outlasts its node's limit
+# python-can interfaces whose bus lives inside the one process that opens it: a node, always another process, could
+# never reach a simulator on it (the lockstep and the HIL tests use `virtual` with the devices in their own process)
+IN_PROCESS_CAN = ("virtual",)
+CROSS_PROCESS_CAN = "teleop_ipc (the cross-process stand-in) or socketcan (vcan or a real bus)"
+
+
+def _check_options(args) -> None:
+    """The options that need no file, before any is read: ConfigError naming the option, its value, what is allowed."""
+    d = args.duration
+    if d is not None and not (math.isfinite(d) and 0 < d <= MAX_DURATION_S):
+        raise ConfigError(f"--duration = {d!r}: allowed a number of seconds > 0 and <= {MAX_DURATION_S:g} "
+                          "(or none: until SIGTERM)")
+    if args.seed < 0:
+        raise ConfigError(f"--seed = {args.seed}: allowed an integer >= 0")
+    if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
+        raise ConfigError(f"--rt-priority = {args.rt_priority}: allowed 1..99")
+    if args.board_port is not None and not 1 <= args.board_port <= 65535:  # said of the option, not of the file
+        raise ConfigError(f"--board-port = {args.board_port}: allowed >= 1 and <= 65535")
+    if args.can_interface in IN_PROCESS_CAN:
+        raise _in_process_error(f"--can-interface {args.can_interface}")
+    if args.truth is not None:
+        if args.scenario is None:
+            raise ConfigError(f"--truth {args.truth}: needs --scenario (free space has no ground truth to write)")
+        if args.truth.suffix != ".npz":
+            raise ConfigError(f"--truth {str(args.truth)!r}: allowed a file name ending in .npz")
+
+
+def _in_process_error(where: str) -> ConfigError:
+    return ConfigError(f"{where}: python-can's virtual bus reaches only the process that opens it, so no node could "
+                       f"talk to sim-hw on it; allowed between processes: {CROSS_PROCESS_CAN}")
+
+
+def _in_process_bus(hw, args, node_key: str | None) -> str | None:
+    """The key that puts a bus of `hw` on an interface of IN_PROCESS_CAN (node_key: the node file's
+    can_interface, where it moved the buses), or None."""
+    if node_key is not None and args.can_interface in IN_PROCESS_CAN:
+        return node_key
+    for i, b in enumerate(hw.buses):
+        if b.interface in IN_PROCESS_CAN:
+            return f"{args.config}: hardware.buses[{i}].interface = {b.interface!r}"
+    head = hw.camera_head
+    if head is not None and head.interface in IN_PROCESS_CAN:
+        return f"{args.config}: hardware.camera_head.interface = {head.interface!r}"
+    return None
+
+
+def _hardware(args):
+    """The hardware config to serve, with the options applied; args.config becomes the hardware file's path."""
     from teleop.drivers.hardware_config import load_hardware_config, read_toml_file
-    from teleop.rt.sim_hw_runner import SimHwProcess
 
     doc = read_toml_file(args.config)
+    node_can = None  # the node file's key that moved the buses
     if "node" in doc:  # a node file: serve the devices its node will talk to
         from teleop.rt.node_config import hardware_path, read_node_config
 
         node = read_node_config(args.config, doc)
-        args.config = hardware_path(node, args.config)
+        node_file, args.config = args.config, hardware_path(node, args.config)
         doc = read_toml_file(args.config)
         if args.board_port is None:
             args.board_port = node.board_port
         if args.can_interface is None and node.can_interface is not None:
             args.can_interface, args.can_channel_prefix = node.can_interface, node.can_channel_prefix or ""
+            node_can = f"{node_file}: node.can_interface = {node.can_interface!r}"
     if args.fault and isinstance(doc.get("hardware"), dict):
         doc["hardware"].setdefault("faults", [])
         doc["hardware"]["faults"] = list(doc["hardware"]["faults"]) + [parse_fault(f) for f in args.fault]
@@ -121,10 +173,53 @@ def run(args) -> int:
         hw = dataclasses.replace(hw, camera_head=None)
     if hw.side != args.side:
         raise ConfigError(f"{args.config}: hardware.side = {hw.side!r}, but the command asks for {args.side!r}")
-    if args.duration is not None and not args.duration > 0:
-        raise ConfigError(f"--duration = {args.duration!r}: allowed a number > 0 (or none: until SIGTERM)")
-    if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
-        raise ConfigError(f"--rt-priority = {args.rt_priority}: allowed 1..99")
+    bad_bus = _in_process_bus(hw, args, node_can)
+    if bad_bus is not None:
+        raise _in_process_error(bad_bus)
+    return hw
+
+
+def _inputs(args, given_config: Path, hw) -> dict:
+    """The files this run reads, by what each is: --truth must be none of them."""
+    from teleop.drivers.hardware_config import robot_config_path
+
+    inputs = {"--config": given_config, "the hardware file": args.config,
+              "the robot config": robot_config_path(args.config, hw), "--sim": args.sim}
+    if args.side == "master":
+        inputs["--slave-robot"] = args.slave_robot
+    if args.head_motion is not None and args.head_motion.endswith(".csv"):
+        inputs["--head-motion"] = Path(args.head_motion)
+    return inputs
+
+
+def _check_truth(args, given_config: Path, hw) -> None:
+    """--truth is written at the end of the run: a path that cannot be created, or one of the run's own input files,
+    is said now (output_file creates the file and removes it again, which shows what permission bits do not)."""
+    from teleop.rt.output_paths import not_an_input, output_file
+
+    not_an_input(args.truth, "--truth", _inputs(args, given_config, hw))
+    output_file(args.truth, "--truth")
+
+
+def _save_truth(proc, path: Path) -> bool:
+    """The ground truth to `path` after the run; False, with one error line, when it cannot be written then."""
+    from teleop.rt.output_paths import shown
+
+    try:
+        proc.world.truth.save(path)
+    except OSError as exc:
+        print(f"teleop sim-hw: error: --truth {shown(path)}: cannot write the ground truth ({exc.strerror or exc})",
+              file=sys.stderr)
+        return False
+    return True
+
+
+def run(args) -> int:
+    from teleop.rt.sim_hw_runner import SimHwProcess
+
+    _check_options(args)
+    given_config = args.config
+    hw = _hardware(args)
     make_world = None
     motion = None
     if args.head_motion is not None:
@@ -154,12 +249,8 @@ def run(args) -> int:
         else:
             def make_world(model, q0):
                 return world.slave_world(scenario, sim, model, q0, hw.period_ns)
-    elif args.truth is not None:
-        raise ConfigError(f"--truth {args.truth}: needs --scenario (free space has no ground truth to write)")
     if args.truth is not None:
-        from teleop.rt.output_paths import output_file
-
-        output_file(args.truth, "--truth")  # written at the end: a path that cannot be is said now
+        _check_truth(args, given_config, hw)
     proc = SimHwProcess(hw, args.config, seed=args.seed, make_world=make_world)
     rt_warnings = []
     if args.rt_priority is not None:
@@ -179,10 +270,8 @@ def run(args) -> int:
                   + "".join(f"; warning: {w}" for w in rt_warnings), flush=True)
 
     stats = proc.run(args.duration, ready)
-    if args.truth is not None:
-        proc.world.truth.save(args.truth)
+    saved = args.truth is not None and _save_truth(proc, args.truth)
     counters = getattr(proc.server, "counters", {})
     print(f"sim-hw {hw.side} stopped after {stats.text()}; device counters {counters}"
-          + (f"; ground truth {proc.world.truth.rows} rows to {args.truth}" if args.truth is not None else ""),
-          file=sys.stderr)
-    return 0
+          + (f"; ground truth {proc.world.truth.rows} rows to {args.truth}" if saved else ""), file=sys.stderr)
+    return EXIT_FAILED if args.truth is not None and not saved else 0
