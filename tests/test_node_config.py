@@ -119,6 +119,16 @@ def test_the_node_command_exits_2_with_one_line_for_a_bad_file(tmp_path, capsys,
     assert len(err) == 1 and "node.overrun_fault_cycles = -3" in err[0] and "allowed >= 1" in err[0]
 
 
+@pytest.mark.parametrize("value", ["inf", "1e308", "nan", "0", "-2", "1.5e7"])
+def test_the_duration_option_is_bounded_as_node_duration_s_before_anything_starts(tmp_path, capsys, value):
+    """--duration as the file's node.duration_s: finite, > 0 and at most 1e7 s (inf had powered the arm, then
+    overflowed the loop's cycle count)."""
+    path = _write(tmp_path, {}, side="master")
+    assert cli.main(["master", "--config", str(path), "--duration", value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"teleop master: error: --duration = {float(value)!r}: allowed a finite number > 0 and <= 1e+07"]
+
+
 def test_the_node_command_refuses_the_other_sides_file(capsys):
     assert cli.main(["master", "--config", str(ROOT / "config/demo/node_slave.toml")]) == 2
     assert "node.side = 'slave', but this is `teleop master`" in capsys.readouterr().err

@@ -10,6 +10,7 @@ the recording's file. A bad file is a ConfigError naming the file, the key, the 
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -17,9 +18,10 @@ from pathlib import Path
 from typing import Literal
 
 from teleop.errors import ConfigError
-from teleop.schema import build, spec
+from teleop.schema import build, field_bounds_text, spec
 
 ENGAGE_POLICIES = ("auto", "never")
+DURATION_MAX_S = 1e7  # node.duration_s and --duration: 116 days, a cycle count the loop holds
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -86,7 +88,8 @@ class NodeConfig:
     robot_config: str | None = spec(None, doc="the side's robot config; default: the hardware file's robot_config")
     engage: Literal[ENGAGE_POLICIES] = spec("auto", doc="master only: 'auto' engages once READY with a fresh "
                                                         "link, 'never' stays READY (the slave follows the master)")
-    duration_s: float | None = spec(None, gt=0, le=1e7, doc="run this long, then stop safely; none: until SIGTERM")
+    duration_s: float | None = spec(None, gt=0, le=DURATION_MAX_S,
+                                    doc="run this long, then stop safely; none: until SIGTERM")
     overrun_fault_cycles: int = spec(5, ge=1, le=100_000, doc="this many deadlines missed in a row is a fault")
     stop_hold_ms: float = spec(100.0, ge=0, le=10_000, doc="at a stop, hold the safe state this long before "
                                                            "the amplifiers are switched off [ms]")
@@ -206,6 +209,13 @@ def _side_config(node: NodeConfig, path: Path, hw, hw_path: Path):
     return cfg
 
 
+def _check_duration(duration_s: float | None) -> None:
+    """--duration within node.duration_s's bounds: inf or 1e308 would overflow the loop's cycle count."""
+    if duration_s is not None and not (math.isfinite(duration_s) and 0 < duration_s <= DURATION_MAX_S):
+        raise ConfigError(f"--duration = {duration_s!r}: allowed a finite number "
+                          f"{field_bounds_text(NodeConfig, 'duration_s')}")
+
+
 def load_node_setup(path: Path | str, *, duration_s: float | None = None, live: str | None = None,
                     require_rt: bool = False, recording: Path | None = None, now: float | None = None) -> NodeSetup:
     """Load and check a node file and everything it names. The keyword arguments are the command line's
@@ -214,6 +224,7 @@ def load_node_setup(path: Path | str, *, duration_s: float | None = None, live: 
     from teleop.rt.config import load_link_config
 
     path = Path(path)
+    _check_duration(duration_s)
     node = read_node_config(path)
     hw, hw_path = _hardware(node, path)
     side_cfg = _side_config(node, path, hw, hw_path)
@@ -222,8 +233,6 @@ def load_node_setup(path: Path | str, *, duration_s: float | None = None, live: 
         link = resolve_side(load_link_config(link_path), node.side, link_path)
     except ConfigError as exc:
         raise ConfigError(f"{path}: node.link = {node.link!r}: {exc}") from None
-    if duration_s is not None and not (duration_s > 0):
-        raise ConfigError(f"--duration = {duration_s!r}: allowed a number > 0")
     if live is not None:
         from teleop.rt.recorder import parse_live
 

@@ -31,7 +31,8 @@ def register(sub) -> None:
         p.add_argument("--config", type=Path, required=True, metavar="FILE",
                        help=f"the node file with its [node] table, e.g. config/node_{side}.toml (default: none, required)")
         p.add_argument("--duration", type=float, default=None, metavar="S",
-                       help="run S seconds, then stop safely (default: node.duration_s, else until SIGTERM)")
+                       help="run S seconds (> 0, at most 1e7), then stop safely (default: node.duration_s, else until "
+                            "SIGTERM)")
         p.add_argument("--record", type=Path, default=None, metavar="FILE",
                        help="write the recording to this .mcap file (default: node.recording.folder/file)")
         p.add_argument("--live", default=None, metavar="HOST:PORT",
