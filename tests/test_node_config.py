@@ -104,6 +104,39 @@ def test_a_bad_node_file_names_key_value_and_what_is_allowed(tmp_path, node, ext
         assert fragment in text, text
 
 
+@pytest.mark.parametrize("file", ["{side.foo}.mcap", "{side:>300}.mcap", "{utc.__class__}.mcap", "{side!r}.mcap",
+                                  "{side[0]}.mcap", "{}.mcap", "{0}.mcap", "{host}.mcap", "x{.mcap", "x}.mcap"])
+def test_the_recording_file_takes_the_bare_side_and_utc_placeholders_only(tmp_path, file):
+    """node.recording.file is filled with str.format: an attribute, index, conversion or format spec would reach
+    into the values ({utc.__class__} had recorded to "<class 'str'>.mcap") or past a file name's length."""
+    path = _write(tmp_path, {}, extra=f"[node.recording]\nfile = {json.dumps(file)}\n")
+    with pytest.raises(ConfigError) as err:
+        load_node_setup(path)
+    assert str(err.value) == (f"{path}: node.recording.file = {file!r}: allowed placeholders {{side}} and {{utc}} "
+                              "only, as they are (no attribute, index, conversion or format spec)")
+
+
+def test_a_recording_file_name_longer_than_a_file_name_may_be_is_refused(tmp_path):
+    path = _write(tmp_path, {}, extra=f'[node.recording]\nfile = "{"a" * 240}-{{utc}}.mcap"\n')
+    with pytest.raises(ConfigError, match=r"node\.recording\.file = 'a+'\.\.\.: 262 bytes once filled in; "
+                                          r"allowed at most 255"):
+        load_node_setup(path)
+
+
+def test_literal_braces_and_both_placeholders_make_the_file_name(tmp_path):
+    path = _write(tmp_path, {}, extra='[node.recording]\nfile = "{{run}}-{side}-{utc}.mcap"\n')
+    assert load_node_setup(path, now=0.0).recording_path.name == "{run}-slave-19700101T000000Z.mcap"
+
+
+@pytest.mark.parametrize("extra, key", [('[node.recording]\nfile = "x.txt"\n', "node.recording.file = 'x.txt'"),
+                                        ("[node.realtime]\ncpus = [1, 1]\n", "node.realtime.cpus = [1, 1]")])
+def test_a_nested_tables_error_names_its_key_once(tmp_path, extra, key):
+    path = _write(tmp_path, {}, extra=extra)
+    with pytest.raises(ConfigError) as err:
+        load_node_setup(path)
+    assert str(err.value).startswith(f"{path}: {key}: allowed"), str(err.value)
+
+
 def test_an_unknown_table_is_refused(tmp_path):
     path = _write(tmp_path, {}, extra="[nodes]\nx = 1\n")
     with pytest.raises(ConfigError, match=r"unknown table \[nodes\]; a node file holds one \[node\] table"):

@@ -38,7 +38,7 @@ class NodeRealtime:
 
     def __post_init__(self):
         if len(set(self.cpus)) != len(self.cpus):
-            raise ValueError(f"realtime.cpus = {list(self.cpus)}: allowed distinct CPU numbers")
+            raise ValueError(f"cpus = {list(self.cpus)}: allowed distinct CPU numbers")  # build() puts node.realtime. before it
 
     def settings(self, require: bool):
         from teleop.rt.realtime import RealtimeSettings
@@ -46,6 +46,24 @@ class NodeRealtime:
         return RealtimeSettings(fifo_priority=self.fifo_priority or None, lock_memory=self.lock_memory,
                                 lock_on_fault=self.lock_on_fault, cpus=self.cpus, freeze_gc=self.freeze_gc,
                                 require=require, cpu_dma_latency_us=self.cpu_dma_latency_us)
+
+
+RECORDING_PLACEHOLDERS = ("side", "utc")
+NAME_MAX = 255  # bytes of one file name (Linux's file systems)
+UTC_FORMAT = "%Y%m%dT%H%M%SZ"  # {utc}: the start time
+
+
+def _placeholders_only(text: str, names: tuple[str, ...]) -> bool:
+    """Whether every replacement field of the format string `text` is one of `names`, bare: str.format would
+    also follow attributes and indexes ({utc.__class__}) and pad to any width ({side:>300})."""
+    import string
+
+    try:
+        fields = list(string.Formatter().parse(text))
+    except ValueError:  # an unmatched brace
+        return False
+    return all(name is None or (name in names and not spec and conversion is None)
+               for _, name, spec, conversion in fields)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -66,12 +84,16 @@ class NodeRecording:
                                   "every real-time task, the loop included")
 
     def __post_init__(self):
+        # the messages name the key within [node.recording]: build() puts the table's prefix before them
         if not self.file.endswith(".mcap") or "/" in self.file:
-            raise ValueError(f"recording.file = {self.file!r}: allowed a file name ending in .mcap, no folder")
-        try:
-            self.file.format(side="s", utc="u")
-        except (KeyError, IndexError, ValueError):
-            raise ValueError(f"recording.file = {self.file!r}: allowed placeholders {{side}} and {{utc}} only") from None
+            raise ValueError(f"file = {self.file!r}: allowed a file name ending in .mcap, no folder")
+        if not _placeholders_only(self.file, RECORDING_PLACEHOLDERS):
+            raise ValueError(f"file = {self.file!r}: allowed placeholders {{side}} and {{utc}} only, as they are "
+                             "(no attribute, index, conversion or format spec)")
+        longest = len(self.file.format(side="master", utc=time.strftime(UTC_FORMAT, time.gmtime(0))).encode())
+        if longest > NAME_MAX:
+            raise ValueError(f"file = {self.file[:40]!r}...: {longest} bytes once filled in; allowed at most "
+                             f"{NAME_MAX} (a file name's limit)")
         if self.live is not None:
             from teleop.rt.recorder import parse_live
 
@@ -241,7 +263,7 @@ def load_node_setup(path: Path | str, *, duration_s: float | None = None, live: 
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
     if recording is None:
-        utc = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(now))
+        utc = time.strftime(UTC_FORMAT, time.gmtime(now))
         recording = _relative(node.recording.folder, path.parent) / node.recording.file.format(side=node.side, utc=utc)
     elif Path(recording).suffix != ".mcap":
         raise ConfigError(f"--record {str(recording)!r}: allowed a file name ending in .mcap")
