@@ -86,7 +86,7 @@ BAD = [
     ({"can_interface": "teleop_ipc"}, "", ["node.can_interface = 'teleop_ipc'", "allowed only with CAN buses"]),
     ({"can_channel_prefix": "x-"}, "", ["can_channel_prefix = 'x-'", "only with can_interface"]),
     ({"hardware": str(ROOT / "config/demo/hardware/master_io_board.toml")}, "",
-     ["is for the master (hardware.side)", "node.side = 'slave'"]),
+     ["hardware.side = 'master' does not match node.side = 'slave'", "node.hardware = ", "master_io_board.toml: "]),
     ({"robot_config": str(ROOT / "config/master.toml")}, "", ["node.robot_config", "unknown key admittance"]),
     ({"robot_config": str(ROOT / "tests/models/iiwa_like7.toml")}, "", ["node.robot_config", "allowed: the same robot"]),
     ({"link": "missing.toml"}, "", ["missing.toml", "no such config file"]),
@@ -135,6 +135,21 @@ def test_a_nested_tables_error_names_its_key_once(tmp_path, extra, key):
     with pytest.raises(ConfigError) as err:
         load_node_setup(path)
     assert str(err.value).startswith(f"{path}: {key}: allowed"), str(err.value)
+
+
+@pytest.mark.parametrize("side, other", [("master", "slave"), ("slave", "master")])
+def test_a_hardware_file_of_the_other_side_is_refused_for_its_side(tmp_path, side, other):
+    """The other side's hardware file, its robot config this side's (a file copied and half edited): refused for
+    its hardware.side, not for a key of the robot config it was validated against."""
+    text = (ROOT / f"config/demo/hardware/{side}_io_board.toml").read_text()
+    hw = tmp_path / "hw.toml"
+    hw.write_text(text.replace(f'side = "{side}"', f'side = "{other}"')
+                  .replace(f'robot_config = "../../{side}.toml"', f'robot_config = "{ROOT}/config/{side}.toml"'))
+    path = _write(tmp_path, {"hardware": "hw.toml"}, side=side)
+    with pytest.raises(ConfigError) as err:
+        load_node_setup(path)
+    assert str(err.value) == (f"{path}: node.hardware = 'hw.toml': {hw}: hardware.side = {other!r} does not match "
+                              f"node.side = {side!r}; allowed: a {side} hardware file")
 
 
 def test_an_unknown_table_is_refused(tmp_path):

@@ -185,17 +185,26 @@ def hardware_path(node: NodeConfig, path: Path | str) -> Path:
     return _relative(node.hardware, Path(path).parent)
 
 
+def _check_hardware_side(doc: dict, hw_path: Path, node: NodeConfig) -> None:
+    """The hardware file's side before the rest of it: the file is validated with its side's robot config, so
+    the other side's file would be refused for a key of that config, not for its side."""
+    table = doc.get("hardware")
+    side = table.get("side") if isinstance(table, dict) else None
+    if side in ("master", "slave") and side != node.side:
+        raise ConfigError(f"{hw_path}: hardware.side = {side!r} does not match node.side = {node.side!r}; allowed: "
+                          f"a {node.side} hardware file")
+
+
 def _hardware(node: NodeConfig, path: Path):
-    from teleop.drivers.hardware_config import load_hardware_config, with_can_buses
+    from teleop.drivers.hardware_config import load_hardware_config, read_toml_file, with_can_buses
 
     hw_path = hardware_path(node, path)
     try:
-        hw = load_hardware_config(hw_path)
+        doc = read_toml_file(hw_path)
+        _check_hardware_side(doc, hw_path, node)
+        hw = load_hardware_config(hw_path, doc)
     except ConfigError as exc:
         raise ConfigError(f"{path}: node.hardware = {node.hardware!r}: {exc}") from None
-    if hw.side != node.side:
-        raise ConfigError(f"{path}: node.hardware = {node.hardware!r} is for the {hw.side} (hardware.side), "
-                          f"node.side = {node.side!r}")
     if node.can_interface is not None:
         if hw.transport != "can" and hw.camera_head is None:
             raise ConfigError(f"{path}: node.can_interface = {node.can_interface!r}: the hardware file's transport "
