@@ -152,6 +152,18 @@ def test_a_hardware_file_of_the_other_side_is_refused_for_its_side(tmp_path, sid
                               f"node.side = {side!r}; allowed: a {side} hardware file")
 
 
+def test_a_link_file_whose_peer_is_the_nodes_own_address_is_refused(tmp_path):
+    link = tmp_path / "link.toml"
+    link.write_text('[master]\nbind = "127.0.0.1:47310"\npeer = "127.0.0.1:47310"\n'
+                    '[slave]\nbind = "127.0.0.1:47311"\npeer = "127.0.0.1:47310"\n')
+    path = _write(tmp_path, {"link": "link.toml"}, side="master")
+    with pytest.raises(ConfigError) as err:
+        load_node_setup(path)
+    assert str(err.value) == (f"{path}: node.link = 'link.toml': {link}: master.peer = '127.0.0.1:47310' reaches "
+                              "master.bind = '127.0.0.1:47310': the master would send to itself; allowed: the other "
+                              "side's address")
+
+
 def test_an_unknown_table_is_refused(tmp_path):
     path = _write(tmp_path, {}, extra="[nodes]\nx = 1\n")
     with pytest.raises(ConfigError, match=r"unknown table \[nodes\]; a node file holds one \[node\] table"):

@@ -5,6 +5,7 @@ which its core runs."""
 
 from __future__ import annotations
 
+import ipaddress
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,12 +43,46 @@ def build_link_config(table: dict, path: Path | str) -> LinkConfig:
     ConfigError naming the file and key."""
     path = Path(path)
     cfg = build(LinkConfig, table, str(path))
-    for side in ("master", "slave"):
-        for key in ("bind", "peer"):
-            parse_address(getattr(getattr(cfg, side), key), f"{path}: {side}.{key}", allow_port_zero=key == "bind")
+    resolved = {f"{side}.{key}": parse_address(getattr(getattr(cfg, side), key), f"{path}: {side}.{key}",
+                                               allow_port_zero=key == "bind")
+                for side in ("master", "slave") for key in ("bind", "peer")}
+    _check_distinct(cfg, resolved, path)
     if cfg.key_file is not None:
         load_key(_relative(cfg.key_file, path))
     return cfg
+
+
+def _check_distinct(cfg: LinkConfig, resolved: dict[str, tuple[str, int]], path: Path) -> None:
+    """A side whose peer is its own socket would hear only itself; two sides on one host cannot both bind one
+    address (the second node would fail to start)."""
+    for side in ("master", "slave"):
+        own = getattr(cfg, side)
+        if _reaches_itself(resolved[f"{side}.bind"], resolved[f"{side}.peer"]):
+            raise ConfigError(f"{path}: {side}.peer = {own.peer!r} reaches {side}.bind = {own.bind!r}: the {side} "
+                              "would send to itself; allowed: the other side's address")
+    (m_ip, m_port), (s_ip, s_port) = resolved["master.bind"], resolved["slave.bind"]
+    if _one_host(resolved) and m_port == s_port != 0 and (m_ip == s_ip or "0.0.0.0" in (m_ip, s_ip)):
+        raise ConfigError(f"{path}: master.bind = {cfg.master.bind!r} and slave.bind = {cfg.slave.bind!r} are one "
+                          "address on one host: the second node could not bind it; allowed: different ports")
+
+
+def _reaches_itself(bind: tuple[str, int], peer: tuple[str, int]) -> bool:
+    """Whether sending to `peer` from a socket bound at `bind` reaches that socket: the same port (not 0, any
+    free one) at the same IP, or at loopback when bound on every interface (0.0.0.0)."""
+    if bind[1] != peer[1] or bind[1] == 0:
+        return False
+    return bind[0] == peer[0] or (bind[0] == "0.0.0.0" and _this_host(peer[0]))
+
+
+def _this_host(ip: str) -> bool:
+    return ip == "0.0.0.0" or ipaddress.ip_address(ip).is_loopback
+
+
+def _one_host(resolved: dict[str, tuple[str, int]]) -> bool:
+    """Whether the file puts both sides on one host: a peer on loopback, or both bound to the same IP (not
+    0.0.0.0, which two PCs may each bind)."""
+    m_ip, s_ip = resolved["master.bind"][0], resolved["slave.bind"][0]
+    return _this_host(resolved["master.peer"][0]) or _this_host(resolved["slave.peer"][0]) or m_ip == s_ip != "0.0.0.0"
 
 
 def resolve_side(cfg: LinkConfig, side: str, path: Path | str = ".") -> ResolvedSide:
