@@ -69,3 +69,52 @@ def test_a_silent_joint_is_named_when_the_wait_times_out(cfg):
     hw = RobotHardware(cfg, transport)
     with pytest.raises(HardwareError, match=rf"no position from joint\(s\) \['{hw.names[-1]}'\]"):
         wait_for_positions(hw, VirtualClock(), P, timeout_ns=20 * P)
+
+
+class InterruptingClock:
+    """CLOCK_MONOTONIC whose first sleep brings a Ctrl-C (SIGINT to this process): the operator stops the node
+    while it still waits for its devices."""
+
+    def __init__(self):
+        from teleop.rt.clocks import MonotonicClock
+
+        self._clock, self.sleeps = MonotonicClock(), 0
+
+    def now_ns(self) -> int:
+        return self._clock.now_ns()
+
+    def sleep_until(self, deadline_ns: int) -> None:
+        import os
+        import signal
+
+        self.sleeps += 1
+        if self.sleeps == 1:
+            os.kill(os.getpid(), signal.SIGINT)
+        self._clock.sleep_until(deadline_ns)
+
+
+def test_a_node_stopped_before_its_hardware_answered_reports_that_in_words_and_in_one_json_object(tmp_path):
+    """Nothing serves the node's I/O board: SIGINT during the wait ends it cleanly (exit 0) with a report that
+    says it stopped during start-up (no core state to name), no cycle, no link share and an empty recording."""
+    import json
+
+    from teleop.rt.node import Node
+    from teleop.rt.node_config import load_node_setup
+    from tests.hil_rigs import free_udp_port
+    from tests.node_rigs import node_files
+
+    path, _ = node_files(tmp_path, "master", free_udp_port(), free_udp_port())
+    # this test's own process: neither SCHED_FIFO, locked memory nor a frozen gc
+    path.write_text(path.read_text().replace("fifo_priority = 70\nlock_on_fault = true",
+                                             "fifo_priority = 0\nlock_memory = false\nfreeze_gc = false"))
+    run = Node(load_node_setup(path), clock=InterruptingClock()).run()
+    text = run.text()
+    assert text.splitlines()[0].startswith("teleop master: stopped during start-up, before its hardware was "
+                                           "active; 0 cycles"), text
+    assert "None" not in text and "  states: none" in text and "success rate -" in text
+    report = json.loads(json.dumps(run.as_dict(), allow_nan=False))
+    assert report["final_state"] is None and report["exit_code"] == 0 and report["faults"] == []
+    assert report["state_changes"] == [] and report["loop"]["cycles"] == 0
+    assert report["link"]["success_rate"] is None and report["link"]["success_rate_at_end"] is None
+    assert report["recording"]["records"] == report["recording"]["cycles"] == 0
+    assert report["hardware"]["state_at_stop"] == "unconfigured"

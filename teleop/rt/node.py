@@ -457,6 +457,8 @@ class Node:
             report.link = link | {"discarded_at_start": self._link_discarded, "success_rate_at_end": link["success_rate"]}
             if self._success_rate_at_stop is not None:
                 report.link["success_rate"] = round(self._success_rate_at_stop, 4)
+            if self._cycle == 0:  # no cycle, no share of cycles: 0.0 would read as a link that lost everything
+                report.link["success_rate"] = report.link["success_rate_at_end"] = None
             self.endpoint.close()
         if self.loop is not None:
             report.loop = self.loop.stats.as_dict() | {"phases": self.phases.summary()}

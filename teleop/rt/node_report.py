@@ -78,8 +78,11 @@ class NodeRun:
         d = self.as_dict()
         loop, link, rec = d["loop"], d["link"], d["recording"]
         num = lambda v, f="{:.0f}": "-" if v is None else f.format(v)  # noqa: E731
+        # no state: the core was never configured, the node stopped while its hardware came up
+        ended = (f"stopped in {self.final_state}" if self.final_state is not None
+                 else "stopped during start-up, before its hardware was active")
         lines = [
-            f"teleop {self.side}: stopped in {self.final_state}; {loop['cycles']} cycles, lateness p50 "
+            f"teleop {self.side}: {ended}; {loop['cycles']} cycles, lateness p50 "
             f"{num(loop['lateness_p50_us'])} / p99 {num(loop['lateness_p99_us'])} / max "
             f"{num(loop['lateness_max_us'])} us, cycle p50 {num(loop['cycle_us_p50'])} / p99 "
             f"{num(loop['cycle_us_p99'])} us, {loop['overruns']} overruns (longest run {loop['longest_miss_run']})",
@@ -89,7 +92,7 @@ class NodeRun:
             f"  recording: {rec['records']} records of {rec['cycles']} cycles ({rec['dropped']} dropped) in "
             f"{rec['path']}" + (f"; black boxes {', '.join(rec['black_boxes'])}" if rec["black_boxes"] else "")
             + (f"; {rec['loss_reason']}" if rec["loss_reason"] else ""),
-            "  states: " + " -> ".join(c["state"] for c in self.state_changes),
+            "  states: " + (" -> ".join(c["state"] for c in self.state_changes) or "none"),
         ]
         if loop["phases"]:
             lines.insert(1, phases_text(loop["phases"]))
