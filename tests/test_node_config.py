@@ -194,6 +194,48 @@ def test_the_node_command_refuses_the_other_sides_file(capsys):
     assert "node.side = 'slave', but this is `teleop master`" in capsys.readouterr().err
 
 
+# ---- addresses a node cannot use: refused at start, before anything runs ----------------------------------------
+
+def _node_on_link(tmp_path: Path, bind: str, side: str = "master") -> Path:
+    other = "slave" if side == "master" else "master"
+    (tmp_path / "link.toml").write_text(f'[{side}]\nbind = "{bind}"\npeer = "127.0.0.1:1"\n'
+                                        f'[{other}]\nbind = "127.0.0.1:1"\npeer = "{bind}"\n')
+    return _write(tmp_path, {"link": "link.toml"}, side=side)
+
+
+def _nothing_started(tmp_path: Path) -> bool:
+    """No recorder process left and no recording begun (the folder may be there: the command checks it can
+    write into it first): the node stopped before its start-up."""
+    import multiprocessing
+
+    return multiprocessing.active_children() == [] and not list(tmp_path.rglob("*.mcap*"))
+
+
+@pytest.mark.parametrize("side", ["master", "slave"])
+def test_a_link_port_another_process_holds_is_one_error_naming_the_key_before_anything_starts(tmp_path, capsys,
+                                                                                             side):
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as held:
+        held.bind(("127.0.0.1", 0))
+        port = held.getsockname()[1]
+        path = _node_on_link(tmp_path, f"127.0.0.1:{port}", side)
+        assert cli.main([side, "--config", str(path), "--duration", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"teleop {side}: error: {tmp_path / 'link.toml'}: cannot receive on udp 127.0.0.1:{port} "
+                   f"({side}.bind): Address already in use"]
+    assert _nothing_started(tmp_path)
+
+
+def test_a_link_address_not_of_this_host_is_one_error_naming_the_key(tmp_path, capsys):
+    path = _node_on_link(tmp_path, "192.0.2.1:47110")  # TEST-NET-1: no interface of this host has it
+    assert cli.main(["master", "--config", str(path), "--duration", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"teleop master: error: {tmp_path / 'link.toml'}: cannot receive on udp 192.0.2.1:47110 "
+                   "(master.bind): Cannot assign requested address"]
+    assert _nothing_started(tmp_path)
+
+
 def test_config_check_accepts_a_node_file_and_describes_its_keys(capsys):
     assert cli.main(["config", "check", "node", str(ROOT / "config/demo/node_master.toml"), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from teleop.errors import ConfigError
-from teleop.link.address import parse_address
+from teleop.link.address import bound_udp_socket, parse_address
 from teleop.link.auth import Tagger, load_key
 from teleop.schema import build, spec
 
@@ -93,6 +93,21 @@ def resolve_side(cfg: LinkConfig, side: str, path: Path | str = ".") -> Resolved
     key = load_key(_relative(cfg.key_file, Path(path))) if cfg.key_file is not None else None
     return ResolvedSide(parse_address(addresses.bind, f"{side}.bind", allow_port_zero=True),
                         parse_address(addresses.peer, f"{side}.peer"), Tagger(key))
+
+
+def bind_error(path: Path | str, side: str, local: tuple[str, int], exc: OSError) -> ConfigError:
+    """The error of a side's socket that cannot be bound at its {side}.bind (another process has the port, the
+    address is not this host's): one line naming the file, the key, the address and the system's reason."""
+    return ConfigError(f"{path}: cannot receive on udp {local[0]}:{local[1]} ({side}.bind): {exc.strerror or exc}")
+
+
+def check_bind(link: ResolvedSide, side: str, path: Path | str) -> None:
+    """Bind the side's address and release it: bind_error now, before a node starts anything, rather than an
+    OSError once its recorder runs."""
+    try:
+        bound_udp_socket(link.bind).close()
+    except OSError as exc:
+        raise bind_error(path, side, link.bind, exc) from None
 
 
 def _relative(key_file: str, config_path: Path) -> Path:

@@ -2,8 +2,9 @@
 with the HAL, the UDP link endpoint, the fixed-rate loop on CLOCK_MONOTONIC, the recorder process and systemd's
 notify protocol (DESIGN.md sections 2, 3, 8, 10). Composition only: what the side does lives in its core.
 
-Start-up: the core and its telemetry schema; the recorder process (forked first, so it inherits no socket or
-bus); the link endpoint; the real-time set-up (the gc frozen with what start-up made; slow, so before the
+Start-up: the core and its telemetry schema; the link's address bound and released (one the node cannot bind
+is a ConfigError naming its key, before anything runs); the recorder process (forked before the link endpoint,
+so it inherits no socket or bus); the link endpoint; the real-time set-up (the gc frozen with what start-up made; slow, so before the
 devices are reached); the hardware configured and read until every joint has a position; then the core
 configured at the pose measured now, the hardware activated, READY=1, and the loop's first cycle one period
 later: between the first reading and power only a few periods pass, so an arm without brakes does not sag. One cycle, at each deadline:
@@ -164,21 +165,37 @@ class Node:
     def _say(self, line: str) -> None:
         print(f"teleop {self.side}: {line}", file=self.log, flush=True)
 
-    def _start(self):
+    def _check_addresses(self) -> None:
+        """The link's address bound and released before anything starts: one taken (another node, a test's
+        socket) or not this host's is one error line naming its key, with nothing to stop."""
+        from teleop.link.config import check_bind
+
+        check_bind(self.setup.link, self.side, self.setup.link_path)
+
+    def _link_endpoint(self):
+        from teleop.link.config import bind_error
         from teleop.link.endpoint import LinkEndpoint
+
+        tx, rx = (TYPE_COMMAND, TYPE_FEEDBACK) if self.side == "master" else (TYPE_FEEDBACK, TYPE_COMMAND)
+        link = self.setup.link
+        try:
+            return LinkEndpoint(link.bind, link.peer, LinkSession(tx, rx, link.tagger))
+        except OSError as exc:  # taken since _check_addresses: the same error (the recorder is stopped after it)
+            raise bind_error(self.setup.link_path, self.side, link.bind, exc) from None
+
+    def _start(self):
         from teleop.rt.recorder import Recorder, live_url, parse_live
 
         setup = self.setup
         rec = setup.node.recording
+        self._check_addresses()
         setup.recording_path.parent.mkdir(parents=True, exist_ok=True)
         self.recorder = Recorder(self.core.schema, setup.recording_path, capacity=rec.ring_cycles,
                                  black_box_cycles=rec.black_box_cycles, live=setup.live).start()
         if self.recorder.live_port is not None:
             self._live_url = live_url(parse_live(setup.live)[0], self.recorder.live_port)
             self._say(f"live view on {self._live_url}")
-        tx, rx = (TYPE_COMMAND, TYPE_FEEDBACK) if self.side == "master" else (TYPE_FEEDBACK, TYPE_COMMAND)
-        link = setup.link
-        self.endpoint = LinkEndpoint(link.bind, link.peer, LinkSession(tx, rx, link.tagger))
+        self.endpoint = self._link_endpoint()
         self.session = self.endpoint.session
         self.hw = RobotHardware.from_config(setup.hardware, self.model,
                                             jump_slack_s=setup.node.encoder_jump_slack_ms * 1e-3)
