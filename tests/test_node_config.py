@@ -236,6 +236,37 @@ def test_a_link_address_not_of_this_host_is_one_error_naming_the_key(tmp_path, c
     assert _nothing_started(tmp_path)
 
 
+@pytest.mark.parametrize("from_file", [False, True], ids=["--live", "node.recording.live"])
+def test_a_live_view_address_the_node_cannot_serve_on_is_one_error_before_anything_starts(tmp_path, capfd,
+                                                                                          from_file):
+    """As `teleop demo --live`: checked in the node's process before its recorder, which serves it, is forked; the
+    error names the option or the key (the recorder's own traceback and a second line had followed)."""
+    import socket
+
+    with socket.socket() as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        live = f"127.0.0.1:{held.getsockname()[1]}"
+        extra = f'[node.recording]\nlive = "{live}"\n' if from_file else ""
+        path = _write(tmp_path, {}, side="master", extra=extra)
+        args = [] if from_file else ["--live", live]
+        assert cli.main(["master", "--config", str(path), "--duration", "1", *args]) == 2
+    what = f"{path}: node.recording.live = {live!r}" if from_file else f"--live {live!r}"
+    err = capfd.readouterr().err.strip().splitlines()
+    assert err == [f"teleop master: error: {what}: cannot serve on 127.0.0.1, port {live.split(':')[1]}: Address "
+                   "already in use"], err
+    assert _nothing_started(tmp_path)
+
+
+def test_a_live_view_address_not_of_this_host_is_one_error(tmp_path, capfd):
+    path = _write(tmp_path, {}, side="master")
+    assert cli.main(["master", "--config", str(path), "--duration", "1", "--live", "192.0.2.1:8765"]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert err == ["teleop master: error: --live '192.0.2.1:8765': cannot serve on 192.0.2.1, port 8765: Cannot "
+                   "assign requested address"], err
+    assert _nothing_started(tmp_path)
+
+
 def test_config_check_accepts_a_node_file_and_describes_its_keys(capsys):
     assert cli.main(["config", "check", "node", str(ROOT / "config/demo/node_master.toml"), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)

@@ -360,13 +360,55 @@ def test_bench_recorder_prints_one_json_object_with_records_equal_to_cycles():
     assert bad.returncode == 2 and "--seconds = 0.0: allowed > 0" in bad.stderr
 
 
-def test_a_recorder_that_cannot_open_its_file_fails_to_start_and_leaves_no_process(tmp_path):
+def test_a_recorder_that_cannot_open_its_file_fails_to_start_and_leaves_no_process(tmp_path, capfd):
     from teleop.rt.recorder import RecorderError
 
     recorder = Recorder(SCHEMA, tmp_path / "no-such-dir" / "m.mcap")
-    with pytest.raises(RecorderError, match="did not start"):
+    with pytest.raises(RecorderError) as err:
         recorder.start(timeout_s=20)
+    assert str(err.value) == (f"recorder for {tmp_path / 'no-such-dir' / 'm.mcap'} did not start: cannot write "
+                              f"{tmp_path / 'no-such-dir' / 'm.mcap.part'}: No such file or directory")
     assert not recorder._process.is_alive()
+    assert "Traceback" not in capfd.readouterr().err  # the recorder process tells its error, it prints none
+
+
+def test_a_live_address_the_recorder_cannot_serve_on_is_its_start_error_without_a_traceback(tmp_path, capfd):
+    import socket
+
+    from teleop.rt.recorder import RecorderError
+
+    with socket.socket() as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        port = held.getsockname()[1]
+        recorder = Recorder(SCHEMA, tmp_path / "m.mcap", live=f"127.0.0.1:{port}")
+        with pytest.raises(RecorderError) as err:
+            recorder.start(timeout_s=20)
+    assert str(err.value).startswith(f"recorder for {tmp_path / 'm.mcap'} did not start: live view on "
+                                     f"ws://127.0.0.1:{port}: "), str(err.value)
+    assert "Address already in use" in str(err.value)
+    assert not recorder._process.is_alive() and not list(tmp_path.iterdir())
+    assert "Traceback" not in capfd.readouterr().err
+
+
+def test_the_live_address_check_names_what_gave_it(tmp_path):
+    """check_live binds as the live server does, before a recorder process is started for it."""
+    import socket
+
+    from teleop.errors import ConfigError
+    from teleop.rt.recorder import check_live
+
+    check_live("127.0.0.1:0", "--live '127.0.0.1:0'")
+    with socket.socket() as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        port = held.getsockname()[1]
+        with pytest.raises(ConfigError, match=rf"^node.toml: node.recording.live = '127.0.0.1:{port}': cannot serve "
+                                              rf"on 127.0.0.1, port {port}: Address already in use$"):
+            check_live(f"127.0.0.1:{port}", f"node.toml: node.recording.live = '127.0.0.1:{port}'")
+    with pytest.raises(ConfigError, match=r"^--live '192.0.2.1:8765': cannot serve on 192.0.2.1, port 8765: Cannot "
+                                          r"assign requested address$"):
+        check_live("192.0.2.1:8765", "--live '192.0.2.1:8765'")
 
 
 def test_each_cores_own_record_goes_through_the_recorder_on_its_schema(tmp_path):

@@ -2,10 +2,10 @@
 with the HAL, the UDP link endpoint, the fixed-rate loop on CLOCK_MONOTONIC, the recorder process and systemd's
 notify protocol (DESIGN.md sections 2, 3, 8, 10). Composition only: what the side does lives in its core.
 
-Start-up: the core and its telemetry schema; the link's address bound and released (one the node cannot bind
-is a ConfigError naming its key, before anything runs); the recorder process (forked before the link endpoint,
-so it inherits no socket or bus); the link endpoint; the real-time set-up (the gc frozen with what start-up made; slow, so before the
-devices are reached); the hardware configured and read until every joint has a position; then the core
+Start-up: the core and its telemetry schema; the link's and the live view's addresses bound and released (one
+the node cannot bind is a ConfigError naming its key, before anything runs); the recorder process (forked
+before the link endpoint, so it inherits no socket or bus); the link endpoint; the real-time set-up (the gc
+frozen with what start-up made; slow, so before the devices are reached); the hardware configured and read until every joint has a position; then the core
 configured at the pose measured now, the hardware activated, READY=1, and the loop's first cycle one period
 later: between the first reading and power only a few periods pass, so an arm without brakes does not sag. One cycle, at each deadline:
 
@@ -166,11 +166,16 @@ class Node:
         print(f"teleop {self.side}: {line}", file=self.log, flush=True)
 
     def _check_addresses(self) -> None:
-        """The link's address bound and released before anything starts: one taken (another node, a test's
-        socket) or not this host's is one error line naming its key, with nothing to stop."""
+        """The link's and the live view's addresses bound and released before anything starts: one taken (another
+        node, a test's socket) or not this host's is one error line naming its key or option, with nothing to
+        stop (the recorder process, which serves the live view, would find out only once forked)."""
         from teleop.link.config import check_bind
+        from teleop.rt.recorder import check_live
 
-        check_bind(self.setup.link, self.side, self.setup.link_path)
+        setup = self.setup
+        check_bind(setup.link, self.side, setup.link_path)
+        if setup.live is not None:
+            check_live(setup.live, setup.live_source)
 
     def _link_endpoint(self):
         from teleop.link.config import bind_error

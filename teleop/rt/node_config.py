@@ -38,7 +38,8 @@ class NodeRealtime:
 
     def __post_init__(self):
         if len(set(self.cpus)) != len(self.cpus):
-            raise ValueError(f"cpus = {list(self.cpus)}: allowed distinct CPU numbers")  # build() puts node.realtime. before it
+            # the key within [node.realtime]: build() puts the table's prefix before it
+            raise ValueError(f"cpus = {list(self.cpus)}: allowed distinct CPU numbers")
 
     def settings(self, require: bool):
         from teleop.rt.realtime import RealtimeSettings
@@ -151,6 +152,7 @@ class NodeSetup:
     recording_path: Path
     duration_s: float | None
     live: str | None
+    live_source: str = ""  # what gave `live`, for messages: "--live '...'" or "<file>: node.recording.live = '...'"
 
     @property
     def period_ns(self) -> int:
@@ -247,6 +249,12 @@ def _check_duration(duration_s: float | None) -> None:
                           f"{field_bounds_text(NodeConfig, 'duration_s')}")
 
 
+def _live_source(live: str | None, node: NodeConfig, path: Path) -> str:
+    if live is not None:
+        return f"--live {live!r}"
+    return "" if node.recording.live is None else f"{path}: node.recording.live = {node.recording.live!r}"
+
+
 def load_node_setup(path: Path | str, *, duration_s: float | None = None, live: str | None = None,
                     require_rt: bool = False, recording: Path | None = None, now: float | None = None) -> NodeSetup:
     """Load and check a node file and everything it names. The keyword arguments are the command line's
@@ -279,4 +287,4 @@ def load_node_setup(path: Path | str, *, duration_s: float | None = None, live: 
     return NodeSetup(path=path, node=node, side_config=side_cfg, hardware=hw, hardware_path=hw_path, link=link,
                      link_path=link_path, realtime=node.realtime.settings(require_rt), recording_path=Path(recording),
                      duration_s=duration_s if duration_s is not None else node.duration_s,
-                     live=live if live is not None else node.recording.live)
+                     live=live if live is not None else node.recording.live, live_source=_live_source(live, node, path))

@@ -221,6 +221,30 @@ def parse_live(text: str) -> tuple[str, int]:
     return host, int(port)
 
 
+def check_live(text: str, what: str) -> None:
+    """Bind the live view's address and release it, as its server binds (SO_REUSEADDR: a port a finished run
+    left in TIME_WAIT is free to it); ConfigError naming `what` (the option or key that gave it) when the host
+    does not resolve or the address cannot be served on (a port another process holds, an address not this
+    host's). The recorder process, which serves it, would otherwise find out only once started."""
+    import socket
+
+    from teleop.errors import ConfigError
+
+    host, port = parse_live(text)
+    try:
+        family, _, _, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM,
+                                                      flags=socket.AI_PASSIVE)[0]
+    except socket.gaierror as exc:
+        raise ConfigError(f"{what}: host {host!r} does not resolve ({exc.strerror})") from None
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(address)
+        except OSError as exc:
+            where = f"port {port}" if port else "a free port"
+            raise ConfigError(f"{what}: cannot serve on {host}, {where}: {exc.strerror or exc}") from None
+
+
 def live_url(host: str, port: int) -> str:
     """The WebSocket URL a client opens for the live view at host:port (an IPv6 host in brackets)."""
     return f"ws://[{host}]:{port}" if ":" in host else f"ws://{host}:{port}"
@@ -355,17 +379,18 @@ def _run(schema: TelemetrySchema, ring: RecordRing, path: str, black_box_cycles:
             if write_some(encoder) == 0:
                 return
 
-    server, context, port = None, None, None
     poll_s = POLL_S if live is None else LIVE_POLL_S
-    if live is not None:
-        import foxglove
-
-        context = foxglove.Context()
-        server = foxglove.start_server(name=f"teleop {schema.side}", host=live[0], port=live[1], context=context)
-        port = server.port
-    with tmp.open("wb") as stream:
+    try:
+        server, context = _start_live(schema, live)
+    except RuntimeError as exc:  # FoxgloveError: Failed to bind port: ...
+        _refuse_start(conn, f"live view on {live_url(*live)}: {exc}")
+    try:
+        stream = tmp.open("wb")
+    except OSError as exc:
+        _refuse_start(conn, f"cannot write {tmp}: {exc.strerror or exc}")
+    with stream:
         encoder = _Encoder(schema, classes, bb_class, stream, _metadata(schema), context)
-        conn.send(("ready", port))
+        conn.send(("ready", None if server is None else server.port))
         while True:
             take()  # before each batch is encoded: the ring is emptied every batch's time at most
             while conn.poll():
@@ -397,6 +422,23 @@ def _run(schema: TelemetrySchema, ring: RecordRing, path: str, black_box_cycles:
     except OSError:  # orphaned: nobody is left to tell
         pass
     ring.release()
+
+
+def _start_live(schema: TelemetrySchema, live):
+    """(server, context) of the live view at live = (host, port), or (None, None) without one."""
+    if live is None:
+        return None, None
+    import foxglove
+
+    context = foxglove.Context()
+    return foxglove.start_server(name=f"teleop {schema.side}", host=live[0], port=live[1], context=context), context
+
+
+def _refuse_start(conn, reason: str):
+    """End the recorder process at its start with `reason` told to the loop's process (Recorder.start raises it
+    in its error): no traceback, which would repeat it."""
+    conn.send(("error", reason))
+    raise SystemExit(1)
 
 
 def _write_black_box(schema, classes, bb_class, path: Path, window: np.ndarray, seen: int, reason: str,
@@ -449,15 +491,22 @@ class Recorder:
         self._child_conn.close()  # the child's end lives in the child only: its exit is EOF here
         try:
             if not self._conn.poll(timeout_s):
-                raise RecorderError(f"recorder for {self.path} did not start within {timeout_s} s")
-            _, self.live_port = self._conn.recv()
-        except (RecorderError, EOFError):
-            self._stopped = True
-            self._kill()
-            self._ring.release()
-            raise RecorderError(f"recorder for {self.path} did not start (exit code {self._process.exitcode}; "
-                                "its error is above)") from None
-        return self
+                reason = f" within {timeout_s} s"
+            else:
+                kind, value = self._conn.recv()
+                if kind == "ready":
+                    self.live_port = value
+                    return self
+                reason = f": {value}"  # its start-up error, told instead of printed
+                self._process.join(5.0)  # it ends itself after telling
+        except EOFError:  # it died before a word: whatever it printed is above
+            reason = None
+        self._stopped = True
+        self._kill()
+        self._ring.release()
+        if reason is None:
+            reason = f" (exit code {self._process.exitcode}; its error is above)"
+        raise RecorderError(f"recorder for {self.path} did not start{reason}")
 
     @property
     def pid(self) -> int | None:
