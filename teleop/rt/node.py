@@ -5,9 +5,10 @@ notify protocol (DESIGN.md sections 2, 3, 8, 10). Composition only: what the sid
 Start-up: the core and its telemetry schema; the link's and the live view's addresses bound and released (one
 the node cannot bind is a ConfigError naming its key, before anything runs); the recorder process (forked
 before the link endpoint, so it inherits no socket or bus); the link endpoint; the real-time set-up (the gc
-frozen with what start-up made; slow, so before the devices are reached); the hardware configured and read until every joint has a position; then the core
-configured at the pose measured now, the hardware activated, READY=1, and the loop's first cycle one period
-later: between the first reading and power only a few periods pass, so an arm without brakes does not sag. One cycle, at each deadline:
+frozen with what start-up made; slow, so before the devices are reached); the hardware configured and read
+until every joint has a position; then the core configured at the pose measured now, the hardware activated,
+READY=1, and the loop's first cycle one period later: between the first reading and power only a few periods
+pass, so an arm without brakes does not sag. One cycle, at each deadline:
 
     reading = hw.read(t, T); packet = endpoint.poll(t)
     slave: camera_head.step(t, packet's payload) (rt/node_camera_head.py, [hardware.camera_head]; its fault is a

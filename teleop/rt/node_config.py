@@ -63,8 +63,8 @@ def _placeholders_only(text: str, names: tuple[str, ...]) -> bool:
         fields = list(string.Formatter().parse(text))
     except ValueError:  # an unmatched brace
         return False
-    return all(name is None or (name in names and not spec and conversion is None)
-               for _, name, spec, conversion in fields)
+    return all(name is None or (name in names and not format_spec and conversion is None)
+               for _, name, format_spec, conversion in fields)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -287,4 +287,5 @@ def load_node_setup(path: Path | str, *, duration_s: float | None = None, live: 
     return NodeSetup(path=path, node=node, side_config=side_cfg, hardware=hw, hardware_path=hw_path, link=link,
                      link_path=link_path, realtime=node.realtime.settings(require_rt), recording_path=Path(recording),
                      duration_s=duration_s if duration_s is not None else node.duration_s,
-                     live=live if live is not None else node.recording.live, live_source=_live_source(live, node, path))
+                     live=live if live is not None else node.recording.live,
+                     live_source=_live_source(live, node, path))
