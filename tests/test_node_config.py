@@ -86,7 +86,7 @@ BAD = [
     ({"can_interface": "teleop_ipc"}, "", ["node.can_interface = 'teleop_ipc'", "allowed only with CAN buses"]),
     ({"can_channel_prefix": "x-"}, "", ["can_channel_prefix = 'x-'", "only with can_interface"]),
     ({"hardware": str(ROOT / "config/demo/hardware/master_io_board.toml")}, "",
-     ["is for the master (hardware.side)", "node.side = 'slave'"]),
+     ["hardware.side = 'master' does not match node.side = 'slave'", "node.hardware = ", "master_io_board.toml: "]),
     ({"robot_config": str(ROOT / "config/master.toml")}, "", ["node.robot_config", "unknown key admittance"]),
     ({"robot_config": str(ROOT / "tests/models/iiwa_like7.toml")}, "", ["node.robot_config", "allowed: the same robot"]),
     ({"link": "missing.toml"}, "", ["missing.toml", "no such config file"]),
@@ -104,6 +104,66 @@ def test_a_bad_node_file_names_key_value_and_what_is_allowed(tmp_path, node, ext
         assert fragment in text, text
 
 
+@pytest.mark.parametrize("file", ["{side.foo}.mcap", "{side:>300}.mcap", "{utc.__class__}.mcap", "{side!r}.mcap",
+                                  "{side[0]}.mcap", "{}.mcap", "{0}.mcap", "{host}.mcap", "x{.mcap", "x}.mcap"])
+def test_the_recording_file_takes_the_bare_side_and_utc_placeholders_only(tmp_path, file):
+    """node.recording.file is filled with str.format: an attribute, index, conversion or format spec would reach
+    into the values ({utc.__class__} had recorded to "<class 'str'>.mcap") or past a file name's length."""
+    path = _write(tmp_path, {}, extra=f"[node.recording]\nfile = {json.dumps(file)}\n")
+    with pytest.raises(ConfigError) as err:
+        load_node_setup(path)
+    assert str(err.value) == (f"{path}: node.recording.file = {file!r}: allowed placeholders {{side}} and {{utc}} "
+                              "only, as they are (no attribute, index, conversion or format spec)")
+
+
+def test_a_recording_file_name_longer_than_a_file_name_may_be_is_refused(tmp_path):
+    path = _write(tmp_path, {}, extra=f'[node.recording]\nfile = "{"a" * 240}-{{utc}}.mcap"\n')
+    with pytest.raises(ConfigError, match=r"node\.recording\.file = 'a+'\.\.\.: 262 bytes once filled in; "
+                                          r"allowed at most 255"):
+        load_node_setup(path)
+
+
+def test_literal_braces_and_both_placeholders_make_the_file_name(tmp_path):
+    path = _write(tmp_path, {}, extra='[node.recording]\nfile = "{{run}}-{side}-{utc}.mcap"\n')
+    assert load_node_setup(path, now=0.0).recording_path.name == "{run}-slave-19700101T000000Z.mcap"
+
+
+@pytest.mark.parametrize("extra, key", [('[node.recording]\nfile = "x.txt"\n', "node.recording.file = 'x.txt'"),
+                                        ("[node.realtime]\ncpus = [1, 1]\n", "node.realtime.cpus = [1, 1]")])
+def test_a_nested_tables_error_names_its_key_once(tmp_path, extra, key):
+    path = _write(tmp_path, {}, extra=extra)
+    with pytest.raises(ConfigError) as err:
+        load_node_setup(path)
+    assert str(err.value).startswith(f"{path}: {key}: allowed"), str(err.value)
+
+
+@pytest.mark.parametrize("side, other", [("master", "slave"), ("slave", "master")])
+def test_a_hardware_file_of_the_other_side_is_refused_for_its_side(tmp_path, side, other):
+    """The other side's hardware file, its robot config this side's (a file copied and half edited): refused for
+    its hardware.side, not for a key of the robot config it was validated against."""
+    text = (ROOT / f"config/demo/hardware/{side}_io_board.toml").read_text()
+    hw = tmp_path / "hw.toml"
+    hw.write_text(text.replace(f'side = "{side}"', f'side = "{other}"')
+                  .replace(f'robot_config = "../../{side}.toml"', f'robot_config = "{ROOT}/config/{side}.toml"'))
+    path = _write(tmp_path, {"hardware": "hw.toml"}, side=side)
+    with pytest.raises(ConfigError) as err:
+        load_node_setup(path)
+    assert str(err.value) == (f"{path}: node.hardware = 'hw.toml': {hw}: hardware.side = {other!r} does not match "
+                              f"node.side = {side!r}; allowed: a {side} hardware file")
+
+
+def test_a_link_file_whose_peer_is_the_nodes_own_address_is_refused(tmp_path):
+    link = tmp_path / "link.toml"
+    link.write_text('[master]\nbind = "127.0.0.1:47310"\npeer = "127.0.0.1:47310"\n'
+                    '[slave]\nbind = "127.0.0.1:47311"\npeer = "127.0.0.1:47310"\n')
+    path = _write(tmp_path, {"link": "link.toml"}, side="master")
+    with pytest.raises(ConfigError) as err:
+        load_node_setup(path)
+    assert str(err.value) == (f"{path}: node.link = 'link.toml': {link}: master.peer = '127.0.0.1:47310' reaches "
+                              "master.bind = '127.0.0.1:47310': the master would send to itself; allowed: the other "
+                              "side's address")
+
+
 def test_an_unknown_table_is_refused(tmp_path):
     path = _write(tmp_path, {}, extra="[nodes]\nx = 1\n")
     with pytest.raises(ConfigError, match=r"unknown table \[nodes\]; a node file holds one \[node\] table"):
@@ -119,9 +179,92 @@ def test_the_node_command_exits_2_with_one_line_for_a_bad_file(tmp_path, capsys,
     assert len(err) == 1 and "node.overrun_fault_cycles = -3" in err[0] and "allowed >= 1" in err[0]
 
 
+@pytest.mark.parametrize("value", ["inf", "1e308", "nan", "0", "-2", "1.5e7"])
+def test_the_duration_option_is_bounded_as_node_duration_s_before_anything_starts(tmp_path, capsys, value):
+    """--duration as the file's node.duration_s: finite, > 0 and at most 1e7 s (inf had powered the arm, then
+    overflowed the loop's cycle count)."""
+    path = _write(tmp_path, {}, side="master")
+    assert cli.main(["master", "--config", str(path), "--duration", value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"teleop master: error: --duration = {float(value)!r}: allowed a finite number > 0 and <= 1e+07"]
+
+
 def test_the_node_command_refuses_the_other_sides_file(capsys):
     assert cli.main(["master", "--config", str(ROOT / "config/demo/node_slave.toml")]) == 2
     assert "node.side = 'slave', but this is `teleop master`" in capsys.readouterr().err
+
+
+# ---- addresses a node cannot use: refused at start, before anything runs ----------------------------------------
+
+def _node_on_link(tmp_path: Path, bind: str, side: str = "master") -> Path:
+    other = "slave" if side == "master" else "master"
+    (tmp_path / "link.toml").write_text(f'[{side}]\nbind = "{bind}"\npeer = "127.0.0.1:1"\n'
+                                        f'[{other}]\nbind = "127.0.0.1:1"\npeer = "{bind}"\n')
+    return _write(tmp_path, {"link": "link.toml"}, side=side)
+
+
+def _nothing_started(tmp_path: Path) -> bool:
+    """No recorder process left and no recording begun (the folder may be there: the command checks it can
+    write into it first): the node stopped before its start-up."""
+    import multiprocessing
+
+    return multiprocessing.active_children() == [] and not list(tmp_path.rglob("*.mcap*"))
+
+
+@pytest.mark.parametrize("side", ["master", "slave"])
+def test_a_link_port_another_process_holds_is_one_error_naming_the_key_before_anything_starts(tmp_path, capsys,
+                                                                                             side):
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as held:
+        held.bind(("127.0.0.1", 0))
+        port = held.getsockname()[1]
+        path = _node_on_link(tmp_path, f"127.0.0.1:{port}", side)
+        assert cli.main([side, "--config", str(path), "--duration", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"teleop {side}: error: {tmp_path / 'link.toml'}: cannot receive on udp 127.0.0.1:{port} "
+                   f"({side}.bind): Address already in use"]
+    assert _nothing_started(tmp_path)
+
+
+def test_a_link_address_not_of_this_host_is_one_error_naming_the_key(tmp_path, capsys):
+    path = _node_on_link(tmp_path, "192.0.2.1:47110")  # TEST-NET-1: no interface of this host has it
+    assert cli.main(["master", "--config", str(path), "--duration", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"teleop master: error: {tmp_path / 'link.toml'}: cannot receive on udp 192.0.2.1:47110 "
+                   "(master.bind): Cannot assign requested address"]
+    assert _nothing_started(tmp_path)
+
+
+@pytest.mark.parametrize("from_file", [False, True], ids=["--live", "node.recording.live"])
+def test_a_live_view_address_the_node_cannot_serve_on_is_one_error_before_anything_starts(tmp_path, capfd,
+                                                                                          from_file):
+    """As `teleop demo --live`: checked in the node's process before its recorder, which serves it, is forked; the
+    error names the option or the key (the recorder's own traceback and a second line had followed)."""
+    import socket
+
+    with socket.socket() as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        live = f"127.0.0.1:{held.getsockname()[1]}"
+        extra = f'[node.recording]\nlive = "{live}"\n' if from_file else ""
+        path = _write(tmp_path, {}, side="master", extra=extra)
+        args = [] if from_file else ["--live", live]
+        assert cli.main(["master", "--config", str(path), "--duration", "1", *args]) == 2
+    what = f"{path}: node.recording.live = {live!r}" if from_file else f"--live {live!r}"
+    err = capfd.readouterr().err.strip().splitlines()
+    assert err == [f"teleop master: error: {what}: cannot serve on 127.0.0.1, port {live.split(':')[1]}: Address "
+                   "already in use"], err
+    assert _nothing_started(tmp_path)
+
+
+def test_a_live_view_address_not_of_this_host_is_one_error(tmp_path, capfd):
+    path = _write(tmp_path, {}, side="master")
+    assert cli.main(["master", "--config", str(path), "--duration", "1", "--live", "192.0.2.1:8765"]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert err == ["teleop master: error: --live '192.0.2.1:8765': cannot serve on 192.0.2.1, port 8765: Cannot "
+                   "assign requested address"], err
+    assert _nothing_started(tmp_path)
 
 
 def test_config_check_accepts_a_node_file_and_describes_its_keys(capsys):

@@ -10,6 +10,7 @@ the recording's file. A bad file is a ConfigError naming the file, the key, the 
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -17,9 +18,10 @@ from pathlib import Path
 from typing import Literal
 
 from teleop.errors import ConfigError
-from teleop.schema import build, spec
+from teleop.schema import build, field_bounds_text, spec
 
 ENGAGE_POLICIES = ("auto", "never")
+DURATION_MAX_S = 1e7  # node.duration_s and --duration: 116 days, a cycle count the loop holds
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -36,7 +38,8 @@ class NodeRealtime:
 
     def __post_init__(self):
         if len(set(self.cpus)) != len(self.cpus):
-            raise ValueError(f"realtime.cpus = {list(self.cpus)}: allowed distinct CPU numbers")
+            # the key within [node.realtime]: build() puts the table's prefix before it
+            raise ValueError(f"cpus = {list(self.cpus)}: allowed distinct CPU numbers")
 
     def settings(self, require: bool):
         from teleop.rt.realtime import RealtimeSettings
@@ -44,6 +47,24 @@ class NodeRealtime:
         return RealtimeSettings(fifo_priority=self.fifo_priority or None, lock_memory=self.lock_memory,
                                 lock_on_fault=self.lock_on_fault, cpus=self.cpus, freeze_gc=self.freeze_gc,
                                 require=require, cpu_dma_latency_us=self.cpu_dma_latency_us)
+
+
+RECORDING_PLACEHOLDERS = ("side", "utc")
+NAME_MAX = 255  # bytes of one file name (Linux's file systems)
+UTC_FORMAT = "%Y%m%dT%H%M%SZ"  # {utc}: the start time
+
+
+def _placeholders_only(text: str, names: tuple[str, ...]) -> bool:
+    """Whether every replacement field of the format string `text` is one of `names`, bare: str.format would
+    also follow attributes and indexes ({utc.__class__}) and pad to any width ({side:>300})."""
+    import string
+
+    try:
+        fields = list(string.Formatter().parse(text))
+    except ValueError:  # an unmatched brace
+        return False
+    return all(name is None or (name in names and not format_spec and conversion is None)
+               for _, name, format_spec, conversion in fields)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -64,12 +85,16 @@ class NodeRecording:
                                   "every real-time task, the loop included")
 
     def __post_init__(self):
+        # the messages name the key within [node.recording]: build() puts the table's prefix before them
         if not self.file.endswith(".mcap") or "/" in self.file:
-            raise ValueError(f"recording.file = {self.file!r}: allowed a file name ending in .mcap, no folder")
-        try:
-            self.file.format(side="s", utc="u")
-        except (KeyError, IndexError, ValueError):
-            raise ValueError(f"recording.file = {self.file!r}: allowed placeholders {{side}} and {{utc}} only") from None
+            raise ValueError(f"file = {self.file!r}: allowed a file name ending in .mcap, no folder")
+        if not _placeholders_only(self.file, RECORDING_PLACEHOLDERS):
+            raise ValueError(f"file = {self.file!r}: allowed placeholders {{side}} and {{utc}} only, as they are "
+                             "(no attribute, index, conversion or format spec)")
+        longest = len(self.file.format(side="master", utc=time.strftime(UTC_FORMAT, time.gmtime(0))).encode())
+        if longest > NAME_MAX:
+            raise ValueError(f"file = {self.file[:40]!r}...: {longest} bytes once filled in; allowed at most "
+                             f"{NAME_MAX} (a file name's limit)")
         if self.live is not None:
             from teleop.rt.recorder import parse_live
 
@@ -86,7 +111,8 @@ class NodeConfig:
     robot_config: str | None = spec(None, doc="the side's robot config; default: the hardware file's robot_config")
     engage: Literal[ENGAGE_POLICIES] = spec("auto", doc="master only: 'auto' engages once READY with a fresh "
                                                         "link, 'never' stays READY (the slave follows the master)")
-    duration_s: float | None = spec(None, gt=0, le=1e7, doc="run this long, then stop safely; none: until SIGTERM")
+    duration_s: float | None = spec(None, gt=0, le=DURATION_MAX_S,
+                                    doc="run this long, then stop safely; none: until SIGTERM")
     overrun_fault_cycles: int = spec(5, ge=1, le=100_000, doc="this many deadlines missed in a row is a fault")
     stop_hold_ms: float = spec(100.0, ge=0, le=10_000, doc="at a stop, hold the safe state this long before "
                                                            "the amplifiers are switched off [ms]")
@@ -126,6 +152,7 @@ class NodeSetup:
     recording_path: Path
     duration_s: float | None
     live: str | None
+    live_source: str = ""  # what gave `live`, for messages: "--live '...'" or "<file>: node.recording.live = '...'"
 
     @property
     def period_ns(self) -> int:
@@ -160,17 +187,26 @@ def hardware_path(node: NodeConfig, path: Path | str) -> Path:
     return _relative(node.hardware, Path(path).parent)
 
 
+def _check_hardware_side(doc: dict, hw_path: Path, node: NodeConfig) -> None:
+    """The hardware file's side before the rest of it: the file is validated with its side's robot config, so
+    the other side's file would be refused for a key of that config, not for its side."""
+    table = doc.get("hardware")
+    side = table.get("side") if isinstance(table, dict) else None
+    if side in ("master", "slave") and side != node.side:
+        raise ConfigError(f"{hw_path}: hardware.side = {side!r} does not match node.side = {node.side!r}; allowed: "
+                          f"a {node.side} hardware file")
+
+
 def _hardware(node: NodeConfig, path: Path):
-    from teleop.drivers.hardware_config import load_hardware_config, with_can_buses
+    from teleop.drivers.hardware_config import load_hardware_config, read_toml_file, with_can_buses
 
     hw_path = hardware_path(node, path)
     try:
-        hw = load_hardware_config(hw_path)
+        doc = read_toml_file(hw_path)
+        _check_hardware_side(doc, hw_path, node)
+        hw = load_hardware_config(hw_path, doc)
     except ConfigError as exc:
         raise ConfigError(f"{path}: node.hardware = {node.hardware!r}: {exc}") from None
-    if hw.side != node.side:
-        raise ConfigError(f"{path}: node.hardware = {node.hardware!r} is for the {hw.side} (hardware.side), "
-                          f"node.side = {node.side!r}")
     if node.can_interface is not None:
         if hw.transport != "can" and hw.camera_head is None:
             raise ConfigError(f"{path}: node.can_interface = {node.can_interface!r}: the hardware file's transport "
@@ -206,6 +242,19 @@ def _side_config(node: NodeConfig, path: Path, hw, hw_path: Path):
     return cfg
 
 
+def _check_duration(duration_s: float | None) -> None:
+    """--duration within node.duration_s's bounds: inf or 1e308 would overflow the loop's cycle count."""
+    if duration_s is not None and not (math.isfinite(duration_s) and 0 < duration_s <= DURATION_MAX_S):
+        raise ConfigError(f"--duration = {duration_s!r}: allowed a finite number "
+                          f"{field_bounds_text(NodeConfig, 'duration_s')}")
+
+
+def _live_source(live: str | None, node: NodeConfig, path: Path) -> str:
+    if live is not None:
+        return f"--live {live!r}"
+    return "" if node.recording.live is None else f"{path}: node.recording.live = {node.recording.live!r}"
+
+
 def load_node_setup(path: Path | str, *, duration_s: float | None = None, live: str | None = None,
                     require_rt: bool = False, recording: Path | None = None, now: float | None = None) -> NodeSetup:
     """Load and check a node file and everything it names. The keyword arguments are the command line's
@@ -214,6 +263,7 @@ def load_node_setup(path: Path | str, *, duration_s: float | None = None, live: 
     from teleop.rt.config import load_link_config
 
     path = Path(path)
+    _check_duration(duration_s)
     node = read_node_config(path)
     hw, hw_path = _hardware(node, path)
     side_cfg = _side_config(node, path, hw, hw_path)
@@ -222,8 +272,6 @@ def load_node_setup(path: Path | str, *, duration_s: float | None = None, live: 
         link = resolve_side(load_link_config(link_path), node.side, link_path)
     except ConfigError as exc:
         raise ConfigError(f"{path}: node.link = {node.link!r}: {exc}") from None
-    if duration_s is not None and not (duration_s > 0):
-        raise ConfigError(f"--duration = {duration_s!r}: allowed a number > 0")
     if live is not None:
         from teleop.rt.recorder import parse_live
 
@@ -232,11 +280,12 @@ def load_node_setup(path: Path | str, *, duration_s: float | None = None, live: 
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
     if recording is None:
-        utc = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(now))
+        utc = time.strftime(UTC_FORMAT, time.gmtime(now))
         recording = _relative(node.recording.folder, path.parent) / node.recording.file.format(side=node.side, utc=utc)
     elif Path(recording).suffix != ".mcap":
         raise ConfigError(f"--record {str(recording)!r}: allowed a file name ending in .mcap")
     return NodeSetup(path=path, node=node, side_config=side_cfg, hardware=hw, hardware_path=hw_path, link=link,
                      link_path=link_path, realtime=node.realtime.settings(require_rt), recording_path=Path(recording),
                      duration_s=duration_s if duration_s is not None else node.duration_s,
-                     live=live if live is not None else node.recording.live)
+                     live=live if live is not None else node.recording.live,
+                     live_source=_live_source(live, node, path))
