@@ -71,5 +71,5 @@ def test_bench_cycle_reports_each_nodes_cycle_and_phases_with_the_slave_isolated
         cpu["processes"]), cpu
     assert cpu["cpus"][str(last)]["processes"] == ["slave"]
     assert all(0.0 <= c["busy_percent"] <= 100.0 for c in cpu["cpus"].values()), cpu
-    assert r["warnings"] == [w for w in r["warnings"] if w.startswith("CPU ")]
+    assert r["warnings"] == [w for w in r["warnings"] if w.startswith("the run's real-time processes on CPU ")]
     assert len(r["warnings"]) == len(cpu["saturated"])

@@ -120,7 +120,9 @@ def _one_run(out):
     assert all(0.0 <= c["busy_percent"] <= 100.0 for c in cpu["cpus"].values()), cpu
     assert cpu["span_s"] > 0.5 * DURATION_S
     for name in cpu["cpus"]:
-        assert (name in cpu["saturated"]) == any(w.startswith(f"CPU {name} was busy") for w in report["warnings"])
+        assert (name in cpu["saturated"]) == any(w.startswith(f"the run's real-time processes on CPU {name} used")
+                                                 for w in report["warnings"])
+        assert cpu["cpus"][name]["realtime_percent"] <= sum(p["cpu_percent"] for p in cpu["processes"].values()) + 0.1
     assert json.loads((out / "report.json").read_text())["recording"] == rec
     assert (out / "report.txt").read_text().startswith("demo exploration")
     assert any(out.glob("*.png"))

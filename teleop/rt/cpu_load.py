@@ -5,11 +5,15 @@ A run samples, once its loops run and again before the stop: each process's user
 (/proc/PID/stat, teleop.rt.proc_stats; a node's forked recorder counted as "<node> recorder") and each CPU's busy
 and idle time (/proc/stat: busy = everything but idle and iowait). Between the two, in % of one CPU:
 
-- processes: name -> {"cpu_percent", "cpus"} (the CPUs it may run on);
-- cpus: CPU number (a string, as JSON keys are) -> {"busy_percent", "processes"} (those allowed only that CPU);
+- processes: name -> {"cpu_percent", "cpus" (the CPUs it may run on), "realtime" (SCHED_FIFO or SCHED_RR)};
+- cpus: CPU number (a string, as JSON keys are) -> {"busy_percent" (every task's), "processes" (the run's allowed
+  only that CPU), "realtime_percent" (the sum of those that run real-time)}, for the CPUs some process of the run
+  is pinned to;
 - realtime_share_percent: the share of each CPU the kernel lets real-time tasks have
   (100 sched_rt_runtime_us / sched_rt_period_us; null when throttling is off or the files are unreadable);
-- saturated: the CPUs busy within SATURATION_MARGIN_PERCENT of that share (of 100 % without one).
+- saturated: the CPUs whose run's real-time processes used within SATURATION_MARGIN_PERCENT of that share (of
+  100 % without one): other work on a CPU makes it busy, not saturated by the run.
+None (null) when the two samples are less than MIN_SPAN_S apart: a handful of clock ticks says nothing.
 
 Why it matters: the demo pins each node, its simulator and its recorder on one CPU at SCHED_FIFO. Where they need
 more than the real-time share, the kernel stops every real-time task on that CPU for the rest of its period
@@ -28,6 +32,7 @@ from pathlib import Path
 from teleop.rt.proc_stats import cpu_s, forked_children
 
 SATURATION_MARGIN_PERCENT = 2.0  # busy within this of the real-time share (or of 100 %): the CPU ran out
+MIN_SPAN_S = 0.5  # 50 ticks of the 100 Hz clock the times are counted in
 
 
 def cpu_ticks(root: Path = Path("/")) -> dict[int, tuple[int, int]]:
@@ -68,6 +73,13 @@ def _affinity(pid: int) -> list[int]:
         return []
 
 
+def _realtime(pid: int) -> bool:
+    try:
+        return os.sched_getscheduler(pid) in (os.SCHED_FIFO, os.SCHED_RR)
+    except OSError:  # it ended
+        return False
+
+
 @dataclass
 class CpuLoad:
     """Two samples of a run's processes and of the machine's CPUs; summary() between them."""
@@ -75,6 +87,7 @@ class CpuLoad:
     root: Path = Path("/")
     pids: dict[str, int] = field(default_factory=dict)
     cpus_of: dict[str, list[int]] = field(default_factory=dict)
+    realtime_of: dict[str, bool] = field(default_factory=dict)
     _t0: float | None = None
     _t1: float | None = None
     _proc0: dict[str, float] = field(default_factory=dict)
@@ -91,6 +104,7 @@ class CpuLoad:
                 if children:
                     self.pids[f"{name} recorder"] = children[0]
         self.cpus_of = {name: _affinity(pid) for name, pid in self.pids.items()}
+        self.realtime_of = {name: _realtime(pid) for name, pid in self.pids.items()}
         self._t0 = time.monotonic()
         self._proc0 = self._sample_processes()
         self._cpu0 = cpu_ticks(self.root)
@@ -112,26 +126,30 @@ class CpuLoad:
         return out
 
     def summary(self) -> dict | None:
-        """The `cpu` object (module docstring); None before both samples were taken."""
-        if self._t0 is None or self._t1 is None or self._t1 <= self._t0:
+        """The `cpu` object (module docstring); None before both samples were taken, or less than MIN_SPAN_S
+        apart."""
+        if self._t0 is None or self._t1 is None or self._t1 - self._t0 < MIN_SPAN_S:
             return None
         span = self._t1 - self._t0
         processes = {name: {"cpu_percent": round(100.0 * (self._proc1[name] - self._proc0[name]) / span, 1),
-                            "cpus": self.cpus_of.get(name, [])}
+                            "cpus": self.cpus_of.get(name, []), "realtime": self.realtime_of.get(name, False)}
                      for name in self.pids if name in self._proc0 and name in self._proc1}
         cpus = {}
         for cpu, (busy1, total1) in sorted(self._cpu1.items()):
-            if cpu not in self._cpu0 or total1 <= self._cpu0[cpu][1]:
+            pinned = [n for n, p in processes.items() if p["cpus"] == [cpu]]
+            if not pinned or cpu not in self._cpu0 or total1 <= self._cpu0[cpu][1]:
                 continue
             busy0, total0 = self._cpu0[cpu]
             cpus[str(cpu)] = {"busy_percent": round(100.0 * (busy1 - busy0) / (total1 - total0), 1),
-                              "processes": [n for n, p in processes.items() if p["cpus"] == [cpu]]}
+                              "processes": pinned,
+                              "realtime_percent": round(sum(processes[n]["cpu_percent"] for n in pinned
+                                                            if processes[n]["realtime"]), 1)}
         budget = rt_budget_us(self.root)
         share = None if budget is None else 100.0 * budget[0] / budget[1]
         limit = (100.0 if share is None else share) - SATURATION_MARGIN_PERCENT
         return {"span_s": round(span, 3), "processes": processes, "cpus": cpus,
                 "realtime_share_percent": None if share is None else round(share, 1),
-                "saturated": [cpu for cpu, c in cpus.items() if c["busy_percent"] >= limit]}
+                "saturated": [cpu for cpu, c in cpus.items() if c["realtime_percent"] >= limit]}
 
 
 def saturation_warnings(cpu: dict | None, loop: dict | None = None, root: Path = Path("/")) -> list[str]:
@@ -156,7 +174,8 @@ def saturation_warnings(cpu: dict | None, loop: dict | None = None, root: Path =
                      f"{period / 1000:g} ms once that was spent")
         else:
             cause = "the whole CPU (real-time throttling off): the tasks below the loops got nothing"
-        out.append(f"CPU {name} was busy {c['busy_percent']:.0f} % of the run ({who}): {cause}"
+        out.append(f"the run's real-time processes on CPU {name} used {c['realtime_percent']:.0f} % of it ({who}; "
+                   f"busy {c['busy_percent']:.0f} % in all): {cause}"
                    + (f"; {', '.join(late)}" if late else "")
                    + ". This machine is too slow for the processes on that CPU: the run's faults and figures "
                    "are the machine's, not the system's (README, \"The real-time demo\")")
@@ -171,7 +190,8 @@ def cpu_text(cpu: dict) -> str:
         on_it = sorted(c["processes"], key=lambda n: -cpu["processes"][n]["cpu_percent"])
         placed.update(on_it)
         who = ", ".join(f"{n} {cpu['processes'][n]['cpu_percent']:.0f} %" for n in on_it)
-        parts.append(f"CPU {name} busy {c['busy_percent']:.0f} %" + (f" ({who})" if who else ""))
+        parts.append(f"CPU {name} busy {c['busy_percent']:.0f} %, the run's real-time {c['realtime_percent']:.0f} %"
+                     + (f" ({who})" if who else ""))
     rest = [f"{n} {p['cpu_percent']:.0f} %" for n, p in cpu["processes"].items() if n not in placed]
     return (f"  cpu over {cpu['span_s']:.1f} s: " + "; ".join(parts)
             + (f"; on any CPU: {', '.join(rest)}" if rest else "")
