@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 from pathlib import Path
 
 import pytest
@@ -20,11 +21,19 @@ class At:
 
     def __init__(self, at_s: float, action):
         self.at_s, self.action, self.done = at_s, action, False
+        self.t_ns = None  # CLOCK_MONOTONIC when it acted (the nodes' state changes are on the same clock)
 
     def __call__(self, elapsed_s: float, pids: dict[str, int]) -> None:
         if not self.done and elapsed_s >= self.at_s:
             self.done = True
+            self.t_ns = time.monotonic_ns()
             self.action(pids)
+
+
+def faulted_before(report: dict, t_ns: int) -> dict | None:
+    """The node's first change to FAULT, if it came before t_ns (CLOCK_MONOTONIC)."""
+    first = next((c for c in report["state_changes"] if c["state"] == "FAULT"), None)
+    return first if first is not None and first["t_ns"] < t_ns else None
 
 
 def fault_lines(log_path: str, cause: str) -> list[str]:
@@ -45,8 +54,8 @@ def test_a_killed_device_simulator_faults_its_node_with_one_line_naming_the_hard
         files = prepare(tmp_path / f"run{attempt}")
         kill = At(1.0, lambda pids: os.kill(pids["sim-hw slave"], signal.SIGKILL))
         result = run_demo(files, "exploration", 3.0, on_tick=kill, stop_on_exit=False)
-        first = (result.node_reports["slave"]["faults"] or [""])[0]
-        if not first or any(word in first.lower() for word in ("timeout", "no reply", "watchdog", "board")):
+        early = faulted_before(result.node_reports["slave"], kill.t_ns) if kill.done else None
+        if early is None:
             break
     assert kill.done
     assert any(f.startswith("sim-hw slave ended") for f in result.failures), result.failures
@@ -55,10 +64,11 @@ def test_a_killed_device_simulator_faults_its_node_with_one_line_naming_the_hard
     assert_black_box(slave)
     assert result.processes["slave"].exit_code == 1  # the node reports the fault it went through
     assert slave["faults"], "the kill must fault the slave"
+    if early is not None:
+        pytest.skip(f"in each of 3 runs the slave faulted before the kill on this machine (last: {early['event']}): "
+                    "the kill's own fault line was not checked")
     fault = slave["faults"][0]
-    if not any(word in fault.lower() for word in ("timeout", "no reply", "watchdog", "board")):
-        pytest.skip(f"in each of 3 runs the slave faulted before the kill on this machine (last: {fault}): the "
-                    "kill's own fault line was not checked")
+    assert any(word in fault.lower() for word in ("timeout", "no reply", "watchdog", "board")), fault
     assert len(slave["faults"]) == 1, slave["faults"]
     assert len(fault_lines(result.processes["slave"].log, fault)) == 1
 

@@ -34,7 +34,7 @@ def test_a_joint_beyond_the_window_from_its_reference_is_a_fault_of_that_cycle(j
     out = core.step(sensing(6, moved), peer_for(core), engage_requests(core))
     assert out.state == NodeState.FAULT
     name = core.model.joints[joint].name
-    assert f"joint {name} is {-sign * 0.12:+.4g} rad from its reference" in out.event, out.event
+    assert f"joint {name} is {sign * 0.12:+.4g} rad from its reference (q - q_d)" in out.event, out.event
     assert "stiffness_control.max_joint_error_rad = 0.1" in out.event
     np.testing.assert_array_equal(core.q_hold, moved)  # the safe state holds where the arm is
 

@@ -308,8 +308,8 @@ def test_an_array_of_the_wrong_length_is_one_line_with_both_lengths(change, mess
 
 def test_damping_too_large_for_a_light_wrist_is_warned_and_the_run_it_warns_of_diverges():
     """The iiwa-like test arm has no rotor inertia: with the default gains its wrist's D T / M is 4.65 and the
-    simulated arm diverges into a joint limit (the slave faults there); with a fifth of the damping it is 0.93, not
-    warned, and tracks."""
+    simulated arm diverges (the slave faults as its wrist leaves the following-error window, before a joint
+    limit); with a fifth of the damping it is 0.93, not warned, and tracks."""
     from teleop.errors import RunAborted
     from teleop.schema import build
     from teleop.rt.lockstep import LockstepSimulation
@@ -336,7 +336,8 @@ def test_damping_too_large_for_a_light_wrist_is_warned_and_the_run_it_warns_of_d
         results[scale] = ([w for w in warnings if w.startswith("stiffness_control.damping")], faults, error_m)
     (warned,), faults, error_m = results[1.0]
     assert "D T / M = 4.65 at the home pose, mostly joint a7" in warned
-    assert faults and faults[0]["side"] == "slave" and "outside" in faults[0]["message"] and error_m > 0.1
+    # the diverging wrist leaves its following-error window (a fault before it reaches a joint limit)
+    assert faults and faults[0]["side"] == "slave" and "from its reference" in faults[0]["message"], faults
     assert results[0.2][0] == [] and results[0.2][1] == [] and results[0.2][2] < 1e-3
 
 

@@ -174,3 +174,17 @@ def test_the_record_carries_state_engagement_and_the_measured_joints(side):
     assert rec[f"/{side}/state:state"] == S.FAULT and not rec[f"/{side}/state:engaged"]
     topics = {c.topic for c in d.core.schema.channels}
     assert {f"/{side}/{t}" for t in ("joint_state", "wrench", "loop", "link", "hal", "state")} <= topics
+
+
+def test_a_reset_that_faults_again_in_its_cycle_says_both_arrows_and_holds_where_the_arm_is(side):
+    d = Driver(side)
+    d.engaged()
+    assert d.step(fault="jr3: saturated").state == S.FAULT
+    beyond = d.q.copy()
+    beyond[-1] = d.core.model.limits.position_max_rad[-1] + 0.2  # the pipeline refuses this measurement
+    out = d.step(requests=CoreRequests(reset=True), q=beyond)
+    assert out.state == S.FAULT
+    arrows = out.event.split(": ", 1)[1].split("; ")
+    assert arrows[0].startswith("FAULT -> READY: reset") and arrows[1].startswith("READY -> FAULT: "), out.event
+    assert "outside" in arrows[1], out.event
+    np.testing.assert_array_equal(d.core.q_hold, beyond)  # the safe state begun again holds the pose of now

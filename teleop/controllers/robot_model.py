@@ -111,7 +111,7 @@ class RobotModel:
         # reflected rotor inertia N^2 J_rotor of each drive: part of M(q) for every law that compensates it
         self.model.armature = np.array([j.gear_ratio**2 * j.rotor_inertia_kg_m2 for j in self.joints])
         self.data = self.model.createData()
-        self._mass_data = None  # mass_matrix_diagonal's, made at its first call
+        self._mass_data = None  # mass_matrix's, made at its first call
         self.limits = LimitVectors.from_joints(self.joints)
         self._frame_ids: dict[str, int] = {}
         for role, name in frame_names.items():
@@ -139,12 +139,13 @@ class RobotModel:
         """g(q) [N m], shape (n,)."""
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
 
-    def mass_matrix_diagonal(self, q: np.ndarray) -> np.ndarray:
-        """The diagonal of M(q) [kg m^2] (n,), the drives' reflected rotor inertia included. On scratch data of its
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q) [kg m^2] (n, n), symmetric, the drives' reflected rotor inertia included. On scratch data of its
         own: the kinematics a cycle computed in `data` stay as they were."""
         if self._mass_data is None:
             self._mass_data = self.model.createData()
-        return np.diag(pin.crba(self.model, self._mass_data, np.asarray(q, dtype=float))).copy()
+        M = pin.crba(self.model, self._mass_data, np.asarray(q, dtype=float))  # the upper triangle
+        return np.triu(M) + np.triu(M, 1).T
 
 
 def _joint_mismatch(urdf_joints: list[str], configured: list[str]) -> str:

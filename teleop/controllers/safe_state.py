@@ -23,8 +23,8 @@ import numpy as np
 from teleop.schema import spec
 
 
-# the inertia-derived damping of a joint at most this D T / M_ii: half the bound of the damping check
-# (teleop.controllers.gain_checks.DAMPING_STEP_LIMIT), the other half left to the coupling between joints
+# the inertia-derived damping at most this lambda_max(M^-1 D) T: half the bound of the damping check
+# (teleop.controllers.gain_checks.DAMPING_STEP_LIMIT; above 2 the sampled damping diverges)
 INERTIA_DAMPING_STEP_LIMIT = 0.5
 
 
@@ -52,19 +52,25 @@ class MasterSafeStateParams:
                               "in motion slows by e within about tau [s] however heavy (0: the floor alone)")
 
 
-def hold_damping(mass_diagonal: np.ndarray, period_s: float, damping_floor: float, stiffness: float = 0.0,
+def hold_damping(mass_matrix: np.ndarray, period_s: float, damping_floor: float, stiffness: float = 0.0,
                  damping_ratio: float = 0.0, time_constant_s: float = 0.0) -> np.ndarray:
     """D [N m s/rad] (n,) per joint: the largest of damping_floor, 2 damping_ratio sqrt(stiffness M_ii) and
-    M_ii / time_constant_s (each term 0 where its gain is), the inertia terms at most
-    INERTIA_DAMPING_STEP_LIMIT M_ii / period_s (sampled at the period, more would ring). mass_diagonal: M_ii
-    [kg m^2] (rotor inertia included) at the pose the safe state holds."""
-    m = np.asarray(mass_diagonal, dtype=float)
+    M_ii / time_constant_s (each term 0 where its gain is). The inertia terms together are scaled down, where
+    needed, to lambda_max(M^-1 D) T <= INERTIA_DAMPING_STEP_LIMIT: with the joints coupled, D_i / M_ii alone does
+    not bound what one period can sample. mass_matrix: M (n, n) [kg m^2] (rotor inertia included; the upper
+    triangle is read) at the pose the safe state holds."""
+    M = np.triu(mass_matrix) + np.triu(mass_matrix, 1).T
+    m = np.diag(M)
     inertial = np.zeros_like(m)
     if damping_ratio > 0 and stiffness > 0:
         inertial = 2.0 * damping_ratio * np.sqrt(stiffness * m)
     if time_constant_s > 0:
         inertial = np.maximum(inertial, m / time_constant_s)
-    inertial = np.minimum(inertial, INERTIA_DAMPING_STEP_LIMIT * m / period_s)
+    if inertial.any():
+        L_inv = np.linalg.inv(np.linalg.cholesky(M))
+        step = float(np.linalg.eigvalsh((L_inv * inertial) @ L_inv.T)[-1]) * period_s  # L^-1 D L^-T
+        if step > INERTIA_DAMPING_STEP_LIMIT:
+            inertial *= INERTIA_DAMPING_STEP_LIMIT / step
     return np.maximum(inertial, float(damping_floor))
 
 

@@ -137,11 +137,11 @@ class CycleShaping:
     def require_following(self, q_ref: np.ndarray, q: np.ndarray, max_error_rad: float) -> None:
         """UnsafeCommand naming the joint, its error and the bound when a measured joint q is further than
         max_error_rad from its reference q_ref (a drive's following-error window); nothing otherwise."""
-        error = q_ref - q
+        error = q - q_ref
         if count_nonzero(clip(error, -max_error_rad, max_error_rad) - error):  # zero within the window
             i = int(np.argmax(np.abs(error)))
             name = self.joint_names[i] if self.joint_names else str(i)
-            raise UnsafeCommand(f"joint {name} is {error[i]:+.4g} rad from its reference, beyond "
+            raise UnsafeCommand(f"joint {name} is {error[i]:+.4g} rad from its reference (q - q_d), beyond "
                                 f"stiffness_control.max_joint_error_rad = {max_error_rad:g}: the arm does not follow")
 
     def joint_reference(self, q_ref: np.ndarray, q_ref_prev: np.ndarray) -> tuple[np.ndarray, int]:

@@ -10,8 +10,9 @@ this order:
   3. the state machine: stop -> STOPPING; a fault (the hardware's, the wrapper's, non-finite q, amplifiers that
      went off while running) -> FAULT; reset in FAULT -> READY re-anchored (refused while the cause persists);
      CONFIGURED -> READY once powered, re-anchored;
-  4. READY/ENGAGED: the pipeline; an UnsafeCommand from it (non-finite input, measured q outside its limits) is
-     a fault of this same cycle, never an exception out of step();
+  4. READY/ENGAGED: the pipeline; an UnsafeCommand from it (non-finite input, measured q outside its limits, at
+     the slave a joint beyond its following-error window) is a fault of this same cycle, never an exception out
+     of step();
   5. every other state: the safe state (safe_state.py), holding the pose measured when it began.
 Pure: no clock, no I/O, no logging; `event` is the one log line a wrapper prints.
 """
@@ -39,6 +40,7 @@ _INIT, _CONFIGURED, _READY, _ENGAGED, _FAULT, _STOPPING = (NodeState.INIT, NodeS
 ZERO6 = np.zeros(6)
 ZERO6.setflags(write=False)
 ZERO6_FLOATS = (0.0,) * 6  # ZERO6's values, for a packer
+REDAMP_RAD = 0.1  # a safe state's damping is set again once a joint has moved this far from where it was set
 NODE_FLOAT_TOPICS = ("joint_state", "wrench")  # the node channels the core fills (all float64)
 
 
@@ -71,6 +73,7 @@ class SideCore:
         self._hold_stiffness = float(hold_stiffness)
         self._hold_gains = (float(hold_damping_floor), float(hold_damping_ratio), float(hold_time_constant_s))
         self._hold_damping = np.full(self.n, float(hold_damping_floor))  # per joint, set with q_hold (_hold_at)
+        self._damped_at = np.zeros(self.n)  # the pose the damping was set for
         # amplifiers off in the safe state only when every joint has a brake: the HAL switches them together
         self._braked = all(j.has_brake for j in model.joints)
         self._tau = np.zeros(self.n)  # the last torque commanded (the safe state slews from it)
@@ -203,11 +206,13 @@ class SideCore:
                 second = why
                 self._tau = tau
                 out = (tau, True, message, status)
+        # a state changed this cycle, also where it came back (a reset from FAULT that faulted again at once)
+        changed = state != before or mid != before
         if out is None:
-            if state != before:  # a safe state begins: it holds the pose of this moment
+            if changed:  # a safe state begins: it holds the pose of this moment
                 self._hold_at(q if finite else self.velocity.q_prev)
             out = self._safe(q if finite else self.q_hold, dq)
-        if state != before:
+        if changed:
             lines = []
             for a, b, why in ((before, mid, cause), (mid, state, second)):
                 if a == b:
@@ -224,13 +229,19 @@ class SideCore:
         return CoreOutput(state, tau, power, message, self._link_code, status, self.record, event)
 
     def _hold_at(self, q: np.ndarray) -> None:
-        """The safe state's pose q_hold and its per-joint damping from the inertia there (safe_state.hold_damping):
-        one mass matrix per safe state begun, not per cycle."""
+        """The safe state's pose q_hold, and its per-joint damping from the inertia there."""
         self.q_hold = np.array(q, dtype=float)
+        self._damp_at(self.q_hold)
+
+    def _damp_at(self, q: np.ndarray) -> None:
+        """The safe state's per-joint damping from the inertia at q (safe_state.hold_damping): one mass matrix
+        when a safe state begins, and again only once the arm has moved REDAMP_RAD from where it was last set
+        (the master's handle, which the operator moves in the safe state), not per cycle."""
         floor, ratio, time_constant = self._hold_gains
+        self._damped_at = np.array(q, dtype=float)
         if ratio > 0 or time_constant > 0:
-            self._hold_damping = hold_damping(self.model.mass_matrix_diagonal(self.q_hold), self.dt, floor,
-                                              self._hold_stiffness, ratio, time_constant)
+            self._hold_damping = hold_damping(self.model.mass_matrix(q), self.dt, floor, self._hold_stiffness,
+                                              ratio, time_constant)
 
     @property
     def hold_damping(self) -> np.ndarray:
@@ -239,6 +250,8 @@ class SideCore:
 
     def _safe(self, q: np.ndarray, dq: np.ndarray):
         """The safe state's torque (hold the pose q_hold, gravity compensated, damped), power and message."""
+        if np.abs(q - self._damped_at).max() > REDAMP_RAD:
+            self._damp_at(q)
         tau = hold_torque(self.model.gravity_torque(q), q, dq, self.q_hold, self._hold_stiffness, self._hold_damping)
         tau, _, _, _ = shape_torque(tau, self._tau, self.dt, self._limits)
         self._tau = tau

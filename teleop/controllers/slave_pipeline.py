@@ -115,8 +115,8 @@ class SlavePipeline:
         re-anchors the clutch). damping_n_m_s_per_rad: joint damping added to the law (the link-loss
         reaction's, 0 normally). periods: control periods since the last step (1; more after missed deadlines, when
         the command has moved on by as many of the master's periods): the joint reference's velocity and
-        acceleration are differenced over them, not over one. Raises UnsafeCommand on non-finite input or a
-        measured q outside its limits.
+        acceleration are differenced over them, not over one. Raises UnsafeCommand on non-finite input, a
+        measured q outside its limits, or a joint further than stiffness_control.max_joint_error_rad from q_d.
         """
         shaping = self._shaping
         shaping.require_measured("q", q)

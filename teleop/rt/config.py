@@ -98,7 +98,7 @@ def _check_home_pose(cfg: SlaveConfig, model, path: Path) -> list[str]:
         gains = damping_step_warning(model.model, q, kin.evaluate(q).jacobian, cfg.stiffness_control.damping,
                                      period_s, names)
         s = cfg.safe_state  # the hold's damping per joint as the core sets it at a pose (safe_state.hold_damping)
-        damping = hold_damping(model.mass_matrix_diagonal(q), period_s, s.damping_n_m_s_per_rad,
+        damping = hold_damping(model.mass_matrix(q), period_s, s.damping_n_m_s_per_rad,
                                s.stiffness_n_m_per_rad, s.damping_ratio)
         safe = safe_state_damping_warning(model.model, q, damping, period_s, names)
         return [w for w in (gains, safe) if w is not None]
