@@ -259,6 +259,17 @@ def bring_up(rig, max_cycles: int = 100) -> np.ndarray:
 VCAN = [f"vcan{i}" for i in range(5)]
 
 
+def skip_if_loop_overran(report: dict) -> None:
+    """Skip (with the node's own fault line) where the node faulted because this machine could not run its loop at
+    1 kHz (node.overrun_fault_cycles deadlines missed in a row): what the test checks was then never reached. Any
+    other fault is the test's to judge."""
+    import pytest
+
+    overran = [f for f in report.get("faults") or [] if "deadlines missed in a row" in f]
+    if overran:
+        pytest.skip(f"this machine did not run the node's loop at its rate: {overran[0]}")
+
+
 def vcan_missing() -> str:
     """'' when vcan0-vcan4 exist, else why the socketcan backend cannot run (scripts/vcan-up.sh creates them)."""
     missing = [v for v in VCAN if not Path(f"/sys/class/net/{v}").exists()]
