@@ -90,7 +90,7 @@ class StiffnessControlParams:
     max_joint_error_rad: float = spec(
         0.5, gt=0, le=3.2, doc="a joint further than this from its reference q_d is a fault (the following-error "
                                "window of a drive): the law lost the arm; the lockstep scenarios stay within 0.015, "
-                               "a light wrist swings 0.3-0.4 rad off it through a 50 ms stall of the machine")
+                               "a light wrist swung 0.3-0.4 rad off it through a machine's 50 ms stalls")
 
 
 @dataclass(frozen=True, kw_only=True)
