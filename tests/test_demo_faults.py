@@ -68,7 +68,8 @@ def test_a_killed_device_simulator_faults_its_node_with_one_line_naming_the_hard
         pytest.skip(f"in each of 3 runs the slave faulted before the kill on this machine (last: {early['event']}): "
                     "the kill's own fault line was not checked")
     fault = slave["faults"][0]
-    assert any(word in fault.lower() for word in ("timeout", "no reply", "watchdog", "board")), fault
+    # the board gone: its state, or the JR3 samples it carried, stop coming
+    assert any(word in fault.lower() for word in ("timeout", "no reply", "no sample", "watchdog", "board")), fault
     assert len(slave["faults"]) == 1, slave["faults"]
     assert len(fault_lines(result.processes["slave"].log, fault)) == 1
 
