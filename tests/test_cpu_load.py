@@ -95,7 +95,7 @@ class _FakeProcesses:
 
         self.used = {pid: 0.0 for pid in table}
         monkeypatch.setattr(cpu_load, "cpu_s", lambda pid: self.used.get(pid))
-        monkeypatch.setattr(cpu_load, "_affinity", lambda pid: table[pid][0])
+        monkeypatch.setattr(cpu_load, "cpus_of", lambda pid: table[pid][0])
         monkeypatch.setattr(cpu_load, "_realtime", lambda pid: table[pid][1])
         monkeypatch.setattr(cpu_load, "forked_children", lambda pid: [])
 

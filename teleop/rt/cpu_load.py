@@ -66,7 +66,8 @@ def rt_budget_us(root: Path = Path("/")) -> tuple[int, int] | None:
     return min(runtime, period), period
 
 
-def _affinity(pid: int) -> list[int]:
+def cpus_of(pid: int) -> list[int]:
+    """The CPUs a process may run on ([] once it has ended)."""
     try:
         return sorted(os.sched_getaffinity(pid))
     except OSError:  # it ended
@@ -103,7 +104,7 @@ class CpuLoad:
                 children = forked_children(pids[name])
                 if children:
                     self.pids[f"{name} recorder"] = children[0]
-        self.cpus_of = {name: _affinity(pid) for name, pid in self.pids.items()}
+        self.cpus_of = {name: cpus_of(pid) for name, pid in self.pids.items()}
         self.realtime_of = {name: _realtime(pid) for name, pid in self.pids.items()}
         self._t0 = time.monotonic()
         self._proc0 = self._sample_processes()
@@ -152,6 +153,12 @@ class CpuLoad:
                 "saturated": [cpu for cpu, c in cpus.items() if c["realtime_percent"] >= limit]}
 
 
+def _shares(cpu: dict, names: list[str]) -> str:
+    """"name N %, ..." of `names` from the `cpu` object, the largest share first."""
+    on_it = sorted(names, key=lambda n: -cpu["processes"][n]["cpu_percent"])
+    return ", ".join(f"{n} {cpu['processes'][n]['cpu_percent']:.0f} %" for n in on_it)
+
+
 def saturation_warnings(cpu: dict | None, loop: dict | None = None, root: Path = Path("/")) -> list[str]:
     """A line per saturated CPU of `cpu` (CpuLoad.summary()), naming its processes' shares, the kernel's
     real-time budget and, from `loop` (side -> its "lateness_max_us", teleop.rt.demo_summary.loop_summary), the
@@ -162,8 +169,7 @@ def saturation_warnings(cpu: dict | None, loop: dict | None = None, root: Path =
     budget = rt_budget_us(root)
     for name in cpu.get("saturated", []):
         c = cpu["cpus"][name]
-        on_it = sorted(c["processes"], key=lambda n: -cpu["processes"][n]["cpu_percent"])
-        who = ", ".join(f"{n} {cpu['processes'][n]['cpu_percent']:.0f} %" for n in on_it) or "no process of the run"
+        who = _shares(cpu, c["processes"]) or "no process of the run"
         late = [f"the {side} node's longest lateness {lp['lateness_max_us'] / 1000:.1f} ms"
                 for side, lp in sorted((loop or {}).items())
                 if side in c["processes"] and lp.get("lateness_max_us") is not None]
@@ -187,9 +193,8 @@ def cpu_text(cpu: dict) -> str:
     parts = []
     placed = set()
     for name, c in cpu["cpus"].items():
-        on_it = sorted(c["processes"], key=lambda n: -cpu["processes"][n]["cpu_percent"])
-        placed.update(on_it)
-        who = ", ".join(f"{n} {cpu['processes'][n]['cpu_percent']:.0f} %" for n in on_it)
+        placed.update(c["processes"])
+        who = _shares(cpu, c["processes"])
         parts.append(f"CPU {name} busy {c['busy_percent']:.0f} %, the run's real-time {c['realtime_percent']:.0f} %"
                      + (f" ({who})" if who else ""))
     rest = [f"{n} {p['cpu_percent']:.0f} %" for n, p in cpu["processes"].items() if n not in placed]

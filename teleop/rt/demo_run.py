@@ -37,7 +37,7 @@ from pathlib import Path
 from teleop.errors import HardwareError
 from teleop.rt.child_process import supervised
 from teleop.rt.demo_setup import SIDES, DemoFiles
-from teleop.rt.cpu_load import CpuLoad
+from teleop.rt.cpu_load import CpuLoad, cpus_of
 from teleop.rt.placement import inherited_affinity
 from teleop.rt.sim_hw_child import SimHwChild, SimHwNotReady
 
@@ -173,7 +173,7 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
             # CPU, 2 of 3 runs of 20 s had stalls of 5-36 ms and one a joint-limit fault; none pinned)
             with inherited_affinity(None if files.cpus is None else files.cpus[side]):
                 nodes[side] = _NodeChild(side, files.node_config[side], logs, (node_extra or {}).get(side, []))
-            result.cpus[side] = _cpus_of(nodes[side].proc.pid)
+            result.cpus[side] = cpus_of(nodes[side].proc.pid)
         for side in SIDES:
             if result.stop_signal is not None:
                 return result
@@ -185,7 +185,7 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
                 with inherited_affinity(None if files.cpus is None else files.cpus[side]):
                     sims[side] = SimHwChild(side, files.hardware_config[side], extra, timeout_s=ready_timeout_s,
                                             stopping=lambda: result.stop_signal is not None)
-                result.cpus[f"sim-hw {side}"] = _cpus_of(sims[side].proc.pid)
+                result.cpus[f"sim-hw {side}"] = cpus_of(sims[side].proc.pid)
                 result.priorities[f"sim-hw {side}"] = _fifo_priority_of(sims[side].proc.pid)
             except SimHwNotReady as exc:
                 name = f"sim-hw {side}"
@@ -255,13 +255,6 @@ def _say(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
     except (OSError, RuntimeError):  # the terminal has gone (SIGHUP); a write it interrupted (reentrant)
         pass
-
-
-def _cpus_of(pid: int) -> list[int]:
-    try:
-        return sorted(os.sched_getaffinity(pid))
-    except OSError:  # it ended already
-        return []
 
 
 def _fifo_priority_of(pid: int) -> int:
