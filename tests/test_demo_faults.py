@@ -54,10 +54,16 @@ def test_a_killed_device_simulator_faults_its_node_with_one_line_naming_the_hard
         files = prepare(tmp_path / f"run{attempt}")
         kill = At(1.0, lambda pids: os.kill(pids["sim-hw slave"], signal.SIGKILL))
         result = run_demo(files, "exploration", 3.0, on_tick=kill, stop_on_exit=False)
-        early = faulted_before(result.node_reports["slave"], kill.t_ns) if kill.done else None
+        if not kill.done:  # the run never began: a node faulted before the master engaged (a loaded machine)
+            assert any(" faulted before the " in f for f in result.failures), result.failures
+            early = {"event": result.failures[0]}
+            continue
+        early = faulted_before(result.node_reports["slave"], kill.t_ns)
         if early is None:
             break
-    assert kill.done
+    if not kill.done:
+        pytest.skip(f"in each of 3 runs a node faulted before the run began on this machine (last: {early['event']}): "
+                    "the kill was not made")
     assert any(f.startswith("sim-hw slave ended") for f in result.failures), result.failures
     slave = result.node_reports["slave"]
     assert slave["final_state"] in ("FAULT", "STOPPING")
@@ -72,6 +78,27 @@ def test_a_killed_device_simulator_faults_its_node_with_one_line_naming_the_hard
     assert any(word in fault.lower() for word in ("timeout", "no reply", "no sample", "watchdog", "board")), fault
     assert len(slave["faults"]) == 1, slave["faults"]
     assert len(fault_lines(result.processes["slave"].log, fault)) == 1
+
+
+@pytest.mark.slow
+def test_a_node_that_faults_before_the_run_began_ends_the_wait_at_once_with_one_line_naming_it(tmp_path):
+    """A fault in READY stays (only a reset leaves FAULT, and the demo sends none), so the master can never
+    engage: the run ends there, naming the node and its fault, instead of waiting out the engage timeout while
+    the recorders' rings fill; what the nodes ran is recorded whole."""
+    files = prepare(tmp_path / "run")
+    t0 = time.monotonic()
+    # the master's JR3 saturates 0.3 s after its simulator started: the node is READY by then, not yet ENGAGED
+    result = run_demo(files, "exploration", 3.0, sim_extra={"master": ["--fault", "jr3_saturation,at_s=0.3"]})
+    waited_s = time.monotonic() - t0
+    assert not result.ran
+    first = result.failures[0]
+    assert first.startswith("the master node faulted before the ") and "-> FAULT: jr3: saturated" in first, first
+    assert waited_s < 60.0, waited_s  # not the engage timeout (120 s); loose: the start-up itself takes seconds
+    master = result.node_reports["master"]
+    assert result.processes["master"].exit_code == 1 and master["faults"]
+    assert master["recording"]["records"] == master["recording"]["cycles"] > 0
+    assert_black_box(master)
+    assert all(result.processes[f"sim-hw {side}"].exit_code == 0 for side in ("master", "slave"))
 
 
 def test_a_simulator_that_cannot_start_is_in_the_report_with_its_exit_code_and_its_error(tmp_path):

@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -46,6 +47,19 @@ def _wait_for(proc, ready, timeout_s: float, tick_s: float) -> None:
     while not ready():
         assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-2000:]
         time.sleep(tick_s)
+
+
+def _line_of(stream, words: str, timeout_s: float) -> str:
+    """What the pipe gave until it had `words`, read from its descriptor unbuffered (communicate() reads the rest
+    from there); fails after timeout_s or at its end."""
+    deadline, data = time.monotonic() + timeout_s, b""
+    while words.encode() not in data:
+        left = deadline - time.monotonic()
+        assert left > 0 and select.select([stream], [], [], left)[0], f"no {words!r} in {timeout_s} s: {data!r}"
+        chunk = os.read(stream.fileno(), 4096)
+        assert chunk, f"the pipe ended before {words!r}: {data!r}"
+        data += chunk
+    return data.decode()
 
 
 def _engaged(out) -> bool:
@@ -87,9 +101,12 @@ def test_a_second_ctrl_c_kills_what_still_stops_and_the_report_is_still_written(
         _wait_for(proc, lambda: _engaged(out), 120, 0.1)
         time.sleep(1.0)
         os.killpg(proc.pid, signal.SIGINT)
-        time.sleep(0.05)  # the nodes are in their safe stop's hold (200 ms)
+        # the second once the first was taken (two sent before the demo ran again would arrive as one), while the
+        # nodes are in their safe stop's hold (200 ms)
+        first = _line_of(proc.stderr, "stopping (SIGINT)", 60)
         os.killpg(proc.pid, signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=90)
+        stderr = first + stderr
     assert proc.returncode == -signal.SIGINT, stderr[-2000:]  # a script running it stops there, whatever failed
     assert "killing the processes still stopping" in stderr and "Traceback" not in stderr
     report = json.loads(stdout)

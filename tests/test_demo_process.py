@@ -100,6 +100,9 @@ def _one_run(out):
         assert (out / f"{side}.mcap").is_file() and (out / f"truth_{side}.npz").is_file()
     rec = report["recording"]
     assert rec["records"] == rec["cycles"] and rec["mismatch"] == []
+    if any(" faulted before the " in f for f in report["failures"]):  # the run never began: no figures to check
+        assert faulted and report["metrics"] == {} and report["cpu"] is None, report["failures"]
+        return False, False
     link = report["link"]
     assert set(link) == {"rtt_p50_us", "rtt_p99_us", "success_rate", "lost"}
     assert all(_finite(v) for v in link.values()), link

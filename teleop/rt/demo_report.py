@@ -46,7 +46,7 @@ def build_report(result: DemoResult, scenario, duration_s: float, vision: bool =
         if side not in reports and not any(f.startswith(side) for f in failures):
             failures.append(f"{side} node: no report (see {result.files.out / 'logs' / (side + '.log')})")
     metrics, files = {}, []
-    if not stopped_in_start_up and (not result.failures or all(
+    if result.ran and (not result.failures or all(
             p.exists() for p in (*result.files.recording.values(), result.files.truth["slave"]))):
         try:
             metrics, files = _metrics_and_plots(result, scenario, reports)

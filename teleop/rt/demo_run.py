@@ -114,6 +114,15 @@ class _NodeChild:
         except OSError:
             return False
 
+    def fault_line(self) -> str:
+        """Its log's first change to FAULT ("" if none): a fault before the run engaged stays (only a reset, which
+        the demo never sends, leaves FAULT), so the run cannot begin."""
+        try:
+            text = self.log_path.read_text()
+        except OSError:
+            return ""
+        return next((line for line in text.splitlines() if "-> FAULT" in line), "")
+
     def last_log_line(self) -> str:
         try:
             lines = self.log_path.read_text().strip().splitlines()
@@ -329,7 +338,8 @@ def _wait_engaged(result: DemoResult, sims, nodes, video=None) -> bool:
 
 
 def _wait_log(result: DemoResult, sims, nodes, side: str, word: str, video=None) -> bool:
-    """Until the node's log names `word` (True), or a process ended or ENGAGE_TIMEOUT_S passed (a failure)."""
+    """Until the node's log names `word` (True), or a process ended, a node faulted or ENGAGE_TIMEOUT_S passed (a
+    failure)."""
     start = time.monotonic()
     node = nodes[side]
     while time.monotonic() - start < ENGAGE_TIMEOUT_S:
@@ -343,6 +353,10 @@ def _wait_log(result: DemoResult, sims, nodes, side: str, word: str, video=None)
             return False
         if node.logged(word):
             return True
+        faulted = next(((s, line) for s, n in nodes.items() if (line := n.fault_line())), None)
+        if faulted is not None:  # waiting on would only fill its recorder's ring until ENGAGE_TIMEOUT_S
+            result.failures.append(f"the {faulted[0]} node faulted before the {side} was {word}: {faulted[1]}")
+            return False
         time.sleep(TICK_S)
     result.failures.append(f"the {side} node was not {word} within {ENGAGE_TIMEOUT_S:g} s of its start "
                            f"(last log line: {node.last_log_line() or 'none'})")
