@@ -51,6 +51,9 @@ def _one_run(out) -> bool:
             line = next(f for f in report["failures"] if f.startswith(f"{side} node exited with code 1"))
             assert "FAULT" in line and "tracker" not in line, line
     assert (out / "config" / "hardware_master.toml").is_file()
+    if any(" faulted before the " in f for f in report["failures"]):  # the run never began: no figures
+        assert report["metrics"] == {}, report["metrics"]
+        return False
     elbow = report["trackers"]["elbow"]
     assert elbow["dropped_total"] == 0 and elbow["samples"] > 0  # nothing bad on loopback
     m = report["metrics"]

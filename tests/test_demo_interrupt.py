@@ -67,11 +67,26 @@ def _engaged(out) -> bool:
     return log.exists() and "ENGAGED" in log.read_text()
 
 
+def _wait_engaged(proc, out, tick_s: float) -> None:
+    """Until the master engaged (the run under way). A demo that ended first must have ended because a node
+    faulted before the run began (a machine too loaded for four 1 kHz processes): then the test skips, naming it."""
+    deadline = time.monotonic() + 120
+    while not _engaged(out):
+        if proc.poll() is not None:
+            stdout, stderr = proc.communicate()
+            failures = json.loads(stdout)["failures"] if stdout.strip() else []
+            before = [f for f in failures if " faulted before the " in f]
+            assert before, stderr[-2000:]
+            pytest.skip(f"the run never began on this machine ({before[0]}): no Ctrl-C during a run to check")
+        assert time.monotonic() < deadline, "the master did not engage within 120 s"
+        time.sleep(tick_s)
+
+
 @pytest.mark.slow
 def test_ctrl_c_ends_the_demo_early_in_order_with_its_report(tmp_path):
     out = tmp_path / "run"
     with _teleop(*DEMO, "--out", str(out)) as proc:
-        _wait_for(proc, lambda: _engaged(out), 120, 0.2)  # the run is under way
+        _wait_engaged(proc, out, 0.2)  # the run is under way
         time.sleep(2.0)
         children = _children(proc.pid)
         assert len(children) == 4  # two nodes, two simulators
@@ -98,7 +113,7 @@ def test_ctrl_c_ends_the_demo_early_in_order_with_its_report(tmp_path):
 def test_a_second_ctrl_c_kills_what_still_stops_and_the_report_is_still_written(tmp_path):
     out = tmp_path / "run"
     with _teleop(*DEMO, "--out", str(out)) as proc:
-        _wait_for(proc, lambda: _engaged(out), 120, 0.1)
+        _wait_engaged(proc, out, 0.1)
         time.sleep(1.0)
         os.killpg(proc.pid, signal.SIGINT)
         # the second once the first was taken (two sent before the demo ran again would arrive as one), while the

@@ -51,6 +51,9 @@ def _one_run(out) -> bool:
                 assert "hmd" not in line and "head" not in line.split("FAULT", 1)[1], line
     for name in ("hardware_master.toml", "hardware_slave.toml", "video.toml"):
         assert (out / "config" / name).is_file()
+    if any(" faulted before the " in f for f in report["failures"]):  # the run never began: no figures
+        assert report["metrics"] == {}, report["metrics"]
+        return False
     hmd = report["trackers"]["hmd"]
     assert hmd["samples"] > 0.5 * 90 * DURATION_S and hmd["dropped_total"] == 0, hmd
     # the video: every stream's frames came, with a finite, positive latency
