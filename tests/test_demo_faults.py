@@ -101,6 +101,24 @@ def test_a_node_that_faults_before_the_run_began_ends_the_wait_at_once_with_one_
     assert all(result.processes[f"sim-hw {side}"].exit_code == 0 for side in ("master", "slave"))
 
 
+@pytest.mark.slow
+def test_a_master_not_engaged_in_time_after_both_nodes_are_ready_ends_the_run_naming_the_wait(
+        tmp_path, monkeypatch):
+    """With no time at all for the wait after READY, the run ends there, with the line naming the wait, and
+    everything stopped in order (the nodes cleanly: nothing of theirs failed)."""
+    from teleop.rt import demo_run
+
+    monkeypatch.setattr(demo_run, "ENGAGED_AFTER_READY_S", 0.0)
+    result = run_demo(prepare(tmp_path / "run"), "exploration", 3.0)
+    assert not result.ran
+    assert result.failures[0].startswith("the master node was not ENGAGED within 0 s of both nodes READY "
+                                         "(last log line: "), result.failures
+    assert all(result.processes[name].exit_code == 0 for name in ("master", "slave", "sim-hw master", "sim-hw slave"))
+    for side in ("master", "slave"):
+        rec = result.node_reports[side]["recording"]
+        assert rec["records"] == rec["cycles"] > 0, rec
+
+
 def test_a_simulator_that_cannot_start_is_in_the_report_with_its_exit_code_and_its_error(tmp_path):
     """The slave's board port taken by another program: its simulator exits before its ready line. The run
     stops there, and the report names that process, its exit code and its error (not only a failure line)."""

@@ -48,6 +48,9 @@ STOP_TIMEOUT_S = 45.0  # a node waits up to 30 s for its recorder to write what 
 # a sample one period old every few cycles, went unstable; above them, a simulator woken by its node's send
 # preempted that node inside the send (HAL write 119-322 us at p50, missed deadlines 800-6000 in 20 s).
 ENGAGE_TIMEOUT_S = 120.0  # a node's start-up (imports, models, hardware up) on a machine busy with other work
+# from both nodes READY to the master ENGAGED: the scenario holds still for 1 s, then its operator engages; a
+# longer wait is a run that will not begin, whose cycles only fill the recorders' rings
+ENGAGED_AFTER_READY_S = 30.0
 TICK_S = 0.1
 
 
@@ -333,16 +336,18 @@ def _ended(sims, nodes, elapsed_s: float, duration_s: float, known=frozenset()) 
 
 
 def _wait_engaged(result: DemoResult, sims, nodes, video=None) -> bool:
-    """Until the master node's log says ENGAGED (True), or a process ended or the time is up (a failure)."""
-    return _wait_log(result, sims, nodes, "master", "ENGAGED", video)
+    """Until the master node's log says ENGAGED (True), or a process ended, a node faulted or
+    ENGAGED_AFTER_READY_S passed (a failure)."""
+    return _wait_log(result, sims, nodes, "master", "ENGAGED", video, ENGAGED_AFTER_READY_S, "of both nodes READY")
 
 
-def _wait_log(result: DemoResult, sims, nodes, side: str, word: str, video=None) -> bool:
-    """Until the node's log names `word` (True), or a process ended, a node faulted or ENGAGE_TIMEOUT_S passed (a
+def _wait_log(result: DemoResult, sims, nodes, side: str, word: str, video=None,
+              timeout_s: float = ENGAGE_TIMEOUT_S, since: str = "of its start") -> bool:
+    """Until the node's log names `word` (True), or a process ended, a node faulted or timeout_s passed (a
     failure)."""
     start = time.monotonic()
     node = nodes[side]
-    while time.monotonic() - start < ENGAGE_TIMEOUT_S:
+    while time.monotonic() - start < timeout_s:
         if result.stop_signal is not None:
             return False
         for child in (video or {}).values():  # its event lines read, so that a full pipe never stalls it
@@ -358,7 +363,7 @@ def _wait_log(result: DemoResult, sims, nodes, side: str, word: str, video=None)
             result.failures.append(f"the {faulted[0]} node faulted before the {side} was {word}: {faulted[1]}")
             return False
         time.sleep(TICK_S)
-    result.failures.append(f"the {side} node was not {word} within {ENGAGE_TIMEOUT_S:g} s of its start "
+    result.failures.append(f"the {side} node was not {word} within {timeout_s:g} s {since} "
                            f"(last log line: {node.last_log_line() or 'none'})")
     return False
 
