@@ -52,7 +52,7 @@ def _one_run(out) -> bool:
             assert "FAULT" in line and "tracker" not in line, line
     assert (out / "config" / "hardware_master.toml").is_file()
     if any(" faulted before the " in f for f in report["failures"]):  # the run never began: no figures
-        assert report["metrics"] == {}, report["metrics"]
+        assert 1 in (report["processes"]["master"], report["processes"]["slave"]) and report["metrics"] == {}, report["failures"]
         return False
     elbow = report["trackers"]["elbow"]
     assert elbow["dropped_total"] == 0 and elbow["samples"] > 0  # nothing bad on loopback

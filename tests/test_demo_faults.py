@@ -36,6 +36,15 @@ def faulted_before(report: dict, t_ns: int) -> dict | None:
     return first if first is not None and first["t_ns"] < t_ns else None
 
 
+def never_engaging(files):
+    """The run's files with the master node set to stay READY (node.engage = "never")."""
+    path = files.node_config["master"]
+    text = path.read_text()
+    assert 'engage = "auto"' in text
+    path.write_text(text.replace('engage = "auto"', 'engage = "never"', 1))
+    return files
+
+
 def fault_lines(log_path: str, cause: str) -> list[str]:
     return [line for line in Path(log_path).read_text().splitlines() if cause in line]
 
@@ -85,15 +94,15 @@ def test_a_node_that_faults_before_the_run_began_ends_the_wait_at_once_with_one_
     """A fault in READY stays (only a reset leaves FAULT, and the demo sends none), so the master can never
     engage: the run ends there, naming the node and its fault, instead of waiting out the engage timeout while
     the recorders' rings fill; what the nodes ran is recorded whole."""
-    files = prepare(tmp_path / "run")
+    files = never_engaging(prepare(tmp_path / "run"))
     t0 = time.monotonic()
-    # the master's JR3 saturates 0.3 s after its simulator started: the node is READY by then, not yet ENGAGED
-    result = run_demo(files, "exploration", 3.0, sim_extra={"master": ["--fault", "jr3_saturation,at_s=0.3"]})
+    # the master's JR3 saturates 5 s after its simulator started: the node is READY by then (it never engages)
+    result = run_demo(files, "exploration", 3.0, sim_extra={"master": ["--fault", "jr3_saturation,at_s=5"]})
     waited_s = time.monotonic() - t0
     assert not result.ran
     first = result.failures[0]
     assert first.startswith("the master node faulted before the ") and "-> FAULT: jr3: saturated" in first, first
-    assert waited_s < 60.0, waited_s  # not the engage timeout (120 s); loose: the start-up itself takes seconds
+    assert waited_s < 60.0, waited_s  # not the wait's bound (30 s after READY) on top of the start-up
     master = result.node_reports["master"]
     assert result.processes["master"].exit_code == 1 and master["faults"]
     assert master["recording"]["records"] == master["recording"]["cycles"] > 0
@@ -104,14 +113,14 @@ def test_a_node_that_faults_before_the_run_began_ends_the_wait_at_once_with_one_
 @pytest.mark.slow
 def test_a_master_not_engaged_in_time_after_both_nodes_are_ready_ends_the_run_naming_the_wait(
         tmp_path, monkeypatch):
-    """With no time at all for the wait after READY, the run ends there, with the line naming the wait, and
-    everything stopped in order (the nodes cleanly: nothing of theirs failed)."""
+    """A master that stays READY (node.engage = "never"): the run ends once the wait after both READY is over,
+    with the line naming the wait, and everything stopped in order (the nodes cleanly: nothing of theirs failed)."""
     from teleop.rt import demo_run
 
-    monkeypatch.setattr(demo_run, "ENGAGED_AFTER_READY_S", 0.0)
-    result = run_demo(prepare(tmp_path / "run"), "exploration", 3.0)
+    monkeypatch.setattr(demo_run, "ENGAGED_AFTER_READY_S", 0.2)  # within the scenario's still first second
+    result = run_demo(never_engaging(prepare(tmp_path / "run")), "exploration", 3.0)
     assert not result.ran
-    assert result.failures[0].startswith("the master node was not ENGAGED within 0 s of both nodes READY "
+    assert result.failures[0].startswith("the master node was not ENGAGED within 0.2 s of both nodes READY "
                                          "(last log line: "), result.failures
     assert all(result.processes[name].exit_code == 0 for name in ("master", "slave", "sim-hw master", "sim-hw slave"))
     for side in ("master", "slave"):

@@ -59,7 +59,7 @@ def _line_of(stream, words: str, timeout_s: float) -> str:
         chunk = os.read(stream.fileno(), 4096)
         assert chunk, f"the pipe ended before {words!r}: {data!r}"
         data += chunk
-    return data.decode()
+    return data.decode(errors="replace")
 
 
 def _engaged(out) -> bool:

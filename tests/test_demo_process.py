@@ -37,6 +37,9 @@ def test_the_demo_runs_four_processes_records_every_cycle_and_stops_them_cleanly
             if follows:
                 break
     assert not followed or any(followed), "in no clean run did the slave follow the hand (free space > 0.3 s, < 20 mm rms)"
+    if not followed:
+        pytest.skip(f"a node faulted in each of {RUNS} runs on this machine (each checked whole): the slave's "
+                    "following was not checked")
 
 
 def _one_run(out):

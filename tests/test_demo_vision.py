@@ -52,7 +52,7 @@ def _one_run(out) -> bool:
     for name in ("hardware_master.toml", "hardware_slave.toml", "video.toml"):
         assert (out / "config" / name).is_file()
     if any(" faulted before the " in f for f in report["failures"]):  # the run never began: no figures
-        assert report["metrics"] == {}, report["metrics"]
+        assert 1 in (report["processes"]["master"], report["processes"]["slave"]) and report["metrics"] == {}, report["failures"]
         return False
     hmd = report["trackers"]["hmd"]
     assert hmd["samples"] > 0.5 * 90 * DURATION_S and hmd["dropped_total"] == 0, hmd

@@ -234,7 +234,8 @@ def test_cli_process_listens_to_sim_hw_driven_by_a_host(tmp_path):
     assert s["frames"]["SYNC"] > 0 and s["frames"]["TPDO1"] > 0 and s["frames"]["JR3 forces"] > 0
     assert sum(1 for _ in can.LogReader(str(log))) == sum(s["frames"].values())
     drive_states = {d["cia402_state"] for d in s["devices"] if d["role"] == "drive"}
-    if host_state != "active":  # the host (this test's process) stalled past its drives' timeouts on this machine
+    if drive_states != {"OPERATION_ENABLED"} and host_state != "active":  # the host (this test's process) stalled
+        # past its drives' timeouts on this machine
         pytest.skip(f"the host's hardware left ACTIVE ({host_error}); the drives were heard in {sorted(drive_states)}")
     assert drive_states == {"OPERATION_ENABLED"}
 

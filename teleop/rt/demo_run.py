@@ -4,9 +4,10 @@ simulated robots, the operator at the master's handle, the objects at the slave'
 
 Order. The two nodes first (their start-up, imports and models, runs before anything of the demo holds a
 real-time priority; each waits for its devices, node.startup_timeout_ms), then the device simulators (each
-waited for until its ready line; the arms rest until their nodes power them). The run lasts `duration_s` of wall time from the master's engaging (its log line naming
-ENGAGED; ENGAGE_TIMEOUT_S at most after the start); a process that ends before is a failure named in the
-result. The stop: SIGTERM to both nodes at once (each holds its safe state for
+waited for until its ready line; the arms rest until their nodes power them). The run lasts `duration_s` of wall
+time from the master's engaging (its log line naming ENGAGED): each node READY within ENGAGE_TIMEOUT_S of its start,
+the master ENGAGED within ENGAGED_AFTER_READY_S of both READY. A process that ends before, or a node that faults
+before (a fault stays until a reset, which the demo never sends), is a failure named in the result. The stop: SIGTERM to both nodes at once (each holds its safe state for
 node.stop_hold_ms, switches its amplifiers off and exits), then SIGTERM to the simulators once the nodes are
 gone (so no node sees its hardware vanish). Each exit code is reported; a process that does not exit within
 STOP_TIMEOUT_S is killed and named. Nothing here runs in a 1 kHz loop: this is the supervising process,
@@ -48,8 +49,9 @@ STOP_TIMEOUT_S = 45.0  # a node waits up to 30 s for its recorder to write what 
 # a sample one period old every few cycles, went unstable; above them, a simulator woken by its node's send
 # preempted that node inside the send (HAL write 119-322 us at p50, missed deadlines 800-6000 in 20 s).
 ENGAGE_TIMEOUT_S = 120.0  # a node's start-up (imports, models, hardware up) on a machine busy with other work
-# from both nodes READY to the master ENGAGED: the scenario holds still for 1 s, then its operator engages; a
-# longer wait is a run that will not begin, whose cycles only fill the recorders' rings
+# from both nodes READY to the master ENGAGED: the master engages by itself (node.engage = "auto") once READY with
+# the slave's feedback arriving, within a second, which the scenario's first still second covers; a longer wait is
+# a run that will not begin, whose cycles only fill the recorders' rings
 ENGAGED_AFTER_READY_S = 30.0
 TICK_S = 0.1
 
@@ -220,8 +222,9 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
         _stop_video(result, video, logs)
         _stop_all(result, sims, nodes)
         result.realtime_minus_monotonic_ns.append(_realtime_minus_monotonic_ns())
-        if not result.ran and result.stop_signal is not None and "master" in nodes:
-            # a signal within a tick of the engaging: the run did begin, its figures are in the recordings
+        if not result.ran and "master" in nodes:
+            # a signal, or an end or a fault, within a tick of the engaging: the run did begin, its figures are in
+            # the recordings
             result.ran = nodes["master"].logged("ENGAGED")
         if not keep_signal_handlers:
             result.restore_signals()
@@ -342,24 +345,30 @@ def _wait_engaged(result: DemoResult, sims, nodes, video=None) -> bool:
 
 
 def _wait_log(result: DemoResult, sims, nodes, side: str, word: str, video=None,
-              timeout_s: float = ENGAGE_TIMEOUT_S, since: str = "of its start") -> bool:
-    """Until the node's log names `word` (True), or a process ended, a node faulted or timeout_s passed (a
-    failure)."""
+              timeout_s: float | None = None, since: str = "of its start") -> bool:
+    """Until the node's log names `word` (True), or a process ended, a node faulted or timeout_s passed
+    (default ENGAGE_TIMEOUT_S; a failure). The log is read first in each pass and once more at the end: a word
+    logged within the pass that also saw the end is the node's, not a failure."""
+    timeout_s = ENGAGE_TIMEOUT_S if timeout_s is None else timeout_s
     start = time.monotonic()
     node = nodes[side]
-    while time.monotonic() - start < timeout_s:
+    while True:
+        if node.logged(word):
+            return True
         if result.stop_signal is not None:
             return False
+        if time.monotonic() - start >= timeout_s:
+            break
         for child in (video or {}).values():  # its event lines read, so that a full pipe never stalls it
             child.poll()
         ended = _ended(sims, nodes, 0.0, 0.0)
+        faulted = next(((s, line) for s, n in nodes.items() if (line := n.fault_line())), None)
+        if (ended or faulted) and node.logged(word):  # it came in meanwhile: the run began (what ended is named then)
+            return True
         if ended:
             result.failures.append(ended.replace(" after 0.0 s of 0 s", f" before the {side} was {word}"))
             return False
-        if node.logged(word):
-            return True
-        faulted = next(((s, line) for s, n in nodes.items() if (line := n.fault_line())), None)
-        if faulted is not None:  # waiting on would only fill its recorder's ring until ENGAGE_TIMEOUT_S
+        if faulted is not None:  # waiting on would only fill its recorder's ring until the timeout
             result.failures.append(f"the {faulted[0]} node faulted before the {side} was {word}: {faulted[1]}")
             return False
         time.sleep(TICK_S)
