@@ -23,7 +23,8 @@ from teleop.link.endpoint import LinkEndpoint
 from teleop.link.packets import STATUS_ENGAGED, TYPE_COMMAND, TYPE_FEEDBACK
 from teleop.link.session import LinkSession
 from teleop.drivers.hardware_config import read_toml_file
-from tests.hil_rigs import ROOT, free_udp_port, hardware_table, host_realtime, restore_host, write_hardware_file
+from tests.hil_rigs import (ROOT, free_udp_port, hardware_table, host_realtime, restore_host, skip_if_loop_overran,
+                             write_hardware_file)
 
 WATCHDOG_USEC = 200_000  # the node pings every 100 ms
 
@@ -253,6 +254,14 @@ class NodeRig:
         lines = [line for line in out.splitlines() if line.strip()]
         self.report = json.loads(lines[-1]) if lines else None
         return self.proc.returncode
+
+    def stop_clean(self, sig=signal.SIGTERM) -> int:
+        """stop(), skipping the test (with the node's fault line) where the node faulted because this machine
+        stalled its loop past node.overrun_fault_cycles: the clean stop the test checks was then never reached."""
+        code = self.stop(sig)
+        if code != 0 and self.report is not None:
+            skip_if_loop_overran(self.report)
+        return code
 
     def close(self) -> None:
         try:

@@ -149,7 +149,7 @@ def test_master_commands_carry_the_operators_psi_and_head_and_nothing_when_the_t
         responder.run(0.6, each_cycle=send_bad)
     with_bad = list(commands)
 
-    code = rig.stop()
+    code = rig.stop_clean()
     report = rig.report
     assert code == 0 and report["faults"] == [], rig.log
 

@@ -3,8 +3,8 @@ simulated robots, the operator at the master's handle, the objects at the slave'
 `teleop master|slave --config FILE` on the demo's configs (teleop.rt.demo_setup: loopback, free ports).
 
 Order. The two nodes first (their start-up, imports and models, runs before anything of the demo holds a
-real-time priority; each waits for its devices, node.startup_timeout_ms), then the device simulators (each
-waited for until its ready line; the arms rest until their nodes power them). The run lasts `duration_s` of wall
+real-time priority; each waits for its devices, node.startup_timeout_ms), then the device simulators, the slave's
+first (each waited for until its ready line; the arms rest until their nodes power them). The run lasts `duration_s` of wall
 time from the master's engaging (its log line naming ENGAGED): each node READY within ENGAGE_TIMEOUT_S of its start,
 the master ENGAGED within ENGAGED_AFTER_READY_S of both READY. A process that ends before, or a node that faults
 before (a fault stays until a reset, which the demo never sends), is a failure named in the result. The stop: SIGTERM to both nodes at once (each holds its safe state for
@@ -37,7 +37,7 @@ from pathlib import Path
 
 from teleop.errors import HardwareError
 from teleop.rt.child_process import supervised
-from teleop.rt.demo_setup import SIDES, DemoFiles
+from teleop.rt.demo_setup import DemoFiles
 from teleop.rt.cpu_load import CpuLoad, cpus_of
 from teleop.rt.placement import inherited_affinity
 from teleop.rt.sim_hw_child import SimHwChild, SimHwNotReady
@@ -188,7 +188,11 @@ def run_demo(files: DemoFiles, scenario: str, duration_s: float, *, seed: int = 
             with inherited_affinity(None if files.cpus is None else files.cpus[side]):
                 nodes[side] = _NodeChild(side, files.node_config[side], logs, (node_extra or {}).get(side, []))
             result.cpus[side] = cpus_of(nodes[side].proc.pid)
-        for side in SIDES:
+        # the slave's simulator first: the master's scenario clock starts once its node is READY (the operator at
+        # the handle does not wait for the engage), and the master engages only once the slave's feedback comes;
+        # started second, the slave came up so late on a loaded machine that the operator had pushed the idle
+        # handle past a joint's range first
+        for side in ("slave", "master"):
             if result.stop_signal is not None:
                 return result
             priority = (files.simulator_priority or {}).get(side, 0)
