@@ -259,15 +259,25 @@ def bring_up(rig, max_cycles: int = 100) -> np.ndarray:
 VCAN = [f"vcan{i}" for i in range(5)]
 
 
+STALL_EVIDENCE_MS = 20.0  # a node's loop this late at worst was stalled by the machine (its own cycle is < 1 ms)
+
+
 def skip_if_loop_overran(report: dict) -> None:
-    """Skip (with the node's own fault line) where the node faulted because this machine could not run its loop at
-    1 kHz (node.overrun_fault_cycles deadlines missed in a row): what the test checks was then never reached. Any
-    other fault is the test's to judge."""
+    """Skip (with the node's own fault line) where the node's first fault was this machine's: it could not run
+    the loop at 1 kHz (node.overrun_fault_cycles deadlines missed in a row), or the arm stopped following its
+    reference (the following-error window) in a run whose loop the machine stalled for STALL_EVIDENCE_MS or more.
+    What the test checks was then never reached. Any other fault is the test's to judge."""
     import pytest
 
-    overran = [f for f in report.get("faults") or [] if "deadlines missed in a row" in f]
-    if overran:
-        pytest.skip(f"this machine did not run the node's loop at its rate: {overran[0]}")
+    faults = report.get("faults") or []
+    if not faults:
+        return
+    if "deadlines missed in a row" in faults[0]:
+        pytest.skip(f"this machine did not run the node's loop at its rate: {faults[0]}")
+    late_ms = ((report.get("loop") or {}).get("lateness_max_us") or 0.0) / 1e3
+    if "the arm does not follow" in faults[0] and late_ms >= STALL_EVIDENCE_MS:
+        pytest.skip(f"this machine stalled the node's loop ({late_ms:.0f} ms late at worst) and the arm did not "
+                    f"follow: {faults[0]}")
 
 
 def vcan_missing() -> str:

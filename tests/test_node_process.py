@@ -11,7 +11,8 @@ import time
 import numpy as np
 import pytest
 
-from tests.hil_rigs import closing_rigs
+from teleop.rt.record_reader import read_records as read_cycles
+from tests.hil_rigs import closing_rigs, skip_if_loop_overran
 from tests.node_rigs import NodeRig, read_records, state_per_cycle
 
 ENGAGED, FAULT, STOPPING = "ENGAGED", "FAULT", "STOPPING"
@@ -123,7 +124,10 @@ def test_slave_holds_then_stops_when_the_peer_stalls_and_reengages_without_a_jum
     first = np.flatnonzero(engaged)[0]
     gap = np.flatnonzero(~engaged[first:])  # the cycles after engaging without the clutch
     assert len(gap) > 0, "the slave never left ENGAGED while its master was silent"
-    assert len(gap) >= 0.6e3 - 100 - 300  # most of the stall, less the loss policy's 100 ms and scheduling noise
+    # most of the stall, less the loss policy's 100 ms and scheduling noise, in time (the cycles of a loaded
+    # machine are fewer: it skips deadlines)
+    t_ms = read_cycles(rig.recording)[1]["t_ns"][:len(codes)] * 1e-6
+    assert t_ms[first + gap[-1]] - t_ms[first + gap[0]] + 1.0 >= 0.6e3 - 100 - 300
     assert engaged[first + gap[-1] + 1:].any(), "the slave did not re-engage when its master came back"
     # it held the last command, then stopped at the loss policy's time: stop_after_ms = 100 cycles after the
     # last command that arrived (give or take two cycles, DESIGN.md section 8; a lower bound loose for cycles a
@@ -182,6 +186,8 @@ def test_an_injected_device_fault_gives_fault_one_log_line_and_a_black_box(rig_f
     code = rig.stop()
     report = rig.report
     assert code == 1, rig.log  # the run had a fault
+    if "elbow" not in report["faults"][0]:  # the machine's own fault came first: the injected one was not reached
+        skip_if_loop_overran(report)
     assert len(report["faults"]) == 1
     reason = report["faults"][0]
     assert "elbow" in reason and "amplifier fault" in reason
