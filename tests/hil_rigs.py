@@ -259,6 +259,12 @@ def bring_up(rig, max_cycles: int = 100) -> np.ndarray:
 VCAN = [f"vcan{i}" for i in range(5)]
 
 
+def never_began(failures: list[str]) -> str:
+    """The demo's failure line saying a node faulted before the master engaged (the run never began: no figures
+    to check), or ""."""
+    return next((f for f in failures if " faulted before the " in f), "")
+
+
 STALL_EVIDENCE_MS = 20.0  # a node's loop this late at worst was stalled by the machine (its own cycle is < 1 ms)
 
 

@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-from tests.hil_rigs import ROOT
+from tests.hil_rigs import ROOT, never_began
 
 DURATION_S = 6.0
 
@@ -51,7 +51,7 @@ def _one_run(out) -> bool:
             line = next(f for f in report["failures"] if f.startswith(f"{side} node exited with code 1"))
             assert "FAULT" in line and "tracker" not in line, line
     assert (out / "config" / "hardware_master.toml").is_file()
-    if any(" faulted before the " in f for f in report["failures"]):  # the run never began: no figures
+    if never_began(report["failures"]):  # no figures
         assert 1 in (report["processes"]["master"], report["processes"]["slave"]) and report["metrics"] == {}, report["failures"]
         return False
     elbow = report["trackers"]["elbow"]

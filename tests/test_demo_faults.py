@@ -14,6 +14,7 @@ import pytest
 
 from teleop.rt.demo_run import run_demo
 from teleop.rt.demo_setup import prepare
+from tests.hil_rigs import never_began
 
 
 class At:
@@ -64,7 +65,7 @@ def test_a_killed_device_simulator_faults_its_node_with_one_line_naming_the_hard
         kill = At(1.0, lambda pids: os.kill(pids["sim-hw slave"], signal.SIGKILL))
         result = run_demo(files, "exploration", 3.0, on_tick=kill, stop_on_exit=False)
         if not kill.done:  # the run never began: a node faulted before the master engaged (a loaded machine)
-            assert any(" faulted before the " in f for f in result.failures), result.failures
+            assert never_began(result.failures), result.failures
             early = {"event": result.failures[0]}
             continue
         early = faulted_before(result.node_reports["slave"], kill.t_ns)

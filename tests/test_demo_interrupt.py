@@ -17,7 +17,7 @@ import time
 import pytest
 
 from teleop.rt.demo_setup import prepare
-from tests.hil_rigs import ROOT
+from tests.hil_rigs import ROOT, never_began
 
 
 DEMO = ("demo", "free-space", "--duration", "60", "--json")
@@ -75,9 +75,9 @@ def _wait_engaged(proc, out, tick_s: float) -> None:
         if proc.poll() is not None:
             stdout, stderr = proc.communicate()
             failures = json.loads(stdout)["failures"] if stdout.strip() else []
-            before = [f for f in failures if " faulted before the " in f]
+            before = never_began(failures)
             assert before, stderr[-2000:]
-            pytest.skip(f"the run never began on this machine ({before[0]}): no Ctrl-C during a run to check")
+            pytest.skip(f"the run never began on this machine ({before}): no Ctrl-C during a run to check")
         assert time.monotonic() < deadline, "the master did not engage within 120 s"
         time.sleep(tick_s)
 

@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-from tests.hil_rigs import ROOT
+from tests.hil_rigs import ROOT, never_began
 
 DURATION_S = 6.0
 
@@ -103,7 +103,7 @@ def _one_run(out):
         assert (out / f"{side}.mcap").is_file() and (out / f"truth_{side}.npz").is_file()
     rec = report["recording"]
     assert rec["records"] == rec["cycles"] and rec["mismatch"] == []
-    if any(" faulted before the " in f for f in report["failures"]):  # the run never began: no figures to check
+    if never_began(report["failures"]):  # no figures to check
         assert faulted and report["metrics"] == {} and report["cpu"] is None, report["failures"]
         return False, False
     link = report["link"]

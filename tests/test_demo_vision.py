@@ -14,7 +14,7 @@ import sys
 
 import pytest
 
-from tests.hil_rigs import ROOT
+from tests.hil_rigs import ROOT, never_began
 
 DURATION_S = 6.0
 RUNS = 2  # a second run only when the first lacks the figures (a node faulted early, the video starved)
@@ -51,7 +51,7 @@ def _one_run(out) -> bool:
                 assert "hmd" not in line and "head" not in line.split("FAULT", 1)[1], line
     for name in ("hardware_master.toml", "hardware_slave.toml", "video.toml"):
         assert (out / "config" / name).is_file()
-    if any(" faulted before the " in f for f in report["failures"]):  # the run never began: no figures
+    if never_began(report["failures"]):  # no figures
         assert 1 in (report["processes"]["master"], report["processes"]["slave"]) and report["metrics"] == {}, report["failures"]
         return False
     hmd = report["trackers"]["hmd"]
